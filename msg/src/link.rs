@@ -1,0 +1,1 @@
+//! Link-loss model (being written).
