@@ -162,7 +162,10 @@ mod tests {
     #[test]
     fn missing_keys_take_defaults() {
         assert_eq!(load_str::<RawDemo>("", "demo.toml").unwrap(), (50.0, 3));
-        assert_eq!(load_str::<RawDemo>("count = 7", "demo.toml").unwrap(), (50.0, 7));
+        assert_eq!(
+            load_str::<RawDemo>("count = 7", "demo.toml").unwrap(),
+            (50.0, 7)
+        );
     }
 
     #[test]

@@ -1,0 +1,213 @@
+//! Messages a UAV sends to the Coordination Point: its observation and its coordination gradient.
+
+use crate::checks;
+use crate::dialect::hmaac::{HMAAC_COORDINATION_GRADIENT_DATA, HMAAC_OBSERVATION_DATA};
+use crate::error::MsgError;
+use crate::grid::PackedGrid;
+use crate::ids::{Target, VehicleId};
+
+/// Largest number of continuous observation terms in one upload.
+pub const MAX_OBSERVATION_SCALARS: usize = 8;
+/// Observation layout versions this build understands.
+pub const SUPPORTED_OBSERVATION_LAYOUTS: std::ops::RangeInclusive<u8> = 1..=1;
+/// Largest coordination-action dimension k.
+pub const MAX_COORDINATION_DIM: usize = 16;
+
+const OBS: &str = "HMAAC_OBSERVATION";
+const GRAD: &str = "HMAAC_COORDINATION_GRADIENT";
+
+/// Observation `o_i` of one UAV at one step (`HMAAC_OBSERVATION`).
+///
+/// The observation vector is `scalars` followed by the grid cells as 0/1 in bit order
+/// ([`PackedGrid`]); layout version 1 is documented in `dialect/hmaac.xml`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// The Coordination Point.
+    pub target: Target,
+    /// Decision step inside the episode.
+    pub step: u32,
+    /// Episode counter.
+    pub episode: u32,
+    /// The observing vehicle.
+    pub vehicle: VehicleId,
+    /// Layout version (1).
+    pub layout: u8,
+    /// Continuous terms, at most 8, each finite in -4..=4.
+    pub scalars: Vec<f32>,
+    /// Categorical ego grid.
+    pub grid: PackedGrid,
+}
+
+impl Observation {
+    /// Length of the flat observation vector (`scalars` + grid cells).
+    pub fn vector_len(&self) -> usize {
+        self.scalars.len() + self.grid.cell_count()
+    }
+
+    /// Writes the flat observation vector into `out` (which must hold [`Self::vector_len`] values);
+    /// returns the number of values written.
+    pub fn write_vector(&self, out: &mut [f32]) -> usize {
+        let n = self.scalars.len().min(out.len());
+        out[..n].copy_from_slice(&self.scalars[..n]);
+        n + self.grid.write_values(&mut out[n..])
+    }
+}
+
+fn check_layout(layout: u8) -> Result<u8, MsgError> {
+    if SUPPORTED_OBSERVATION_LAYOUTS.contains(&layout) {
+        Ok(layout)
+    } else {
+        Err(checks::out_of_range(OBS, "layout", layout, "1..=1"))
+    }
+}
+
+impl TryFrom<&HMAAC_OBSERVATION_DATA> for Observation {
+    type Error = MsgError;
+
+    fn try_from(w: &HMAAC_OBSERVATION_DATA) -> Result<Self, MsgError> {
+        let used = usize::from(checks::count(
+            OBS,
+            "scalar_count",
+            w.scalar_count.into(),
+            0,
+            MAX_OBSERVATION_SCALARS,
+            "0..=8",
+        )?);
+        checks::floats(
+            OBS,
+            "scalars",
+            &w.scalars,
+            used,
+            Some((-4.0, 4.0)),
+            "finite, -4..=4",
+        )?;
+        Ok(Self {
+            target: Target {
+                system: w.target_system,
+                component: w.target_component,
+            },
+            step: w.step,
+            episode: w.episode,
+            vehicle: VehicleId::from_wire(OBS, "vehicle", w.vehicle)?,
+            layout: check_layout(w.layout)?,
+            scalars: w.scalars[..used].to_vec(),
+            grid: PackedGrid::from_wire(OBS, "grid_side", w.grid_side, w.grid_channels, w.grid)?,
+        })
+    }
+}
+
+impl TryFrom<&Observation> for HMAAC_OBSERVATION_DATA {
+    type Error = MsgError;
+
+    fn try_from(o: &Observation) -> Result<Self, MsgError> {
+        let scalar_count = checks::count(
+            OBS,
+            "scalar_count",
+            o.scalars.len(),
+            0,
+            MAX_OBSERVATION_SCALARS,
+            "0..=8",
+        )?;
+        checks::floats(
+            OBS,
+            "scalars",
+            &o.scalars,
+            o.scalars.len(),
+            Some((-4.0, 4.0)),
+            "finite, -4..=4",
+        )?;
+        Ok(Self {
+            step: o.step,
+            episode: o.episode,
+            scalars: checks::padded(&o.scalars),
+            target_system: o.target.system,
+            target_component: o.target.component,
+            vehicle: o.vehicle.as_u8(),
+            layout: check_layout(o.layout)?,
+            scalar_count,
+            grid_side: o.grid.side(),
+            grid_channels: o.grid.channels(),
+            grid: *o.grid.bytes(),
+        })
+    }
+}
+
+/// `dQ_i/da_c` for the coordination action a UAV acted on at `step` (`HMAAC_COORDINATION_GRADIENT`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CoordinationGradient {
+    /// The Coordination Point.
+    pub target: Target,
+    /// Step whose coordination action this gradient belongs to.
+    pub step: u32,
+    /// Episode counter.
+    pub episode: u32,
+    /// The sending vehicle.
+    pub vehicle: VehicleId,
+    /// The gradient, 1..=16 finite values.
+    pub gradient: Vec<f32>,
+}
+
+impl TryFrom<&HMAAC_COORDINATION_GRADIENT_DATA> for CoordinationGradient {
+    type Error = MsgError;
+
+    fn try_from(w: &HMAAC_COORDINATION_GRADIENT_DATA) -> Result<Self, MsgError> {
+        let used = usize::from(checks::count(
+            GRAD,
+            "count",
+            w.count.into(),
+            1,
+            MAX_COORDINATION_DIM,
+            "1..=16",
+        )?);
+        checks::floats(
+            GRAD,
+            "gradient",
+            &w.gradient,
+            used,
+            None,
+            "any finite value",
+        )?;
+        Ok(Self {
+            target: Target {
+                system: w.target_system,
+                component: w.target_component,
+            },
+            step: w.step,
+            episode: w.episode,
+            vehicle: VehicleId::from_wire(GRAD, "vehicle", w.vehicle)?,
+            gradient: w.gradient[..used].to_vec(),
+        })
+    }
+}
+
+impl TryFrom<&CoordinationGradient> for HMAAC_COORDINATION_GRADIENT_DATA {
+    type Error = MsgError;
+
+    fn try_from(g: &CoordinationGradient) -> Result<Self, MsgError> {
+        let count = checks::count(
+            GRAD,
+            "count",
+            g.gradient.len(),
+            1,
+            MAX_COORDINATION_DIM,
+            "1..=16",
+        )?;
+        checks::floats(
+            GRAD,
+            "gradient",
+            &g.gradient,
+            g.gradient.len(),
+            None,
+            "any finite value",
+        )?;
+        Ok(Self {
+            step: g.step,
+            episode: g.episode,
+            gradient: checks::padded(&g.gradient),
+            target_system: g.target.system,
+            target_component: g.target.component,
+            vehicle: g.vehicle.as_u8(),
+            count,
+        })
+    }
+}

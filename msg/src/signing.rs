@@ -1,0 +1,308 @@
+//! MAVLink 2 message signing for the CP link: keys, signing on send, and a verifier that tells
+//! unsigned, forged and replayed frames apart (so each can be counted).
+//!
+//! The signature is the MAVLink 2 one: the first 6 bytes of
+//! `SHA-256(key || frame header || payload || crc || link_id || timestamp)`, computed by
+//! mavlink-core's `calculate_signature`, so it interoperates with pymavlink and PX4. Timestamps are
+//! 48-bit counts of 10 us since 2015-01-01 00:00 UTC taken from an injected [`SigningClock`];
+//! a signer never repeats one.
+//!
+//! Replay protection follows the MAVLink rules: per stream `(link_id, system, component)` a
+//! timestamp must grow; a stream the verifier has not seen is refused when its first timestamp is
+//! more than one minute older than the newest time the verifier knows (its clock or any frame).
+//!
+//! Keys come from a file named in config (never from a committed config): either exactly 32 raw
+//! bytes, or 64 hexadecimal characters (surrounding whitespace ignored). MAVProxy's convention of
+//! `SHA-256(passphrase)` is available as [`SigningKey::from_passphrase`].
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use mavlink_core::MAVLinkV2MessageRaw;
+use mavlink_core::consts::v2::SIGNATURE_VALUE_SIZE;
+use sha2::{Digest, Sha256};
+
+/// Seconds from the Unix epoch to 2015-01-01 00:00:00 UTC, the MAVLink signing epoch.
+const SIGNING_EPOCH_UNIX_S: u64 = 1_420_070_400;
+/// A new stream may start at most this far (one minute, in 10 us units) behind the newest time known.
+const NEW_STREAM_WINDOW: u64 = 60 * 100_000;
+/// Timestamps are 48 bits wide on the wire.
+const TIMESTAMP_MASK: u64 = (1 << 48) - 1;
+
+/// Problems with a signing key file.
+#[derive(Debug, thiserror::Error)]
+pub enum SigningError {
+    /// The key file could not be read.
+    #[error("reading signing key {path}: {source}")]
+    Read {
+        /// The key file.
+        path: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The key file holds neither 32 raw bytes nor 64 hex digits.
+    #[error("signing key {path}: expected 32 raw bytes or 64 hex digits, found {found}")]
+    BadKey {
+        /// The key file.
+        path: String,
+        /// What was found instead.
+        found: String,
+    },
+}
+
+/// A 32-byte MAVLink 2 secret key. `Debug` never prints it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct SigningKey([u8; 32]);
+
+impl std::fmt::Debug for SigningKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("SigningKey(<redacted>)")
+    }
+}
+
+impl SigningKey {
+    /// A key from its 32 bytes.
+    pub fn from_bytes(bytes: [u8; 32]) -> Self {
+        Self(bytes)
+    }
+
+    /// `SHA-256(passphrase)`, the convention of MAVProxy's `signing setup`.
+    pub fn from_passphrase(passphrase: &str) -> Self {
+        Self(Sha256::digest(passphrase.as_bytes()).into())
+    }
+
+    /// Loads a key file: 32 raw bytes, or 64 hex digits with optional surrounding whitespace.
+    pub fn load(path: &Path) -> Result<Self, SigningError> {
+        let shown = path.display().to_string();
+        let data = std::fs::read(path).map_err(|source| SigningError::Read {
+            path: shown.clone(),
+            source,
+        })?;
+        Self::parse(&data).ok_or_else(|| SigningError::BadKey {
+            path: shown,
+            found: format!("{} bytes", data.len()),
+        })
+    }
+
+    fn parse(data: &[u8]) -> Option<Self> {
+        if let Ok(raw) = <[u8; 32]>::try_from(data) {
+            return Some(Self(raw));
+        }
+        let text = std::str::from_utf8(data).ok()?.trim();
+        if text.len() != 64 || !text.is_ascii() {
+            return None;
+        }
+        let mut key = [0u8; 32];
+        for (slot, pair) in key.iter_mut().zip(text.as_bytes().chunks(2)) {
+            let digits = std::str::from_utf8(pair).ok()?;
+            *slot = u8::from_str_radix(digits, 16).ok()?;
+        }
+        Some(Self(key))
+    }
+
+    /// The key as 64 lowercase hex digits (for writing a key file).
+    pub fn to_hex(&self) -> String {
+        self.0.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    fn bytes(&self) -> &[u8; 32] {
+        &self.0
+    }
+}
+
+/// A signing timestamp: 10 us units since 2015-01-01 00:00 UTC (48 bits on the wire).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct SigningTimestamp(pub u64);
+
+impl SigningTimestamp {
+    /// The timestamp of a Unix time (zero before 2015).
+    pub fn from_unix(since_epoch: Duration) -> Self {
+        let since_2015 = since_epoch.saturating_sub(Duration::from_secs(SIGNING_EPOCH_UNIX_S));
+        Self((since_2015.as_micros() / 10) as u64 & TIMESTAMP_MASK)
+    }
+}
+
+/// Where signing timestamps come from. Production code uses [`SystemSigningClock`] (MAVLink
+/// signing is defined on wall time); tests pass a fixed or stepped clock.
+pub trait SigningClock: Send + Sync + std::fmt::Debug {
+    /// The current time.
+    fn now(&self) -> SigningTimestamp;
+}
+
+/// Wall-clock signing time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SystemSigningClock;
+
+impl SigningClock for SystemSigningClock {
+    fn now(&self) -> SigningTimestamp {
+        SigningTimestamp::from_unix(
+            SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .unwrap_or_default(),
+        )
+    }
+}
+
+/// A clock that always reads the same time (for tests and replays).
+#[derive(Debug, Clone, Copy)]
+pub struct FixedSigningClock(pub SigningTimestamp);
+
+impl SigningClock for FixedSigningClock {
+    fn now(&self) -> SigningTimestamp {
+        self.0
+    }
+}
+
+/// Signs outgoing frames.
+#[derive(Debug)]
+pub struct Signer {
+    key: SigningKey,
+    link_id: u8,
+    last: Option<u64>,
+    clock: Box<dyn SigningClock>,
+}
+
+impl Signer {
+    /// A signer for link `link_id` using `clock` for timestamps.
+    pub fn new(key: SigningKey, link_id: u8, clock: Box<dyn SigningClock>) -> Self {
+        Self {
+            key,
+            link_id,
+            last: None,
+            clock,
+        }
+    }
+
+    /// Fills in link id, timestamp and signature of a frame serialized with the SIGNED flag.
+    pub(crate) fn sign(&mut self, raw: &mut MAVLinkV2MessageRaw) {
+        let now = self.clock.now().0;
+        let ts = match self.last {
+            Some(last) => now.max(last + 1),
+            None => now,
+        } & TIMESTAMP_MASK;
+        self.last = Some(ts);
+        *raw.signature_link_id_mut() = self.link_id;
+        raw.signature_timestamp_bytes_mut()
+            .copy_from_slice(&ts.to_le_bytes()[..6]);
+        let mut sig = [0u8; SIGNATURE_VALUE_SIZE];
+        raw.calculate_signature(self.key.bytes(), &mut sig);
+        raw.signature_value_mut().copy_from_slice(&sig);
+    }
+}
+
+/// What the verifier concluded about one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Signed with our key, fresh.
+    Valid,
+    /// No signature.
+    Unsigned,
+    /// A signature that does not match our key (forged, corrupted, or another key).
+    Forged,
+    /// Correct signature, but the timestamp is not newer than the stream's last, or a new stream
+    /// starts more than a minute in the past.
+    Replayed,
+}
+
+/// Checks signatures and replay state of incoming frames; one verifier serves every peer.
+#[derive(Debug)]
+pub struct Verifier {
+    key: SigningKey,
+    streams: HashMap<(u8, u32, u8), u64>,
+    newest: u64,
+    clock: Box<dyn SigningClock>,
+}
+
+impl Verifier {
+    /// A verifier for `key`, using `clock` as its idea of now.
+    pub fn new(key: SigningKey, clock: Box<dyn SigningClock>) -> Self {
+        Self {
+            key,
+            streams: HashMap::new(),
+            newest: 0,
+            clock,
+        }
+    }
+
+    /// Judges one MAVLink 2 frame; the replay state advances only for valid frames.
+    pub(crate) fn check(&mut self, raw: &MAVLinkV2MessageRaw, signed: bool) -> Verdict {
+        if !signed {
+            return Verdict::Unsigned;
+        }
+        let mut expected = [0u8; SIGNATURE_VALUE_SIZE];
+        raw.calculate_signature(self.key.bytes(), &mut expected);
+        if expected != raw.signature_value() {
+            return Verdict::Forged;
+        }
+        let ts = raw.signature_timestamp();
+        let stream = (raw.signature_link_id(), raw.system_id(), raw.component_id());
+        self.newest = self.newest.max(self.clock.now().0);
+        let fresh = match self.streams.get(&stream) {
+            Some(&last) => ts > last,
+            None => ts + NEW_STREAM_WINDOW >= self.newest,
+        };
+        if !fresh {
+            return Verdict::Replayed;
+        }
+        self.streams.insert(stream, ts);
+        self.newest = self.newest.max(ts);
+        Verdict::Valid
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_files_raw_and_hex() {
+        let dir = std::env::temp_dir().join(format!("hmaac-key-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let key = SigningKey::from_passphrase("swarm");
+        let hex_path = dir.join("key.hex");
+        std::fs::write(&hex_path, format!("{}\n", key.to_hex())).unwrap();
+        assert_eq!(SigningKey::load(&hex_path).unwrap(), key);
+        let raw_path = dir.join("key.bin");
+        std::fs::write(&raw_path, key.bytes()).unwrap();
+        assert_eq!(SigningKey::load(&raw_path).unwrap(), key);
+        let bad = dir.join("bad.key");
+        std::fs::write(&bad, b"not a key").unwrap();
+        let err = SigningKey::load(&bad).unwrap_err();
+        assert!(err.to_string().contains("bad.key"), "{err}");
+        std::fs::write(&bad, "zz".repeat(32)).unwrap();
+        assert!(matches!(
+            SigningKey::load(&bad),
+            Err(SigningError::BadKey { .. })
+        ));
+        assert!(matches!(
+            SigningKey::load(&dir.join("missing.key")),
+            Err(SigningError::Read { .. })
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn debug_hides_the_key() {
+        let key = SigningKey::from_bytes([7; 32]);
+        assert!(!format!("{key:?}").contains('7'));
+    }
+
+    #[test]
+    fn passphrase_matches_mavproxy_convention() {
+        // sha256("") is well known.
+        assert!(
+            SigningKey::from_passphrase("")
+                .to_hex()
+                .starts_with("e3b0c44298fc1c149afbf4c8996fb924")
+        );
+    }
+
+    #[test]
+    fn timestamps_count_10us_since_2015() {
+        let t = SigningTimestamp::from_unix(Duration::from_secs(SIGNING_EPOCH_UNIX_S + 1));
+        assert_eq!(t.0, 100_000);
+        assert_eq!(SigningTimestamp::from_unix(Duration::from_secs(5)).0, 0);
+    }
+}
