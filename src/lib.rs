@@ -1,1 +1,15 @@
-//! placeholder
+//! Harness for the workspace's end-to-end and interop tests, and the library behind the
+//! `hmaac-frames` tool.
+//!
+//! # Layout
+//!
+//! - [`wire_json`]: a JSON view of HMAAC wire messages with the XML field names, the format the
+//!   pymavlink interop tests compare against (`msg.to_dict()` on the Python side).
+//! - [`sample`]: seeded random valid HMAAC messages, drawn from `msg::strategies` so the tool and
+//!   the property tests share one definition of "valid".
+//!
+//! `src/bin/hmaac-frames.rs` wraps both in a CLI; `tests/` holds the Rust end-to-end tests and
+//! `tests/interop/` the Python ones.
+
+pub mod sample;
+pub mod wire_json;
