@@ -1,1 +1,13 @@
-//! placeholder
+//! `lab`: the in-process laboratory. It runs the same world, task and learners as the deployed
+//! stack with no sockets: training, evaluation, the paper's experiments and benchmarks.
+//!
+//! # Layout
+//!
+//! - [`config`]: `config/lab.toml`, validated once into [`config::Config`].
+//! - [`link_check`]: `lab link`, the link model run alone over a message stream, with a report
+//!   of measured against configured loss, loss-run lengths, latency, duplicates and reordering.
+//!
+//! Training, evaluation, experiments and the swarm launcher arrive with their issues.
+
+pub mod config;
+pub mod link_check;

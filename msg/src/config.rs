@@ -19,22 +19,20 @@ use serde::de::DeserializeOwned;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("reading config {file}: {source}")]
+    #[error("reading config {file}: {error}")]
     Read {
         /// The file that was asked for.
         file: String,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
+        /// The I/O error (shown in the message, so not chained as a source).
+        error: std::io::Error,
     },
     /// The TOML is malformed, has an unknown key or a value of the wrong type.
-    #[error("config {file}: {source}")]
+    #[error("config {file}: {error}")]
     Parse {
         /// The file (or the name of the embedded default).
         file: String,
-        /// The parser's error, which names the key and the line.
-        #[source]
-        source: Box<toml::de::Error>,
+        /// The parser's error, which names the key and the line (shown in the message).
+        error: Box<toml::de::Error>,
     },
     /// A value is outside its allowed range or contradicts another value.
     #[error("config {file}: {invalid}")]
@@ -100,15 +98,26 @@ where
     }
 }
 
+/// Parses a UDP address such as `127.0.0.1:14600`.
+pub fn socket_addr(key: &str, value: &str) -> Result<std::net::SocketAddr, InvalidValue> {
+    value.parse().map_err(|_| {
+        InvalidValue::new(
+            key,
+            format!("{value:?}"),
+            "an IP address and port, e.g. \"127.0.0.1:14600\"",
+        )
+    })
+}
+
 /// Parses and validates a config held in memory; `name` is used in errors (a path or
 /// `"embedded config/sitl.toml"`).
 pub fn load_str<R>(text: &str, name: &str) -> Result<R::Valid, ConfigError>
 where
     R: DeserializeOwned + Validate,
 {
-    let raw: R = toml::from_str(text).map_err(|source| ConfigError::Parse {
+    let raw: R = toml::from_str(text).map_err(|error| ConfigError::Parse {
         file: name.to_owned(),
-        source: Box::new(source),
+        error: Box::new(error),
     })?;
     raw.validate().map_err(|invalid| ConfigError::Invalid {
         file: name.to_owned(),
@@ -122,9 +131,9 @@ where
     R: DeserializeOwned + Validate,
 {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+    let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
         file: name.clone(),
-        source,
+        error,
     })?;
     load_str::<R>(&text, &name)
 }
@@ -195,6 +204,13 @@ mod tests {
     fn nested_keys_are_prefixed() {
         let err = InvalidValue::new("seed", -1, "0 ..= 10").within("radio");
         assert_eq!(err.key, "radio.seed");
+    }
+
+    #[test]
+    fn socket_addresses_parse_or_name_the_key() {
+        assert_eq!(socket_addr("bind", "127.0.0.1:9").unwrap().port(), 9);
+        let err = socket_addr("network.bind", "localhost").unwrap_err();
+        assert_eq!(err.key, "network.bind");
     }
 
     #[test]

@@ -29,7 +29,7 @@ pub struct VehicleId(u8);
 impl VehicleId {
     /// The vehicle with 0-based index `index`, if it is below [`MAX_VEHICLES`].
     pub fn new(index: usize) -> Option<Self> {
-        (index < MAX_VEHICLES).then(|| Self(index as u8))
+        (index < MAX_VEHICLES).then_some(Self(index as u8))
     }
 
     /// The vehicle whose MAVLink system id is `system_id` (1..=200).

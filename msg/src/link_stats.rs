@@ -117,3 +117,43 @@ impl TryFrom<&LinkStatistics> for HMAAC_LINK_STATS_DATA {
         })
     }
 }
+
+impl DirectionCounters {
+    /// Counters of one link-model channel, saturated to the wire's 32 bits.
+    pub fn from_channel(stats: &crate::link::ChannelStats) -> Self {
+        let c = |v: u64| u32::try_from(v).unwrap_or(u32::MAX);
+        let latency_ms = stats
+            .mean_latency()
+            .map_or(0.0, |d| (d.as_secs_f64() * 1e3).min(60_000.0) as f32);
+        Self {
+            sent: c(stats.sent),
+            delivered: c(stats.delivered),
+            dropped: c(stats.dropped),
+            shadowed: c(stats.shadowed),
+            duplicated: c(stats.duplicated),
+            latency_mean_ms: latency_ms,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::{Link, LinkConfig};
+    use std::time::Duration;
+
+    #[test]
+    fn counters_from_a_channel_match_its_stats() {
+        let mut link: Link<u8> = Link::new(&LinkConfig::bernoulli(0.5), 3, 0);
+        for i in 0..1000 {
+            link.up_mut().send(Duration::from_millis(i), 0, false);
+        }
+        let mut out = Vec::new();
+        link.up_mut().drain_due(Duration::from_secs(10), &mut out);
+        let up = DirectionCounters::from_channel(&link.up().stats());
+        assert_eq!(up.sent, 1000);
+        assert_eq!(u64::from(up.delivered), out.len() as u64);
+        assert_eq!(up.sent, up.delivered + up.dropped);
+        assert!((up.delivery_ratio() - link.up().stats().delivery_ratio()).abs() < 1e-12);
+    }
+}

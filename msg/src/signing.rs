@@ -16,7 +16,7 @@
 //! `SHA-256(passphrase)` is available as [`SigningKey::from_passphrase`].
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use mavlink_core::MAVLinkV2MessageRaw;
@@ -30,17 +30,58 @@ const NEW_STREAM_WINDOW: u64 = 60 * 100_000;
 /// Timestamps are 48 bits wide on the wire.
 const TIMESTAMP_MASK: u64 = (1 << 48) - 1;
 
+/// The `[signing]` table of the CP-link configs (onboard and groundstation).
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawSigningConfig {
+    /// Path of the MAVLink 2 signing key (32 raw bytes or 64 hex digits), relative to the working
+    /// directory. Empty (the default): the link is not signed. Never commit a key.
+    pub key_file: String,
+    /// Link id written into outgoing signatures, 0..=255 (default 0).
+    pub link_id: u8,
+}
+
+/// Validated `[signing]` table.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct SigningConfig {
+    /// The key file, if the link is signed.
+    pub key_file: Option<PathBuf>,
+    /// Link id of outgoing signatures.
+    pub link_id: u8,
+}
+
+impl crate::config::Validate for RawSigningConfig {
+    type Valid = SigningConfig;
+
+    fn validate(self) -> Result<SigningConfig, crate::config::InvalidValue> {
+        let key_file = match self.key_file.trim() {
+            "" => None,
+            path => Some(PathBuf::from(path)),
+        };
+        Ok(SigningConfig {
+            key_file,
+            link_id: self.link_id,
+        })
+    }
+}
+
+impl SigningConfig {
+    /// Loads the key, if one is configured.
+    pub fn load_key(&self) -> Result<Option<SigningKey>, SigningError> {
+        self.key_file.as_deref().map(SigningKey::load).transpose()
+    }
+}
+
 /// Problems with a signing key file.
 #[derive(Debug, thiserror::Error)]
 pub enum SigningError {
     /// The key file could not be read.
-    #[error("reading signing key {path}: {source}")]
+    #[error("reading signing key {path}: {error}")]
     Read {
         /// The key file.
         path: String,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
+        /// The I/O error (shown in the message, so not chained as a source).
+        error: std::io::Error,
     },
     /// The key file holds neither 32 raw bytes nor 64 hex digits.
     #[error("signing key {path}: expected 32 raw bytes or 64 hex digits, found {found}")]
@@ -76,9 +117,9 @@ impl SigningKey {
     /// Loads a key file: 32 raw bytes, or 64 hex digits with optional surrounding whitespace.
     pub fn load(path: &Path) -> Result<Self, SigningError> {
         let shown = path.display().to_string();
-        let data = std::fs::read(path).map_err(|source| SigningError::Read {
+        let data = std::fs::read(path).map_err(|error| SigningError::Read {
             path: shown.clone(),
-            source,
+            error,
         })?;
         Self::parse(&data).ok_or_else(|| SigningError::BadKey {
             path: shown,

@@ -1,1 +1,14 @@
-//! placeholder
+//! The companion-computer runtime of one UAV: reads the autopilot over MAVLink, builds its
+//! observation, acts with its frozen actor on the last coordination action it received, sends
+//! offboard setpoints, fine-tunes its local critic, and talks to the Coordination Point.
+//!
+//! # Layout
+//!
+//! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
+//! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
+//!
+//! The runtime (autopilot link, decision loop, learning thread, failsafes) arrives with the
+//! onboard/groundstation issue; until then the binary validates configs (`--check-config`).
+
+pub mod autopilot_url;
+pub mod config;

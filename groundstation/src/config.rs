@@ -1,0 +1,145 @@
+//! Groundstation (Coordination Point) configuration: `config/groundstation.toml`.
+
+use std::net::SocketAddr;
+use std::path::Path;
+
+use msg::config::{ConfigError, InvalidValue, Validate, check_range};
+use msg::signing::{RawSigningConfig, SigningConfig};
+use serde::Deserialize;
+
+/// The default config, embedded so the binary runs with no file.
+pub const EMBEDDED: &str = include_str!("../../config/groundstation.toml");
+/// Name used for the embedded config in error messages.
+pub const EMBEDDED_NAME: &str = "embedded config/groundstation.toml";
+
+/// `config/groundstation.toml` as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawConfig {
+    /// MAVLink system id of the CP, 201..=254 except 245 (default 240).
+    pub system_id: u8,
+    /// Most vehicles served at once, 1..=200 (default 200).
+    pub max_vehicles: usize,
+    /// Dimension k of the coordination action, 1..=16 (default 8).
+    pub coordination_dim: usize,
+    /// `[network]`.
+    pub network: RawNetwork,
+    /// `[signing]`.
+    pub signing: RawSigningConfig,
+}
+
+/// `[network]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawNetwork {
+    /// UDP listen address (default `0.0.0.0:14600`).
+    pub bind: String,
+}
+
+impl Default for RawConfig {
+    fn default() -> Self {
+        Self {
+            system_id: msg::ids::DEFAULT_CP_SYSTEM_ID,
+            max_vehicles: msg::ids::MAX_VEHICLES,
+            coordination_dim: 8,
+            network: RawNetwork::default(),
+            signing: RawSigningConfig::default(),
+        }
+    }
+}
+
+impl Default for RawNetwork {
+    fn default() -> Self {
+        Self {
+            bind: "0.0.0.0:14600".to_owned(),
+        }
+    }
+}
+
+/// Validated groundstation configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// MAVLink system id of the CP.
+    pub system_id: u8,
+    /// Most vehicles served at once.
+    pub max_vehicles: usize,
+    /// Dimension k of the coordination action.
+    pub coordination_dim: usize,
+    /// UDP listen address.
+    pub bind: SocketAddr,
+    /// Signing of the CP link.
+    pub signing: SigningConfig,
+}
+
+impl Validate for RawConfig {
+    type Valid = Config;
+
+    fn validate(self) -> Result<Config, InvalidValue> {
+        let system_id = check_range("system_id", self.system_id, 201..=254)?;
+        if system_id == 245 {
+            return Err(InvalidValue::new(
+                "system_id",
+                245,
+                "201..=254 except 245 (MAVSDK's ground station)",
+            ));
+        }
+        Ok(Config {
+            system_id,
+            max_vehicles: check_range(
+                "max_vehicles",
+                self.max_vehicles,
+                1..=msg::ids::MAX_VEHICLES,
+            )?,
+            coordination_dim: check_range(
+                "coordination_dim",
+                self.coordination_dim,
+                1..=msg::onboard_to_ground::MAX_COORDINATION_DIM,
+            )?,
+            bind: msg::config::socket_addr("network.bind", &self.network.bind)?,
+            signing: self.signing.validate().map_err(|e| e.within("signing"))?,
+        })
+    }
+}
+
+impl Config {
+    /// The embedded default config.
+    pub fn embedded() -> Result<Self, ConfigError> {
+        msg::config::load_str::<RawConfig>(EMBEDDED, EMBEDDED_NAME)
+    }
+
+    /// A config file, or the embedded default when `path` is `None`.
+    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => msg::config::load_file::<RawConfig>(p),
+            None => Self::embedded(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_config_equals_the_defaults() {
+        let embedded = Config::embedded().unwrap();
+        let defaults = RawConfig::default().validate().unwrap();
+        assert_eq!(embedded, defaults);
+        assert_eq!(embedded.system_id, 240);
+        assert_eq!(embedded.signing.key_file, None);
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        for (text, key) in [
+            ("system_id = 245", "system_id"),
+            ("system_id = 100", "system_id"),
+            ("coordination_dim = 17", "coordination_dim"),
+            ("[network]\nbind = \"nowhere\"", "network.bind"),
+        ] {
+            let err = msg::config::load_str::<RawConfig>(text, "gs.toml").unwrap_err();
+            assert!(err.to_string().contains(key), "{text}: {err}");
+            assert!(err.to_string().contains("gs.toml"), "{text}: {err}");
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! Onboard configuration: `config/onboard.toml`.
+
+use std::net::SocketAddr;
+use std::path::Path;
+
+use msg::config::{ConfigError, InvalidValue, Validate, check_range};
+use msg::signing::{RawSigningConfig, SigningConfig};
+use serde::Deserialize;
+
+use crate::autopilot_url::AutopilotUrl;
+
+/// The default config, embedded so the binary runs with no file.
+pub const EMBEDDED: &str = include_str!("../../config/onboard.toml");
+/// Name used for the embedded config in error messages.
+pub const EMBEDDED_NAME: &str = "embedded config/onboard.toml";
+
+/// `config/onboard.toml` as written.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawConfig {
+    /// `[autopilot]`.
+    pub autopilot: RawAutopilot,
+    /// `[cp]`.
+    pub cp: RawCp,
+    /// `[signing]`.
+    pub signing: RawSigningConfig,
+}
+
+/// `[autopilot]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawAutopilot {
+    /// MAVLink URL; empty = PX4 SITL convention for this vehicle (default empty).
+    pub url: String,
+}
+
+/// `[cp]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawCp {
+    /// UDP address of the CP (default `127.0.0.1:14600`).
+    pub address: String,
+    /// MAVLink system id of the CP, 201..=254 (default 240).
+    pub system_id: u8,
+}
+
+impl Default for RawCp {
+    fn default() -> Self {
+        Self {
+            address: "127.0.0.1:14600".to_owned(),
+            system_id: msg::ids::DEFAULT_CP_SYSTEM_ID,
+        }
+    }
+}
+
+/// Validated onboard configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// The autopilot URL, `None` for the PX4 SITL convention (see [`Config::autopilot_for`]).
+    pub autopilot: Option<AutopilotUrl>,
+    /// UDP address of the CP.
+    pub cp_address: SocketAddr,
+    /// MAVLink system id of the CP.
+    pub cp_system_id: u8,
+    /// Signing of the CP link.
+    pub signing: SigningConfig,
+}
+
+impl Validate for RawConfig {
+    type Valid = Config;
+
+    fn validate(self) -> Result<Config, InvalidValue> {
+        let autopilot = match self.autopilot.url.trim() {
+            "" => None,
+            url => Some(url.parse::<AutopilotUrl>().map_err(|why| {
+                InvalidValue::new(
+                    "autopilot.url",
+                    format!("{url:?} ({why})"),
+                    "udpout:IP:PORT, udpin:IP:PORT, serial:DEVICE:BAUD or empty",
+                )
+            })?),
+        };
+        Ok(Config {
+            autopilot,
+            cp_address: msg::config::socket_addr("cp.address", &self.cp.address)?,
+            cp_system_id: check_range("cp.system_id", self.cp.system_id, 201..=254)?,
+            signing: self.signing.validate().map_err(|e| e.within("signing"))?,
+        })
+    }
+}
+
+impl Config {
+    /// The embedded default config.
+    pub fn embedded() -> Result<Self, ConfigError> {
+        msg::config::load_str::<RawConfig>(EMBEDDED, EMBEDDED_NAME)
+    }
+
+    /// A config file, or the embedded default when `path` is `None`.
+    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => msg::config::load_file::<RawConfig>(p),
+            None => Self::embedded(),
+        }
+    }
+
+    /// The autopilot of vehicle `vehicle`: the configured URL, or PX4 SITL's API port for it.
+    pub fn autopilot_for(&self, vehicle: msg::ids::VehicleId) -> AutopilotUrl {
+        self.autopilot.clone().unwrap_or_else(|| {
+            // vehicle indices are below 200, so the port never overflows
+            AutopilotUrl::px4_sitl(vehicle.index() as u16)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_config_equals_the_defaults() {
+        assert_eq!(
+            Config::embedded().unwrap(),
+            RawConfig::default().validate().unwrap()
+        );
+    }
+
+    #[test]
+    fn autopilot_defaults_to_px4_sitl_ports() {
+        let config = Config::embedded().unwrap();
+        let v = msg::ids::VehicleId::new(12).unwrap();
+        assert_eq!(
+            config.autopilot_for(v).to_string(),
+            "udpout:127.0.0.1:14592"
+        );
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        for (text, key) in [
+            ("[autopilot]\nurl = \"tcp:x\"", "autopilot.url"),
+            ("[cp]\nsystem_id = 3", "cp.system_id"),
+            ("[cp]\naddress = \"cp\"", "cp.address"),
+        ] {
+            let err = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap_err();
+            assert!(err.to_string().contains(key), "{text}: {err}");
+        }
+    }
+}
