@@ -138,6 +138,22 @@ where
     load_str::<R>(&text, &name)
 }
 
+/// Loads `path`, or, when it is `None`, the binary's embedded default `embedded` (named
+/// `embedded_name` in errors): the one way every binary picks its config.
+pub fn load_or_embedded<R>(
+    path: Option<&Path>,
+    embedded: &str,
+    embedded_name: &str,
+) -> Result<R::Valid, ConfigError>
+where
+    R: DeserializeOwned + Validate,
+{
+    match path {
+        Some(p) => load_file::<R>(p),
+        None => load_str::<R>(embedded, embedded_name),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -77,15 +77,12 @@ impl Validate for RawConfig {
 impl Config {
     /// The embedded default config.
     pub fn embedded() -> Result<Self, ConfigError> {
-        msg::config::load_str::<RawConfig>(EMBEDDED, EMBEDDED_NAME)
+        Self::load(None)
     }
 
     /// A config file, or the embedded default when `path` is `None`.
     pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
-        match path {
-            Some(p) => msg::config::load_file::<RawConfig>(p),
-            None => Self::embedded(),
-        }
+        msg::config::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
     }
 }
 
