@@ -25,3 +25,4 @@
 pub mod config;
 pub mod control;
 pub mod dynamics;
+pub mod world;
