@@ -22,7 +22,9 @@
 //! hover is consistent by construction. Frames everywhere: local NED for the world, FRD for the
 //! body; SI units (m, m/s, rad, rad/s, N, kg).
 
+pub mod autopilot;
 pub mod config;
 pub mod control;
 pub mod dynamics;
+pub mod vehicle;
 pub mod world;
