@@ -68,13 +68,21 @@ pub enum FrameError {
         /// The flags byte.
         flags: u8,
     },
-    /// The payload does not parse (e.g. an enum value the dialect does not define).
+    /// The payload does not parse (e.g. an enum value the dialect does not define). The frame's
+    /// checksum held, so its sender and payload are kept: a vehicle still answers a COMMAND_LONG
+    /// whose command id it does not know with COMMAND_ACK UNSUPPORTED.
     #[error("message id {message_id} does not parse: {reason}")]
     Parse {
         /// Message id.
         message_id: u32,
         /// The parser's explanation.
         reason: String,
+        /// Sender system id.
+        system_id: u8,
+        /// Sender component id.
+        component_id: u8,
+        /// The raw payload (zero-extended bytes are not added).
+        payload: Vec<u8>,
     },
     /// A MAVLink 1 frame where only MAVLink 2 is accepted.
     #[error("MAVLink 1 frame (message id {message_id}) rejected")]
@@ -415,13 +423,14 @@ impl Decoder {
         let message = match parsed {
             Ok(m) => m,
             Err(e) => {
-                return (
-                    total,
-                    Err(FrameError::Parse {
-                        message_id,
-                        reason: e.to_string(),
-                    }),
-                );
+                let err = FrameError::Parse {
+                    message_id,
+                    reason: e.to_string(),
+                    system_id: bytes[5],
+                    component_id: bytes[6],
+                    payload: raw.payload().to_vec(),
+                };
+                return (total, Err(err));
             }
         };
         let header = MavHeader {
@@ -481,13 +490,14 @@ impl Decoder {
         let message = match MavMessage::parse(MavlinkVersion::V1, message_id, &bytes[6..6 + len]) {
             Ok(m) => m,
             Err(e) => {
-                return (
-                    total,
-                    Err(FrameError::Parse {
-                        message_id,
-                        reason: e.to_string(),
-                    }),
-                );
+                let err = FrameError::Parse {
+                    message_id,
+                    reason: e.to_string(),
+                    system_id: bytes[3],
+                    component_id: bytes[4],
+                    payload: bytes[6..6 + len].to_vec(),
+                };
+                return (total, Err(err));
             }
         };
         let header = MavHeader {

@@ -47,5 +47,5 @@ mod error;
 
 pub use dialect::hmaac::MavMessage;
 pub use error::MsgError;
-pub use mavlink_core::{MavHeader, MavlinkVersion, Message};
+pub use mavlink_core::{MavHeader, MavlinkVersion, Message, calculate_crc};
 pub use message::HmaacMessage;

@@ -5,6 +5,7 @@ use std::path::Path;
 use msg::config::{ConfigError, InvalidValue, Validate, check_range};
 use serde::Deserialize;
 
+use crate::autopilot::geo::Home;
 use crate::control::params::{ControlParams, RawControlParams};
 use crate::dynamics::{DynamicsParams, RawDynamicsParams};
 
@@ -27,6 +28,12 @@ pub struct RawConfig {
     /// Added to every PX4 SITL port so several sitl processes (or tests) run side by side,
     /// 0..=40000 (default 0).
     pub port_offset: u16,
+    /// IP address every vehicle link binds (default `0.0.0.0`, like PX4 SITL).
+    pub bind_address: String,
+    /// Distance between vehicles at start, on a row eastward from the origin, m, 1..=100 (default 3).
+    pub spawn_spacing_m: f64,
+    /// `[home]`: the geographic origin of the shared local frame.
+    pub home: RawHome,
     /// `[dynamics]`: the quadrotor (PX4 Iris numbers by default).
     pub dynamics: RawDynamicsParams,
     /// `[control]`: the PX4-style cascade, PX4 parameter names and defaults.
@@ -39,8 +46,33 @@ impl Default for RawConfig {
             vehicles: 1,
             speed_factor: 1.0,
             port_offset: 0,
+            bind_address: "0.0.0.0".to_owned(),
+            spawn_spacing_m: 3.0,
+            home: RawHome::default(),
             dynamics: RawDynamicsParams::default(),
             control: RawControlParams::default(),
+        }
+    }
+}
+
+/// `[home]` (PX4 SITL's default home, Zurich, unless set).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawHome {
+    /// Latitude, degrees, -90..=90 (default 47.397742).
+    pub lat_deg: f64,
+    /// Longitude, degrees, -180..=180 (default 8.545594).
+    pub lon_deg: f64,
+    /// Altitude above mean sea level, m, -500..=9000 (default 488).
+    pub alt_amsl_m: f64,
+}
+
+impl Default for RawHome {
+    fn default() -> Self {
+        Self {
+            lat_deg: 47.397742,
+            lon_deg: 8.545594,
+            alt_amsl_m: 488.0,
         }
     }
 }
@@ -54,6 +86,12 @@ pub struct Config {
     pub speed_factor: f64,
     /// Offset added to every PX4 SITL port.
     pub port_offset: u16,
+    /// IP address the links bind.
+    pub bind_address: std::net::IpAddr,
+    /// Distance between vehicles at start, m.
+    pub spawn_spacing_m: f64,
+    /// Geographic origin of the local frame.
+    pub home: Home,
     /// The quadrotor.
     pub dynamics: DynamicsParams,
     /// The flight controller.
@@ -68,6 +106,19 @@ impl Validate for RawConfig {
             vehicles: check_range("vehicles", self.vehicles, 1..=msg::ids::MAX_VEHICLES)?,
             speed_factor: check_range("speed_factor", self.speed_factor, 0.1..=1000.0)?,
             port_offset: check_range("port_offset", self.port_offset, 0..=MAX_PORT_OFFSET)?,
+            bind_address: self.bind_address.parse().map_err(|_| {
+                InvalidValue::new(
+                    "bind_address",
+                    &self.bind_address,
+                    "an IP address, e.g. 0.0.0.0",
+                )
+            })?,
+            spawn_spacing_m: check_range("spawn_spacing_m", self.spawn_spacing_m, 1.0..=100.0)?,
+            home: Home {
+                lat_deg: check_range("home.lat_deg", self.home.lat_deg, -90.0..=90.0)?,
+                lon_deg: check_range("home.lon_deg", self.home.lon_deg, -180.0..=180.0)?,
+                alt_amsl_m: check_range("home.alt_amsl_m", self.home.alt_amsl_m, -500.0..=9000.0)?,
+            },
             dynamics: self.dynamics.validate().map_err(|e| e.within("dynamics"))?,
             control: self.control.validate().map_err(|e| e.within("control"))?,
         })
@@ -104,6 +155,8 @@ mod tests {
             ("vehicles = 0", "vehicles"),
             ("vehicles = 201", "vehicles"),
             ("speed_factor = nan", "speed_factor"),
+            ("bind_address = \"local\"", "bind_address"),
+            ("[home]\nlat_deg = 91.0", "home.lat_deg"),
             ("[dynamics]\nmass_kg = -1.0", "dynamics.mass_kg"),
             ("[control]\nMPC_XY_P = -1.0", "control.MPC_XY_P"),
         ] {

@@ -26,5 +26,8 @@ pub mod autopilot;
 pub mod config;
 pub mod control;
 pub mod dynamics;
+pub mod endpoint;
+pub mod runtime;
+pub mod sim;
 pub mod vehicle;
 pub mod world;

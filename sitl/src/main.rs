@@ -3,7 +3,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result};
 use clap::Parser;
 
 #[derive(Debug, Parser)]
@@ -32,7 +35,10 @@ struct Cli {
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
         .with_writer(std::io::stderr)
         .init();
     match run(Cli::parse()) {
@@ -64,5 +70,45 @@ fn run(cli: Cli) -> Result<()> {
         println!("{config:#?}");
         return Ok(());
     }
-    bail!("the MAVLink vehicle endpoints are not built yet; `--check-config` validates a config")
+    let stop = Arc::new(AtomicBool::new(false));
+    watch_signals(stop.clone()).context("installing the Ctrl-C/SIGTERM handler")?;
+    let summary = sitl::runtime::run(&config, stop).context("running the simulation")?;
+    tracing::info!(
+        simulated_s = summary.simulated.as_secs_f64(),
+        received = summary.received,
+        inbound_dropped = summary.inbound_dropped,
+        send_failures = summary.send_failures,
+        contacts = summary.contacts,
+        "sitl stopped"
+    );
+    Ok(())
+}
+
+/// Sets `stop` on Ctrl-C or SIGTERM (a small thread with its own signal-only runtime).
+fn watch_signals(stop: Arc<AtomicBool>) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_io()
+        .build()?;
+    std::thread::Builder::new()
+        .name("sitl-signals".into())
+        .spawn(move || {
+            runtime.block_on(async {
+                let mut term =
+                    match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                    {
+                        Ok(term) => term,
+                        Err(err) => {
+                            tracing::error!(%err, "no SIGTERM handler");
+                            return;
+                        }
+                    };
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+                tracing::info!("stopping");
+                stop.store(true, Ordering::Relaxed);
+            });
+        })?;
+    Ok(())
 }

@@ -57,7 +57,8 @@ impl Vehicle {
 
     /// Re-reads the commander's parameters after a PARAM_SET.
     pub fn params_changed(&mut self) {
-        self.commander.set_params(CommanderParams::from_table(&self.params));
+        self.commander
+            .set_params(CommanderParams::from_table(&self.params));
     }
 
     /// The motor commands of the last tick.
@@ -82,8 +83,13 @@ impl Vehicle {
         self.flying = matches!(output, Output::Fly(_));
         quad.step(&mut self.state, &self.motors);
         let weight = quad.params().weight_n();
-        let load = if weight > 0.0 { quad.thrust_n(&self.state) / weight } else { 0.0 };
-        self.battery.step(quad.params().dt_s, self.commander.armed(), load);
+        let load = if weight > 0.0 {
+            quad.thrust_n(&self.state) / weight
+        } else {
+            0.0
+        };
+        self.battery
+            .step(quad.params().dt_s, self.commander.armed(), load);
     }
 }
 

@@ -74,31 +74,58 @@ fn takeoff_is_refused_while_disarmed() {
     let mut sim = Sim::new();
     sim.run(1.5);
     let state = sim.vehicle.state;
-    assert_eq!(sim.vehicle.commander.takeoff(sim.now, &state, None), CommandResult::TemporarilyRejected);
+    assert_eq!(
+        sim.vehicle.commander.takeoff(sim.now, &state, None),
+        CommandResult::TemporarilyRejected
+    );
 }
 
 #[test]
 fn takeoff_climbs_to_mis_takeoff_alt_then_loiters_then_lands_and_disarms() {
     let mut sim = Sim::new();
-    sim.vehicle.params.set("MIS_TAKEOFF_ALT", ParamValue::Real32(5.0)).unwrap();
+    sim.vehicle
+        .params
+        .set("MIS_TAKEOFF_ALT", ParamValue::Real32(5.0))
+        .unwrap();
     sim.vehicle.params_changed();
     sim.run(1.2);
     assert_eq!(sim.arm(), CommandResult::Accepted);
     let state = sim.vehicle.state;
-    assert_eq!(sim.vehicle.commander.takeoff(sim.now, &state, None), CommandResult::Accepted);
+    assert_eq!(
+        sim.vehicle.commander.takeoff(sim.now, &state, None),
+        CommandResult::Accepted
+    );
     assert_eq!(sim.vehicle.commander.mode(), FlightMode::AutoTakeoff);
     sim.run(1.0);
-    assert_eq!(sim.vehicle.commander.landed_state(&sim.vehicle.state), LandedState::Takeoff);
+    assert_eq!(
+        sim.vehicle.commander.landed_state(&sim.vehicle.state),
+        LandedState::Takeoff
+    );
     sim.run(7.0);
     assert_eq!(sim.vehicle.commander.mode(), FlightMode::AutoLoiter);
-    assert!((sim.altitude() - 5.0).abs() < 0.2, "altitude {}", sim.altitude());
+    assert!(
+        (sim.altitude() - 5.0).abs() < 0.2,
+        "altitude {}",
+        sim.altitude()
+    );
     let xy = sim.vehicle.state.position_ned_m.xy();
-    assert!((xy - Vector2::new(3.0, -2.0)).norm() < 0.2, "held position {xy}");
+    assert!(
+        (xy - Vector2::new(3.0, -2.0)).norm() < 0.2,
+        "held position {xy}"
+    );
     sim.run(5.0);
-    assert!((sim.altitude() - 5.0).abs() < 0.1, "hold altitude {}", sim.altitude());
+    assert!(
+        (sim.altitude() - 5.0).abs() < 0.1,
+        "hold altitude {}",
+        sim.altitude()
+    );
 
     let state = sim.vehicle.state;
-    assert_eq!(sim.vehicle.commander.disarm(&state, false), CommandResult::Denied, "no disarm in the air");
+    assert_eq!(
+        sim.vehicle.commander.disarm(&state, false),
+        CommandResult::Denied,
+        "no disarm in the air"
+    );
     assert_eq!(sim.vehicle.commander.land(&state), CommandResult::Accepted);
     assert_eq!(sim.vehicle.commander.mode(), FlightMode::AutoLand);
     let mut waited = 0.0;
@@ -106,11 +133,23 @@ fn takeoff_climbs_to_mis_takeoff_alt_then_loiters_then_lands_and_disarms() {
         sim.run(0.05);
         waited += 0.05;
     }
-    assert!(sim.vehicle.state.landed, "touched down at 0.7 m/s from 5 m within 10 s");
-    assert!(waited > 5.0 / 0.7 - 1.0, "descended at MPC_LAND_SPEED, took {waited} s");
-    assert!(sim.vehicle.commander.armed(), "still armed right after touchdown");
+    assert!(
+        sim.vehicle.state.landed,
+        "touched down at 0.7 m/s from 5 m within 10 s"
+    );
+    assert!(
+        waited > 5.0 / 0.7 - 1.0,
+        "descended at MPC_LAND_SPEED, took {waited} s"
+    );
+    assert!(
+        sim.vehicle.commander.armed(),
+        "still armed right after touchdown"
+    );
     sim.run(1.5);
-    assert!(sim.vehicle.commander.armed(), "COM_DISARM_LAND = 2 s not yet over");
+    assert!(
+        sim.vehicle.commander.armed(),
+        "COM_DISARM_LAND = 2 s not yet over"
+    );
     sim.run(0.6);
     assert!(!sim.vehicle.commander.armed(), "COM_DISARM_LAND = 2 s");
     let events: Vec<_> = sim.vehicle.commander.drain_events().collect();
@@ -135,7 +174,9 @@ fn offboard_needs_a_setpoint_stream_and_falls_back_to_position_hold_when_it_stop
     sim.run(1.0);
     let state = sim.vehicle.state;
     assert_eq!(
-        sim.vehicle.commander.set_mode(sim.now, &state, FlightMode::Offboard),
+        sim.vehicle
+            .commander
+            .set_mode(sim.now, &state, FlightMode::Offboard),
         CommandResult::TemporarilyRejected,
         "no setpoints yet"
     );
@@ -148,12 +189,21 @@ fn offboard_needs_a_setpoint_stream_and_falls_back_to_position_hold_when_it_stop
     };
     sim.run_with(0.2, stream);
     let state = sim.vehicle.state;
-    assert_eq!(sim.vehicle.commander.set_mode(sim.now, &state, FlightMode::Offboard), CommandResult::Accepted);
+    assert_eq!(
+        sim.vehicle
+            .commander
+            .set_mode(sim.now, &state, FlightMode::Offboard),
+        CommandResult::Accepted
+    );
     assert_eq!(sim.arm(), CommandResult::Accepted);
     sim.run_with(10.0, stream);
     let v = sim.vehicle.state.velocity_ned_m_s;
     assert!((v.x - 2.0).abs() < 0.15, "north velocity {v}");
-    assert!((sim.altitude() - 10.0).abs() < 0.3, "altitude {}", sim.altitude());
+    assert!(
+        (sim.altitude() - 10.0).abs() < 0.3,
+        "altitude {}",
+        sim.altitude()
+    );
     assert_eq!(sim.vehicle.commander.mode(), FlightMode::Offboard);
 
     // Setpoints stop: after COM_OF_LOSS_T = 1 s the vehicle holds position in POSCTL.
@@ -165,19 +215,32 @@ fn offboard_needs_a_setpoint_stream_and_falls_back_to_position_hold_when_it_stop
     sim.run(6.0);
     let v = sim.vehicle.state.velocity_ned_m_s;
     assert!(v.norm() < 0.1, "stopped: {v}");
-    assert!(sim.vehicle.commander.drain_events().any(|e| e == crate::autopilot::commander::Event::OffboardLost));
+    assert!(
+        sim.vehicle
+            .commander
+            .drain_events()
+            .any(|e| e == crate::autopilot::commander::Event::OffboardLost)
+    );
 }
 
 #[test]
 fn offboard_loss_action_land_is_honoured() {
     let mut sim = Sim::new();
-    sim.vehicle.params.set("COM_OBL_RC_ACT", ParamValue::Int32(4)).unwrap();
+    sim.vehicle
+        .params
+        .set("COM_OBL_RC_ACT", ParamValue::Int32(4))
+        .unwrap();
     sim.vehicle.params_changed();
     sim.run(1.0);
     let sp = Setpoint::position(Vector3::new(3.0, -2.0, -4.0));
     sim.vehicle.commander.offboard_setpoint(sim.now, sp);
     let state = sim.vehicle.state;
-    assert_eq!(sim.vehicle.commander.set_mode(sim.now, &state, FlightMode::Offboard), CommandResult::Accepted);
+    assert_eq!(
+        sim.vehicle
+            .commander
+            .set_mode(sim.now, &state, FlightMode::Offboard),
+        CommandResult::Accepted
+    );
     assert_eq!(sim.arm(), CommandResult::Accepted);
     sim.run_with(6.0, |v, now| v.commander.offboard_setpoint(now, sp));
     assert!((sim.altitude() - 4.0).abs() < 0.3);
@@ -188,7 +251,10 @@ fn offboard_loss_action_land_is_honoured() {
 #[test]
 fn return_to_launch_climbs_flies_home_and_lands() {
     let mut sim = Sim::new();
-    sim.vehicle.params.set("RTL_RETURN_ALT", ParamValue::Real32(6.0)).unwrap();
+    sim.vehicle
+        .params
+        .set("RTL_RETURN_ALT", ParamValue::Real32(6.0))
+        .unwrap();
     sim.vehicle.params_changed();
     sim.run(1.0);
     sim.arm();
@@ -196,10 +262,17 @@ fn return_to_launch_climbs_flies_home_and_lands() {
     sim.vehicle.commander.takeoff(sim.now, &state, Some(3.0));
     sim.run(6.0);
     let state = sim.vehicle.state;
-    assert_eq!(sim.vehicle.commander.return_to_launch(&state), CommandResult::Accepted);
+    assert_eq!(
+        sim.vehicle.commander.return_to_launch(&state),
+        CommandResult::Accepted
+    );
     sim.run(25.0);
     assert!(sim.vehicle.state.landed, "landed");
-    assert!(sim.vehicle.state.position_ned_m.xy().norm() < 0.5, "at home: {}", sim.vehicle.state.position_ned_m);
+    assert!(
+        sim.vehicle.state.position_ned_m.xy().norm() < 0.5,
+        "at home: {}",
+        sim.vehicle.state.position_ned_m
+    );
 }
 
 #[test]
@@ -211,7 +284,10 @@ fn forced_disarm_in_the_air_stops_the_motors() {
     sim.vehicle.commander.takeoff(sim.now, &state, Some(3.0));
     sim.run(4.0);
     let state = sim.vehicle.state;
-    assert_eq!(sim.vehicle.commander.disarm(&state, true), CommandResult::Accepted);
+    assert_eq!(
+        sim.vehicle.commander.disarm(&state, true),
+        CommandResult::Accepted
+    );
     sim.run(0.1);
     assert_eq!(*sim.vehicle.motors(), MotorCommands::OFF);
 }
@@ -221,10 +297,23 @@ fn manual_modes_and_missions_are_refused_without_rc_or_mission() {
     let mut sim = Sim::new();
     sim.run(1.0);
     let state = sim.vehicle.state;
-    for mode in [FlightMode::Manual, FlightMode::Altctl, FlightMode::Stabilized, FlightMode::AutoMission] {
-        assert_eq!(sim.vehicle.commander.set_mode(sim.now, &state, mode), CommandResult::TemporarilyRejected);
+    for mode in [
+        FlightMode::Manual,
+        FlightMode::Altctl,
+        FlightMode::Stabilized,
+        FlightMode::AutoMission,
+    ] {
+        assert_eq!(
+            sim.vehicle.commander.set_mode(sim.now, &state, mode),
+            CommandResult::TemporarilyRejected
+        );
     }
-    assert_eq!(sim.vehicle.commander.set_mode(sim.now, &state, FlightMode::Posctl), CommandResult::Accepted);
+    assert_eq!(
+        sim.vehicle
+            .commander
+            .set_mode(sim.now, &state, FlightMode::Posctl),
+        CommandResult::Accepted
+    );
     assert_eq!(sim.vehicle.commander.mode(), FlightMode::Posctl);
 }
 
@@ -236,6 +325,10 @@ fn the_battery_drains_while_flying() {
     let state = sim.vehicle.state;
     sim.vehicle.commander.takeoff(sim.now, &state, Some(3.0));
     sim.run(10.0);
-    assert!(sim.vehicle.battery.used_mah() > 30.0, "{}", sim.vehicle.battery.used_mah());
+    assert!(
+        sim.vehicle.battery.used_mah() > 30.0,
+        "{}",
+        sim.vehicle.battery.used_mah()
+    );
     assert!(sim.vehicle.battery.voltage_v() < 16.8);
 }

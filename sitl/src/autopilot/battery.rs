@@ -58,7 +58,8 @@ impl Battery {
     /// Advances `dt_s` seconds with the rotors producing `thrust_over_weight` (0 when disarmed).
     pub fn step(&mut self, dt_s: f64, armed: bool, thrust_over_weight: f64) {
         self.current_a = if armed {
-            self.params.idle_current_a + self.params.hover_current_a * thrust_over_weight.max(0.0).powf(1.5)
+            self.params.idle_current_a
+                + self.params.hover_current_a * thrust_over_weight.max(0.0).powf(1.5)
         } else {
             0.0
         };
@@ -73,7 +74,8 @@ impl Battery {
     /// Pack voltage under the present load, V.
     pub fn voltage_v(&self) -> f64 {
         let cells = f64::from(self.params.cells);
-        let open = self.params.v_empty_cell + (self.params.v_full_cell - self.params.v_empty_cell) * self.remaining();
+        let open = self.params.v_empty_cell
+            + (self.params.v_full_cell - self.params.v_empty_cell) * self.remaining();
         (open * cells - self.current_a * self.params.internal_resistance_ohm).max(0.0)
     }
 
@@ -105,7 +107,11 @@ mod tests {
             b.step(1e-3, true, 1.0);
         }
         // one minute at 18.5 A is 308 mAh
-        assert!((b.used_mah() - 18.5 * 60.0 / 3.6).abs() < 0.1, "{}", b.used_mah());
+        assert!(
+            (b.used_mah() - 18.5 * 60.0 / 3.6).abs() < 0.1,
+            "{}",
+            b.used_mah()
+        );
         assert!(b.voltage_v() < 16.8 && b.remaining() < 1.0);
         b.step(1.0, false, 0.0);
         assert_eq!(b.current_a(), 0.0);

@@ -133,7 +133,8 @@ impl CommanderParams {
         };
         Self {
             takeoff_alt_m: table.get("MIS_TAKEOFF_ALT"),
-            offboard_loss_timeout: seconds(table.get("COM_OF_LOSS_T")).unwrap_or(Duration::from_secs(1)),
+            offboard_loss_timeout: seconds(table.get("COM_OF_LOSS_T"))
+                .unwrap_or(Duration::from_secs(1)),
             offboard_loss_action: action,
             disarm_after_land: seconds(table.get("COM_DISARM_LAND")),
             disarm_preflight: seconds(table.get("COM_DISARM_PRFLT")),
@@ -297,11 +298,18 @@ impl Commander {
     }
 
     /// MAV_CMD_NAV_TAKEOFF; `altitude_m` above home, `None` = `MIS_TAKEOFF_ALT`.
-    pub fn takeoff(&mut self, now: Duration, state: &State, altitude_m: Option<f64>) -> CommandResult {
+    pub fn takeoff(
+        &mut self,
+        now: Duration,
+        state: &State,
+        altitude_m: Option<f64>,
+    ) -> CommandResult {
         if !self.armed || !self.position_valid(now) {
             return CommandResult::TemporarilyRejected;
         }
-        let altitude = altitude_m.filter(|a| a.is_finite() && *a > 0.0).unwrap_or(self.params.takeoff_alt_m);
+        let altitude = altitude_m
+            .filter(|a| a.is_finite() && *a > 0.0)
+            .unwrap_or(self.params.takeoff_alt_m);
         let p = state.position_ned_m;
         self.takeoff_target = Some((Vector3::new(p.x, p.y, -altitude), state.yaw_rad()));
         self.takeoff_start_z = p.z;
@@ -403,7 +411,9 @@ impl Commander {
                 ..Setpoint::default()
             }),
             FlightMode::AutoRtl => self.rtl_setpoint(state),
-            _ => self.hold.map(|(p, yaw)| Setpoint::position(p).with_yaw(yaw)),
+            _ => self
+                .hold
+                .map(|(p, yaw)| Setpoint::position(p).with_yaw(yaw)),
         };
         match setpoint {
             // on the ground, a setpoint that does not ask to climb keeps the motors at idle
@@ -439,7 +449,11 @@ impl Commander {
             self.params.disarm_preflight
         };
         if limit.is_some_and(|limit| on_ground_for >= limit) {
-            self.do_disarm(if self.flown_since_arming { "landed" } else { "no takeoff" });
+            self.do_disarm(if self.flown_since_arming {
+                "landed"
+            } else {
+                "no takeoff"
+            });
         }
     }
 
@@ -470,7 +484,8 @@ impl Commander {
             return Some(Setpoint::position(target).with_yaw(yaw));
         }
         // climb along a ramp at MPC_TKO_SPEED, as PX4's takeoff does
-        let climbed = self.params.takeoff_speed_m_s * now.saturating_sub(self.takeoff_started).as_secs_f64();
+        let climbed =
+            self.params.takeoff_speed_m_s * now.saturating_sub(self.takeoff_started).as_secs_f64();
         let z = (self.takeoff_start_z - 0.5 - climbed).max(target.z);
         Some(Setpoint::position(Vector3::new(target.x, target.y, z)).with_yaw(yaw))
     }
@@ -502,8 +517,11 @@ impl Commander {
 
 /// Whether a setpoint would lift a landed vehicle off.
 fn asks_to_climb(sp: &Setpoint, state: &State) -> bool {
-    let climb_by_position = sp.position_z_ned_m.is_some_and(|z| z < state.position_ned_m.z - 0.1);
-    let climb_by_velocity = sp.position_z_ned_m.is_none() && sp.velocity_z_ned_m_s.is_some_and(|vz| vz < -0.05);
+    let climb_by_position = sp
+        .position_z_ned_m
+        .is_some_and(|z| z < state.position_ned_m.z - 0.1);
+    let climb_by_velocity =
+        sp.position_z_ned_m.is_none() && sp.velocity_z_ned_m_s.is_some_and(|vz| vz < -0.05);
     climb_by_position || climb_by_velocity
 }
 

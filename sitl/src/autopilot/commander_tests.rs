@@ -20,7 +20,10 @@ fn disarmed_output_is_off_and_armed_on_ground_is_idle() {
 fn arming_in_the_air_is_refused() {
     let mut c = commander();
     let flying = State::in_air(Vector3::new(0.0, 0.0, -5.0), 0.0, 600.0);
-    assert_eq!(c.arm(Duration::from_secs(5), &flying), CommandResult::TemporarilyRejected);
+    assert_eq!(
+        c.arm(Duration::from_secs(5), &flying),
+        CommandResult::TemporarilyRejected
+    );
 }
 
 #[test]
@@ -29,7 +32,10 @@ fn offboard_on_the_ground_idles_until_asked_to_climb() {
     let ground = State::on_ground(0.0, 0.0, 0.0);
     let t = Duration::from_secs(2);
     c.offboard_setpoint(t, Setpoint::velocity(Vector3::zeros()));
-    assert_eq!(c.set_mode(t, &ground, FlightMode::Offboard), CommandResult::Accepted);
+    assert_eq!(
+        c.set_mode(t, &ground, FlightMode::Offboard),
+        CommandResult::Accepted
+    );
     c.arm(t, &ground);
     assert_eq!(c.update(t, &ground), Output::Idle);
     let climb = Setpoint::velocity(Vector3::new(0.0, 0.0, -1.0));

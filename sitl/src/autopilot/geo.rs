@@ -52,7 +52,8 @@ mod tests {
         assert_eq!(home.reproject(0.0, 0.0), (home.lat_deg, home.lon_deg));
         let (lat, lon) = home.reproject(100.0, 50.0);
         let dlat_m = (lat - home.lat_deg).to_radians() * EARTH_RADIUS_M;
-        let dlon_m = (lon - home.lon_deg).to_radians() * EARTH_RADIUS_M * home.lat_deg.to_radians().cos();
+        let dlon_m =
+            (lon - home.lon_deg).to_radians() * EARTH_RADIUS_M * home.lat_deg.to_radians().cos();
         assert!((dlat_m - 100.0).abs() < 0.01, "{dlat_m}");
         assert!((dlon_m - 50.0).abs() < 0.01, "{dlon_m}");
         assert_eq!(home.amsl(-10.0), 498.0);

@@ -106,7 +106,11 @@ impl FlightMode {
                 MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED
             }
             Self::Offboard => MAV_MODE_FLAG_STABILIZE_ENABLED,
-            _ => MAV_MODE_FLAG_AUTO_ENABLED | MAV_MODE_FLAG_GUIDED_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED,
+            _ => {
+                MAV_MODE_FLAG_AUTO_ENABLED
+                    | MAV_MODE_FLAG_GUIDED_ENABLED
+                    | MAV_MODE_FLAG_STABILIZE_ENABLED
+            }
         };
         if armed {
             bits |= MAV_MODE_FLAG_SAFETY_ARMED;
@@ -147,7 +151,10 @@ mod tests {
         for m in FlightMode::ALL {
             assert_eq!(FlightMode::from_custom_mode(m.custom_mode()), Some(m));
         }
-        assert_eq!(FlightMode::from_custom_mode(4 << 16), Some(FlightMode::AutoLoiter));
+        assert_eq!(
+            FlightMode::from_custom_mode(4 << 16),
+            Some(FlightMode::AutoLoiter)
+        );
         assert_eq!(FlightMode::from_custom_mode(9 << 16), None);
     }
 

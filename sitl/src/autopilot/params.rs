@@ -67,7 +67,12 @@ impl ParamTable {
     /// PX4's defaults for vehicle `system_id`.
     pub fn px4_defaults(system_id: u8) -> Self {
         use ParamValue::{Int32, Real32};
-        let p = |name, value, min, max| Param { name, value, min, max };
+        let p = |name, value, min, max| Param {
+            name,
+            value,
+            min,
+            max,
+        };
         Self {
             params: vec![
                 p("COM_DISARM_LAND", Real32(2.0), -1.0, 20.0),
@@ -107,12 +112,19 @@ impl ParamTable {
 
     /// Current value of `name` as a float (the names used by the autopilot always exist).
     pub fn get(&self, name: &str) -> f64 {
-        self.by_name(name).map_or(f64::NAN, |(_, p)| p.value.as_f64())
+        self.by_name(name)
+            .map_or(f64::NAN, |(_, p)| p.value.as_f64())
     }
 
     /// Sets `name`, keeping its declared type; returns its index and stored value.
-    pub fn set(&mut self, name: &str, value: ParamValue) -> Result<(usize, ParamValue), ParamError> {
-        let (index, _) = self.by_name(name).ok_or_else(|| ParamError::Unknown(name.to_owned()))?;
+    pub fn set(
+        &mut self,
+        name: &str,
+        value: ParamValue,
+    ) -> Result<(usize, ParamValue), ParamError> {
+        let (index, _) = self
+            .by_name(name)
+            .ok_or_else(|| ParamError::Unknown(name.to_owned()))?;
         let param = &mut self.params[index];
         let number = value.as_f64();
         if !number.is_finite() || number < param.min || number > param.max {
@@ -155,11 +167,26 @@ mod tests {
     #[test]
     fn set_keeps_type_and_checks_range() {
         let mut t = ParamTable::px4_defaults(1);
-        assert_eq!(t.set("MIS_TAKEOFF_ALT", ParamValue::Real32(5.0)).unwrap().1, ParamValue::Real32(5.0));
+        assert_eq!(
+            t.set("MIS_TAKEOFF_ALT", ParamValue::Real32(5.0)).unwrap().1,
+            ParamValue::Real32(5.0)
+        );
         assert_eq!(t.get("MIS_TAKEOFF_ALT"), 5.0);
-        assert_eq!(t.set("COM_OBL_RC_ACT", ParamValue::Int32(4)).unwrap().1, ParamValue::Int32(4));
-        assert!(matches!(t.set("COM_OBL_RC_ACT", ParamValue::Int32(9)), Err(ParamError::OutOfRange { .. })));
-        assert!(matches!(t.set("MIS_TAKEOFF_ALT", ParamValue::Real32(f32::NAN)), Err(ParamError::OutOfRange { .. })));
-        assert!(matches!(t.set("NOPE", ParamValue::Int32(1)), Err(ParamError::Unknown(_))));
+        assert_eq!(
+            t.set("COM_OBL_RC_ACT", ParamValue::Int32(4)).unwrap().1,
+            ParamValue::Int32(4)
+        );
+        assert!(matches!(
+            t.set("COM_OBL_RC_ACT", ParamValue::Int32(9)),
+            Err(ParamError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            t.set("MIS_TAKEOFF_ALT", ParamValue::Real32(f32::NAN)),
+            Err(ParamError::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            t.set("NOPE", ParamValue::Int32(1)),
+            Err(ParamError::Unknown(_))
+        ));
     }
 }

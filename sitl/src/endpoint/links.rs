@@ -1,0 +1,137 @@
+//! The two MAVLink links of a vehicle, with PX4 SITL's ports, and who each link talks to.
+//!
+//! Ports of vehicle `i` (0-based) with `--port-offset K`, as `px4-rc.mavlink` sets them up:
+//!
+//! | link | binds | sends to until it hears someone |
+//! |---|---|---|
+//! | API / offboard | `14580 + i + K` | `14540 + i + K` (`14549 + K` for `i > 9`) |
+//! | GCS | `18570 + i + K` | `14550 + K` |
+//!
+//! PX4 latches the first sender on a link forever; here a link answers every peer it has heard
+//! (at most [`MAX_PEERS`], the oldest forgotten first), like pymavlink's and MAVSDK's `udpin`, so
+//! a restarted client is served again. Until anyone is heard, streams go to the default remote,
+//! which is how MAVSDK and QGroundControl, which only listen, discover the vehicle.
+
+use std::net::{Ipv4Addr, SocketAddr};
+use std::time::Duration;
+
+use msg::ids::VehicleId;
+
+/// Most peers one link serves at once.
+pub const MAX_PEERS: usize = 4;
+
+/// Which link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum LinkKind {
+    /// PX4's onboard/API link (MAVSDK, MAVROS, our `onboard`).
+    Api,
+    /// PX4's GCS link (QGroundControl).
+    Gcs,
+}
+
+impl LinkKind {
+    /// Both links.
+    pub const ALL: [Self; 2] = [Self::Api, Self::Gcs];
+
+    /// `(bind port, default remote port)` of vehicle `vehicle` with offset `offset`.
+    pub fn ports(self, vehicle: VehicleId, offset: u16) -> (u16, u16) {
+        let i = vehicle.index() as u16; // below 200
+        match self {
+            Self::Api => (14580 + i + offset, 14540 + i.min(9) + offset),
+            Self::Gcs => (18570 + i + offset, 14550 + offset),
+        }
+    }
+
+    /// Short name for logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Api => "api",
+            Self::Gcs => "gcs",
+        }
+    }
+}
+
+/// The addresses a link sends to.
+#[derive(Debug, Clone)]
+pub struct Peers {
+    default_remote: SocketAddr,
+    heard: Vec<(SocketAddr, Duration)>,
+}
+
+impl Peers {
+    /// Peers of a link whose default remote is `127.0.0.1:remote_port`.
+    pub fn new(remote_port: u16) -> Self {
+        Self {
+            default_remote: SocketAddr::from((Ipv4Addr::LOCALHOST, remote_port)),
+            heard: Vec::new(),
+        }
+    }
+
+    /// A datagram arrived from `addr` at `now`.
+    pub fn heard(&mut self, addr: SocketAddr, now: Duration) {
+        if let Some(entry) = self.heard.iter_mut().find(|(a, _)| *a == addr) {
+            entry.1 = now;
+            return;
+        }
+        if self.heard.len() == MAX_PEERS {
+            if let Some(oldest) = self
+                .heard
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, (_, t))| *t)
+                .map(|(i, _)| i)
+            {
+                self.heard.swap_remove(oldest);
+            }
+        }
+        self.heard.push((addr, now));
+    }
+
+    /// Where telemetry goes: every peer heard, or the default remote while none has been.
+    pub fn targets(&self) -> impl Iterator<Item = SocketAddr> + '_ {
+        let fallback = self.heard.is_empty().then_some(self.default_remote);
+        self.heard.iter().map(|(a, _)| *a).chain(fallback)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn px4_sitl_ports() {
+        let v = |i| VehicleId::new(i).unwrap();
+        assert_eq!(LinkKind::Api.ports(v(0), 0), (14580, 14540));
+        assert_eq!(LinkKind::Api.ports(v(9), 0), (14589, 14549));
+        assert_eq!(LinkKind::Api.ports(v(12), 0), (14592, 14549));
+        assert_eq!(LinkKind::Gcs.ports(v(3), 0), (18573, 14550));
+        assert_eq!(LinkKind::Gcs.ports(v(3), 100), (18673, 14650));
+    }
+
+    #[test]
+    fn default_remote_until_someone_is_heard_then_every_peer() {
+        let mut peers = Peers::new(14540);
+        assert_eq!(
+            peers.targets().collect::<Vec<_>>(),
+            vec!["127.0.0.1:14540".parse().unwrap()]
+        );
+        let a: SocketAddr = "127.0.0.1:50000".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:50001".parse().unwrap();
+        peers.heard(a, Duration::from_secs(1));
+        peers.heard(b, Duration::from_secs(2));
+        peers.heard(a, Duration::from_secs(3));
+        assert_eq!(peers.targets().collect::<Vec<_>>(), vec![a, b]);
+        for port in 50002..50006 {
+            peers.heard(
+                SocketAddr::from(([127, 0, 0, 1], port)),
+                Duration::from_secs(u64::from(port)),
+            );
+        }
+        let now: Vec<_> = peers.targets().collect();
+        assert_eq!(now.len(), MAX_PEERS);
+        assert!(
+            !now.contains(&b) && !now.contains(&a),
+            "oldest forgotten first: {now:?}"
+        );
+    }
+}

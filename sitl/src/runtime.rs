@@ -1,0 +1,239 @@
+//! The sitl process: binds every vehicle's links, runs the simulation paced against the wall clock
+//! at the speed factor, and moves datagrams between the sockets and the [`Sim`].
+//!
+//! Threads: a network thread runs a single-threaded tokio runtime with one receive task per
+//! socket; each datagram goes through a bounded channel (full: dropped and counted) to the
+//! simulation thread, which owns the [`Sim`] and sends with non-blocking clones of the same
+//! sockets, so it never waits on the network. The simulation advances in chunks of
+//! [`CHUNK_TICKS`] physics ticks between looks at the network, then sleeps until the wall clock
+//! catches up with simulated time divided by the speed factor.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::time::{Duration, Instant};
+
+use crate::config::Config;
+use crate::endpoint::links::LinkKind;
+use crate::sim::{Send, Sim};
+
+/// Physics ticks between looks at the network (2 ms at 1 kHz).
+pub const CHUNK_TICKS: u32 = 2;
+/// Datagrams waiting for the simulation before new ones are dropped.
+const INBOUND_CAPACITY: usize = 65_536;
+/// Largest datagram read (a MAVLink frame is at most 280 bytes; several may share one).
+const MAX_DATAGRAM: usize = 65_536;
+
+/// Why sitl could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum SitlError {
+    /// A link's port could not be bound.
+    #[error("binding {addr} for vehicle {vehicle} ({link} link): {error}")]
+    Bind {
+        /// The address.
+        addr: SocketAddr,
+        /// Vehicle index.
+        vehicle: usize,
+        /// `api` or `gcs`.
+        link: &'static str,
+        /// The I/O error.
+        error: std::io::Error,
+    },
+    /// The controller could not be built for these dynamics.
+    #[error("building the controller: {0}")]
+    Mixer(#[from] crate::control::MixerError),
+    /// Setting up sockets or the network thread failed.
+    #[error("network setup: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// What a run did, for the log line at exit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunSummary {
+    /// Simulated time reached.
+    pub simulated: Duration,
+    /// Datagrams received.
+    pub received: u64,
+    /// Datagrams dropped because the simulation fell behind.
+    pub inbound_dropped: u64,
+    /// Datagrams that could not be sent (socket buffer full, unreachable).
+    pub send_failures: u64,
+    /// Vehicle-vehicle contacts.
+    pub contacts: u64,
+}
+
+struct Inbound {
+    vehicle: usize,
+    link: LinkKind,
+    from: SocketAddr,
+    bytes: Vec<u8>,
+}
+
+/// One socket per vehicle and link: the simulation's sending clone, and the original for receiving.
+struct Sockets {
+    send: Vec<[UdpSocket; 2]>,
+    recv: Vec<(usize, LinkKind, UdpSocket)>,
+}
+
+fn bind_all(config: &Config, sim: &Sim) -> Result<Sockets, SitlError> {
+    let mut send = Vec::with_capacity(sim.vehicles().len());
+    let mut recv = Vec::with_capacity(sim.vehicles().len() * 2);
+    for (index, vehicle) in sim.vehicles().iter().enumerate() {
+        let mut pair = Vec::with_capacity(2);
+        for kind in LinkKind::ALL {
+            let (bind_port, remote_port) = kind.ports(vehicle.id, config.port_offset);
+            let addr = SocketAddr::new(config.bind_address, bind_port);
+            let socket = UdpSocket::bind(addr).map_err(|error| SitlError::Bind {
+                addr,
+                vehicle: index,
+                link: kind.name(),
+                error,
+            })?;
+            socket.set_nonblocking(true)?;
+            pair.push(socket.try_clone()?);
+            recv.push((index, kind, socket));
+            tracing::info!(vehicle = index, link = kind.name(), bind = %addr, remote = remote_port, "link up");
+        }
+        let [api, gcs]: [UdpSocket; 2] = pair
+            .try_into()
+            .map_err(|_| std::io::Error::other("two links per vehicle"))?;
+        send.push([api, gcs]);
+    }
+    Ok(Sockets { send, recv })
+}
+
+fn spawn_network(
+    recv: Vec<(usize, LinkKind, UdpSocket)>,
+    tx: SyncSender<Inbound>,
+    stop: Arc<AtomicBool>,
+    dropped: Arc<AtomicU64>,
+) -> Result<std::thread::JoinHandle<()>, SitlError> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_io()
+        .enable_time()
+        .build()?;
+    let handle = std::thread::Builder::new()
+        .name("sitl-net".into())
+        .spawn(move || {
+            runtime.block_on(async move {
+                for (vehicle, link, socket) in recv {
+                    let Ok(socket) = tokio::net::UdpSocket::from_std(socket) else {
+                        tracing::error!(
+                            vehicle,
+                            link = link.name(),
+                            "socket cannot join the runtime"
+                        );
+                        continue;
+                    };
+                    let (tx, dropped) = (tx.clone(), dropped.clone());
+                    tokio::spawn(async move {
+                        let mut buf = vec![0u8; MAX_DATAGRAM];
+                        loop {
+                            let Ok((n, from)) = socket.recv_from(&mut buf).await else {
+                                // ICMP errors surface here on some systems; the socket stays usable
+                                continue;
+                            };
+                            let packet = Inbound {
+                                vehicle,
+                                link,
+                                from,
+                                bytes: buf[..n].to_vec(),
+                            };
+                            match tx.try_send(packet) {
+                                Ok(()) => {}
+                                Err(TrySendError::Full(_)) => {
+                                    dropped.fetch_add(1, Ordering::Relaxed);
+                                }
+                                Err(TrySendError::Disconnected(_)) => return,
+                            }
+                        }
+                    });
+                }
+                while !stop.load(Ordering::Relaxed) {
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+            });
+        })?;
+    Ok(handle)
+}
+
+/// Runs the vehicles of `config` until `stop` is set.
+pub fn run(config: &Config, stop: Arc<AtomicBool>) -> Result<RunSummary, SitlError> {
+    let mut sim = Sim::new(config)?;
+    let sockets = bind_all(config, &sim)?;
+    let (tx, rx) = sync_channel(INBOUND_CAPACITY);
+    let dropped = Arc::new(AtomicU64::new(0));
+    let net = spawn_network(sockets.recv, tx, stop.clone(), dropped.clone())?;
+    tracing::info!(
+        vehicles = config.vehicles,
+        speed = config.speed_factor,
+        "sitl running"
+    );
+    let summary = simulate(
+        &mut sim,
+        config.speed_factor,
+        &sockets.send,
+        &rx,
+        &stop,
+        &dropped,
+    );
+    stop.store(true, Ordering::Relaxed);
+    if net.join().is_err() {
+        tracing::error!("network thread panicked");
+    }
+    Ok(summary)
+}
+
+fn simulate(
+    sim: &mut Sim,
+    speed: f64,
+    send: &[[UdpSocket; 2]],
+    rx: &Receiver<Inbound>,
+    stop: &AtomicBool,
+    dropped: &AtomicU64,
+) -> RunSummary {
+    let start = Instant::now();
+    let mut out: Vec<Send> = Vec::new();
+    let (mut received, mut send_failures) = (0u64, 0u64);
+    let mut behind_warned = false;
+    while !stop.load(Ordering::Relaxed) {
+        while let Ok(packet) = rx.try_recv() {
+            received += 1;
+            sim.receive(
+                packet.vehicle,
+                packet.link,
+                packet.from,
+                &packet.bytes,
+                &mut out,
+            );
+        }
+        for _ in 0..CHUNK_TICKS {
+            sim.step(&mut out);
+        }
+        for s in out.drain(..) {
+            let socket = &send[s.vehicle][match s.datagram.link {
+                LinkKind::Api => 0,
+                LinkKind::Gcs => 1,
+            }];
+            if socket.send_to(&s.datagram.bytes, s.datagram.to).is_err() {
+                send_failures += 1;
+            }
+        }
+        let due = start + sim.now().div_f64(speed);
+        let wall = Instant::now();
+        if due > wall {
+            std::thread::sleep(due - wall);
+        } else if wall - due > Duration::from_secs(1) && !behind_warned {
+            behind_warned = true;
+            tracing::warn!(behind = ?(wall - due), "simulation cannot keep up with the speed factor");
+        }
+    }
+    RunSummary {
+        simulated: sim.now(),
+        received,
+        inbound_dropped: dropped.load(Ordering::Relaxed),
+        send_failures,
+        contacts: sim.contacts(),
+    }
+}
