@@ -613,3 +613,6 @@ fn status_text(event: Event) -> MavMessage {
         chunk_seq: 0,
     })
 }
+
+#[cfg(test)]
+mod tests;
