@@ -6,8 +6,11 @@
 //! - [`config`]: `config/lab.toml`, validated once into [`config::Config`].
 //! - [`link_check`]: `lab link`, the link model run alone over a message stream, with a report
 //!   of measured against configured loss, loss-run lengths, latency, duplicates and reordering.
+//! - [`bench`]: `lab bench`, throughput benchmarks (the quadrotor physics + PX4 cascade against
+//!   a NumPy baseline of the same model), as a table or one JSON object.
 //!
 //! Training, evaluation, experiments and the swarm launcher arrive with their issues.
 
+pub mod bench;
 pub mod config;
 pub mod link_check;

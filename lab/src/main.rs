@@ -37,6 +37,29 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Benchmarks: throughput of the hot paths next to their baselines (one core each).
+    Bench {
+        /// Run only this bench (default: every bench).
+        #[arg(long, value_enum)]
+        only: Option<lab::bench::Bench>,
+        /// Print exactly one JSON object on stdout instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Measured wall time of each timed part, s (a warm-up of a quarter of it comes first).
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
+        /// Vehicles of the vehicle benches.
+        #[arg(long, default_value_t = 100)]
+        vehicles: usize,
+        /// Python interpreter for the NumPy baselines (default: the workspace's .venv/bin/python
+        /// when it exists, else python3).
+        #[arg(long)]
+        python: Option<PathBuf>,
+        /// Developer option (see `lab::bench`): print the quad mission's trajectory for STEPS
+        /// physics steps as JSON instead of timing anything.
+        #[arg(long, value_name = "STEPS", hide = true)]
+        trace_json: Option<u64>,
+    },
     /// Validate the config, print it and exit.
     CheckConfig,
 }
@@ -81,6 +104,39 @@ fn run(cli: Cli) -> Result<()> {
                 config.decision_period,
             );
             print!("{}", lab::link_check::table(&reports));
+        }
+        Command::Bench {
+            only,
+            json,
+            seconds,
+            vehicles,
+            python,
+            trace_json,
+        } => {
+            let seconds = msg::config::check_range("--seconds", seconds, 0.001..=3600.0)
+                .map_err(anyhow::Error::msg)?;
+            let vehicles = msg::config::check_range("--vehicles", vehicles, 1..=100_000)
+                .map_err(anyhow::Error::msg)?;
+            if let Some(steps) = trace_json {
+                if only.is_some_and(|b| b != lab::bench::Bench::Quad) {
+                    anyhow::bail!("--trace-json traces the quad bench only");
+                }
+                let steps = msg::config::check_range("--trace-json", steps, 1..=100_000)
+                    .map_err(anyhow::Error::msg)?;
+                println!("{}", lab::bench::quad::trace(vehicles, steps)?);
+                return Ok(());
+            }
+            let options = lab::bench::Options {
+                seconds,
+                vehicles,
+                python: python.unwrap_or_else(lab::bench::default_python),
+            };
+            let report = lab::bench::run(only, &options)?;
+            if json {
+                println!("{}", report.json());
+            } else {
+                print!("{}", report.table());
+            }
         }
     }
     Ok(())

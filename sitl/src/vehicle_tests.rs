@@ -183,7 +183,7 @@ fn offboard_needs_a_setpoint_stream_and_falls_back_to_position_hold_when_it_stop
     // Stream a climb-and-fly setpoint at 20 Hz, switch to offboard, arm.
     let sp = Setpoint::velocity_xy_at_z(Vector2::new(2.0, 0.0), -10.0);
     let stream = |v: &mut Vehicle, now: Duration| {
-        if now.as_millis() % 50 == 0 {
+        if now.as_millis().is_multiple_of(50) {
             v.commander.offboard_setpoint(now, sp);
         }
     };

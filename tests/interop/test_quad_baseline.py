@@ -68,15 +68,15 @@ def lab_bin():
     return path
 
 
-def rust_trace(lab_bin, vehicles, steps):
-    done = subprocess.run([str(lab_bin), "bench", "--only", "quad", "--vehicles", str(vehicles),
-                           "--trace-json", str(steps)], check=True, capture_output=True, text=True)
-    return json.loads(done.stdout)
-
-
 @pytest.fixture(scope="session")
 def traces(lab_bin, quad_numpy):
-    return rust_trace(lab_bin, VEHICLES, STEPS), quad_numpy.trace(VEHICLES, STEPS)
+    """(Rust trace, NumPy trace); the two run at the same time (the debug Rust build is slow)."""
+    rust = subprocess.Popen([str(lab_bin), "bench", "--only", "quad", "--vehicles", str(VEHICLES),
+                             "--trace-json", str(STEPS)], stdout=subprocess.PIPE, text=True)
+    numpy_ = quad_numpy.trace(VEHICLES, STEPS)
+    stdout, _ = rust.communicate()
+    assert rust.returncode == 0, f"lab bench --trace-json exited with {rust.returncode}"
+    return json.loads(stdout), numpy_
 
 
 def deviation(a, b):
@@ -119,10 +119,12 @@ def test_numpy_model_matches_rust_model(traces):
     assert not bad, f"|Rust - NumPy| above tolerance (deviation, tolerance): {bad}"
 
 
-def test_tolerance_would_catch_a_one_percent_gain_change(lab_bin, quad_numpy):
-    steps = 5000
-    rust = rust_trace(lab_bin, 2, steps)
-    perturbed = quad_numpy.trace(2, steps, {"MC_ROLLRATE_D": 0.003 * 1.01})
+def test_tolerance_would_catch_a_one_percent_gain_change(traces, quad_numpy):
+    vehicles, steps = 2, 5000
+    rust = dict(traces[0])
+    rows = np.asarray(rust["trace"])
+    rust["trace"] = rows[(rows[:, 1] < vehicles) & (rows[:, 0] <= steps)]
+    perturbed = quad_numpy.trace(vehicles, steps, {"MC_ROLLRATE_D": 0.003 * 1.01})
     dev = deviation(rust, perturbed)
     cols = rust["columns"]
     worst = max(dev[cols.index(c)] / TOLERANCE[c] for c in ("px", "py", "pz", "vx", "vy", "vz"))

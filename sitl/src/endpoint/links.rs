@@ -73,16 +73,15 @@ impl Peers {
             entry.1 = now;
             return;
         }
-        if self.heard.len() == MAX_PEERS {
-            if let Some(oldest) = self
+        if self.heard.len() == MAX_PEERS
+            && let Some(oldest) = self
                 .heard
                 .iter()
                 .enumerate()
                 .min_by_key(|(_, (_, t))| *t)
                 .map(|(i, _)| i)
-            {
-                self.heard.swap_remove(oldest);
-            }
+        {
+            self.heard.swap_remove(oldest);
         }
         self.heard.push((addr, now));
     }

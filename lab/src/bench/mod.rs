@@ -1,0 +1,239 @@
+//! `lab bench`: throughput benchmarks of the stack's hot paths, each next to a baseline where
+//! the issue asks for one. Speed is measured here, never asserted in tests.
+//!
+//! ```text
+//! lab bench [--only quad] [--json] [--seconds S] [--vehicles N] [--python PATH]
+//! ```
+//!
+//! - [`Bench::Quad`] ([`quad`]): quadrotor physics (RK4, 1 kHz) with the full PX4 cascade every
+//!   step, `--vehicles` (default 100) on one thread, key `quad_vehicle_steps_per_s`; then the
+//!   same model and mission in NumPy (`lab/bench/quad_numpy.py`, run with `--python`, default
+//!   the workspace's `.venv/bin/python` when it exists, else `python3`), keys
+//!   `numpy_quad_vehicle_steps_per_s` and `speedup_vs_numpy`. A missing interpreter or numpy
+//!   gives `"numpy_quad_vehicle_steps_per_s": null` and a `"numpy_error"` string, not a failure.
+//!
+//! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
+//! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
+//! time of each timed part (a warm-up of a quarter of it comes first).
+//!
+//! A hidden developer option, `lab bench --only quad --vehicles N --trace-json STEPS`, prints
+//! the mission's trajectory instead of timing it ([`quad::trace`]); the parity test
+//! `tests/interop/test_quad_baseline.py` compares it with the NumPy model's.
+//!
+//! A new bench adds a [`Bench`] variant, a module, and an arm in [`run`] that adds its figures
+//! to the [`Report`].
+
+pub mod quad;
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use serde_json::{Map, Value};
+
+/// The benches `--only` can pick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Bench {
+    /// Quadrotor physics + PX4 cascade, and the NumPy baseline of the same model.
+    Quad,
+}
+
+impl Bench {
+    /// Every bench, in the order a plain `lab bench` runs them.
+    pub const ALL: [Bench; 1] = [Bench::Quad];
+
+    /// The name used in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Bench::Quad => "quad",
+        }
+    }
+}
+
+/// Settings shared by the benches.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    /// Measured wall time of each timed part, s.
+    pub seconds: f64,
+    /// Fleet size of the vehicle benches.
+    pub vehicles: usize,
+    /// Interpreter for the Python baselines.
+    pub python: PathBuf,
+}
+
+/// The workspace root (where `Cargo.lock` and `.venv` live), from this crate's manifest dir.
+pub fn workspace_root() -> PathBuf {
+    let lab = Path::new(env!("CARGO_MANIFEST_DIR"));
+    lab.parent().unwrap_or(lab).to_path_buf()
+}
+
+/// `<workspace>/.venv/bin/python` when it exists, else `python3` from `PATH`.
+pub fn default_python() -> PathBuf {
+    let venv = workspace_root().join(".venv").join("bin").join("python");
+    if venv.exists() {
+        venv
+    } else {
+        PathBuf::from("python3")
+    }
+}
+
+/// `lab/bench/quad_numpy.py`.
+pub fn quad_numpy_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench")
+        .join("quad_numpy.py")
+}
+
+/// One line of the table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Which bench.
+    pub bench: &'static str,
+    /// The figure's JSON key.
+    pub key: String,
+    /// The value as shown.
+    pub value: String,
+    /// What it means / how it was obtained.
+    pub note: String,
+}
+
+/// Everything the benches measured: one flat JSON object and the same as table rows.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Report {
+    /// The JSON object `--json` prints.
+    pub figures: Map<String, Value>,
+    /// The table rows.
+    pub rows: Vec<Row>,
+}
+
+impl Report {
+    fn row(&mut self, bench: Bench, key: &str, value: String, note: String) {
+        self.rows.push(Row {
+            bench: bench.name(),
+            key: key.to_owned(),
+            value,
+            note,
+        });
+    }
+
+    /// The figures as one line of JSON.
+    pub fn json(&self) -> String {
+        Value::Object(self.figures.clone()).to_string()
+    }
+
+    /// The figures as a plain-text table.
+    pub fn table(&self) -> String {
+        let key_width = self.rows.iter().map(|r| r.key.len()).max().unwrap_or(0);
+        let value_width = self.rows.iter().map(|r| r.value.len()).max().unwrap_or(0);
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "{:<6} {:<key_width$}  {:>value_width$}  note",
+            "bench", "figure", "value"
+        );
+        for r in &self.rows {
+            let _ = writeln!(
+                out,
+                "{:<6} {:<key_width$}  {:>value_width$}  {}",
+                r.bench, r.key, r.value, r.note
+            );
+        }
+        out
+    }
+}
+
+/// Runs `only` (or every bench) with `options`.
+pub fn run(only: Option<Bench>, options: &Options) -> Result<Report> {
+    let mut report = Report::default();
+    let benches: Vec<Bench> = only.map_or_else(|| Bench::ALL.to_vec(), |b| vec![b]);
+    for bench in benches {
+        match bench {
+            Bench::Quad => run_quad(&mut report, options)?,
+        }
+    }
+    Ok(report)
+}
+
+fn run_quad(report: &mut Report, options: &Options) -> Result<()> {
+    let b = Bench::Quad;
+    let m = quad::measure(options.vehicles, options.seconds)?;
+    let f = &mut report.figures;
+    f.insert(
+        "quad_vehicle_steps_per_s".into(),
+        m.vehicle_steps_per_s.into(),
+    );
+    f.insert("vehicles".into(), m.vehicles.into());
+    f.insert("physics_hz".into(), 1000.into());
+    f.insert("quad_measured_wall_s".into(), m.measured_s.into());
+    f.insert("quad_simulated_s".into(), m.simulated_s.into());
+    f.insert(
+        "quad_final_mean_altitude_m".into(),
+        m.final_mean_altitude_m.into(),
+    );
+    report.row(
+        b,
+        "quad_vehicle_steps_per_s",
+        format!("{:.3e}", m.vehicle_steps_per_s),
+        format!(
+            "Rust, {} vehicles, RK4 1 kHz + PX4 cascade, 1 thread, {:.2} s measured, {:.1} s simulated",
+            m.vehicles, m.measured_s, m.simulated_s
+        ),
+    );
+
+    let np = quad::numpy(
+        &options.python,
+        &quad_numpy_script(),
+        options.vehicles,
+        options.seconds,
+    );
+    let f = &mut report.figures;
+    f.insert("numpy_python".into(), np.python.clone().into());
+    match &np.result {
+        Ok(figure) => {
+            let speedup = m.vehicle_steps_per_s / figure;
+            f.insert("numpy_quad_vehicle_steps_per_s".into(), (*figure).into());
+            f.insert("speedup_vs_numpy".into(), speedup.into());
+            let details = np.details.as_ref();
+            let get = |k: &str| details.and_then(|d| d.get(k)).cloned();
+            for key in [
+                "numpy_version",
+                "numpy_measured_wall_s",
+                "numpy_simulated_s",
+            ] {
+                if let Some(v) = get(key) {
+                    f.insert(key.into(), v);
+                }
+            }
+            let version = get("numpy_version")
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_else(|| "?".into());
+            report.row(
+                b,
+                "numpy_quad_vehicle_steps_per_s",
+                format!("{figure:.3e}"),
+                format!(
+                    "NumPy {version} ({}), same model and mission, vectorised over vehicles",
+                    np.python
+                ),
+            );
+            report.row(
+                b,
+                "speedup_vs_numpy",
+                format!("{speedup:.1}x"),
+                "Rust / NumPy, same machine, one after the other".into(),
+            );
+        }
+        Err(reason) => {
+            f.insert("numpy_quad_vehicle_steps_per_s".into(), Value::Null);
+            f.insert("speedup_vs_numpy".into(), Value::Null);
+            f.insert("numpy_error".into(), reason.clone().into());
+            report.row(
+                b,
+                "numpy_quad_vehicle_steps_per_s",
+                "n/a".into(),
+                format!("NumPy baseline not run: {reason}"),
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,111 @@
+//! `lab bench --only quad --json` runs end to end and prints one well-formed JSON object. Speed
+//! is measured by the bench itself and never asserted here: only that the figures exist, are
+//! finite and positive, and that a missing Python is reported rather than fatal.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+fn bench(extra: &[&str]) -> Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_lab"))
+        .args([
+            "bench",
+            "--only",
+            "quad",
+            "--json",
+            "--seconds",
+            "0.05",
+            "--vehicles",
+            "4",
+        ])
+        .args(extra)
+        .output()
+        .expect("run lab");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "lab bench failed: {stderr}");
+    let stdout = String::from_utf8(out.stdout).expect("utf-8 stdout");
+    assert_eq!(
+        stdout.trim_end().lines().count(),
+        1,
+        "one JSON line: {stdout}"
+    );
+    let value: Value = serde_json::from_str(stdout.trim()).expect("JSON on stdout");
+    assert!(value.is_object(), "{value}");
+    value
+}
+
+fn positive(value: &Value, key: &str) -> f64 {
+    let x = value[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key}: {value}"));
+    assert!(x.is_finite() && x > 0.0, "{key} = {x}");
+    x
+}
+
+#[test]
+fn quad_bench_prints_a_positive_finite_figure() {
+    let value = bench(&[]);
+    positive(&value, "quad_vehicle_steps_per_s");
+    assert_eq!(value["vehicles"], 4);
+    assert_eq!(value["physics_hz"], 1000);
+    // The NumPy side runs with whatever interpreter the machine has: either a figure and a
+    // ratio, or null and a reason.
+    if value["numpy_quad_vehicle_steps_per_s"].is_null() {
+        assert!(value["numpy_error"].is_string(), "{value}");
+    } else {
+        positive(&value, "numpy_quad_vehicle_steps_per_s");
+        positive(&value, "speedup_vs_numpy");
+    }
+}
+
+#[test]
+fn a_missing_python_is_reported_not_fatal() {
+    let value = bench(&["--python", "/nonexistent/python3"]);
+    positive(&value, "quad_vehicle_steps_per_s");
+    assert!(value["numpy_quad_vehicle_steps_per_s"].is_null(), "{value}");
+    assert!(value["speedup_vs_numpy"].is_null(), "{value}");
+    let reason = value["numpy_error"].as_str().expect("numpy_error string");
+    assert!(reason.contains("/nonexistent/python3"), "{reason}");
+}
+
+#[test]
+fn trace_json_prints_the_trajectory() {
+    let out = Command::new(env!("CARGO_BIN_EXE_lab"))
+        .args([
+            "bench",
+            "--only",
+            "quad",
+            "--vehicles",
+            "2",
+            "--trace-json",
+            "20",
+        ])
+        .output()
+        .expect("run lab");
+    assert!(out.status.success());
+    let value: Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let rows = value["trace"].as_array().expect("trace rows");
+    assert_eq!(rows.len(), 4); // steps 10 and 20, two vehicles each
+    assert_eq!(
+        rows[0].as_array().map(Vec::len),
+        value["columns"].as_array().map(Vec::len)
+    );
+}
+
+#[test]
+fn bad_arguments_are_errors_not_panics() {
+    for args in [
+        &["bench", "--seconds", "-1"][..],
+        &["bench", "--seconds", "NaN"],
+        &["bench", "--vehicles", "0"],
+        &["bench", "--only", "nosuch"],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_lab"))
+            .args(args)
+            .output()
+            .expect("run lab");
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}
