@@ -8,6 +8,7 @@ use serde::Deserialize;
 use crate::autopilot::geo::Home;
 use crate::control::params::{ControlParams, RawControlParams};
 use crate::dynamics::{DynamicsParams, RawDynamicsParams};
+use crate::radio::{RadioConfig, RawRadioConfig};
 
 /// The default config, embedded so `sitl` runs with no file.
 pub const EMBEDDED: &str = include_str!("../../config/sitl.toml");
@@ -34,6 +35,8 @@ pub struct RawConfig {
     pub spawn_spacing_m: f64,
     /// `[home]`: the geographic origin of the shared local frame.
     pub home: RawHome,
+    /// `[radio]`: the UAV <-> CP relay with the link model.
+    pub radio: RawRadioConfig,
     /// `[dynamics]`: the quadrotor (PX4 Iris numbers by default).
     pub dynamics: RawDynamicsParams,
     /// `[control]`: the PX4-style cascade, PX4 parameter names and defaults.
@@ -49,6 +52,7 @@ impl Default for RawConfig {
             bind_address: "0.0.0.0".to_owned(),
             spawn_spacing_m: 3.0,
             home: RawHome::default(),
+            radio: RawRadioConfig::default(),
             dynamics: RawDynamicsParams::default(),
             control: RawControlParams::default(),
         }
@@ -92,6 +96,8 @@ pub struct Config {
     pub spawn_spacing_m: f64,
     /// Geographic origin of the local frame.
     pub home: Home,
+    /// The radio.
+    pub radio: RadioConfig,
     /// The quadrotor.
     pub dynamics: DynamicsParams,
     /// The flight controller.
@@ -119,6 +125,7 @@ impl Validate for RawConfig {
                 lon_deg: check_range("home.lon_deg", self.home.lon_deg, -180.0..=180.0)?,
                 alt_amsl_m: check_range("home.alt_amsl_m", self.home.alt_amsl_m, -500.0..=9000.0)?,
             },
+            radio: self.radio.validate().map_err(|e| e.within("radio"))?,
             dynamics: self.dynamics.validate().map_err(|e| e.within("dynamics"))?,
             control: self.control.validate().map_err(|e| e.within("control"))?,
         })

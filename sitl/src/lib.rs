@@ -27,6 +27,7 @@ pub mod config;
 pub mod control;
 pub mod dynamics;
 pub mod endpoint;
+pub mod radio;
 pub mod runtime;
 pub mod sim;
 pub mod vehicle;

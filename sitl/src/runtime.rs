@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 
 use crate::config::Config;
 use crate::endpoint::links::LinkKind;
-use crate::sim::{Send, Sim};
+use crate::sim::{Emit, Sim};
+use msg::link::Direction;
 
 /// Physics ticks between looks at the network (2 ms at 1 kHz).
 pub const CHUNK_TICKS: u32 = 2;
@@ -63,48 +64,107 @@ pub struct RunSummary {
     pub contacts: u64,
 }
 
+/// Which socket a datagram came in on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    /// A vehicle's MAVLink link.
+    Link(LinkKind),
+    /// The radio's relay port, from the vehicle's onboard.
+    RadioUav,
+    /// The radio's CP-side socket, from the CP.
+    RadioCp,
+}
+
 struct Inbound {
     vehicle: usize,
-    link: LinkKind,
+    source: Source,
     from: SocketAddr,
     bytes: Vec<u8>,
 }
 
-/// One socket per vehicle and link: the simulation's sending clone, and the original for receiving.
+/// Sending clones of every socket (the originals receive in the network thread).
+struct Senders {
+    /// `[api, gcs]` per vehicle.
+    links: Vec<[UdpSocket; 2]>,
+    /// `[uav side, cp side]` per vehicle, when the radio is on.
+    radio: Vec<[UdpSocket; 2]>,
+    /// The CP's address.
+    cp_address: SocketAddr,
+}
+
 struct Sockets {
-    send: Vec<[UdpSocket; 2]>,
-    recv: Vec<(usize, LinkKind, UdpSocket)>,
+    send: Senders,
+    recv: Vec<(usize, Source, UdpSocket)>,
+}
+
+fn bind(addr: SocketAddr, vehicle: usize, link: &'static str) -> Result<UdpSocket, SitlError> {
+    let socket = UdpSocket::bind(addr).map_err(|error| SitlError::Bind {
+        addr,
+        vehicle,
+        link,
+        error,
+    })?;
+    socket.set_nonblocking(true)?;
+    Ok(socket)
 }
 
 fn bind_all(config: &Config, sim: &Sim) -> Result<Sockets, SitlError> {
-    let mut send = Vec::with_capacity(sim.vehicles().len());
-    let mut recv = Vec::with_capacity(sim.vehicles().len() * 2);
+    let n = sim.vehicles().len();
+    let mut links = Vec::with_capacity(n);
+    let mut radio = Vec::with_capacity(n);
+    let mut recv = Vec::with_capacity(n * 4);
     for (index, vehicle) in sim.vehicles().iter().enumerate() {
         let mut pair = Vec::with_capacity(2);
         for kind in LinkKind::ALL {
             let (bind_port, remote_port) = kind.ports(vehicle.id, config.port_offset);
-            let addr = SocketAddr::new(config.bind_address, bind_port);
-            let socket = UdpSocket::bind(addr).map_err(|error| SitlError::Bind {
-                addr,
-                vehicle: index,
-                link: kind.name(),
-                error,
-            })?;
-            socket.set_nonblocking(true)?;
+            let socket = bind(
+                SocketAddr::new(config.bind_address, bind_port),
+                index,
+                kind.name(),
+            )?;
             pair.push(socket.try_clone()?);
-            recv.push((index, kind, socket));
-            tracing::info!(vehicle = index, link = kind.name(), bind = %addr, remote = remote_port, "link up");
+            recv.push((index, Source::Link(kind), socket));
+            tracing::info!(
+                vehicle = index,
+                link = kind.name(),
+                bind = bind_port,
+                remote = remote_port,
+                "link up"
+            );
         }
         let [api, gcs]: [UdpSocket; 2] = pair
             .try_into()
             .map_err(|_| std::io::Error::other("two links per vehicle"))?;
-        send.push([api, gcs]);
+        links.push([api, gcs]);
+        if config.radio.enabled {
+            // vehicle indices are below 200 and the offset below 40000: no overflow
+            let relay_port = config.radio.relay_port + config.port_offset + index as u16;
+            let uav_side = bind(
+                SocketAddr::new(config.bind_address, relay_port),
+                index,
+                "radio",
+            )?;
+            let cp_side = bind(
+                SocketAddr::new(config.bind_address, 0),
+                index,
+                "radio to CP",
+            )?;
+            radio.push([uav_side.try_clone()?, cp_side.try_clone()?]);
+            recv.push((index, Source::RadioUav, uav_side));
+            recv.push((index, Source::RadioCp, cp_side));
+            tracing::info!(vehicle = index, relay = relay_port, cp = %config.radio.cp_address, "radio up");
+        }
     }
+    let send = Senders {
+        links,
+        radio,
+        cp_address: config.radio.cp_address,
+    };
     Ok(Sockets { send, recv })
 }
 
 fn spawn_network(
-    recv: Vec<(usize, LinkKind, UdpSocket)>,
+    recv: Vec<(usize, Source, UdpSocket)>,
     tx: SyncSender<Inbound>,
     stop: Arc<AtomicBool>,
     dropped: Arc<AtomicU64>,
@@ -117,13 +177,9 @@ fn spawn_network(
         .name("sitl-net".into())
         .spawn(move || {
             runtime.block_on(async move {
-                for (vehicle, link, socket) in recv {
+                for (vehicle, source, socket) in recv {
                     let Ok(socket) = tokio::net::UdpSocket::from_std(socket) else {
-                        tracing::error!(
-                            vehicle,
-                            link = link.name(),
-                            "socket cannot join the runtime"
-                        );
+                        tracing::error!(vehicle, ?source, "socket cannot join the runtime");
                         continue;
                     };
                     let (tx, dropped) = (tx.clone(), dropped.clone());
@@ -136,7 +192,7 @@ fn spawn_network(
                             };
                             let packet = Inbound {
                                 vehicle,
-                                link,
+                                source,
                                 from,
                                 bytes: buf[..n].to_vec(),
                             };
@@ -188,35 +244,38 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>) -> Result<RunSummary, SitlErr
 fn simulate(
     sim: &mut Sim,
     speed: f64,
-    send: &[[UdpSocket; 2]],
+    send: &Senders,
     rx: &Receiver<Inbound>,
     stop: &AtomicBool,
     dropped: &AtomicU64,
 ) -> RunSummary {
     let start = Instant::now();
-    let mut out: Vec<Send> = Vec::new();
+    let mut out: Vec<Emit> = Vec::new();
     let (mut received, mut send_failures) = (0u64, 0u64);
     let mut behind_warned = false;
+    // where each vehicle's onboard talks to the radio from: its downlink goes back there
+    let mut onboard_addr: Vec<Option<SocketAddr>> = vec![None; send.radio.len()];
     while !stop.load(Ordering::Relaxed) {
         while let Ok(packet) = rx.try_recv() {
             received += 1;
-            sim.receive(
-                packet.vehicle,
-                packet.link,
-                packet.from,
-                &packet.bytes,
-                &mut out,
-            );
+            match packet.source {
+                Source::Link(kind) => {
+                    sim.receive(packet.vehicle, kind, packet.from, &packet.bytes, &mut out)
+                }
+                Source::RadioUav => {
+                    if let Some(slot) = onboard_addr.get_mut(packet.vehicle) {
+                        *slot = Some(packet.from);
+                    }
+                    sim.radio_in(packet.vehicle, Direction::Up, packet.bytes);
+                }
+                Source::RadioCp => sim.radio_in(packet.vehicle, Direction::Down, packet.bytes),
+            }
         }
         for _ in 0..CHUNK_TICKS {
             sim.step(&mut out);
         }
-        for s in out.drain(..) {
-            let socket = &send[s.vehicle][match s.datagram.link {
-                LinkKind::Api => 0,
-                LinkKind::Gcs => 1,
-            }];
-            if socket.send_to(&s.datagram.bytes, s.datagram.to).is_err() {
+        for emit in out.drain(..) {
+            if !deliver(send, &onboard_addr, &emit) {
                 send_failures += 1;
             }
         }
@@ -235,5 +294,29 @@ fn simulate(
         inbound_dropped: dropped.load(Ordering::Relaxed),
         send_failures,
         contacts: sim.contacts(),
+    }
+}
+
+/// Sends one datagram from the right socket; `false` if it could not go (unknown onboard, full buffer).
+fn deliver(send: &Senders, onboard_addr: &[Option<SocketAddr>], emit: &Emit) -> bool {
+    match emit {
+        Emit::Link { vehicle, datagram } => {
+            let index = match datagram.link {
+                LinkKind::Api => 0,
+                LinkKind::Gcs => 1,
+            };
+            send.links[*vehicle][index]
+                .send_to(&datagram.bytes, datagram.to)
+                .is_ok()
+        }
+        Emit::Radio(r) => match r.direction {
+            Direction::Up => send.radio[r.vehicle][1]
+                .send_to(&r.bytes, send.cp_address)
+                .is_ok(),
+            Direction::Down => match onboard_addr.get(r.vehicle).copied().flatten() {
+                Some(to) => send.radio[r.vehicle][0].send_to(&r.bytes, to).is_ok(),
+                None => false,
+            },
+        },
     }
 }

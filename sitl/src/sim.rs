@@ -15,21 +15,32 @@ use crate::control::MixerError;
 use crate::dynamics::Quadrotor;
 use crate::endpoint::links::LinkKind;
 use crate::endpoint::{Outgoing, VehicleEndpoint};
+use crate::radio::{Radio, Relayed};
 use crate::vehicle::Vehicle;
+use msg::link::{Direction, NoOcclusion, Occlusion};
 
 /// Centres closer than this are a contact, m (two Iris frames of about 0.5 m span).
 pub const CONTACT_DISTANCE_M: f64 = 0.5;
 /// Contacts are checked every this many physics ticks.
 const CONTACT_CHECK_TICKS: u64 = 20;
 
-/// A datagram for the runtime to send, with the vehicle whose socket sends it.
+/// A datagram for the runtime to send.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Send {
-    /// Vehicle index.
-    pub vehicle: usize,
-    /// The datagram.
-    pub datagram: Outgoing,
+pub enum Emit {
+    /// From a vehicle's MAVLink link.
+    Link {
+        /// Vehicle index.
+        vehicle: usize,
+        /// The datagram and where it goes.
+        datagram: Outgoing,
+    },
+    /// Relayed by the radio: up to the CP, or down to the vehicle's onboard.
+    Radio(Relayed),
 }
+
+/// The shadow-zone test the radio runs on true positions (the world's buildings).
+pub trait ShadowTest: Occlusion + std::fmt::Debug + std::marker::Send {}
+impl<T: Occlusion + std::fmt::Debug + std::marker::Send> ShadowTest for T {}
 
 /// The simulation; see the module doc.
 #[derive(Debug)]
@@ -43,6 +54,9 @@ pub struct Sim {
     in_contact: HashSet<(usize, usize)>,
     contacts: u64,
     scratch: Vec<Outgoing>,
+    radio: Option<Radio>,
+    occlusion: Box<dyn ShadowTest>,
+    relayed: Vec<Relayed>,
 }
 
 impl Sim {
@@ -70,6 +84,12 @@ impl Sim {
             in_contact: HashSet::new(),
             contacts: 0,
             scratch: Vec::new(),
+            radio: config
+                .radio
+                .enabled
+                .then(|| Radio::new(&config.radio, config.vehicles, [0.0, 0.0])),
+            occlusion: Box::new(NoOcclusion),
+            relayed: Vec::new(),
         })
     }
 
@@ -105,7 +125,7 @@ impl Sim {
         link: LinkKind,
         from: SocketAddr,
         datagram: &[u8],
-        out: &mut Vec<Send>,
+        out: &mut Vec<Emit>,
     ) {
         let (Some(v), Some(e)) = (
             self.vehicles.get_mut(vehicle),
@@ -118,12 +138,38 @@ impl Sim {
         out.extend(
             self.scratch
                 .drain(..)
-                .map(|datagram| Send { vehicle, datagram }),
+                .map(|datagram| Emit::Link { vehicle, datagram }),
         );
     }
 
-    /// One physics tick of every vehicle; then due telemetry. Returns nothing; fills `out`.
-    pub fn step(&mut self, out: &mut Vec<Send>) {
+    /// A datagram for the radio: from `vehicle`'s onboard (`Up`) or from the CP to it (`Down`).
+    pub fn radio_in(&mut self, vehicle: usize, direction: Direction, bytes: Vec<u8>) {
+        let Some(v) = self.vehicles.get(vehicle) else {
+            return;
+        };
+        let p = v.state.position_ned_m;
+        if let Some(radio) = &mut self.radio {
+            radio.send(
+                vehicle,
+                direction,
+                self.now,
+                bytes,
+                [p.x, p.y],
+                self.occlusion.as_ref(),
+            );
+        }
+    }
+
+    /// The radio's counters of `vehicle`'s link (uplink, downlink), if the radio is on.
+    pub fn radio_stats(
+        &self,
+        vehicle: usize,
+    ) -> Option<(msg::link::ChannelStats, msg::link::ChannelStats)> {
+        self.radio.as_ref().and_then(|r| r.stats(vehicle))
+    }
+
+    /// One physics tick of every vehicle; then due telemetry and relayed datagrams, into `out`.
+    pub fn step(&mut self, out: &mut Vec<Emit>) {
         self.now += self.dt;
         self.ticks += 1;
         for v in &mut self.vehicles {
@@ -143,12 +189,33 @@ impl Sim {
             out.extend(
                 self.scratch
                     .drain(..)
-                    .map(|datagram| Send { vehicle, datagram }),
+                    .map(|datagram| Emit::Link { vehicle, datagram }),
             );
+        }
+        self.step_radio(out);
+    }
+
+    fn step_radio(&mut self, out: &mut Vec<Emit>) {
+        let Some(radio) = &mut self.radio else { return };
+        radio.drain_due(self.now, &mut self.relayed);
+        out.extend(self.relayed.drain(..).map(Emit::Radio));
+        match radio.stats_due(self.now) {
+            Ok(stats) => {
+                for (vehicle, message) in stats {
+                    self.scratch.clear();
+                    self.endpoints[vehicle].send_on(LinkKind::Api, &message, &mut self.scratch);
+                    out.extend(
+                        self.scratch
+                            .drain(..)
+                            .map(|datagram| Emit::Link { vehicle, datagram }),
+                    );
+                }
+            }
+            Err(err) => tracing::error!(%err, "link statistics not publishable"),
         }
     }
 
-    fn check_contacts(&mut self, out: &mut Vec<Send>) {
+    fn check_contacts(&mut self, out: &mut Vec<Emit>) {
         let n = self.vehicles.len();
         for i in 0..n {
             for j in i + 1..n {
@@ -167,7 +234,7 @@ impl Sim {
                         });
                         self.scratch.clear();
                         self.endpoints[me].broadcast(&message, &mut self.scratch);
-                        out.extend(self.scratch.drain(..).map(|datagram| Send {
+                        out.extend(self.scratch.drain(..).map(|datagram| Emit::Link {
                             vehicle: me,
                             datagram,
                         }));

@@ -150,6 +150,11 @@ impl VehicleEndpoint {
         }
     }
 
+    /// Sends `message` on link `kind` to everyone it serves.
+    pub fn send_on(&mut self, kind: LinkKind, message: &MavMessage, out: &mut Vec<Outgoing>) {
+        self.link_mut(kind).broadcast(message, out);
+    }
+
     /// Sends `message` on both links to everyone they serve.
     pub fn broadcast(&mut self, message: &MavMessage, out: &mut Vec<Outgoing>) {
         for link in &mut self.links {
