@@ -8,9 +8,11 @@
 //!   of measured against configured loss, loss-run lengths, latency, duplicates and reordering.
 //! - [`bench`]: `lab bench`, throughput benchmarks (the quadrotor physics + PX4 cascade against
 //!   a NumPy baseline of the same model), as a table or one JSON object.
+//! - [`plot`]: PNG line charts (with spread bands) in the vendored DejaVu Sans font.
 //!
 //! Training, evaluation, experiments and the swarm launcher arrive with their issues.
 
 pub mod bench;
 pub mod config;
 pub mod link_check;
+pub mod plot;
