@@ -9,6 +9,7 @@
 //! - [`bench`]: `lab bench`, throughput benchmarks (the quadrotor physics + PX4 cascade against
 //!   a NumPy baseline of the same model), as a table or one JSON object.
 //! - [`plot`]: PNG line charts (with spread bands) in the vendored DejaVu Sans font.
+//! - [`render`]: a PNG of one episode (area, buildings, shadow zones, CP, trajectories, victims).
 //!
 //! Training, evaluation, experiments and the swarm launcher arrive with their issues.
 
@@ -16,3 +17,4 @@ pub mod bench;
 pub mod config;
 pub mod link_check;
 pub mod plot;
+pub mod render;
