@@ -149,11 +149,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_config_equals_the_defaults() {
+    fn embedded_config_equals_the_defaults_but_for_the_radio_loss() {
+        let mut embedded = Config::embedded().unwrap();
+        // the shipped radio models the paper's p = 0.3 (off until enabled); the code default is lossless
         assert_eq!(
-            Config::embedded().unwrap(),
-            RawConfig::default().validate().unwrap()
+            embedded.radio.link,
+            msg::link::LinkConfig {
+                uplink: msg::link::ChannelConfig {
+                    latency: std::time::Duration::from_millis(20),
+                    jitter: std::time::Duration::from_millis(5),
+                    ..msg::link::ChannelConfig::bernoulli(0.3)
+                },
+                downlink: msg::link::ChannelConfig {
+                    latency: std::time::Duration::from_millis(20),
+                    jitter: std::time::Duration::from_millis(5),
+                    ..msg::link::ChannelConfig::bernoulli(0.3)
+                },
+            }
         );
+        let defaults = RawConfig::default().validate().unwrap();
+        embedded.radio.link = defaults.radio.link;
+        assert_eq!(embedded, defaults);
     }
 
     #[test]

@@ -216,8 +216,10 @@ mod tests {
     }
 
     fn config(p: f64, shadow: bool) -> RadioConfig {
-        let mut raw = RawRadioConfig::default();
-        raw.shadow_zones = shadow;
+        let raw = RawRadioConfig {
+            shadow_zones: shadow,
+            ..RawRadioConfig::default()
+        };
         let mut c = raw.validate().unwrap();
         c.link = LinkConfig::bernoulli(p);
         c

@@ -15,7 +15,10 @@ fn free_offset() -> u16 {
     for attempt in 0..500u64 {
         let offset = 1000 + ((seed + attempt * 131) % 3900) as u16 * 10;
         let ports = [14580, 18570, 14540, 14550].map(|p| p + offset);
-        if ports.iter().all(|&p| UdpSocket::bind(("0.0.0.0", p)).is_ok()) {
+        if ports
+            .iter()
+            .all(|&p| UdpSocket::bind(("0.0.0.0", p)).is_ok())
+        {
             return offset;
         }
     }
@@ -31,11 +34,17 @@ impl Drop for Sitl {
     }
 }
 
-fn recv_until(socket: &UdpSocket, deadline: Instant, mut want: impl FnMut(&MavMessage) -> bool) -> Option<MavMessage> {
+fn recv_until(
+    socket: &UdpSocket,
+    deadline: Instant,
+    mut want: impl FnMut(&MavMessage) -> bool,
+) -> Option<MavMessage> {
     let mut decoder = Decoder::new();
     let mut buf = [0u8; 2048];
     while Instant::now() < deadline {
-        let Ok(n) = socket.recv(&mut buf) else { continue };
+        let Ok(n) = socket.recv(&mut buf) else {
+            continue;
+        };
         for frame in decoder.decode(&buf[..n]).flatten() {
             if want(&frame.message) {
                 return Some(frame.message);
@@ -56,7 +65,9 @@ fn answers_arms_and_stops_cleanly_on_sigterm() {
         .expect("sitl starts");
     let mut sitl = Sitl(child);
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    socket.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
     socket.connect(("127.0.0.1", 14580 + offset)).unwrap();
     let mut gcs = Encoder::new(245, 190);
 
@@ -69,7 +80,9 @@ fn answers_arms_and_stops_cleanly_on_sigterm() {
             matches!(m, MavMessage::HEARTBEAT(_))
         });
     }
-    let Some(MavMessage::HEARTBEAT(hb)) = heard else { panic!("no heartbeat") };
+    let Some(MavMessage::HEARTBEAT(hb)) = heard else {
+        panic!("no heartbeat")
+    };
     assert_eq!(hb.custom_mode, 50_593_792, "boots in AUTO.LOITER");
 
     // Arm once the simulated GPS has its fix (1 s simulated).
@@ -92,7 +105,13 @@ fn answers_arms_and_stops_cleanly_on_sigterm() {
     assert!(accepted, "arming accepted");
 
     let pid = sitl.0.id().to_string();
-    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
     let deadline = Instant::now() + Duration::from_secs(10);
     let status = loop {
         if let Some(status) = sitl.0.try_wait().unwrap() {

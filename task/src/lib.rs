@@ -1,8 +1,48 @@
-//! The search task shared by every process: the area grid and explored map, the observation
-//! layout and its builder, action scaling, reward terms and metrics. Pure: no I/O.
+//! The search task every process shares: the area grid and explored maps, the observation
+//! layout and its builder, action scaling, reward terms and metrics. Pure: no I/O, no clocks,
+//! no randomness (the simulator that needs dice is `sitl::world`, above this crate).
 //!
 //! # Layout
 //!
-//! Empty for now: the world/task issue fills it. The wire form of the observation (layout
-//! version 1, packed grid) is already fixed in `msg` (`msg::onboard_to_ground::Observation`,
-//! `msg::grid::PackedGrid`); this crate will build it from the world and the UAV's own map.
+//! - [`grid`]: [`GridSpec`] (area geometry, NED metres <-> [`Cell`] (row = north index, col =
+//!   east index)), [`CellKind`] and the static map [`GridMap`].
+//! - [`bits`]: [`bits::BitGrid`] and [`bits::PaddedBits`] (an area plane in a margin of
+//!   "outside"), the bit planes every map is stored in.
+//! - [`explored`]: [`ExploredMap`], one per UAV (its own map) and one for the team.
+//! - [`sensor`]: [`EgoReading`], the world-aligned sensor reading (obstacles, other vehicles)
+//!   that the simulator produces and `HMAAC_EGO_GRID` carries.
+//! - [`observation`]: **the observation layout, documented there and only there**, and
+//!   [`ObservationBuilder`], which makes the flat vector and the `HMAAC_OBSERVATION` wire form
+//!   from position, heading, reading and own map.
+//! - [`action`]: [`ActionScaler`], `a in [-1, 1]^3` -> [`VelocitySetpoint`] (world or body frame,
+//!   clamped, NaN counted).
+//! - [`reward`]: the paper's reward, [`reward::reward`] over [`RewardCounts`] with
+//!   [`RewardWeights`].
+//! - [`metrics`]: [`UavStep`] (one UAV's step, convertible to `HMAAC_STEP_RESULT`),
+//!   [`StepMetrics`], [`LinkCounts`], [`EpisodeMetrics`].
+//! - [`config`]: the `[task]` table, [`RawTaskConfig`] -> [`TaskConfig`].
+//!
+//! Data flows: the simulator (or the real vehicle's sensors) gives an [`EgoReading`] and a
+//! pose; the UAV keeps its own [`ExploredMap`] from the footprint centres it is told;
+//! [`ObservationBuilder`] turns those into `o_i`; the actor's `a_i` goes through
+//! [`ActionScaler`] to the autopilot; the simulator scores the step with [`reward::reward`]
+//! and reports a [`UavStep`].
+
+pub mod action;
+pub mod bits;
+pub mod config;
+pub mod explored;
+pub mod grid;
+pub mod metrics;
+pub mod observation;
+pub mod reward;
+pub mod sensor;
+
+pub use action::{ActionCounters, ActionScaler, ScaledAction, VelocitySetpoint};
+pub use config::{Frame, GridChannels, RawTaskConfig, TaskConfig};
+pub use explored::ExploredMap;
+pub use grid::{Cell, CellKind, GridMap, GridSpec};
+pub use metrics::{EpisodeMetrics, LinkCounts, StepMetrics, UavStep};
+pub use observation::{ObservationBuilder, ObservationInput, ObservationLayout};
+pub use reward::{RewardCounts, RewardTerms, RewardWeights};
+pub use sensor::EgoReading;

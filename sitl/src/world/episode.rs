@@ -1,0 +1,514 @@
+//! [`World`]: one search episode, its vehicles, and the rules that score each step.
+//!
+//! # One step
+//!
+//! [`World::step`] (kinematic model, the lab's default) and [`World::evaluate_step`] (external
+//! motion: the sitl's quadrotor physics sets each pose with [`World::set_vehicle_pose`] first)
+//! apply the same rules, in this order, to the poses at the end of the decision period:
+//!
+//! 1. **Explore.** Each UAV, in index order, marks its camera footprint (the
+//!    `(2r + 1)^2` cells around the cell below it) in its own map and in the team map; cells new
+//!    to the team are its `cells_new`. Two UAVs over the same new cell in one step: the lower
+//!    index gets it.
+//! 2. **Detect.** Its detector looks at each footprint cell (one draw each, see
+//!    [`super::victims`]); a report of a true victim the team has not found is a new victim.
+//! 3. **Collide.** UAV-obstacle: the segment from its pose at the previous evaluation to its
+//!    pose now enters an obstacle or building cell. UAV-UAV: another UAV within the collision
+//!    radius now (see [`super::collisions`]).
+//! 4. **Reward.** [`task::reward::reward`] with the task's weights over those counts.
+//! 5. **Horizon.** The step count goes up; the episode is done at the horizon.
+//!
+//! Then, in [`World::step`] only, the **collision response**: a UAV that collided (either kind)
+//! is put back where it started the step and stopped (velocity zero, heading kept). So in the
+//! kinematic model a UAV never rests inside an obstacle, every obstacle collision is a fresh
+//! attempt to enter one, and a pair that touched is apart again unless both started the step
+//! in contact. The footprint it explored and the victims it saw on the way are kept: the camera
+//! saw them before the crash, and the paper's example (a new cell and a collision in one step,
+//! -99) needs exactly that. With external motion the caller decides what a crash does to its
+//! vehicle; the world only counts.
+//!
+//! Finally the sensor readings are taken at the final poses, so [`World::observation_input`]
+//! describes the state the next action is chosen in.
+//!
+//! # Allocation
+//!
+//! `new` and `reset` allocate (the layout, the maps). `step`, `evaluate_step`,
+//! `set_vehicle_pose` and the accessors do not: every per-step buffer lives in the world and is
+//! overwritten.
+
+use msg::config::InvalidValue;
+use msg::link::Occlusion;
+use task::action::VelocitySetpoint;
+use task::config::TaskConfig;
+use task::explored::ExploredMap;
+use task::grid::{Cell, GridMap, GridSpec, footprint_cells};
+use task::metrics::{StepMetrics, UavStep};
+use task::observation::ObservationInput;
+use task::reward::reward;
+use task::sensor::EgoReading;
+
+use super::collisions::{enters_blocked_between, for_each_contact};
+use super::config::WorldConfig;
+use super::layout::{Layout, LayoutError, generate};
+use super::motion::{KinematicModel, VehicleState, wrap_pi};
+use super::seeds::EpisodeSeed;
+use super::shadow::BuildingOcclusion;
+use super::victims::{Detector, Victims};
+
+/// Why the world refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorldError {
+    /// The vehicle count is outside `1..=200`.
+    #[error("{0} vehicles; a world holds 1..=200")]
+    Vehicles(usize),
+    /// The world and task configs contradict each other.
+    #[error("world config: {0}")]
+    Config(InvalidValue),
+    /// The layout could not be generated.
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    /// `step` got a setpoint count different from the vehicle count.
+    #[error("{got} setpoints for {expected} vehicles")]
+    SetpointCount {
+        /// Vehicles in the world.
+        expected: usize,
+        /// Setpoints given.
+        got: usize,
+    },
+    /// There is no such vehicle.
+    #[error("vehicle {index} does not exist ({vehicles} vehicles)")]
+    NoSuchVehicle {
+        /// The index asked for.
+        index: usize,
+        /// Vehicles in the world.
+        vehicles: usize,
+    },
+    /// A pose with NaN or an infinity.
+    #[error("vehicle {0}: non-finite pose")]
+    NonFinitePose(usize),
+    /// The horizon was reached; `reset` starts a new episode.
+    #[error("the episode is over (horizon {0} steps); reset the world")]
+    EpisodeOver(u32),
+}
+
+/// What one step did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepOutcome {
+    /// Steps done in the episode, this one included.
+    pub step: u32,
+    /// The horizon was reached with this step.
+    pub done: bool,
+    /// Per vehicle, by index.
+    pub uavs: Vec<UavStep>,
+    /// The team.
+    pub team: StepMetrics,
+}
+
+/// A search episode: layout, victims, vehicles, explored maps, sensor readings.
+#[derive(Debug, Clone)]
+pub struct World {
+    config: WorldConfig,
+    task: TaskConfig,
+    model: KinematicModel,
+    seed: EpisodeSeed,
+    layout: Layout,
+    occlusion: BuildingOcclusion,
+    victims: Victims,
+    detector: Detector,
+    vehicles: Vec<VehicleState>,
+    /// Positions at the last evaluation: where this step's obstacle segments start, and where
+    /// a colliding UAV is put back.
+    evaluated_ne_m: Vec<[f64; 2]>,
+    own_maps: Vec<ExploredMap>,
+    team_map: ExploredMap,
+    readings: Vec<EgoReading>,
+    /// The cell of each `evaluated_ne_m` (refreshed by `sense`, which runs whenever those
+    /// change): where this step's obstacle segments start.
+    cells: Vec<Cell>,
+    outcome: StepOutcome,
+    steps: u32,
+}
+
+/// The start cells are a cell apart, so the collision radius must be below a cell.
+fn check_collision_radius(config: &WorldConfig, spec: &GridSpec) -> Result<(), WorldError> {
+    if config.collision_radius_m < spec.cell_m() {
+        Ok(())
+    } else {
+        Err(WorldError::Config(InvalidValue::new(
+            "world.collision_radius_m",
+            config.collision_radius_m,
+            format!(
+                "0 ..< task.area.cell_m = {} (the starts are a cell apart)",
+                spec.cell_m()
+            ),
+        )))
+    }
+}
+
+impl World {
+    /// A world of `vehicles` UAVs (`1..=200`) on the layout of `seed`, at their start cells,
+    /// at rest, heading north.
+    pub fn new(
+        config: &WorldConfig,
+        task: &TaskConfig,
+        vehicles: usize,
+        seed: EpisodeSeed,
+    ) -> Result<Self, WorldError> {
+        if !(1..=msg::ids::MAX_VEHICLES).contains(&vehicles) {
+            return Err(WorldError::Vehicles(vehicles));
+        }
+        let spec = task.area;
+        check_collision_radius(config, &spec)?;
+        let layout = generate(config, &spec, vehicles, seed.layout)?;
+        Self::with_layout(config, task, layout, seed.noise)
+    }
+
+    /// A world on a given layout (a hand-built scenario, or one generated elsewhere), one
+    /// vehicle per start cell, detector noise stream `noise`. [`Self::reset`] later draws layouts
+    /// from seeds again.
+    pub fn with_layout(
+        config: &WorldConfig,
+        task: &TaskConfig,
+        layout: Layout,
+        noise: u64,
+    ) -> Result<Self, WorldError> {
+        let vehicles = layout.starts.len();
+        if !(1..=msg::ids::MAX_VEHICLES).contains(&vehicles) {
+            return Err(WorldError::Vehicles(vehicles));
+        }
+        if layout.map.spec() != &task.area {
+            return Err(WorldError::Config(InvalidValue::new(
+                "task.area",
+                format!("{:?}", task.area),
+                format!("the layout's area {:?}", layout.map.spec()),
+            )));
+        }
+        check_collision_radius(config, &task.area)?;
+        let spec = task.area;
+        let seed = EpisodeSeed::new(layout.seed, noise);
+        let side = task.observation.reading_side();
+        let empty_reading = EgoReading::empty(side, Cell::default()).ok_or_else(|| {
+            WorldError::Config(InvalidValue::new(
+                "task.observation.grid_side",
+                side,
+                "odd, 1 ..= 21",
+            ))
+        })?;
+        let mut world = Self {
+            config: *config,
+            task: *task,
+            model: KinematicModel::new(config.kinematics, task.episode.decision_period, &spec),
+            seed,
+            occlusion: BuildingOcclusion::from_layout(&layout),
+            victims: Victims::new(&spec, &layout.victims),
+            detector: Detector::new(config.detector, seed.detector_rng()),
+            layout,
+            vehicles: vec![VehicleState::default(); vehicles],
+            evaluated_ne_m: vec![[0.0; 2]; vehicles],
+            own_maps: vec![ExploredMap::new(&spec); vehicles],
+            team_map: ExploredMap::new(&spec),
+            readings: vec![empty_reading; vehicles],
+            cells: vec![Cell::default(); vehicles],
+            outcome: StepOutcome {
+                uavs: vec![UavStep::default(); vehicles],
+                ..StepOutcome::default()
+            },
+            steps: 0,
+        };
+        world.place_at_starts();
+        Ok(world)
+    }
+
+    /// A new episode on the layout of `seed` (same vehicle count and configs).
+    pub fn reset(&mut self, seed: EpisodeSeed) -> Result<(), WorldError> {
+        let spec = self.task.area;
+        let layout = generate(&self.config, &spec, self.vehicles.len(), seed.layout)?;
+        self.seed = seed;
+        self.occlusion = BuildingOcclusion::from_layout(&layout);
+        self.victims = Victims::new(&spec, &layout.victims);
+        self.detector = Detector::new(self.config.detector, seed.detector_rng());
+        self.layout = layout;
+        for map in &mut self.own_maps {
+            map.clear();
+        }
+        self.team_map.clear();
+        self.place_at_starts();
+        Ok(())
+    }
+
+    fn place_at_starts(&mut self) {
+        for (i, v) in self.vehicles.iter_mut().enumerate() {
+            let start = self.layout.start_position(i).unwrap_or_default();
+            *v = VehicleState::at_rest(start, 0.0);
+            self.evaluated_ne_m[i] = start;
+        }
+        self.steps = 0;
+        let n = self.vehicles.len();
+        self.outcome.step = 0;
+        self.outcome.done = false;
+        self.outcome.team = StepMetrics::default();
+        self.outcome.uavs.clear();
+        self.outcome.uavs.resize(n, UavStep::default());
+        self.sense();
+    }
+
+    /// Advances every vehicle one decision period with the kinematic model towards its
+    /// setpoint (`setpoints[i]` for vehicle `i`, NED), then scores the step and applies the
+    /// collision response (see the [module docs](self)).
+    pub fn step(&mut self, setpoints: &[VelocitySetpoint]) -> Result<&StepOutcome, WorldError> {
+        self.check_running()?;
+        if setpoints.len() != self.vehicles.len() {
+            return Err(WorldError::SetpointCount {
+                expected: self.vehicles.len(),
+                got: setpoints.len(),
+            });
+        }
+        for (v, sp) in self.vehicles.iter_mut().zip(setpoints) {
+            self.model.advance(v, sp);
+        }
+        self.score();
+        for (i, u) in self.outcome.uavs.iter().enumerate() {
+            if u.collisions() > 0 {
+                let v = &mut self.vehicles[i];
+                v.position_ne_m = self.evaluated_ne_m[i];
+                v.velocity_ne_m_s = [0.0; 2];
+            }
+        }
+        self.finish();
+        Ok(&self.outcome)
+    }
+
+    /// Moves vehicle `index` to a pose computed elsewhere (the quadrotor physics), keeping its
+    /// velocity field as is. Call it for every vehicle, then [`Self::evaluate_step`].
+    pub fn set_vehicle_pose(
+        &mut self,
+        index: usize,
+        position_ne_m: [f64; 2],
+        heading_rad: f64,
+    ) -> Result<(), WorldError> {
+        let vehicles = self.vehicles.len();
+        let v = self
+            .vehicles
+            .get_mut(index)
+            .ok_or(WorldError::NoSuchVehicle { index, vehicles })?;
+        if !(position_ne_m.iter().all(|x| x.is_finite()) && heading_rad.is_finite()) {
+            return Err(WorldError::NonFinitePose(index));
+        }
+        v.position_ne_m = position_ne_m;
+        v.heading_rad = wrap_pi(heading_rad);
+        Ok(())
+    }
+
+    /// Scores the step that ended at the current poses (set by [`Self::set_vehicle_pose`])
+    /// with the same rules as [`Self::step`], without moving anything.
+    pub fn evaluate_step(&mut self) -> Result<&StepOutcome, WorldError> {
+        self.check_running()?;
+        self.score();
+        self.finish();
+        Ok(&self.outcome)
+    }
+
+    fn check_running(&self) -> Result<(), WorldError> {
+        let horizon = self.task.episode.horizon_steps;
+        if self.steps >= horizon {
+            Err(WorldError::EpisodeOver(horizon))
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Rules 1-5 of the module docs, on the current poses.
+    fn score(&mut self) {
+        let spec = self.task.area;
+        let radius = self.task.footprint_radius_cells;
+        let mut team = StepMetrics::default();
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let position = v.position_ne_m;
+            let cell = spec.cell_unbounded(position);
+            let mut u = UavStep {
+                cell,
+                ..UavStep::default()
+            };
+            let own = &mut self.own_maps[i];
+            for c in footprint_cells(cell, radius) {
+                own.mark(c);
+                u.cells_new += u32::from(self.team_map.mark(c));
+                let victim = self.victims.at(c);
+                let looked_at = spec.contains_cell(c).then_some(victim.is_some());
+                if self.detector.looks(looked_at) {
+                    u.detections += 1;
+                    match victim {
+                        Some(k) => u.victims_new += u32::from(self.victims.mark_found(k)),
+                        None => u.false_alarms += 1,
+                    }
+                }
+            }
+            let from = self.evaluated_ne_m[i];
+            if enters_blocked_between(&self.layout.map, from, position, self.cells[i], cell) {
+                u.collisions_obstacle = 1;
+            }
+            team.cells_new += u.cells_new;
+            team.victims_new += u.victims_new;
+            team.detections += u.detections;
+            team.false_alarms += u.false_alarms;
+            team.collisions_obstacle += u.collisions_obstacle;
+            self.outcome.uavs[i] = u;
+        }
+        let uavs = &mut self.outcome.uavs;
+        team.collisions_uav =
+            for_each_contact(&self.vehicles, self.config.collision_radius_m, |i, j| {
+                uavs[i].collisions_uav += 1;
+                uavs[j].collisions_uav += 1;
+            });
+        let weights = self.task.reward;
+        for u in uavs.iter_mut() {
+            u.terms = reward(&weights, &u.reward_counts());
+            team.reward += f64::from(u.terms.total());
+        }
+        self.steps += 1;
+        team.step = self.steps;
+        team.cells_explored = self.team_map.count();
+        team.victims_found = self.victims.found_count();
+        self.outcome.step = self.steps;
+        self.outcome.done = self.steps >= self.task.episode.horizon_steps;
+        self.outcome.team = team;
+    }
+
+    /// After the response: remember the poses and take the sensor readings there.
+    fn finish(&mut self) {
+        for (e, v) in self.evaluated_ne_m.iter_mut().zip(&self.vehicles) {
+            *e = v.position_ne_m;
+        }
+        self.sense();
+    }
+
+    /// The readings at the current poses: obstacles from the map, other vehicles whose cell is
+    /// within the sensing range (Chebyshev, cells) of this one's.
+    fn sense(&mut self) {
+        let spec = self.task.area;
+        let range = u32::from(self.task.observation.vehicle_range_cells);
+        let map = &self.layout.map;
+        for (cell, v) in self.cells.iter_mut().zip(&self.vehicles) {
+            *cell = spec.cell_unbounded(v.position_ne_m);
+        }
+        for (i, reading) in self.readings.iter_mut().enumerate() {
+            let center = self.cells[i];
+            reading.resense(map, center);
+            for (j, &cell) in self.cells.iter().enumerate() {
+                if j != i && cell.chebyshev(center) <= range {
+                    reading.mark_vehicle(cell);
+                }
+            }
+        }
+    }
+
+    /// The world config.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// The task config.
+    pub fn task(&self) -> &TaskConfig {
+        &self.task
+    }
+
+    /// The seed of this episode.
+    pub fn seed(&self) -> EpisodeSeed {
+        self.seed
+    }
+
+    /// The area geometry.
+    pub fn spec(&self) -> &GridSpec {
+        &self.task.area
+    }
+
+    /// The layout (map, buildings, victims, starts, CP).
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The static map.
+    pub fn map(&self) -> &GridMap {
+        &self.layout.map
+    }
+
+    /// The CP position, `[north_m, east_m]`.
+    pub fn cp_ne_m(&self) -> [f64; 2] {
+        self.layout.cp_ne_m
+    }
+
+    /// The shadow-zone predicate for the link model.
+    pub fn occlusion(&self) -> &BuildingOcclusion {
+        &self.occlusion
+    }
+
+    /// Whether vehicle `index` at its true position cannot reach the CP (shadow zone).
+    pub fn is_shadowed(&self, index: usize) -> bool {
+        self.vehicles.get(index).is_some_and(|v| {
+            self.occlusion
+                .is_blocked(v.position_ne_m, self.layout.cp_ne_m)
+        })
+    }
+
+    /// The kinematic model.
+    pub fn model(&self) -> &KinematicModel {
+        &self.model
+    }
+
+    /// Number of vehicles.
+    pub fn vehicle_count(&self) -> usize {
+        self.vehicles.len()
+    }
+
+    /// All vehicle states, by index.
+    pub fn vehicles(&self) -> &[VehicleState] {
+        &self.vehicles
+    }
+
+    /// Victims and which are found.
+    pub fn victims(&self) -> &Victims {
+        &self.victims
+    }
+
+    /// The team's explored map.
+    pub fn team_map(&self) -> &ExploredMap {
+        &self.team_map
+    }
+
+    /// Vehicle `index`'s own explored map.
+    pub fn own_map(&self, index: usize) -> Option<&ExploredMap> {
+        self.own_maps.get(index)
+    }
+
+    /// Vehicle `index`'s sensor reading at its current pose (what `HMAAC_EGO_GRID` carries:
+    /// `reading.to_wire(header)`).
+    pub fn reading(&self, index: usize) -> Option<&EgoReading> {
+        self.readings.get(index)
+    }
+
+    /// Everything vehicle `index`'s observation is built from (true pose, reading, own map).
+    pub fn observation_input(&self, index: usize) -> Option<ObservationInput<'_>> {
+        let v = self.vehicles.get(index)?;
+        Some(ObservationInput {
+            position_ne_m: v.position_ne_m,
+            heading_rad: v.heading_rad,
+            reading: &self.readings[index],
+            own_map: &self.own_maps[index],
+        })
+    }
+
+    /// Steps done in this episode.
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// Whether the horizon has been reached.
+    pub fn is_done(&self) -> bool {
+        self.steps >= self.task.episode.horizon_steps
+    }
+
+    /// The last step's outcome (all zero right after `new` / `reset`).
+    pub fn last_outcome(&self) -> &StepOutcome {
+        &self.outcome
+    }
+}

@@ -1,0 +1,225 @@
+//! Action scaling: the actor's `a in [-1, 1]^3` to a velocity setpoint for the autopilot.
+//!
+//! 1. Each component is sanitised: NaN becomes 0 and is counted ([`ScaledAction::nan_components`]);
+//!    anything outside `[-1, 1]` (infinities included) is clamped and flagged
+//!    ([`ScaledAction::clamped`]).
+//! 2. `a[0], a[1]` times `max_speed_m_s` give the horizontal velocity: `(v_north, v_east)` in the
+//!    world frame, or `(v_forward, v_right)` in the body frame, rotated into NED by the heading
+//!    (`v_north = f cos(psi) - r sin(psi)`, `v_east = f sin(psi) + r cos(psi)`).
+//! 3. The horizontal speed is capped at `max_speed_m_s` (the square of actions maps onto the
+//!    disc of speeds, so a diagonal is no faster than a straight line).
+//! 4. `a[2]` times `max_yaw_rate_rad_s` is the yaw rate (positive turns clockwise seen from
+//!    above, NED yaw).
+
+use crate::config::{ActionConfig, Frame};
+
+/// Dimension of the action.
+pub const ACTION_DIM: usize = 3;
+
+/// A horizontal velocity and yaw-rate setpoint in local NED (what `SET_POSITION_TARGET_LOCAL_NED`
+/// carries, and what the simulated vehicles track).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VelocitySetpoint {
+    /// North velocity, m/s.
+    pub v_north_m_s: f64,
+    /// East velocity, m/s.
+    pub v_east_m_s: f64,
+    /// Yaw rate, rad/s (positive: clockwise seen from above).
+    pub yaw_rate_rad_s: f64,
+}
+
+impl VelocitySetpoint {
+    /// Hover: zero velocity, zero yaw rate.
+    pub const HOLD: VelocitySetpoint = VelocitySetpoint {
+        v_north_m_s: 0.0,
+        v_east_m_s: 0.0,
+        yaw_rate_rad_s: 0.0,
+    };
+
+    /// Horizontal speed, m/s.
+    pub fn speed_m_s(&self) -> f64 {
+        self.v_north_m_s.hypot(self.v_east_m_s)
+    }
+}
+
+/// A scaled action and what had to be fixed on the way.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ScaledAction {
+    /// The setpoint.
+    pub setpoint: VelocitySetpoint,
+    /// Components that were NaN and were replaced by 0.
+    pub nan_components: u8,
+    /// Some component lay outside `[-1, 1]` and was clamped.
+    pub clamped: bool,
+}
+
+/// Running counts of fixed actions (what a process reports as a metric).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ActionCounters {
+    /// Actions scaled.
+    pub actions: u64,
+    /// Actions with at least one NaN component.
+    pub with_nan: u64,
+    /// Actions with at least one component clamped.
+    pub clamped: u64,
+}
+
+impl ActionCounters {
+    /// Counts one scaled action.
+    pub fn record(&mut self, action: &ScaledAction) {
+        self.actions += 1;
+        self.with_nan += u64::from(action.nan_components > 0);
+        self.clamped += u64::from(action.clamped);
+    }
+}
+
+/// Scales actions with the configured limits and frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActionScaler {
+    config: ActionConfig,
+}
+
+impl ActionScaler {
+    /// A scaler for `config`.
+    pub fn new(config: &ActionConfig) -> Self {
+        Self { config: *config }
+    }
+
+    /// The limits and frame.
+    pub fn config(&self) -> &ActionConfig {
+        &self.config
+    }
+
+    /// Scales `action` for a vehicle heading `heading_rad` (used only in the body frame; a
+    /// non-finite heading counts as 0).
+    pub fn scale(&self, action: [f32; ACTION_DIM], heading_rad: f64) -> ScaledAction {
+        let mut nan_components = 0;
+        let mut clamped = false;
+        let a = action.map(|x| {
+            if x.is_nan() {
+                nan_components += 1;
+                0.0
+            } else {
+                clamped |= !(-1.0..=1.0).contains(&x);
+                f64::from(x.clamp(-1.0, 1.0))
+            }
+        });
+        let max_speed = self.config.max_speed_m_s;
+        let (mut v_north, mut v_east) = match self.config.frame {
+            Frame::World => (a[0] * max_speed, a[1] * max_speed),
+            Frame::Body => {
+                let heading = if heading_rad.is_finite() {
+                    heading_rad
+                } else {
+                    0.0
+                };
+                let (sin, cos) = heading.sin_cos();
+                let (forward, right) = (a[0] * max_speed, a[1] * max_speed);
+                (forward * cos - right * sin, forward * sin + right * cos)
+            }
+        };
+        let speed2 = v_north * v_north + v_east * v_east;
+        if speed2 > max_speed * max_speed {
+            let k = max_speed / speed2.sqrt();
+            v_north *= k;
+            v_east *= k;
+        }
+        ScaledAction {
+            setpoint: VelocitySetpoint {
+                v_north_m_s: v_north,
+                v_east_m_s: v_east,
+                yaw_rate_rad_s: a[2] * self.config.max_yaw_rate_rad_s,
+            },
+            nan_components,
+            clamped,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::FRAC_PI_2;
+
+    use super::*;
+
+    fn scaler(frame: Frame) -> ActionScaler {
+        ActionScaler::new(&ActionConfig {
+            frame,
+            max_speed_m_s: 4.0,
+            max_yaw_rate_rad_s: 0.5,
+        })
+    }
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-12
+    }
+
+    #[test]
+    fn unit_actions_map_to_the_limits() {
+        let s = scaler(Frame::World).scale([1.0, 0.0, -1.0], 0.3);
+        assert_eq!(
+            s.setpoint,
+            VelocitySetpoint {
+                v_north_m_s: 4.0,
+                v_east_m_s: 0.0,
+                yaw_rate_rad_s: -0.5
+            }
+        );
+        assert_eq!((s.nan_components, s.clamped), (0, false));
+        let s = scaler(Frame::World).scale([0.25, -0.5, 0.5], 0.0);
+        assert_eq!(s.setpoint.v_north_m_s, 1.0);
+        assert_eq!(s.setpoint.v_east_m_s, -2.0);
+        assert_eq!(s.setpoint.yaw_rate_rad_s, 0.25);
+    }
+
+    #[test]
+    fn out_of_range_is_clamped_and_the_speed_capped() {
+        let s = scaler(Frame::World).scale([3.0, f32::NEG_INFINITY, 2.0], 0.0);
+        assert!(s.clamped);
+        assert_eq!(s.nan_components, 0);
+        assert!(
+            close(s.setpoint.speed_m_s(), 4.0),
+            "diagonal capped at max speed"
+        );
+        assert!(close(s.setpoint.v_north_m_s, 4.0 / 2f64.sqrt()));
+        assert!(close(s.setpoint.v_east_m_s, -4.0 / 2f64.sqrt()));
+        assert_eq!(s.setpoint.yaw_rate_rad_s, 0.5);
+    }
+
+    #[test]
+    fn nan_becomes_zero_and_is_counted() {
+        let s = scaler(Frame::World).scale([f32::NAN, 0.5, f32::NAN], 0.0);
+        assert_eq!(s.nan_components, 2);
+        assert!(!s.clamped);
+        assert_eq!(s.setpoint.v_north_m_s, 0.0);
+        assert_eq!(s.setpoint.v_east_m_s, 2.0);
+        assert_eq!(s.setpoint.yaw_rate_rad_s, 0.0);
+        let mut counters = ActionCounters::default();
+        counters.record(&s);
+        counters.record(&scaler(Frame::World).scale([0.0; 3], 0.0));
+        assert_eq!(
+            counters,
+            ActionCounters {
+                actions: 2,
+                with_nan: 1,
+                clamped: 0
+            }
+        );
+    }
+
+    #[test]
+    fn body_frame_rotates_by_the_heading() {
+        // Facing east, "forward" is east and "right" is south.
+        let s = scaler(Frame::Body).scale([1.0, 0.0, 0.0], FRAC_PI_2);
+        assert!(close(s.setpoint.v_north_m_s, 0.0) && close(s.setpoint.v_east_m_s, 4.0));
+        let s = scaler(Frame::Body).scale([0.0, 1.0, 0.0], FRAC_PI_2);
+        assert!(close(s.setpoint.v_north_m_s, -4.0) && close(s.setpoint.v_east_m_s, 0.0));
+        // Facing north the body frame is the world frame; a NaN heading counts as north.
+        let world = scaler(Frame::World).scale([0.3, -0.7, 0.1], 0.0);
+        assert_eq!(scaler(Frame::Body).scale([0.3, -0.7, 0.1], 0.0), world);
+        assert_eq!(scaler(Frame::Body).scale([0.3, -0.7, 0.1], f64::NAN), world);
+        // The cap holds in any heading.
+        let s = scaler(Frame::Body).scale([1.0, 1.0, 0.0], 0.7);
+        assert!(s.setpoint.speed_m_s() <= 4.0 + 1e-12);
+    }
+}

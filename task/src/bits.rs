@@ -1,0 +1,348 @@
+//! Bit planes over the area, the storage of every map in this crate.
+//!
+//! - [`BitGrid`]: a plain row-major plane. Each row starts on a fresh `u64` word, so a window of
+//!   up to 32 neighbouring cells of one row is one or two word reads and a shift
+//!   ([`BitGrid::window`]); the observation builder reads a 7-cell grid row that way instead of
+//!   cell by cell.
+//! - [`PaddedBits`]: an area plane inside a margin of [`MARGIN`] cells that all hold the
+//!   "outside" value, so an ego window that hangs over the area's edge is still one shift (the
+//!   common case: on the default 20 x 20 area half the cells are within 3 of an edge).
+
+/// Widest window [`BitGrid::window`] returns (bits of a `u32`).
+pub const MAX_WINDOW: u32 = 32;
+
+/// A `rows x cols` plane of bits; cell `(row, col)` is bit `col % 64` of word
+/// `row * words_per_row + col / 64`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BitGrid {
+    rows: u32,
+    cols: u32,
+    words_per_row: usize,
+    words: Vec<u64>,
+}
+
+impl BitGrid {
+    /// An all-zero plane.
+    pub fn new(rows: u32, cols: u32) -> Self {
+        let words_per_row = (cols as usize).div_ceil(64);
+        Self {
+            rows,
+            cols,
+            words_per_row,
+            words: vec![0; rows as usize * words_per_row],
+        }
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> u32 {
+        self.rows
+    }
+
+    /// Number of columns.
+    pub fn cols(&self) -> u32 {
+        self.cols
+    }
+
+    #[inline]
+    fn slot(&self, row: i32, col: i32) -> Option<(usize, u32)> {
+        let inside = row >= 0 && col >= 0 && (row as u32) < self.rows && (col as u32) < self.cols;
+        inside.then(|| {
+            let word = row as usize * self.words_per_row + col as usize / 64;
+            (word, col as u32 % 64)
+        })
+    }
+
+    /// The bit of `(row, col)`; `None` outside the plane.
+    #[inline]
+    pub fn get(&self, row: i32, col: i32) -> Option<bool> {
+        self.slot(row, col)
+            .map(|(w, b)| self.words[w] >> b & 1 == 1)
+    }
+
+    /// Sets `(row, col)` to `value`; returns whether the bit changed (`false` outside).
+    #[inline]
+    pub fn set(&mut self, row: i32, col: i32, value: bool) -> bool {
+        let Some((w, b)) = self.slot(row, col) else {
+            return false;
+        };
+        let before = self.words[w];
+        if value {
+            self.words[w] |= 1 << b;
+        } else {
+            self.words[w] &= !(1 << b);
+        }
+        self.words[w] != before
+    }
+
+    /// Clears every bit.
+    pub fn clear(&mut self) {
+        self.words.fill(0);
+    }
+
+    /// Sets columns `c0..c1` of `row` (clipped to the plane), a word at a time.
+    pub fn fill_range(&mut self, row: u32, c0: u32, c1: u32) {
+        let c1 = c1.min(self.cols);
+        if row >= self.rows || c0 >= c1 {
+            return;
+        }
+        let base = row as usize * self.words_per_row;
+        let mut c = c0;
+        while c < c1 {
+            let (w, b) = ((c / 64) as usize, c % 64);
+            let n = (64 - b).min(c1 - c);
+            let mask = if n == 64 {
+                u64::MAX
+            } else {
+                ((1u64 << n) - 1) << b
+            };
+            self.words[base + w] |= mask;
+            c += n;
+        }
+    }
+
+    /// Number of set bits.
+    pub fn count_ones(&self) -> u32 {
+        self.words.iter().map(|w| w.count_ones()).sum()
+    }
+
+    /// `width` (at most [`MAX_WINDOW`]) cells of row `row` starting at column `col0`: bit `k` of
+    /// the result is cell `(row, col0 + k)`. Cells outside the plane read as `outside`.
+    #[inline]
+    pub fn window(&self, row: i32, col0: i32, width: u32, outside: bool) -> u32 {
+        let width = width.min(MAX_WINDOW);
+        let full = low_mask(width);
+        // Fast path: the whole window inside the row and inside one word.
+        if row >= 0 && (row as u32) < self.rows && col0 >= 0 {
+            let (c, r) = (col0 as u32, row as usize);
+            if c + width <= self.cols && c % 64 + width <= 64 {
+                let word = self.words[r * self.words_per_row + (c / 64) as usize];
+                return (word >> (c % 64)) as u32 & full;
+            }
+        }
+        let fill = if outside { full } else { 0 };
+        if row < 0 || row as u32 >= self.rows || width == 0 {
+            return fill;
+        }
+        // The part of the window that lies inside the row, as columns [lo, hi).
+        let lo = i64::from(col0).max(0);
+        let hi = (i64::from(col0) + i64::from(width)).min(i64::from(self.cols));
+        if lo >= hi {
+            return fill;
+        }
+        let len = (hi - lo) as u32;
+        let row_start = row as usize * self.words_per_row;
+        let word = row_start + lo as usize / 64;
+        let shift = lo as u32 % 64;
+        let low = u128::from(self.words[word]);
+        let high = if word + 1 < row_start + self.words_per_row {
+            u128::from(self.words[word + 1])
+        } else {
+            0
+        };
+        let inside_bits = (((high << 64 | low) >> shift) as u32) & low_mask(len);
+        let offset = (lo - i64::from(col0)) as u32;
+        let inside_mask = low_mask(len) << offset;
+        (inside_bits << offset) | (fill & !inside_mask)
+    }
+}
+
+/// Cells of "outside" kept around a [`PaddedBits`] area: half the largest grid side, so any
+/// ego grid centred on an area cell reads inside the padded plane.
+pub const MARGIN: u32 = msg::grid::MAX_GRID_SIDE as u32 / 2;
+
+/// A `rows x cols` area plane whose cells outside the area read as `outside`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PaddedBits {
+    rows: u32,
+    cols: u32,
+    outside: bool,
+    plane: BitGrid,
+}
+
+impl PaddedBits {
+    /// All area cells 0, everything outside `outside`.
+    pub fn new(rows: u32, cols: u32, outside: bool) -> Self {
+        let mut bits = Self {
+            rows,
+            cols,
+            outside,
+            plane: BitGrid::new(rows + 2 * MARGIN, cols + 2 * MARGIN),
+        };
+        bits.clear();
+        bits
+    }
+
+    /// Area cells back to 0 (the margin keeps `outside`).
+    pub fn clear(&mut self) {
+        self.plane.clear();
+        if self.outside {
+            let (m, r, c) = (MARGIN, self.rows, self.cols);
+            for row in 0..r + 2 * m {
+                if row < m || row >= r + m {
+                    self.plane.fill_range(row, 0, c + 2 * m);
+                } else {
+                    self.plane.fill_range(row, 0, m);
+                    self.plane.fill_range(row, c + m, c + 2 * m);
+                }
+            }
+        }
+    }
+
+    /// Number of area rows.
+    pub fn rows(&self) -> u32 {
+        self.rows
+    }
+
+    /// Number of area columns.
+    pub fn cols(&self) -> u32 {
+        self.cols
+    }
+
+    /// The value cells outside the area read as.
+    pub fn outside(&self) -> bool {
+        self.outside
+    }
+
+    #[inline]
+    fn inside(&self, row: i32, col: i32) -> bool {
+        row >= 0 && col >= 0 && (row as u32) < self.rows && (col as u32) < self.cols
+    }
+
+    /// The bit of area cell `(row, col)`; `outside` off the area.
+    #[inline]
+    pub fn get(&self, row: i32, col: i32) -> bool {
+        if self.inside(row, col) {
+            let m = MARGIN as i32;
+            self.plane.get(row + m, col + m).unwrap_or(self.outside)
+        } else {
+            self.outside
+        }
+    }
+
+    /// The bit of area cell `(row, col)`; `false` off the area (whatever `outside` is).
+    #[inline]
+    pub fn inside_get(&self, row: i32, col: i32) -> bool {
+        self.inside(row, col) && self.get(row, col)
+    }
+
+    /// Sets area cell `(row, col)`; returns whether it changed (`false` off the area).
+    #[inline]
+    pub fn set(&mut self, row: i32, col: i32, value: bool) -> bool {
+        let m = MARGIN as i32;
+        self.inside(row, col) && self.plane.set(row + m, col + m, value)
+    }
+
+    /// `width` (at most 32) cells of area row `row` from column `col0`, bit `k` = column
+    /// `col0 + k`; cells off the area read as `outside`.
+    #[inline]
+    pub fn window(&self, row: i32, col0: i32, width: u32) -> u32 {
+        let m = MARGIN as i32;
+        self.plane.window(
+            row.saturating_add(m),
+            col0.saturating_add(m),
+            width,
+            self.outside,
+        )
+    }
+
+    /// Number of set area cells.
+    pub fn count_inside(&self) -> u32 {
+        let m = MARGIN as i32;
+        (0..self.rows as i32)
+            .map(|r| {
+                (0..self.cols as i32)
+                    .filter(|&c| self.plane.get(r + m, c + m) == Some(true))
+                    .count() as u32
+            })
+            .sum()
+    }
+}
+
+/// The lowest `n` bits set (`n` up to 32).
+#[inline]
+pub(crate) fn low_mask(n: u32) -> u32 {
+    if n >= 32 { u32::MAX } else { (1u32 << n) - 1 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn get_set_and_count() {
+        let mut g = BitGrid::new(3, 70);
+        assert!(g.set(1, 65, true));
+        assert!(!g.set(1, 65, true), "already set");
+        assert!(!g.set(3, 0, true), "outside");
+        assert!(!g.set(0, -1, true), "outside");
+        assert_eq!(g.get(1, 65), Some(true));
+        assert_eq!(g.get(1, 64), Some(false));
+        assert_eq!(g.get(-1, 0), None);
+        assert_eq!(g.count_ones(), 1);
+        g.clear();
+        assert_eq!(g.count_ones(), 0);
+    }
+
+    #[test]
+    fn windows_match_cell_reads_across_words_and_edges() {
+        let mut g = BitGrid::new(4, 100);
+        for col in (0..100).step_by(3) {
+            g.set(2, col, true);
+        }
+        g.set(2, 63, true);
+        g.set(2, 64, true);
+        for col0 in -40..110 {
+            for width in [1, 7, 21, 32] {
+                for outside in [false, true] {
+                    let w = g.window(2, col0, width, outside);
+                    for k in 0..width {
+                        let expect = g.get(2, col0 + k as i32).unwrap_or(outside);
+                        assert_eq!(w >> k & 1 == 1, expect, "col0 {col0} width {width} k {k}");
+                    }
+                    assert_eq!(w & !low_mask(width), 0);
+                }
+            }
+        }
+        assert_eq!(g.window(-1, 0, 7, true), 0x7f);
+        assert_eq!(g.window(4, 0, 7, false), 0);
+    }
+
+    #[test]
+    fn fill_range_sets_exactly_the_range() {
+        let mut g = BitGrid::new(2, 150);
+        g.fill_range(1, 60, 130);
+        g.fill_range(0, 140, 999);
+        g.fill_range(5, 0, 10);
+        for col in 0..150 {
+            assert_eq!(g.get(1, col), Some((60..130).contains(&col)), "{col}");
+            assert_eq!(g.get(0, col), Some(col >= 140), "{col}");
+        }
+        assert_eq!(g.count_ones(), 70 + 10);
+    }
+
+    #[test]
+    fn padded_planes_read_outside_beyond_the_area() {
+        for outside in [false, true] {
+            let mut p = PaddedBits::new(5, 6, outside);
+            assert!(p.set(0, 5, true));
+            assert!(!p.set(-1, 0, true), "off the area");
+            assert!(!p.set(5, 0, true), "off the area");
+            assert!(p.get(0, 5));
+            assert_eq!(p.get(-1, 0), outside);
+            assert_eq!(p.get(0, 6), outside);
+            assert_eq!(p.get(-100, 1000), outside, "beyond the margin too");
+            assert_eq!(p.count_inside(), 1);
+            for row in -15..20 {
+                for col0 in -40..20 {
+                    let w = p.window(row, col0, 7);
+                    for k in 0..7i32 {
+                        assert_eq!(w >> k & 1 == 1, p.get(row, col0 + k), "{row} {col0} {k}");
+                    }
+                }
+            }
+            p.clear();
+            assert_eq!(p.count_inside(), 0);
+            assert_eq!(p.get(-1, 0), outside);
+        }
+    }
+}

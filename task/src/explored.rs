@@ -1,0 +1,92 @@
+//! [`ExploredMap`]: which cells of the area have been under a camera footprint.
+//!
+//! There is one per UAV (its *own* map, the observation's third channel, kept onboard) and one
+//! for the team (what the reward pays for: +1 per cell the team explores first). Every cell of
+//! the area counts, obstacles and buildings included: "explored" means "seen", and the onboard
+//! can then keep its own map from the footprint centre alone ([`ExploredMap::mark_footprint`]),
+//! without knowing the map.
+
+use crate::bits::PaddedBits;
+use crate::grid::{Cell, GridSpec, footprint_cells};
+
+/// A bit per area cell, set once the cell has been explored, with a running count.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExploredMap {
+    bits: PaddedBits,
+    count: u32,
+}
+
+impl ExploredMap {
+    /// Nothing explored yet.
+    pub fn new(spec: &GridSpec) -> Self {
+        Self {
+            bits: PaddedBits::new(spec.rows().into(), spec.cols().into(), true),
+            count: 0,
+        }
+    }
+
+    /// Whether `cell` has been explored (`false` outside the area).
+    #[inline]
+    pub fn is_explored(&self, cell: Cell) -> bool {
+        self.bits.inside_get(cell.row, cell.col)
+    }
+
+    /// Marks `cell` explored; returns `true` if it was not before (`false` outside the area).
+    #[inline]
+    pub fn mark(&mut self, cell: Cell) -> bool {
+        let new = self.bits.set(cell.row, cell.col, true);
+        self.count += u32::from(new);
+        new
+    }
+
+    /// Marks the square footprint of `radius` cells around `center` (cells outside the area are
+    /// skipped); returns how many cells were new.
+    pub fn mark_footprint(&mut self, center: Cell, radius: u8) -> u32 {
+        footprint_cells(center, radius)
+            .map(|c| u32::from(self.mark(c)))
+            .sum()
+    }
+
+    /// Number of explored cells.
+    #[inline]
+    pub fn count(&self) -> u32 {
+        self.count
+    }
+
+    /// Forgets everything (a new episode).
+    pub fn clear(&mut self) {
+        self.bits.clear();
+        self.count = 0;
+    }
+
+    /// The bit plane, for windows ([`PaddedBits::window`]); off the area it reads as explored
+    /// (nothing to find there).
+    #[inline]
+    pub fn bits(&self) -> &PaddedBits {
+        &self.bits
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marking_counts_each_cell_once() {
+        let spec = GridSpec::DEFAULT;
+        let mut map = ExploredMap::new(&spec);
+        assert!(map.mark(Cell::new(0, 0)));
+        assert!(!map.mark(Cell::new(0, 0)));
+        assert!(!map.mark(Cell::new(20, 0)), "outside the area");
+        assert_eq!(map.count(), 1);
+        // A 3x3 footprint in the corner: 4 cells inside, one of them already explored.
+        assert_eq!(map.mark_footprint(Cell::new(0, 0), 1), 3);
+        assert_eq!(map.count(), 4);
+        assert_eq!(map.mark_footprint(Cell::new(0, 0), 1), 0);
+        assert!(map.is_explored(Cell::new(1, 1)));
+        assert!(!map.is_explored(Cell::new(2, 2)));
+        map.clear();
+        assert_eq!(map.count(), 0);
+        assert!(!map.is_explored(Cell::new(0, 0)));
+    }
+}

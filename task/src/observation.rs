@@ -1,0 +1,686 @@
+//! The observation `o_i`: its layout (documented here and only here) and its builder.
+//!
+//! # Layout version 1
+//!
+//! The flat vector (what the actor reads) has [`ObservationLayout::len`] `= 4 + side^2 * C`
+//! `f32` values (151 by default, 53 for the obstacle-only variant):
+//!
+//! | index | value | range |
+//! |---|---|---|
+//! | 0 | `north_norm = 2 * north_m / (rows * cell_m) - 1` | `-1..=1` inside the area, clamped to `-4..=4` |
+//! | 1 | `east_norm = 2 * east_m / (cols * cell_m) - 1` | same |
+//! | 2 | `cos(heading)` | `-1..=1` |
+//! | 3 | `sin(heading)` (heading from north, clockwise positive) | `-1..=1` |
+//! | `4 + (c * side + r) * side + k` | grid cell (channel `c`, row `r`, column `k`) as 0.0 / 1.0 | `{0, 1}` |
+//!
+//! The grid is `side x side` (default 7) cells centred on the UAV's cell, which is
+//! `(side / 2, side / 2)`. Its channels `c`:
+//!
+//! - `"full"` (default, C = 3): 0 static obstacles and buildings, 1 other vehicles sensed within
+//!   `vehicle_range_cells`, 2 cells explored in *this UAV's own* map;
+//! - `"obstacles_only"` (the paper's grid, C = 1): 0 static obstacles and buildings.
+//!
+//! Cells outside the area read as obstacle 1 and explored 1 (nothing to find, do not go), and
+//! vehicle 0. Orientation, by `frame`:
+//!
+//! - `"world"` (default): row 0 is the northernmost row, column 0 the westernmost; cell
+//!   `(r, k)` is the area cell `(center.row + side/2 - r, center.col + k - side/2)`.
+//! - `"body"`: row 0 is the furthest ahead, column 0 the furthest left. Cell `(r, k)` is the
+//!   body offset `f = side/2 - r` forward, `s = k - side/2` right; it shows the area cell at the
+//!   rounded NED offset `dn = round(f cos(psi) - s sin(psi))`, `de = round(f sin(psi) +
+//!   s cos(psi))` (nearest-neighbour rotation; at multiples of 90 degrees a permutation).
+//!
+//! The wire form ([`msg::onboard_to_ground::Observation`], `HMAAC_OBSERVATION` layout 1) carries
+//! the same thing: `scalars` = indices 0..4, `grid` = a [`PackedGrid`] whose bit order,
+//! `(c * side + r) * side + k`, is the vector's grid order, so
+//! `Observation::write_vector` gives back exactly the vector [`ObservationBuilder::write`] writes
+//! (tested below). The body/world variant is not on the wire; both ends read it from config.
+//!
+//! # Inputs
+//!
+//! [`ObservationInput`]: the UAV's position and heading (its own estimate onboard, the truth in
+//! the simulator), its latest [`EgoReading`] (channels 0 and 1 come from it, and the grid is
+//! centred on the reading's centre cell) and its own [`ExploredMap`] (channel 2). Non-finite
+//! positions and headings do not panic: a NaN position term becomes 0, a non-finite heading
+//! counts as 0. Cells a too-small reading does not cover read as obstacle 1, vehicle 0.
+
+use msg::grid::{MAX_GRID_SIDE, PackedGrid};
+use msg::ids::{Target, VehicleId};
+use msg::onboard_to_ground::Observation;
+
+use crate::bits::low_mask;
+use crate::config::{Frame, GridChannels, ObservationConfig, TaskConfig};
+use crate::explored::ExploredMap;
+use crate::grid::{GridSpec, floor_to_i32};
+use crate::sensor::EgoReading;
+
+/// `HMAAC_OBSERVATION.layout` of the layout documented above.
+pub const LAYOUT_VERSION: u8 = 1;
+/// Number of continuous terms before the grid.
+pub const SCALARS: usize = 4;
+/// Index of `north_norm`.
+pub const SCALAR_NORTH: usize = 0;
+/// Index of `east_norm`.
+pub const SCALAR_EAST: usize = 1;
+/// Index of `cos(heading)`.
+pub const SCALAR_COS_HEADING: usize = 2;
+/// Index of `sin(heading)`.
+pub const SCALAR_SIN_HEADING: usize = 3;
+/// Grid channel of static obstacles and buildings.
+pub const CHANNEL_OBSTACLES: usize = 0;
+/// Grid channel of other vehicles (full variant only).
+pub const CHANNEL_VEHICLES: usize = 1;
+/// Grid channel of the UAV's own explored map (full variant only).
+pub const CHANNEL_EXPLORED: usize = 2;
+
+const MAX_SIDE: usize = MAX_GRID_SIDE as usize;
+const MAX_CHANNELS: usize = 3;
+
+/// The shape of the observation for one config (see the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ObservationLayout {
+    side: u8,
+    channels: GridChannels,
+    frame: Frame,
+}
+
+impl ObservationLayout {
+    /// The layout of a validated observation config.
+    pub fn new(config: &ObservationConfig) -> Self {
+        Self {
+            side: config.grid_side,
+            channels: config.channels,
+            frame: config.frame,
+        }
+    }
+
+    /// Grid side.
+    pub fn side(&self) -> u8 {
+        self.side
+    }
+
+    /// Channel variant.
+    pub fn channels(&self) -> GridChannels {
+        self.channels
+    }
+
+    /// Number of grid channels (3 or 1).
+    pub fn channel_count(&self) -> usize {
+        self.channels.count().into()
+    }
+
+    /// Grid orientation.
+    pub fn frame(&self) -> Frame {
+        self.frame
+    }
+
+    /// Number of grid cells, `side^2 * channels`.
+    pub fn grid_cells(&self) -> usize {
+        usize::from(self.side).pow(2) * self.channel_count()
+    }
+
+    /// Length of the flat vector, `4 + grid_cells`.
+    pub fn len(&self) -> usize {
+        SCALARS + self.grid_cells()
+    }
+
+    /// Always `false`: there are always the four scalars.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Index in the flat vector of grid cell (`channel`, `row`, `col`); `None` outside the grid.
+    pub fn grid_index(&self, channel: usize, row: usize, col: usize) -> Option<usize> {
+        let side = usize::from(self.side);
+        (channel < self.channel_count() && row < side && col < side)
+            .then(|| SCALARS + (channel * side + row) * side + col)
+    }
+}
+
+/// Everything the observation is made from.
+#[derive(Debug, Clone, Copy)]
+pub struct ObservationInput<'a> {
+    /// Horizontal position, local NED `[north_m, east_m]`.
+    pub position_ne_m: [f64; 2],
+    /// Heading, rad from north, clockwise positive.
+    pub heading_rad: f64,
+    /// The latest world-aligned sensor reading (obstacles, other vehicles).
+    pub reading: &'a EgoReading,
+    /// This UAV's own explored map.
+    pub own_map: &'a ExploredMap,
+}
+
+/// Addressing of an observation message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ObservationHeader {
+    /// The Coordination Point.
+    pub target: Target,
+    /// Decision step inside the episode.
+    pub step: u32,
+    /// Episode counter.
+    pub episode: u32,
+    /// The observing vehicle.
+    pub vehicle: VehicleId,
+}
+
+/// The observation grid as bit rows: bit `k` of `row(c, r)` is cell (`c`, `r`, `k`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ObservationGrid {
+    side: u8,
+    channels: u8,
+    rows: [[u32; MAX_SIDE]; MAX_CHANNELS],
+}
+
+impl ObservationGrid {
+    /// Grid side.
+    pub fn side(&self) -> u8 {
+        self.side
+    }
+
+    /// Number of channels.
+    pub fn channels(&self) -> u8 {
+        self.channels
+    }
+
+    /// Row `r` of channel `c` as a mask; 0 outside the grid.
+    pub fn row(&self, channel: usize, row: usize) -> u32 {
+        if channel < usize::from(self.channels) && row < usize::from(self.side) {
+            self.rows[channel][row]
+        } else {
+            0
+        }
+    }
+
+    /// One cell; `None` outside the grid.
+    pub fn get(&self, channel: usize, row: usize, col: usize) -> Option<bool> {
+        (channel < usize::from(self.channels)
+            && row < usize::from(self.side)
+            && col < usize::from(self.side))
+        .then(|| self.rows[channel][row] >> col & 1 == 1)
+    }
+
+    /// The wire form of the grid.
+    pub fn to_packed(&self) -> PackedGrid {
+        // The layout was validated to fit one packed grid; an empty 1x1 grid is the fallback
+        // for a hand-built layout that does not.
+        let mut grid = PackedGrid::new(self.side, self.channels)
+            .or_else(|| PackedGrid::new(1, 1))
+            .expect("a 1x1 grid always fits");
+        for c in 0..usize::from(self.channels) {
+            for r in 0..usize::from(self.side) {
+                let mut bits = self.rows[c][r];
+                while bits != 0 {
+                    grid.set(c, r, bits.trailing_zeros() as usize, true);
+                    bits &= bits - 1;
+                }
+            }
+        }
+        grid
+    }
+}
+
+/// Why an observation could not be written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("observation buffer holds {got} values; the layout needs {need}")]
+pub struct BufferTooShort {
+    /// Values the layout needs.
+    pub need: usize,
+    /// Values the buffer holds.
+    pub got: usize,
+}
+
+/// Builds observations for one task config. Cheap to copy; allocation-free except
+/// [`Self::wire`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObservationBuilder {
+    layout: ObservationLayout,
+    spec: GridSpec,
+}
+
+impl ObservationBuilder {
+    /// A builder for `config`.
+    pub fn new(config: &TaskConfig) -> Self {
+        Self {
+            layout: config.observation_layout(),
+            spec: config.area,
+        }
+    }
+
+    /// The layout it builds.
+    pub fn layout(&self) -> &ObservationLayout {
+        &self.layout
+    }
+
+    /// The four continuous terms.
+    pub fn scalars(&self, input: &ObservationInput<'_>) -> [f32; SCALARS] {
+        let [north, east] = self.spec.normalized(input.position_ne_m);
+        let heading = finite_or_zero(input.heading_rad);
+        let (sin, cos) = heading.sin_cos();
+        [north, east, cos as f32, sin as f32]
+    }
+
+    /// The grid, as bit rows.
+    pub fn grid(&self, input: &ObservationInput<'_>) -> ObservationGrid {
+        let mut grid = ObservationGrid {
+            side: 0,
+            channels: 0,
+            rows: [[0; MAX_SIDE]; MAX_CHANNELS],
+        };
+        self.fill_grid(input, &mut grid);
+        grid
+    }
+
+    /// Overwrites `grid` with the grid of `input` (every row the layout uses).
+    fn fill_grid(&self, input: &ObservationInput<'_>, grid: &mut ObservationGrid) {
+        grid.side = self.layout.side;
+        grid.channels = self.layout.channels.count();
+        let full = usize::from(grid.channels) > CHANNEL_EXPLORED;
+        match self.layout.frame {
+            Frame::World => self.world_grid(input, full, grid),
+            Frame::Body => self.body_grid(input, full, grid),
+        }
+    }
+
+    fn world_grid(&self, input: &ObservationInput<'_>, full: bool, grid: &mut ObservationGrid) {
+        let side = u32::from(self.layout.side);
+        let h = (side / 2) as i32;
+        let reading = input.reading;
+        let hr = i32::from(reading.half());
+        let reading_side = u32::from(reading.side());
+        let center = reading.center();
+        for r in 0..side as usize {
+            // Grid row r is `h - r` rows north of the centre: reading row `hr - (h - r)`.
+            let rr = hr - h + r as i32;
+            let in_reading = (0..reading_side as i32).contains(&rr);
+            let col0 = hr - h;
+            let obstacles = in_reading.then(|| reading.obstacle_row(rr as usize));
+            grid.rows[CHANNEL_OBSTACLES][r] = window32(obstacles, reading_side, col0, side, true);
+            if full {
+                let vehicles = in_reading.then(|| reading.vehicle_row(rr as usize));
+                grid.rows[CHANNEL_VEHICLES][r] =
+                    window32(vehicles, reading_side, col0, side, false);
+                grid.rows[CHANNEL_EXPLORED][r] =
+                    input
+                        .own_map
+                        .bits()
+                        .window(center.row + h - r as i32, center.col - h, side);
+            }
+        }
+    }
+
+    fn body_grid(&self, input: &ObservationInput<'_>, full: bool, grid: &mut ObservationGrid) {
+        let side = usize::from(self.layout.side);
+        let h = (side / 2) as i32;
+        let (sin, cos) = finite_or_zero(input.heading_rad).sin_cos();
+        let reading = input.reading;
+        let center = reading.center();
+        let explored = input.own_map.bits();
+        for r in 0..side {
+            let f = f64::from(h - r as i32);
+            let (mut obstacles, mut vehicles, mut seen) = (0u32, 0u32, 0u32);
+            for k in 0..side {
+                let s = f64::from(k as i32 - h);
+                let dn = round_to_i32(f * cos - s * sin);
+                let de = round_to_i32(f * sin + s * cos);
+                obstacles |= u32::from(reading.obstacle_at(dn, de).unwrap_or(true)) << k;
+                if full {
+                    vehicles |= u32::from(reading.vehicle_at(dn, de).unwrap_or(false)) << k;
+                    let cell = center.offset(dn, de);
+                    seen |= u32::from(explored.get(cell.row, cell.col)) << k;
+                }
+            }
+            grid.rows[CHANNEL_OBSTACLES][r] = obstacles;
+            if full {
+                grid.rows[CHANNEL_VEHICLES][r] = vehicles;
+                grid.rows[CHANNEL_EXPLORED][r] = seen;
+            }
+        }
+    }
+
+    /// Writes the flat vector into `out[..layout().len()]` (the rest of `out` is untouched).
+    pub fn write(
+        &self,
+        input: &ObservationInput<'_>,
+        out: &mut [f32],
+    ) -> Result<(), BufferTooShort> {
+        let need = self.layout.len();
+        if out.len() < need {
+            return Err(BufferTooShort {
+                need,
+                got: out.len(),
+            });
+        }
+        out[..SCALARS].copy_from_slice(&self.scalars(input));
+        let mut grid = ObservationGrid {
+            side: 0,
+            channels: 0,
+            rows: [[0; MAX_SIDE]; MAX_CHANNELS],
+        };
+        self.fill_grid(input, &mut grid);
+        // The grid cells are consecutive rows in bit order. Each row goes out as 8-float table
+        // entries; an entry may spill past its row into the next one, which the next write
+        // then overwrites (rows go out in increasing order), so only the very end needs a
+        // short copy.
+        let side = usize::from(self.layout.side);
+        let cells = &mut out[SCALARS..need];
+        let len = cells.len();
+        let mut at = 0;
+        for c in 0..usize::from(grid.channels) {
+            for &row in &grid.rows[c][..side] {
+                for k in (0..side).step_by(8) {
+                    let values = &BYTE_VALUES[(row >> k & 0xff) as usize];
+                    let start = at + k;
+                    match cells.get_mut(start..start + 8) {
+                        Some(chunk) => chunk.copy_from_slice(values),
+                        None => cells[start..].copy_from_slice(&values[..len - start]),
+                    }
+                }
+                at += side;
+            }
+        }
+        Ok(())
+    }
+
+    /// The wire form, `HMAAC_OBSERVATION` layout 1 (allocates the scalar vector).
+    pub fn wire(&self, input: &ObservationInput<'_>, header: ObservationHeader) -> Observation {
+        Observation {
+            target: header.target,
+            step: header.step,
+            episode: header.episode,
+            vehicle: header.vehicle,
+            layout: LAYOUT_VERSION,
+            scalars: self.scalars(input).to_vec(),
+            grid: self.grid(input).to_packed(),
+        }
+    }
+}
+
+/// `x.round() as i32` (half away from zero) without a libm call.
+#[inline]
+fn round_to_i32(x: f64) -> i32 {
+    if x >= 0.0 {
+        floor_to_i32(x + 0.5)
+    } else {
+        -floor_to_i32(0.5 - x)
+    }
+}
+
+fn finite_or_zero(x: f64) -> f64 {
+    if x.is_finite() { x } else { 0.0 }
+}
+
+/// `width` cells of a `row_width`-wide row mask starting at column `col0`; columns outside the
+/// row, or every column when the row itself is missing, read as `outside`.
+fn window32(row: Option<u32>, row_width: u32, col0: i32, width: u32, outside: bool) -> u32 {
+    let full = low_mask(width);
+    let fill = if outside { full } else { 0 };
+    let Some(row) = row else {
+        return fill;
+    };
+    if col0 >= 0 && col0 as u32 + width <= row_width {
+        return (row >> col0) & full;
+    }
+    let mut out = 0;
+    for k in 0..width {
+        let col = col0 + k as i32;
+        let bit = if (0..row_width as i32).contains(&col) {
+            row >> col & 1 == 1
+        } else {
+            outside
+        };
+        out |= u32::from(bit) << k;
+    }
+    out
+}
+
+/// 0.0 / 1.0 for each bit of a byte, least significant first.
+static BYTE_VALUES: [[f32; 8]; 256] = {
+    let mut table = [[0.0f32; 8]; 256];
+    let mut byte = 0;
+    while byte < 256 {
+        let mut bit = 0;
+        while bit < 8 {
+            if byte >> bit & 1 == 1 {
+                table[byte][bit] = 1.0;
+            }
+            bit += 1;
+        }
+        byte += 1;
+    }
+    table
+};
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::FRAC_PI_2;
+
+    use super::*;
+    use crate::grid::{Cell, CellKind, GridMap};
+
+    fn config(channels: GridChannels, frame: Frame) -> TaskConfig {
+        let mut config = TaskConfig::default();
+        config.observation.channels = channels;
+        config.observation.frame = frame;
+        config
+    }
+
+    fn vector(builder: &ObservationBuilder, input: &ObservationInput<'_>) -> Vec<f32> {
+        let mut out = vec![f32::NAN; builder.layout().len()];
+        builder.write(input, &mut out).unwrap();
+        out
+    }
+
+    fn header() -> ObservationHeader {
+        let vehicle = VehicleId::new(1).unwrap();
+        ObservationHeader {
+            target: Target::cp(msg::ids::DEFAULT_CP_SYSTEM_ID),
+            step: 3,
+            episode: 2,
+            vehicle,
+        }
+    }
+
+    /// A UAV at cell (10, 10), heading north, with an obstacle 2 cells north and 1 east, a
+    /// building 3 south, another vehicle 1 west, and its own map holding its cell and the one
+    /// east of it.
+    struct Scene {
+        map: GridMap,
+        reading: EgoReading,
+        own: ExploredMap,
+        position: [f64; 2],
+    }
+
+    fn scene(reading_side: u8) -> Scene {
+        let spec = GridSpec::DEFAULT;
+        let mut map = GridMap::new(spec);
+        map.set(Cell::new(12, 11), CellKind::Obstacle);
+        map.set(Cell::new(7, 10), CellKind::Building);
+        let center = Cell::new(10, 10);
+        let mut reading = EgoReading::sense(&map, center, reading_side).unwrap();
+        reading.mark_vehicle(Cell::new(10, 9));
+        let mut own = ExploredMap::new(&spec);
+        own.mark(center);
+        own.mark(Cell::new(10, 11));
+        Scene {
+            map,
+            reading,
+            own,
+            position: spec.cell_center(center),
+        }
+    }
+
+    impl Scene {
+        fn input(&self, heading_rad: f64) -> ObservationInput<'_> {
+            ObservationInput {
+                position_ne_m: self.position,
+                heading_rad,
+                reading: &self.reading,
+                own_map: &self.own,
+            }
+        }
+    }
+
+    #[test]
+    fn layout_lengths_and_indices() {
+        let full = config(GridChannels::Full, Frame::World).observation_layout();
+        assert_eq!(full.len(), 4 + 147);
+        assert_eq!(full.grid_cells(), 147);
+        assert_eq!(full.grid_index(0, 0, 0), Some(4));
+        assert_eq!(full.grid_index(2, 6, 6), Some(150));
+        assert_eq!(full.grid_index(1, 3, 3), Some(4 + 49 + 24));
+        assert_eq!(full.grid_index(3, 0, 0), None);
+        let paper = config(GridChannels::ObstaclesOnly, Frame::World).observation_layout();
+        assert_eq!(paper.grid_cells(), 49);
+        assert_eq!(paper.len(), 53);
+        assert_eq!(paper.grid_index(1, 0, 0), None);
+    }
+
+    #[test]
+    fn hand_built_map_gives_known_bits_at_known_indices() {
+        let s = scene(7);
+        let builder = ObservationBuilder::new(&config(GridChannels::Full, Frame::World));
+        let layout = *builder.layout();
+        let v = vector(&builder, &s.input(0.0));
+        // Scalars: the centre of cell (10, 10) is (52.5, 52.5) m -> 0.05; heading north.
+        assert!((v[0] - 0.05).abs() < 1e-6 && (v[1] - 0.05).abs() < 1e-6);
+        assert_eq!((v[2], v[3]), (1.0, 0.0));
+        let ones: Vec<usize> = (0..v.len()).filter(|&i| i >= 4 && v[i] == 1.0).collect();
+        let expected = vec![
+            // Obstacle 2 north, 1 east: row 3 - 2 = 1, column 3 + 1 = 4.
+            layout.grid_index(CHANNEL_OBSTACLES, 1, 4).unwrap(),
+            // Building 3 south: row 6, column 3.
+            layout.grid_index(CHANNEL_OBSTACLES, 6, 3).unwrap(),
+            // Vehicle 1 west: row 3, column 2.
+            layout.grid_index(CHANNEL_VEHICLES, 3, 2).unwrap(),
+            // Own map: the centre and the cell east of it.
+            layout.grid_index(CHANNEL_EXPLORED, 3, 3).unwrap(),
+            layout.grid_index(CHANNEL_EXPLORED, 3, 4).unwrap(),
+        ];
+        let mut expected_sorted = expected.clone();
+        expected_sorted.sort_unstable();
+        assert_eq!(ones, expected_sorted);
+        assert_eq!(
+            expected,
+            vec![4 + 11, 4 + 45, 4 + 49 + 23, 4 + 98 + 24, 4 + 98 + 25]
+        );
+    }
+
+    #[test]
+    fn outside_the_area_reads_as_obstacle_and_explored() {
+        let spec = GridSpec::DEFAULT;
+        let map = GridMap::new(spec);
+        let corner = Cell::new(0, 19); // south-east corner
+        let reading = EgoReading::sense(&map, corner, 7).unwrap();
+        let own = ExploredMap::new(&spec);
+        let input = ObservationInput {
+            position_ne_m: spec.cell_center(corner),
+            heading_rad: 0.0,
+            reading: &reading,
+            own_map: &own,
+        };
+        let grid = ObservationBuilder::new(&TaskConfig::default()).grid(&input);
+        for r in 0..7 {
+            for k in 0..7 {
+                let outside = r > 3 || k > 3; // south of row 0 or east of column 19
+                assert_eq!(grid.get(CHANNEL_OBSTACLES, r, k), Some(outside), "{r} {k}");
+                assert_eq!(grid.get(CHANNEL_EXPLORED, r, k), Some(outside), "{r} {k}");
+                assert_eq!(grid.get(CHANNEL_VEHICLES, r, k), Some(false));
+            }
+        }
+    }
+
+    #[test]
+    fn body_frame_rotation_by_90_degrees_moves_a_known_obstacle() {
+        // Facing east: the obstacle 2 north, 1 east is 1 ahead and 2 to the left.
+        let s = scene(9);
+        let builder = ObservationBuilder::new(&config(GridChannels::Full, Frame::Body));
+        let grid = builder.grid(&s.input(FRAC_PI_2));
+        assert_eq!(grid.get(CHANNEL_OBSTACLES, 3 - 1, 3 - 2), Some(true));
+        // The building 3 south is 3 to the right.
+        assert_eq!(grid.get(CHANNEL_OBSTACLES, 3, 6), Some(true));
+        // The vehicle 1 west is 1 behind.
+        assert_eq!(grid.get(CHANNEL_VEHICLES, 4, 3), Some(true));
+        // The explored cell east of the centre is 1 ahead.
+        assert_eq!(grid.get(CHANNEL_EXPLORED, 2, 3), Some(true));
+        assert_eq!(grid.get(CHANNEL_EXPLORED, 3, 3), Some(true));
+        let count = |c: usize| (0..7).map(|r| grid.row(c, r).count_ones()).sum::<u32>();
+        assert_eq!((count(0), count(1), count(2)), (2, 1, 2));
+        // Heading north, the body grid is the world grid.
+        let world = ObservationBuilder::new(&config(GridChannels::Full, Frame::World));
+        assert_eq!(builder.grid(&s.input(0.0)), world.grid(&s.input(0.0)));
+        // Facing south everything is mirrored through the centre.
+        let south = builder.grid(&s.input(std::f64::consts::PI));
+        let north = world.grid(&s.input(0.0));
+        for c in 0..3 {
+            for r in 0..7 {
+                for k in 0..7 {
+                    assert_eq!(south.get(c, r, k), north.get(c, 6 - r, 6 - k));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn obstacle_only_variant_has_49_cells() {
+        let s = scene(7);
+        let builder = ObservationBuilder::new(&config(GridChannels::ObstaclesOnly, Frame::World));
+        let v = vector(&builder, &s.input(0.0));
+        assert_eq!(v.len(), 53);
+        assert_eq!(v[4 + 11], 1.0);
+        assert_eq!(v[4 + 45], 1.0);
+        assert_eq!(v[4..].iter().filter(|&&x| x == 1.0).count(), 2);
+        let wire = builder.wire(&s.input(0.0), header());
+        assert_eq!(wire.grid.channels(), 1);
+        assert_eq!(wire.grid.cell_count(), 49);
+    }
+
+    #[test]
+    fn flat_vector_equals_the_wire_form() {
+        for (channels, frame, side) in [
+            (GridChannels::Full, Frame::World, 7),
+            (GridChannels::ObstaclesOnly, Frame::World, 7),
+            (GridChannels::Full, Frame::Body, 9),
+            (GridChannels::ObstaclesOnly, Frame::Body, 9),
+        ] {
+            let s = scene(side);
+            let builder = ObservationBuilder::new(&config(channels, frame));
+            for heading in [0.0, 0.4, -2.0, FRAC_PI_2] {
+                let input = s.input(heading);
+                let v = vector(&builder, &input);
+                let wire = builder.wire(&input, header());
+                assert_eq!(wire.layout, LAYOUT_VERSION);
+                assert_eq!(wire.vector_len(), v.len());
+                let mut from_wire = vec![0.0; wire.vector_len()];
+                assert_eq!(wire.write_vector(&mut from_wire), v.len());
+                assert_eq!(from_wire, v, "{channels:?} {frame:?} {heading}");
+                // And the wire form survives the MAVLink conversion.
+                let data = msg::dialect::hmaac::HMAAC_OBSERVATION_DATA::try_from(&wire).unwrap();
+                assert_eq!(Observation::try_from(&data).unwrap(), wire);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_inputs_do_not_panic() {
+        let s = scene(7);
+        let builder = ObservationBuilder::new(&TaskConfig::default());
+        let mut input = s.input(f64::NAN);
+        input.position_ne_m = [f64::NAN, f64::INFINITY];
+        let v = vector(&builder, &input);
+        assert_eq!(&v[..4], &[0.0, 4.0, 1.0, 0.0]);
+        let mut short = [0.0; 10];
+        assert_eq!(
+            builder.write(&input, &mut short),
+            Err(BufferTooShort { need: 151, got: 10 })
+        );
+        // A reading smaller than the grid: the uncovered ring reads as blocked.
+        let small = EgoReading::sense(&s.map, Cell::new(10, 10), 3).unwrap();
+        let input = ObservationInput {
+            reading: &small,
+            ..s.input(0.0)
+        };
+        let grid = builder.grid(&input);
+        assert_eq!(grid.row(CHANNEL_OBSTACLES, 0), 0x7f);
+        assert_eq!(grid.row(CHANNEL_OBSTACLES, 3), 0b110_0011);
+    }
+}
