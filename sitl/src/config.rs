@@ -9,6 +9,8 @@ use crate::autopilot::geo::Home;
 use crate::control::params::{ControlParams, RawControlParams};
 use crate::dynamics::{DynamicsParams, RawDynamicsParams};
 use crate::radio::{RadioConfig, RawRadioConfig};
+use crate::world::{EpisodeSeed, LayoutSeed, RawWorldConfig, WorldConfig};
+use task::{RawTaskConfig, TaskConfig};
 
 /// The default config, embedded so `sitl` runs with no file.
 pub const EMBEDDED: &str = include_str!("../../config/sitl.toml");
@@ -31,10 +33,17 @@ pub struct RawConfig {
     pub port_offset: u16,
     /// IP address every vehicle link binds (default `0.0.0.0`, like PX4 SITL).
     pub bind_address: String,
-    /// Distance between vehicles at start, on a row eastward from the origin, m, 1..=100 (default 3).
-    pub spawn_spacing_m: f64,
+    /// The map searched: `test:K` or `train:K` (disjoint seed sets, see `sitl::world::seeds`).
+    /// Default `test:0`.
+    pub layout_seed: String,
+    /// Seed of the detector's misses and false alarms (default 1).
+    pub noise_seed: u64,
     /// `[home]`: the geographic origin of the shared local frame.
     pub home: RawHome,
+    /// `[task]`: the search task (area, observation, reward, horizon, decision period).
+    pub task: RawTaskConfig,
+    /// `[world]`: layout generation, CP position, detector, collision radius.
+    pub world: RawWorldConfig,
     /// `[radio]`: the UAV <-> CP relay with the link model.
     pub radio: RawRadioConfig,
     /// `[dynamics]`: the quadrotor (PX4 Iris numbers by default).
@@ -50,7 +59,10 @@ impl Default for RawConfig {
             speed_factor: 1.0,
             port_offset: 0,
             bind_address: "0.0.0.0".to_owned(),
-            spawn_spacing_m: 3.0,
+            layout_seed: "test:0".to_owned(),
+            noise_seed: 1,
+            task: RawTaskConfig::default(),
+            world: RawWorldConfig::default(),
             home: RawHome::default(),
             radio: RawRadioConfig::default(),
             dynamics: RawDynamicsParams::default(),
@@ -92,8 +104,12 @@ pub struct Config {
     pub port_offset: u16,
     /// IP address the links bind.
     pub bind_address: std::net::IpAddr,
-    /// Distance between vehicles at start, m.
-    pub spawn_spacing_m: f64,
+    /// Layout and detector seeds of the world.
+    pub episode_seed: EpisodeSeed,
+    /// The search task.
+    pub task: TaskConfig,
+    /// The world.
+    pub world: WorldConfig,
     /// Geographic origin of the local frame.
     pub home: Home,
     /// The radio.
@@ -119,7 +135,18 @@ impl Validate for RawConfig {
                     "an IP address, e.g. 0.0.0.0",
                 )
             })?,
-            spawn_spacing_m: check_range("spawn_spacing_m", self.spawn_spacing_m, 1.0..=100.0)?,
+            episode_seed: EpisodeSeed {
+                layout: self.layout_seed.parse::<LayoutSeed>().map_err(|e| {
+                    InvalidValue::new(
+                        "layout_seed",
+                        format!("{:?} ({e})", self.layout_seed),
+                        "test:K or train:K",
+                    )
+                })?,
+                noise: self.noise_seed,
+            },
+            task: self.task.validate().map_err(|e| e.within("task"))?,
+            world: self.world.validate().map_err(|e| e.within("world"))?,
             home: Home {
                 lat_deg: check_range("home.lat_deg", self.home.lat_deg, -90.0..=90.0)?,
                 lon_deg: check_range("home.lon_deg", self.home.lon_deg, -180.0..=180.0)?,
@@ -180,6 +207,12 @@ mod tests {
             ("speed_factor = nan", "speed_factor"),
             ("bind_address = \"local\"", "bind_address"),
             ("[home]\nlat_deg = 91.0", "home.lat_deg"),
+            ("layout_seed = \"valid:3\"", "layout_seed"),
+            ("[task.reward]\ncollision = nan", "task.reward.collision"),
+            (
+                "[world]\ncollision_radius_m = -1.0",
+                "world.collision_radius_m",
+            ),
             ("[dynamics]\nmass_kg = -1.0", "dynamics.mass_kg"),
             ("[control]\nMPC_XY_P = -1.0", "control.MPC_XY_P"),
         ] {

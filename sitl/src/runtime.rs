@@ -41,9 +41,9 @@ pub enum SitlError {
         /// The I/O error.
         error: std::io::Error,
     },
-    /// The controller could not be built for these dynamics.
-    #[error("building the controller: {0}")]
-    Mixer(#[from] crate::control::MixerError),
+    /// The simulation could not be built.
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
     /// Setting up sockets or the network thread failed.
     #[error("network setup: {0}")]
     Io(#[from] std::io::Error),

@@ -1,5 +1,10 @@
-//! Every vehicle of one sitl process in one shared local frame, stepped together: physics at the
-//! configured rate, MAVLink endpoints, and vehicle-vehicle contact (reported, never avoided).
+//! Every vehicle of one sitl process in one shared local frame and one search world, stepped
+//! together: physics at the configured rate, MAVLink endpoints, vehicle-vehicle contact
+//! (reported, never avoided), the radio, and every decision period the world's verdict on the
+//! true poses, sent to each vehicle's API link as HMAAC_EGO_GRID (the depth-sensing stand-in)
+//! and HMAAC_STEP_RESULT (detector, collisions, reward terms). The world is the same
+//! `sitl::world::World` the lab runs, driven here by [`World::set_vehicle_pose`] and
+//! [`World::evaluate_step`] instead of its kinematic model.
 //! Sans-I/O: datagrams in, datagrams out, time advanced by [`Sim::step`].
 
 use std::collections::HashSet;
@@ -17,7 +22,8 @@ use crate::endpoint::links::LinkKind;
 use crate::endpoint::{Outgoing, VehicleEndpoint};
 use crate::radio::{Radio, Relayed};
 use crate::vehicle::Vehicle;
-use msg::link::{Direction, NoOcclusion, Occlusion};
+use crate::world::{EpisodeSeed, World, WorldError};
+use msg::link::Direction;
 
 /// Centres closer than this are a contact, m (two Iris frames of about 0.5 m span).
 pub const CONTACT_DISTANCE_M: f64 = 0.5;
@@ -38,9 +44,16 @@ pub enum Emit {
     Radio(Relayed),
 }
 
-/// The shadow-zone test the radio runs on true positions (the world's buildings).
-pub trait ShadowTest: Occlusion + std::fmt::Debug + std::marker::Send {}
-impl<T: Occlusion + std::fmt::Debug + std::marker::Send> ShadowTest for T {}
+/// Why the simulation could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The controller could not be built for these dynamics.
+    #[error("building the controller: {0}")]
+    Mixer(#[from] MixerError),
+    /// The world could not be built (layout, vehicle count, config).
+    #[error("building the world: {0}")]
+    World(#[from] WorldError),
+}
 
 /// The simulation; see the module doc.
 #[derive(Debug)]
@@ -55,25 +68,39 @@ pub struct Sim {
     contacts: u64,
     scratch: Vec<Outgoing>,
     radio: Option<Radio>,
-    occlusion: Box<dyn ShadowTest>,
     relayed: Vec<Relayed>,
+    world: World,
+    episode_seed: EpisodeSeed,
+    episode: u32,
+    decision_period: Duration,
+    next_decision: Duration,
 }
 
 impl Sim {
-    /// Vehicles on the ground in a row eastward from the origin, as `config` describes.
-    pub fn new(config: &Config) -> Result<Self, MixerError> {
+    /// Vehicles on the ground at the world's start cells (the free cells nearest the CP).
+    pub fn new(config: &Config) -> Result<Self, SimError> {
         let quad = Quadrotor::new(config.dynamics.clone());
+        let world = World::new(
+            &config.world,
+            &config.task,
+            config.vehicles,
+            config.episode_seed,
+        )?;
         let mut vehicles = Vec::with_capacity(config.vehicles);
         let mut endpoints = Vec::with_capacity(config.vehicles);
         for index in 0..config.vehicles {
             let Some(id) = VehicleId::new(index) else {
                 break;
             };
-            let east = index as f64 * config.spawn_spacing_m;
-            vehicles.push(Vehicle::new(id, &quad, &config.control, 0.0, east, 0.0)?);
+            let [north, east] = world.layout().start_position(index).unwrap_or([0.0, 0.0]);
+            vehicles.push(Vehicle::new(id, &quad, &config.control, north, east, 0.0)?);
             let remotes = LinkKind::ALL.map(|kind| kind.ports(id, config.port_offset).1);
             endpoints.push(VehicleEndpoint::new(id.system_id(), config.home, remotes));
         }
+        let radio = config
+            .radio
+            .enabled
+            .then(|| Radio::new(&config.radio, config.vehicles, world.cp_ne_m()));
         Ok(Self {
             dt: Duration::from_secs_f64(quad.params().dt_s),
             quad,
@@ -84,12 +111,13 @@ impl Sim {
             in_contact: HashSet::new(),
             contacts: 0,
             scratch: Vec::new(),
-            radio: config
-                .radio
-                .enabled
-                .then(|| Radio::new(&config.radio, config.vehicles, [0.0, 0.0])),
-            occlusion: Box::new(NoOcclusion),
+            radio,
             relayed: Vec::new(),
+            decision_period: config.task.episode.decision_period,
+            next_decision: config.task.episode.decision_period,
+            episode_seed: config.episode_seed,
+            episode: 0,
+            world,
         })
     }
 
@@ -155,7 +183,7 @@ impl Sim {
                 self.now,
                 bytes,
                 [p.x, p.y],
-                self.occlusion.as_ref(),
+                self.world.occlusion(),
             );
         }
     }
@@ -193,6 +221,95 @@ impl Sim {
             );
         }
         self.step_radio(out);
+        if self.now >= self.next_decision {
+            self.next_decision += self.decision_period;
+            self.step_world(out);
+        }
+    }
+
+    /// The world the vehicles search.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Scores the decision step that just ended on the true poses and tells every vehicle.
+    fn step_world(&mut self, out: &mut Vec<Emit>) {
+        if self.world.is_done() {
+            self.episode += 1;
+            let seed = EpisodeSeed {
+                noise: self
+                    .episode_seed
+                    .noise
+                    .wrapping_add(u64::from(self.episode)),
+                ..self.episode_seed
+            };
+            if let Err(err) = self.world.reset(seed) {
+                tracing::error!(%err, "world reset failed");
+                return;
+            }
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            let p = v.state.position_ned_m;
+            if let Err(err) = self
+                .world
+                .set_vehicle_pose(i, [p.x, p.y], v.state.yaw_rad())
+            {
+                tracing::warn!(vehicle = i, %err, "pose not given to the world");
+            }
+        }
+        let outcome = match self.world.evaluate_step() {
+            Ok(outcome) => outcome.clone(),
+            Err(err) => {
+                tracing::error!(%err, "world step failed");
+                return;
+            }
+        };
+        let time_boot_ms = (self.now.as_millis() % (u128::from(u32::MAX) + 1)) as u32;
+        for (i, uav) in outcome.uavs.iter().enumerate() {
+            let Some(id) = VehicleId::new(i) else { break };
+            let target = msg::ids::Target::onboard(id);
+            let result = uav.to_step_result(
+                task::metrics::StepResultHeader {
+                    target,
+                    step: outcome.step,
+                    episode: self.episode,
+                    vehicle: id,
+                },
+                outcome.done,
+            );
+            let grid = self.world.reading(i).map(|r| {
+                r.to_wire(task::sensor::EgoGridHeader {
+                    target,
+                    step: outcome.step,
+                    time_boot_ms,
+                    vehicle: id,
+                })
+            });
+            let messages = [
+                Some(msg::HmaacMessage::StepResult(result)),
+                match grid {
+                    Some(Ok(g)) => Some(msg::HmaacMessage::EgoGrid(g)),
+                    Some(Err(err)) => {
+                        tracing::warn!(vehicle = i, %err, "ego grid not sendable");
+                        None
+                    }
+                    None => None,
+                },
+            ];
+            for message in messages.into_iter().flatten() {
+                match message.to_mav() {
+                    Ok(wire) => {
+                        self.scratch.clear();
+                        self.endpoints[i].send_on(LinkKind::Api, &wire, &mut self.scratch);
+                        out.extend(self.scratch.drain(..).map(|datagram| Emit::Link {
+                            vehicle: i,
+                            datagram,
+                        }));
+                    }
+                    Err(err) => tracing::warn!(vehicle = i, %err, "sensor message invalid"),
+                }
+            }
+        }
     }
 
     fn step_radio(&mut self, out: &mut Vec<Emit>) {

@@ -2,7 +2,7 @@
 //! a free `--port-offset`), arms on command, and exits cleanly on SIGTERM.
 
 use std::net::UdpSocket;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use msg::MavMessage;
@@ -10,29 +10,8 @@ use msg::codec::{Decoder, Encoder};
 use msg::dialect::hmaac::{COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, MavResult};
 
 /// An offset whose API, GCS and remote ports for one vehicle are free now (probed, then released).
-fn free_offset() -> u16 {
-    let seed = u64::from(std::process::id()) * 7919;
-    for attempt in 0..500u64 {
-        let offset = 1000 + ((seed + attempt * 131) % 3900) as u16 * 10;
-        let ports = [14580, 18570, 14540, 14550].map(|p| p + offset);
-        if ports
-            .iter()
-            .all(|&p| UdpSocket::bind(("0.0.0.0", p)).is_ok())
-        {
-            return offset;
-        }
-    }
-    panic!("no free port offset");
-}
-
-struct Sitl(Child);
-
-impl Drop for Sitl {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::{Sitl, free_offset};
 
 fn recv_until(
     socket: &UdpSocket,
@@ -56,7 +35,7 @@ fn recv_until(
 
 #[test]
 fn answers_arms_and_stops_cleanly_on_sigterm() {
-    let offset = free_offset();
+    let offset = free_offset(&[14580, 14581, 18570, 18571, 14540, 14541, 14550]);
     let child = Command::new(env!("CARGO_BIN_EXE_sitl"))
         .args(["--speed", "4", "--port-offset", &offset.to_string()])
         .stdout(Stdio::null())
@@ -121,4 +100,69 @@ fn answers_arms_and_stops_cleanly_on_sigterm() {
         std::thread::sleep(Duration::from_millis(50));
     };
     assert!(status.success(), "clean exit: {status}");
+}
+
+#[test]
+fn publishes_the_worlds_ego_grid_and_step_result_every_decision_period() {
+    let offset = free_offset(&[14580, 14581, 18570, 18571, 14540, 14541, 14550]);
+    let child = Command::new(env!("CARGO_BIN_EXE_sitl"))
+        .args([
+            "--speed",
+            "5",
+            "--vehicles",
+            "2",
+            "--port-offset",
+            &offset.to_string(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("sitl starts");
+    let _sitl = Sitl(child);
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+    socket.connect(("127.0.0.1", 14581 + offset)).unwrap(); // vehicle 1 (system id 2)
+    let mut gcs = Encoder::new(245, 190);
+    let mut decoder = Decoder::new();
+    let mut buf = [0u8; 4096];
+    let (mut grids, mut results) = (Vec::new(), Vec::new());
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while (grids.len() < 3 || results.len() < 3) && Instant::now() < deadline {
+        let _ = socket.send(&gcs.encode(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())));
+        let Ok(n) = socket.recv(&mut buf) else {
+            continue;
+        };
+        for frame in decoder.decode(&buf[..n]).flatten() {
+            match msg::HmaacMessage::try_from(&frame.message) {
+                Ok(msg::HmaacMessage::EgoGrid(g)) => grids.push(g),
+                Ok(msg::HmaacMessage::StepResult(r)) => results.push(r),
+                _ => {}
+            }
+        }
+    }
+    assert!(
+        grids.len() >= 3 && results.len() >= 3,
+        "{} grids, {} results",
+        grids.len(),
+        results.len()
+    );
+    for (k, r) in results.iter().enumerate().skip(1) {
+        assert_eq!(
+            r.step,
+            results[k - 1].step + 1,
+            "one result per decision step"
+        );
+        assert_eq!(r.vehicle.index(), 1);
+        assert!(!r.done);
+    }
+    let g = &grids[0];
+    assert_eq!(g.vehicle.index(), 1);
+    assert_eq!(g.grid.channels(), 2, "obstacles and other vehicles");
+    // the other vehicle starts in the next cell: it is sensed
+    let side = usize::from(g.grid.side());
+    let sensed = (0..side * side).any(|n| g.grid.get(1, n / side, n % side) == Some(true));
+    assert!(sensed, "vehicle 0 appears in vehicle 1's grid");
+    assert!(results[0].cells_new <= 1, "the cell below at most");
 }

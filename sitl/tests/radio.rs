@@ -3,39 +3,18 @@
 //! onboard, and link statistics reach the vehicle's API link.
 
 use std::net::UdpSocket;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use msg::MavMessage;
 use msg::codec::Decoder;
 
-fn free_offset() -> u16 {
-    let seed = u64::from(std::process::id()) * 104_729;
-    for attempt in 0..500u64 {
-        let offset = 1000 + ((seed + attempt * 197) % 3900) as u16 * 10;
-        let ports = [14580, 18570, 14540, 14550, 14700].map(|p| p + offset);
-        if ports
-            .iter()
-            .all(|&p| UdpSocket::bind(("0.0.0.0", p)).is_ok())
-        {
-            return offset;
-        }
-    }
-    panic!("no free port offset");
-}
-
-struct Sitl(Child);
-
-impl Drop for Sitl {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::{Sitl, free_offset};
 
 #[test]
 fn relays_with_the_configured_loss_and_publishes_link_stats() {
-    let offset = free_offset();
+    let offset = free_offset(&[14580, 18570, 14540, 14550, 14700]);
     let cp = UdpSocket::bind("127.0.0.1:0").unwrap();
     cp.set_read_timeout(Some(Duration::from_millis(50)))
         .unwrap();

@@ -183,13 +183,16 @@ def test_several_vehicles_have_distinct_ids_and_ports():
             if hb:
                 seen.add(hb.get_srcSystem())
         assert seen == {1, 2, 3}
+        starts = set()
         for i in range(3):
             conn = sitl.api(i)
             assert command(conn, M.MAV_CMD_REQUEST_MESSAGE, 148, system=i + 1) == M.MAV_RESULT_ACCEPTED
             version = wait_for(conn, "AUTOPILOT_VERSION", system=i + 1)
             assert version.uid & 0xFF == i
             pos = wait_for(conn, "LOCAL_POSITION_NED", system=i + 1)
-            assert abs(pos.y - 3.0 * i) < 0.01, "spawned in a row 3 m apart"
+            starts.add((round(pos.x, 2), round(pos.y, 2)))
+            assert 0 <= pos.x <= 100 and 0 <= pos.y <= 100, "starts inside the 100 m search area"
+        assert len(starts) == 3, f"one start cell each: {starts}"
 
 
 def test_garbage_on_every_port_does_not_stop_the_vehicles():
