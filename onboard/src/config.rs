@@ -8,6 +8,7 @@ use msg::signing::{RawSigningConfig, SigningConfig};
 use serde::Deserialize;
 
 use crate::autopilot_url::AutopilotUrl;
+use crate::safety::{RawSafetyConfig, SafetyLimits};
 
 /// The default config, embedded so the binary runs with no file.
 pub const EMBEDDED: &str = include_str!("../../config/onboard.toml");
@@ -24,6 +25,8 @@ pub struct RawConfig {
     pub cp: RawCp,
     /// `[signing]`.
     pub signing: RawSigningConfig,
+    /// `[safety]`: setpoint limits and the geofence.
+    pub safety: RawSafetyConfig,
 }
 
 /// `[autopilot]`.
@@ -64,6 +67,8 @@ pub struct Config {
     pub cp_system_id: u8,
     /// Signing of the CP link.
     pub signing: SigningConfig,
+    /// Setpoint limits and geofence.
+    pub safety: SafetyLimits,
 }
 
 impl Validate for RawConfig {
@@ -85,6 +90,7 @@ impl Validate for RawConfig {
             cp_address: msg::config::socket_addr("cp.address", &self.cp.address)?,
             cp_system_id: check_range("cp.system_id", self.cp.system_id, 201..=254)?,
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
+            safety: self.safety.validate().map_err(|e| e.within("safety"))?,
         })
     }
 }
@@ -137,6 +143,7 @@ mod tests {
             ("[autopilot]\nurl = \"tcp:x\"", "autopilot.url"),
             ("[cp]\nsystem_id = 3", "cp.system_id"),
             ("[cp]\naddress = \"cp\"", "cp.address"),
+            ("[safety]\nmargin_m = -1.0", "safety.margin_m"),
         ] {
             let err = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");

@@ -6,9 +6,13 @@
 //!
 //! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
+//! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
+//! - [`tlog`]: `.tlog` recording of the autopilot link (pymavlink / MAVProxy format).
 //!
 //! The runtime (autopilot link, decision loop, learning thread, failsafes) arrives with the
 //! onboard/groundstation issue; until then the binary validates configs (`--check-config`).
 
 pub mod autopilot_url;
 pub mod config;
+pub mod safety;
+pub mod tlog;
