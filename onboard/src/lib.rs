@@ -8,6 +8,8 @@
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
 //! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
 //! - [`tlog`]: `.tlog` recording of the autopilot link (pymavlink / MAVProxy format).
+//! - [`vehicle_view`]: the autopilot's state as its MAVLink stream shows it (pure).
+//! - [`startup`]: heartbeat, position, setpoint stream, arm, take-off, OFFBOARD (pure state machine).
 //!
 //! The runtime (autopilot link, decision loop, learning thread, failsafes) arrives with the
 //! onboard/groundstation issue; until then the binary validates configs (`--check-config`).
@@ -15,4 +17,6 @@
 pub mod autopilot_url;
 pub mod config;
 pub mod safety;
+pub mod startup;
 pub mod tlog;
+pub mod vehicle_view;
