@@ -200,6 +200,8 @@ pub struct Frame {
     pub signature: Option<SignatureInfo>,
     /// Size of the frame on the wire, bytes.
     pub wire_len: usize,
+    /// Where the frame starts in the buffer given to [`Decoder::decode`].
+    pub offset: usize,
 }
 
 impl Frame {
@@ -446,6 +448,7 @@ impl Decoder {
                 version: MavlinkVersion::V2,
                 signature,
                 wire_len: total,
+                offset: 0,
             }),
         )
     }
@@ -513,6 +516,7 @@ impl Decoder {
                 version: MavlinkVersion::V1,
                 signature: None,
                 wire_len: total,
+                offset: 0,
             }),
         )
     }
@@ -553,7 +557,11 @@ impl Iterator for Frames<'_> {
         };
         self.decoder.stats.garbage_bytes += start as u64;
         self.pos += start;
-        let (advance, result) = self.decoder.judge(&self.bytes[self.pos..]);
+        let start = self.pos;
+        let (advance, mut result) = self.decoder.judge(&self.bytes[start..]);
+        if let Ok(frame) = &mut result {
+            frame.offset = start;
+        }
         self.pos += advance;
         match &result {
             Ok(_) => self.decoder.stats.frames += 1,

@@ -5,7 +5,10 @@
 //! # Layout
 //!
 //! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
+//! - [`autopilot_link`]: the MAVLink UDP link to the autopilot (codec, `.tlog` recording).
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
+//! - [`runtime`]: the event loop: start-up, a [`runtime::Pilot`] per decision step, safe
+//!   setpoints, failsafes, land on shutdown.
 //! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
 //! - [`tlog`]: `.tlog` recording of the autopilot link (pymavlink / MAVProxy format).
 //! - [`vehicle_view`]: the autopilot's state as its MAVLink stream shows it (pure).
@@ -14,8 +17,10 @@
 //! The runtime (autopilot link, decision loop, learning thread, failsafes) arrives with the
 //! onboard/groundstation issue; until then the binary validates configs (`--check-config`).
 
+pub mod autopilot_link;
 pub mod autopilot_url;
 pub mod config;
+pub mod runtime;
 pub mod safety;
 pub mod startup;
 pub mod tlog;

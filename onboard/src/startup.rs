@@ -1,6 +1,6 @@
 //! The start-up sequence of a companion computer next to PX4, as a pure state machine: wait for
-//! the autopilot's heartbeat and a valid position, stream setpoints, arm, take off, enter
-//! OFFBOARD. Every command is re-sent until the vehicle's state shows it took effect (MAVLink
+//! the autopilot's heartbeat and a valid position, stream setpoints, set `MIS_TAKEOFF_ALT`, arm,
+//! take off, enter OFFBOARD. Every command is re-sent until the vehicle's state shows it took effect (MAVLink
 //! is lossy), and the sequence fails with a reason after a timeout.
 //!
 //! The runtime calls [`Startup::step`] at its setpoint rate with the latest [`VehicleView`] and
@@ -14,6 +14,8 @@ use crate::vehicle_view::VehicleView;
 /// What the runtime should send now.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Request {
+    /// PARAM_SET `MIS_TAKEOFF_ALT` to this height, m.
+    SetTakeoffAltitude(f64),
     /// MAV_CMD_COMPONENT_ARM_DISARM (arm).
     Arm,
     /// MAV_CMD_NAV_TAKEOFF to this height above home, m.
@@ -31,6 +33,8 @@ pub enum Phase {
     WaitPosition,
     /// Streaming setpoints before asking for anything.
     Prime,
+    /// Setting the take-off height parameter.
+    SettingTakeoffAltitude,
     /// Asking to arm.
     Arming,
     /// Asking to take off and climbing.
@@ -121,6 +125,7 @@ impl Startup {
         {
             let why = match self.phase {
                 Phase::WaitPosition => "no valid position",
+                Phase::SettingTakeoffAltitude => "MIS_TAKEOFF_ALT not set",
                 Phase::Arming => "arming refused",
                 Phase::TakingOff => "take-off did not reach its height",
                 Phase::EnteringOffboard => "OFFBOARD refused",
@@ -137,12 +142,26 @@ impl Startup {
             Phase::Prime if now.saturating_sub(self.entered) >= self.params.prime => {
                 let next = if view.in_offboard() && view.armed && !view.on_ground {
                     Phase::Ready
-                } else if view.armed {
-                    Phase::TakingOff
                 } else {
-                    Phase::Arming
+                    Phase::SettingTakeoffAltitude
                 };
                 self.enter(next, now);
+            }
+            Phase::SettingTakeoffAltitude => {
+                let want = self.params.takeoff_alt_m as f32;
+                if view
+                    .takeoff_alt_param
+                    .is_some_and(|alt| (alt - want).abs() < 1e-3)
+                {
+                    let next = if view.armed {
+                        Phase::TakingOff
+                    } else {
+                        Phase::Arming
+                    };
+                    self.enter(next, now);
+                } else {
+                    return self.ask(now, Request::SetTakeoffAltitude(self.params.takeoff_alt_m));
+                }
             }
             Phase::Arming => {
                 if view.armed {
@@ -199,6 +218,13 @@ mod tests {
         assert_eq!(s.phase(), Phase::Prime);
         assert_eq!(s.step(ms(700), &v), None, "still priming");
         s.step(ms(1300), &v);
+        assert_eq!(s.phase(), Phase::SettingTakeoffAltitude);
+        assert_eq!(
+            s.step(ms(1300), &v),
+            Some(Request::SetTakeoffAltitude(10.0))
+        );
+        v.takeoff_alt_param = Some(10.0);
+        s.step(ms(1300), &v);
         assert_eq!(s.phase(), Phase::Arming);
         assert_eq!(s.step(ms(1300), &v), Some(Request::Arm));
         assert_eq!(
@@ -243,12 +269,14 @@ mod tests {
         v.gps_ok = true;
         v.position_ned_m = Some(([0.0; 3], ms(0)));
         v.armed = true;
+        v.takeoff_alt_param = Some(10.0);
         s.step(ms(0), &v);
         s.step(ms(10), &v);
         s.step(ms(1100), &v);
+        s.step(ms(1200), &v);
         assert_eq!(s.phase(), Phase::TakingOff);
         v.armed = false;
-        s.step(ms(1200), &v);
+        s.step(ms(1300), &v);
         assert_eq!(s.phase(), Phase::Arming);
     }
 }

@@ -38,6 +38,8 @@ pub struct VehicleView {
     pub time_boot_ms: u32,
     /// Messages from the simulator that failed validation.
     pub invalid_sensor_messages: u64,
+    /// `MIS_TAKEOFF_ALT` as the autopilot last reported it (PARAM_VALUE), m.
+    pub takeoff_alt_param: Option<f32>,
 }
 
 impl VehicleView {
@@ -86,6 +88,11 @@ impl VehicleView {
                 self.gps_ok = s
                     .onboard_control_sensors_health
                     .contains(MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS);
+            }
+            MavMessage::PARAM_VALUE(p)
+                if p.param_id.to_str().is_ok_and(|n| n == "MIS_TAKEOFF_ALT") =>
+            {
+                self.takeoff_alt_param = Some(p.param_value);
             }
             MavMessage::EXTENDED_SYS_STATE(e) => {
                 self.on_ground = e.landed_state == MavLandedState::MAV_LANDED_STATE_ON_GROUND;

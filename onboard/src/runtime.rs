@@ -1,0 +1,335 @@
+//! The onboard event loop: one task that merges the autopilot's messages, a setpoint timer and
+//! the shutdown signal (the mini-redis / dora shape), runs the start-up sequence, asks the
+//! [`Pilot`] for a velocity once per decision step, and streams safe setpoints.
+//!
+//! Timing: setpoints stream at [`SETPOINT_PERIOD`] (tokio's clock, so tests can pause it). A
+//! decision step begins when the simulator's HMAAC_STEP_RESULT for the previous step arrives;
+//! next to a real autopilot (no simulator) every `decision_period` of autopilot time.
+//!
+//! Failsafes: while the autopilot is silent for [`LINK_TIMEOUT`] no setpoint is sent, so PX4's
+//! own offboard-loss failsafe takes over; when it speaks again the start-up sequence resumes
+//! (re-entering OFFBOARD if needed). If the pilot has not decided for three decision periods the
+//! vehicle is told to hold. On shutdown the vehicle is commanded to land (or hold) first.
+
+use std::future::Future;
+use std::time::Duration;
+
+use msg::MavMessage;
+use msg::dialect::hmaac::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavModeFlag, MavParamType,
+    MavState, MavType, PARAM_SET_DATA, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use msg::ids::VehicleId;
+use msg::sitl_to_onboard::{EgoGrid, StepResult};
+use tokio::time::{Instant, MissedTickBehavior};
+
+use crate::autopilot_link::{AutopilotLink, LinkError};
+use crate::safety::{Command, SafetyLimits};
+use crate::startup::{Phase, Request, Startup, StartupParams};
+use crate::vehicle_view::VehicleView;
+
+/// Setpoint stream period (20 Hz, ten times PX4's minimum).
+pub const SETPOINT_PERIOD: Duration = Duration::from_millis(50);
+/// The autopilot counts as lost after this long without a message.
+pub const LINK_TIMEOUT: Duration = Duration::from_secs(3);
+/// Heartbeats to the autopilot, as a companion computer sends them.
+const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
+
+/// What the pilot sees at a decision step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecisionInput<'a> {
+    /// Decision step (count of decisions so far).
+    pub step: u32,
+    /// Local NED position, m.
+    pub position_ned_m: [f64; 3],
+    /// Heading, rad.
+    pub yaw_rad: f64,
+    /// The simulator's ego grid, if one has arrived.
+    pub ego_grid: Option<&'a EgoGrid>,
+    /// The outcome of the previous step, if the simulator reported one.
+    pub last_result: Option<&'a StepResult>,
+}
+
+/// Decides a velocity (north m/s, east m/s, yaw rate rad/s) each step. The frozen HMAAC actor is
+/// one; tests use scripted ones.
+pub trait Pilot: Send {
+    /// The request for this step; the runtime applies the safety limits after.
+    fn decide(&mut self, input: &DecisionInput<'_>) -> [f64; 3];
+}
+
+/// What to do when asked to stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnShutdown {
+    /// MAV_CMD_NAV_LAND.
+    Land,
+    /// DO_SET_MODE AUTO.LOITER.
+    Hold,
+}
+
+/// The runtime's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RuntimeParams {
+    /// The vehicle.
+    pub vehicle: VehicleId,
+    /// Setpoint limits and geofence.
+    pub safety: SafetyLimits,
+    /// Start-up timing and take-off height.
+    pub startup: StartupParams,
+    /// Decision period without a simulator.
+    pub decision_period: Duration,
+    /// What to command on shutdown.
+    pub on_shutdown: OnShutdown,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RunSummary {
+    /// Decision steps taken.
+    pub decisions: u32,
+    /// Setpoints sent.
+    pub setpoints: u64,
+    /// Setpoints the safety layer changed.
+    pub interventions: u64,
+    /// Times the autopilot link was lost.
+    pub link_losses: u32,
+    /// The start-up reached OFFBOARD.
+    pub reached_offboard: bool,
+}
+
+/// Why the runtime stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// The autopilot link failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The start-up sequence gave up.
+    #[error("start-up failed: {0}")]
+    Startup(&'static str),
+}
+
+fn command(vehicle: VehicleId, command: MavCmd, params: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: params[0],
+        param2: params[1],
+        param3: params[2],
+        param4: params[3],
+        param5: params[4],
+        param6: params[5],
+        param7: params[6],
+        command,
+        target_system: vehicle.system_id(),
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn request_message(vehicle: VehicleId, request: Request) -> MavMessage {
+    match request {
+        Request::SetTakeoffAltitude(alt) => MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: alt as f32,
+            target_system: vehicle.system_id(),
+            target_component: 1,
+            param_id: "MIS_TAKEOFF_ALT".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }),
+        Request::Arm => command(
+            vehicle,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        // NaN altitude: PX4 climbs to MIS_TAKEOFF_ALT; the height is checked by the start-up
+        Request::Takeoff(_) => command(
+            vehicle,
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+        ),
+        Request::Offboard => command(
+            vehicle,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    }
+}
+
+/// Velocity north/east and yaw rate at a fixed altitude (position z used).
+const VELOCITY_AT_ALTITUDE: u16 = 1 | 2 | 32 | 64 | 128 | 256 | 1024;
+/// Position and yaw (hold).
+const POSITION_AND_YAW: u16 = 8 | 16 | 32 | 64 | 128 | 256 | 2048;
+
+fn setpoint(
+    vehicle: VehicleId,
+    command: Command,
+    hold: ([f64; 3], f64),
+    altitude_m: f64,
+) -> MavMessage {
+    let (type_mask, x, y, vx, vy, yaw, yaw_rate) = match command {
+        Command::Velocity {
+            north_m_s,
+            east_m_s,
+            yaw_rate_rad_s,
+        } => (
+            VELOCITY_AT_ALTITUDE,
+            0.0,
+            0.0,
+            north_m_s,
+            east_m_s,
+            0.0,
+            yaw_rate_rad_s,
+        ),
+        Command::Hold => (
+            POSITION_AND_YAW,
+            hold.0[0],
+            hold.0[1],
+            0.0,
+            0.0,
+            hold.1,
+            0.0,
+        ),
+    };
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: 0,
+        x: x as f32,
+        y: y as f32,
+        z: -altitude_m as f32,
+        vx: vx as f32,
+        vy: vy as f32,
+        yaw: yaw as f32,
+        yaw_rate: yaw_rate as f32,
+        type_mask: PositionTargetTypemask::from_bits_retain(type_mask),
+        target_system: vehicle.system_id(),
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    })
+}
+
+fn heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// Runs until `shutdown` completes (or the start-up fails).
+pub async fn run(
+    mut link: AutopilotLink,
+    params: RuntimeParams,
+    mut pilot: Box<dyn Pilot>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<RunSummary, RuntimeError> {
+    let vehicle = params.vehicle;
+    let start = Instant::now();
+    let mut view = VehicleView::new();
+    let mut startup = Startup::new(params.startup);
+    let mut summary = RunSummary::default();
+    let mut ticker = tokio::time::interval(SETPOINT_PERIOD);
+    ticker.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut last_heard = None::<Instant>;
+    let mut lost = false;
+    let mut last_heartbeat_sent = None::<Instant>;
+    let mut current = Command::Hold;
+    let mut last_decision = None::<Instant>;
+    let mut last_decision_boot_ms = 0u32;
+    tokio::pin!(shutdown);
+
+    // Speak first: PX4 latches the first sender on a link.
+    link.send(&heartbeat()).await?;
+    loop {
+        tokio::select! {
+            () = &mut shutdown => break,
+            received = link.recv() => {
+                let messages = received?;
+                if !messages.is_empty() {
+                    last_heard = Some(Instant::now());
+                    if lost {
+                        lost = false;
+                        tracing::info!(vehicle = vehicle.index(), "autopilot link back");
+                        if startup.phase() == Phase::Ready && !view.in_offboard() {
+                            startup = Startup::new(params.startup);
+                        }
+                    }
+                }
+                let before = view.step_results.len();
+                for m in &messages {
+                    view.update(m);
+                }
+                let new_result = view.step_results.len() > before;
+                let period_over = view.step_results.is_empty()
+                    && view.time_boot_ms.saturating_sub(last_decision_boot_ms) as u128 >= params.decision_period.as_millis();
+                if startup.phase() == Phase::Ready && (new_result || period_over) {
+                    let Some(((p, _), yaw)) = view.position_ned_m.zip(view.yaw_rad) else { continue };
+                    let input = DecisionInput {
+                        step: summary.decisions,
+                        position_ned_m: p,
+                        yaw_rad: yaw,
+                        ego_grid: view.ego_grid.as_ref(),
+                        last_result: view.step_results.last(),
+                    };
+                    let request = pilot.decide(&input);
+                    let (cmd, why) = params.safety.apply([p[0], p[1]], request);
+                    if why != Default::default() {
+                        summary.interventions += 1;
+                    }
+                    current = cmd;
+                    summary.decisions += 1;
+                    last_decision = Some(Instant::now());
+                    last_decision_boot_ms = view.time_boot_ms;
+                    view.step_results.clear();
+                }
+            }
+            _ = ticker.tick() => {
+                let now = Instant::now();
+                if last_heartbeat_sent.is_none_or(|t| now - t >= HEARTBEAT_PERIOD) {
+                    link.send(&heartbeat()).await?;
+                    last_heartbeat_sent = Some(now);
+                }
+                let silent = last_heard.is_none_or(|t| now - t > LINK_TIMEOUT);
+                if silent {
+                    if !lost && last_heard.is_some() {
+                        lost = true;
+                        summary.link_losses += 1;
+                        tracing::warn!(vehicle = vehicle.index(), "autopilot link lost: setpoints stop, PX4's failsafe takes over");
+                    }
+                    continue;
+                }
+                if let Some(request) = startup.step(now - start, &view) {
+                    link.send(&request_message(vehicle, request)).await?;
+                }
+                if let Phase::Failed(why) = startup.phase() {
+                    return Err(RuntimeError::Startup(why));
+                }
+                summary.reached_offboard |= startup.phase() == Phase::Ready;
+                let stalled = last_decision.is_none_or(|t| now - t > params.decision_period * 3);
+                let cmd = if startup.phase() == Phase::Ready && !stalled { current } else { Command::Hold };
+                if let Some((p, _)) = view.position_ned_m {
+                    let hold = ([p[0], p[1], p[2]], view.yaw_rad.unwrap_or(0.0));
+                    link.send(&setpoint(vehicle, cmd, hold, params.startup.takeoff_alt_m)).await?;
+                    summary.setpoints += 1;
+                }
+            }
+        }
+    }
+    let last = match params.on_shutdown {
+        OnShutdown::Land => command(
+            vehicle,
+            MavCmd::MAV_CMD_NAV_LAND,
+            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+        ),
+        OnShutdown::Hold => command(
+            vehicle,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    };
+    // commands are not acknowledged reliably over UDP: send it a few times
+    for _ in 0..3 {
+        link.send(&last).await?;
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    link.flush()?;
+    Ok(summary)
+}

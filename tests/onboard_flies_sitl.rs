@@ -1,0 +1,114 @@
+//! The onboard runtime flies the real `sitl` binary over UDP, as it would fly PX4: start-up
+//! (heartbeat, position, MIS_TAKEOFF_ALT, arm, take-off, OFFBOARD), one decision per simulator
+//! step with a scripted pilot, safe setpoints, and a landing commanded on shutdown.
+
+use std::net::UdpSocket;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use msg::MavMessage;
+use msg::codec::Decoder;
+use msg::ids::VehicleId;
+use onboard::autopilot_link::AutopilotLink;
+use onboard::autopilot_url::AutopilotUrl;
+use onboard::runtime::{DecisionInput, OnShutdown, Pilot, RuntimeParams, run};
+use onboard::safety::RawSafetyConfig;
+use onboard::startup::StartupParams;
+
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Flies east at 2 m/s and records what it saw.
+struct East(Arc<Mutex<Vec<[f64; 3]>>>);
+
+impl Pilot for East {
+    fn decide(&mut self, input: &DecisionInput<'_>) -> [f64; 3] {
+        self.0.lock().unwrap().push(input.position_ned_m);
+        [0.0, 2.0, 0.0]
+    }
+}
+
+#[test]
+fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
+    let sitl = hmaac::ports::target_dir("debug").join("sitl");
+    assert!(
+        sitl.exists(),
+        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
+        sitl.display()
+    );
+    let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
+    let _sitl = Guard(
+        Command::new(&sitl)
+            .args(["--speed", "4", "--port-offset", &offset.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("sitl starts"),
+    );
+    // A ground station that only listens on the GCS link, to watch the landing.
+    let gcs = UdpSocket::bind(("127.0.0.1", 14550 + offset)).unwrap();
+    gcs.set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let params = RuntimeParams {
+        vehicle: VehicleId::new(0).unwrap(),
+        safety: msg::config::Validate::validate(RawSafetyConfig::default()).unwrap(),
+        startup: StartupParams {
+            takeoff_alt_m: 5.0,
+            ..StartupParams::default()
+        },
+        decision_period: Duration::from_secs(1),
+        on_shutdown: OnShutdown::Land,
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let (watched, recorder) = (seen.clone(), seen.clone());
+    let summary = runtime
+        .block_on(async move {
+            // sitl may still be binding: udpout heartbeats until it answers
+            let url = AutopilotUrl::UdpOut(([127, 0, 0, 1], 14580 + offset).into());
+            let link = AutopilotLink::connect(&url, 1, None).await.unwrap();
+            let done = async move {
+                let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
+                while watched.lock().unwrap().len() < 8 && tokio::time::Instant::now() < deadline {
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            };
+            run(link, params, Box::new(East(recorder)), done).await
+        })
+        .expect("the runtime ran");
+    assert!(summary.reached_offboard, "{summary:?}");
+    assert!(summary.decisions >= 8, "{summary:?}");
+    let positions = seen.lock().unwrap().clone();
+    let (first, last) = (positions[1], positions[positions.len() - 1]);
+    assert!(last[1] - first[1] > 4.0, "flew east: {first:?} -> {last:?}");
+    assert!(
+        (-last[2] - 5.0).abs() < 0.6,
+        "at the take-off height: {last:?}"
+    );
+
+    // After shutdown the vehicle lands: the GCS link shows AUTO.LAND.
+    let mut decoder = Decoder::new();
+    let mut buf = [0u8; 2048];
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut landing = false;
+    while !landing && Instant::now() < deadline {
+        if let Ok(n) = gcs.recv(&mut buf) {
+            landing = decoder
+                .decode(&buf[..n])
+                .flatten()
+                .any(|f| matches!(f.message, MavMessage::HEARTBEAT(h) if h.custom_mode == (4 << 16 | 6 << 24)));
+        }
+    }
+    assert!(landing, "AUTO.LAND after shutdown");
+}
