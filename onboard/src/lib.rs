@@ -4,6 +4,8 @@
 //!
 //! # Layout
 //!
+//! - [`cp_link`]: the UDP link to the Coordination Point (observations and gradients up, the
+//!   last coordination action held; signed when a key is configured).
 //! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
 //! - [`autopilot_link`]: the MAVLink UDP link to the autopilot (codec, `.tlog` recording).
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
@@ -20,6 +22,7 @@
 pub mod autopilot_link;
 pub mod autopilot_url;
 pub mod config;
+pub mod cp_link;
 pub mod runtime;
 pub mod safety;
 pub mod startup;

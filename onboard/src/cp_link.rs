@@ -1,0 +1,222 @@
+//! The UAV side of the link to the Coordination Point: uploads observations (and, for HMAAC
+//! learning, coordination gradients), and keeps the last coordination action it received, which
+//! the UAV acts on whenever the CP is silent. MAVLink 2 over UDP, signed when a key is
+//! configured; unsigned, forged and replayed frames are rejected and counted by the decoder.
+//!
+//! In simulation the CP address is the sitl radio's relay port for this vehicle, which loses,
+//! delays and duplicates datagrams per the link model; nothing here changes.
+
+use std::net::SocketAddr;
+
+use msg::HmaacMessage;
+use msg::codec::{DecodeError, Decoder, Encoder, RxStats};
+use msg::ground_to_onboard::CoordinationAction;
+use msg::ids::{ONBOARD_COMPONENT_ID, VehicleId};
+use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
+use tokio::net::UdpSocket;
+
+/// Why the CP link failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CpLinkError {
+    /// Socket trouble.
+    #[error("CP link to {cp}: {error}")]
+    Io {
+        /// The CP's address.
+        cp: SocketAddr,
+        /// The I/O error.
+        error: std::io::Error,
+    },
+    /// A message we built did not pass the dialect's checks (a bug upstream, reported).
+    #[error("CP link: {0}")]
+    Invalid(#[from] msg::MsgError),
+}
+
+/// Counters of the CP link.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CpLinkStats {
+    /// Datagrams sent.
+    pub sent: u64,
+    /// Bytes sent.
+    pub bytes_sent: u64,
+    /// Coordination actions accepted.
+    pub coordination_received: u64,
+    /// Coordination actions for another vehicle or older than the one held.
+    pub coordination_ignored: u64,
+    /// HMAAC messages whose content failed validation.
+    pub invalid: u64,
+}
+
+/// The link; see the module doc.
+#[derive(Debug)]
+pub struct CpLink {
+    cp: SocketAddr,
+    vehicle: VehicleId,
+    socket: UdpSocket,
+    encoder: Encoder,
+    decoder: Decoder,
+    held: Option<CoordinationAction>,
+    stats: CpLinkStats,
+    buf: Vec<u8>,
+}
+
+impl CpLink {
+    /// Opens the link of `vehicle` to the CP at `cp`; with a key, every frame is signed and every
+    /// incoming frame must be.
+    pub async fn connect(
+        cp: SocketAddr,
+        vehicle: VehicleId,
+        key: Option<SigningKey>,
+        link_id: u8,
+    ) -> Result<Self, CpLinkError> {
+        let local: SocketAddr = if cp.is_ipv4() {
+            ([0, 0, 0, 0], 0).into()
+        } else {
+            ([0u16; 8], 0).into()
+        };
+        let socket = UdpSocket::bind(local)
+            .await
+            .map_err(|error| CpLinkError::Io { cp, error })?;
+        let system = vehicle.system_id();
+        let (encoder, decoder) = match key {
+            Some(key) => (
+                Encoder::signed(
+                    system,
+                    ONBOARD_COMPONENT_ID,
+                    Signer::new(key.clone(), link_id, Box::new(SystemSigningClock)),
+                ),
+                Decoder::new().with_verifier(Verifier::new(key, Box::new(SystemSigningClock))),
+            ),
+            None => (Encoder::new(system, ONBOARD_COMPONENT_ID), Decoder::new()),
+        };
+        Ok(Self {
+            cp,
+            vehicle,
+            socket,
+            encoder,
+            decoder,
+            held: None,
+            stats: CpLinkStats::default(),
+            buf: vec![0; 2048],
+        })
+    }
+
+    /// Sends one HMAAC message to the CP.
+    pub async fn send(&mut self, message: &HmaacMessage) -> Result<(), CpLinkError> {
+        let bytes = self.encoder.encode_hmaac(message)?;
+        self.socket
+            .send_to(&bytes, self.cp)
+            .await
+            .map_err(|error| CpLinkError::Io { cp: self.cp, error })?;
+        self.stats.sent += 1;
+        self.stats.bytes_sent += bytes.len() as u64;
+        Ok(())
+    }
+
+    /// Waits for the next datagram from the CP and keeps any newer coordination action in it;
+    /// returns the other valid HMAAC messages (peer actions for MAAC).
+    pub async fn recv(&mut self) -> Result<Vec<HmaacMessage>, CpLinkError> {
+        let (n, _from) = self
+            .socket
+            .recv_from(&mut self.buf)
+            .await
+            .map_err(|error| CpLinkError::Io { cp: self.cp, error })?;
+        let mut others = Vec::new();
+        for item in self.decoder.decode_hmaac(&self.buf[..n]) {
+            match item {
+                Ok((_, HmaacMessage::Coordination(action))) => self.offer(action),
+                Ok((_, other)) => others.push(other),
+                Err(DecodeError::Content(_)) => self.stats.invalid += 1,
+                Err(DecodeError::Frame(_)) => {}
+            }
+        }
+        Ok(others)
+    }
+
+    fn offer(&mut self, action: CoordinationAction) {
+        let newer = self
+            .held
+            .as_ref()
+            .is_none_or(|h| (action.episode, action.step) >= (h.episode, h.step));
+        if action.vehicle() == Some(self.vehicle) && newer {
+            self.held = Some(action);
+            self.stats.coordination_received += 1;
+        } else {
+            self.stats.coordination_ignored += 1;
+        }
+    }
+
+    /// The coordination action to act on: the newest one received (None before the first).
+    pub fn coordination(&self) -> Option<&CoordinationAction> {
+        self.held.as_ref()
+    }
+
+    /// Link counters.
+    pub fn stats(&self) -> CpLinkStats {
+        self.stats
+    }
+
+    /// Frame-level counters (CRC, unsigned, forged, replayed, ...).
+    pub fn rx_stats(&self) -> &RxStats {
+        self.decoder.stats()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use msg::ids::Target;
+
+    fn action(vehicle: VehicleId, step: u32) -> HmaacMessage {
+        HmaacMessage::Coordination(CoordinationAction {
+            target: Target::onboard(vehicle),
+            step,
+            episode: 0,
+            action: vec![0.5; 8],
+        })
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn keeps_the_newest_action_for_this_vehicle_and_rejects_unsigned_frames_when_signed() {
+        let cp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let me = VehicleId::new(2).unwrap();
+        let key = SigningKey::from_passphrase("cp");
+        let mut link = CpLink::connect(cp.local_addr().unwrap(), me, Some(key.clone()), 1)
+            .await
+            .unwrap();
+        link.send(&action(me, 0)).await.unwrap();
+        let mut buf = [0u8; 512];
+        let (n, uav) = cp.recv_from(&mut buf).unwrap();
+        assert!(n > 12 + 13, "signed frame");
+
+        let mut cp_enc =
+            Encoder::signed(240, 190, Signer::new(key, 0, Box::new(SystemSigningClock)));
+        for step in [3, 1, 4] {
+            cp.send_to(&cp_enc.encode_hmaac(&action(me, step)).unwrap(), uav)
+                .unwrap();
+            link.recv().await.unwrap();
+        }
+        assert_eq!(
+            link.coordination().map(|a| a.step),
+            Some(4),
+            "older step 1 ignored"
+        );
+        let other = VehicleId::new(5).unwrap();
+        cp.send_to(&cp_enc.encode_hmaac(&action(other, 9)).unwrap(), uav)
+            .unwrap();
+        link.recv().await.unwrap();
+        assert_eq!(
+            link.coordination().map(|a| a.step),
+            Some(4),
+            "another vehicle's action ignored"
+        );
+
+        let mut unsigned = Encoder::new(240, 190);
+        cp.send_to(&unsigned.encode_hmaac(&action(me, 10)).unwrap(), uav)
+            .unwrap();
+        link.recv().await.unwrap();
+        assert_eq!(link.coordination().map(|a| a.step), Some(4));
+        assert_eq!(link.rx_stats().unsigned, 1);
+        assert_eq!(link.stats().coordination_received, 2);
+        assert_eq!(link.stats().coordination_ignored, 2);
+    }
+}
