@@ -89,7 +89,10 @@ fn draw_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
 pub fn line_chart(path: &Path, chart: &Chart<'_>, series: &[Series]) -> Result<(), PlotError> {
     register_font();
     let finite = |v: f64| v.is_finite();
-    let mut xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).filter(|v| finite(*v));
+    let mut xs = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .filter(|v| finite(*v));
     let first = xs.next().ok_or_else(|| PlotError::Empty {
         path: path.display().to_string(),
     })?;
@@ -140,11 +143,19 @@ pub fn line_chart(path: &Path, chart: &Chart<'_>, series: &[Series]) -> Result<(
         if let Some(band) = &s.band {
             let upper = band.iter().map(|b| (b.0, b.2));
             let lower = band.iter().rev().map(|b| (b.0, b.1));
-            let polygon: Vec<(f64, f64)> = upper.chain(lower).filter(|p| finite(p.0) && finite(p.1)).collect();
+            let polygon: Vec<(f64, f64)> = upper
+                .chain(lower)
+                .filter(|p| finite(p.0) && finite(p.1))
+                .collect();
             ctx.draw_series(std::iter::once(Polygon::new(polygon, c.mix(0.18))))
                 .map_err(|e| draw_err(path, e))?;
         }
-        let points: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| finite(p.0) && finite(p.1)).collect();
+        let points: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| finite(p.0) && finite(p.1))
+            .collect();
         ctx.draw_series(LineSeries::new(points, c.stroke_width(2)))
             .map_err(|e| draw_err(path, e))?
             .label(s.name.clone())
@@ -172,8 +183,20 @@ mod tests {
         let series = vec![
             Series {
                 name: "HMAAC".into(),
-                points: (0..50).map(|i| (f64::from(i), f64::from(i).sqrt())).collect(),
-                band: Some((0..50).map(|i| (f64::from(i), f64::from(i).sqrt() - 0.5, f64::from(i).sqrt() + 0.5)).collect()),
+                points: (0..50)
+                    .map(|i| (f64::from(i), f64::from(i).sqrt()))
+                    .collect(),
+                band: Some(
+                    (0..50)
+                        .map(|i| {
+                            (
+                                f64::from(i),
+                                f64::from(i).sqrt() - 0.5,
+                                f64::from(i).sqrt() + 0.5,
+                            )
+                        })
+                        .collect(),
+                ),
             },
             Series {
                 name: "MAAC".into(),
@@ -190,7 +213,10 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
         assert!(bytes.len() > 5_000);
-        assert!(matches!(line_chart(&path, &chart, &[]), Err(PlotError::Empty { .. })));
+        assert!(matches!(
+            line_chart(&path, &chart, &[]),
+            Err(PlotError::Empty { .. })
+        ));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
