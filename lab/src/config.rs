@@ -1,11 +1,25 @@
-//! lab configuration: `config/lab.toml`.
+//! lab configuration: `config/lab.toml`, read in two stages like every process's config:
+//! [`RawConfig`] (serde, `deny_unknown_fields`, missing keys take their defaults) is checked
+//! once into [`Config`].
+//!
+//! - `seed`: the run seed every random stream of a run is derived from.
+//! - `[task]`: the search task ([`task::RawTaskConfig`]): area, observation, camera, action
+//!   scaling, reward, horizon and decision period. The same keys as in `sitl.toml` and
+//!   `onboard.toml`.
+//! - `[world]`: the simulated world ([`sitl::world::RawWorldConfig`]): collision radius,
+//!   layout generator, CP position, detector noise, kinematic limits.
+//! - `[link]`: the UAV <-> CP link model ([`msg::link::RawLinkConfig`]).
+//!
+//! An invalid value names its dotted key (`task.episode.horizon_steps`,
+//! `world.layout.victims`, `link.uplink.loss_probability`).
 
 use std::path::Path;
-use std::time::Duration;
 
-use msg::config::{ConfigError, InvalidValue, Validate, check_range};
+use msg::config::{ConfigError, InvalidValue, Validate};
 use msg::link::{LinkConfig, RawLinkConfig};
 use serde::Deserialize;
+use sitl::world::{RawWorldConfig, WorldConfig};
+use task::{RawTaskConfig, TaskConfig};
 
 /// The default config, embedded so the binary runs with no file.
 pub const EMBEDDED: &str = include_str!("../../config/lab.toml");
@@ -18,8 +32,10 @@ pub const EMBEDDED_NAME: &str = "embedded config/lab.toml";
 pub struct RawConfig {
     /// Seed of every random stream of a run (default 1).
     pub seed: u64,
-    /// Decision period, s, 0.01..=60 (default 1.0).
-    pub decision_period_s: f64,
+    /// `[task]`: the search task shared with sitl and onboard (default: the paper's).
+    pub task: RawTaskConfig,
+    /// `[world]`: the simulated world (default: 20x20 cells, 2 buildings, 10 victims).
+    pub world: RawWorldConfig,
     /// `[link]`: the UAV <-> CP link model (default lossless).
     pub link: RawLinkConfig,
 }
@@ -28,7 +44,8 @@ impl Default for RawConfig {
     fn default() -> Self {
         Self {
             seed: 1,
-            decision_period_s: 1.0,
+            task: RawTaskConfig::default(),
+            world: RawWorldConfig::default(),
             link: RawLinkConfig::default(),
         }
     }
@@ -39,8 +56,10 @@ impl Default for RawConfig {
 pub struct Config {
     /// Seed of every random stream of a run.
     pub seed: u64,
-    /// Decision period.
-    pub decision_period: Duration,
+    /// The search task (its `episode.decision_period` is the lab's decision period).
+    pub task: TaskConfig,
+    /// The simulated world.
+    pub world: WorldConfig,
     /// The UAV <-> CP link model.
     pub link: LinkConfig,
 }
@@ -49,10 +68,22 @@ impl Validate for RawConfig {
     type Valid = Config;
 
     fn validate(self) -> Result<Config, InvalidValue> {
-        let period = check_range("decision_period_s", self.decision_period_s, 0.01..=60.0)?;
+        let task = self.task.validate().map_err(|e| e.within("task"))?;
+        let world = self.world.validate().map_err(|e| e.within("world"))?;
+        // The one cross-table rule of the world (`World::new` checks it too): the vehicles start
+        // a cell apart, so the collision radius must stay below a cell. Caught here, at load time.
+        let cell_m = task.area.cell_m();
+        if world.collision_radius_m >= cell_m {
+            return Err(InvalidValue::new(
+                "world.collision_radius_m",
+                world.collision_radius_m,
+                format!("0 ..< task.area.cell_m = {cell_m} (the starts are a cell apart)"),
+            ));
+        }
         Ok(Config {
             seed: self.seed,
-            decision_period: Duration::from_secs_f64(period),
+            task,
+            world,
             link: self.link.validate().map_err(|e| e.within("link"))?,
         })
     }
@@ -72,24 +103,89 @@ impl Config {
 
 #[cfg(test)]
 mod tests {
+    use std::time::Duration;
+
+    use msg::config::load_str;
+
     use super::*;
 
-    #[test]
-    fn embedded_config_loads_with_the_papers_p() {
-        let config = Config::embedded().unwrap();
-        assert_eq!(config.link.uplink.loss_probability, 0.3);
-        assert_eq!(config.link.downlink.latency, Duration::from_millis(20));
-        assert_eq!(config.decision_period, Duration::from_secs(1));
+    fn invalid_key(text: &str) -> String {
+        match load_str::<RawConfig>(text, "lab.toml") {
+            Err(ConfigError::Invalid { invalid, .. }) => invalid.key,
+            other => panic!("{text}: expected an invalid value, got {other:?}"),
+        }
     }
 
     #[test]
-    fn bad_link_values_name_the_nested_key() {
-        let err =
-            msg::config::load_str::<RawConfig>("[link.uplink]\nloss_probability = 2.0", "lab.toml")
-                .unwrap_err();
-        assert!(
-            err.to_string().contains("link.uplink.loss_probability"),
-            "{err}"
-        );
+    fn embedded_config_loads_with_the_papers_p_and_task() {
+        let config = Config::embedded().unwrap();
+        assert_eq!(config.link.uplink.loss_probability, 0.3);
+        assert_eq!(config.link.downlink.latency, Duration::from_millis(20));
+        // The shipped file writes out the defaults of both tables.
+        assert_eq!(config.task, TaskConfig::default());
+        assert_eq!(config.world, WorldConfig::default());
+        assert_eq!(config.task.episode.decision_period, Duration::from_secs(1));
+        assert_eq!(config.task.episode.horizon_steps, 200);
+        assert_eq!(config.seed, 1);
+    }
+
+    #[test]
+    fn an_empty_file_is_the_default() {
+        let config = load_str::<RawConfig>("", "lab.toml").unwrap();
+        assert_eq!(config.task, TaskConfig::default());
+        assert_eq!(config.world, WorldConfig::default());
+    }
+
+    #[test]
+    fn bad_nested_values_name_the_dotted_key() {
+        for (text, key) in [
+            (
+                "[link.uplink]\nloss_probability = 2.0",
+                "link.uplink.loss_probability",
+            ),
+            (
+                "[task.episode]\nhorizon_steps = 0",
+                "task.episode.horizon_steps",
+            ),
+            (
+                "[task.episode]\ndecision_period_s = 100",
+                "task.episode.decision_period_s",
+            ),
+            (
+                "[task.observation]\ngrid_side = 8",
+                "task.observation.grid_side",
+            ),
+            ("[world.layout]\nvictims = 20000", "world.layout.victims"),
+            (
+                "[world.kinematics]\nsubsteps = 0",
+                "world.kinematics.substeps",
+            ),
+            (
+                "[world]\ncollision_radius_m = 5.0",
+                "world.collision_radius_m",
+            ),
+            (
+                "[task.area]\ncell_m = 1.0\n[world]\ncollision_radius_m = 1.5",
+                "world.collision_radius_m",
+            ),
+        ] {
+            assert_eq!(invalid_key(text), key, "{text}");
+        }
+    }
+
+    #[test]
+    fn unknown_keys_are_errors_naming_the_key() {
+        for (text, key) in [
+            ("decision_period_s = 1.0", "decision_period_s"),
+            ("[task.episode]\nhorizon = 10", "horizon"),
+            ("[world.layout]\nbuilding = 3", "building"),
+        ] {
+            match load_str::<RawConfig>(text, "lab.toml") {
+                Err(e @ ConfigError::Parse { .. }) => {
+                    assert!(e.to_string().contains(key), "{text}: {e}")
+                }
+                other => panic!("{text}: expected a parse error, got {other:?}"),
+            }
+        }
     }
 }

@@ -3,18 +3,25 @@
 //!
 //! # Layout
 //!
-//! - [`config`]: `config/lab.toml`, validated once into [`config::Config`].
+//! - [`config`]: `config/lab.toml` (`seed`, `[task]`, `[world]`, `[link]`), validated once into
+//!   [`config::Config`].
+//! - [`baselines`]: classical policies; [`baselines::RandomWalk`] for now.
+//! - [`episode`]: one episode of the kinematic world driven by a policy, recorded (trajectories,
+//!   episode metrics) and turned into a figure; `lab render`.
 //! - [`link_check`]: `lab link`, the link model run alone over a message stream, with a report
 //!   of measured against configured loss, loss-run lengths, latency, duplicates and reordering.
-//! - [`bench`]: `lab bench`, throughput benchmarks (the quadrotor physics + PX4 cascade against
-//!   a NumPy baseline of the same model), as a table or one JSON object.
+//! - [`bench`](mod@bench): `lab bench`, throughput benchmarks (the quadrotor physics + PX4 cascade against
+//!   a NumPy baseline of the same model; the kinematic world with every observation), as a
+//!   table or one JSON object.
 //! - [`plot`]: PNG line charts (with spread bands) in the vendored DejaVu Sans font.
 //! - [`render`]: a PNG of one episode (area, buildings, shadow zones, CP, trajectories, victims).
 //!
 //! Training, evaluation, experiments and the swarm launcher arrive with their issues.
 
+pub mod baselines;
 pub mod bench;
 pub mod config;
+pub mod episode;
 pub mod link_check;
 pub mod plot;
 pub mod render;

@@ -37,6 +37,32 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Draw one episode of the kinematic world as a PNG: obstacles, buildings, shaded shadow
+    /// zones, the CP, every UAV's trajectory, victims found and missed.
+    ///
+    /// The UAVs fly the random walk (each keeps a random direction at full speed for 3..=10
+    /// steps, then picks another; a collision ends its leg). It is the only policy until the
+    /// learners land. Prints a one-line summary: explored cells, victims found, collisions.
+    Render {
+        /// Run seed: detector noise and the random walk's stream (default: the config's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The layout: train:K or test:K (the two sets never share a layout).
+        #[arg(long, default_value = "test:0")]
+        layout: sitl::world::LayoutSeed,
+        /// Layout generator (default: the config's world.layout.scenario).
+        #[arg(long, value_enum)]
+        scenario: Option<ScenarioArg>,
+        /// Number of UAVs, 1..=200.
+        #[arg(long, default_value_t = 6)]
+        agents: usize,
+        /// Decision steps of the episode (default: the config's task.episode.horizon_steps).
+        #[arg(long)]
+        steps: Option<u32>,
+        /// The PNG to write.
+        #[arg(long, default_value = "render.png")]
+        out: PathBuf,
+    },
     /// Benchmarks: throughput of the hot paths next to their baselines (one core each).
     Bench {
         /// Run only this bench (default: every bench).
@@ -48,9 +74,12 @@ enum Command {
         /// Measured wall time of each timed part, s (a warm-up of a quarter of it comes first).
         #[arg(long, default_value_t = 1.0)]
         seconds: f64,
-        /// Vehicles of the vehicle benches.
+        /// Vehicles of the quadrotor bench.
         #[arg(long, default_value_t = 100)]
         vehicles: usize,
+        /// UAVs of the world bench.
+        #[arg(long, default_value_t = lab::bench::world::DEFAULT_AGENTS)]
+        agents: usize,
         /// Python interpreter for the NumPy baselines (default: the workspace's .venv/bin/python
         /// when it exists, else python3).
         #[arg(long)]
@@ -62,6 +91,25 @@ enum Command {
     },
     /// Validate the config, print it and exit.
     CheckConfig,
+}
+
+/// `--scenario` values (`world.layout.scenario`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ScenarioArg {
+    /// Random buildings, obstacles and victims.
+    Random,
+    /// The paper's Fig. 8a: four fixed buildings in the middle, the CP to one side.
+    #[value(name = "shadow_zones")]
+    ShadowZones,
+}
+
+impl From<ScenarioArg> for sitl::world::Scenario {
+    fn from(s: ScenarioArg) -> Self {
+        match s {
+            ScenarioArg::Random => sitl::world::Scenario::Random,
+            ScenarioArg::ShadowZones => sitl::world::Scenario::ShadowZones,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -82,7 +130,7 @@ fn run(cli: Cli) -> Result<()> {
     let mut config =
         lab::config::Config::load(cli.config.as_deref()).context("loading the lab config")?;
     match cli.command {
-        Command::CheckConfig => println!("{config:#?}"),
+        Command::CheckConfig => print_stdout(&format!("{config:#?}\n"))?,
         Command::Link {
             loss,
             messages,
@@ -90,8 +138,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
         } => {
             if let Some(p) = loss {
-                let p =
-                    msg::config::check_range("--loss", p, 0.0..=1.0).map_err(anyhow::Error::msg)?;
+                let p = check("--loss", p, 0.0..=1.0)?;
                 config.link.uplink.loss_probability = p;
                 config.link.downlink.loss_probability = p;
             }
@@ -101,43 +148,89 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 vehicles,
                 messages,
-                config.decision_period,
+                config.task.episode.decision_period,
             );
-            print!("{}", lab::link_check::table(&reports));
+            print_stdout(&lab::link_check::table(&reports))?;
+        }
+        Command::Render {
+            seed,
+            layout,
+            scenario,
+            agents,
+            steps,
+            out,
+        } => {
+            let agents = check("--agents", agents, 1..=msg::ids::MAX_VEHICLES)?;
+            let steps = steps
+                .map(|t| check("--steps", t, 1..=task::config::MAX_HORIZON_STEPS))
+                .transpose()?;
+            let request = lab::episode::RenderRequest {
+                seed: seed.unwrap_or(config.seed),
+                layout,
+                scenario: scenario.map(Into::into),
+                agents,
+                steps,
+                out,
+            };
+            let summary = lab::episode::render_random_walk(&config, &request)?;
+            print_stdout(&format!("{summary}\n"))?;
         }
         Command::Bench {
             only,
             json,
             seconds,
             vehicles,
+            agents,
             python,
             trace_json,
         } => {
-            let seconds = msg::config::check_range("--seconds", seconds, 0.001..=3600.0)
-                .map_err(anyhow::Error::msg)?;
-            let vehicles = msg::config::check_range("--vehicles", vehicles, 1..=100_000)
-                .map_err(anyhow::Error::msg)?;
+            let seconds = check("--seconds", seconds, 0.001..=3600.0)?;
+            let vehicles = check("--vehicles", vehicles, 1..=100_000)?;
+            let agents = check("--agents", agents, 1..=msg::ids::MAX_VEHICLES)?;
             if let Some(steps) = trace_json {
                 if only.is_some_and(|b| b != lab::bench::Bench::Quad) {
                     anyhow::bail!("--trace-json traces the quad bench only");
                 }
-                let steps = msg::config::check_range("--trace-json", steps, 1..=100_000)
-                    .map_err(anyhow::Error::msg)?;
-                println!("{}", lab::bench::quad::trace(vehicles, steps)?);
+                let steps = check("--trace-json", steps, 1..=100_000)?;
+                print_stdout(&format!("{}\n", lab::bench::quad::trace(vehicles, steps)?))?;
                 return Ok(());
             }
             let options = lab::bench::Options {
                 seconds,
                 vehicles,
+                agents,
+                task: config.task,
+                world: config.world,
                 python: python.unwrap_or_else(lab::bench::default_python),
             };
             let report = lab::bench::run(only, &options)?;
             if json {
-                println!("{}", report.json());
+                print_stdout(&format!("{}\n", report.json()))?;
             } else {
-                print!("{}", report.table());
+                print_stdout(&report.table())?;
             }
         }
     }
     Ok(())
+}
+
+/// Writes `text` to stdout; a closed pipe (`lab ... | head`) is a clean end, not an error.
+fn print_stdout(text: &str) -> Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    match stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
+        _ => Ok(()),
+    }
+}
+
+/// A command-line value checked against its range, as a config value would be.
+fn check<T>(flag: &str, value: T, range: std::ops::RangeInclusive<T>) -> Result<T>
+where
+    T: PartialOrd + std::fmt::Display + Copy,
+{
+    msg::config::check_range(flag, value, range).map_err(anyhow::Error::msg)
 }

@@ -140,8 +140,13 @@ pub fn draw(path: &Path, figure: &EpisodeFigure) -> Result<(), PlotError> {
     for (i, trajectory) in figure.trajectories.iter().enumerate() {
         let c = color(i);
         let points: Vec<(f64, f64)> = trajectory.iter().map(|p| (p[1], p[0])).collect();
+        // one path per segment: plotters' thick LineSeries draws stray joins (plotters#549)
         chart
-            .draw_series(LineSeries::new(points.clone(), c.stroke_width(2)))
+            .draw_series(
+                points
+                    .windows(2)
+                    .map(|w| PathElement::new(vec![w[0], w[1]], c.stroke_width(2))),
+            )
             .map_err(|e| err(path, e))?;
         if let (Some(first), Some(last)) = (points.first(), points.last()) {
             chart

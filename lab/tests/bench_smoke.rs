@@ -1,23 +1,21 @@
-//! `lab bench --only quad --json` runs end to end and prints one well-formed JSON object. Speed
-//! is measured by the bench itself and never asserted here: only that the figures exist, are
-//! finite and positive, and that a missing Python is reported rather than fatal.
+//! `lab bench --only quad --json` and `lab bench --only world --json` run end to end and print
+//! one well-formed JSON object. Speed is measured by the bench itself and never asserted here:
+//! only that the figures exist, are finite and positive, and that a missing Python is reported
+//! rather than fatal.
 
 use std::process::Command;
 
 use serde_json::Value;
 
 fn bench(extra: &[&str]) -> Value {
+    bench_json(&["--only", "quad", "--vehicles", "4"], extra)
+}
+
+fn bench_json(which: &[&str], extra: &[&str]) -> Value {
     let out = Command::new(env!("CARGO_BIN_EXE_lab"))
-        .args([
-            "bench",
-            "--only",
-            "quad",
-            "--json",
-            "--seconds",
-            "0.05",
-            "--vehicles",
-            "4",
-        ])
+        .arg("bench")
+        .args(which)
+        .args(["--json", "--seconds", "0.05"])
         .args(extra)
         .output()
         .expect("run lab");
@@ -56,6 +54,30 @@ fn quad_bench_prints_a_positive_finite_figure() {
         positive(&value, "numpy_quad_vehicle_steps_per_s");
         positive(&value, "speedup_vs_numpy");
     }
+}
+
+#[test]
+fn world_bench_prints_a_positive_finite_figure() {
+    let value = bench_json(&["--only", "world"], &[]);
+    let env_steps = positive(&value, "world_env_steps_per_s");
+    let agent_steps = positive(&value, "world_agent_steps_per_s");
+    assert_eq!(value["world_agents"], 6);
+    assert!((agent_steps / env_steps - 6.0).abs() < 1e-9, "{value}");
+    assert_eq!(value["world_horizon_steps"], 200);
+    assert_eq!(value["world_observation_len"], 151);
+    positive(&value, "world_measured_wall_s");
+    positive(&value, "world_measured_env_steps");
+    for phase in ["policy", "step", "reset", "observe"] {
+        positive(&value, &format!("world_{phase}_ns_per_env_step"));
+    }
+    assert!(
+        value.get("quad_vehicle_steps_per_s").is_none(),
+        "--only world runs the world bench only: {value}"
+    );
+    // --agents changes the team.
+    let value = bench_json(&["--only", "world", "--agents", "2"], &[]);
+    assert_eq!(value["world_agents"], 2);
+    positive(&value, "world_env_steps_per_s");
 }
 
 #[test]
@@ -98,6 +120,8 @@ fn bad_arguments_are_errors_not_panics() {
         &["bench", "--seconds", "-1"][..],
         &["bench", "--seconds", "NaN"],
         &["bench", "--vehicles", "0"],
+        &["bench", "--only", "world", "--agents", "0"],
+        &["bench", "--only", "world", "--agents", "201"],
         &["bench", "--only", "nosuch"],
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_lab"))

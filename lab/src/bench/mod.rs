@@ -2,7 +2,7 @@
 //! the issue asks for one. Speed is measured here, never asserted in tests.
 //!
 //! ```text
-//! lab bench [--only quad] [--json] [--seconds S] [--vehicles N] [--python PATH]
+//! lab bench [--only quad|world] [--json] [--seconds S] [--vehicles N] [--agents N] [--python PATH]
 //! ```
 //!
 //! - [`Bench::Quad`] ([`quad`]): quadrotor physics (RK4, 1 kHz) with the full PX4 cascade every
@@ -11,6 +11,14 @@
 //!   the workspace's `.venv/bin/python` when it exists, else `python3`), keys
 //!   `numpy_quad_vehicle_steps_per_s` and `speedup_vs_numpy`. A missing interpreter or numpy
 //!   gives `"numpy_quad_vehicle_steps_per_s": null` and a `"numpy_error"` string, not a failure.
+//! - [`Bench::World`] ([`world`]): the kinematic search world with `--agents` (default 6) UAVs,
+//!   the random walk's actions through the action scaler, `World::step` and every UAV's
+//!   observation built each step, episode resets at the horizon, one thread; keys
+//!   `world_env_steps_per_s` (world steps) and `world_agent_steps_per_s` (`agents` x that), and
+//!   a per-phase breakdown `world_{policy,step,reset,observe}_ns_per_env_step`. The world and task
+//!   are the config's `[world]` and `[task]`. The issue's target is 1e6 env-steps/s; its
+//!   comparison is VMAS on this CPU (1024 vectorised envs of a simpler 6-agent scenario), about
+//!   0.11e6 env-steps/s, quoted, not run here.
 //!
 //! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
 //! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
@@ -24,28 +32,34 @@
 //! to the [`Report`].
 
 pub mod quad;
+pub mod world;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use serde_json::{Map, Value};
+use sitl::world::WorldConfig;
+use task::TaskConfig;
 
 /// The benches `--only` can pick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Bench {
     /// Quadrotor physics + PX4 cascade, and the NumPy baseline of the same model.
     Quad,
+    /// The kinematic search world: 6 UAVs, world step and every observation, one thread.
+    World,
 }
 
 impl Bench {
     /// Every bench, in the order a plain `lab bench` runs them.
-    pub const ALL: [Bench; 1] = [Bench::Quad];
+    pub const ALL: [Bench; 2] = [Bench::Quad, Bench::World];
 
     /// The name used in tables.
     pub fn name(self) -> &'static str {
         match self {
             Bench::Quad => "quad",
+            Bench::World => "world",
         }
     }
 }
@@ -55,8 +69,14 @@ impl Bench {
 pub struct Options {
     /// Measured wall time of each timed part, s.
     pub seconds: f64,
-    /// Fleet size of the vehicle benches.
+    /// Fleet size of the vehicle (quadrotor) benches.
     pub vehicles: usize,
+    /// Team size of the world bench.
+    pub agents: usize,
+    /// The task the world bench runs.
+    pub task: TaskConfig,
+    /// The world the world bench runs.
+    pub world: WorldConfig,
     /// Interpreter for the Python baselines.
     pub python: PathBuf,
 }
@@ -149,9 +169,76 @@ pub fn run(only: Option<Bench>, options: &Options) -> Result<Report> {
     for bench in benches {
         match bench {
             Bench::Quad => run_quad(&mut report, options)?,
+            Bench::World => run_world(&mut report, options)?,
         }
     }
     Ok(report)
+}
+
+fn run_world(report: &mut Report, options: &Options) -> Result<()> {
+    let b = Bench::World;
+    let m = world::measure(
+        &options.world,
+        &options.task,
+        options.agents,
+        options.seconds,
+    )?;
+    let f = &mut report.figures;
+    f.insert("world_env_steps_per_s".into(), m.env_steps_per_s.into());
+    f.insert("world_agent_steps_per_s".into(), m.agent_steps_per_s.into());
+    f.insert("world_agents".into(), m.agents.into());
+    f.insert("world_horizon_steps".into(), m.horizon_steps.into());
+    f.insert("world_observation_len".into(), m.observation_len.into());
+    f.insert("world_measured_wall_s".into(), m.measured_s.into());
+    f.insert("world_measured_env_steps".into(), m.measured_steps.into());
+    f.insert("world_measured_resets".into(), m.measured_resets.into());
+    let s = m.split;
+    for (key, ns) in [
+        ("world_policy_ns_per_env_step", s.policy_ns),
+        ("world_step_ns_per_env_step", s.step_ns),
+        ("world_reset_ns_per_env_step", s.reset_ns),
+        ("world_observe_ns_per_env_step", s.observe_ns),
+    ] {
+        f.insert(key.into(), ns.into());
+    }
+    f.insert(
+        "world_target_env_steps_per_s".into(),
+        world::TARGET_ENV_STEPS_PER_S.into(),
+    );
+    report.row(
+        b,
+        "world_env_steps_per_s",
+        format!("{:.3e}", m.env_steps_per_s),
+        format!(
+            "Rust, {} UAVs, kinematic world step + {} observations of {} floats per step, random \
+             walk, reset every {} steps, 1 thread, {:.2} s measured; target {:.1e} (VMAS on this \
+             CPU, 1024 vectorised envs of a simpler 6-agent scenario: about {:.2e}, quoted)",
+            m.agents,
+            m.agents,
+            m.observation_len,
+            m.horizon_steps,
+            m.measured_s,
+            world::TARGET_ENV_STEPS_PER_S,
+            world::VMAS_REFERENCE_ENV_STEPS_PER_S,
+        ),
+    );
+    report.row(
+        b,
+        "world_agent_steps_per_s",
+        format!("{:.3e}", m.agent_steps_per_s),
+        format!("{} x world_env_steps_per_s", m.agents),
+    );
+    report.row(
+        b,
+        "world_split_ns_per_env_step",
+        format!("{:.0}", s.policy_ns + s.step_ns + s.reset_ns + s.observe_ns),
+        format!(
+            "policy+scaling {:.0}, World::step {:.0}, resets {:.0}, observations {:.0} (a second \
+             pass with clock reads around each phase)",
+            s.policy_ns, s.step_ns, s.reset_ns, s.observe_ns
+        ),
+    );
+    Ok(())
 }
 
 fn run_quad(report: &mut Report, options: &Options) -> Result<()> {
