@@ -22,6 +22,9 @@ pub struct RawConfig {
     pub max_vehicles: usize,
     /// Dimension k of the coordination action, 1..=16 (default 8).
     pub coordination_dim: usize,
+    /// How long a step waits for late observations after the first arrives, ms, 1..=10000
+    /// (default 200).
+    pub step_deadline_ms: u64,
     /// `[network]`.
     pub network: RawNetwork,
     /// `[signing]`.
@@ -42,6 +45,7 @@ impl Default for RawConfig {
             system_id: msg::ids::DEFAULT_CP_SYSTEM_ID,
             max_vehicles: msg::ids::MAX_VEHICLES,
             coordination_dim: 8,
+            step_deadline_ms: 200,
             network: RawNetwork::default(),
             signing: RawSigningConfig::default(),
         }
@@ -65,6 +69,8 @@ pub struct Config {
     pub max_vehicles: usize,
     /// Dimension k of the coordination action.
     pub coordination_dim: usize,
+    /// Step deadline.
+    pub step_deadline: std::time::Duration,
     /// UDP listen address.
     pub bind: SocketAddr,
     /// Signing of the CP link.
@@ -95,6 +101,11 @@ impl Validate for RawConfig {
                 self.coordination_dim,
                 1..=msg::onboard_to_ground::MAX_COORDINATION_DIM,
             )?,
+            step_deadline: std::time::Duration::from_millis(check_range(
+                "step_deadline_ms",
+                self.step_deadline_ms,
+                1..=10_000,
+            )?),
             bind: msg::config::socket_addr("network.bind", &self.network.bind)?,
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
         })

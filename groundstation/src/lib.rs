@@ -5,8 +5,14 @@
 //! # Layout
 //!
 //! - [`config`]: `config/groundstation.toml`, loaded and validated once into [`config::Config`].
+//! - [`fleet`]: the per-UAV table (address, latest observation and its age, counters; pure).
+//! - [`runtime`]: the event loop on one UDP socket: observations in, a decision step when all
+//!   UAVs reported or the deadline passed, coordination actions out, gradients to the
+//!   [`runtime::Coordinator`] (the high-level policy).
 //!
-//! The runtime (UDP socket, per-UAV table, policy step, checkpoints) arrives with the
-//! onboard/groundstation issue; until then the binary validates configs (`--check-config`).
+//! The HMAAC coordinator (the high-level policy and its checkpoints) arrives with the learners;
+//! until then the binary validates configs (`--check-config`).
 
 pub mod config;
+pub mod fleet;
+pub mod runtime;

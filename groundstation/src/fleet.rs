@@ -1,0 +1,172 @@
+//! The CP's table of UAVs: where each one talks from, its latest observation and how old it is,
+//! and its link statistics. Pure: time comes in as an argument.
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use msg::ids::VehicleId;
+use msg::onboard_to_ground::Observation;
+
+/// What the CP knows of one UAV.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UavEntry {
+    /// Where its datagrams come from (replies go there); updated by every datagram, since a
+    /// restarted onboard or a NAT changes it.
+    pub address: SocketAddr,
+    /// Its latest observation (kept, and reused, while it is silent).
+    pub observation: Observation,
+    /// When that observation arrived.
+    pub observed_at: Duration,
+    /// Observations received.
+    pub observations: u64,
+    /// Coordination actions sent.
+    pub actions_sent: u64,
+    /// Gradients received.
+    pub gradients: u64,
+    /// Gradients dropped because their step had left the cache.
+    pub gradients_late: u64,
+    /// Highest step seen in its observations (per episode).
+    pub last_step: (u32, u32),
+    /// Steps skipped between observations (lost uploads).
+    pub missed_steps: u64,
+}
+
+impl UavEntry {
+    /// Unique observations received per step elapsed (1.0 before anything is missed).
+    pub fn delivery_ratio(&self) -> f64 {
+        let expected = self.observations + self.missed_steps;
+        if expected == 0 {
+            1.0
+        } else {
+            self.observations as f64 / expected as f64
+        }
+    }
+}
+
+/// The table, indexed by vehicle.
+#[derive(Debug, Clone, Default)]
+pub struct Fleet {
+    entries: Vec<Option<UavEntry>>,
+}
+
+impl Fleet {
+    /// Room for `max_vehicles` UAVs.
+    pub fn new(max_vehicles: usize) -> Self {
+        Self {
+            entries: vec![None; max_vehicles],
+        }
+    }
+
+    /// Records an observation from `address`; `false` if the vehicle is beyond the table or the
+    /// observation is older than the one held (reordered or duplicated delivery).
+    pub fn observe(
+        &mut self,
+        address: SocketAddr,
+        observation: Observation,
+        now: Duration,
+    ) -> bool {
+        let Some(slot) = self.entries.get_mut(observation.vehicle.index()) else {
+            return false;
+        };
+        let key = (observation.episode, observation.step);
+        match slot {
+            Some(entry) => {
+                entry.address = address;
+                if key <= entry.last_step {
+                    return false;
+                }
+                if observation.episode == entry.last_step.0 {
+                    entry.missed_steps +=
+                        u64::from(observation.step.saturating_sub(entry.last_step.1 + 1));
+                }
+                entry.last_step = key;
+                entry.observations += 1;
+                entry.observation = observation;
+                entry.observed_at = now;
+            }
+            None => {
+                *slot = Some(UavEntry {
+                    address,
+                    observation,
+                    observed_at: now,
+                    observations: 1,
+                    actions_sent: 0,
+                    gradients: 0,
+                    gradients_late: 0,
+                    last_step: key,
+                    missed_steps: 0,
+                });
+            }
+        }
+        true
+    }
+
+    /// The entry of `vehicle`.
+    pub fn get(&self, vehicle: VehicleId) -> Option<&UavEntry> {
+        self.entries.get(vehicle.index()).and_then(Option::as_ref)
+    }
+
+    /// The entry of `vehicle`, mutable.
+    pub fn get_mut(&mut self, vehicle: VehicleId) -> Option<&mut UavEntry> {
+        self.entries
+            .get_mut(vehicle.index())
+            .and_then(Option::as_mut)
+    }
+
+    /// Every UAV heard so far, with its id.
+    pub fn known(&self) -> impl Iterator<Item = (VehicleId, &UavEntry)> {
+        self.entries
+            .iter()
+            .enumerate()
+            .filter_map(|(i, e)| Some((VehicleId::new(i)?, e.as_ref()?)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use msg::grid::PackedGrid;
+    use msg::ids::Target;
+
+    fn obs(vehicle: usize, step: u32) -> Observation {
+        Observation {
+            target: Target::cp(240),
+            step,
+            episode: 0,
+            vehicle: VehicleId::new(vehicle).unwrap(),
+            layout: 1,
+            scalars: vec![0.0; 4],
+            grid: PackedGrid::new(7, 3).unwrap(),
+        }
+    }
+
+    #[test]
+    fn keeps_the_newest_observation_and_counts_missed_steps() {
+        let a: SocketAddr = "127.0.0.1:5000".parse().unwrap();
+        let b: SocketAddr = "127.0.0.1:5001".parse().unwrap();
+        let mut fleet = Fleet::new(10);
+        assert!(fleet.observe(a, obs(3, 0), Duration::from_secs(1)));
+        assert!(fleet.observe(a, obs(3, 1), Duration::from_secs(2)));
+        assert!(
+            !fleet.observe(a, obs(3, 1), Duration::from_secs(2)),
+            "duplicate"
+        );
+        assert!(
+            fleet.observe(b, obs(3, 4), Duration::from_secs(5)),
+            "steps 2 and 3 lost"
+        );
+        let e = fleet.get(VehicleId::new(3).unwrap()).unwrap();
+        assert_eq!(e.address, b, "the newest address wins");
+        assert_eq!((e.observations, e.missed_steps), (3, 2));
+        assert!((e.delivery_ratio() - 0.6).abs() < 1e-12);
+        assert!(
+            !fleet.observe(a, obs(2, 0), Duration::ZERO)
+                || fleet.get(VehicleId::new(2).unwrap()).is_some()
+        );
+        assert!(
+            !Fleet::new(2).observe(a, obs(5, 0), Duration::ZERO),
+            "beyond max_vehicles"
+        );
+        assert_eq!(fleet.known().count(), 2);
+    }
+}

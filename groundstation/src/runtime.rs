@@ -1,0 +1,383 @@
+//! The Coordination Point's event loop: one UDP socket serving every UAV. Observations fill the
+//! [`Fleet`]; a decision step runs when every UAV heard so far has uploaded the step's
+//! observation, or when the step deadline passes after the first one (then silent UAVs count with
+//! their last observation). The [`Coordinator`] (the high-level policy) computes each UAV's
+//! coordination action, which goes back to the address the UAV last spoke from. Uploaded
+//! gradients go to the coordinator, which accepts them only for steps it still caches.
+//!
+//! Signing: with a key every frame out is signed and every frame in must be (unsigned, forged
+//! and replayed frames are dropped and counted).
+
+use std::future::Future;
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use msg::HmaacMessage;
+use msg::codec::{DecodeError, Decoder, Encoder, RxStats};
+use msg::ground_to_onboard::CoordinationAction;
+use msg::ids::{CP_COMPONENT_ID, Target, VehicleId};
+use msg::onboard_to_ground::Observation;
+use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
+use tokio::net::UdpSocket;
+use tokio::time::Instant;
+
+use crate::fleet::Fleet;
+
+/// The high-level policy behind the CP.
+pub trait Coordinator: Send {
+    /// Coordination actions for step (`episode`, `step`) from the latest observation of every
+    /// UAV heard so far (stale ones for silent UAVs); one `a_c` per UAV in `observations` order.
+    fn coordinate(
+        &mut self,
+        episode: u32,
+        step: u32,
+        observations: &[(VehicleId, &Observation)],
+    ) -> Vec<Vec<f32>>;
+
+    /// A UAV's `dQ/da_c` for the action it got at (`episode`, `step`); `false` when that step's
+    /// forward pass is no longer cached (the gradient is dropped).
+    fn apply_gradient(
+        &mut self,
+        vehicle: VehicleId,
+        episode: u32,
+        step: u32,
+        gradient: &[f32],
+    ) -> bool;
+}
+
+/// CP settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CpParams {
+    /// The CP's MAVLink system id.
+    pub system_id: u8,
+    /// Most UAVs served.
+    pub max_vehicles: usize,
+    /// How long a step waits for late observations after the first one arrives.
+    pub step_deadline: Duration,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CpSummary {
+    /// Decision steps run.
+    pub steps: u64,
+    /// Steps run at the deadline (some UAV silent).
+    pub deadline_steps: u64,
+    /// Coordination actions sent.
+    pub actions_sent: u64,
+    /// Gradients accepted / dropped as late.
+    pub gradients: (u64, u64),
+    /// Frame-level counters of the socket.
+    pub rx: RxStats,
+    /// Per UAV: (vehicle, observations, delivery ratio).
+    pub uavs: Vec<(VehicleId, u64, f64)>,
+}
+
+/// Why the CP stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum CpError {
+    /// Socket trouble.
+    #[error("CP socket: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+struct Pending {
+    key: (u32, u32),
+    deadline: Instant,
+    /// UAVs that had reported before this step began: the step runs early once all of them
+    /// reported it. The first step (nobody known yet) always waits for the deadline, since the CP
+    /// cannot know how many UAVs are out there.
+    expected: Vec<VehicleId>,
+}
+
+/// Runs the CP on `socket` until `shutdown` completes.
+pub async fn run(
+    socket: UdpSocket,
+    params: CpParams,
+    key: Option<SigningKey>,
+    link_id: u8,
+    mut coordinator: Box<dyn Coordinator>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<CpSummary, CpError> {
+    let (mut encoder, mut decoder) = match key {
+        Some(key) => (
+            Encoder::signed(
+                params.system_id,
+                CP_COMPONENT_ID,
+                Signer::new(key.clone(), link_id, Box::new(SystemSigningClock)),
+            ),
+            Decoder::new().with_verifier(Verifier::new(key, Box::new(SystemSigningClock))),
+        ),
+        None => (
+            Encoder::new(params.system_id, CP_COMPONENT_ID),
+            Decoder::new(),
+        ),
+    };
+    let start = Instant::now();
+    let mut fleet = Fleet::new(params.max_vehicles);
+    let mut pending: Option<Pending> = None;
+    let mut done_key: (u32, u32) = (0, 0);
+    let mut any_done = false;
+    let mut summary = CpSummary::default();
+    let mut buf = vec![0u8; 4096];
+    tokio::pin!(shutdown);
+    loop {
+        let deadline = pending.as_ref().map(|p| p.deadline);
+        tokio::select! {
+            () = &mut shutdown => break,
+            () = async { if let Some(d) = deadline { tokio::time::sleep_until(d).await } else { std::future::pending().await } } => {
+                if let Some(p) = pending.take() {
+                    summary.deadline_steps += 1;
+                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, &mut summary).await?;
+                    (done_key, any_done) = (p.key, true);
+                }
+            }
+            received = socket.recv_from(&mut buf) => {
+                let (n, from) = received?;
+                let now = Instant::now() - start;
+                for item in decoder.decode_hmaac(&buf[..n]) {
+                    match item {
+                        Ok((_, HmaacMessage::Observation(obs))) => {
+                            let key = (obs.episode, obs.step);
+                            let vehicle = obs.vehicle;
+                            let expected: Vec<VehicleId> =
+                                fleet.known().map(|(v, _)| v).filter(|v| *v != vehicle).collect();
+                            if !fleet.observe(from, obs, now) || (any_done && key <= done_key) {
+                                continue;
+                            }
+                            if pending.as_ref().is_none_or(|p| key > p.key) {
+                                pending = Some(Pending { key, deadline: Instant::now() + params.step_deadline, expected });
+                            }
+                        }
+                        Ok((_, HmaacMessage::CoordinationGradient(g))) => {
+                            let accepted = coordinator.apply_gradient(g.vehicle, g.episode, g.step, &g.gradient);
+                            if let Some(entry) = fleet.get_mut(g.vehicle) {
+                                if accepted { entry.gradients += 1 } else { entry.gradients_late += 1 }
+                            }
+                            if accepted { summary.gradients.0 += 1 } else { summary.gradients.1 += 1 }
+                        }
+                        Ok(_) | Err(DecodeError::Frame(_)) => {}
+                        Err(DecodeError::Content(err)) => tracing::debug!(%err, %from, "invalid HMAAC message"),
+                    }
+                }
+                // every UAV heard so far has reported the pending step: no need to wait
+                if let Some(p) = &pending {
+                    let complete = !p.expected.is_empty()
+                        && p.expected.iter().all(|v| fleet.get(*v).is_some_and(|e| e.last_step >= p.key));
+                    if complete {
+                        let key = p.key;
+                        pending = None;
+                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, &mut summary).await?;
+                        (done_key, any_done) = (key, true);
+                    }
+                }
+            }
+        }
+    }
+    summary.rx = *decoder.stats();
+    summary.uavs = fleet
+        .known()
+        .map(|(v, e)| (v, e.observations, e.delivery_ratio()))
+        .collect();
+    for (v, observations, ratio) in &summary.uavs {
+        tracing::info!(
+            vehicle = v.index(),
+            observations,
+            delivery_ratio = ratio,
+            "uav link"
+        );
+    }
+    Ok(summary)
+}
+
+async fn run_step(
+    socket: &UdpSocket,
+    encoder: &mut Encoder,
+    fleet: &mut Fleet,
+    coordinator: &mut dyn Coordinator,
+    (episode, step): (u32, u32),
+    summary: &mut CpSummary,
+) -> Result<(), CpError> {
+    let known: Vec<(VehicleId, Observation, SocketAddr)> = fleet
+        .known()
+        .map(|(v, e)| (v, e.observation.clone(), e.address))
+        .collect();
+    let views: Vec<(VehicleId, &Observation)> = known.iter().map(|(v, o, _)| (*v, o)).collect();
+    let actions = coordinator.coordinate(episode, step, &views);
+    summary.steps += 1;
+    for ((vehicle, _, address), action) in known.iter().zip(actions) {
+        let message = HmaacMessage::Coordination(CoordinationAction {
+            target: Target::onboard(*vehicle),
+            step,
+            episode,
+            action,
+        });
+        match encoder.encode_hmaac(&message) {
+            Ok(bytes) => {
+                socket.send_to(&bytes, address).await?;
+                summary.actions_sent += 1;
+                if let Some(entry) = fleet.get_mut(*vehicle) {
+                    entry.actions_sent += 1;
+                }
+            }
+            Err(err) => {
+                tracing::error!(vehicle = vehicle.index(), %err, "coordinator produced an invalid action")
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use msg::grid::PackedGrid;
+
+    /// a_c = [step / 100; k], and accepts gradients for the last two steps.
+    struct Scripted {
+        k: usize,
+        last: u32,
+    }
+
+    impl Coordinator for Scripted {
+        fn coordinate(
+            &mut self,
+            _e: u32,
+            step: u32,
+            observations: &[(VehicleId, &Observation)],
+        ) -> Vec<Vec<f32>> {
+            self.last = step;
+            observations
+                .iter()
+                .map(|_| vec![step as f32 / 100.0; self.k])
+                .collect()
+        }
+
+        fn apply_gradient(&mut self, _v: VehicleId, _e: u32, step: u32, _g: &[f32]) -> bool {
+            step + 2 > self.last
+        }
+    }
+
+    fn observation(vehicle: usize, step: u32) -> HmaacMessage {
+        HmaacMessage::Observation(Observation {
+            target: Target::cp(240),
+            step,
+            episode: 0,
+            vehicle: VehicleId::new(vehicle).unwrap(),
+            layout: 1,
+            scalars: vec![0.1, 0.2, 1.0, 0.0],
+            grid: PackedGrid::new(7, 3).unwrap(),
+        })
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn serves_several_uavs_on_one_socket_and_waits_at_most_the_deadline() {
+        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let cp = socket.local_addr().unwrap();
+        let params = CpParams {
+            system_id: 240,
+            max_vehicles: 200,
+            step_deadline: Duration::from_millis(150),
+        };
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(run(
+            socket,
+            params,
+            None,
+            0,
+            Box::new(Scripted { k: 8, last: 0 }),
+            async move {
+                let _ = stop_rx.await;
+            },
+        ));
+        let uavs: Vec<UdpSocket> = futures_bind(3).await;
+        let mut enc: Vec<Encoder> = (0..3).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        let mut dec = Decoder::new();
+        let mut buf = [0u8; 512];
+        // step 0: all three report -> immediate step
+        for (i, s) in uavs.iter().enumerate() {
+            s.send_to(&enc[i].encode_hmaac(&observation(i, 0)).unwrap(), cp)
+                .await
+                .unwrap();
+        }
+        for (i, s) in uavs.iter().enumerate() {
+            let n = tokio::time::timeout(Duration::from_secs(2), s.recv(&mut buf))
+                .await
+                .unwrap()
+                .unwrap();
+            let (_, m) = dec.decode_hmaac(&buf[..n]).remove(0).unwrap();
+            let HmaacMessage::Coordination(a) = m else {
+                panic!()
+            };
+            assert_eq!(a.vehicle(), VehicleId::new(i));
+            assert_eq!(a.step, 0);
+            assert_eq!(a.action.len(), 8);
+        }
+        // step 1: UAV 2 is silent -> the step runs at the deadline with its stale observation
+        let sent = Instant::now();
+        for i in 0..2 {
+            uavs[i]
+                .send_to(&enc[i].encode_hmaac(&observation(i, 1)).unwrap(), cp)
+                .await
+                .unwrap();
+        }
+        let n = tokio::time::timeout(Duration::from_secs(2), uavs[2].recv(&mut buf))
+            .await
+            .unwrap()
+            .unwrap();
+        assert!(
+            sent.elapsed() >= Duration::from_millis(140),
+            "waited for the deadline"
+        );
+        let HmaacMessage::Coordination(a) = dec.decode_hmaac(&buf[..n]).remove(0).unwrap().1 else {
+            panic!()
+        };
+        assert_eq!(a.step, 1, "the silent UAV still gets the new action");
+        // step 2: all three report -> runs at once, without waiting for the deadline
+        let sent = Instant::now();
+        for (i, s) in uavs.iter().enumerate() {
+            s.send_to(&enc[i].encode_hmaac(&observation(i, 2)).unwrap(), cp)
+                .await
+                .unwrap();
+        }
+        let mut steps = Vec::new();
+        for s in &uavs {
+            loop {
+                let n = tokio::time::timeout(Duration::from_secs(2), s.recv(&mut buf))
+                    .await
+                    .unwrap()
+                    .unwrap();
+                let HmaacMessage::Coordination(a) =
+                    dec.decode_hmaac(&buf[..n]).remove(0).unwrap().1
+                else {
+                    panic!()
+                };
+                if a.step == 2 {
+                    steps.push(a.step);
+                    break;
+                }
+            }
+        }
+        assert_eq!(steps, vec![2, 2, 2]);
+        assert!(
+            sent.elapsed() < Duration::from_millis(140),
+            "no wait when everyone reported"
+        );
+        stop_tx.send(()).unwrap();
+        let summary = server.await.unwrap().unwrap();
+        assert_eq!(summary.steps, 3);
+        assert_eq!(
+            summary.deadline_steps, 2,
+            "the first step and the one with a silent UAV"
+        );
+        assert_eq!(summary.actions_sent, 9);
+        assert_eq!(summary.uavs.len(), 3);
+    }
+    async fn futures_bind(n: usize) -> Vec<UdpSocket> {
+        let mut out = Vec::new();
+        for _ in 0..n {
+            out.push(UdpSocket::bind("127.0.0.1:0").await.unwrap());
+        }
+        out
+    }
+}
