@@ -68,6 +68,8 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
         decision_period: Duration::from_secs(1),
         on_shutdown: OnShutdown::Land,
     };
+    let tlog_path = std::env::temp_dir().join(format!("hmaac-onboard-{}.tlog", std::process::id()));
+    let tlog = onboard::tlog::TlogWriter::create(&tlog_path).unwrap();
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -77,7 +79,7 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
         .block_on(async move {
             // sitl may still be binding: udpout heartbeats until it answers
             let url = AutopilotUrl::UdpOut(([127, 0, 0, 1], 14580 + offset).into());
-            let link = AutopilotLink::connect(&url, 1, None).await.unwrap();
+            let link = AutopilotLink::connect(&url, 1, Some(tlog)).await.unwrap();
             let done = async move {
                 let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
                 while watched.lock().unwrap().len() < 8 && tokio::time::Instant::now() < deadline {
@@ -111,4 +113,33 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
         }
     }
     assert!(landing, "AUTO.LAND after shutdown");
+
+    // The .tlog holds both directions: [u64 big-endian us][one frame] records.
+    let bytes = std::fs::read(&tlog_path).unwrap();
+    let (mut at, mut records, mut setpoints, mut heartbeats) = (0, 0, 0, 0);
+    let mut decoder = Decoder::new().accept_mavlink1(true);
+    while at + 8 < bytes.len() {
+        let us = u64::from_be_bytes(bytes[at..at + 8].try_into().unwrap());
+        assert!(us > 1_600_000_000_000_000, "a Unix time in microseconds");
+        at += 8;
+        let frame = decoder
+            .decode(&bytes[at..])
+            .next()
+            .expect("a frame")
+            .expect("a valid frame");
+        assert_eq!(frame.offset, 0, "the frame follows its timestamp directly");
+        at += frame.wire_len;
+        records += 1;
+        match frame.message {
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => setpoints += 1,
+            MavMessage::HEARTBEAT(_) => heartbeats += 1,
+            _ => {}
+        }
+    }
+    assert_eq!(at, bytes.len());
+    assert!(
+        records > 100 && setpoints > 10 && heartbeats > 2,
+        "{records} records"
+    );
+    std::fs::remove_file(&tlog_path).unwrap();
 }
