@@ -1,7 +1,132 @@
-//! Networks and learners: MLPs with hand-checked backpropagation, Adam, OU noise, the replay
-//! buffer, and the HMAAC, MAAC and REINFORCE learners; weights in safetensors. Pure: no I/O apart
-//! from checkpoint files.
+//! Networks and their numerical core for the HMAAC learners: MLPs with hand-written, finite-
+//! difference-checked backpropagation, the paper's actor, critic and high-level policy, Adam,
+//! soft target updates, OU noise, a seeded replay buffer, a Gumbel-softmax head, and
+//! safetensors checkpoints. Pure: no I/O apart from checkpoint files, no clock, and every random
+//! draw comes from a seeded RNG the caller passes in.
 //!
 //! # Layout
 //!
-//! Empty for now: the policy/learners issue fills it.
+//! - [`network`]: flat parameter vectors: [`ParamLayout`] (PyTorch tensor names and shapes),
+//!   the [`Network`] trait, [`Gradients`].
+//! - [`dense`]: [`Dense`], one `y = x W^T + b` layer inside a flat vector, and [`Init`].
+//! - [`activation`]: [`Activation`] (identity, ReLU, tanh) and the row softmax.
+//! - [`mlp`]: [`Mlp`] and [`MlpTape`], the forward record backward reads.
+//! - [`actor`]: [`Actor`] `mu_i(o_i, a_c)`; [`frozen`]: [`FrozenActor`], its batch-1 inference copy.
+//! - [`critic`]: [`Critic`] `Q_i(o_i, a)` (own action, or all UAVs' for MAAC);
+//!   [`coordination`]: [`coord_gradient`], the `dQ_i/da_c` a UAV uploads (eq. 5).
+//! - [`high_level`]: [`HighLevelPolicy`] `mu_h(o_1..o_N)`, [`FlatPolicy`] and [`SetPolicy`].
+//! - [`gumbel`]: [`GumbelSoftmax`] for the discrete-action variant.
+//! - [`adam`]: [`Adam`]; [`target`]: [`soft_update`]; [`noise`]: [`OuNoise`];
+//!   [`replay`]: [`ReplayBuffer`] and its named [`Batch`]; [`random`]: the seeded draws.
+//! - [`config`]: [`RawNetConfig`] -> [`NetConfig`] (sizes, rates, noise, replay, heads) and the
+//!   `build_*` constructors.
+//! - [`checkpoint`]: [`checkpoint::save`] / [`checkpoint::load`] of weights and Adam state.
+//! - [`bench`](mod@bench): [`ActorForwardBench`], the workload `lab bench --only actor` times.
+//! - `kernel` and [`simd`]: the matrix products, routed by size (below).
+//!
+//! Data flows one way: a learner builds networks from [`NetConfig`], runs `forward` with a tape,
+//! computes `dL/d(output)` itself (TD error, `-dQ/da`, uploaded `dQ/da_c`), runs `backward` into
+//! [`Gradients`], and steps [`Adam`]; targets follow with [`soft_update`].
+//!
+//! # Conventions
+//!
+//! Every buffer is row-major `[batch x features]` `f32`; a layer is `y = x W^T + b` with
+//! `W [out x in]`, so parameter names and shapes are PyTorch's (`0.weight` `[out, in]`), and a
+//! checkpoint loads into the `nn.Sequential`/`nn.Module` written in each network's docs.
+//! `backward` *adds* into [`Gradients`] (zero it per minibatch) and returns input gradients only
+//! when asked. Tapes grow on first use and are reused: after warm-up at a batch size no forward
+//! or backward allocates. Wrong buffer lengths are programming errors and panic with a message;
+//! file contents and config values never panic (typed errors instead).
+//!
+//! # Eq. 5 in code
+//!
+//! On UAV `i`: `a = actor.forward(o, a_c)`, `q = critic.forward(o, a)`; then
+//! [`Critic::action_gradient`] is `dQ/da` and `actor.backward(dQ/da, None, ActorWrt::Coord).coord`
+//! is `g_i = dQ_i/da_c`, the upload ([`coord_gradient`] does both). On the CP:
+//! `high_level.backward(tape_of_that_step, -g (per UAV rows), grads)`, then Adam. Both halves
+//! are checked against finite differences in the tests.
+//!
+//! # Matrix kernels (measured)
+//!
+//! Measured on the project machine (2-core Xeon VM with AVX-512, baseline x86-64 build,
+//! release, best of repeated runs; other work was running on the cores, so treat +-10% as
+//! noise). Workload: the default actor `159 -> 256 -> 256 -> 256 -> 3`, 172k weights (688 KB).
+//! Rows marked *scratch* come from a throwaway benchmark binary written to pick the kernels
+//! (since deleted); the others from `cargo test --release -p policy -- --ignored --nocapture
+//! timings` ([`bench`](mod@bench)).
+//!
+//! | batch-1 actor forward | time |
+//! |---|---|
+//! | naive scalar loop (*scratch*) | 61 us |
+//! | nalgebra `gemm_tr` (its small-size loops) (*scratch*) | 24-27 us |
+//! | 16-lane dot product, SSE2 (*scratch*) | 13.6 us |
+//! | [`Actor::forward`]: 4-row x 16-lane dot on `W [out x in]`, AVX2+FMA build | 10.0 us |
+//! | the same kernel, AVX-512 build | 11.0 us |
+//! | [`FrozenActor`]: axpy on `W^T`, outputs in registers, portable (SSE2) | 9.6 us |
+//! | [`FrozenActor`], AVX2+FMA build (64 outputs per block) | 7.4 us |
+//! | [`FrozenActor`], AVX-512 build (256 outputs per block) | **6.0 us** |
+//!
+//! | minibatch 128 (*scratch*) | hand-written loops | nalgebra -> matrixmultiply |
+//! |---|---|---|
+//! | actor forward | 1780 us | 281 us |
+//! | `dW += dy^T x` (256 x 256) | 890 us | 116 us |
+//! | `dx = dy W` (256 x 256) | 820 us | 91 us |
+//!
+//! One agent's DDPG-style update at minibatch 128 with the default sizes (target actor and
+//! critic forward, critic forward/backward and Adam, actor forward, `dQ/da`, actor backward and
+//! Adam, two soft updates): 2.27 ms, so 13.6 ms for 6 agents on one core.
+//!
+//! Choice: a product whose every dimension exceeds [`GEMM_THRESHOLD`] (5) goes to nalgebra's
+//! `gemm`, which calls `matrixmultiply` (packed, register-blocked, AVX-512/AVX2 chosen at run
+//! time): 6-9x faster than loops at minibatch 128. Smaller products (batch 1-5, the 3-wide
+//! action layer, the scalar value layer) use hand-written loops ([`simd`]), compiled for
+//! AVX2+FMA and AVX-512 as well as the baseline and chosen at run time; the only `unsafe` in the
+//! crate is that dispatch (calling a `#[target_feature]` function after `is_x86_feature_detected!`).
+//! [`FrozenActor`] (transposed weights) is the onboard inference path; [`Actor::forward`] at
+//! batch 1 serves training. No other BLAS or C dependency.
+
+pub mod activation;
+pub mod actor;
+pub mod adam;
+pub mod bench;
+pub mod checkpoint;
+pub mod config;
+pub mod coordination;
+pub mod critic;
+pub mod dense;
+pub mod frozen;
+pub mod gumbel;
+pub mod high_level;
+mod kernel;
+pub mod mlp;
+pub mod network;
+pub mod noise;
+pub mod random;
+pub mod replay;
+pub mod simd;
+pub mod target;
+
+#[cfg(test)]
+mod gradcheck;
+
+pub use activation::Activation;
+pub use actor::{Actor, ActorDims, ActorInputGrads, ActorTape, ActorWrt};
+pub use adam::{Adam, AdamConfig, AdamStep};
+pub use bench::ActorForwardBench;
+pub use checkpoint::{CheckpointError, CheckpointMeta, LoadEntry, Manifest, SaveEntry};
+pub use config::{ActorHead, ActorHeadKind, NetConfig, RawNetConfig};
+pub use coordination::coord_gradient;
+pub use critic::{Critic, CriticInputGrads, CriticSizes, CriticTape, CriticWrt};
+pub use dense::{Dense, Init};
+pub use frozen::FrozenActor;
+pub use gumbel::{GumbelSoftmax, GumbelTape};
+pub use high_level::{
+    FlatPolicy, HighLevelPolicy, HighLevelTape, HighLevelVariant, SetPolicy, SetTape,
+};
+pub use kernel::GEMM_THRESHOLD;
+pub use mlp::{Mlp, MlpTape};
+pub use network::{Gradients, Network, ParamLayout, TensorSpec};
+pub use noise::{OuConfig, OuNoise};
+pub use replay::{Batch, ReplayBuffer, Transition, TransitionDims};
+pub use simd::SimdLevel;
+pub use target::{hard_update, soft_update};

@@ -1,0 +1,579 @@
+//! The learners' network and optimisation settings: a `[policy]`-style table, read as
+//! [`RawNetConfig`] and checked once by [`Validate`] into [`NetConfig`]. Missing keys take the
+//! defaults below (the paper's where it gives them); an invalid value is an error naming the key.
+//!
+//! ```toml
+//! actor_hidden = [256, 256, 256]        # actor hidden widths; 1..=8 layers of 1..=4096
+//! critic_state_hidden = [64]            # critic state branch; 1..=4 layers of 1..=4096
+//! critic_action_hidden = [64]           # critic action branch; 1..=4 layers of 1..=4096
+//! critic_hidden = [256]                 # critic trunk after the concatenation; 1..=8 layers of 1..=4096
+//! high_level = "flat"                   # "flat" (paper, fixed N) or "set" (any N)
+//! high_level_hidden = [256, 256, 256]   # flat mu_h hidden widths; 1..=8 layers of 1..=4096
+//! set_encoder_hidden = [256, 256]       # set mu_h encoder phi (last = embedding); 1..=8 layers of 1..=4096
+//! set_head_hidden = [256]               # set mu_h head rho hidden widths; 0..=8 layers of 1..=4096
+//! coord_dim = 8                         # k, coordination values per UAV; 1..=64
+//! actor_lr = 1e-3                       # paper; 1e-7..=1
+//! critic_lr = 5e-3                      # paper; 1e-7..=1
+//! high_level_lr = 1e-3                  # 1e-7..=1
+//! adam_beta1 = 0.9                      # 0..=0.999999
+//! adam_beta2 = 0.999                    # 0..=0.999999
+//! adam_eps = 1e-8                       # 1e-12..=1
+//! # max_grad_norm = 10.0                # optional global gradient-norm clip; 1e-6..=1e6; absent = off
+//! gamma = 0.95                          # discount; 0..=1
+//! tau = 0.01                            # soft target update rate; 1e-6..=1
+//! ou_theta = 0.15                       # OU mean reversion, 1/s; 0..=10, ou_theta * ou_dt <= 1
+//! ou_sigma = 0.2                        # OU diffusion; 0..=10
+//! ou_dt = 1.0                           # OU time step, s (the decision period); 1e-4..=10
+//! replay_capacity = 100000              # transitions per UAV; 1..=10000000, >= batch_size
+//! batch_size = 128                      # minibatch; 1..=65536
+//! actor_head = "tanh"                   # "tanh" (continuous [-1,1]^3) or "gumbel" (discrete)
+//! discrete_actions = 9                  # actions of the gumbel head; 2..=1024
+//! gumbel_temperature = 1.0              # 1e-3..=100
+//! gumbel_hard = true                    # straight-through one-hot samples
+//! actor_final_init = 3e-3               # U(-x, x) for the actor's and mu_h's last layer; 1e-6..=1
+//! critic_final_init = 3e-3              # U(-x, x) for the critic's last layer; 1e-6..=1
+//! ```
+
+use msg::config::{InvalidValue, Validate, check_range};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::activation::Activation;
+use crate::actor::{Actor, ActorDims};
+use crate::adam::AdamConfig;
+use crate::critic::{Critic, CriticSizes};
+use crate::dense::Init;
+use crate::gumbel::GumbelSoftmax;
+use crate::high_level::{FlatPolicy, HighLevelPolicy, HighLevelVariant, SetPolicy};
+use crate::noise::OuConfig;
+
+/// Widest layer allowed.
+pub const MAX_WIDTH: usize = 4096;
+/// Most layers in one list.
+pub const MAX_LAYERS: usize = 8;
+/// Most layers in a critic branch.
+pub const MAX_BRANCH_LAYERS: usize = 4;
+/// Largest `coord_dim`.
+pub const MAX_COORD_DIM: usize = 64;
+/// Largest `replay_capacity`.
+pub const MAX_REPLAY_CAPACITY: usize = 10_000_000;
+/// Largest `batch_size`.
+pub const MAX_BATCH_SIZE: usize = 65_536;
+
+/// The actor's output head, as written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActorHeadKind {
+    /// Continuous actions through `tanh`.
+    #[default]
+    Tanh,
+    /// Discrete actions through Gumbel-softmax.
+    Gumbel,
+}
+
+/// The actor's output head, checked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ActorHead {
+    /// `a in [-1, 1]^action_dim` through `tanh`.
+    Tanh,
+    /// `actions` logits sampled through Gumbel-softmax.
+    Gumbel {
+        /// Number of discrete actions.
+        actions: usize,
+        /// Temperature and straight-through setting.
+        softmax: GumbelSoftmax,
+    },
+}
+
+impl ActorHead {
+    /// Width of the actor's last layer for a continuous action of `continuous_dim`.
+    pub fn output_dim(&self, continuous_dim: usize) -> usize {
+        match self {
+            Self::Tanh => continuous_dim,
+            Self::Gumbel { actions, .. } => *actions,
+        }
+    }
+}
+
+/// The network and optimisation table as written (every key optional).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawNetConfig {
+    /// Actor hidden widths, `1..=8` layers of `1..=4096`. Default `[256, 256, 256]` (paper).
+    pub actor_hidden: Vec<usize>,
+    /// Critic state-branch widths, `1..=4` layers. Default `[64]` (paper).
+    pub critic_state_hidden: Vec<usize>,
+    /// Critic action-branch widths, `1..=4` layers. Default `[64]` (paper).
+    pub critic_action_hidden: Vec<usize>,
+    /// Critic trunk widths after the concatenation, `1..=8` layers. Default `[256]` (paper).
+    pub critic_hidden: Vec<usize>,
+    /// `"flat"` or `"set"`. Default `"flat"` (paper).
+    pub high_level: HighLevelVariant,
+    /// Flat mu_h hidden widths, `1..=8` layers. Default `[256, 256, 256]` (paper).
+    pub high_level_hidden: Vec<usize>,
+    /// Set mu_h encoder widths (the last is the embedding), `1..=8` layers. Default `[256, 256]`.
+    pub set_encoder_hidden: Vec<usize>,
+    /// Set mu_h head hidden widths, `0..=8` layers. Default `[256]`.
+    pub set_head_hidden: Vec<usize>,
+    /// Coordination values per UAV, `1..=64`. Default `8`.
+    pub coord_dim: usize,
+    /// Actor learning rate, `1e-7..=1`. Default `1e-3` (paper).
+    pub actor_lr: f64,
+    /// Critic learning rate, `1e-7..=1`. Default `5e-3` (paper).
+    pub critic_lr: f64,
+    /// High-level policy learning rate, `1e-7..=1`. Default `1e-3` (the actor's).
+    pub high_level_lr: f64,
+    /// Adam first-moment decay, `0..=0.999999`. Default `0.9`.
+    pub adam_beta1: f64,
+    /// Adam second-moment decay, `0..=0.999999`. Default `0.999`.
+    pub adam_beta2: f64,
+    /// Adam epsilon, `1e-12..=1`. Default `1e-8`.
+    pub adam_eps: f64,
+    /// Global gradient-norm clip, `1e-6..=1e6`; absent means no clipping (the default).
+    pub max_grad_norm: Option<f64>,
+    /// Discount, `0..=1`. Default `0.95`.
+    pub gamma: f64,
+    /// Soft target update rate, `1e-6..=1`. Default `0.01`.
+    pub tau: f64,
+    /// OU mean reversion (1/s), `0..=10`, with `ou_theta * ou_dt <= 1`. Default `0.15`.
+    pub ou_theta: f64,
+    /// OU diffusion, `0..=10`. Default `0.2`.
+    pub ou_sigma: f64,
+    /// OU time step (s), `1e-4..=10`. Default `1.0` (one decision period).
+    pub ou_dt: f64,
+    /// Replay rows per UAV, `1..=10_000_000`, at least `batch_size`. Default `100_000`.
+    pub replay_capacity: usize,
+    /// Minibatch rows, `1..=65_536`. Default `128`.
+    pub batch_size: usize,
+    /// `"tanh"` or `"gumbel"`. Default `"tanh"`.
+    pub actor_head: ActorHeadKind,
+    /// Discrete actions of the Gumbel head, `2..=1024`. Default `9`.
+    pub discrete_actions: usize,
+    /// Gumbel-softmax temperature, `1e-3..=100`. Default `1.0`.
+    pub gumbel_temperature: f64,
+    /// Straight-through (one-hot) Gumbel samples. Default `true`.
+    pub gumbel_hard: bool,
+    /// `U(-x, x)` for the last layer of the actor and of mu_h, `1e-6..=1`. Default `3e-3` (DDPG).
+    pub actor_final_init: f64,
+    /// `U(-x, x)` for the critic's last layer, `1e-6..=1`. Default `3e-3` (DDPG).
+    pub critic_final_init: f64,
+}
+
+impl Default for RawNetConfig {
+    fn default() -> Self {
+        Self {
+            actor_hidden: vec![256, 256, 256],
+            critic_state_hidden: vec![64],
+            critic_action_hidden: vec![64],
+            critic_hidden: vec![256],
+            high_level: HighLevelVariant::Flat,
+            high_level_hidden: vec![256, 256, 256],
+            set_encoder_hidden: vec![256, 256],
+            set_head_hidden: vec![256],
+            coord_dim: 8,
+            actor_lr: 1e-3,
+            critic_lr: 5e-3,
+            high_level_lr: 1e-3,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_eps: 1e-8,
+            max_grad_norm: None,
+            gamma: 0.95,
+            tau: 0.01,
+            ou_theta: 0.15,
+            ou_sigma: 0.2,
+            ou_dt: 1.0,
+            replay_capacity: 100_000,
+            batch_size: 128,
+            actor_head: ActorHeadKind::Tanh,
+            discrete_actions: 9,
+            gumbel_temperature: 1.0,
+            gumbel_hard: true,
+            actor_final_init: 3e-3,
+            critic_final_init: 3e-3,
+        }
+    }
+}
+
+/// The checked network and optimisation settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetConfig {
+    /// Actor hidden widths.
+    pub actor_hidden: Vec<usize>,
+    /// Critic state-branch widths.
+    pub critic_state_hidden: Vec<usize>,
+    /// Critic action-branch widths.
+    pub critic_action_hidden: Vec<usize>,
+    /// Critic trunk widths.
+    pub critic_hidden: Vec<usize>,
+    /// Flat or set mu_h.
+    pub high_level: HighLevelVariant,
+    /// Flat mu_h hidden widths.
+    pub high_level_hidden: Vec<usize>,
+    /// Set mu_h encoder widths.
+    pub set_encoder_hidden: Vec<usize>,
+    /// Set mu_h head hidden widths.
+    pub set_head_hidden: Vec<usize>,
+    /// `k`.
+    pub coord_dim: usize,
+    /// Actor optimiser.
+    pub actor_adam: AdamConfig,
+    /// Critic optimiser.
+    pub critic_adam: AdamConfig,
+    /// High-level optimiser.
+    pub high_level_adam: AdamConfig,
+    /// Discount.
+    pub gamma: f32,
+    /// Soft target update rate.
+    pub tau: f32,
+    /// Exploration noise.
+    pub ou: OuConfig,
+    /// Replay rows per UAV.
+    pub replay_capacity: usize,
+    /// Minibatch rows.
+    pub batch_size: usize,
+    /// The actor's output head.
+    pub actor_head: ActorHead,
+    /// Last-layer init of the actor and mu_h.
+    pub actor_final_init: Init,
+    /// Last-layer init of the critic.
+    pub critic_final_init: Init,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        RawNetConfig::default()
+            .validate()
+            .expect("the default network config is valid")
+    }
+}
+
+impl NetConfig {
+    /// An actor for `obs_dim` observations, `coord_dim` coordination inputs (the config's
+    /// `coord_dim` for HMAAC, 0 without coordination) and a continuous action of
+    /// `action_dim` (the Gumbel head replaces it with `discrete_actions` logits).
+    pub fn build_actor<R: Rng + ?Sized>(
+        &self,
+        obs_dim: usize,
+        coord_dim: usize,
+        action_dim: usize,
+        rng: &mut R,
+    ) -> Actor {
+        let output = match self.actor_head {
+            ActorHead::Tanh => Activation::Tanh,
+            ActorHead::Gumbel { .. } => Activation::Identity,
+        };
+        let dims = ActorDims {
+            obs: obs_dim,
+            coord: coord_dim,
+            action: self.actor_head.output_dim(action_dim),
+        };
+        Actor::new(dims, &self.actor_hidden, output, self.actor_final_init, rng)
+    }
+
+    /// The critic's layer sizes.
+    pub fn critic_sizes(&self) -> CriticSizes {
+        CriticSizes {
+            state: self.critic_state_hidden.clone(),
+            action: self.critic_action_hidden.clone(),
+            trunk: self.critic_hidden.clone(),
+        }
+    }
+
+    /// A critic `Q(o, a)` with `action_dim` action inputs (3, or `3 N` for MAAC).
+    pub fn build_critic<R: Rng + ?Sized>(
+        &self,
+        obs_dim: usize,
+        action_dim: usize,
+        rng: &mut R,
+    ) -> Critic {
+        Critic::new(
+            obs_dim,
+            action_dim,
+            &self.critic_sizes(),
+            self.critic_final_init,
+            rng,
+        )
+    }
+
+    /// The configured high-level policy (`agents` fixes N for the flat variant).
+    pub fn build_high_level<R: Rng + ?Sized>(
+        &self,
+        obs_dim: usize,
+        agents: usize,
+        rng: &mut R,
+    ) -> HighLevelPolicy {
+        match self.high_level {
+            HighLevelVariant::Flat => HighLevelPolicy::Flat(FlatPolicy::new(
+                agents,
+                obs_dim,
+                self.coord_dim,
+                &self.high_level_hidden,
+                self.actor_final_init,
+                rng,
+            )),
+            HighLevelVariant::Set => HighLevelPolicy::Set(SetPolicy::new(
+                obs_dim,
+                self.coord_dim,
+                &self.set_encoder_hidden,
+                &self.set_head_hidden,
+                self.actor_final_init,
+                rng,
+            )),
+        }
+    }
+}
+
+fn layers(key: &str, sizes: &[usize], min: usize, max: usize) -> Result<Vec<usize>, InvalidValue> {
+    if !(min..=max).contains(&sizes.len()) {
+        return Err(InvalidValue::new(
+            key,
+            format!("{sizes:?}"),
+            format!("{min} ..= {max} layers of 1 ..= {MAX_WIDTH} units"),
+        ));
+    }
+    sizes
+        .iter()
+        .enumerate()
+        .map(|(i, &s)| check_range(&format!("{key}[{i}]"), s, 1..=MAX_WIDTH))
+        .collect()
+}
+
+fn rate(key: &str, value: f64, range: std::ops::RangeInclusive<f64>) -> Result<f32, InvalidValue> {
+    check_range(key, value, range).map(|v| v as f32)
+}
+
+impl Validate for RawNetConfig {
+    type Valid = NetConfig;
+
+    fn validate(self) -> Result<NetConfig, InvalidValue> {
+        let max_grad_norm = match self.max_grad_norm {
+            Some(v) => Some(rate("max_grad_norm", v, 1e-6..=1e6)?),
+            None => None,
+        };
+        let beta1 = rate("adam_beta1", self.adam_beta1, 0.0..=0.999_999)?;
+        let beta2 = rate("adam_beta2", self.adam_beta2, 0.0..=0.999_999)?;
+        let eps = rate("adam_eps", self.adam_eps, 1e-12..=1.0)?;
+        let adam = |key: &str, lr: f64| -> Result<AdamConfig, InvalidValue> {
+            Ok(AdamConfig {
+                lr: rate(key, lr, 1e-7..=1.0)?,
+                beta1,
+                beta2,
+                eps,
+                max_grad_norm,
+            })
+        };
+        let ou = OuConfig {
+            theta: rate("ou_theta", self.ou_theta, 0.0..=10.0)?,
+            sigma: rate("ou_sigma", self.ou_sigma, 0.0..=10.0)?,
+            dt: rate("ou_dt", self.ou_dt, 1e-4..=10.0)?,
+            mu: 0.0,
+        };
+        if self.ou_theta * self.ou_dt > 1.0 {
+            return Err(InvalidValue::new(
+                "ou_theta",
+                self.ou_theta,
+                format!("ou_theta * ou_dt <= 1 (ou_dt = {})", self.ou_dt),
+            ));
+        }
+        let replay_capacity = check_range(
+            "replay_capacity",
+            self.replay_capacity,
+            1..=MAX_REPLAY_CAPACITY,
+        )?;
+        let batch_size = check_range("batch_size", self.batch_size, 1..=MAX_BATCH_SIZE)?;
+        if batch_size > replay_capacity {
+            return Err(InvalidValue::new(
+                "batch_size",
+                batch_size,
+                format!("at most replay_capacity ({replay_capacity})"),
+            ));
+        }
+        let actor_head = match self.actor_head {
+            ActorHeadKind::Tanh => ActorHead::Tanh,
+            ActorHeadKind::Gumbel => ActorHead::Gumbel {
+                actions: check_range("discrete_actions", self.discrete_actions, 2..=1024)?,
+                softmax: GumbelSoftmax {
+                    temperature: rate("gumbel_temperature", self.gumbel_temperature, 1e-3..=100.0)?,
+                    hard: self.gumbel_hard,
+                },
+            },
+        };
+        Ok(NetConfig {
+            actor_hidden: layers("actor_hidden", &self.actor_hidden, 1, MAX_LAYERS)?,
+            critic_state_hidden: layers(
+                "critic_state_hidden",
+                &self.critic_state_hidden,
+                1,
+                MAX_BRANCH_LAYERS,
+            )?,
+            critic_action_hidden: layers(
+                "critic_action_hidden",
+                &self.critic_action_hidden,
+                1,
+                MAX_BRANCH_LAYERS,
+            )?,
+            critic_hidden: layers("critic_hidden", &self.critic_hidden, 1, MAX_LAYERS)?,
+            high_level: self.high_level,
+            high_level_hidden: layers("high_level_hidden", &self.high_level_hidden, 1, MAX_LAYERS)?,
+            set_encoder_hidden: layers(
+                "set_encoder_hidden",
+                &self.set_encoder_hidden,
+                1,
+                MAX_LAYERS,
+            )?,
+            set_head_hidden: layers("set_head_hidden", &self.set_head_hidden, 0, MAX_LAYERS)?,
+            coord_dim: check_range("coord_dim", self.coord_dim, 1..=MAX_COORD_DIM)?,
+            actor_adam: adam("actor_lr", self.actor_lr)?,
+            critic_adam: adam("critic_lr", self.critic_lr)?,
+            high_level_adam: adam("high_level_lr", self.high_level_lr)?,
+            gamma: rate("gamma", self.gamma, 0.0..=1.0)?,
+            tau: rate("tau", self.tau, 1e-6..=1.0)?,
+            ou,
+            replay_capacity,
+            batch_size,
+            actor_head,
+            actor_final_init: Init::Uniform(rate(
+                "actor_final_init",
+                self.actor_final_init,
+                1e-6..=1.0,
+            )?),
+            critic_final_init: Init::Uniform(rate(
+                "critic_final_init",
+                self.critic_final_init,
+                1e-6..=1.0,
+            )?),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use msg::config::{ConfigError, load_str};
+
+    fn load(text: &str) -> Result<NetConfig, ConfigError> {
+        load_str::<RawNetConfig>(text, "policy.toml")
+    }
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let c = load("").unwrap();
+        assert_eq!(c, NetConfig::default());
+        assert_eq!(c.actor_hidden, vec![256, 256, 256]);
+        assert_eq!(
+            (
+                c.critic_state_hidden[0],
+                c.critic_action_hidden[0],
+                c.critic_hidden[0]
+            ),
+            (64, 64, 256)
+        );
+        assert_eq!((c.actor_adam.lr, c.critic_adam.lr), (1e-3, 5e-3));
+        assert_eq!(
+            (c.gamma, c.tau, c.batch_size, c.coord_dim),
+            (0.95, 0.01, 128, 8)
+        );
+        assert_eq!((c.ou.theta, c.ou.sigma), (0.15, 0.2));
+        assert_eq!(c.high_level, HighLevelVariant::Flat);
+        assert_eq!(c.actor_head, ActorHead::Tanh);
+        assert_eq!(c.actor_adam.max_grad_norm, None);
+    }
+
+    #[test]
+    fn keys_parse_into_typed_values() {
+        let c = load(
+            "high_level = \"set\"\nactor_head = \"gumbel\"\ndiscrete_actions = 5\nmax_grad_norm = 10.0\n\
+             critic_hidden = [128, 64]\nset_head_hidden = []",
+        )
+        .unwrap();
+        assert_eq!(c.high_level, HighLevelVariant::Set);
+        assert_eq!(c.actor_head.output_dim(3), 5);
+        assert_eq!(c.critic_adam.max_grad_norm, Some(10.0));
+        assert_eq!(c.critic_hidden, vec![128, 64]);
+        assert!(c.set_head_hidden.is_empty());
+    }
+
+    #[test]
+    fn invalid_values_name_their_key() {
+        for (text, key) in [
+            ("actor_lr = 0.0", "actor_lr"),
+            ("gamma = 1.5", "gamma"),
+            ("tau = nan", "tau"),
+            ("actor_hidden = []", "actor_hidden"),
+            ("actor_hidden = [256, 0]", "actor_hidden[1]"),
+            (
+                "critic_state_hidden = [1, 1, 1, 1, 1]",
+                "critic_state_hidden",
+            ),
+            ("coord_dim = 0", "coord_dim"),
+            ("batch_size = 256\nreplay_capacity = 100", "batch_size"),
+            ("ou_theta = 2.0", "ou_theta"),
+            ("max_grad_norm = -1.0", "max_grad_norm"),
+            (
+                "actor_head = \"gumbel\"\ndiscrete_actions = 1",
+                "discrete_actions",
+            ),
+        ] {
+            match load(text) {
+                Err(ConfigError::Invalid { invalid, .. }) => assert_eq!(invalid.key, key, "{text}"),
+                other => panic!("{text}: expected an invalid-value error, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn unknown_keys_and_variants_are_parse_errors() {
+        for text in [
+            "actor_lrr = 0.1",
+            "high_level = \"sett\"",
+            "actor_head = \"softmax\"",
+        ] {
+            assert!(
+                matches!(load(text), Err(ConfigError::Parse { .. })),
+                "{text}"
+            );
+        }
+    }
+
+    #[test]
+    fn builders_follow_the_config() {
+        use crate::network::Network;
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let c = NetConfig::default();
+        let actor = c.build_actor(151, c.coord_dim, 3, &mut rng);
+        assert_eq!(actor.mlp().sizes(), vec![159, 256, 256, 256, 3]);
+        let critic = c.build_critic(151, 3, &mut rng);
+        assert_eq!(critic.action_dim(), 3);
+        let flat = c.build_high_level(151, 6, &mut rng);
+        assert_eq!(flat.layout().tensors()[0].shape, vec![256, 906]);
+        // Same seed, same bits (every draw comes from the passed-in RNG).
+        let again = c.build_actor(
+            151,
+            c.coord_dim,
+            3,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(0),
+        );
+        let bits = |n: &Actor| n.params().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&actor), bits(&again));
+        let set = load("high_level = \"set\"\nactor_head = \"gumbel\"").unwrap();
+        assert_eq!(
+            set.build_high_level(151, 6, &mut rng).variant(),
+            HighLevelVariant::Set
+        );
+        assert_eq!(set.build_actor(151, 8, 3, &mut rng).dims().action, 9);
+    }
+
+    #[test]
+    fn error_names_the_nested_table() {
+        let err = RawNetConfig {
+            gamma: 2.0,
+            ..RawNetConfig::default()
+        }
+        .validate()
+        .unwrap_err()
+        .within("policy");
+        assert_eq!(err.key, "policy.gamma");
+    }
+}

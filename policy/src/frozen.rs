@@ -1,0 +1,168 @@
+//! [`FrozenActor`]: an inference-only snapshot of an [`Actor`] for batch-1 decisions onboard.
+//!
+//! Same maths as [`Actor::forward`] at batch 1 (`a = mu(o, a_c)`), but every weight is stored
+//! transposed, `W^T [in x out]`, so each layer is an axpy over input rows with all outputs in
+//! registers (see [`crate::simd`]); that is the fastest layout measured for one row. A snapshot
+//! does not follow later training updates: take a new one with [`Actor::freeze`] (onboard swaps
+//! snapshots after fine-tuning).
+
+use crate::activation::Activation;
+use crate::actor::{Actor, ActorDims};
+use crate::network::Network;
+use crate::simd::{self, SimdLevel};
+
+#[derive(Debug, Clone, PartialEq)]
+struct FrozenLayer {
+    n_in: usize,
+    n_out: usize,
+    /// `W^T`, `[n_in x n_out]` row-major.
+    wt: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+/// An actor for batch-1 inference (transposed weights, own scratch buffers).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrozenActor {
+    dims: ActorDims,
+    layers: Vec<FrozenLayer>,
+    output: Activation,
+    level: SimdLevel,
+    buf_a: Vec<f32>,
+    buf_b: Vec<f32>,
+}
+
+impl FrozenActor {
+    pub(crate) fn new(actor: &Actor) -> Self {
+        let params = actor.params();
+        let stack = actor.mlp().stack();
+        let layers: Vec<FrozenLayer> = stack
+            .layers()
+            .iter()
+            .map(|d| {
+                let w = d.weight(params);
+                let mut wt = vec![0.0; d.n_in * d.n_out];
+                for o in 0..d.n_out {
+                    for i in 0..d.n_in {
+                        wt[i * d.n_out + o] = w[o * d.n_in + i];
+                    }
+                }
+                FrozenLayer {
+                    n_in: d.n_in,
+                    n_out: d.n_out,
+                    wt,
+                    bias: d.bias(params).to_vec(),
+                }
+            })
+            .collect();
+        let widest = layers
+            .iter()
+            .map(|l| l.n_in.max(l.n_out))
+            .max()
+            .unwrap_or(0);
+        Self {
+            dims: actor.dims(),
+            layers,
+            output: stack.output_activation(),
+            level: SimdLevel::detect(),
+            buf_a: vec![0.0; widest],
+            buf_b: vec![0.0; widest],
+        }
+    }
+
+    /// The sizes.
+    pub fn dims(&self) -> ActorDims {
+        self.dims
+    }
+
+    /// The SIMD level the kernels run at (detected on this CPU).
+    pub fn simd_level(&self) -> SimdLevel {
+        self.level
+    }
+
+    /// Runs at a lower SIMD level (for comparisons; never above what the CPU supports).
+    pub fn with_simd_level(mut self, level: SimdLevel) -> Self {
+        self.level = level.min(SimdLevel::detect());
+        self
+    }
+
+    /// `a = mu(o, a_c)` for one UAV: `obs [obs_dim]`, `coord [coord_dim]` -> `[action_dim]`.
+    /// Does not allocate.
+    ///
+    /// # Panics
+    /// If a length does not match the actor's dims.
+    pub fn act(&mut self, obs: &[f32], coord: &[f32]) -> &[f32] {
+        let ActorDims {
+            obs: no, coord: nc, ..
+        } = self.dims;
+        assert!(
+            obs.len() == no && coord.len() == nc,
+            "frozen actor input lengths"
+        );
+        let Self {
+            layers,
+            output,
+            level,
+            buf_a,
+            buf_b,
+            ..
+        } = self;
+        buf_a[..no].copy_from_slice(obs);
+        buf_a[no..no + nc].copy_from_slice(coord);
+        let last = layers.len() - 1;
+        for (l, layer) in layers.iter().enumerate() {
+            let y = &mut buf_b[..layer.n_out];
+            simd::forward_transposed(
+                *level,
+                &buf_a[..layer.n_in],
+                &layer.wt,
+                &layer.bias,
+                layer.n_in,
+                layer.n_out,
+                y,
+            );
+            if l == last { *output } else { Activation::Relu }.apply(y);
+            std::mem::swap(buf_a, buf_b);
+        }
+        &buf_a[..layers[last].n_out]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::actor::ActorTape;
+    use crate::dense::Init;
+    use crate::gradcheck::random_vec;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn frozen_actor_matches_training_forward_at_every_level() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let dims = ActorDims {
+            obs: 151,
+            coord: 8,
+            action: 3,
+        };
+        let actor = Actor::new(
+            dims,
+            &[256, 256, 256],
+            Activation::Tanh,
+            Init::Torch,
+            &mut rng,
+        );
+        let obs = random_vec(&mut rng, 151, 1.0);
+        let coord = random_vec(&mut rng, 8, 1.0);
+        let want = actor
+            .forward(&obs, &coord, 1, &mut ActorTape::default())
+            .to_vec();
+        for level in [SimdLevel::Portable, SimdLevel::Avx2Fma, SimdLevel::Avx512] {
+            let mut frozen = actor.freeze().with_simd_level(level);
+            let got = frozen.act(&obs, &coord).to_vec();
+            for (a, b) in got.iter().zip(&want) {
+                assert!((a - b).abs() < 1e-5, "{level:?}: {a} vs {b}");
+            }
+            assert_eq!(frozen.act(&obs, &coord), &got[..], "repeatable");
+        }
+    }
+}

@@ -1,0 +1,187 @@
+//! The three products of a linear layer, routed by size.
+//!
+//! With row-major buffers, `x [batch x in]`, `W [out x in]`, `dy [batch x out]`:
+//! - forward: `y = x W^T + b`
+//! - input gradient: `dx[:, cols] = dy W[:, cols]`
+//! - parameter gradient: `dW += dy^T x`, `db += sum over rows of dy`
+//!
+//! When every dimension of a product exceeds [`GEMM_THRESHOLD`], it goes to nalgebra's `gemm`,
+//! which hands it to `matrixmultiply` (packed, register-blocked, AVX-512/AVX2 chosen at run
+//! time). Smaller products (batch 1 to 5, or the 3-wide action and 1-wide value layers) use the
+//! hand-written loops here and in [`crate::simd`]. The threshold is nalgebra's own: below it,
+//! nalgebra falls back to its generic loops, which are slow and, for the strided views used here,
+//! read out of bounds (nalgebra 0.35 `axcpy_uninit` iterates over the raw strided slice length;
+//! it segfaulted in the kernel measurement), so they are never reached from this module.
+
+use std::ops::Range;
+
+use nalgebra::{DMatrixView, DMatrixViewMut};
+
+use crate::simd::{self, SimdLevel};
+
+/// Every dimension of a product must exceed this for the nalgebra/matrixmultiply path
+/// (nalgebra 0.35 `blas_uninit::gemm_uninit`'s `SMALL_DIM`).
+pub const GEMM_THRESHOLD: usize = 5;
+
+fn use_gemm(dims: [usize; 3]) -> bool {
+    dims.iter().all(|&d| d > GEMM_THRESHOLD)
+}
+
+/// `y = x W^T + b`; `x [batch x n_in]`, `w [n_out x n_in]`, `b [n_out]`, `y [batch x n_out]`.
+pub(crate) fn linear_forward(
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    y: &mut [f32],
+) {
+    if use_gemm([batch, n_in, n_out]) {
+        assert_eq!(b.len(), n_out);
+        for row in y.chunks_exact_mut(n_out) {
+            row.copy_from_slice(b);
+        }
+        // Column-major views: Y^T [out x batch] += W [out x in] * X^T [in x batch].
+        let wv = DMatrixView::from_slice_with_strides(w, n_out, n_in, n_in, 1);
+        let xv = DMatrixView::from_slice(x, n_in, batch);
+        let mut yv = DMatrixViewMut::from_slice(y, n_out, batch);
+        yv.gemm(1.0, &wv, &xv, 1.0);
+    } else {
+        simd::forward_rows(SimdLevel::detect(), x, w, b, batch, n_in, n_out, y);
+    }
+}
+
+/// `dx = dy W[:, cols]`, overwriting `dx [batch x cols.len()]`; `dy [batch x n_out]`.
+pub(crate) fn linear_backward_input(
+    dy: &[f32],
+    w: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    cols: Range<usize>,
+    dx: &mut [f32],
+) {
+    let nc = cols.len();
+    assert!(
+        cols.end <= n_in && w.len() == n_in * n_out,
+        "input gradient columns out of range"
+    );
+    assert!(
+        dy.len() == batch * n_out && dx.len() == batch * nc,
+        "input gradient buffer lengths"
+    );
+    if nc == 0 {
+        return;
+    }
+    if use_gemm([batch, nc, n_out]) {
+        // DX^T [nc x batch] = A [nc x out] * DY^T [out x batch], A(i, o) = W[o, cols.start + i].
+        let a = DMatrixView::from_slice_with_strides(&w[cols.start..], nc, n_out, 1, n_in);
+        let dyv = DMatrixView::from_slice(dy, n_out, batch);
+        let mut dxv = DMatrixViewMut::from_slice(dx, nc, batch);
+        dxv.gemm(1.0, &a, &dyv, 0.0);
+    } else {
+        for (gr, dr) in dy.chunks_exact(n_out).zip(dx.chunks_exact_mut(nc)) {
+            dr.fill(0.0);
+            for (&g, wr) in gr.iter().zip(w.chunks_exact(n_in)) {
+                for (d, &wv) in dr.iter_mut().zip(&wr[cols.clone()]) {
+                    *d += g * wv;
+                }
+            }
+        }
+    }
+}
+
+/// `dw += dy^T x`, `db += sum_rows dy`; `dw [n_out x n_in]`, `db [n_out]`.
+pub(crate) fn linear_backward_params(
+    x: &[f32],
+    dy: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    dw: &mut [f32],
+    db: &mut [f32],
+) {
+    assert!(
+        x.len() == batch * n_in
+            && dy.len() == batch * n_out
+            && dw.len() == n_in * n_out
+            && db.len() == n_out,
+        "parameter gradient buffer lengths"
+    );
+    for gr in dy.chunks_exact(n_out) {
+        db.iter_mut().zip(gr).for_each(|(d, g)| *d += g);
+    }
+    if use_gemm([batch, n_in, n_out]) {
+        // dW^T [in x out] (= dw read column-major) += X^T [in x batch] * DY [batch x out].
+        let xv = DMatrixView::from_slice(x, n_in, batch);
+        let dyv = DMatrixView::from_slice_with_strides(dy, batch, n_out, n_out, 1);
+        let mut dwv = DMatrixViewMut::from_slice(dw, n_in, n_out);
+        dwv.gemm(1.0, &xv, &dyv, 1.0);
+    } else {
+        for (xr, gr) in x.chunks_exact(n_in).zip(dy.chunks_exact(n_out)) {
+            for (&g, dr) in gr.iter().zip(dw.chunks_exact_mut(n_in)) {
+                dr.iter_mut().zip(xr).for_each(|(d, &xv)| *d += g * xv);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gradcheck::random_vec;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// Both routes (gemm and loops) agree with an f64 reference for all three products.
+    #[test]
+    fn products_match_reference_on_both_routes() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for &(batch, n_in, n_out) in &[(1, 9, 7), (8, 9, 7), (16, 40, 3), (7, 6, 6), (12, 30, 20)] {
+            let x = random_vec(&mut rng, batch * n_in, 1.0);
+            let w = random_vec(&mut rng, n_in * n_out, 0.5);
+            let b = random_vec(&mut rng, n_out, 0.5);
+            let dy = random_vec(&mut rng, batch * n_out, 1.0);
+            let mut y = vec![0.0; batch * n_out];
+            linear_forward(&x, &w, &b, batch, n_in, n_out, &mut y);
+            for r in 0..batch {
+                for o in 0..n_out {
+                    let e: f64 = f64::from(b[o])
+                        + (0..n_in)
+                            .map(|i| f64::from(x[r * n_in + i] * w[o * n_in + i]))
+                            .sum::<f64>();
+                    assert!((f64::from(y[r * n_out + o]) - e).abs() < 1e-4);
+                }
+            }
+            let cols = 1..n_in - 1;
+            let mut dx = vec![0.0; batch * cols.len()];
+            linear_backward_input(&dy, &w, batch, n_in, n_out, cols.clone(), &mut dx);
+            for r in 0..batch {
+                for (j, i) in cols.clone().enumerate() {
+                    let e: f64 = (0..n_out)
+                        .map(|o| f64::from(dy[r * n_out + o] * w[o * n_in + i]))
+                        .sum();
+                    assert!((f64::from(dx[r * cols.len() + j]) - e).abs() < 1e-4);
+                }
+            }
+            let mut dw = vec![1.0; n_in * n_out];
+            let mut db = vec![1.0; n_out];
+            linear_backward_params(&x, &dy, batch, n_in, n_out, &mut dw, &mut db);
+            for o in 0..n_out {
+                let e: f64 = 1.0
+                    + (0..batch)
+                        .map(|r| f64::from(dy[r * n_out + o]))
+                        .sum::<f64>();
+                assert!((f64::from(db[o]) - e).abs() < 1e-4);
+                for i in 0..n_in {
+                    let e: f64 = 1.0
+                        + (0..batch)
+                            .map(|r| f64::from(dy[r * n_out + o] * x[r * n_in + i]))
+                            .sum::<f64>();
+                    assert!((f64::from(dw[o * n_in + i]) - e).abs() < 1e-4);
+                }
+            }
+        }
+    }
+}

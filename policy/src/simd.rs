@@ -1,0 +1,387 @@
+//! Small-batch matrix kernels, compiled for the CPU's SIMD level and chosen at run time.
+//!
+//! The workspace builds for baseline x86-64 (SSE2), where LLVM neither uses 256/512-bit registers
+//! nor fuses multiply-adds. For batch 1 (the onboard actor) those matter: the same safe loops
+//! compiled with `#[target_feature(enable = "avx2,fma")]` or `avx512f` run 1.4-2x faster (numbers
+//! in the crate docs). The kernels below are ordinary safe Rust; the only `unsafe` is the call
+//! into a `#[target_feature]` function, made after checking that the CPU has the feature. This
+//! is the one place in the crate that overrides the workspace's `unsafe_code = "deny"`.
+//!
+//! Results can differ in the last bits between levels (fused vs separate multiply-add, lane
+//! order); on one machine they are deterministic.
+
+use std::sync::OnceLock;
+
+/// The instruction-set level the small-batch kernels use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum SimdLevel {
+    /// Baseline target (SSE2 on x86-64), separate multiply and add.
+    Portable,
+    /// AVX2 with fused multiply-add.
+    Avx2Fma,
+    /// AVX-512F (plus AVX2 and FMA).
+    Avx512,
+}
+
+impl SimdLevel {
+    /// The best level this CPU supports (detected once, then cached).
+    pub fn detect() -> Self {
+        static LEVEL: OnceLock<SimdLevel> = OnceLock::new();
+        *LEVEL.get_or_init(|| {
+            #[cfg(target_arch = "x86_64")]
+            {
+                let avx2 = std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma");
+                if avx2 && std::arch::is_x86_feature_detected!("avx512f") {
+                    return SimdLevel::Avx512;
+                }
+                if avx2 {
+                    return SimdLevel::Avx2Fma;
+                }
+            }
+            SimdLevel::Portable
+        })
+    }
+
+    /// A short name for reports (`portable`, `avx2+fma`, `avx512`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Portable => "portable",
+            Self::Avx2Fma => "avx2+fma",
+            Self::Avx512 => "avx512",
+        }
+    }
+
+    /// `self`, lowered to what the CPU supports (so a requested level is always safe to run).
+    fn supported(self) -> Self {
+        self.min(Self::detect())
+    }
+}
+
+/// `y[batch x n_out] = x[batch x n_in] W^T + b` with `W` stored `[n_out x n_in]` row-major.
+#[allow(clippy::too_many_arguments)] // BLAS-style: the level, three operands, three sizes, output.
+pub(crate) fn forward_rows(
+    level: SimdLevel,
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    y: &mut [f32],
+) {
+    check_lengths(x, w, b, batch, n_in, n_out, y);
+    match level.supported() {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2Fma | SimdLevel::Avx512 => {
+            // The AVX2 build of the 4-row kernel measured faster than its AVX-512 build here.
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned a level the running CPU has (avx2 and fma checked by
+            // `is_x86_feature_detected!`), which is the only precondition of the call.
+            unsafe {
+                x86::rows_avx2(x, w, b, batch, n_in, n_out, y)
+            }
+        }
+        _ => rows_blocked::<false>(x, w, b, batch, n_in, n_out, y),
+    }
+}
+
+/// `y[n_out] = x[n_in] W^T + b` for one row, with `W^T` stored `[n_in x n_out]` row-major
+/// (the layout of [`crate::FrozenActor`]).
+pub(crate) fn forward_transposed(
+    level: SimdLevel,
+    x: &[f32],
+    wt: &[f32],
+    b: &[f32],
+    n_in: usize,
+    n_out: usize,
+    y: &mut [f32],
+) {
+    check_lengths(x, wt, b, 1, n_in, n_out, y);
+    match level.supported() {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx512 => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned Avx512 only if avx512f, avx2 and fma were detected.
+            unsafe {
+                x86::transposed_avx512(x, wt, b, n_in, n_out, y)
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2Fma => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned Avx2Fma only if avx2 and fma were detected.
+            unsafe {
+                x86::transposed_avx2(x, wt, b, n_in, n_out, y)
+            }
+        }
+        _ => transposed::<32, false>(x, wt, b, n_in, n_out, y),
+    }
+}
+
+fn check_lengths(
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    y: &[f32],
+) {
+    assert!(
+        x.len() == batch * n_in
+            && w.len() == n_in * n_out
+            && b.len() == n_out
+            && y.len() == batch * n_out,
+        "linear kernel: buffer lengths do not match batch {batch}, in {n_in}, out {n_out}"
+    );
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn rows_avx2(
+        x: &[f32],
+        w: &[f32],
+        b: &[f32],
+        batch: usize,
+        n_in: usize,
+        n_out: usize,
+        y: &mut [f32],
+    ) {
+        super::rows_blocked::<true>(x, w, b, batch, n_in, n_out, y)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn transposed_avx2(
+        x: &[f32],
+        wt: &[f32],
+        b: &[f32],
+        n_in: usize,
+        n_out: usize,
+        y: &mut [f32],
+    ) {
+        super::transposed::<64, true>(x, wt, b, n_in, n_out, y)
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn transposed_avx512(
+        x: &[f32],
+        wt: &[f32],
+        b: &[f32],
+        n_in: usize,
+        n_out: usize,
+        y: &mut [f32],
+    ) {
+        super::transposed::<256, true>(x, wt, b, n_in, n_out, y)
+    }
+}
+
+/// `a * b + c`, fused when `FMA` (only inside a function compiled with the `fma` feature;
+/// elsewhere `mul_add` would be a slow library call).
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// Sums the `L` lanes pairwise (a fixed order, so results are reproducible).
+#[inline(always)]
+fn reduce<const L: usize>(mut acc: [f32; L]) -> f32 {
+    let mut width = L;
+    while width > 1 {
+        width /= 2;
+        for l in 0..width {
+            acc[l] += acc[l + width];
+        }
+    }
+    acc[0]
+}
+
+/// Four output rows at a time share each load of `x`; 16 lanes per row (fused multiply-add
+/// when `FMA`).
+/// (Written with zipped chunk iterators: the indexed form of the same loop was not vectorised.)
+#[inline(always)]
+fn rows_blocked<const FMA: bool>(
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    _batch: usize,
+    n_in: usize,
+    n_out: usize,
+    y: &mut [f32],
+) {
+    const L: usize = 16;
+    let full = n_in / L * L;
+    for (xr, yr) in x.chunks_exact(n_in).zip(y.chunks_exact_mut(n_out)) {
+        let (xf, xt) = xr.split_at(full);
+        let mut quads = w.chunks_exact(4 * n_in);
+        let mut o = 0;
+        for quad in &mut quads {
+            let (w0, rest) = quad.split_at(n_in);
+            let (w1, rest) = rest.split_at(n_in);
+            let (w2, w3) = rest.split_at(n_in);
+            let (mut a0, mut a1, mut a2, mut a3) = ([0f32; L], [0f32; L], [0f32; L], [0f32; L]);
+            for ((((xc, c0), c1), c2), c3) in xf
+                .chunks_exact(L)
+                .zip(w0.chunks_exact(L))
+                .zip(w1.chunks_exact(L))
+                .zip(w2.chunks_exact(L))
+                .zip(w3.chunks_exact(L))
+            {
+                for l in 0..L {
+                    a0[l] = madd::<FMA>(c0[l], xc[l], a0[l]);
+                    a1[l] = madd::<FMA>(c1[l], xc[l], a1[l]);
+                    a2[l] = madd::<FMA>(c2[l], xc[l], a2[l]);
+                    a3[l] = madd::<FMA>(c3[l], xc[l], a3[l]);
+                }
+            }
+            for (k, (acc, wr)) in [(a0, w0), (a1, w1), (a2, w2), (a3, w3)]
+                .into_iter()
+                .enumerate()
+            {
+                let tail: f32 = wr[full..].iter().zip(xt).map(|(a, b)| a * b).sum();
+                yr[o + k] = b[o + k] + reduce(acc) + tail;
+            }
+            o += 4;
+        }
+        for (wr, yv) in quads.remainder().chunks_exact(n_in).zip(&mut yr[o..]) {
+            let mut acc = [0f32; L];
+            for (xc, wc) in xf.chunks_exact(L).zip(wr.chunks_exact(L)) {
+                for l in 0..L {
+                    acc[l] = madd::<FMA>(wc[l], xc[l], acc[l]);
+                }
+            }
+            let tail: f32 = wr[full..].iter().zip(xt).map(|(a, b)| a * b).sum();
+            *yv = b[o] + reduce(acc) + tail;
+            o += 1;
+        }
+    }
+}
+
+/// `B` outputs kept in registers while every input row of `W^T` is added in (axpy form).
+#[inline(always)]
+fn transposed_block<const B: usize, const FMA: bool>(
+    x: &[f32],
+    wt: &[f32],
+    b: &[f32],
+    n_out: usize,
+    o: usize,
+    y: &mut [f32],
+) {
+    let mut acc = [0f32; B];
+    acc.copy_from_slice(&b[o..o + B]);
+    for (i, &xi) in x.iter().enumerate() {
+        let row = &wt[i * n_out + o..i * n_out + o + B];
+        for l in 0..B {
+            acc[l] = madd::<FMA>(row[l], xi, acc[l]);
+        }
+    }
+    y[o..o + B].copy_from_slice(&acc);
+}
+
+/// Blocks of `B` outputs, then 16, 4 and 1 for the remainder.
+#[inline(always)]
+fn transposed<const B: usize, const FMA: bool>(
+    x: &[f32],
+    wt: &[f32],
+    b: &[f32],
+    _n_in: usize,
+    n_out: usize,
+    y: &mut [f32],
+) {
+    let mut o = 0;
+    while o + B <= n_out {
+        transposed_block::<B, FMA>(x, wt, b, n_out, o, y);
+        o += B;
+    }
+    while o + 16 <= n_out {
+        transposed_block::<16, FMA>(x, wt, b, n_out, o, y);
+        o += 16;
+    }
+    while o + 4 <= n_out {
+        transposed_block::<4, FMA>(x, wt, b, n_out, o, y);
+        o += 4;
+    }
+    while o < n_out {
+        transposed_block::<1, FMA>(x, wt, b, n_out, o, y);
+        o += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gradcheck::random_vec;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn reference(
+        x: &[f32],
+        w: &[f32],
+        b: &[f32],
+        batch: usize,
+        n_in: usize,
+        n_out: usize,
+    ) -> Vec<f64> {
+        let mut y = vec![0.0; batch * n_out];
+        for r in 0..batch {
+            for o in 0..n_out {
+                y[r * n_out + o] = f64::from(b[o])
+                    + (0..n_in)
+                        .map(|i| f64::from(x[r * n_in + i]) * f64::from(w[o * n_in + i]))
+                        .sum::<f64>();
+            }
+        }
+        y
+    }
+
+    #[test]
+    fn every_level_matches_an_f64_reference() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for &(batch, n_in, n_out) in &[
+            (1, 159, 256),
+            (3, 7, 5),
+            (2, 256, 3),
+            (1, 33, 300),
+            (4, 1, 1),
+        ] {
+            let x = random_vec(&mut rng, batch * n_in, 1.0);
+            let w = random_vec(&mut rng, n_in * n_out, 0.2);
+            let b = random_vec(&mut rng, n_out, 0.2);
+            let want = reference(&x, &w, &b, batch, n_in, n_out);
+            let mut wt = vec![0.0; n_in * n_out];
+            for o in 0..n_out {
+                for i in 0..n_in {
+                    wt[i * n_out + o] = w[o * n_in + i];
+                }
+            }
+            for level in [SimdLevel::Portable, SimdLevel::Avx2Fma, SimdLevel::Avx512] {
+                let mut y = vec![0.0; batch * n_out];
+                forward_rows(level, &x, &w, &b, batch, n_in, n_out, &mut y);
+                for (a, e) in y.iter().zip(&want) {
+                    assert!(
+                        (f64::from(*a) - e).abs() < 1e-4,
+                        "rows {level:?} {a} vs {e}"
+                    );
+                }
+                if batch == 1 {
+                    let mut y = vec![0.0; n_out];
+                    forward_transposed(level, &x, &wt, &b, n_in, n_out, &mut y);
+                    for (a, e) in y.iter().zip(&want) {
+                        assert!(
+                            (f64::from(*a) - e).abs() < 1e-4,
+                            "transposed {level:?} {a} vs {e}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn requested_levels_never_exceed_the_cpu() {
+        assert!(SimdLevel::Avx512.supported() <= SimdLevel::detect());
+        assert_eq!(SimdLevel::Portable.supported(), SimdLevel::Portable);
+        assert!(!SimdLevel::detect().name().is_empty());
+    }
+}
