@@ -12,7 +12,7 @@ use msg::codec::Decoder;
 use msg::ids::VehicleId;
 use onboard::autopilot_link::AutopilotLink;
 use onboard::autopilot_url::AutopilotUrl;
-use onboard::runtime::{DecisionInput, OnShutdown, Pilot, RuntimeParams, run};
+use onboard::runtime::{Decision, DecisionInput, OnShutdown, Pilot, RuntimeParams, run};
 use onboard::safety::RawSafetyConfig;
 use onboard::startup::StartupParams;
 
@@ -29,9 +29,12 @@ impl Drop for Guard {
 struct East(Arc<Mutex<Vec<[f64; 3]>>>);
 
 impl Pilot for East {
-    fn decide(&mut self, input: &DecisionInput<'_>) -> [f64; 3] {
+    fn decide(&mut self, input: &DecisionInput<'_>) -> Decision {
         self.0.lock().unwrap().push(input.position_ned_m);
-        [0.0, 2.0, 0.0]
+        Decision {
+            request: [0.0, 2.0, 0.0],
+            upload: None,
+        }
     }
 }
 
@@ -86,7 +89,7 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
                     tokio::time::sleep(Duration::from_millis(50)).await;
                 }
             };
-            run(link, params, Box::new(East(recorder)), done).await
+            run(link, None, params, Box::new(East(recorder)), done).await
         })
         .expect("the runtime ran");
     assert!(summary.reached_offboard, "{summary:?}");

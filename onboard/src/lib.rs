@@ -9,6 +9,8 @@
 //! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
 //! - [`autopilot_link`]: the MAVLink UDP link to the autopilot (codec, `.tlog` recording).
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
+//! - [`pilot`]: the frozen HMAAC actor as a [`runtime::Pilot`] (task observation builder, last
+//!   coordination action held, task action scaling).
 //! - [`runtime`]: the event loop: start-up, a [`runtime::Pilot`] per decision step, safe
 //!   setpoints, failsafes, land on shutdown.
 //! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
@@ -23,6 +25,7 @@ pub mod autopilot_link;
 pub mod autopilot_url;
 pub mod config;
 pub mod cp_link;
+pub mod pilot;
 pub mod runtime;
 pub mod safety;
 pub mod startup;

@@ -14,16 +14,19 @@
 use std::future::Future;
 use std::time::Duration;
 
+use msg::HmaacMessage;
 use msg::MavMessage;
 use msg::dialect::hmaac::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavModeFlag, MavParamType,
     MavState, MavType, PARAM_SET_DATA, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use msg::ids::VehicleId;
+use msg::onboard_to_ground::Observation;
 use msg::sitl_to_onboard::{EgoGrid, StepResult};
 use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::autopilot_link::{AutopilotLink, LinkError};
+use crate::cp_link::{CpLink, CpLinkError};
 use crate::safety::{Command, SafetyLimits};
 use crate::startup::{Phase, Request, Startup, StartupParams};
 use crate::vehicle_view::VehicleView;
@@ -48,13 +51,24 @@ pub struct DecisionInput<'a> {
     pub ego_grid: Option<&'a EgoGrid>,
     /// The outcome of the previous step, if the simulator reported one.
     pub last_result: Option<&'a StepResult>,
+    /// The last coordination action received from the CP (None before the first, or without a CP).
+    pub coordination: Option<&'a [f32]>,
 }
 
-/// Decides a velocity (north m/s, east m/s, yaw rate rad/s) each step. The frozen HMAAC actor is
-/// one; tests use scripted ones.
+/// What the pilot decided for one step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// Velocity request: north m/s, east m/s, yaw rate rad/s (the safety limits apply after).
+    pub request: [f64; 3],
+    /// The observation to upload to the CP, if the pilot builds one.
+    pub upload: Option<Observation>,
+}
+
+/// Decides a velocity each step. [`crate::pilot::ActorPilot`] (the frozen HMAAC actor) is one;
+/// tests use scripted ones.
 pub trait Pilot: Send {
-    /// The request for this step; the runtime applies the safety limits after.
-    fn decide(&mut self, input: &DecisionInput<'_>) -> [f64; 3];
+    /// The decision for this step.
+    fn decide(&mut self, input: &DecisionInput<'_>) -> Decision;
 }
 
 /// What to do when asked to stop.
@@ -102,6 +116,9 @@ pub enum RuntimeError {
     /// The autopilot link failed.
     #[error(transparent)]
     Link(#[from] LinkError),
+    /// The CP link failed (sending; a silent CP is not an error).
+    #[error(transparent)]
+    Cp(#[from] CpLinkError),
     /// The start-up sequence gave up.
     #[error("start-up failed: {0}")]
     Startup(&'static str),
@@ -217,6 +234,7 @@ fn heartbeat() -> MavMessage {
 /// Runs until `shutdown` completes (or the start-up fails).
 pub async fn run(
     mut link: AutopilotLink,
+    mut cp: Option<CpLink>,
     params: RuntimeParams,
     mut pilot: Box<dyn Pilot>,
     shutdown: impl Future<Output = ()>,
@@ -241,6 +259,12 @@ pub async fn run(
     loop {
         tokio::select! {
             () = &mut shutdown => break,
+            from_cp = async { match cp.as_mut() { Some(cp) => cp.recv().await, None => std::future::pending().await } } => {
+                // keeps the newest coordination action; other messages (MAAC peers) are not used here
+                if let Err(err) = from_cp {
+                    tracing::warn!(vehicle = vehicle.index(), %err, "CP link receive failed");
+                }
+            }
             received = link.recv() => {
                 let messages = received?;
                 if !messages.is_empty() {
@@ -268,9 +292,13 @@ pub async fn run(
                         yaw_rad: yaw,
                         ego_grid: view.ego_grid.as_ref(),
                         last_result: view.step_results.last(),
+                        coordination: cp.as_ref().and_then(|c| c.coordination()).map(|a| a.action.as_slice()),
                     };
-                    let request = pilot.decide(&input);
-                    let (cmd, why) = params.safety.apply([p[0], p[1]], request);
+                    let decision = pilot.decide(&input);
+                    if let (Some(cp), Some(obs)) = (cp.as_mut(), decision.upload) {
+                        cp.send(&HmaacMessage::Observation(obs)).await?;
+                    }
+                    let (cmd, why) = params.safety.apply([p[0], p[1]], decision.request);
                     if why != Default::default() {
                         summary.interventions += 1;
                     }
