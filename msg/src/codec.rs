@@ -533,6 +533,78 @@ pub enum DecodeError {
     Content(MsgError),
 }
 
+/// A [`Decoder`] for byte streams (serial, TCP): bytes arrive in arbitrary chunks, a frame may
+/// span several, and a frame whose end has not arrived yet waits for the next chunk instead of
+/// counting as truncated. Everything else (judging, counting) is the datagram decoder's.
+#[derive(Debug, Default)]
+pub struct StreamDecoder {
+    decoder: Decoder,
+    pending: Vec<u8>,
+}
+
+impl StreamDecoder {
+    /// A stream decoder judging frames like `decoder`.
+    pub fn new(decoder: Decoder) -> Self {
+        Self {
+            decoder,
+            pending: Vec::with_capacity(2 * MAX_FRAME_SIZE),
+        }
+    }
+
+    /// What has been seen so far.
+    pub fn stats(&self) -> &RxStats {
+        self.decoder.stats()
+    }
+
+    /// Appends `bytes` and returns every frame (or rejection) that is complete now.
+    pub fn push(&mut self, bytes: &[u8]) -> Vec<Result<Frame, FrameError>> {
+        let mut out = Vec::new();
+        self.push_with(bytes, |result, _| out.push(result));
+        out
+    }
+
+    /// Like [`Self::push`], handing each outcome to `each` together with the frame's raw bytes
+    /// (empty for a rejection), e.g. for a `.tlog`.
+    pub fn push_with(
+        &mut self,
+        bytes: &[u8],
+        mut each: impl FnMut(Result<Frame, FrameError>, &[u8]),
+    ) {
+        self.pending.extend_from_slice(bytes);
+        let mut pos = 0;
+        loop {
+            let rest = &self.pending[pos..];
+            let Some(skip) = rest.iter().position(|&b| b == STX_V2 || b == STX_V1) else {
+                self.decoder.stats.garbage_bytes += rest.len() as u64;
+                pos = self.pending.len();
+                break;
+            };
+            self.decoder.stats.garbage_bytes += skip as u64;
+            let start = pos + skip;
+            let (advance, mut result) = self.decoder.judge(&self.pending[start..]);
+            if matches!(result, Err(FrameError::Truncated { .. })) {
+                // the frame's end is still on its way
+                pos = start;
+                break;
+            }
+            let raw: &[u8] = match &mut result {
+                Ok(frame) => {
+                    frame.offset = start;
+                    self.decoder.stats.frames += 1;
+                    &self.pending[start..start + frame.wire_len]
+                }
+                Err(e) => {
+                    self.decoder.stats.count(e);
+                    &[]
+                }
+            };
+            each(result, raw);
+            pos = start + advance;
+        }
+        self.pending.drain(..pos);
+    }
+}
+
 /// Iterator returned by [`Decoder::decode`].
 #[derive(Debug)]
 pub struct Frames<'a> {

@@ -481,3 +481,34 @@ fn wire_sizes_of_the_main_messages() {
         .len();
     assert_eq!(signed_len, 12 + 75 + 13);
 }
+
+#[test]
+fn stream_decoder_reassembles_frames_split_anywhere() {
+    let mut enc = Encoder::new(2, 191);
+    let mut bytes = b"noise".to_vec();
+    for _ in 0..5 {
+        enc.encode_into(&sample_coordination().to_mav().unwrap(), &mut bytes);
+        bytes.extend_from_slice(&[0xFD, 0x01]); // a stray start marker and a byte
+    }
+    for chunk in [1usize, 2, 7, 13, 64, 1000] {
+        let mut dec = StreamDecoder::new(Decoder::new());
+        let mut ok = 0;
+        for piece in bytes.chunks(chunk) {
+            ok += dec.push(piece).iter().filter(|r| r.is_ok()).count();
+        }
+        assert_eq!(ok, 5, "chunks of {chunk}");
+        assert_eq!(dec.stats().frames, 5);
+        assert_eq!(dec.stats().truncated, 0, "waiting is not truncation");
+    }
+}
+
+proptest! {
+    #[test]
+    fn stream_decoder_never_panics_and_stays_bounded(chunks in proptest::collection::vec(proptest::collection::vec(any::<u8>(), 0..300), 0..20)) {
+        let mut dec = StreamDecoder::new(Decoder::new().accept_mavlink1(true));
+        for c in &chunks {
+            let _ = dec.push(c);
+            prop_assert!(dec.pending.len() <= MAX_FRAME_SIZE, "pending {}", dec.pending.len());
+        }
+    }
+}
