@@ -108,6 +108,10 @@ pub struct RunSummary {
     pub link_losses: u32,
     /// The start-up reached OFFBOARD.
     pub reached_offboard: bool,
+    /// Observations uploaded to the CP.
+    pub observations_sent: u64,
+    /// Coordination actions accepted from the CP.
+    pub coordination_received: u64,
 }
 
 /// Why the runtime stopped with an error.
@@ -359,5 +363,9 @@ pub async fn run(
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     link.flush()?;
+    if let Some(cp) = &cp {
+        summary.coordination_received = cp.stats().coordination_received;
+        summary.observations_sent = cp.stats().sent;
+    }
     Ok(summary)
 }
