@@ -29,6 +29,33 @@ pub struct UavEntry {
     pub last_step: (u32, u32),
     /// Steps skipped between observations (lost uploads).
     pub missed_steps: u64,
+    /// Its latest low-level actions with the (episode, step) each was taken at, newest last,
+    /// at most [`ACTION_HISTORY`] (MAAC only).
+    pub actions: Vec<((u32, u32), Vec<f32>)>,
+}
+
+/// Low-level actions kept per UAV for the MAAC relay (uploads may overtake the step they serve).
+pub const ACTION_HISTORY: usize = 4;
+
+impl UavEntry {
+    /// Records the UAV's action at `key`.
+    pub fn record_action(&mut self, key: (u32, u32), action: Vec<f32>) {
+        if self.actions.iter().any(|(k, _)| *k == key) {
+            return;
+        }
+        if self.actions.len() == ACTION_HISTORY {
+            self.actions.remove(0);
+        }
+        self.actions.push((key, action));
+    }
+
+    /// Its action at `key`, if it arrived.
+    pub fn action_at(&self, key: (u32, u32)) -> Option<&[f32]> {
+        self.actions
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, a)| a.as_slice())
+    }
 }
 
 impl UavEntry {
@@ -95,6 +122,7 @@ impl Fleet {
                     gradients_late: 0,
                     last_step: key,
                     missed_steps: 0,
+                    actions: Vec::new(),
                 });
             }
         }

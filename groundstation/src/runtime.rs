@@ -5,6 +5,10 @@
 //! coordination action, which goes back to the address the UAV last spoke from. Uploaded
 //! gradients go to the coordinator, which accepts them only for steps it still caches.
 //!
+//! MAAC: UAVs that upload their own action (HMAAC_PEER_ACTIONS, one entry) get, with every
+//! step, the team's actions of the previous step in blocks (the `valid` mask marks the UAVs whose
+//! action for that step arrived). HMAAC UAVs never send actions, and then nothing is relayed.
+//!
 //! Signing: with a key every frame out is signed and every frame in must be (unsigned, forged
 //! and replayed frames are dropped and counted).
 
@@ -17,6 +21,7 @@ use msg::codec::{DecodeError, Decoder, Encoder, RxStats};
 use msg::ground_to_onboard::CoordinationAction;
 use msg::ids::{CP_COMPONENT_ID, Target, VehicleId};
 use msg::onboard_to_ground::Observation;
+use msg::peer_actions::PeerActions;
 use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
 use tokio::net::UdpSocket;
 use tokio::time::Instant;
@@ -67,6 +72,8 @@ pub struct CpSummary {
     pub actions_sent: u64,
     /// Gradients accepted / dropped as late.
     pub gradients: (u64, u64),
+    /// MAAC peer-action blocks sent (all UAVs counted).
+    pub peer_blocks_sent: u64,
     /// Frame-level counters of the socket.
     pub rx: RxStats,
     /// Per UAV: (vehicle, observations, delivery ratio).
@@ -119,6 +126,7 @@ pub async fn run(
     let mut done_key: (u32, u32) = (0, 0);
     let mut any_done = false;
     let mut summary = CpSummary::default();
+    let mut relay_actions = false;
     let mut buf = vec![0u8; 4096];
     tokio::pin!(shutdown);
     loop {
@@ -128,7 +136,7 @@ pub async fn run(
             () = async { if let Some(d) = deadline { tokio::time::sleep_until(d).await } else { std::future::pending().await } } => {
                 if let Some(p) = pending.take() {
                     summary.deadline_steps += 1;
-                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, &mut summary).await?;
+                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, relay_actions, &mut summary).await?;
                     (done_key, any_done) = (p.key, true);
                 }
             }
@@ -156,6 +164,15 @@ pub async fn run(
                             }
                             if accepted { summary.gradients.0 += 1 } else { summary.gradients.1 += 1 }
                         }
+                        Ok((_, HmaacMessage::PeerActions(p))) => {
+                            // a UAV's own action: one entry, its own index
+                            if let (1, Some(Some(action))) = (p.actions.len(), p.actions.first())
+                                && let Some(entry) = fleet.get_mut(p.first_vehicle)
+                            {
+                                entry.record_action((p.episode, p.step), action.clone());
+                                relay_actions = true;
+                            }
+                        }
                         Ok(_) | Err(DecodeError::Frame(_)) => {}
                         Err(DecodeError::Content(err)) => tracing::debug!(%err, %from, "invalid HMAAC message"),
                     }
@@ -167,7 +184,7 @@ pub async fn run(
                     if complete {
                         let key = p.key;
                         pending = None;
-                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, &mut summary).await?;
+                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, &mut summary).await?;
                         (done_key, any_done) = (key, true);
                     }
                 }
@@ -190,12 +207,47 @@ pub async fn run(
     Ok(summary)
 }
 
+/// The team's actions of step `prev` in blocks for the MAAC critic, one set for everyone.
+fn peer_blocks(fleet: &Fleet, prev: (u32, u32)) -> Vec<HmaacMessage> {
+    let Some(highest) = fleet.known().map(|(v, _)| v.index()).max() else {
+        return Vec::new();
+    };
+    let dim = 3;
+    let capacity = PeerActions::block_capacity(dim);
+    let mut blocks = Vec::new();
+    for first in (0..=highest).step_by(capacity) {
+        let count = capacity.min(highest + 1 - first);
+        let actions = (first..first + count)
+            .map(|i| {
+                VehicleId::new(i)
+                    .and_then(|v| fleet.get(v))
+                    .and_then(|e| e.action_at(prev))
+                    .filter(|a| a.len() == dim)
+                    .map(<[f32]>::to_vec)
+            })
+            .collect();
+        if let Some(first_vehicle) = VehicleId::new(first) {
+            blocks.push(HmaacMessage::PeerActions(PeerActions {
+                target: Target::BROADCAST,
+                step: prev.1,
+                episode: prev.0,
+                first_vehicle,
+                action_dim: dim as u8,
+                actions,
+            }));
+        }
+    }
+    blocks
+}
+
+#[allow(clippy::too_many_arguments)]
 async fn run_step(
     socket: &UdpSocket,
     encoder: &mut Encoder,
     fleet: &mut Fleet,
     coordinator: &mut dyn Coordinator,
     (episode, step): (u32, u32),
+    relay_actions: bool,
     summary: &mut CpSummary,
 ) -> Result<(), CpError> {
     let known: Vec<(VehicleId, Observation, SocketAddr)> = fleet
@@ -205,6 +257,20 @@ async fn run_step(
     let views: Vec<(VehicleId, &Observation)> = known.iter().map(|(v, o, _)| (*v, o)).collect();
     let actions = coordinator.coordinate(episode, step, &views);
     summary.steps += 1;
+    if relay_actions && step > 0 {
+        let blocks = peer_blocks(fleet, (episode, step - 1));
+        for block in &blocks {
+            match encoder.encode_hmaac(block) {
+                Ok(bytes) => {
+                    for (_, _, address) in &known {
+                        socket.send_to(&bytes, address).await?;
+                    }
+                    summary.peer_blocks_sent += known.len() as u64;
+                }
+                Err(err) => tracing::error!(%err, "peer action block invalid"),
+            }
+        }
+    }
     for ((vehicle, _, address), action) in known.iter().zip(actions) {
         let message = HmaacMessage::Coordination(CoordinationAction {
             target: Target::onboard(*vehicle),
@@ -232,6 +298,7 @@ async fn run_step(
 mod tests {
     use super::*;
     use msg::grid::PackedGrid;
+    use msg::peer_actions::PeerActions;
 
     /// a_c = [step / 100; k], and accepts gradients for the last two steps.
     struct Scripted {
@@ -373,6 +440,75 @@ mod tests {
         assert_eq!(summary.actions_sent, 9);
         assert_eq!(summary.uavs.len(), 3);
     }
+    #[tokio::test(flavor = "current_thread")]
+    async fn relays_the_teams_previous_actions_to_maac_uavs() {
+        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let cp = socket.local_addr().unwrap();
+        let params = CpParams {
+            system_id: 240,
+            max_vehicles: 200,
+            step_deadline: Duration::from_millis(50),
+        };
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(run(
+            socket,
+            params,
+            None,
+            0,
+            Box::new(Scripted { k: 8, last: 0 }),
+            async move {
+                let _ = stop_rx.await;
+            },
+        ));
+        let uavs = futures_bind(2).await;
+        let mut enc: Vec<Encoder> = (0..2).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        let own = |i: usize, step: u32| {
+            HmaacMessage::PeerActions(PeerActions {
+                target: Target::cp(240),
+                step,
+                episode: 0,
+                first_vehicle: VehicleId::new(i).unwrap(),
+                action_dim: 3,
+                actions: vec![Some(vec![0.1 * i as f32, 0.5, -0.5])],
+            })
+        };
+        for step in 0..2u32 {
+            for (i, s) in uavs.iter().enumerate() {
+                s.send_to(&enc[i].encode_hmaac(&observation(i, step)).unwrap(), cp)
+                    .await
+                    .unwrap();
+                // UAV 1 loses its action of step 0
+                if !(i == 1 && step == 0) {
+                    s.send_to(&enc[i].encode_hmaac(&own(i, step)).unwrap(), cp)
+                        .await
+                        .unwrap();
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(120)).await;
+        }
+        let mut dec = Decoder::new();
+        let mut buf = [0u8; 512];
+        let mut block = None;
+        while let Ok(Ok(n)) =
+            tokio::time::timeout(Duration::from_millis(300), uavs[0].recv(&mut buf)).await
+        {
+            for (_, m) in dec.decode_hmaac(&buf[..n]).into_iter().flatten() {
+                if let HmaacMessage::PeerActions(p) = m {
+                    block = Some(p);
+                }
+            }
+        }
+        let block = block.expect("a peer-action block");
+        assert_eq!((block.step, block.actions.len()), (0, 2));
+        assert_eq!(block.actions[0].as_deref(), Some(&[0.0, 0.5, -0.5][..]));
+        assert_eq!(
+            block.actions[1], None,
+            "UAV 1's action of step 0 never arrived"
+        );
+        stop_tx.send(()).unwrap();
+        assert!(server.await.unwrap().unwrap().peer_blocks_sent >= 2);
+    }
+
     async fn futures_bind(n: usize) -> Vec<UdpSocket> {
         let mut out = Vec::new();
         for _ in 0..n {
