@@ -27,6 +27,68 @@ pub struct RawConfig {
     pub signing: RawSigningConfig,
     /// `[safety]`: setpoint limits and the geofence.
     pub safety: RawSafetyConfig,
+    /// `[flight]`: take-off height, decision period without a simulator, shutdown behaviour.
+    pub flight: RawFlight,
+}
+
+/// `[flight]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawFlight {
+    /// Take-off height above home, m, 1..=100 (default 10, the design's altitude hold).
+    pub takeoff_alt_m: f64,
+    /// Decision period when no simulator paces the steps, s, 0.05..=60 (default 1).
+    pub decision_period_s: f64,
+    /// `"land"` or `"hold"`: what to command on Ctrl-C / SIGTERM (default `"land"`).
+    pub on_shutdown: String,
+}
+
+impl Default for RawFlight {
+    fn default() -> Self {
+        Self {
+            takeoff_alt_m: 10.0,
+            decision_period_s: 1.0,
+            on_shutdown: "land".to_owned(),
+        }
+    }
+}
+
+/// Validated `[flight]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flight {
+    /// Take-off height, m.
+    pub takeoff_alt_m: f64,
+    /// Decision period without a simulator.
+    pub decision_period: std::time::Duration,
+    /// Shutdown command.
+    pub on_shutdown: crate::runtime::OnShutdown,
+}
+
+impl Validate for RawFlight {
+    type Valid = Flight;
+
+    fn validate(self) -> Result<Flight, InvalidValue> {
+        let on_shutdown = match self.on_shutdown.as_str() {
+            "land" => crate::runtime::OnShutdown::Land,
+            "hold" => crate::runtime::OnShutdown::Hold,
+            other => {
+                return Err(InvalidValue::new(
+                    "on_shutdown",
+                    format!("{other:?}"),
+                    "\"land\" or \"hold\"",
+                ));
+            }
+        };
+        Ok(Flight {
+            takeoff_alt_m: check_range("takeoff_alt_m", self.takeoff_alt_m, 1.0..=100.0)?,
+            decision_period: std::time::Duration::from_secs_f64(check_range(
+                "decision_period_s",
+                self.decision_period_s,
+                0.05..=60.0,
+            )?),
+            on_shutdown,
+        })
+    }
 }
 
 /// `[autopilot]`.
@@ -69,6 +131,8 @@ pub struct Config {
     pub signing: SigningConfig,
     /// Setpoint limits and geofence.
     pub safety: SafetyLimits,
+    /// Flight settings.
+    pub flight: Flight,
 }
 
 impl Validate for RawConfig {
@@ -91,6 +155,7 @@ impl Validate for RawConfig {
             cp_system_id: check_range("cp.system_id", self.cp.system_id, 201..=254)?,
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
             safety: self.safety.validate().map_err(|e| e.within("safety"))?,
+            flight: self.flight.validate().map_err(|e| e.within("flight"))?,
         })
     }
 }
@@ -144,6 +209,7 @@ mod tests {
             ("[cp]\nsystem_id = 3", "cp.system_id"),
             ("[cp]\naddress = \"cp\"", "cp.address"),
             ("[safety]\nmargin_m = -1.0", "safety.margin_m"),
+            ("[flight]\non_shutdown = \"crash\"", "flight.on_shutdown"),
         ] {
             let err = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");
