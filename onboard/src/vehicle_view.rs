@@ -8,6 +8,9 @@ use msg::dialect::hmaac::{MavLandedState, MavModeFlag, MavSysStatusSensor};
 use msg::sitl_to_onboard::{EgoGrid, StepResult};
 use msg::{HmaacMessage, MavMessage};
 
+/// Step results kept for the decision loop at most (the oldest go first).
+pub const MAX_PENDING_RESULTS: usize = 64;
+
 /// PX4 `custom_mode` of OFFBOARD.
 pub const PX4_OFFBOARD: u32 = 6 << 16;
 
@@ -100,7 +103,13 @@ impl VehicleView {
             MavMessage::HMAAC_EGO_GRID(_) | MavMessage::HMAAC_STEP_RESULT(_) => {
                 match HmaacMessage::try_from(message) {
                     Ok(HmaacMessage::EgoGrid(g)) => self.ego_grid = Some(g),
-                    Ok(HmaacMessage::StepResult(r)) => self.step_results.push(r),
+                    Ok(HmaacMessage::StepResult(r)) => {
+                    // bounded: results pile up only while nobody decides (start-up, link trouble)
+                    if self.step_results.len() == MAX_PENDING_RESULTS {
+                        self.step_results.remove(0);
+                    }
+                    self.step_results.push(r);
+                }
                     _ => self.invalid_sensor_messages += 1,
                 }
             }
