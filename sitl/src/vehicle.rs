@@ -7,8 +7,8 @@ use msg::ids::VehicleId;
 
 use crate::autopilot::battery::{Battery, BatteryParams};
 use crate::autopilot::commander::{Commander, CommanderParams, Output};
-use crate::autopilot::params::ParamTable;
-use crate::control::{ControlParams, Controller, MixerError};
+use crate::autopilot::params::{ParamTable, ParamValue, WIDE_RANGE};
+use crate::control::{ControlParams, Controller, MixerError, RawControlParams};
 use crate::dynamics::{MotorCommands, Quadrotor, State};
 
 /// Normalised motor command of an armed vehicle idling on the ground (PX4 spins props at idle).
@@ -28,8 +28,46 @@ pub struct Vehicle {
     /// The battery.
     pub battery: Battery,
     controller: Controller,
+    control: ControlParams,
+    dynamics: crate::dynamics::DynamicsParams,
     flying: bool,
     motors: MotorCommands,
+}
+
+/// The controller gains served as MAVLink parameters: every PX4-named key of `[control]`
+/// (`MPC_*`, `MC_*`, `IMU_*`) with its present value. Names are 'static so the table can hold
+/// them: they come from a fixed set, leaked once per name.
+fn control_params(control: &ControlParams) -> Vec<(&'static str, f32)> {
+    use std::sync::{Mutex, OnceLock};
+    static NAMES: OnceLock<Mutex<Vec<&'static str>>> = OnceLock::new();
+    let raw = RawControlParams::from(control);
+    let Ok(toml::Value::Table(table)) = toml::Value::try_from(&raw) else {
+        return Vec::new();
+    };
+    let names = NAMES.get_or_init(|| Mutex::new(Vec::new()));
+    let mut names = names
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    table
+        .iter()
+        .filter(|(k, _)| {
+            k.len() <= 16
+                && k.chars()
+                    .all(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || c == '_')
+        })
+        .filter_map(|(k, v)| {
+            let value = v.as_float().or_else(|| v.as_integer().map(|i| i as f64))? as f32;
+            let name = match names.iter().find(|n| **n == k.as_str()) {
+                Some(n) => *n,
+                None => {
+                    let leaked: &'static str = Box::leak(k.clone().into_boxed_str());
+                    names.push(leaked);
+                    leaked
+                }
+            };
+            Some((name, value))
+        })
+        .collect()
 }
 
 impl Vehicle {
@@ -42,7 +80,10 @@ impl Vehicle {
         east_m: f64,
         yaw_rad: f64,
     ) -> Result<Self, MixerError> {
-        let params = ParamTable::px4_defaults(id.system_id());
+        let mut params = ParamTable::px4_defaults(id.system_id());
+        for (name, value) in control_params(control) {
+            params.add_real32(name, value, WIDE_RANGE.0, WIDE_RANGE.1);
+        }
         Ok(Self {
             id,
             state: State::on_ground(north_m, east_m, yaw_rad),
@@ -50,15 +91,61 @@ impl Vehicle {
             params,
             battery: Battery::new(BatteryParams::default()),
             controller: Controller::new(control, quad.params())?,
+            control: control.clone(),
+            dynamics: quad.params().clone(),
             flying: false,
             motors: MotorCommands::OFF,
         })
     }
 
-    /// Re-reads the commander's parameters after a PARAM_SET.
-    pub fn params_changed(&mut self) {
+    /// Re-reads the commander's parameters after a PARAM_SET, and the controller's gains: when
+    /// the table's gains validate as a controller config, the controller is rebuilt with them
+    /// (its integrators restart); when they do not, every gain goes back to the value in use.
+    /// Returns `false` in that case.
+    pub fn params_changed(&mut self) -> bool {
         self.commander
             .set_params(CommanderParams::from_table(&self.params));
+        let Ok(toml::Value::Table(mut table)) =
+            toml::Value::try_from(RawControlParams::from(&self.control))
+        else {
+            return true;
+        };
+        let mut changed = false;
+        for (name, value) in table.iter_mut() {
+            if let (Some((_, p)), Some(old)) = (self.params.by_name(name), value.as_float()) {
+                let now = p.value.as_f64();
+                if (old as f32 as f64) != now {
+                    *value = toml::Value::Float(now);
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            return true;
+        }
+        let rebuilt = toml::Value::Table(table)
+            .try_into::<RawControlParams>()
+            .ok()
+            .and_then(|raw| msg::config::Validate::validate(raw).ok())
+            .and_then(|control| {
+                Controller::new(&control, &self.dynamics)
+                    .ok()
+                    .map(|c| (control, c))
+            });
+        match rebuilt {
+            Some((control, controller)) => {
+                self.control = control;
+                self.controller = controller;
+                self.flying = false;
+                true
+            }
+            None => {
+                for (name, value) in control_params(&self.control) {
+                    let _ = self.params.set(name, ParamValue::Real32(value));
+                }
+                false
+            }
+        }
     }
 
     /// The motor commands of the last tick.

@@ -332,3 +332,45 @@ fn the_battery_drains_while_flying() {
     );
     assert!(sim.vehicle.battery.voltage_v() < 16.8);
 }
+
+#[test]
+fn controller_gains_are_parameters_and_a_bad_gain_is_refused() {
+    let mut sim = Sim::new();
+    let before = sim.vehicle.params.len();
+    assert!(before > 30, "PX4 gains listed: {before}");
+    assert_eq!(sim.vehicle.params.get("MPC_XY_VEL_MAX"), 12.0);
+    assert!(sim.vehicle.params.iter().all(|p| p.name.len() <= 16));
+    // a slower horizontal limit is applied to the controller
+    sim.vehicle
+        .params
+        .set("MPC_XY_VEL_MAX", ParamValue::Real32(1.0))
+        .unwrap();
+    assert!(sim.vehicle.params_changed());
+    sim.run(1.0);
+    sim.arm();
+    let state = sim.vehicle.state;
+    sim.vehicle.commander.takeoff(sim.now, &state, Some(3.0));
+    sim.run(6.0);
+    let far = Setpoint::position(Vector3::new(60.0, -2.0, -3.0));
+    sim.vehicle.commander.offboard_setpoint(sim.now, far);
+    let state = sim.vehicle.state;
+    sim.vehicle
+        .commander
+        .set_mode(sim.now, &state, FlightMode::Offboard);
+    let mut fastest: f64 = 0.0;
+    sim.run_with(8.0, |v, now| {
+        v.commander.offboard_setpoint(now, far);
+        fastest = fastest.max(v.state.velocity_ned_m_s.xy().norm());
+    });
+    assert!(
+        fastest < 1.15,
+        "MPC_XY_VEL_MAX = 1 m/s respected: {fastest}"
+    );
+    // a negative gain does not validate: refused and reverted
+    sim.vehicle
+        .params
+        .set("MPC_XY_P", ParamValue::Real32(-5.0))
+        .unwrap();
+    assert!(!sim.vehicle.params_changed());
+    assert_eq!(sim.vehicle.params.get("MPC_XY_P"), f64::from(0.95f32));
+}

@@ -63,6 +63,10 @@ pub struct ParamTable {
     params: Vec<Param>,
 }
 
+/// Bounds for parameters whose real range is checked by their owner's validation (the
+/// controller's): the table only rejects non-finite and absurd values.
+pub const WIDE_RANGE: (f64, f64) = (-1.0e6, 1.0e6);
+
 impl ParamTable {
     /// PX4's defaults for vehicle `system_id`.
     pub fn px4_defaults(system_id: u8) -> Self {
@@ -87,6 +91,18 @@ impl ParamTable {
                 p("RTL_RETURN_ALT", Real32(30.0), 0.0, 150.0),
                 p("SYS_AUTOSTART", Int32(10016), 0.0, 9_999_999.0),
             ],
+        }
+    }
+
+    /// Appends a REAL32 parameter (e.g. a controller gain) if no parameter has that name.
+    pub fn add_real32(&mut self, name: &'static str, value: f32, min: f64, max: f64) {
+        if self.by_name(name).is_none() {
+            self.params.push(Param {
+                name,
+                value: ParamValue::Real32(value),
+                min,
+                max,
+            });
         }
     }
 
