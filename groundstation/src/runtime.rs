@@ -509,6 +509,89 @@ mod tests {
         assert!(server.await.unwrap().unwrap().peer_blocks_sent >= 2);
     }
 
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_signed_cp_ignores_garbage_unsigned_and_forged_frames_and_keeps_serving() {
+        use msg::signing::{FixedSigningClock, SigningTimestamp};
+        let key = SigningKey::from_passphrase("swarm key");
+        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let cp = socket.local_addr().unwrap();
+        let params = CpParams {
+            system_id: 240,
+            max_vehicles: 200,
+            step_deadline: Duration::from_millis(40),
+        };
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(run(
+            socket,
+            params,
+            Some(key.clone()),
+            0,
+            Box::new(Scripted { k: 4, last: 0 }),
+            async move {
+                let _ = stop_rx.await;
+            },
+        ));
+        let uav = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        // garbage, an unsigned observation, one signed with another key
+        let mut junk = 12345u64;
+        for _ in 0..200 {
+            let bytes: Vec<u8> = (0..64)
+                .map(|_| {
+                    junk = junk.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    (junk >> 56) as u8
+                })
+                .collect();
+            uav.send_to(&bytes, cp).await.unwrap();
+        }
+        uav.send_to(
+            &Encoder::new(1, 191)
+                .encode_hmaac(&observation(0, 0))
+                .unwrap(),
+            cp,
+        )
+        .await
+        .unwrap();
+        let forger = Signer::new(
+            SigningKey::from_passphrase("wrong"),
+            0,
+            Box::new(SystemSigningClock),
+        );
+        uav.send_to(
+            &Encoder::signed(1, 191, forger)
+                .encode_hmaac(&observation(0, 0))
+                .unwrap(),
+            cp,
+        )
+        .await
+        .unwrap();
+        // the real UAV, signed with the key
+        let signer = Signer::new(key.clone(), 3, Box::new(SystemSigningClock));
+        let mut enc = Encoder::signed(1, 191, signer);
+        uav.send_to(&enc.encode_hmaac(&observation(0, 0)).unwrap(), cp)
+            .await
+            .unwrap();
+        let verifier = Verifier::new(key, Box::new(FixedSigningClock(SigningTimestamp(0))));
+        let mut dec = Decoder::new().with_verifier(verifier);
+        let mut buf = [0u8; 512];
+        let n = tokio::time::timeout(Duration::from_secs(2), uav.recv(&mut buf))
+            .await
+            .unwrap()
+            .unwrap();
+        let (frame, m) = dec.decode_hmaac(&buf[..n]).remove(0).unwrap();
+        assert!(frame.signature.is_some(), "the CP signs its replies");
+        assert!(matches!(m, HmaacMessage::Coordination(a) if a.step == 0));
+        stop_tx.send(()).unwrap();
+        let summary = server.await.unwrap().unwrap();
+        assert_eq!(
+            (summary.rx.unsigned, summary.rx.forged),
+            (1, 1),
+            "{:?}",
+            summary.rx
+        );
+        assert!(summary.rx.garbage_bytes > 0 || summary.rx.rejected() > 0);
+        assert_eq!(summary.steps, 1);
+    }
+
     async fn futures_bind(n: usize) -> Vec<UdpSocket> {
         let mut out = Vec::new();
         for _ in 0..n {
