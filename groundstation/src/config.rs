@@ -29,6 +29,14 @@ pub struct RawConfig {
     pub network: RawNetwork,
     /// `[signing]`.
     pub signing: RawSigningConfig,
+    /// `[task]`: the observation layout the UAVs upload (the shared task spec).
+    pub task: task::RawTaskConfig,
+    /// `[net]`: the high-level policy's sizes and learning rate.
+    pub net: policy::RawNetConfig,
+    /// Steps whose forward passes are cached for late gradients, 1..=1000 (default 8).
+    pub cache_window_steps: usize,
+    /// Seed of the policy's initial weights (default 1).
+    pub seed: u64,
 }
 
 /// `[network]`.
@@ -48,6 +56,10 @@ impl Default for RawConfig {
             step_deadline_ms: 200,
             network: RawNetwork::default(),
             signing: RawSigningConfig::default(),
+            task: task::RawTaskConfig::default(),
+            net: policy::RawNetConfig::default(),
+            cache_window_steps: 8,
+            seed: 1,
         }
     }
 }
@@ -75,6 +87,14 @@ pub struct Config {
     pub bind: SocketAddr,
     /// Signing of the CP link.
     pub signing: SigningConfig,
+    /// The task spec (observation layout).
+    pub task: task::TaskConfig,
+    /// The networks.
+    pub net: policy::NetConfig,
+    /// Cached steps for late gradients.
+    pub cache_window_steps: usize,
+    /// Seed of the initial weights.
+    pub seed: u64,
 }
 
 impl Validate for RawConfig {
@@ -108,6 +128,14 @@ impl Validate for RawConfig {
             )?),
             bind: msg::config::socket_addr("network.bind", &self.network.bind)?,
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
+            task: self.task.validate().map_err(|e| e.within("task"))?,
+            net: self.net.validate().map_err(|e| e.within("net"))?,
+            cache_window_steps: check_range(
+                "cache_window_steps",
+                self.cache_window_steps,
+                1..=1000,
+            )?,
+            seed: self.seed,
         })
     }
 }
@@ -129,9 +157,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_config_equals_the_defaults() {
-        let embedded = Config::embedded().unwrap();
+    fn embedded_config_equals_the_defaults_but_for_the_set_policy() {
+        let mut embedded = Config::embedded().unwrap();
+        // the CP serves any N, so it ships the set policy; the code default is the paper's flat one
+        assert_eq!(embedded.net.high_level, policy::HighLevelVariant::Set);
         let defaults = RawConfig::default().validate().unwrap();
+        embedded.net.high_level = defaults.net.high_level;
         assert_eq!(embedded, defaults);
         assert_eq!(embedded.system_id, 240);
         assert_eq!(embedded.signing.key_file, None);

@@ -6,6 +6,8 @@
 //!
 //! - [`config`]: `config/groundstation.toml`, loaded and validated once into [`config::Config`].
 //! - [`fleet`]: the per-UAV table (address, latest observation and its age, counters; pure).
+//! - [`hmaac`]: the HMAAC high-level policy (`policy::learner::CpLearner`) as the runtime's
+//!   coordinator, with every network input checked first.
 //! - [`runtime`]: the event loop on one UDP socket: observations in, a decision step when all
 //!   UAVs reported or the deadline passed, coordination actions out, gradients to the
 //!   [`runtime::Coordinator`] (the high-level policy).
@@ -15,4 +17,5 @@
 
 pub mod config;
 pub mod fleet;
+pub mod hmaac;
 pub mod runtime;

@@ -15,8 +15,10 @@
 //!   table or one JSON object.
 //! - [`plot`]: PNG line charts (with spread bands) in the vendored DejaVu Sans font.
 //! - [`render`]: a PNG of one episode (area, buildings, shadow zones, CP, trajectories, victims).
+//! - [`train`]: `lab train --algo hmaac`, HMAAC trained in-process over the lossy link
+//!   (Algorithm 1), with `metrics.csv`, `training.png` and a checkpoint.
 //!
-//! Training, evaluation, experiments and the swarm launcher arrive with their issues.
+//! Evaluation, experiments and the swarm launcher arrive with their issues.
 
 pub mod baselines;
 pub mod bench;
@@ -25,3 +27,4 @@ pub mod episode;
 pub mod link_check;
 pub mod plot;
 pub mod render;
+pub mod train;

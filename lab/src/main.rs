@@ -89,6 +89,34 @@ enum Command {
         #[arg(long, value_name = "STEPS", hide = true)]
         trace_json: Option<u64>,
     },
+    /// Train a learner in-process over the lossy link (HMAAC: Algorithm 1) on training layouts;
+    /// writes DIR/metrics.csv, DIR/training.png and the checkpoint DIR/checkpoint.json.
+    Train {
+        /// The learner.
+        #[arg(long, value_enum, default_value = "hmaac")]
+        algo: lab::train::Algo,
+        /// Number of UAVs, 1..=200.
+        #[arg(long, default_value_t = 6)]
+        agents: usize,
+        /// Loss probability of both link directions (0..=1), overriding the config's.
+        #[arg(long)]
+        loss: f64,
+        /// Shadow zones: messages whose line of sight to the CP crosses a building are lost.
+        #[arg(long)]
+        shadow: bool,
+        /// Episodes, 1..=1000000.
+        #[arg(long, default_value_t = lab::train::DEFAULT_EPISODES)]
+        episodes: u32,
+        /// Run seed (default: the config's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Decision steps per episode (default: the config's task.episode.horizon_steps).
+        #[arg(long)]
+        horizon: Option<u32>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Validate the config, print it and exit.
     CheckConfig,
 }
@@ -131,6 +159,38 @@ fn run(cli: Cli) -> Result<()> {
         lab::config::Config::load(cli.config.as_deref()).context("loading the lab config")?;
     match cli.command {
         Command::CheckConfig => print_stdout(&format!("{config:#?}\n"))?,
+        Command::Train {
+            algo: lab::train::Algo::Hmaac,
+            agents,
+            loss,
+            shadow,
+            episodes,
+            seed,
+            horizon,
+            out,
+        } => {
+            let request = lab::train::TrainRequest {
+                agents: check("--agents", agents, 1..=msg::ids::MAX_VEHICLES)?,
+                loss: check("--loss", loss, 0.0..=1.0)?,
+                shadow,
+                episodes: check("--episodes", episodes, 1..=1_000_000)?,
+                seed: seed.unwrap_or(config.seed),
+                horizon: horizon
+                    .map(|h| check("--horizon", h, 1..=task::config::MAX_HORIZON_STEPS))
+                    .transpose()?,
+                out,
+            };
+            let summary = lab::train::train(&config, &request, |line| eprintln!("{line}"))?;
+            let (start, end) = summary.start_end(5);
+            print_stdout(&format!(
+                "trained hmaac: {} UAVs, {} episodes in {:.1} s; mean reward per agent, first 5 \
+                 episodes {start:.2}, last 5 {end:.2}; wrote {}\n",
+                request.agents,
+                summary.rows.len(),
+                summary.elapsed.as_secs_f64(),
+                request.out.display()
+            ))?;
+        }
         Command::Link {
             loss,
             messages,

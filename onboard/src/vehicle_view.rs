@@ -104,12 +104,12 @@ impl VehicleView {
                 match HmaacMessage::try_from(message) {
                     Ok(HmaacMessage::EgoGrid(g)) => self.ego_grid = Some(g),
                     Ok(HmaacMessage::StepResult(r)) => {
-                    // bounded: results pile up only while nobody decides (start-up, link trouble)
-                    if self.step_results.len() == MAX_PENDING_RESULTS {
-                        self.step_results.remove(0);
+                        // bounded: results pile up only while nobody decides (start-up, link trouble)
+                        if self.step_results.len() == MAX_PENDING_RESULTS {
+                            self.step_results.remove(0);
+                        }
+                        self.step_results.push(r);
                     }
-                    self.step_results.push(r);
-                }
                     _ => self.invalid_sensor_messages += 1,
                 }
             }

@@ -18,6 +18,8 @@
 //! - [`gumbel`]: [`GumbelSoftmax`] for the discrete-action variant.
 //! - [`adam`]: [`Adam`]; [`target`]: [`soft_update`]; [`noise`]: [`OuNoise`];
 //!   [`replay`]: [`ReplayBuffer`] and its named [`Batch`]; [`random`]: the seeded draws.
+//! - [`learner`]: the HMAAC learners, [`UavLearner`] (eqs. 2, 6-7 and the UAV half of eq. 5)
+//!   and [`CpLearner`] (`mu_h` with a bounded tape window, the CP half of eq. 5).
 //! - [`config`]: [`RawNetConfig`] -> [`NetConfig`] (sizes, rates, noise, replay, heads) and the
 //!   `build_*` constructors.
 //! - [`checkpoint`]: [`checkpoint::save`] / [`checkpoint::load`] of weights and Adam state.
@@ -98,6 +100,7 @@ pub mod frozen;
 pub mod gumbel;
 pub mod high_level;
 mod kernel;
+pub mod learner;
 pub mod mlp;
 pub mod network;
 pub mod noise;
@@ -124,6 +127,7 @@ pub use high_level::{
     FlatPolicy, HighLevelPolicy, HighLevelTape, HighLevelVariant, SetPolicy, SetTape,
 };
 pub use kernel::GEMM_THRESHOLD;
+pub use learner::{CpLearner, StepKey, UavLearner, UpdateStats};
 pub use mlp::{Mlp, MlpTape};
 pub use network::{Gradients, Network, ParamLayout, TensorSpec};
 pub use noise::{OuConfig, OuNoise};

@@ -1,0 +1,231 @@
+//! The HMAAC high-level policy behind the CP: a [`policy::learner::CpLearner`] adapted to the
+//! runtime's [`Coordinator`]. Everything that arrives from the network is checked here before it
+//! reaches the learner (which treats wrong widths as programming errors).
+//!
+//! Rows: with the `set` policy, one row per UAV heard so far (any N); with the `flat` policy
+//! (the paper's, fixed N), rows are the vehicles `0..N`, zeros for any not heard yet, and
+//! vehicles beyond N get no action. An observation of the wrong length (another layout) counts
+//! as not heard.
+
+use std::collections::VecDeque;
+
+use msg::ids::VehicleId;
+use msg::onboard_to_ground::Observation;
+use policy::HighLevelVariant;
+use policy::learner::CpLearner;
+
+use crate::runtime::Coordinator;
+
+/// Steps whose row order is remembered, so late gradients find their UAV's row.
+const ORDER_WINDOW: usize = 64;
+
+/// Which vehicle sat in each row of a step's forward pass.
+type RowOrder = ((u64, u32), Vec<Option<VehicleId>>);
+
+/// See the module doc.
+#[derive(Debug)]
+pub struct HmaacCoordinator {
+    learner: CpLearner,
+    obs_dim: usize,
+    agents: usize,
+    rows: Vec<Vec<f32>>,
+    order: VecDeque<RowOrder>,
+    rejected_observations: u64,
+    rejected_gradients: u64,
+}
+
+impl HmaacCoordinator {
+    /// Wraps `learner`, built for observations of `obs_dim` values and (flat) `agents` UAVs.
+    pub fn new(learner: CpLearner, obs_dim: usize, agents: usize) -> Self {
+        Self {
+            learner,
+            obs_dim,
+            agents,
+            rows: Vec::new(),
+            order: VecDeque::new(),
+            rejected_observations: 0,
+            rejected_gradients: 0,
+        }
+    }
+
+    /// The learner (for checkpoints).
+    pub fn learner(&self) -> &CpLearner {
+        &self.learner
+    }
+
+    /// Observations and gradients refused for their shape.
+    pub fn rejected(&self) -> (u64, u64) {
+        (self.rejected_observations, self.rejected_gradients)
+    }
+
+    fn vector(&mut self, observation: &Observation, out: &mut Vec<f32>) -> bool {
+        out.clear();
+        out.resize(self.obs_dim, 0.0);
+        if observation.vector_len() != self.obs_dim {
+            self.rejected_observations += 1;
+            out.iter_mut().for_each(|v| *v = 0.0);
+            return false;
+        }
+        observation.write_vector(out);
+        true
+    }
+}
+
+impl Coordinator for HmaacCoordinator {
+    fn coordinate(
+        &mut self,
+        episode: u32,
+        step: u32,
+        observations: &[(VehicleId, &Observation)],
+    ) -> Vec<Vec<f32>> {
+        let key = (u64::from(episode), step);
+        let flat = matches!(self.learner.policy().variant(), HighLevelVariant::Flat);
+        let slots: Vec<Option<VehicleId>> = if flat {
+            (0..self.agents).map(VehicleId::new).collect()
+        } else {
+            observations.iter().map(|(v, _)| Some(*v)).collect()
+        };
+        let mut rows = std::mem::take(&mut self.rows);
+        rows.resize_with(slots.len(), Vec::new);
+        for (row, slot) in rows.iter_mut().zip(&slots) {
+            let found = slot.and_then(|v| observations.iter().find(|(w, _)| *w == v));
+            match found {
+                Some((_, obs)) => {
+                    self.vector(obs, row);
+                }
+                None => {
+                    row.clear();
+                    row.resize(self.obs_dim, 0.0);
+                }
+            }
+        }
+        let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
+        let actions = self.learner.coordinate(key, &refs);
+        self.rows = rows;
+        if self.order.len() == ORDER_WINDOW {
+            self.order.pop_front();
+        }
+        self.order.push_back((key, slots.clone()));
+        // one action per requested UAV, in the runtime's order
+        observations
+            .iter()
+            .map(|(v, _)| {
+                slots
+                    .iter()
+                    .position(|s| *s == Some(*v))
+                    .and_then(|i| actions.get(i).cloned())
+                    .unwrap_or_else(|| vec![0.0; self.learner.coord_dim()])
+            })
+            .collect()
+    }
+
+    fn apply_gradient(
+        &mut self,
+        vehicle: VehicleId,
+        episode: u32,
+        step: u32,
+        gradient: &[f32],
+    ) -> bool {
+        let key = (u64::from(episode), step);
+        if gradient.len() != self.learner.coord_dim() || gradient.iter().any(|g| !g.is_finite()) {
+            self.rejected_gradients += 1;
+            return false;
+        }
+        let Some(row) = self
+            .order
+            .iter()
+            .find(|(k, _)| *k == key)
+            .and_then(|(_, slots)| slots.iter().position(|s| *s == Some(vehicle)))
+        else {
+            return false;
+        };
+        self.learner.apply_gradient(key, row, gradient)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use msg::config::Validate;
+    use msg::grid::PackedGrid;
+    use msg::ids::Target;
+    use rand::SeedableRng;
+
+    fn obs(vehicle: usize, step: u32) -> Observation {
+        let mut grid = PackedGrid::new(7, 3).unwrap();
+        grid.set(0, 1, 2, true);
+        Observation {
+            target: Target::cp(240),
+            step,
+            episode: 0,
+            vehicle: VehicleId::new(vehicle).unwrap(),
+            layout: 1,
+            scalars: vec![0.1 * vehicle as f32, 0.2, 1.0, 0.0],
+            grid,
+        }
+    }
+
+    fn coordinator(variant: &str, agents: usize) -> HmaacCoordinator {
+        let text = format!(
+            "high_level = \"{variant}\"\nhigh_level_hidden = [32, 32]\nset_encoder_hidden = [32]\nset_head_hidden = [32]"
+        );
+        let raw: policy::RawNetConfig = toml::from_str(&text).unwrap();
+        let net = raw.validate().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let obs_dim = obs(0, 0).vector_len();
+        HmaacCoordinator::new(
+            CpLearner::new(&net, obs_dim, agents, 8, &mut rng),
+            obs_dim,
+            agents,
+        )
+    }
+
+    #[test]
+    fn actions_for_every_uav_and_gradients_only_for_cached_steps() {
+        for variant in ["set", "flat"] {
+            let mut c = coordinator(variant, 3);
+            let (a, b) = (obs(0, 0), obs(2, 0));
+            let views = [(a.vehicle, &a), (b.vehicle, &b)];
+            let actions = c.coordinate(0, 0, &views);
+            assert_eq!(actions.len(), 2, "{variant}");
+            assert!(
+                actions
+                    .iter()
+                    .all(|x| x.len() == 8 && x.iter().all(|v| (-1.0..=1.0).contains(v)))
+            );
+            assert!(
+                c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 8]),
+                "{variant}"
+            );
+            assert!(
+                !c.apply_gradient(VehicleId::new(1).unwrap(), 0, 0, &[0.5; 8]) || variant == "flat"
+            );
+            assert!(
+                !c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 3]),
+                "wrong width refused"
+            );
+            assert!(
+                !c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[f32::NAN; 8]),
+                "NaN refused"
+            );
+            for step in 1..=10 {
+                c.coordinate(0, step, &views);
+            }
+            assert!(
+                !c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 8]),
+                "step 0 left the cache"
+            );
+            assert_eq!(c.rejected().1, 2);
+        }
+    }
+
+    #[test]
+    fn an_observation_of_another_layout_counts_as_unheard() {
+        let mut c = coordinator("set", 2);
+        let mut odd = obs(0, 0);
+        odd.scalars.push(0.5);
+        let actions = c.coordinate(0, 0, &[(odd.vehicle, &odd)]);
+        assert_eq!(actions.len(), 1);
+        assert_eq!(c.rejected().0, 1);
+    }
+}

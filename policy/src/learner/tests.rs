@@ -1,0 +1,278 @@
+//! Learner unit tests on small networks.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::config::NetConfig;
+use crate::dense::Init;
+use crate::high_level::HighLevelVariant;
+use crate::network::Network;
+use crate::random;
+use crate::replay::Transition;
+
+const OBS: usize = 6;
+const ACT: usize = 3;
+const K: usize = 2;
+
+fn small_config() -> NetConfig {
+    NetConfig {
+        actor_hidden: vec![16, 16],
+        critic_state_hidden: vec![8],
+        critic_action_hidden: vec![8],
+        critic_hidden: vec![16],
+        high_level_hidden: vec![16, 16],
+        set_encoder_hidden: vec![8],
+        set_head_hidden: vec![8],
+        coord_dim: K,
+        replay_capacity: 64,
+        batch_size: 16,
+        critic_final_init: Init::Torch,
+        ..NetConfig::default()
+    }
+}
+
+fn rand_vec(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| random::uniform(rng, -1.0, 1.0)).collect()
+}
+
+/// A learner whose buffer holds `rows` random transitions.
+fn filled(seed: u64, rows: usize) -> (UavLearner, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut l = UavLearner::new(&small_config(), OBS, ACT, &mut rng);
+    for i in 0..rows {
+        let (o, a, c) = (
+            rand_vec(&mut rng, OBS),
+            rand_vec(&mut rng, ACT),
+            rand_vec(&mut rng, K),
+        );
+        let (o2, c2) = (rand_vec(&mut rng, OBS), rand_vec(&mut rng, K));
+        let reward = o[0] - a[1].abs();
+        l.store(&Transition {
+            obs: &o,
+            action: &a,
+            coord: &c,
+            reward,
+            next_obs: &o2,
+            next_coord: &c2,
+            done: i % 7 == 0,
+        });
+    }
+    (l, rng)
+}
+
+#[test]
+fn critic_td_loss_falls_on_a_fixed_replay_set() {
+    let (mut l, mut rng) = filled(1, 32);
+    let fixed = l.replay().sample(32, &mut ChaCha8Rng::seed_from_u64(99));
+    let before = l.td_loss(&fixed);
+    assert!(l.update(&mut rng).is_some());
+    for _ in 0..300 {
+        l.update(&mut rng);
+    }
+    let after = l.td_loss(&fixed);
+    assert!(after.is_finite());
+    assert!(after < 0.5 * before, "TD loss {before} -> {after}");
+}
+
+#[test]
+fn no_update_until_the_buffer_holds_a_batch() {
+    let (mut l, mut rng) = filled(2, 15);
+    let params = l.actor().params().to_vec();
+    assert!(l.update(&mut rng).is_none());
+    assert_eq!(l.actor().params(), &params[..]);
+    let (mut l, mut rng) = filled(2, 16);
+    assert!(l.update(&mut rng).is_some());
+}
+
+#[test]
+fn actor_step_increases_q_with_the_critic_fixed() {
+    let (mut l, mut rng) = filled(3, 32);
+    let b = l.replay().sample(32, &mut rng);
+    let critic = l.critic().clone();
+    let before = l.mean_q(&b.obs, &b.coord, b.size);
+    for _ in 0..20 {
+        l.actor_step_on(&b);
+    }
+    assert_eq!(
+        l.critic(),
+        &critic,
+        "the actor step must not touch the critic"
+    );
+    let after = l.mean_q(&b.obs, &b.coord, b.size);
+    assert!(after > before, "mean Q {before} -> {after}");
+}
+
+#[test]
+fn target_update_is_the_polyak_average() {
+    let (mut l, mut rng) = filled(4, 32);
+    // Move the online nets away from the targets first.
+    for _ in 0..3 {
+        l.update(&mut rng);
+    }
+    let (ta, tc) = (l.target_actor().clone(), l.target_critic().clone());
+    l.update(&mut rng);
+    let tau = small_config().tau;
+    for ((t, &old), &o) in l
+        .target_actor()
+        .params()
+        .iter()
+        .zip(ta.params())
+        .zip(l.actor().params())
+    {
+        assert_eq!(*t, tau * o + (1.0 - tau) * old);
+    }
+    for ((t, &old), &o) in l
+        .target_critic()
+        .params()
+        .iter()
+        .zip(tc.params())
+        .zip(l.critic().params())
+    {
+        assert_eq!(*t, tau * o + (1.0 - tau) * old);
+    }
+    assert_ne!(l.target_actor().params(), ta.params());
+}
+
+#[test]
+fn act_is_clamped_and_noise_only_when_exploring() {
+    let (mut l, mut rng) = filled(5, 0);
+    let o = rand_vec(&mut rng, OBS);
+    let c = rand_vec(&mut rng, K);
+    let greedy = l.act(&o, &c, false, &mut rng);
+    assert_eq!(greedy, l.act(&o, &c, false, &mut rng));
+    for _ in 0..50 {
+        let a = l.act(&o, &c, true, &mut rng);
+        assert_eq!(a.len(), ACT);
+        assert!(a.iter().all(|x| (-1.0..=1.0).contains(x)));
+    }
+    assert_ne!(greedy, l.act(&o, &c, true, &mut rng));
+    assert_eq!(l.coord_gradient(&o, &c).len(), K);
+}
+
+#[test]
+fn same_seed_same_bits() {
+    let run = || {
+        let (mut l, mut rng) = filled(6, 40);
+        let o = rand_vec(&mut rng, OBS);
+        let c = rand_vec(&mut rng, K);
+        let mut acts = Vec::new();
+        for _ in 0..10 {
+            l.update(&mut rng);
+            acts.push(l.act(&o, &c, true, &mut rng));
+        }
+        let g = l.coord_gradient(&o, &c);
+        let mut cp = CpLearner::new(&small_config(), OBS, 2, 4, &mut rng);
+        let obs = [o.clone(), rand_vec(&mut rng, OBS)];
+        let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+        cp.coordinate((0, 0), &refs);
+        assert!(cp.apply_gradient((0, 0), 1, &g));
+        let ac = cp.coordinate((0, 1), &refs);
+        (
+            l.actor().params().to_vec(),
+            l.critic().params().to_vec(),
+            acts,
+            g,
+            cp.policy().params().to_vec(),
+            ac,
+        )
+    };
+    let (a, b) = (run(), run());
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a.0), bits(&b.0));
+    assert_eq!(bits(&a.1), bits(&b.1));
+    assert_eq!(a.2, b.2);
+    assert_eq!(bits(&a.3), bits(&b.3));
+    assert_eq!(bits(&a.4), bits(&b.4));
+    assert_eq!(a.5, b.5);
+}
+
+fn cp(variant: HighLevelVariant, agents: usize, window: usize) -> (CpLearner, Vec<Vec<f32>>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let config = NetConfig {
+        high_level: variant,
+        ..small_config()
+    };
+    let cp = CpLearner::new(&config, OBS, agents, window, &mut rng);
+    let obs = (0..agents).map(|_| rand_vec(&mut rng, OBS)).collect();
+    (cp, obs)
+}
+
+#[test]
+fn cp_refuses_a_gradient_for_an_evicted_step() {
+    let (mut cp, obs) = cp(HighLevelVariant::Flat, 3, 2);
+    let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+    for step in 0..3 {
+        let ac = cp.coordinate((5, step), &refs);
+        assert_eq!(ac.len(), 3);
+        assert!(ac.iter().all(|a| a.len() == K));
+    }
+    let before = cp.policy().params().to_vec();
+    assert!(!cp.is_cached((5, 0)));
+    assert!(!cp.apply_gradient((5, 0), 0, &[1.0, 0.0]));
+    assert!(!cp.apply_gradient((4, 2), 0, &[1.0, 0.0]), "other episode");
+    assert_eq!(
+        cp.policy().params(),
+        &before[..],
+        "a refused gradient changes nothing"
+    );
+    assert_eq!((cp.applied(), cp.dropped()), (0, 2));
+    assert!(cp.apply_gradient((5, 1), 2, &[1.0, 0.0]));
+    assert!(cp.apply_gradient((5, 2), 0, &[1.0, 0.0]));
+    assert!(
+        !cp.apply_gradient((5, 2), 3, &[1.0, 0.0]),
+        "no such UAV in that step"
+    );
+    assert_eq!((cp.applied(), cp.dropped()), (2, 3));
+}
+
+#[test]
+fn a_gradient_saying_more_ac0_is_better_raises_ac0() {
+    for variant in [HighLevelVariant::Flat, HighLevelVariant::Set] {
+        let (mut cp, obs) = cp(variant, 3, 8);
+        let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+        let uav = 1;
+        let before = cp.coordinate((0, 0), &refs)[uav].clone();
+        for step in 0..10 {
+            let key = (0, step);
+            cp.coordinate(key, &refs);
+            assert!(cp.apply_gradient(key, uav, &[1.0, 0.0]));
+        }
+        let after = cp.coordinate((0, 99), &refs)[uav].clone();
+        assert!(
+            after[0] > before[0] + 1e-3,
+            "{variant:?}: a_c[0] {} -> {}",
+            before[0],
+            after[0]
+        );
+    }
+}
+
+#[test]
+fn accumulated_gradients_take_one_step_on_their_sum() {
+    let (mut a, obs) = cp(HighLevelVariant::Flat, 3, 8);
+    let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+    let mut b = a.clone();
+    a.coordinate((0, 0), &refs);
+    b.coordinate((0, 0), &refs);
+    assert!(!a.step(), "nothing accumulated");
+    assert!(a.accumulate_gradient((0, 0), 0, &[1.0, 0.0]));
+    assert!(a.accumulate_gradient((0, 0), 2, &[0.0, -1.0]));
+    assert!(!a.accumulate_gradient((0, 7), 2, &[0.0, -1.0]));
+    assert!(a.step());
+    assert_eq!(a.adam().step_count(), 1);
+    assert_eq!((a.applied(), a.dropped()), (2, 1));
+    // The same as one backward of both rows at once.
+    let mut tape = crate::high_level::HighLevelTape::default();
+    let input: Vec<f32> = obs.concat();
+    b.policy().forward(&input, 1, 3, &mut tape);
+    let mut g = b.policy().zero_gradients();
+    let d = [-1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+    b.policy().backward(&mut tape, &d, &mut g);
+    let mut p = b.policy().clone();
+    let mut adam = b.adam().clone();
+    adam.step_network(&mut p, &g);
+    for (x, y) in a.policy().params().iter().zip(p.params()) {
+        assert!((x - y).abs() <= 1e-6, "{x} vs {y}");
+    }
+}

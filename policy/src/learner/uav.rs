@@ -1,0 +1,329 @@
+//! [`UavLearner`]: one UAV's half of HMAAC.
+
+use rand::Rng;
+
+use crate::actor::{Actor, ActorTape, ActorWrt};
+use crate::adam::Adam;
+use crate::config::NetConfig;
+use crate::coordination::coord_gradient;
+use crate::critic::{Critic, CriticTape, CriticWrt};
+use crate::network::{Gradients, Network};
+use crate::noise::OuNoise;
+use crate::replay::{Batch, ReplayBuffer, Transition, TransitionDims};
+use crate::target::{hard_update, soft_update};
+
+/// What one [`UavLearner::update`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateStats {
+    /// Mean squared TD error of the critic before its step (eq. 6).
+    pub critic_loss: f32,
+    /// Mean `Q(o, mu(o, a_c))` over the batch before the actor step (eq. 2 ascends it).
+    pub actor_q: f32,
+    /// Critic gradient norm before clipping.
+    pub critic_grad_norm: f32,
+    /// Actor gradient norm before clipping.
+    pub actor_grad_norm: f32,
+}
+
+/// One UAV's learner: actor, critic, targets, optimisers, exploration noise and replay.
+///
+/// Transitions are `<o, a, a_c, r, o', a_c', done>` where `a_c` is the coordination action the
+/// UAV acted on (the latest it held) and `a_c'` the one it holds at the next step; `done` marks
+/// true terminal states only (a horizon cut-off still bootstraps).
+#[derive(Debug, Clone)]
+pub struct UavLearner {
+    actor: Actor,
+    critic: Critic,
+    target_actor: Actor,
+    target_critic: Critic,
+    actor_adam: Adam,
+    critic_adam: Adam,
+    actor_grads: Gradients,
+    critic_grads: Gradients,
+    noise: OuNoise,
+    replay: ReplayBuffer,
+    batch: Batch,
+    gamma: f32,
+    tau: f32,
+    batch_size: usize,
+    actor_tape: ActorTape,
+    critic_tape: CriticTape,
+    target_actor_tape: ActorTape,
+    target_critic_tape: CriticTape,
+    d_q: Vec<f32>,
+    d_action: Vec<f32>,
+    target: Vec<f32>,
+}
+
+impl UavLearner {
+    /// A learner for `obs_dim` observations and `action_dim` continuous actions, with the
+    /// sizes, rates, noise and replay of `config` (coordination width `config.coord_dim`);
+    /// targets start as copies of the online networks.
+    pub fn new<R: Rng + ?Sized>(
+        config: &NetConfig,
+        obs_dim: usize,
+        action_dim: usize,
+        rng: &mut R,
+    ) -> Self {
+        let coord = config.coord_dim;
+        let actor = config.build_actor(obs_dim, coord, action_dim, rng);
+        let critic = config.build_critic(obs_dim, action_dim, rng);
+        let mut target_actor = actor.clone();
+        let mut target_critic = critic.clone();
+        hard_update(&mut target_actor, &actor);
+        hard_update(&mut target_critic, &critic);
+        let dims = TransitionDims {
+            obs: obs_dim,
+            action: action_dim,
+            coord,
+        };
+        Self {
+            actor_adam: Adam::for_network(config.actor_adam, &actor),
+            critic_adam: Adam::for_network(config.critic_adam, &critic),
+            actor_grads: actor.zero_gradients(),
+            critic_grads: critic.zero_gradients(),
+            noise: OuNoise::new(action_dim, config.ou),
+            replay: ReplayBuffer::new(dims, config.replay_capacity),
+            batch: Batch::default(),
+            gamma: config.gamma,
+            tau: config.tau,
+            batch_size: config.batch_size,
+            actor,
+            critic,
+            target_actor,
+            target_critic,
+            actor_tape: ActorTape::default(),
+            critic_tape: CriticTape::default(),
+            target_actor_tape: ActorTape::default(),
+            target_critic_tape: CriticTape::default(),
+            d_q: Vec::new(),
+            d_action: Vec::new(),
+            target: Vec::new(),
+        }
+    }
+
+    /// The online actor.
+    pub fn actor(&self) -> &Actor {
+        &self.actor
+    }
+    /// The online actor, mutable (checkpoint loading).
+    pub fn actor_mut(&mut self) -> &mut Actor {
+        &mut self.actor
+    }
+    /// The online critic.
+    pub fn critic(&self) -> &Critic {
+        &self.critic
+    }
+    /// The online critic, mutable (checkpoint loading).
+    pub fn critic_mut(&mut self) -> &mut Critic {
+        &mut self.critic
+    }
+    /// The target actor `mu'`.
+    pub fn target_actor(&self) -> &Actor {
+        &self.target_actor
+    }
+    /// The target critic `Q'`.
+    pub fn target_critic(&self) -> &Critic {
+        &self.target_critic
+    }
+    /// The actor's optimiser.
+    pub fn actor_adam(&self) -> &Adam {
+        &self.actor_adam
+    }
+    /// The critic's optimiser.
+    pub fn critic_adam(&self) -> &Adam {
+        &self.critic_adam
+    }
+    /// The local replay `D_i`.
+    pub fn replay(&self) -> &ReplayBuffer {
+        &self.replay
+    }
+    /// Minibatch size of [`Self::update`].
+    pub fn batch_size(&self) -> usize {
+        self.batch_size
+    }
+    /// Whether the buffer holds at least one minibatch (so [`Self::update`] will step).
+    pub fn ready(&self) -> bool {
+        self.replay.len() >= self.batch_size
+    }
+
+    /// Restarts the exploration noise (call at each episode start).
+    pub fn reset_noise(&mut self) {
+        self.noise.reset();
+    }
+
+    /// `a = clamp(mu(o, a_c) + noise, -1, 1)`; the OU process advances only when `explore`.
+    pub fn act<R: Rng + ?Sized>(
+        &mut self,
+        obs: &[f32],
+        coord: &[f32],
+        explore: bool,
+        rng: &mut R,
+    ) -> Vec<f32> {
+        let mut a = self
+            .actor
+            .forward(obs, coord, 1, &mut self.actor_tape)
+            .to_vec();
+        if explore {
+            for (x, n) in a.iter_mut().zip(self.noise.sample(rng)) {
+                *x += n;
+            }
+        }
+        a.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+        a
+    }
+
+    /// Stores one transition in `D_i`.
+    pub fn store(&mut self, transition: &Transition<'_>) {
+        self.replay.push(transition);
+    }
+
+    /// One critic step (eqs. 6-7), one actor step (eq. 2) and the soft target updates on a
+    /// minibatch drawn with `rng`; `None` (and no draw) while the buffer holds less than a batch.
+    ///
+    /// Target: `y = r + gamma (1 - done) Q'(o', mu'(o', a_c'))` with `a_c'` the stored next
+    /// coordination action. Actor: ascend `Q(o, mu(o, a_c))` with `a_c` from the buffer.
+    pub fn update<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<UpdateStats> {
+        if !self.ready() {
+            return None;
+        }
+        self.replay
+            .sample_into(self.batch_size, rng, &mut self.batch);
+        let critic_loss = self.critic_step();
+        let (actor_q, actor_grad_norm) = self.actor_step();
+        soft_update(&mut self.target_actor, &self.actor, self.tau);
+        soft_update(&mut self.target_critic, &self.critic, self.tau);
+        Some(UpdateStats {
+            critic_loss: critic_loss.0,
+            critic_grad_norm: critic_loss.1,
+            actor_q,
+            actor_grad_norm,
+        })
+    }
+
+    /// Critic step on `self.batch`; returns (loss before the step, gradient norm).
+    fn critic_step(&mut self) -> (f32, f32) {
+        let b = &self.batch;
+        let n = b.size;
+        let next_a =
+            self.target_actor
+                .forward(&b.next_obs, &b.next_coord, n, &mut self.target_actor_tape);
+        let next_q =
+            self.target_critic
+                .forward(&b.next_obs, next_a, n, &mut self.target_critic_tape);
+        self.target.clear();
+        self.target.extend(
+            b.reward
+                .iter()
+                .zip(&b.done)
+                .zip(next_q)
+                .map(|((&r, &d), &q)| r + self.gamma * (1.0 - d) * q),
+        );
+        let q = self
+            .critic
+            .forward(&b.obs, &b.action, n, &mut self.critic_tape);
+        let inv = 1.0 / n as f32;
+        let mut loss = 0.0f64;
+        self.d_q.clear();
+        for (&q, &y) in q.iter().zip(&self.target) {
+            let e = q - y;
+            loss += f64::from(e * e);
+            self.d_q.push(2.0 * e * inv);
+        }
+        self.critic_grads.zero();
+        self.critic.backward(
+            &mut self.critic_tape,
+            &self.d_q,
+            Some(&mut self.critic_grads),
+            CriticWrt::Params,
+        );
+        let step = self
+            .critic_adam
+            .step_network(&mut self.critic, &self.critic_grads);
+        ((loss * f64::from(inv)) as f32, step.grad_norm)
+    }
+
+    /// Actor step on `self.batch`; returns (mean Q before the step, gradient norm).
+    fn actor_step(&mut self) -> (f32, f32) {
+        let b = &self.batch;
+        let n = b.size;
+        let a = self
+            .actor
+            .forward(&b.obs, &b.coord, n, &mut self.actor_tape);
+        let q = self.critic.forward(&b.obs, a, n, &mut self.critic_tape);
+        let mean_q = q.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
+        let dq_da = self.critic.action_gradient(&mut self.critic_tape);
+        let inv = 1.0 / n as f32;
+        self.d_action.clear();
+        self.d_action.extend(dq_da.iter().map(|g| -g * inv));
+        self.actor_grads.zero();
+        self.actor.backward(
+            &mut self.actor_tape,
+            &self.d_action,
+            Some(&mut self.actor_grads),
+            ActorWrt::Params,
+        );
+        let step = self
+            .actor_adam
+            .step_network(&mut self.actor, &self.actor_grads);
+        (mean_q as f32, step.grad_norm)
+    }
+
+    /// `g_i = dQ_i(o, mu_i(o, a_c))/da_c` for the current observation and held coordination
+    /// action (eq. 5, UAV side): what a connected UAV uploads for the CP step that produced `a_c`.
+    pub fn coord_gradient(&mut self, obs: &[f32], coord: &[f32]) -> Vec<f32> {
+        let a = self.actor.forward(obs, coord, 1, &mut self.actor_tape);
+        self.critic.forward(obs, a, 1, &mut self.critic_tape);
+        coord_gradient(
+            &self.actor,
+            &self.critic,
+            &mut self.actor_tape,
+            &mut self.critic_tape,
+        )
+        .to_vec()
+    }
+
+    /// The actor step of [`Self::update`] alone on `batch` (critic untouched); for tests.
+    #[cfg(test)]
+    pub(crate) fn actor_step_on(&mut self, batch: &Batch) {
+        self.batch.clone_from(batch);
+        self.actor_step();
+    }
+
+    /// Mean `Q(o, mu(o, a_c))` over `batch` rows (no parameter change); for tests and logs.
+    pub fn mean_q(&mut self, obs: &[f32], coord: &[f32], batch: usize) -> f32 {
+        let a = self.actor.forward(obs, coord, batch, &mut self.actor_tape);
+        let q = self.critic.forward(obs, a, batch, &mut self.critic_tape);
+        (q.iter().map(|&v| f64::from(v)).sum::<f64>() / batch as f64) as f32
+    }
+
+    /// Mean squared TD error (eqs. 6-7) on `batch` without stepping; for tests and logs.
+    pub fn td_loss(&mut self, batch: &Batch) -> f32 {
+        let n = batch.size;
+        let next_a = self.target_actor.forward(
+            &batch.next_obs,
+            &batch.next_coord,
+            n,
+            &mut self.target_actor_tape,
+        );
+        let next_q =
+            self.target_critic
+                .forward(&batch.next_obs, next_a, n, &mut self.target_critic_tape);
+        let y: Vec<f32> = batch
+            .reward
+            .iter()
+            .zip(&batch.done)
+            .zip(next_q)
+            .map(|((&r, &d), &q)| r + self.gamma * (1.0 - d) * q)
+            .collect();
+        let q = self
+            .critic
+            .forward(&batch.obs, &batch.action, n, &mut self.critic_tape);
+        let s: f64 = q
+            .iter()
+            .zip(&y)
+            .map(|(&q, &y)| f64::from((q - y) * (q - y)))
+            .sum();
+        (s / n as f64) as f32
+    }
+}
