@@ -1,5 +1,6 @@
 //! `groundstation`: the HMAAC Coordination Point.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -45,7 +46,8 @@ fn run(cli: Cli) -> Result<()> {
         tracing::info!(?key, "CP link is signed");
     }
     if cli.check_config {
-        println!("{config:#?}");
+        // a closed pipe (`| head`) is not an error
+        let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
         return Ok(());
     }
     if config.coordination_dim != config.net.coord_dim {

@@ -1,5 +1,6 @@
 //! `onboard`: the HMAAC companion-computer runtime of one UAV.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -83,12 +84,14 @@ fn run(cli: Cli) -> Result<()> {
         tracing::info!(?key, "CP link is signed");
     }
     if cli.check_config {
-        println!(
+        let _ = writeln!(
+            std::io::stdout().lock(),
             "vehicle {vehicle} (system id {}), autopilot {}",
             vehicle.system_id(),
             config.autopilot_for(vehicle)
         );
-        println!("{config:#?}");
+        // a closed pipe (`| head`) is not an error
+        let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
         return Ok(());
     }
     let Some(PilotKind::Hold) = cli.pilot else {

@@ -1,5 +1,6 @@
 //! `sitl`: software-in-the-loop quadrotors.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -67,7 +68,8 @@ fn run(cli: Cli) -> Result<()> {
                 .map_err(anyhow::Error::msg)?;
     }
     if cli.check_config {
-        println!("{config:#?}");
+        // a closed pipe (`| head`) is not an error
+        let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
         return Ok(());
     }
     let stop = Arc::new(AtomicBool::new(false));
