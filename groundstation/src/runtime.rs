@@ -339,24 +339,7 @@ mod tests {
 
     #[tokio::test(flavor = "current_thread")]
     async fn serves_several_uavs_on_one_socket_and_waits_at_most_the_deadline() {
-        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-        let cp = socket.local_addr().unwrap();
-        let params = CpParams {
-            system_id: 240,
-            max_vehicles: 200,
-            step_deadline: Duration::from_millis(150),
-        };
-        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(run(
-            socket,
-            params,
-            None,
-            0,
-            Box::new(Scripted { k: 8, last: 0 }),
-            async move {
-                let _ = stop_rx.await;
-            },
-        ));
+        let (cp, stop_tx, server) = start_cp(150, None, 8).await;
         let uavs: Vec<UdpSocket> = futures_bind(3).await;
         let mut enc: Vec<Encoder> = (0..3).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
         let mut dec = Decoder::new();
@@ -442,24 +425,7 @@ mod tests {
     }
     #[tokio::test(flavor = "current_thread")]
     async fn relays_the_teams_previous_actions_to_maac_uavs() {
-        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-        let cp = socket.local_addr().unwrap();
-        let params = CpParams {
-            system_id: 240,
-            max_vehicles: 200,
-            step_deadline: Duration::from_millis(50),
-        };
-        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(run(
-            socket,
-            params,
-            None,
-            0,
-            Box::new(Scripted { k: 8, last: 0 }),
-            async move {
-                let _ = stop_rx.await;
-            },
-        ));
+        let (cp, stop_tx, server) = start_cp(50, None, 8).await;
         let uavs = futures_bind(2).await;
         let mut enc: Vec<Encoder> = (0..2).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
         let own = |i: usize, step: u32| {
@@ -513,24 +479,7 @@ mod tests {
     async fn a_signed_cp_ignores_garbage_unsigned_and_forged_frames_and_keeps_serving() {
         use msg::signing::{FixedSigningClock, SigningTimestamp};
         let key = SigningKey::from_passphrase("swarm key");
-        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-        let cp = socket.local_addr().unwrap();
-        let params = CpParams {
-            system_id: 240,
-            max_vehicles: 200,
-            step_deadline: Duration::from_millis(40),
-        };
-        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(run(
-            socket,
-            params,
-            Some(key.clone()),
-            0,
-            Box::new(Scripted { k: 4, last: 0 }),
-            async move {
-                let _ = stop_rx.await;
-            },
-        ));
+        let (cp, stop_tx, server) = start_cp(40, Some(key.clone()), 4).await;
         let uav = UdpSocket::bind("127.0.0.1:0").await.unwrap();
         // garbage, an unsigned observation, one signed with another key
         let mut junk = 12345u64;
@@ -590,6 +539,37 @@ mod tests {
         );
         assert!(summary.rx.garbage_bytes > 0 || summary.rx.rejected() > 0);
         assert_eq!(summary.steps, 1);
+    }
+
+    /// A CP on a free loopback port with the scripted coordinator; stop it with the sender.
+    async fn start_cp(
+        deadline_ms: u64,
+        key: Option<SigningKey>,
+        k: usize,
+    ) -> (
+        SocketAddr,
+        tokio::sync::oneshot::Sender<()>,
+        tokio::task::JoinHandle<Result<CpSummary, CpError>>,
+    ) {
+        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let cp = socket.local_addr().unwrap();
+        let params = CpParams {
+            system_id: 240,
+            max_vehicles: 200,
+            step_deadline: Duration::from_millis(deadline_ms),
+        };
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(run(
+            socket,
+            params,
+            key,
+            0,
+            Box::new(Scripted { k, last: 0 }),
+            async move {
+                let _ = stop_rx.await;
+            },
+        ));
+        (cp, stop_tx, server)
     }
 
     async fn futures_bind(n: usize) -> Vec<UdpSocket> {
