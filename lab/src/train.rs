@@ -45,6 +45,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use msg::link::{Link, Occlusion, splitmix64};
+use policy::checkpoint::run::{self, AgentNet};
 use policy::checkpoint::{self, CheckpointMeta, LoadEntry, SaveEntry};
 use policy::learner::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey, UavLearner};
 use policy::replay::Transition;
@@ -68,7 +69,7 @@ pub const METRICS_HEADER: &str = "episode,mean_reward_per_agent,explored_cells,v
 collisions,uplink_delivery_ratio,cp_gradients_applied,cp_gradients_dropped,mean_critic_loss";
 
 /// The checkpoint manifest's file name inside `--out`.
-pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+pub const CHECKPOINT_FILE: &str = run::RUN_MANIFEST;
 
 /// The learning algorithm (only HMAAC so far).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -228,35 +229,22 @@ pub fn net_config() -> NetConfig {
     NetConfig::default()
 }
 
-/// The `config_hash` of a checkpoint: FNV-1a 64 over the network settings and observation
-/// width.
-pub fn config_hash(net: &NetConfig, obs_dim: usize) -> String {
-    let text = format!("{net:?}/obs={obs_dim}");
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
-
 /// The checkpoint's metadata for `agents` UAVs.
 pub fn checkpoint_meta(net: &NetConfig, obs_dim: usize, agents: usize) -> CheckpointMeta {
-    CheckpointMeta {
-        algorithm: "hmaac".to_owned(),
-        agents: agents as u32,
-        obs_layout_version: u32::from(task::observation::LAYOUT_VERSION),
-        config_hash: config_hash(net, obs_dim),
-    }
+    run::run_meta(
+        "hmaac",
+        net,
+        u32::from(task::observation::LAYOUT_VERSION),
+        obs_dim,
+        agents,
+        "",
+    )
 }
 
-/// Network names in the checkpoint: `agents.{i}.actor`, `agents.{i}.critic`,
-/// `agents.{i}.target_actor`, `agents.{i}.target_critic`, `high_level`.
+/// Network names in the checkpoint ([`policy::checkpoint::run`]).
 fn names(agents: usize) -> Vec<[String; 4]> {
     (0..agents)
-        .map(|i| {
-            ["actor", "critic", "target_actor", "target_critic"].map(|n| format!("agents.{i}.{n}"))
-        })
+        .map(|i| AgentNet::ALL.map(|r| run::agent_net_name(i, r)))
         .collect()
 }
 
@@ -292,7 +280,7 @@ fn save_checkpoint(
         });
     }
     entries.push(SaveEntry {
-        name: "high_level",
+        name: run::HIGH_LEVEL,
         network: cp.policy(),
         optimizer: Some(cp.adam()),
     });
@@ -325,7 +313,7 @@ pub fn load_policies(
         })
         .collect();
     entries.push(LoadEntry {
-        name: "high_level",
+        name: run::HIGH_LEVEL,
         network: &mut high,
         optimizer: None,
     });

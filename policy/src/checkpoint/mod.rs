@@ -36,6 +36,7 @@
 
 mod atomic;
 mod manifest;
+pub mod run;
 #[cfg(test)]
 mod tests;
 

@@ -1,0 +1,106 @@
+//! The names and metadata of a *run* checkpoint: what `lab train` writes and what `lab eval`,
+//! `onboard` and `groundstation` load. One place, so every process agrees on them.
+//!
+//! Networks of UAV `i` are `agents.{i}.{role}` with the roles of [`AgentNet`]; the CP's
+//! high-level policy is [`HIGH_LEVEL`]. The [`CheckpointMeta::config_hash`] of a run is
+//! [`config_hash`] over the network settings, the observation width and the algorithm's input
+//! sizes, so a checkpoint trained with other sizes is refused at load with a clear error.
+
+use super::CheckpointMeta;
+use crate::config::NetConfig;
+
+/// The network name of the CP's high-level policy `mu_h`.
+pub const HIGH_LEVEL: &str = "high_level";
+
+/// The manifest file name `lab train` writes inside its output directory.
+pub const RUN_MANIFEST: &str = "checkpoint.json";
+
+/// One UAV's networks in a run checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum AgentNet {
+    /// The actor (HMAAC `mu_i(o, a_c)`, MAAC `mu_i(o)`, REINFORCE's Gaussian mean).
+    Actor,
+    /// The critic `Q_i` (REINFORCE: the value baseline).
+    Critic,
+    /// The target actor (DDPG learners only).
+    TargetActor,
+    /// The target critic (DDPG learners only).
+    TargetCritic,
+}
+
+impl AgentNet {
+    /// Every role, in the order checkpoints store them.
+    pub const ALL: [AgentNet; 4] = [
+        AgentNet::Actor,
+        AgentNet::Critic,
+        AgentNet::TargetActor,
+        AgentNet::TargetCritic,
+    ];
+
+    /// The role's name inside `agents.{i}.`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AgentNet::Actor => "actor",
+            AgentNet::Critic => "critic",
+            AgentNet::TargetActor => "target_actor",
+            AgentNet::TargetCritic => "target_critic",
+        }
+    }
+}
+
+/// `agents.{uav}.{role}`.
+pub fn agent_net_name(uav: usize, role: AgentNet) -> String {
+    format!("agents.{uav}.{}", role.as_str())
+}
+
+/// FNV-1a 64 over the network settings, the observation width and `extra` (the algorithm's own
+/// input sizes, e.g. `"maac"`), as 16 hex digits.
+pub fn config_hash(net: &NetConfig, obs_dim: usize, extra: &str) -> String {
+    let text = format!("{net:?}/obs={obs_dim}/{extra}");
+    format!("{:016x}", super::manifest::fnv1a64(text.as_bytes()))
+}
+
+/// The metadata of a run checkpoint of `algorithm` for `agents` UAVs whose observations have
+/// layout version `obs_layout_version` (`task::observation::LAYOUT_VERSION`) and width `obs_dim`.
+pub fn run_meta(
+    algorithm: &str,
+    net: &NetConfig,
+    obs_layout_version: u32,
+    obs_dim: usize,
+    agents: usize,
+    extra: &str,
+) -> CheckpointMeta {
+    CheckpointMeta {
+        algorithm: algorithm.to_owned(),
+        agents: u32::try_from(agents).unwrap_or(u32::MAX),
+        obs_layout_version,
+        config_hash: config_hash(net, obs_dim, extra),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_stable() {
+        assert_eq!(agent_net_name(3, AgentNet::Actor), "agents.3.actor");
+        assert_eq!(
+            agent_net_name(0, AgentNet::TargetCritic),
+            "agents.0.target_critic"
+        );
+        assert_eq!(HIGH_LEVEL, "high_level");
+    }
+
+    #[test]
+    fn the_hash_changes_with_any_size() {
+        let net = NetConfig::default();
+        let base = config_hash(&net, 151, "");
+        assert_eq!(base, config_hash(&net, 151, ""));
+        assert_ne!(base, config_hash(&net, 152, ""));
+        assert_ne!(base, config_hash(&net, 151, "maac"));
+        let mut other = net.clone();
+        other.coord_dim += 1;
+        assert_ne!(base, config_hash(&other, 151, ""));
+    }
+}
