@@ -9,6 +9,8 @@
 //! - `[world]`: the simulated world ([`sitl::world::RawWorldConfig`]): collision radius,
 //!   layout generator, CP position, detector noise, kinematic limits.
 //! - `[link]`: the UAV <-> CP link model ([`msg::link::RawLinkConfig`]).
+//! - `[net]`: the learners' network and optimisation settings ([`policy::RawNetConfig`]), the
+//!   same keys as the groundstation's and onboard's `[net]`, so their checkpoints fit.
 //!
 //! An invalid value names its dotted key (`task.episode.horizon_steps`,
 //! `world.layout.victims`, `link.uplink.loss_probability`).
@@ -38,6 +40,8 @@ pub struct RawConfig {
     pub world: RawWorldConfig,
     /// `[link]`: the UAV <-> CP link model (default lossless).
     pub link: RawLinkConfig,
+    /// `[net]`: network sizes, rates, noise and replay of the learners (default: the paper's).
+    pub net: policy::RawNetConfig,
 }
 
 impl Default for RawConfig {
@@ -47,6 +51,7 @@ impl Default for RawConfig {
             task: RawTaskConfig::default(),
             world: RawWorldConfig::default(),
             link: RawLinkConfig::default(),
+            net: policy::RawNetConfig::default(),
         }
     }
 }
@@ -62,6 +67,8 @@ pub struct Config {
     pub world: WorldConfig,
     /// The UAV <-> CP link model.
     pub link: LinkConfig,
+    /// The learners' networks and optimisation.
+    pub net: policy::NetConfig,
 }
 
 impl Validate for RawConfig {
@@ -85,6 +92,7 @@ impl Validate for RawConfig {
             task,
             world,
             link: self.link.validate().map_err(|e| e.within("link"))?,
+            net: self.net.validate().map_err(|e| e.within("net"))?,
         })
     }
 }

@@ -13,6 +13,8 @@
 //! - [`bench`](mod@bench): `lab bench`, throughput benchmarks (the quadrotor physics + PX4 cascade against
 //!   a NumPy baseline of the same model; the kinematic world with every observation), as a
 //!   table or one JSON object.
+//! - [`radio`]: the in-process UAV <-> CP radio (one seeded link per UAV on the decision-step
+//!   timeline), shared by training and evaluation.
 //! - [`plot`]: PNG line charts (with spread bands) in the vendored DejaVu Sans font.
 //! - [`render`]: a PNG of one episode (area, buildings, shadow zones, CP, trajectories, victims).
 //! - [`train`]: `lab train --algo hmaac`, HMAAC trained in-process over the lossy link
@@ -24,7 +26,10 @@ pub mod baselines;
 pub mod bench;
 pub mod config;
 pub mod episode;
+pub mod eval;
 pub mod link_check;
 pub mod plot;
+pub mod radio;
 pub mod render;
 pub mod train;
+pub mod trained;

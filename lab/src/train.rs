@@ -44,7 +44,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use msg::link::{Link, Occlusion, splitmix64};
+use msg::link::splitmix64;
 use policy::checkpoint::run::{self, AgentNet};
 use policy::checkpoint::{self, CheckpointMeta, LoadEntry, SaveEntry};
 use policy::learner::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey, UavLearner};
@@ -58,6 +58,7 @@ use task::{ActionScaler, EpisodeMetrics, ObservationBuilder};
 
 use crate::config::Config;
 use crate::plot::{Chart, Series, line_chart};
+use crate::radio::Radio;
 
 /// Default episode budget of `lab train`: sized to finish in under 5 minutes for 6 UAVs at the
 /// default 200-step horizon (release, this 2-core machine; see the measured figures in the
@@ -224,10 +225,6 @@ fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(splitmix64(seed ^ splitmix64(stream)))
 }
 
-/// The network settings `lab train` uses (the paper's defaults).
-pub fn net_config() -> NetConfig {
-    NetConfig::default()
-}
 
 /// The checkpoint's metadata for `agents` UAVs.
 pub fn checkpoint_meta(net: &NetConfig, obs_dim: usize, agents: usize) -> CheckpointMeta {
@@ -295,7 +292,7 @@ pub fn load_policies(
     config: &Config,
     agents: usize,
 ) -> Result<(Vec<policy::Actor>, policy::HighLevelPolicy)> {
-    let net = net_config();
+    let net = config.net.clone();
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let mut actors: Vec<policy::Actor> = (0..agents)
@@ -348,7 +345,7 @@ pub fn train(
     let builder = ObservationBuilder::new(&task);
     let obs_dim = builder.layout().len();
     let scaler = ActionScaler::new(&task.action);
-    let net = net_config();
+    let net = config.net.clone();
     let k = net.coord_dim;
     let seed = request.seed;
 
@@ -374,9 +371,7 @@ pub fn train(
         DEFAULT_CACHE_WINDOW_STEPS,
         &mut seeded(seed, 1),
     );
-    let mut links: Vec<Link<Msg>> = (0..n)
-        .map(|i| Link::new(&link_config, seed, i as u32))
-        .collect();
+    let mut radio: Radio<Msg> = Radio::new(&link_config, seed, n, period, request.shadow);
 
     fs::create_dir_all(&request.out)
         .with_context(|| format!("creating {}", request.out.display()))?;
@@ -394,7 +389,6 @@ pub fn train(
     let mut obs = vec![vec![0.0f32; obs_dim]; n];
     let mut cp_obs = vec![vec![0.0f32; obs_dim]; n];
     let mut setpoints = vec![VelocitySetpoint::HOLD; n];
-    let mut inbox: Vec<Msg> = Vec::new();
     let mut global_step: u64 = 0;
     let mut rows = Vec::with_capacity(request.episodes as usize);
     let threads = std::thread::available_parallelism().map_or(1, |p| p.get().min(2));
@@ -419,10 +413,7 @@ pub fn train(
         }
         cp_obs.iter_mut().for_each(|o| o.fill(0.0));
         let (applied0, dropped0) = (cp.applied(), cp.dropped());
-        let up0: (u64, u64) = links.iter().fold((0, 0), |s, l| {
-            let st = l.up().stats();
-            (s.0 + st.sent, s.1 + st.delivered_unique)
-        });
+        let up0 = radio.uplink();
         let mut metrics = EpisodeMetrics::new(n, task.episode.horizon_steps);
         for (i, o) in obs.iter_mut().enumerate() {
             let input = world.observation_input(i).expect("vehicle index in range");
@@ -432,15 +423,7 @@ pub fn train(
         }
         let mut t: u32 = 0;
         while !world.is_done() {
-            let now = period.mul_f64(global_step as f64);
-            let t_cp = now + period.mul_f64(0.4);
-            let t_uav = now + period.mul_f64(0.8);
-            let cp_ne = world.cp_ne_m();
-            let blocked: Vec<bool> = world
-                .vehicles()
-                .iter()
-                .map(|v| request.shadow && world.occlusion().is_blocked(v.position_ne_m, cp_ne))
-                .collect();
+            radio.update_shadow(&world);
             // 1. Uplink.
             for (i, a) in agents.iter_mut().enumerate() {
                 let m = Msg::Up {
@@ -448,45 +431,37 @@ pub fn train(
                     obs: obs[i].clone(),
                     grad: a.pending_grad.take(),
                 };
-                links[i].up_mut().send(now, m, blocked[i]);
+                radio.send_up(global_step, i, m);
             }
             // 2. CP.
-            for (i, link) in links.iter_mut().enumerate() {
-                inbox.clear();
-                link.up_mut().drain_due(t_cp, &mut inbox);
-                for m in inbox.drain(..) {
-                    if let Msg::Up {
-                        episode: e,
-                        obs: o,
-                        grad,
-                    } = m
-                    {
-                        if let Some((key, g)) = grad {
-                            cp.accumulate_gradient(key, i, &g);
-                        }
-                        if e == episode {
-                            cp_obs[i] = o;
-                        }
+            radio.cp_receive(global_step, |i, m| {
+                if let Msg::Up {
+                    episode: e,
+                    obs: o,
+                    grad,
+                } = m
+                {
+                    if let Some((key, g)) = grad {
+                        cp.accumulate_gradient(key, i, &g);
+                    }
+                    if e == episode {
+                        cp_obs[i] = o;
                     }
                 }
-            }
+            });
             cp.step();
             let key = (episode, t);
             let refs: Vec<&[f32]> = cp_obs.iter().map(Vec::as_slice).collect();
             let coords = cp.coordinate(key, &refs);
             // 3. Downlink.
-            for (i, (link, coord)) in links.iter_mut().zip(coords).enumerate() {
-                link.down_mut()
-                    .send(t_cp, Msg::Down { key, coord }, blocked[i]);
-                inbox.clear();
-                link.down_mut().drain_due(t_uav, &mut inbox);
-                let a = &mut agents[i];
-                for m in inbox.drain(..) {
-                    if let Msg::Down { key, coord } = m {
-                        a.receive(episode, key, coord);
-                    }
-                }
+            for (i, coord) in coords.into_iter().enumerate() {
+                radio.send_down(global_step, i, Msg::Down { key, coord });
             }
+            radio.uav_receive(global_step, |i, m| {
+                if let Msg::Down { key, coord } = m {
+                    agents[i].receive(episode, key, coord);
+                }
+            });
             // 4. Act, step, store.
             let mut actions = Vec::with_capacity(n);
             for (i, a) in agents.iter_mut().enumerate() {
@@ -526,11 +501,6 @@ pub fn train(
         for a in &mut agents {
             a.close();
         }
-        let up1: (u64, u64) = links.iter().fold((0, 0), |s, l| {
-            let st = l.up().stats();
-            (s.0 + st.sent, s.1 + st.delivered_unique)
-        });
-        let sent = up1.0 - up0.0;
         let updates: u64 = agents.iter().map(|a| a.updates).sum();
         let row = EpisodeRow {
             episode: ep,
@@ -538,11 +508,7 @@ pub fn train(
             explored: metrics.cells_explored,
             victims: metrics.victims_found,
             collisions: metrics.collisions_uav + metrics.collisions_obstacle,
-            delivery_ratio: if sent == 0 {
-                0.0
-            } else {
-                (up1.1 - up0.1) as f64 / sent as f64
-            },
+            delivery_ratio: radio.uplink().ratio_since(&up0),
             grads_applied: cp.applied() - applied0,
             grads_dropped: cp.dropped() - dropped0,
             critic_loss: if updates == 0 {
@@ -620,7 +586,7 @@ mod tests {
     use super::*;
 
     fn agent() -> Agent {
-        let mut net = net_config();
+        let mut net = NetConfig::default();
         net.actor_hidden = vec![4];
         net.critic_state_hidden = vec![4];
         net.critic_action_hidden = vec![4];

@@ -28,6 +28,19 @@ impl Activation {
         }
     }
 
+    /// The pre-activation `z` of an output `y = f(z)`: `atanh` for tanh (with `|y|` held below
+    /// 1 so a saturated output maps to a large finite `z`, about 9), `y` otherwise (ReLU's
+    /// negative inputs are not recoverable and read as 0).
+    pub fn pre_activation(self, y: f32) -> f32 {
+        match self {
+            Self::Identity | Self::Relu => y,
+            Self::Tanh => {
+                let y = y.clamp(-1.0 + f32::EPSILON, 1.0 - f32::EPSILON);
+                0.5 * ((1.0 + y) / (1.0 - y)).ln()
+            }
+        }
+    }
+
     /// Turns `dL/dy` into `dL/dz` in place, given the outputs `y = f(z)`.
     pub fn backward(self, y: &[f32], grad: &mut [f32]) {
         debug_assert_eq!(y.len(), grad.len());

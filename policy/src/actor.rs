@@ -195,6 +195,28 @@ impl Actor {
         }
     }
 
+    /// Backpropagates `d_action` plus the output regulariser `preact_l2 * mean(z^2)` over the
+    /// pre-activations `z` of the action layer into `grads` (parameters only): the actor step of
+    /// a DDPG learner, which would otherwise drive a tanh head into saturation, where `dQ/da`
+    /// no longer reaches the weights and the action sticks at +-1.
+    pub fn backward_regularized(
+        &self,
+        tape: &mut ActorTape,
+        d_action: &[f32],
+        grads: &mut Gradients,
+        preact_l2: f32,
+    ) {
+        crate::network::check_grads(self.mlp.layout(), grads);
+        self.mlp.stack().backward_with(
+            self.mlp.params(),
+            &mut tape.mlp,
+            d_action,
+            Some(grads.as_mut_slice()),
+            None,
+            preact_l2,
+        );
+    }
+
     /// An inference-only copy with transposed weights for the fastest batch-1 forward.
     pub fn freeze(&self) -> FrozenActor {
         FrozenActor::new(self)

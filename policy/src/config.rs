@@ -32,6 +32,11 @@
 //! gumbel_hard = true                    # straight-through one-hot samples
 //! actor_final_init = 3e-3               # U(-x, x) for the actor's and mu_h's last layer; 1e-6..=1
 //! critic_final_init = 3e-3              # U(-x, x) for the critic's last layer; 1e-6..=1
+//! actor_preact_l2 = 1e-3                # weight of mean(z^2) over the actor head's pre-activations
+//!                                       # in the actor loss (MADDPG's regulariser; keeps tanh out of
+//!                                       # saturation); 0..=10, 0 = off
+//! reward_scale = 1.0                    # rewards are multiplied by this before they enter a replay
+//!                                       # buffer (critic targets in scaled units); 1e-6..=1e6
 //! ```
 
 use msg::config::{InvalidValue, Validate, check_range};
@@ -157,6 +162,12 @@ pub struct RawNetConfig {
     pub actor_final_init: f64,
     /// `U(-x, x)` for the critic's last layer, `1e-6..=1`. Default `3e-3` (DDPG).
     pub critic_final_init: f64,
+    /// Weight of `mean(z^2)` over the actor head's pre-activations `z` in the actor loss,
+    /// `0..=10`. Default `1e-3` (MADDPG's): without it a tanh head saturates and its gradient
+    /// vanishes, so a UAV pushing into a wall keeps pushing.
+    pub actor_preact_l2: f64,
+    /// Rewards are multiplied by this before they are stored, `1e-6..=1e6`. Default `1.0`.
+    pub reward_scale: f64,
 }
 
 impl Default for RawNetConfig {
@@ -191,6 +202,8 @@ impl Default for RawNetConfig {
             gumbel_hard: true,
             actor_final_init: 3e-3,
             critic_final_init: 3e-3,
+            actor_preact_l2: 1e-3,
+            reward_scale: 1.0,
         }
     }
 }
@@ -238,6 +251,10 @@ pub struct NetConfig {
     pub actor_final_init: Init,
     /// Last-layer init of the critic.
     pub critic_final_init: Init,
+    /// Weight of `mean(z^2)` over the actor head's pre-activations in the actor loss.
+    pub actor_preact_l2: f32,
+    /// Factor applied to rewards before they are stored in a replay buffer.
+    pub reward_scale: f32,
 }
 
 impl Default for NetConfig {
@@ -443,6 +460,8 @@ impl Validate for RawNetConfig {
                 self.critic_final_init,
                 1e-6..=1.0,
             )?),
+            actor_preact_l2: rate("actor_preact_l2", self.actor_preact_l2, 0.0..=10.0)?,
+            reward_scale: rate("reward_scale", self.reward_scale, 1e-6..=1e6)?,
         })
     }
 }

@@ -171,8 +171,23 @@ impl Stack {
         params: &[f32],
         tape: &'t mut MlpTape,
         dy: &[f32],
+        grads: Option<&mut [f32]>,
+        input_cols: Option<Range<usize>>,
+    ) -> &'t [f32] {
+        self.backward_with(params, tape, dy, grads, input_cols, 0.0)
+    }
+
+    /// [`Self::backward`] of the loss plus `preact_l2 * mean(z^2)` over the output layer's
+    /// pre-activations `z` (`[batch x n_out]`), the regulariser that keeps a tanh head out of
+    /// saturation, where its gradient would vanish. `preact_l2 = 0` is plain backward.
+    pub(crate) fn backward_with<'t>(
+        &self,
+        params: &[f32],
+        tape: &'t mut MlpTape,
+        dy: &[f32],
         mut grads: Option<&mut [f32]>,
         input_cols: Option<Range<usize>>,
+        preact_l2: f32,
     ) -> &'t [f32] {
         let batch = tape.batch;
         assert_eq!(
@@ -196,8 +211,15 @@ impl Stack {
         grad_a.clear();
         grad_a.extend_from_slice(dy);
         input_grad.clear();
+        let last = self.layers.len() - 1;
         for (l, layer) in self.layers.iter().enumerate().rev() {
             self.activation(l).backward(&acts[l + 1], grad_a);
+            if l == last && preact_l2 != 0.0 {
+                let scale = 2.0 * preact_l2 / grad_a.len().max(1) as f32;
+                for (g, &y) in grad_a.iter_mut().zip(&acts[l + 1]) {
+                    *g += scale * self.output.pre_activation(y);
+                }
+            }
             if let Some(g) = grads.as_deref_mut() {
                 layer.backward_params(&acts[l], grad_a, batch, g);
             }

@@ -10,4 +10,4 @@
 
 pub mod random_walk;
 
-pub use random_walk::RandomWalk;
+pub use random_walk::{RandomWalk, RandomWalkTeam};

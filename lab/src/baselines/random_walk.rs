@@ -303,3 +303,45 @@ mod tests {
         assert_eq!(RandomWalk::new(3).agents(), 3);
     }
 }
+
+/// The random walk as an evaluation [`crate::eval::TeamPolicy`]: a collision ends the UAV's leg;
+/// episode `k` draws from `rng(seed ^ k)`.
+#[derive(Debug)]
+pub struct RandomWalkTeam {
+    walk: RandomWalk,
+    seed: u64,
+    rng: ChaCha8Rng,
+}
+
+impl RandomWalkTeam {
+    /// A walk for `agents` UAVs seeded by `seed`.
+    pub fn new(agents: usize, seed: u64) -> Self {
+        Self {
+            walk: RandomWalk::new(agents),
+            seed,
+            rng: rng(seed),
+        }
+    }
+}
+
+impl crate::eval::TeamPolicy for RandomWalkTeam {
+    fn name(&self) -> String {
+        "random_walk".to_owned()
+    }
+
+    fn begin_episode(&mut self, episode: u64, _world: &sitl::world::World) {
+        self.walk.reset();
+        self.rng = rng(msg::link::splitmix64(self.seed ^ episode));
+    }
+
+    fn act(&mut self, world: &sitl::world::World, actions: &mut [[f32; ACTION_DIM]]) {
+        if world.steps() > 0 {
+            for (i, u) in world.last_outcome().uavs.iter().enumerate() {
+                if u.collisions() > 0 {
+                    self.walk.redirect(i);
+                }
+            }
+        }
+        self.walk.act(&mut self.rng, actions);
+    }
+}

@@ -2,7 +2,7 @@
 
 use rand::Rng;
 
-use crate::actor::{Actor, ActorTape, ActorWrt};
+use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::config::NetConfig;
 use crate::coordination::coord_gradient;
@@ -45,6 +45,8 @@ pub struct UavLearner {
     batch: Batch,
     gamma: f32,
     tau: f32,
+    preact_l2: f32,
+    reward_scale: f32,
     batch_size: usize,
     actor_tape: ActorTape,
     critic_tape: CriticTape,
@@ -87,6 +89,8 @@ impl UavLearner {
             batch: Batch::default(),
             gamma: config.gamma,
             tau: config.tau,
+            preact_l2: config.actor_preact_l2,
+            reward_scale: config.reward_scale,
             batch_size: config.batch_size,
             actor,
             critic,
@@ -173,9 +177,16 @@ impl UavLearner {
         a
     }
 
-    /// Stores one transition in `D_i`.
+    /// Stores one transition in `D_i`, its reward multiplied by the configured `reward_scale`.
     pub fn store(&mut self, transition: &Transition<'_>) {
-        self.replay.push(transition);
+        if self.reward_scale == 1.0 {
+            self.replay.push(transition);
+        } else {
+            self.replay.push(&Transition {
+                reward: transition.reward * self.reward_scale,
+                ..*transition
+            });
+        }
     }
 
     /// One critic step (eqs. 6-7), one actor step (eq. 2) and the soft target updates on a
@@ -243,7 +254,8 @@ impl UavLearner {
         ((loss * f64::from(inv)) as f32, step.grad_norm)
     }
 
-    /// Actor step on `self.batch`; returns (mean Q before the step, gradient norm).
+    /// Actor step on `self.batch` (loss `-mean Q(o, mu(o, a_c)) + preact_l2 * mean(z^2)`, `z`
+    /// the head's pre-activations); returns (mean Q before the step, gradient norm).
     fn actor_step(&mut self) -> (f32, f32) {
         let b = &self.batch;
         let n = b.size;
@@ -257,11 +269,11 @@ impl UavLearner {
         self.d_action.clear();
         self.d_action.extend(dq_da.iter().map(|g| -g * inv));
         self.actor_grads.zero();
-        self.actor.backward(
+        self.actor.backward_regularized(
             &mut self.actor_tape,
             &self.d_action,
-            Some(&mut self.actor_grads),
-            ActorWrt::Params,
+            &mut self.actor_grads,
+            self.preact_l2,
         );
         let step = self
             .actor_adam

@@ -1,0 +1,173 @@
+//! Trained policies flown frozen, as [`TeamPolicy`]s for `lab eval` and the experiments.
+//!
+//! - [`HmaacTeam`]: every UAV sends its observation up the lossy [`Radio`] each step; the CP
+//!   keeps the latest observation of each UAV (stale for silent ones) and computes
+//!   `a_c = mu_h(o_1..o_N)`; each UAV acts with `mu_i(o_i, a_c)` on the last `a_c` it received
+//!   (zeros before the first). Exactly what the deployed onboard and groundstation do, without
+//!   learning and without exploration noise.
+//!
+//! [`load`] reads a `lab train` output directory and builds the right one for its algorithm.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use msg::link::LinkConfig;
+use policy::{FrozenActor, HighLevelPolicy, HighLevelTape};
+use sitl::world::World;
+use task::ObservationBuilder;
+use task::action::ACTION_DIM;
+
+use crate::config::Config;
+use crate::eval::TeamPolicy;
+use crate::radio::{Radio, UplinkCounts};
+
+#[derive(Debug, Clone)]
+enum Packet {
+    Obs { episode: u64, obs: Vec<f32> },
+    Coord { episode: u64, step: u32, coord: Vec<f32> },
+}
+
+/// HMAAC flown frozen over the lossy link.
+#[derive(Debug)]
+pub struct HmaacTeam {
+    actors: Vec<FrozenActor>,
+    high: HighLevelPolicy,
+    tape: HighLevelTape,
+    builder: ObservationBuilder,
+    radio: Radio<Packet>,
+    obs: Vec<Vec<f32>>,
+    cp_obs: Vec<f32>,
+    held: Vec<(Option<u32>, Vec<f32>)>,
+    episode: u64,
+    global_step: u64,
+    coord_dim: usize,
+}
+
+impl HmaacTeam {
+    /// A team of the given actors (UAV order) and high-level policy over a radio with `link`.
+    pub fn new(
+        config: &Config,
+        actors: Vec<FrozenActor>,
+        high: HighLevelPolicy,
+        link: &LinkConfig,
+        seed: u64,
+        shadow: bool,
+    ) -> Self {
+        let n = actors.len();
+        let builder = ObservationBuilder::new(&config.task);
+        let obs_dim = builder.layout().len();
+        let coord_dim = config.net.coord_dim;
+        Self {
+            actors,
+            high,
+            tape: HighLevelTape::default(),
+            builder,
+            radio: Radio::new(link, seed, n, config.task.episode.decision_period, shadow),
+            obs: vec![vec![0.0; obs_dim]; n],
+            cp_obs: vec![0.0; n * obs_dim],
+            held: vec![(None, vec![0.0; coord_dim]); n],
+            episode: 0,
+            global_step: 0,
+            coord_dim,
+        }
+    }
+}
+
+impl TeamPolicy for HmaacTeam {
+    fn name(&self) -> String {
+        "hmaac".to_owned()
+    }
+
+    fn begin_episode(&mut self, episode: u64, _world: &World) {
+        self.episode = episode;
+        self.cp_obs.fill(0.0);
+        for h in &mut self.held {
+            *h = (None, vec![0.0; self.coord_dim]);
+        }
+    }
+
+    fn act(&mut self, world: &World, actions: &mut [[f32; ACTION_DIM]]) {
+        let n = self.actors.len();
+        let step = self.global_step;
+        let episode = self.episode;
+        let t = world.steps();
+        for (i, o) in self.obs.iter_mut().enumerate() {
+            let input = world.observation_input(i).expect("vehicle index in range");
+            self.builder.write(&input, o).expect("buffer sized to the layout");
+        }
+        self.radio.update_shadow(world);
+        for i in 0..n {
+            let obs = self.obs[i].clone();
+            self.radio.send_up(step, i, Packet::Obs { episode, obs });
+        }
+        let obs_dim = self.obs[0].len();
+        let cp_obs = &mut self.cp_obs;
+        self.radio.cp_receive(step, |i, m| {
+            if let Packet::Obs { episode: e, obs } = m
+                && e == episode
+            {
+                cp_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
+            }
+        });
+        let coords = self.high.forward(&self.cp_obs, 1, n, &mut self.tape).to_vec();
+        let k = self.coord_dim;
+        for i in 0..n {
+            let coord = coords[i * k..(i + 1) * k].to_vec();
+            self.radio
+                .send_down(step, i, Packet::Coord { episode, step: t, coord });
+        }
+        let held = &mut self.held;
+        self.radio.uav_receive(step, |i, m| {
+            if let Packet::Coord { episode: e, step: s, coord } = m
+                && e == episode
+                && held[i].0.is_none_or(|h| s > h)
+            {
+                held[i] = (Some(s), coord);
+            }
+        });
+        for (i, out) in actions.iter_mut().enumerate().take(n) {
+            let a = self.actors[i].act(&self.obs[i], &self.held[i].1);
+            out.copy_from_slice(&a[..ACTION_DIM]);
+        }
+        self.global_step += 1;
+    }
+
+    fn uplink(&self) -> Option<UplinkCounts> {
+        Some(self.radio.uplink())
+    }
+}
+
+/// The team a `lab train` output directory (or its manifest) holds, flown over `link`.
+pub fn load(
+    path: &Path,
+    config: &Config,
+    link: &LinkConfig,
+    seed: u64,
+    shadow: bool,
+) -> Result<Box<dyn TeamPolicy>> {
+    let manifest_path = if path.is_dir() {
+        path.join(policy::checkpoint::run::RUN_MANIFEST)
+    } else {
+        path.to_path_buf()
+    };
+    let manifest = policy::checkpoint::read_manifest(&manifest_path)
+        .with_context(|| format!("reading the checkpoint {}", manifest_path.display()))?;
+    let agents = manifest.agents as usize;
+    match manifest.algorithm.as_str() {
+        "hmaac" => {
+            let (actors, high) = crate::train::load_policies(&manifest_path, config, agents)?;
+            Ok(Box::new(HmaacTeam::new(
+                config,
+                actors.iter().map(policy::Actor::freeze).collect(),
+                high,
+                link,
+                seed,
+                shadow,
+            )))
+        }
+        other => bail!(
+            "{}: algorithm {other:?} cannot be evaluated by this build",
+            manifest_path.display()
+        ),
+    }
+}
