@@ -32,7 +32,15 @@
 //! gumbel_hard = true                    # straight-through one-hot samples
 //! actor_final_init = 3e-3               # U(-x, x) for the actor's and mu_h's last layer; 1e-6..=1
 //! critic_final_init = 3e-3              # U(-x, x) for the critic's last layer; 1e-6..=1
+//! reinforce_log_std_init = -0.5         # REINFORCE: initial log std of the Gaussian policy; -5..=1
+//! reinforce_value_lr = 1e-3             # REINFORCE: value baseline learning rate; 1e-7..=1
+//! reinforce_epochs = 1                  # REINFORCE: gradient steps per finished episode; 1..=64
 //! ```
+//!
+//! MAAC uses the same keys as HMAAC (its critic's action branch is `3 N` wide). REINFORCE uses
+//! `actor_hidden` and `actor_lr` for the Gaussian mean and its log standard deviations, and
+//! `critic_state_hidden` followed by `critic_hidden` (and `critic_final_init`) for its value
+//! baseline `V(o)`; the keys `reinforce_*` are its own.
 
 use msg::config::{InvalidValue, Validate, check_range};
 use rand::Rng;
@@ -43,6 +51,7 @@ use crate::actor::{Actor, ActorDims};
 use crate::adam::AdamConfig;
 use crate::critic::{Critic, CriticSizes};
 use crate::dense::Init;
+use crate::gaussian::{LOG_STD_MAX, LOG_STD_MIN};
 use crate::gumbel::GumbelSoftmax;
 use crate::high_level::{FlatPolicy, HighLevelPolicy, HighLevelVariant, SetPolicy};
 use crate::noise::OuConfig;
@@ -59,6 +68,8 @@ pub const MAX_COORD_DIM: usize = 64;
 pub const MAX_REPLAY_CAPACITY: usize = 10_000_000;
 /// Largest `batch_size`.
 pub const MAX_BATCH_SIZE: usize = 65_536;
+/// Largest `reinforce_epochs`.
+pub const MAX_REINFORCE_EPOCHS: usize = 64;
 
 /// The actor's output head, as written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -157,6 +168,13 @@ pub struct RawNetConfig {
     pub actor_final_init: f64,
     /// `U(-x, x)` for the critic's last layer, `1e-6..=1`. Default `3e-3` (DDPG).
     pub critic_final_init: f64,
+    /// REINFORCE: initial log standard deviation of every action dimension, `-5..=1` (the range
+    /// the learned values are clamped to). Default `-0.5` (`sigma = 0.61`).
+    pub reinforce_log_std_init: f64,
+    /// REINFORCE: learning rate of the value baseline `V(o)`, `1e-7..=1`. Default `1e-3`.
+    pub reinforce_value_lr: f64,
+    /// REINFORCE: gradient steps (policy and value) per finished episode, `1..=64`. Default `1`.
+    pub reinforce_epochs: usize,
 }
 
 impl Default for RawNetConfig {
@@ -191,6 +209,9 @@ impl Default for RawNetConfig {
             gumbel_hard: true,
             actor_final_init: 3e-3,
             critic_final_init: 3e-3,
+            reinforce_log_std_init: -0.5,
+            reinforce_value_lr: 1e-3,
+            reinforce_epochs: 1,
         }
     }
 }
@@ -238,6 +259,12 @@ pub struct NetConfig {
     pub actor_final_init: Init,
     /// Last-layer init of the critic.
     pub critic_final_init: Init,
+    /// REINFORCE: initial log standard deviation of the Gaussian policy.
+    pub reinforce_log_std_init: f32,
+    /// REINFORCE: the value baseline's optimiser (`reinforce_value_lr`, the shared Adam keys).
+    pub reinforce_value_adam: AdamConfig,
+    /// REINFORCE: gradient steps per finished episode.
+    pub reinforce_epochs: usize,
 }
 
 impl Default for NetConfig {
@@ -443,6 +470,17 @@ impl Validate for RawNetConfig {
                 self.critic_final_init,
                 1e-6..=1.0,
             )?),
+            reinforce_log_std_init: rate(
+                "reinforce_log_std_init",
+                self.reinforce_log_std_init,
+                f64::from(LOG_STD_MIN)..=f64::from(LOG_STD_MAX),
+            )?,
+            reinforce_value_adam: adam("reinforce_value_lr", self.reinforce_value_lr)?,
+            reinforce_epochs: check_range(
+                "reinforce_epochs",
+                self.reinforce_epochs,
+                1..=MAX_REINFORCE_EPOCHS,
+            )?,
         })
     }
 }
@@ -478,6 +516,14 @@ mod tests {
         assert_eq!(c.high_level, HighLevelVariant::Flat);
         assert_eq!(c.actor_head, ActorHead::Tanh);
         assert_eq!(c.actor_adam.max_grad_norm, None);
+        assert_eq!(
+            (
+                c.reinforce_log_std_init,
+                c.reinforce_value_adam.lr,
+                c.reinforce_epochs
+            ),
+            (-0.5, 1e-3, 1)
+        );
     }
 
     #[test]
@@ -492,6 +538,18 @@ mod tests {
         assert_eq!(c.critic_adam.max_grad_norm, Some(10.0));
         assert_eq!(c.critic_hidden, vec![128, 64]);
         assert!(c.set_head_hidden.is_empty());
+        let r =
+            load("reinforce_log_std_init = -1.0\nreinforce_value_lr = 2e-3\nreinforce_epochs = 4")
+                .unwrap();
+        assert_eq!(
+            (
+                r.reinforce_log_std_init,
+                r.reinforce_value_adam.lr,
+                r.reinforce_epochs
+            ),
+            (-1.0, 2e-3, 4)
+        );
+        assert_eq!(r.reinforce_value_adam.beta2, r.actor_adam.beta2);
     }
 
     #[test]
@@ -514,6 +572,12 @@ mod tests {
                 "actor_head = \"gumbel\"\ndiscrete_actions = 1",
                 "discrete_actions",
             ),
+            ("reinforce_log_std_init = 1.5", "reinforce_log_std_init"),
+            ("reinforce_log_std_init = -6.0", "reinforce_log_std_init"),
+            ("reinforce_value_lr = 0.0", "reinforce_value_lr"),
+            ("reinforce_value_lr = nan", "reinforce_value_lr"),
+            ("reinforce_epochs = 0", "reinforce_epochs"),
+            ("reinforce_epochs = 65", "reinforce_epochs"),
         ] {
             match load(text) {
                 Err(ConfigError::Invalid { invalid, .. }) => assert_eq!(invalid.key, key, "{text}"),
@@ -528,6 +592,7 @@ mod tests {
             "actor_lrr = 0.1",
             "high_level = \"sett\"",
             "actor_head = \"softmax\"",
+            "reinforce_log_std = 0.0",
         ] {
             assert!(
                 matches!(load(text), Err(ConfigError::Parse { .. })),

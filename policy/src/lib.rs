@@ -1,7 +1,8 @@
-//! Networks and their numerical core for the HMAAC learners: MLPs with hand-written, finite-
-//! difference-checked backpropagation, the paper's actor, critic and high-level policy, Adam,
-//! soft target updates, OU noise, a seeded replay buffer, a Gumbel-softmax head, and
-//! safetensors checkpoints. Pure: no I/O apart from checkpoint files, no clock, and every random
+//! Networks and their numerical core for the HMAAC learners and the paper's two baselines (MAAC
+//! and REINFORCE): MLPs with hand-written, finite-difference-checked backpropagation, the
+//! paper's actor, critic and high-level policy, a diagonal Gaussian head, Adam, soft target
+//! updates, OU noise, a seeded replay buffer, a Gumbel-softmax head, and safetensors
+//! checkpoints. Pure: no I/O apart from checkpoint files, no clock, and every random
 //! draw comes from a seeded RNG the caller passes in.
 //!
 //! # Layout
@@ -16,18 +17,25 @@
 //!   [`coordination`]: [`coord_gradient`], the `dQ_i/da_c` a UAV uploads (eq. 5).
 //! - [`high_level`]: [`HighLevelPolicy`] `mu_h(o_1..o_N)`, [`FlatPolicy`] and [`SetPolicy`].
 //! - [`gumbel`]: [`GumbelSoftmax`] for the discrete-action variant.
+//! - [`gaussian`]: [`LogStd`] (learned log standard deviations, a one-tensor network) and the
+//!   Gaussian log-density with its gradients, for REINFORCE.
 //! - [`adam`]: [`Adam`]; [`target`]: [`soft_update`]; [`noise`]: [`OuNoise`];
 //!   [`replay`]: [`ReplayBuffer`] and its named [`Batch`]; [`random`]: the seeded draws.
 //! - [`learner`]: the HMAAC learners, [`UavLearner`] (eqs. 2, 6-7 and the UAV half of eq. 5)
-//!   and [`CpLearner`] (`mu_h` with a bounded tape window, the CP half of eq. 5).
+//!   and [`CpLearner`] (`mu_h` with a bounded tape window, the CP half of eq. 5), and the
+//!   baselines [`MaacLearner`] (critic over the team action received over the lossy link;
+//!   skips steps without it) and [`ReinforceLearner`] (Gaussian policy, Monte-Carlo returns,
+//!   value baseline).
 //! - [`config`]: [`RawNetConfig`] -> [`NetConfig`] (sizes, rates, noise, replay, heads) and the
 //!   `build_*` constructors.
-//! - [`checkpoint`]: [`checkpoint::save`] / [`checkpoint::load`] of weights and Adam state.
+//! - [`checkpoint`]: [`checkpoint::save`] / [`checkpoint::load`] of weights and Adam state;
+//!   [`checkpoint::run`]: the names of a run's networks (`agents.{i}.{role}`), which every
+//!   learner's `checkpoint_entries` / `checkpoint_load_entries` use.
 //! - [`bench`](mod@bench): [`ActorForwardBench`], the workload `lab bench --only actor` times.
 //! - `kernel` and [`simd`]: the matrix products, routed by size (below).
 //!
 //! Data flows one way: a learner builds networks from [`NetConfig`], runs `forward` with a tape,
-//! computes `dL/d(output)` itself (TD error, `-dQ/da`, uploaded `dQ/da_c`), runs `backward` into
+//! computes `dL/d(output)` itself (TD error, `-dQ/da`, uploaded `dQ/da_c`, `-A_t dlog pi/dmu`), runs `backward` into
 //! [`Gradients`], and steps [`Adam`]; targets follow with [`soft_update`].
 //!
 //! # Conventions
@@ -97,6 +105,7 @@ pub mod coordination;
 pub mod critic;
 pub mod dense;
 pub mod frozen;
+pub mod gaussian;
 pub mod gumbel;
 pub mod high_level;
 mod kernel;
@@ -122,12 +131,16 @@ pub use coordination::coord_gradient;
 pub use critic::{Critic, CriticInputGrads, CriticSizes, CriticTape, CriticWrt};
 pub use dense::{Dense, Init};
 pub use frozen::FrozenActor;
+pub use gaussian::LogStd;
 pub use gumbel::{GumbelSoftmax, GumbelTape};
 pub use high_level::{
     FlatPolicy, HighLevelPolicy, HighLevelTape, HighLevelVariant, SetPolicy, SetTape,
 };
 pub use kernel::GEMM_THRESHOLD;
-pub use learner::{CpLearner, StepKey, UavLearner, UpdateStats};
+pub use learner::{
+    CpLearner, MaacLearner, MaacStep, MaacTransition, ReinforceLearner, ReinforceStats, StepKey,
+    UavLearner, UpdateStats, complete_joint,
+};
 pub use mlp::{Mlp, MlpTape};
 pub use network::{Gradients, Network, ParamLayout, TensorSpec};
 pub use noise::{OuConfig, OuNoise};

@@ -1,8 +1,14 @@
 //! The names and metadata of a *run* checkpoint: what `lab train` writes and what `lab eval`,
 //! `onboard` and `groundstation` load. One place, so every process agrees on them.
 //!
-//! Networks of UAV `i` are `agents.{i}.{role}` with the roles of [`AgentNet`]; the CP's
-//! high-level policy is [`HIGH_LEVEL`]. The [`CheckpointMeta::config_hash`] of a run is
+//! Networks of UAV `i` are `agents.{i}.{role}` with the roles of [`AgentNet`] ([`AgentNames`]
+//! builds one UAV's names once, for the learners' `checkpoint_entries`); the CP's
+//! high-level policy is [`HIGH_LEVEL`].
+//!
+//! | learner | roles saved (each with its Adam state unless marked) |
+//! |---|---|
+//! | HMAAC [`crate::UavLearner`], MAAC [`crate::MaacLearner`] | `actor`, `critic`, `target_actor` (no Adam), `target_critic` (no Adam) |
+//! | REINFORCE [`crate::ReinforceLearner`] | `actor` (the Gaussian mean, an [`crate::Actor`] without coordination input), `log_std` (a [`crate::LogStd`], one tensor `log_std`), `critic` (the value baseline `V(o)`, an [`crate::Mlp`]) | The [`CheckpointMeta::config_hash`] of a run is
 //! [`config_hash`] over the network settings, the observation width and the algorithm's input
 //! sizes, so a checkpoint trained with other sizes is refused at load with a clear error.
 
@@ -26,16 +32,41 @@ pub enum AgentNet {
     TargetActor,
     /// The target critic (DDPG learners only).
     TargetCritic,
+    /// REINFORCE's per-dimension log standard deviations ([`crate::LogStd`]).
+    LogStd,
 }
 
 impl AgentNet {
-    /// Every role, in the order checkpoints store them.
+    /// The roles of the DDPG learners (HMAAC, MAAC), in the order checkpoints store them.
     pub const ALL: [AgentNet; 4] = [
         AgentNet::Actor,
         AgentNet::Critic,
         AgentNet::TargetActor,
         AgentNet::TargetCritic,
     ];
+
+    /// The roles of the REINFORCE learner, in the order checkpoints store them.
+    pub const REINFORCE: [AgentNet; 3] = [AgentNet::Actor, AgentNet::LogStd, AgentNet::Critic];
+
+    /// Every role there is.
+    const EVERY: [AgentNet; 5] = [
+        AgentNet::Actor,
+        AgentNet::Critic,
+        AgentNet::TargetActor,
+        AgentNet::TargetCritic,
+        AgentNet::LogStd,
+    ];
+
+    /// Position in [`Self::EVERY`].
+    fn index(self) -> usize {
+        match self {
+            AgentNet::Actor => 0,
+            AgentNet::Critic => 1,
+            AgentNet::TargetActor => 2,
+            AgentNet::TargetCritic => 3,
+            AgentNet::LogStd => 4,
+        }
+    }
 
     /// The role's name inside `agents.{i}.`.
     pub fn as_str(self) -> &'static str {
@@ -44,6 +75,7 @@ impl AgentNet {
             AgentNet::Critic => "critic",
             AgentNet::TargetActor => "target_actor",
             AgentNet::TargetCritic => "target_critic",
+            AgentNet::LogStd => "log_std",
         }
     }
 }
@@ -51,6 +83,33 @@ impl AgentNet {
 /// `agents.{uav}.{role}`.
 pub fn agent_net_name(uav: usize, role: AgentNet) -> String {
     format!("agents.{uav}.{}", role.as_str())
+}
+
+/// Every network name of one UAV, built once so checkpoint entries can borrow them.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct AgentNames {
+    uav: usize,
+    names: [String; 5],
+}
+
+impl AgentNames {
+    /// The names `agents.{uav}.{role}` of every role.
+    pub fn new(uav: usize) -> Self {
+        Self {
+            uav,
+            names: AgentNet::EVERY.map(|r| agent_net_name(uav, r)),
+        }
+    }
+
+    /// The UAV index.
+    pub fn uav(&self) -> usize {
+        self.uav
+    }
+
+    /// `agents.{uav}.{role}`.
+    pub fn get(&self, role: AgentNet) -> &str {
+        &self.names[role.index()]
+    }
 }
 
 /// FNV-1a 64 over the network settings, the observation width and `extra` (the algorithm's own
@@ -90,6 +149,12 @@ mod tests {
             "agents.0.target_critic"
         );
         assert_eq!(HIGH_LEVEL, "high_level");
+        let names = AgentNames::new(2);
+        assert_eq!(names.uav(), 2);
+        for role in AgentNet::EVERY {
+            assert_eq!(names.get(role), agent_net_name(2, role));
+        }
+        assert_eq!(names.get(AgentNet::LogStd), "agents.2.log_std");
     }
 
     #[test]

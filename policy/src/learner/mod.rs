@@ -1,7 +1,8 @@
-//! The HMAAC learners (section III-B, Algorithm 1), transport-agnostic: they consume and
-//! produce plain vectors, so the in-process lab, the onboard process and the groundstation can
-//! all drive them over whatever link they have. Pure: every random draw comes from an RNG the
-//! caller passes in.
+//! The learners, transport-agnostic: they consume and produce plain vectors, so the in-process
+//! lab, the onboard process and the groundstation can all drive them over whatever link they
+//! have. Pure: no I/O, no clock, every random draw comes from an RNG the caller passes in.
+//!
+//! HMAAC (section III-B, Algorithm 1):
 //!
 //! - [`UavLearner`]: one UAV's actor `mu_i(o_i, a_c)`, critic `Q_i(o_i, a_i)`, their targets,
 //!   Adams, OU noise and local replay `D_i`. [`UavLearner::update`] is the critic step of
@@ -12,12 +13,39 @@
 //!   forward tapes keyed by [`StepKey`]; [`CpLearner::apply_gradient`] is the CP half of eq. 5
 //!   (gradient ascent on `Q_i` through `mu_h`) for a step still cached, and refuses (counts as
 //!   dropped) a late one.
+//!
+//! Baselines (section IV):
+//!
+//! - [`MaacLearner`]: MAAC (Aerial-DeepSearch), actor `mu_i(o_i)` and critic
+//!   `Q_i(o_i, a_1..a_N)` over the team action received over the lossy link
+//!   ([`MaacTransition`], [`complete_joint`]); a step without every peer action is neither
+//!   stored nor learned from ([`MaacStep::Skipped`], counted).
+//! - [`ReinforceLearner`]: decentralised REINFORCE, a Gaussian policy (mean network and
+//!   [`crate::LogStd`]) with Monte-Carlo returns and a learned value baseline, one update per
+//!   episode ([`ReinforceStats`]); no communication.
+//!
+//! Every UAV-side learner lists its networks for [`crate::checkpoint::save`] /
+//! [`crate::checkpoint::load`] with `checkpoint_entries` / `checkpoint_load_entries`, named by
+//! [`crate::checkpoint::run::AgentNames`] (roles and names in [`crate::checkpoint::run`]).
+//!
+//! Files: `uav.rs`, `cp.rs`, `maac.rs`, `reinforce.rs` hold one learner each; `entries.rs` the
+//! checkpoint entries the two DDPG-style learners share; tests sit in `tests.rs` (HMAAC),
+//! `maac_tests.rs` and `reinforce_tests.rs`.
 
 mod cp;
+mod entries;
+mod maac;
+mod reinforce;
 mod uav;
 
 pub use cp::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey};
+pub use maac::{MaacLearner, MaacStep, MaacTransition, complete_joint};
+pub use reinforce::{ReinforceLearner, ReinforceStats};
 pub use uav::{UavLearner, UpdateStats};
 
+#[cfg(test)]
+mod maac_tests;
+#[cfg(test)]
+mod reinforce_tests;
 #[cfg(test)]
 mod tests;

@@ -1,4 +1,8 @@
-//! Learner unit tests on small networks.
+//! Learner unit tests on small networks (HMAAC here; the baselines in `maac_tests.rs` and
+//! `reinforce_tests.rs`), and the helpers they share.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -15,7 +19,7 @@ const OBS: usize = 6;
 const ACT: usize = 3;
 const K: usize = 2;
 
-fn small_config() -> NetConfig {
+pub(super) fn small_config() -> NetConfig {
     NetConfig {
         actor_hidden: vec![16, 16],
         critic_state_hidden: vec![8],
@@ -32,8 +36,36 @@ fn small_config() -> NetConfig {
     }
 }
 
-fn rand_vec(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+pub(super) fn rand_vec(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
     (0..n).map(|_| random::uniform(rng, -1.0, 1.0)).collect()
+}
+
+/// A fresh directory under the system temp dir with a unique name, removed on drop.
+pub(super) struct TestDir(pub(super) PathBuf);
+
+impl TestDir {
+    pub(super) fn new(tag: &str) -> Self {
+        static N: AtomicU64 = AtomicU64::new(0);
+        let dir = std::env::temp_dir().join(format!(
+            "policy-learner-{tag}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+}
+
+impl Drop for TestDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The bits of a parameter vector (for exact comparisons that also tell `-0.0` from `0.0`).
+pub(super) fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
 }
 
 /// A learner whose buffer holds `rows` random transitions.
@@ -275,4 +307,35 @@ fn accumulated_gradients_take_one_step_on_their_sum() {
     for (x, y) in a.policy().params().iter().zip(p.params()) {
         assert!((x - y).abs() <= 1e-6, "{x} vs {y}");
     }
+}
+
+#[test]
+fn uav_checkpoint_entries_round_trip() {
+    use crate::checkpoint::run::{AgentNames, AgentNet, run_meta};
+    let (mut trained, mut rng) = filled(8, 32);
+    for _ in 0..2 {
+        trained.update(&mut rng);
+    }
+    let config = small_config();
+    let meta = run_meta("hmaac", &config, 1, OBS, 1, "");
+    let dir = TestDir::new("uav");
+    let path = dir.0.join("ckpt.json");
+    let names = AgentNames::new(0);
+    let entries = trained.checkpoint_entries(&names);
+    let listed: Vec<&str> = entries.iter().map(|e| e.name).collect();
+    let want: Vec<String> = AgentNet::ALL
+        .iter()
+        .map(|&r| crate::checkpoint::run::agent_net_name(0, r))
+        .collect();
+    assert_eq!(listed, want);
+    crate::checkpoint::save(&path, &meta, &entries).unwrap();
+    let (mut fresh, _) = filled(9, 0);
+    assert_ne!(fresh.actor(), trained.actor());
+    crate::checkpoint::load(&path, &meta, &mut fresh.checkpoint_load_entries(&names)).unwrap();
+    assert_eq!(fresh.actor(), trained.actor());
+    assert_eq!(fresh.critic(), trained.critic());
+    assert_eq!(fresh.target_actor(), trained.target_actor());
+    assert_eq!(fresh.target_critic(), trained.target_critic());
+    assert_eq!(fresh.actor_adam(), trained.actor_adam());
+    assert_eq!(fresh.critic_adam(), trained.critic_adam());
 }

@@ -4,6 +4,8 @@ use rand::Rng;
 
 use crate::actor::{Actor, ActorTape, ActorWrt};
 use crate::adam::Adam;
+use crate::checkpoint::run::AgentNames;
+use crate::checkpoint::{LoadEntry, SaveEntry};
 use crate::config::NetConfig;
 use crate::coordination::coord_gradient;
 use crate::critic::{Critic, CriticTape, CriticWrt};
@@ -150,6 +152,37 @@ impl UavLearner {
     /// Restarts the exploration noise (call at each episode start).
     pub fn reset_noise(&mut self) {
         self.noise.reset();
+    }
+
+    /// This learner's networks for [`crate::checkpoint::save`] under `names` (roles
+    /// [`crate::checkpoint::run::AgentNet::ALL`]: actor and critic with their Adam state, the
+    /// targets without).
+    pub fn checkpoint_entries<'a>(&'a self, names: &'a AgentNames) -> Vec<SaveEntry<'a>> {
+        super::entries::ddpg_save_entries(
+            names,
+            [
+                &self.actor,
+                &self.critic,
+                &self.target_actor,
+                &self.target_critic,
+            ],
+            [&self.actor_adam, &self.critic_adam],
+        )
+    }
+
+    /// The same networks (and Adams) to fill with [`crate::checkpoint::load`]; replay and noise
+    /// are not saved, so a resumed learner starts with an empty buffer.
+    pub fn checkpoint_load_entries<'a>(&'a mut self, names: &'a AgentNames) -> Vec<LoadEntry<'a>> {
+        super::entries::ddpg_load_entries(
+            names,
+            [
+                &mut self.actor,
+                &mut self.critic,
+                &mut self.target_actor,
+                &mut self.target_critic,
+            ],
+            [&mut self.actor_adam, &mut self.critic_adam],
+        )
     }
 
     /// `a = clamp(mu(o, a_c) + noise, -1, 1)`; the OU process advances only when `explore`.
