@@ -162,7 +162,8 @@ pub struct MaacLearner {
 impl MaacLearner {
     /// The learner of UAV `uav` in a team of `agents`, for `obs_dim` observations and
     /// `action_dim` continuous actions per UAV, with the sizes, rates, noise and replay of
-    /// `config` (its `coord_dim` is not used); targets start as copies.
+    /// `config` (its `coord_dim` is not used); targets start as copies. Continuous actions
+    /// (the `tanh` actor head), like [`super::UavLearner`].
     ///
     /// # Panics
     /// If `uav >= agents` or a width is 0.
