@@ -27,6 +27,8 @@ use crate::radio::UplinkCounts;
 pub trait TeamPolicy {
     /// The method's name in reports (`hmaac`, `random_walk`, ...).
     fn name(&self) -> String;
+    /// Number of UAVs it flies.
+    fn agents(&self) -> usize;
     /// Called before each episode's first step, with the episode's index.
     fn begin_episode(&mut self, episode: u64, world: &World);
     /// Writes one action in `[-1, 1]^3` per UAV for the world's current state.
@@ -103,7 +105,11 @@ impl EvalReport {
 
     /// Mean over episodes of the mean reward per UAV.
     pub fn reward(&self) -> (f64, f64) {
-        mean_std(self.episodes.iter().map(EpisodeMetrics::mean_reward_per_uav))
+        mean_std(
+            self.episodes
+                .iter()
+                .map(EpisodeMetrics::mean_reward_per_uav),
+        )
     }
 
     /// Mean explored cells after each step (index `t` = after step `t + 1`).

@@ -29,6 +29,7 @@ pub mod episode;
 pub mod eval;
 pub mod link_check;
 pub mod plot;
+pub mod progress;
 pub mod radio;
 pub mod render;
 pub mod train;

@@ -116,9 +116,57 @@ enum Command {
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
+        /// Continue the run in --out from its checkpoint and metrics.csv, up to --episodes.
+        #[arg(long)]
+        resume: bool,
+    },
+    /// Evaluate a frozen policy on the test layouts (never seen in training): a trained
+    /// checkpoint (HMAAC flies over the lossy link, as deployed) or a classical baseline.
+    Eval {
+        /// A `lab train` output directory (or its checkpoint.json).
+        #[arg(
+            long,
+            conflicts_with = "baseline",
+            required_unless_present = "baseline"
+        )]
+        checkpoint: Option<PathBuf>,
+        /// A classical baseline instead of a checkpoint.
+        #[arg(long, value_enum)]
+        baseline: Option<BaselineArg>,
+        /// Number of UAVs (a checkpoint fixes it: must match if given; baselines default to 6).
+        #[arg(long)]
+        agents: Option<usize>,
+        /// Loss probability of both link directions (0..=1; default: the config's).
+        #[arg(long)]
+        loss: Option<f64>,
+        /// Shadow zones: messages whose line of sight to the CP crosses a building are lost.
+        #[arg(long)]
+        shadow: bool,
+        /// Layout generator (default: the config's world.layout.scenario).
+        #[arg(long, value_enum)]
+        scenario: Option<ScenarioArg>,
+        /// Test episodes (layouts test:0..K), 1..=100000.
+        #[arg(long, default_value_t = 20)]
+        episodes: u32,
+        /// Run seed (default: the config's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Decision steps per episode (default: the config's task.episode.horizon_steps).
+        #[arg(long)]
+        horizon: Option<u32>,
+        /// Print exactly one JSON object on stdout instead of a line.
+        #[arg(long)]
+        json: bool,
     },
     /// Validate the config, print it and exit.
     CheckConfig,
+}
+
+/// `--baseline` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BaselineArg {
+    /// Each UAV flies a random direction for 3..=10 steps; a collision ends the leg.
+    Random,
 }
 
 /// `--scenario` values (`world.layout.scenario`).
@@ -160,7 +208,7 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::CheckConfig => print_stdout(&format!("{config:#?}\n"))?,
         Command::Train {
-            algo: lab::train::Algo::Hmaac,
+            algo,
             agents,
             loss,
             shadow,
@@ -168,8 +216,11 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             horizon,
             out,
+            resume,
         } => {
             let request = lab::train::TrainRequest {
+                algo,
+                resume,
                 agents: check("--agents", agents, 1..=msg::ids::MAX_VEHICLES)?,
                 loss: check("--loss", loss, 0.0..=1.0)?,
                 shadow,
@@ -180,16 +231,83 @@ fn run(cli: Cli) -> Result<()> {
                     .transpose()?,
                 out,
             };
-            let summary = lab::train::train(&config, &request, |line| eprintln!("{line}"))?;
+            let bar = lab::progress::bar(u64::from(request.episodes), "episodes");
+            let summary = lab::train::train(&config, &request, |done, _, line| {
+                bar.set_position(u64::from(done));
+                if let Some(line) = line {
+                    lab::progress::line(&bar, line);
+                }
+            })?;
+            bar.finish_and_clear();
             let (start, end) = summary.start_end(5);
             print_stdout(&format!(
-                "trained hmaac: {} UAVs, {} episodes in {:.1} s; mean reward per agent, first 5 \
+                "trained {}: {} UAVs, {} episodes in {:.1} s; mean reward per agent, first 5 \
                  episodes {start:.2}, last 5 {end:.2}; wrote {}\n",
+                algo.name(),
                 request.agents,
-                summary.rows.len(),
+                summary.ran,
                 summary.elapsed.as_secs_f64(),
                 request.out.display()
             ))?;
+        }
+        Command::Eval {
+            checkpoint,
+            baseline,
+            agents,
+            loss,
+            shadow,
+            scenario,
+            episodes,
+            seed,
+            horizon,
+            json,
+        } => {
+            let loss = loss
+                .map(|p| check("--loss", p, 0.0..=1.0))
+                .transpose()?
+                .unwrap_or(config.link.uplink.loss_probability);
+            let mut link = config.link;
+            link.uplink.loss_probability = loss;
+            link.downlink.loss_probability = loss;
+            let seed = seed.unwrap_or(config.seed);
+            let agents = agents
+                .map(|n| check("--agents", n, 1..=msg::ids::MAX_VEHICLES))
+                .transpose()?;
+            let mut policy: Box<dyn lab::eval::TeamPolicy> = match (&checkpoint, baseline) {
+                (Some(dir), _) => lab::trained::load(dir, &config, &link, seed, shadow)?,
+                (None, Some(BaselineArg::Random)) => Box::new(lab::baselines::RandomWalkTeam::new(
+                    agents.unwrap_or(6),
+                    seed,
+                )),
+                (None, None) => anyhow::bail!("give --checkpoint DIR or --baseline"),
+            };
+            let team = policy.agents();
+            if let Some(n) = agents
+                && n != team
+            {
+                anyhow::bail!("--agents {n}: the checkpoint was trained for {team} UAVs");
+            }
+            let setup = lab::eval::EvalSetup {
+                agents: team,
+                loss,
+                shadow,
+                episodes: check("--episodes", episodes, 1..=100_000)?,
+                seed,
+                horizon: horizon
+                    .map(|h| check("--horizon", h, 1..=task::config::MAX_HORIZON_STEPS))
+                    .transpose()?,
+                scenario: scenario.map(Into::into),
+            };
+            let bar = lab::progress::bar(u64::from(setup.episodes), "test episodes");
+            let report = lab::eval::evaluate(&config, &setup, policy.as_mut(), |k| {
+                bar.set_position(u64::from(k));
+            })?;
+            bar.finish_and_clear();
+            if json {
+                print_stdout(&format!("{}\n", report.json()))?;
+            } else {
+                print_stdout(&format!("{}\n", report.line()))?;
+            }
         }
         Command::Link {
             loss,

@@ -61,9 +61,7 @@ impl<M: Clone> Radio<M> {
     /// zones on.
     pub fn new(config: &LinkConfig, seed: u64, n: usize, period: Duration, shadow: bool) -> Self {
         Self {
-            links: (0..n)
-                .map(|i| Link::new(config, seed, i as u32))
-                .collect(),
+            links: (0..n).map(|i| Link::new(config, seed, i as u32)).collect(),
             period,
             shadow,
             blocked: vec![false; n],

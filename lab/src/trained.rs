@@ -23,8 +23,15 @@ use crate::radio::{Radio, UplinkCounts};
 
 #[derive(Debug, Clone)]
 enum Packet {
-    Obs { episode: u64, obs: Vec<f32> },
-    Coord { episode: u64, step: u32, coord: Vec<f32> },
+    Obs {
+        episode: u64,
+        obs: Vec<f32>,
+    },
+    Coord {
+        episode: u64,
+        step: u32,
+        coord: Vec<f32>,
+    },
 }
 
 /// HMAAC flown frozen over the lossy link.
@@ -78,6 +85,10 @@ impl TeamPolicy for HmaacTeam {
         "hmaac".to_owned()
     }
 
+    fn agents(&self) -> usize {
+        self.actors.len()
+    }
+
     fn begin_episode(&mut self, episode: u64, _world: &World) {
         self.episode = episode;
         self.cp_obs.fill(0.0);
@@ -93,7 +104,9 @@ impl TeamPolicy for HmaacTeam {
         let t = world.steps();
         for (i, o) in self.obs.iter_mut().enumerate() {
             let input = world.observation_input(i).expect("vehicle index in range");
-            self.builder.write(&input, o).expect("buffer sized to the layout");
+            self.builder
+                .write(&input, o)
+                .expect("buffer sized to the layout");
         }
         self.radio.update_shadow(world);
         for i in 0..n {
@@ -109,16 +122,30 @@ impl TeamPolicy for HmaacTeam {
                 cp_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
             }
         });
-        let coords = self.high.forward(&self.cp_obs, 1, n, &mut self.tape).to_vec();
+        let coords = self
+            .high
+            .forward(&self.cp_obs, 1, n, &mut self.tape)
+            .to_vec();
         let k = self.coord_dim;
         for i in 0..n {
             let coord = coords[i * k..(i + 1) * k].to_vec();
-            self.radio
-                .send_down(step, i, Packet::Coord { episode, step: t, coord });
+            self.radio.send_down(
+                step,
+                i,
+                Packet::Coord {
+                    episode,
+                    step: t,
+                    coord,
+                },
+            );
         }
         let held = &mut self.held;
         self.radio.uav_receive(step, |i, m| {
-            if let Packet::Coord { episode: e, step: s, coord } = m
+            if let Packet::Coord {
+                episode: e,
+                step: s,
+                coord,
+            } = m
                 && e == episode
                 && held[i].0.is_none_or(|h| s > h)
             {
@@ -135,6 +162,105 @@ impl TeamPolicy for HmaacTeam {
     fn uplink(&self) -> Option<UplinkCounts> {
         Some(self.radio.uplink())
     }
+}
+
+/// Actors flown alone, each on its own observation (MAAC and REINFORCE at test time: MAAC's
+/// action exchange only feeds its critics, REINFORCE never talks).
+#[derive(Debug)]
+pub struct ActorTeam {
+    name: String,
+    actors: Vec<FrozenActor>,
+    builder: ObservationBuilder,
+    obs: Vec<f32>,
+}
+
+impl ActorTeam {
+    /// A team called `name` of `actors` (UAV order).
+    pub fn new(config: &Config, name: &str, actors: Vec<FrozenActor>) -> Self {
+        let builder = ObservationBuilder::new(&config.task);
+        let obs = vec![0.0; builder.layout().len()];
+        Self {
+            name: name.to_owned(),
+            actors,
+            builder,
+            obs,
+        }
+    }
+}
+
+impl TeamPolicy for ActorTeam {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn agents(&self) -> usize {
+        self.actors.len()
+    }
+
+    fn begin_episode(&mut self, _episode: u64, _world: &World) {}
+
+    fn act(&mut self, world: &World, actions: &mut [[f32; ACTION_DIM]]) {
+        for (i, out) in actions.iter_mut().enumerate().take(self.actors.len()) {
+            let input = world.observation_input(i).expect("vehicle index in range");
+            self.builder
+                .write(&input, &mut self.obs)
+                .expect("buffer sized to the layout");
+            let a = self.actors[i].act(&self.obs, &[]);
+            for (o, &x) in out.iter_mut().zip(a) {
+                *o = x.clamp(-1.0, 1.0);
+            }
+        }
+    }
+}
+
+/// The actors (`agents.{i}.actor`, no coordination input) of a MAAC or REINFORCE checkpoint.
+pub fn load_plain_actors(
+    path: &Path,
+    config: &Config,
+    algo: crate::train::Algo,
+    agents: usize,
+) -> Result<Vec<policy::Actor>> {
+    let net = &config.net;
+    let obs_dim = ObservationBuilder::new(&config.task).layout().len();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let mut actors: Vec<policy::Actor> = (0..agents)
+        .map(|_| match algo {
+            // REINFORCE's mean network ignores the actor head (always tanh).
+            crate::train::Algo::Reinforce => policy::Actor::new(
+                policy::ActorDims {
+                    obs: obs_dim,
+                    coord: 0,
+                    action: ACTION_DIM,
+                },
+                &net.actor_hidden,
+                policy::Activation::Tanh,
+                net.actor_final_init,
+                &mut rng,
+            ),
+            _ => net.build_actor(obs_dim, 0, ACTION_DIM, &mut rng),
+        })
+        .collect();
+    let names: Vec<String> = (0..agents)
+        .map(|i| {
+            policy::checkpoint::run::agent_net_name(i, policy::checkpoint::run::AgentNet::Actor)
+        })
+        .collect();
+    let mut entries: Vec<policy::LoadEntry<'_>> = actors
+        .iter_mut()
+        .zip(&names)
+        .map(|(a, n)| policy::LoadEntry {
+            name: n,
+            network: a as &mut dyn policy::Network,
+            optimizer: None,
+        })
+        .collect();
+    policy::checkpoint::load(
+        path,
+        &crate::train::checkpoint_meta(algo, config, agents),
+        &mut entries,
+    )
+    .with_context(|| format!("loading the checkpoint {}", path.display()))?;
+    Ok(actors)
 }
 
 /// The team a `lab train` output directory (or its manifest) holds, flown over `link`.
@@ -163,6 +289,19 @@ pub fn load(
                 link,
                 seed,
                 shadow,
+            )))
+        }
+        name @ ("maac" | "reinforce") => {
+            let algo = if name == "maac" {
+                crate::train::Algo::Maac
+            } else {
+                crate::train::Algo::Reinforce
+            };
+            let actors = load_plain_actors(&manifest_path, config, algo, agents)?;
+            Ok(Box::new(ActorTeam::new(
+                config,
+                name,
+                actors.iter().map(policy::Actor::freeze).collect(),
             )))
         }
         other => bail!(

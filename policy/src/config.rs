@@ -35,8 +35,9 @@
 //! actor_preact_l2 = 1e-3                # weight of mean(z^2) over the actor head's pre-activations
 //!                                       # in the actor loss (MADDPG's regulariser; keeps tanh out of
 //!                                       # saturation); 0..=10, 0 = off
-//! reward_scale = 1.0                    # rewards are multiplied by this before they enter a replay
-//!                                       # buffer (critic targets in scaled units); 1e-6..=1e6
+//! reward_scale = 0.01                   # rewards are multiplied by this before they enter a replay
+//!                                       # buffer or a return (so values are in units of one paper
+//!                                       # collision, -100); 1e-6..=1e6
 //! reinforce_log_std_init = -0.5         # REINFORCE: initial log std of the Gaussian policy; -5..=1
 //! reinforce_value_lr = 1e-3             # REINFORCE: value baseline learning rate; 1e-7..=1
 //! reinforce_epochs = 1                  # REINFORCE: gradient steps per finished episode; 1..=64
@@ -177,7 +178,9 @@ pub struct RawNetConfig {
     /// `0..=10`. Default `1e-3` (MADDPG's): without it a tanh head saturates and its gradient
     /// vanishes, so a UAV pushing into a wall keeps pushing.
     pub actor_preact_l2: f64,
-    /// Rewards are multiplied by this before they are stored, `1e-6..=1e6`. Default `1.0`.
+    /// Rewards are multiplied by this before they are stored, `1e-6..=1e6`. Default `0.01`: the
+    /// critics learn values in units of one collision of the paper's reward (-100), which keeps
+    /// their targets near 1 instead of in the thousands.
     pub reward_scale: f64,
     /// REINFORCE: initial log standard deviation of every action dimension, `-5..=1` (the range
     /// the learned values are clamped to). Default `-0.5` (`sigma = 0.61`).
@@ -221,7 +224,7 @@ impl Default for RawNetConfig {
             actor_final_init: 3e-3,
             critic_final_init: 3e-3,
             actor_preact_l2: 1e-3,
-            reward_scale: 1.0,
+            reward_scale: 0.01,
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
             reinforce_epochs: 1,

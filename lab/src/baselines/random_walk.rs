@@ -329,6 +329,10 @@ impl crate::eval::TeamPolicy for RandomWalkTeam {
         "random_walk".to_owned()
     }
 
+    fn agents(&self) -> usize {
+        self.walk.agents()
+    }
+
     fn begin_episode(&mut self, episode: u64, _world: &sitl::world::World) {
         self.walk.reset();
         self.rng = rng(msg::link::splitmix64(self.seed ^ episode));

@@ -87,6 +87,11 @@ impl CpLearner {
     pub fn policy_mut(&mut self) -> &mut HighLevelPolicy {
         &mut self.policy
     }
+    /// `mu_h` and its Adam, mutable together (checkpoint loading with optimiser state).
+    pub fn policy_and_adam_mut(&mut self) -> (&mut HighLevelPolicy, &mut Adam) {
+        (&mut self.policy, &mut self.adam)
+    }
+
     /// Its optimiser.
     pub fn adam(&self) -> &Adam {
         &self.adam

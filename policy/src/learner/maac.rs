@@ -41,7 +41,7 @@ use std::ops::Range;
 
 use rand::Rng;
 
-use crate::actor::{Actor, ActorTape, ActorWrt};
+use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
@@ -144,6 +144,8 @@ pub struct MaacLearner {
     replay: ReplayBuffer,
     batch: Batch,
     gamma: f32,
+    preact_l2: f32,
+    reward_scale: f32,
     tau: f32,
     batch_size: usize,
     stored: u64,
@@ -200,6 +202,8 @@ impl MaacLearner {
             replay: ReplayBuffer::new(dims, config.replay_capacity),
             batch: Batch::default(),
             gamma: config.gamma,
+            preact_l2: config.actor_preact_l2,
+            reward_scale: config.reward_scale,
             tau: config.tau,
             batch_size: config.batch_size,
             stored: 0,
@@ -374,7 +378,7 @@ impl MaacLearner {
             obs: t.obs,
             action: t.action,
             coord: &self.joint,
-            reward: t.reward,
+            reward: t.reward * self.reward_scale,
             next_obs: t.next_obs,
             next_coord: &self.next_joint,
             done: t.done,
@@ -501,11 +505,11 @@ impl MaacLearner {
                 .extend(row[own.clone()].iter().map(|g| -g * inv));
         }
         self.actor_grads.zero();
-        self.actor.backward(
+        self.actor.backward_regularized(
             &mut self.actor_tape,
             &self.d_action,
-            Some(&mut self.actor_grads),
-            ActorWrt::Params,
+            &mut self.actor_grads,
+            self.preact_l2,
         );
         mean_q as f32
     }

@@ -85,6 +85,7 @@ pub struct ReinforceLearner {
     log_std_grads: Gradients,
     value_grads: Gradients,
     gamma: f32,
+    reward_scale: f32,
     epochs: usize,
     obs_dim: usize,
     action_dim: usize,
@@ -148,6 +149,7 @@ impl ReinforceLearner {
             log_std,
             value,
             gamma: config.gamma,
+            reward_scale: config.reward_scale,
             epochs: config.reinforce_epochs,
             obs_dim,
             action_dim,
@@ -255,7 +257,9 @@ impl ReinforceLearner {
         a
     }
 
-    /// Appends one step of the current episode: `o_t`, the raw sampled `a_t` and `r_t`.
+    /// Appends one step of the current episode: `o_t`, the raw sampled `a_t` and `r_t` (times
+    /// the configured `reward_scale`, so the value baseline learns in the same units as the
+    /// DDPG critics).
     ///
     /// # Panics
     /// If `obs` or `action` has the wrong width.
@@ -274,7 +278,7 @@ impl ReinforceLearner {
         );
         self.obs.extend_from_slice(obs);
         self.actions.extend_from_slice(action);
-        self.rewards.push(reward);
+        self.rewards.push(reward * self.reward_scale);
     }
 
     /// Forgets the current episode without learning from it.

@@ -1,0 +1,454 @@
+//! `lab train --algo hmaac`: HMAAC trained in-process as in Algorithm 1, over the lossy link
+//! ([`Radio`]).
+//!
+//! Each decision step `t` of an episode (simulated time `t * period`):
+//!
+//! 1. **Uplink** (sent at `t`): every UAV sends its observation `o_t` through its own
+//!    [`msg::link::Link`] (the config's link model, `--loss` overriding the loss probability of
+//!    both directions; with `--shadow` a UAV whose line of sight to the CP crosses a building
+//!    is blocked), together with the coordination gradient `g_i` it computed at the previous
+//!    step (one message per direction per UAV per step).
+//! 2. **CP** (at `t + 0.4 period`): drains what arrived, keeps the latest observation of every
+//!    UAV (stale for silent UAVs, zeros before the first one of the episode), applies every
+//!    arrived gradient to the step it belongs to if that step is still cached (summed, one Adam
+//!    step per decision step: [`policy::CpLearner::accumulate_gradient`] then
+//!    [`policy::CpLearner::step`]; late ones are dropped and counted), and computes
+//!    `a_c = mu_h(o_1..o_N)` for step `(episode, t)`.
+//! 3. **Downlink** (sent at `t + 0.4 period`, read at `t + 0.8 period`): `a_c,i` to each UAV;
+//!    a UAV that receives nothing keeps the last `a_c` it held (zeros before the first).
+//! 4. Each UAV acts with OU exploration noise on the `a_c` it holds, the world steps, and the
+//!    previous step's transition is completed with `a_c'` = the `a_c` held now and stored
+//!    (`done` is always false: the world has no terminal states, the horizon only cuts).
+//! 5. Each UAV whose replay holds a batch runs one update (critic eqs. 6-7, actor eq. 2), then
+//!    computes `g_i = dQ_i/da_c` (eq. 5) at `(o_t, a_c)` for the CP step that produced the
+//!    `a_c` it holds; it goes up with the next observation. The UAV updates run on two threads
+//!    (each UAV has its own seeded RNG, so results do not depend on the schedule).
+//!
+//! The driver ([`super::train`]) owns the world, the episode loop and the files.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use policy::checkpoint::run::{self, AgentNames, AgentNet};
+use policy::checkpoint::{self, CheckpointMeta, LoadEntry, SaveEntry};
+use policy::learner::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey, UavLearner};
+use policy::replay::Transition;
+use policy::{NetConfig, Network};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use sitl::world::World;
+use task::ObservationBuilder;
+use task::action::ACTION_DIM;
+
+use super::{LearnStats, Learners, RunSpec, seeded};
+use crate::config::Config;
+use crate::radio::{Radio, UplinkCounts};
+
+#[derive(Debug, Clone)]
+enum Msg {
+    Up {
+        episode: u64,
+        obs: Vec<f32>,
+        grad: Option<(StepKey, Vec<f32>)>,
+    },
+    Down {
+        key: StepKey,
+        coord: Vec<f32>,
+    },
+}
+
+/// `(o, a, a_c, r, o')` of the last step, waiting for `a_c'`.
+#[derive(Debug)]
+struct Open {
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    coord: Vec<f32>,
+    reward: f32,
+    next_obs: Vec<f32>,
+}
+
+/// One UAV's side of the run.
+#[derive(Debug)]
+struct Agent {
+    learner: UavLearner,
+    rng: ChaCha8Rng,
+    held_key: Option<StepKey>,
+    held_coord: Vec<f32>,
+    pending_grad: Option<(StepKey, Vec<f32>)>,
+    open: Option<Open>,
+    loss_sum: f64,
+    updates: u64,
+}
+
+impl Agent {
+    /// Step 3 on the UAV: a received `a_c` replaces the held one only if it belongs to this
+    /// episode and is newer (a reordered older copy is ignored); with nothing received the
+    /// UAV keeps the last `a_c` it held.
+    fn receive(&mut self, episode: u64, key: StepKey, coord: Vec<f32>) {
+        if key.0 == episode && self.held_key.is_none_or(|h| key > h) {
+            self.held_key = Some(key);
+            self.held_coord = coord;
+        }
+    }
+
+    fn close(&mut self) {
+        if let Some(o) = self.open.take() {
+            self.learner.store(&Transition {
+                obs: &o.obs,
+                action: &o.action,
+                coord: &o.coord,
+                reward: o.reward,
+                next_obs: &o.next_obs,
+                next_coord: &self.held_coord,
+                done: false,
+            });
+        }
+    }
+
+    /// Step 5: one update, then the coordination gradient at the observation acted on.
+    fn learn(&mut self) {
+        if let Some(s) = self.learner.update(&mut self.rng) {
+            self.loss_sum += f64::from(s.critic_loss);
+            self.updates += 1;
+        }
+        self.pending_grad = match (self.held_key, &self.open) {
+            (Some(key), Some(o)) => {
+                Some((key, self.learner.coord_gradient(&o.obs, &self.held_coord)))
+            }
+            _ => None,
+        };
+    }
+}
+
+/// Network names in the checkpoint ([`policy::checkpoint::run`]).
+fn names(agents: usize) -> Vec<[String; 4]> {
+    (0..agents)
+        .map(|i| AgentNet::ALL.map(|r| run::agent_net_name(i, r)))
+        .collect()
+}
+
+/// Loads the actors and `mu_h` of a `lab train` checkpoint into fresh networks (for `lab eval`
+/// and the tests): returns the actors in UAV order and the high-level policy.
+pub fn load_policies(
+    path: &Path,
+    config: &Config,
+    agents: usize,
+) -> Result<(Vec<policy::Actor>, policy::HighLevelPolicy)> {
+    let net = &config.net;
+    let obs_dim = ObservationBuilder::new(&config.task).layout().len();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut actors: Vec<policy::Actor> = (0..agents)
+        .map(|_| net.build_actor(obs_dim, net.coord_dim, ACTION_DIM, &mut rng))
+        .collect();
+    let mut high = net.build_high_level(obs_dim, agents, &mut rng);
+    let names = names(agents);
+    let mut entries: Vec<LoadEntry<'_>> = actors
+        .iter_mut()
+        .zip(&names)
+        .map(|(a, n)| LoadEntry {
+            name: &n[0],
+            network: a as &mut dyn Network,
+            optimizer: None,
+        })
+        .collect();
+    entries.push(LoadEntry {
+        name: run::HIGH_LEVEL,
+        network: &mut high,
+        optimizer: None,
+    });
+    checkpoint::load(
+        path,
+        &super::checkpoint_meta(super::Algo::Hmaac, config, agents),
+        &mut entries,
+    )
+    .with_context(|| format!("loading the checkpoint {}", path.display()))?;
+    Ok((actors, high))
+}
+
+/// HMAAC's team: one [`UavLearner`] per UAV, the CP's [`CpLearner`] and the radio between.
+#[derive(Debug)]
+pub struct HmaacLearners {
+    agents: Vec<Agent>,
+    cp: CpLearner,
+    radio: Radio<Msg>,
+    cp_obs: Vec<Vec<f32>>,
+    episode: u64,
+    t: u32,
+    pending_actions: Vec<Vec<f32>>,
+    pending_obs: Vec<Vec<f32>>,
+    up0: UplinkCounts,
+    applied0: u64,
+    dropped0: u64,
+    threads: usize,
+}
+
+impl HmaacLearners {
+    /// Fresh learners for `spec` (streams from `spec.seed` and `spec.first_episode`).
+    pub fn new(spec: &RunSpec<'_>) -> Self {
+        let net: &NetConfig = &spec.config.net;
+        let n = spec.agents;
+        let k = net.coord_dim;
+        let (seed, first) = (spec.seed, u64::from(spec.first_episode));
+        let agents = (0..n)
+            .map(|i| {
+                let mut init = seeded(seed, 1000 + i as u64);
+                Agent {
+                    learner: UavLearner::new(net, spec.obs_dim, ACTION_DIM, &mut init),
+                    rng: seeded(seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
+                    held_key: None,
+                    held_coord: vec![0.0; k],
+                    pending_grad: None,
+                    open: None,
+                    loss_sum: 0.0,
+                    updates: 0,
+                }
+            })
+            .collect();
+        let cp = CpLearner::new(
+            net,
+            spec.obs_dim,
+            n,
+            DEFAULT_CACHE_WINDOW_STEPS,
+            &mut seeded(seed, 1),
+        );
+        Self {
+            agents,
+            cp,
+            radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
+            cp_obs: vec![vec![0.0; spec.obs_dim]; n],
+            episode: 0,
+            t: 0,
+            pending_actions: vec![Vec::new(); n],
+            pending_obs: vec![Vec::new(); n],
+            up0: UplinkCounts::default(),
+            applied0: 0,
+            dropped0: 0,
+            threads: std::thread::available_parallelism().map_or(1, |p| p.get().min(2)),
+        }
+    }
+}
+
+impl Learners for HmaacLearners {
+    fn begin_episode(&mut self, episode: u64) {
+        self.episode = episode;
+        self.t = 0;
+        for a in &mut self.agents {
+            a.learner.reset_noise();
+            a.held_key = None;
+            a.held_coord.fill(0.0);
+            a.pending_grad = None;
+            a.open = None;
+            a.loss_sum = 0.0;
+            a.updates = 0;
+        }
+        self.cp_obs.iter_mut().for_each(|o| o.fill(0.0));
+        self.up0 = self.radio.uplink();
+        self.applied0 = self.cp.applied();
+        self.dropped0 = self.cp.dropped();
+    }
+
+    fn act(
+        &mut self,
+        global_step: u64,
+        world: &World,
+        obs: &[Vec<f32>],
+        actions: &mut [[f32; ACTION_DIM]],
+    ) {
+        let episode = self.episode;
+        self.radio.update_shadow(world);
+        // 1. Uplink.
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            let m = Msg::Up {
+                episode,
+                obs: obs[i].clone(),
+                grad: a.pending_grad.take(),
+            };
+            self.radio.send_up(global_step, i, m);
+        }
+        // 2. CP.
+        let (cp, cp_obs) = (&mut self.cp, &mut self.cp_obs);
+        self.radio.cp_receive(global_step, |i, m| {
+            if let Msg::Up {
+                episode: e,
+                obs: o,
+                grad,
+            } = m
+            {
+                if let Some((key, g)) = grad {
+                    cp.accumulate_gradient(key, i, &g);
+                }
+                if e == episode {
+                    cp_obs[i] = o;
+                }
+            }
+        });
+        self.cp.step();
+        let key = (episode, self.t);
+        let refs: Vec<&[f32]> = self.cp_obs.iter().map(Vec::as_slice).collect();
+        let coords = self.cp.coordinate(key, &refs);
+        // 3. Downlink.
+        for (i, coord) in coords.into_iter().enumerate() {
+            self.radio
+                .send_down(global_step, i, Msg::Down { key, coord });
+        }
+        let agents = &mut self.agents;
+        self.radio.uav_receive(global_step, |i, m| {
+            if let Msg::Down { key, coord } = m {
+                agents[i].receive(episode, key, coord);
+            }
+        });
+        // 4. Close the last transition with the a_c held now, act with noise.
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            a.close();
+            let act = a.learner.act(&obs[i], &a.held_coord, true, &mut a.rng);
+            actions[i].copy_from_slice(&act[..ACTION_DIM]);
+            self.pending_actions[i] = act;
+            self.pending_obs[i].clone_from(&obs[i]);
+        }
+    }
+
+    fn learn(&mut self, rewards: &[f32], next_obs: &[Vec<f32>], _last: bool) {
+        // 4 (end). Open the transition of this step; it closes when a_c' is known.
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            a.open = Some(Open {
+                obs: std::mem::take(&mut self.pending_obs[i]),
+                action: std::mem::take(&mut self.pending_actions[i]),
+                coord: a.held_coord.clone(),
+                reward: rewards[i],
+                next_obs: next_obs[i].clone(),
+            });
+        }
+        // 5. Learn (two threads; each UAV has its own RNG, so the schedule does not matter).
+        let chunk = self.agents.len().div_ceil(self.threads);
+        std::thread::scope(|s| {
+            for part in self.agents.chunks_mut(chunk) {
+                s.spawn(move || part.iter_mut().for_each(Agent::learn));
+            }
+        });
+        self.t += 1;
+    }
+
+    fn end_episode(&mut self) -> LearnStats {
+        for a in &mut self.agents {
+            a.close();
+        }
+        let updates: u64 = self.agents.iter().map(|a| a.updates).sum();
+        LearnStats {
+            critic_loss: if updates == 0 {
+                f64::NAN
+            } else {
+                self.agents.iter().map(|a| a.loss_sum).sum::<f64>() / updates as f64
+            },
+            delivery_ratio: self.radio.uplink().ratio_since(&self.up0),
+            grads_applied: self.cp.applied() - self.applied0,
+            grads_dropped: self.cp.dropped() - self.dropped0,
+        }
+    }
+
+    fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
+        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
+        let mut entries: Vec<SaveEntry<'_>> = self
+            .agents
+            .iter()
+            .zip(&names)
+            .flat_map(|(a, n)| a.learner.checkpoint_entries(n))
+            .collect();
+        entries.push(SaveEntry {
+            name: run::HIGH_LEVEL,
+            network: self.cp.policy(),
+            optimizer: Some(self.cp.adam()),
+        });
+        checkpoint::save(path, meta, &entries)
+            .with_context(|| format!("saving the checkpoint {}", path.display()))
+    }
+
+    fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
+        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
+        let (agents, cp) = (&mut self.agents, &mut self.cp);
+        let mut entries: Vec<LoadEntry<'_>> = agents
+            .iter_mut()
+            .zip(&names)
+            .flat_map(|(a, n)| a.learner.checkpoint_load_entries(n))
+            .collect();
+        let (policy, adam) = cp.policy_and_adam_mut();
+        entries.push(LoadEntry {
+            name: run::HIGH_LEVEL,
+            network: policy,
+            optimizer: Some(adam),
+        });
+        checkpoint::load(path, meta, &mut entries)
+            .with_context(|| format!("loading the checkpoint {}", path.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn agent() -> Agent {
+        let mut net = NetConfig::default();
+        net.actor_hidden = vec![4];
+        net.critic_state_hidden = vec![4];
+        net.critic_action_hidden = vec![4];
+        net.critic_hidden = vec![4];
+        net.coord_dim = 2;
+        net.replay_capacity = 8;
+        Agent {
+            learner: UavLearner::new(&net, 5, ACTION_DIM, &mut super::super::seeded(0, 0)),
+            rng: super::super::seeded(0, 1),
+            held_key: None,
+            held_coord: vec![0.0; 2],
+            pending_grad: None,
+            open: None,
+            loss_sum: 0.0,
+            updates: 0,
+        }
+    }
+
+    #[test]
+    fn a_uav_keeps_the_last_coordination_action_it_received() {
+        let mut a = agent();
+        a.receive(3, (3, 4), vec![0.5, -0.5]);
+        assert_eq!(
+            (a.held_key, a.held_coord.clone()),
+            (Some((3, 4)), vec![0.5, -0.5])
+        );
+        // An older (reordered) copy and one from another episode are ignored.
+        a.receive(3, (3, 2), vec![9.0, 9.0]);
+        a.receive(3, (2, 9), vec![8.0, 8.0]);
+        assert_eq!(
+            (a.held_key, a.held_coord.clone()),
+            (Some((3, 4)), vec![0.5, -0.5])
+        );
+        a.receive(3, (3, 5), vec![0.1, 0.2]);
+        assert_eq!(a.held_coord, vec![0.1, 0.2]);
+    }
+
+    #[test]
+    fn a_stored_transition_carries_the_next_held_coordination_action_and_no_terminal() {
+        let mut a = agent();
+        a.held_key = Some((0, 0));
+        a.held_coord = vec![0.25, 0.75];
+        a.open = Some(Open {
+            obs: vec![1.0; 5],
+            action: vec![0.0; 3],
+            coord: vec![0.25, 0.75],
+            reward: 2.0,
+            next_obs: vec![2.0; 5],
+        });
+        a.learn();
+        let (key, g) = a.pending_grad.clone().expect("a gradient for the held a_c");
+        assert_eq!((key, g.len()), ((0, 0), 2));
+        a.receive(0, (0, 1), vec![-1.0, 1.0]);
+        a.close();
+        assert!(a.open.is_none());
+        let b = a
+            .learner
+            .replay()
+            .sample(1, &mut super::super::seeded(0, 2));
+        assert_eq!(b.coord, vec![0.25, 0.75]);
+        assert_eq!(b.next_coord, vec![-1.0, 1.0]);
+        assert_eq!(b.done, vec![0.0], "the horizon is not terminal");
+        assert_eq!(b.reward, vec![2.0]);
+    }
+}

@@ -1,0 +1,310 @@
+//! `lab train --algo maac`: the MAAC baseline ([`MaacLearner`]) trained in-process, its action
+//! exchange over the same lossy [`Radio`] as HMAAC.
+//!
+//! The exchange is the groundstation's MAAC relay: at step `t` every UAV sends up the action it
+//! took at `t - 1`; the CP relays the team's block for `t - 1` with a validity mask (what
+//! arrived) down to every UAV. So UAV `i` learns the team's `A_s` at step `s + 1` and `A_{s+1}`
+//! at step `s + 2`: its transition of step `s` is completed and learnt from at step `s + 2`
+//! ([`MaacLearner::step`]), or skipped when a block it needs is missing or incomplete (an
+//! isolated UAV skips its update, as the paper describes). The last two transitions of an
+//! episode never get their next team action and are skipped too.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use policy::checkpoint::run::AgentNames;
+use policy::checkpoint::{self, CheckpointMeta, LoadEntry, SaveEntry};
+use policy::learner::{MaacLearner, MaacStep, MaacTransition, complete_joint};
+use rand_chacha::ChaCha8Rng;
+use sitl::world::World;
+use task::action::ACTION_DIM;
+
+use super::{LearnStats, Learners, RunSpec, seeded};
+use crate::radio::{Radio, UplinkCounts};
+
+#[derive(Debug, Clone)]
+enum Msg {
+    /// UAV -> CP: the sender's action of `step`.
+    Action {
+        episode: u64,
+        step: u32,
+        action: Vec<f32>,
+    },
+    /// CP -> UAV: the team's actions of `step` (`[N x A]`) and which arrived.
+    Peers {
+        episode: u64,
+        step: u32,
+        actions: Vec<f32>,
+        valid: Vec<bool>,
+    },
+}
+
+/// A step waiting for the team's actions.
+#[derive(Debug)]
+struct Pending {
+    step: u32,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    reward: f32,
+    next_obs: Vec<f32>,
+}
+
+#[derive(Debug)]
+struct Agent {
+    learner: MaacLearner,
+    rng: ChaCha8Rng,
+    /// Team blocks received this episode, by step (complete ones only; `None`: incomplete).
+    blocks: VecDeque<(u32, Option<Vec<f32>>)>,
+    pending: VecDeque<Pending>,
+    last_action: Option<Vec<f32>>,
+    loss_sum: f64,
+    updates: u64,
+}
+
+impl Agent {
+    fn block(&self, step: u32) -> Option<&[f32]> {
+        self.blocks
+            .iter()
+            .find(|(s, _)| *s == step)
+            .and_then(|(_, b)| b.as_deref())
+    }
+
+    /// Learns from every pending step `s <= upto` (skipping those without both blocks).
+    fn learn_upto(&mut self, upto: Option<u32>) {
+        while let Some(p) = self.pending.front() {
+            if upto.is_none_or(|u| p.step > u) {
+                break;
+            }
+            let p = self.pending.pop_front().expect("front exists");
+            let joint = self.block(p.step).map(<[f32]>::to_vec);
+            let next = self.block(p.step + 1).map(<[f32]>::to_vec);
+            let t = MaacTransition {
+                obs: &p.obs,
+                action: &p.action,
+                joint: joint.as_deref(),
+                reward: p.reward,
+                next_obs: &p.next_obs,
+                next_joint: next.as_deref(),
+                done: false,
+            };
+            if let MaacStep::Updated(s) = self.learner.step(&t, &mut self.rng) {
+                self.loss_sum += f64::from(s.critic_loss);
+                self.updates += 1;
+            }
+        }
+        if let Some(u) = upto {
+            self.blocks.retain(|(s, _)| *s + 1 > u);
+        }
+    }
+}
+
+/// MAAC's team: one [`MaacLearner`] per UAV and the relay over the radio.
+#[derive(Debug)]
+pub struct MaacLearners {
+    agents: Vec<Agent>,
+    radio: Radio<Msg>,
+    /// The CP's block of the team's actions for the step being relayed.
+    relay: Vec<f32>,
+    relay_valid: Vec<bool>,
+    episode: u64,
+    t: u32,
+    pending_obs: Vec<Vec<f32>>,
+    up0: UplinkCounts,
+    skipped0: u64,
+    threads: usize,
+}
+
+impl MaacLearners {
+    /// Fresh learners for `spec`.
+    pub fn new(spec: &RunSpec<'_>) -> Self {
+        let n = spec.agents;
+        let (seed, first) = (spec.seed, u64::from(spec.first_episode));
+        let agents = (0..n)
+            .map(|i| Agent {
+                learner: MaacLearner::new(
+                    &spec.config.net,
+                    spec.obs_dim,
+                    ACTION_DIM,
+                    n,
+                    i,
+                    &mut seeded(seed, 1000 + i as u64),
+                ),
+                rng: seeded(seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
+                blocks: VecDeque::new(),
+                pending: VecDeque::new(),
+                last_action: None,
+                loss_sum: 0.0,
+                updates: 0,
+            })
+            .collect();
+        Self {
+            agents,
+            radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
+            relay: vec![0.0; n * ACTION_DIM],
+            relay_valid: vec![false; n],
+            episode: 0,
+            t: 0,
+            pending_obs: vec![Vec::new(); n],
+            up0: UplinkCounts::default(),
+            skipped0: 0,
+            threads: std::thread::available_parallelism().map_or(1, |p| p.get().min(2)),
+        }
+    }
+
+    /// Transitions skipped so far for a missing team action, over every UAV.
+    pub fn skipped(&self) -> u64 {
+        self.agents.iter().map(|a| a.learner.skipped()).sum()
+    }
+}
+
+impl Learners for MaacLearners {
+    fn begin_episode(&mut self, episode: u64) {
+        self.episode = episode;
+        self.t = 0;
+        for a in &mut self.agents {
+            a.learner.reset_noise();
+            a.blocks.clear();
+            a.pending.clear();
+            a.last_action = None;
+            a.loss_sum = 0.0;
+            a.updates = 0;
+        }
+        self.up0 = self.radio.uplink();
+        self.skipped0 = self.skipped();
+    }
+
+    fn act(
+        &mut self,
+        global_step: u64,
+        world: &World,
+        obs: &[Vec<f32>],
+        actions: &mut [[f32; ACTION_DIM]],
+    ) {
+        let (episode, t) = (self.episode, self.t);
+        self.radio.update_shadow(world);
+        if t > 0 {
+            // Up: each UAV's action of t - 1.
+            for (i, a) in self.agents.iter().enumerate() {
+                if let Some(action) = &a.last_action {
+                    let m = Msg::Action {
+                        episode,
+                        step: t - 1,
+                        action: action.clone(),
+                    };
+                    self.radio.send_up(global_step, i, m);
+                }
+            }
+            // CP: the block of t - 1, relayed to everyone.
+            self.relay.fill(0.0);
+            self.relay_valid.fill(false);
+            let (relay, valid) = (&mut self.relay, &mut self.relay_valid);
+            self.radio.cp_receive(global_step, |i, m| {
+                if let Msg::Action {
+                    episode: e,
+                    step,
+                    action,
+                } = m
+                    && e == episode
+                    && step + 1 == t
+                {
+                    relay[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(&action);
+                    valid[i] = true;
+                }
+            });
+            for i in 0..self.agents.len() {
+                let m = Msg::Peers {
+                    episode,
+                    step: t - 1,
+                    actions: self.relay.clone(),
+                    valid: self.relay_valid.clone(),
+                };
+                self.radio.send_down(global_step, i, m);
+            }
+            let agents = &mut self.agents;
+            self.radio.uav_receive(global_step, |i, m| {
+                if let Msg::Peers {
+                    episode: e,
+                    step,
+                    actions,
+                    valid,
+                } = m
+                    && e == episode
+                {
+                    let block = complete_joint(&actions, &valid, i).map(<[f32]>::to_vec);
+                    agents[i].blocks.push_back((step, block));
+                }
+            });
+        }
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            let act = a.learner.act(&obs[i], true, &mut a.rng);
+            actions[i].copy_from_slice(&act[..ACTION_DIM]);
+            a.last_action = Some(act);
+            self.pending_obs[i].clone_from(&obs[i]);
+        }
+    }
+
+    fn learn(&mut self, rewards: &[f32], next_obs: &[Vec<f32>], _last: bool) {
+        let t = self.t;
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            a.pending.push_back(Pending {
+                step: t,
+                obs: std::mem::take(&mut self.pending_obs[i]),
+                action: a.last_action.clone().unwrap_or_default(),
+                reward: rewards[i],
+                next_obs: next_obs[i].clone(),
+            });
+        }
+        // Step s = t - 2 has had both of its blocks' chances (relayed at t - 1 and t).
+        let upto = t.checked_sub(2);
+        let chunk = self.agents.len().div_ceil(self.threads);
+        std::thread::scope(|s| {
+            for part in self.agents.chunks_mut(chunk) {
+                s.spawn(move || part.iter_mut().for_each(|a| a.learn_upto(upto)));
+            }
+        });
+        self.t += 1;
+    }
+
+    fn end_episode(&mut self) -> LearnStats {
+        // The last steps never get their next team action: skipped (and counted).
+        for a in &mut self.agents {
+            a.learn_upto(None);
+        }
+        let updates: u64 = self.agents.iter().map(|a| a.updates).sum();
+        LearnStats {
+            critic_loss: if updates == 0 {
+                f64::NAN
+            } else {
+                self.agents.iter().map(|a| a.loss_sum).sum::<f64>() / updates as f64
+            },
+            delivery_ratio: self.radio.uplink().ratio_since(&self.up0),
+            grads_applied: 0,
+            grads_dropped: 0,
+        }
+    }
+
+    fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
+        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
+        let entries: Vec<SaveEntry<'_>> = self
+            .agents
+            .iter()
+            .zip(&names)
+            .flat_map(|(a, n)| a.learner.checkpoint_entries(n))
+            .collect();
+        checkpoint::save(path, meta, &entries)
+            .with_context(|| format!("saving the checkpoint {}", path.display()))
+    }
+
+    fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
+        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
+        let mut entries: Vec<LoadEntry<'_>> = self
+            .agents
+            .iter_mut()
+            .zip(&names)
+            .flat_map(|(a, n)| a.learner.checkpoint_load_entries(n))
+            .collect();
+        checkpoint::load(path, meta, &mut entries)
+            .with_context(|| format!("loading the checkpoint {}", path.display()))
+    }
+}

@@ -1,0 +1,507 @@
+//! `lab train --algo hmaac|maac|reinforce`: the learners trained in-process on the training
+//! layouts (`LayoutSeed::Train(episode)`), with unreliable communication as in the paper.
+//!
+//! One driver ([`train`]) owns what every algorithm shares: the world, the observations (one
+//! [`ObservationBuilder`] for all), the action scaling, the episode metrics, `metrics.csv`,
+//! `training.png`, the periodic atomic checkpoint, `--resume` and the progress bar. Each
+//! algorithm is a [`Learners`] value that chooses the team's actions each step and learns from
+//! the rewards and next observations:
+//!
+//! - [`hmaac`]: Algorithm 1 (UAV learners, the CP's `mu_h`, gradients over the [`Radio`]);
+//! - [`maac`]: MAAC, actions exchanged through the CP relay over the same radio;
+//! - [`reinforce`]: decentralised REINFORCE, no communication.
+//!
+//! # Outputs in `--out`
+//!
+//! `metrics.csv` (one row per episode, [`METRICS_HEADER`]), `training.png` (mean reward per
+//! agent vs episode) and the checkpoint [`CHECKPOINT_FILE`] + weights, written atomically every
+//! [`CHECKPOINT_EVERY`] episodes and at the end.
+//!
+//! # Resume
+//!
+//! `--resume` reads the checkpoint (weights and Adam state) and `metrics.csv` in `--out` and
+//! runs the episodes still missing up to `--episodes`. Replay buffers, exploration noise and RNG
+//! streams are not saved: the resumed learners start with empty buffers and streams derived
+//! from `(seed, first episode)`, so a resumed run is a faithful continuation but not bit-for-bit
+//! the uninterrupted one.
+
+pub mod hmaac;
+pub mod maac;
+pub mod reinforce;
+
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use msg::link::{LinkConfig, splitmix64};
+use policy::checkpoint::CheckpointMeta;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use sitl::world::{EpisodeSeed, LayoutSeed, World};
+use task::action::{ACTION_DIM, VelocitySetpoint};
+use task::{ActionScaler, EpisodeMetrics, ObservationBuilder};
+
+use crate::config::Config;
+use crate::plot::{Chart, Series, line_chart};
+
+pub use hmaac::load_policies;
+
+/// Default episode budget of `lab train`: sized to finish in under 5 minutes for 6 UAVs at the
+/// default 200-step horizon (release, this 2-core machine; see the README's training section).
+pub const DEFAULT_EPISODES: u32 = 60;
+
+/// Episodes between two checkpoints.
+pub const CHECKPOINT_EVERY: u32 = 10;
+
+/// Columns of `metrics.csv`.
+pub const METRICS_HEADER: &str = "episode,mean_reward_per_agent,explored_cells,victims_found,\
+collisions,uplink_delivery_ratio,cp_gradients_applied,cp_gradients_dropped,mean_critic_loss";
+
+/// The checkpoint manifest's file name inside `--out`.
+pub const CHECKPOINT_FILE: &str = policy::checkpoint::run::RUN_MANIFEST;
+
+/// The learning algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Algo {
+    /// Hierarchical MAAC (the paper): UAV actor-critics coordinated by the CP's `mu_h`.
+    Hmaac,
+    /// MAAC (Aerial-DeepSearch style): critics over every UAV's action, exchanged over the link.
+    Maac,
+    /// Decentralised REINFORCE with a value baseline; no communication.
+    Reinforce,
+}
+
+impl Algo {
+    /// The name in checkpoints and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Hmaac => "hmaac",
+            Algo::Maac => "maac",
+            Algo::Reinforce => "reinforce",
+        }
+    }
+}
+
+/// What to train.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainRequest {
+    /// The learner.
+    pub algo: Algo,
+    /// Number of UAVs.
+    pub agents: usize,
+    /// Loss probability of both link directions, overriding the config's.
+    pub loss: f64,
+    /// Block messages whose line of sight to the CP crosses a building.
+    pub shadow: bool,
+    /// Episodes of the whole run (with `resume`, the run continues up to this many).
+    pub episodes: u32,
+    /// Run seed.
+    pub seed: u64,
+    /// Decision steps per episode (default: the config's horizon).
+    pub horizon: Option<u32>,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Continue the run in `out` from its checkpoint and metrics.
+    pub resume: bool,
+}
+
+/// One episode's row of `metrics.csv`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeRow {
+    /// Episode index from 0.
+    pub episode: u32,
+    /// Mean over UAVs of the episode reward.
+    pub mean_reward: f64,
+    /// Cells explored by the team.
+    pub explored: u32,
+    /// Victims found.
+    pub victims: u32,
+    /// Collisions (UAV-UAV and obstacle).
+    pub collisions: u64,
+    /// Uplink messages delivered / sent in the episode (NaN: the method sends nothing).
+    pub delivery_ratio: f64,
+    /// Coordination gradients the CP applied in the episode (HMAAC).
+    pub grads_applied: u64,
+    /// Coordination gradients that arrived too late for the cache (HMAAC).
+    pub grads_dropped: u64,
+    /// Mean critic loss over the episode's updates (NaN before the first update).
+    pub critic_loss: f64,
+}
+
+impl EpisodeRow {
+    fn csv(&self) -> String {
+        format!(
+            "{},{:.4},{},{},{},{:.4},{},{},{:.6}",
+            self.episode,
+            self.mean_reward,
+            self.explored,
+            self.victims,
+            self.collisions,
+            self.delivery_ratio,
+            self.grads_applied,
+            self.grads_dropped,
+            self.critic_loss
+        )
+    }
+
+    fn parse(line: &str) -> Option<Self> {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != METRICS_HEADER.split(',').count() {
+            return None;
+        }
+        Some(Self {
+            episode: f[0].parse().ok()?,
+            mean_reward: f[1].parse().ok()?,
+            explored: f[2].parse().ok()?,
+            victims: f[3].parse().ok()?,
+            collisions: f[4].parse().ok()?,
+            delivery_ratio: f[5].parse().ok()?,
+            grads_applied: f[6].parse().ok()?,
+            grads_dropped: f[7].parse().ok()?,
+            critic_loss: f[8].parse().ok()?,
+        })
+    }
+}
+
+/// What a training run measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainSummary {
+    /// Every episode's row (with `resume`, the earlier ones too).
+    pub rows: Vec<EpisodeRow>,
+    /// Episodes run by this call.
+    pub ran: u32,
+    /// Wall time of this call.
+    pub elapsed: Duration,
+}
+
+impl TrainSummary {
+    /// Mean of `mean_reward` over the first and last `k` episodes.
+    pub fn start_end(&self, k: usize) -> (f64, f64) {
+        let n = self.rows.len();
+        let k = k.clamp(1, n.max(1)).min(n);
+        let mean = |rows: &[EpisodeRow]| {
+            rows.iter().map(|r| r.mean_reward).sum::<f64>() / rows.len().max(1) as f64
+        };
+        (mean(&self.rows[..k]), mean(&self.rows[n - k..]))
+    }
+}
+
+/// What a learner reports at the end of an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LearnStats {
+    /// Mean critic (or value) loss of the episode's updates, NaN without updates.
+    pub critic_loss: f64,
+    /// Uplink delivered / sent over the episode, NaN without a link.
+    pub delivery_ratio: f64,
+    /// CP gradients applied (HMAAC).
+    pub grads_applied: u64,
+    /// CP gradients dropped as late (HMAAC).
+    pub grads_dropped: u64,
+}
+
+/// The shared facts of a run every [`Learners`] is built from.
+#[derive(Debug, Clone)]
+pub struct RunSpec<'a> {
+    /// The lab config (its `net` sizes the networks).
+    pub config: &'a Config,
+    /// UAVs.
+    pub agents: usize,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// The link model with the run's loss.
+    pub link: LinkConfig,
+    /// Shadow zones on.
+    pub shadow: bool,
+    /// Run seed.
+    pub seed: u64,
+    /// Simulated time of a decision step.
+    pub period: Duration,
+    /// Episode the learners start at (non-zero when resuming): streams are derived from it.
+    pub first_episode: u32,
+}
+
+/// One algorithm's team of learners, driven step by step by [`train`].
+pub trait Learners {
+    /// Called before each episode's first step.
+    fn begin_episode(&mut self, episode: u64);
+    /// Chooses every UAV's action (with exploration) for decision step `t` of the episode
+    /// (`global_step` counts over the run) from the observations `obs`; writes `actions[i]`.
+    fn act(
+        &mut self,
+        global_step: u64,
+        world: &World,
+        obs: &[Vec<f32>],
+        actions: &mut [[f32; ACTION_DIM]],
+    );
+    /// Learns from the step just taken: each UAV's reward and next observation; `last` at the
+    /// horizon.
+    fn learn(&mut self, rewards: &[f32], next_obs: &[Vec<f32>], last: bool);
+    /// Ends the episode and reports its learning statistics.
+    fn end_episode(&mut self) -> LearnStats;
+    /// Writes the checkpoint atomically.
+    fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()>;
+    /// Loads weights and optimiser state from a checkpoint (nothing changes on error).
+    fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()>;
+}
+
+/// A seeded stream of the run.
+pub(crate) fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(splitmix64(seed ^ splitmix64(stream)))
+}
+
+/// The checkpoint metadata of `algo` for `agents` UAVs with the config's networks.
+pub fn checkpoint_meta(algo: Algo, config: &Config, agents: usize) -> CheckpointMeta {
+    let obs_dim = ObservationBuilder::new(&config.task).layout().len();
+    policy::checkpoint::run::run_meta(
+        algo.name(),
+        &config.net,
+        u32::from(task::observation::LAYOUT_VERSION),
+        obs_dim,
+        agents,
+        "",
+    )
+}
+
+fn build(algo: Algo, spec: &RunSpec<'_>) -> Box<dyn Learners> {
+    match algo {
+        Algo::Hmaac => Box::new(hmaac::HmaacLearners::new(spec)),
+        Algo::Maac => Box::new(maac::MaacLearners::new(spec)),
+        Algo::Reinforce => Box::new(reinforce::ReinforceLearners::new(spec)),
+    }
+}
+
+/// Rows of an earlier run's `metrics.csv` (for `--resume`).
+fn read_rows(path: &Path) -> Result<Vec<EpisodeRow>> {
+    let text = fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(METRICS_HEADER) {
+        bail!("{}: not a metrics file of this version", path.display());
+    }
+    lines
+        .enumerate()
+        .map(|(i, l)| {
+            EpisodeRow::parse(l)
+                .filter(|r| r.episode as usize == i)
+                .with_context(|| format!("{}: bad row {}: {l:?}", path.display(), i + 2))
+        })
+        .collect()
+}
+
+/// Trains `request.algo` as described in the module docs. `progress(done, total, line)` is
+/// called after every episode, with a summary line every 10 episodes (and the last).
+pub fn train(
+    config: &Config,
+    request: &TrainRequest,
+    mut progress: impl FnMut(u32, u32, Option<&str>),
+) -> Result<TrainSummary> {
+    let n = request.agents;
+    if !(1..=msg::ids::MAX_VEHICLES).contains(&n) {
+        bail!("--agents must be in 1..={}", msg::ids::MAX_VEHICLES);
+    }
+    if request.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let started = Instant::now();
+    let mut task = config.task;
+    if let Some(h) = request.horizon {
+        task.episode.horizon_steps = h;
+    }
+    let mut link = config.link;
+    link.uplink.loss_probability = request.loss;
+    link.downlink.loss_probability = request.loss;
+    let builder = ObservationBuilder::new(&task);
+    let obs_dim = builder.layout().len();
+    let scaler = ActionScaler::new(&task.action);
+    let seed = request.seed;
+    let meta = checkpoint_meta(request.algo, config, n);
+    let ckpt = request.out.join(CHECKPOINT_FILE);
+    let csv_path = request.out.join("metrics.csv");
+
+    let mut rows = Vec::new();
+    if request.resume {
+        if !ckpt.exists() {
+            bail!(
+                "--resume: {} has no checkpoint ({CHECKPOINT_FILE})",
+                request.out.display()
+            );
+        }
+        rows = read_rows(&csv_path)?;
+        if rows.len() >= request.episodes as usize {
+            bail!(
+                "--resume: {} already holds {} episodes (--episodes {})",
+                request.out.display(),
+                rows.len(),
+                request.episodes
+            );
+        }
+    }
+    let first = rows.len() as u32;
+    let spec = RunSpec {
+        config,
+        agents: n,
+        obs_dim,
+        link,
+        shadow: request.shadow,
+        seed,
+        period: task.episode.decision_period,
+        first_episode: first,
+    };
+    let mut learners = build(request.algo, &spec);
+    if request.resume {
+        learners
+            .load(&ckpt, &meta)
+            .with_context(|| format!("--resume from {}", ckpt.display()))?;
+    }
+    fs::create_dir_all(&request.out)
+        .with_context(|| format!("creating {}", request.out.display()))?;
+    let mut csv = format!("{METRICS_HEADER}\n");
+    for r in &rows {
+        writeln!(csv, "{}", r.csv()).expect("writing to a String");
+    }
+
+    let noise_seed = |ep: u64| splitmix64(seed ^ 0x5eed ^ ep);
+    let mut world = World::new(
+        &config.world,
+        &task,
+        n,
+        EpisodeSeed::new(LayoutSeed::Train(u64::from(first)), noise_seed(0)),
+    )
+    .context("building the training world")?;
+    let mut obs = vec![vec![0.0f32; obs_dim]; n];
+    let mut next = vec![vec![0.0f32; obs_dim]; n];
+    let mut actions = vec![[0.0f32; ACTION_DIM]; n];
+    let mut setpoints = vec![VelocitySetpoint::HOLD; n];
+    let mut rewards = vec![0.0f32; n];
+    let mut global_step = u64::from(first) * u64::from(task.episode.horizon_steps);
+
+    for ep in first..request.episodes {
+        let episode = u64::from(ep);
+        world
+            .reset(EpisodeSeed::new(
+                LayoutSeed::Train(episode),
+                noise_seed(episode),
+            ))
+            .with_context(|| format!("resetting the world for episode {ep}"))?;
+        learners.begin_episode(episode);
+        let mut metrics = EpisodeMetrics::new(n, task.episode.horizon_steps);
+        write_observations(&world, &builder, &mut obs);
+        while !world.is_done() {
+            learners.act(global_step, &world, &obs, &mut actions);
+            for ((sp, a), v) in setpoints.iter_mut().zip(&actions).zip(world.vehicles()) {
+                *sp = scaler.scale(*a, v.heading_rad).setpoint;
+            }
+            let outcome = world.step(&setpoints).context("stepping the world")?;
+            metrics.record_step(&outcome.team, &outcome.uavs);
+            for (r, u) in rewards.iter_mut().zip(&outcome.uavs) {
+                *r = u.reward();
+            }
+            write_observations(&world, &builder, &mut next);
+            learners.learn(&rewards, &next, world.is_done());
+            std::mem::swap(&mut obs, &mut next);
+            global_step += 1;
+        }
+        let stats = learners.end_episode();
+        let row = EpisodeRow {
+            episode: ep,
+            mean_reward: metrics.mean_reward_per_uav(),
+            explored: metrics.cells_explored,
+            victims: metrics.victims_found,
+            collisions: metrics.collisions_uav + metrics.collisions_obstacle,
+            delivery_ratio: stats.delivery_ratio,
+            grads_applied: stats.grads_applied,
+            grads_dropped: stats.grads_dropped,
+            critic_loss: stats.critic_loss,
+        };
+        writeln!(csv, "{}", row.csv()).expect("writing to a String");
+        fs::write(&csv_path, &csv).with_context(|| format!("writing {}", csv_path.display()))?;
+        rows.push(row);
+        let done = ep + 1;
+        if done % CHECKPOINT_EVERY == 0 || done == request.episodes {
+            learners.save(&ckpt, &meta)?;
+        }
+        let line = (done % 10 == 0 || done == request.episodes).then(|| {
+            format!(
+                "episode {done}/{}: mean reward per agent {:.2}, explored {}, victims {}, \
+                 collisions {}, uplink delivery {:.2}, {:.1} s",
+                request.episodes,
+                row.mean_reward,
+                row.explored,
+                row.victims,
+                row.collisions,
+                row.delivery_ratio,
+                started.elapsed().as_secs_f64()
+            )
+        });
+        progress(done, request.episodes, line.as_deref());
+    }
+
+    let title = format!(
+        "{} training, {n} UAVs, loss {}{}, seed {seed}",
+        request.algo.name().to_uppercase(),
+        request.loss,
+        if request.shadow { ", shadow zones" } else { "" }
+    );
+    let series = Series {
+        name: "mean reward per agent".to_owned(),
+        points: rows
+            .iter()
+            .map(|r| (f64::from(r.episode), r.mean_reward))
+            .collect(),
+        band: None,
+    };
+    let png = request.out.join("training.png");
+    line_chart(
+        &png,
+        &Chart {
+            title: &title,
+            x_label: "episode",
+            y_label: "mean reward per agent",
+        },
+        &[series],
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    Ok(TrainSummary {
+        rows,
+        ran: request.episodes - first,
+        elapsed: started.elapsed(),
+    })
+}
+
+/// Every UAV's observation of the world's current state.
+pub(crate) fn write_observations(
+    world: &World,
+    builder: &ObservationBuilder,
+    out: &mut [Vec<f32>],
+) {
+    for (i, o) in out.iter_mut().enumerate() {
+        let input = world.observation_input(i).expect("vehicle index in range");
+        builder
+            .write(&input, o)
+            .expect("buffer sized to the layout");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_metrics_row_round_trips_through_csv() {
+        let row = EpisodeRow {
+            episode: 3,
+            mean_reward: -12.5,
+            explored: 40,
+            victims: 2,
+            collisions: 7,
+            delivery_ratio: 0.7,
+            grads_applied: 5,
+            grads_dropped: 1,
+            critic_loss: 0.25,
+        };
+        assert_eq!(EpisodeRow::parse(&row.csv()), Some(row));
+        assert_eq!(EpisodeRow::parse("1,2,3"), None);
+        assert_eq!(EpisodeRow::parse("x,1,2,3,4,5,6,7,8"), None);
+    }
+}
