@@ -5,6 +5,7 @@ use std::collections::VecDeque;
 use rand::Rng;
 
 use crate::adam::Adam;
+use crate::checkpoint::LoadEntry;
 use crate::config::NetConfig;
 use crate::high_level::{HighLevelPolicy, HighLevelTape};
 use crate::network::{Gradients, Network};
@@ -90,6 +91,15 @@ impl CpLearner {
     /// Its optimiser.
     pub fn adam(&self) -> &Adam {
         &self.adam
+    }
+    /// A checkpoint entry that loads `mu_h` (and, with `optimizer`, its Adam state) from the
+    /// network called `name`.
+    pub fn load_entry<'a>(&'a mut self, name: &'a str, optimizer: bool) -> LoadEntry<'a> {
+        LoadEntry {
+            name,
+            network: &mut self.policy,
+            optimizer: optimizer.then_some(&mut self.adam),
+        }
     }
     /// Coordination width `k`.
     pub fn coord_dim(&self) -> usize {

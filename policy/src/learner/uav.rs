@@ -4,6 +4,7 @@ use rand::Rng;
 
 use crate::actor::{Actor, ActorTape, ActorWrt};
 use crate::adam::Adam;
+use crate::checkpoint::LoadEntry;
 use crate::config::NetConfig;
 use crate::coordination::coord_gradient;
 use crate::critic::{Critic, CriticTape, CriticWrt};
@@ -134,6 +135,41 @@ impl UavLearner {
     pub fn critic_adam(&self) -> &Adam {
         &self.critic_adam
     }
+    /// Checkpoint entries that load into this learner, in [`AgentNet::ALL`] order (actor,
+    /// critic, target actor, target critic) under `names`; with `optimizers`, the actor's and
+    /// the critic's Adam state are restored too (the targets have none).
+    ///
+    /// [`AgentNet::ALL`]: crate::checkpoint::run::AgentNet::ALL
+    pub fn load_entries<'a>(
+        &'a mut self,
+        names: [&'a str; 4],
+        optimizers: bool,
+    ) -> [LoadEntry<'a>; 4] {
+        let [actor, critic, target_actor, target_critic] = names;
+        [
+            LoadEntry {
+                name: actor,
+                network: &mut self.actor,
+                optimizer: optimizers.then_some(&mut self.actor_adam),
+            },
+            LoadEntry {
+                name: critic,
+                network: &mut self.critic,
+                optimizer: optimizers.then_some(&mut self.critic_adam),
+            },
+            LoadEntry {
+                name: target_actor,
+                network: &mut self.target_actor,
+                optimizer: None,
+            },
+            LoadEntry {
+                name: target_critic,
+                network: &mut self.target_critic,
+                optimizer: None,
+            },
+        ]
+    }
+
     /// The local replay `D_i`.
     pub fn replay(&self) -> &ReplayBuffer {
         &self.replay
