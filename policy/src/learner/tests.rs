@@ -276,3 +276,20 @@ fn accumulated_gradients_take_one_step_on_their_sum() {
         assert!((x - y).abs() <= 1e-6, "{x} vs {y}");
     }
 }
+
+#[test]
+fn update_critic_steps_only_the_critic_and_its_target() {
+    let (mut l, mut rng) = filled(11, 32);
+    let (actor, target_actor) = (l.actor().clone(), l.target_actor().clone());
+    let (critic, target_critic) = (l.critic().clone(), l.target_critic().clone());
+    let stats = l.update_critic(&mut rng).expect("a batch is ready");
+    assert!(stats.critic_loss.is_finite());
+    assert_eq!(l.actor(), &actor);
+    assert_eq!(l.target_actor(), &target_actor);
+    assert_ne!(l.critic().params(), critic.params());
+    assert_ne!(l.target_critic().params(), target_critic.params());
+    assert_eq!(
+        (l.critic_adam().step_count(), l.actor_adam().step_count()),
+        (1, 0)
+    );
+}

@@ -237,6 +237,27 @@ impl UavLearner {
         })
     }
 
+    /// The critic half of [`Self::update`] alone: one critic step (eqs. 6-7) on a minibatch
+    /// drawn with `rng` and the soft update of the target critic; the actor and its target are
+    /// untouched (for a UAV that flies a fixed actor and fine-tunes only its critic).
+    /// `actor_q` and `actor_grad_norm` of the result are 0. `None` (and no draw) while the
+    /// buffer holds less than a batch.
+    pub fn update_critic<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<UpdateStats> {
+        if !self.ready() {
+            return None;
+        }
+        self.replay
+            .sample_into(self.batch_size, rng, &mut self.batch);
+        let (critic_loss, critic_grad_norm) = self.critic_step();
+        soft_update(&mut self.target_critic, &self.critic, self.tau);
+        Some(UpdateStats {
+            critic_loss,
+            critic_grad_norm,
+            actor_q: 0.0,
+            actor_grad_norm: 0.0,
+        })
+    }
+
     /// Critic step on `self.batch`; returns (loss before the step, gradient norm).
     fn critic_step(&mut self) -> (f32, f32) {
         let b = &self.batch;
