@@ -1,7 +1,7 @@
 //! Onboard configuration: `config/onboard.toml`.
 
 use std::net::SocketAddr;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use msg::config::{ConfigError, InvalidValue, Validate, check_range};
 use msg::signing::{RawSigningConfig, SigningConfig};
@@ -29,6 +29,88 @@ pub struct RawConfig {
     pub safety: RawSafetyConfig,
     /// `[flight]`: take-off height, decision period without a simulator, shutdown behaviour.
     pub flight: RawFlight,
+    /// `[policy]`: the run checkpoint the actor pilot flies.
+    pub policy: RawPolicy,
+    /// `[learning]`: online fine-tuning of the local critic (and optionally the actor).
+    pub learning: RawLearning,
+    /// `[task]`: the shared task spec (observation layout, action scaling, reward weights).
+    pub task: task::RawTaskConfig,
+    /// `[net]`: network sizes and learning settings; must be what the checkpoint was trained
+    /// with (`lab train` uses the defaults, which the embedded config keeps).
+    pub net: policy::RawNetConfig,
+}
+
+/// `[policy]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawPolicy {
+    /// Run checkpoint directory (holding `checkpoint.json`) or manifest file; empty = none
+    /// (default empty). `--checkpoint DIR` overrides it.
+    pub checkpoint: String,
+}
+
+/// `[learning]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawLearning {
+    /// Fine-tune the local critic online (eqs. 6-7) when the checkpoint holds it (default true).
+    pub critic: bool,
+    /// Also fine-tune the actor (eq. 2) and fly with OU exploration noise (default false).
+    pub actor: bool,
+    /// Steps queued for the learner thread, 1..=1024 (default 16); when it falls behind,
+    /// further steps are dropped and counted.
+    pub queue_steps: usize,
+    /// With `actor = true`: actor updates between snapshots handed to the pilot, 1..=100000
+    /// (default 10).
+    pub actor_sync_updates: u32,
+    /// Seed of the replay sampling and exploration noise (mixed with the vehicle index;
+    /// default 1).
+    pub seed: u64,
+}
+
+impl Default for RawLearning {
+    fn default() -> Self {
+        Self {
+            critic: true,
+            actor: false,
+            queue_steps: 16,
+            actor_sync_updates: 10,
+            seed: 1,
+        }
+    }
+}
+
+/// Validated `[learning]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Learning {
+    /// Fine-tune the critic.
+    pub critic: bool,
+    /// Fine-tune the actor (with exploration noise).
+    pub actor: bool,
+    /// Bounded queue to the learner thread.
+    pub queue_steps: usize,
+    /// Actor updates between snapshots.
+    pub actor_sync_updates: u32,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Validate for RawLearning {
+    type Valid = Learning;
+
+    fn validate(self) -> Result<Learning, InvalidValue> {
+        Ok(Learning {
+            critic: self.critic,
+            actor: self.actor,
+            queue_steps: check_range("queue_steps", self.queue_steps, 1..=1024)?,
+            actor_sync_updates: check_range(
+                "actor_sync_updates",
+                self.actor_sync_updates,
+                1..=100_000,
+            )?,
+            seed: self.seed,
+        })
+    }
 }
 
 /// `[flight]`.
@@ -133,6 +215,14 @@ pub struct Config {
     pub safety: SafetyLimits,
     /// Flight settings.
     pub flight: Flight,
+    /// The run checkpoint of `[policy] checkpoint`, if set.
+    pub checkpoint: Option<PathBuf>,
+    /// Online learning.
+    pub learning: Learning,
+    /// The task spec.
+    pub task: task::TaskConfig,
+    /// The networks.
+    pub net: policy::NetConfig,
 }
 
 impl Validate for RawConfig {
@@ -156,6 +246,13 @@ impl Validate for RawConfig {
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
             safety: self.safety.validate().map_err(|e| e.within("safety"))?,
             flight: self.flight.validate().map_err(|e| e.within("flight"))?,
+            checkpoint: match self.policy.checkpoint.trim() {
+                "" => None,
+                dir => Some(PathBuf::from(dir)),
+            },
+            learning: self.learning.validate().map_err(|e| e.within("learning"))?,
+            task: self.task.validate().map_err(|e| e.within("task"))?,
+            net: self.net.validate().map_err(|e| e.within("net"))?,
         })
     }
 }
@@ -193,6 +290,38 @@ mod tests {
     }
 
     #[test]
+    fn the_embedded_net_is_what_lab_trains_with_and_learning_defaults_to_the_critic() {
+        let config = Config::embedded().unwrap();
+        // lab::train::net_config() is NetConfig::default(); tests/config_files.rs checks it too
+        assert_eq!(config.net, policy::NetConfig::default());
+        assert_eq!(config.task, task::TaskConfig::default());
+        assert_eq!(config.checkpoint, None);
+        assert!(config.learning.critic && !config.learning.actor);
+    }
+
+    #[test]
+    fn policy_and_learning_keys_are_read() {
+        let text = "[policy]\ncheckpoint = \"runs/hmaac6\"\n[learning]\ncritic = false\nactor = true\n\
+                    queue_steps = 4\nactor_sync_updates = 3\nseed = 9\n[net]\nactor_hidden = [32, 32]\n";
+        let config = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap();
+        assert_eq!(config.checkpoint.as_deref(), Some(Path::new("runs/hmaac6")));
+        assert_eq!(
+            config.learning,
+            Learning {
+                critic: false,
+                actor: true,
+                queue_steps: 4,
+                actor_sync_updates: 3,
+                seed: 9
+            }
+        );
+        assert_eq!(config.net.actor_hidden, vec![32, 32]);
+        let err = msg::config::load_str::<RawConfig>("[policy]\nweights = \"x\"", "onboard.toml")
+            .unwrap_err();
+        assert!(err.to_string().contains("weights"), "{err}");
+    }
+
+    #[test]
     fn autopilot_defaults_to_px4_sitl_ports() {
         let config = Config::embedded().unwrap();
         let v = msg::ids::VehicleId::new(12).unwrap();
@@ -210,6 +339,13 @@ mod tests {
             ("[cp]\naddress = \"cp\"", "cp.address"),
             ("[safety]\nmargin_m = -1.0", "safety.margin_m"),
             ("[flight]\non_shutdown = \"crash\"", "flight.on_shutdown"),
+            ("[learning]\nqueue_steps = 0", "learning.queue_steps"),
+            (
+                "[learning]\nactor_sync_updates = 0",
+                "learning.actor_sync_updates",
+            ),
+            ("[net]\nactor_hidden = []", "net.actor_hidden"),
+            ("[task.area]\nrows = 0", "task.area.rows"),
         ] {
             let err = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");

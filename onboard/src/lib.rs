@@ -23,8 +23,10 @@
 
 pub mod autopilot_link;
 pub mod autopilot_url;
+pub mod checkpoint;
 pub mod config;
 pub mod cp_link;
+pub mod learning;
 pub mod pilot;
 pub mod runtime;
 pub mod safety;

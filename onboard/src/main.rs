@@ -1,6 +1,6 @@
 //! `onboard`: the HMAAC companion-computer runtime of one UAV.
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -23,11 +23,16 @@ struct Cli {
     /// Validate the config, print it and exit.
     #[arg(long)]
     check_config: bool,
-    /// Who flies: `hold` takes off, enters OFFBOARD and holds position (a bring-up check of the
-    /// autopilot link and the failsafes). The HMAAC actor pilot needs a trained checkpoint, which
-    /// the training issue provides.
+    /// Who flies: `actor` flies this vehicle's HMAAC actor `agents.{I}.actor` from the run
+    /// checkpoint (and fine-tunes its critic online, see `[learning]`); `hold` takes off,
+    /// enters OFFBOARD and holds position (a bring-up check of the autopilot link and the
+    /// failsafes).
     #[arg(long, value_enum)]
     pilot: Option<PilotKind>,
+    /// Run checkpoint written by `lab train` (a directory holding `checkpoint.json`, or the
+    /// manifest itself); overrides `[policy] checkpoint` of the config.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
     /// Record the autopilot link to this `.tlog` (readable by pymavlink's mavlogdump.py).
     #[arg(long)]
     tlog: Option<PathBuf>,
@@ -35,6 +40,8 @@ struct Cli {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum PilotKind {
+    /// The HMAAC actor of the checkpoint.
+    Actor,
     /// Hold position once in OFFBOARD.
     Hold,
 }
@@ -61,6 +68,7 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .init();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
@@ -83,6 +91,7 @@ fn run(cli: Cli) -> Result<()> {
     {
         tracing::info!(?key, "CP link is signed");
     }
+    let checkpoint = cli.checkpoint.clone().or_else(|| config.checkpoint.clone());
     if cli.check_config {
         let _ = writeln!(
             std::io::stdout().lock(),
@@ -92,13 +101,40 @@ fn run(cli: Cli) -> Result<()> {
         );
         // a closed pipe (`| head`) is not an error
         let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
+        if let Some(dir) = &checkpoint {
+            let loaded = load_policy(dir, vehicle, &config)?;
+            let _ = writeln!(
+                std::io::stdout().lock(),
+                "checkpoint {}: {} UAVs, vehicle {vehicle}'s actor loads; critic: {:?}",
+                loaded.manifest_path.display(),
+                loaded.agents,
+                loaded.critic
+            );
+        }
         return Ok(());
     }
-    let Some(PilotKind::Hold) = cli.pilot else {
+    let Some(kind) = cli.pilot else {
         bail!(
-            "no pilot: the HMAAC actor pilot needs a trained checkpoint (not available yet); \
-             use `--pilot hold` for a bring-up flight or `--check-config`"
+            "no pilot: use `--pilot actor --checkpoint DIR` to fly a trained HMAAC actor, \
+             `--pilot hold` for a bring-up flight, or `--check-config`"
         );
+    };
+    let key = config
+        .signing
+        .load_key()
+        .context("loading the CP-link signing key")?;
+    let (pilot, learner): (Box<dyn onboard::runtime::Pilot>, _) = match kind {
+        PilotKind::Hold => (Box::new(HoldPilot), None),
+        PilotKind::Actor => {
+            let Some(dir) = &checkpoint else {
+                bail!(
+                    "--pilot actor needs a run checkpoint: `--checkpoint DIR` or \
+                     `[policy] checkpoint` in the config"
+                );
+            };
+            let (pilot, learner) = actor_pilot(dir, vehicle, &config)?;
+            (Box::new(pilot), learner)
+        }
     };
     let tlog = cli
         .tlog
@@ -117,6 +153,7 @@ fn run(cli: Cli) -> Result<()> {
         decision_period: config.flight.decision_period,
         on_shutdown: config.flight.on_shutdown,
     };
+    let with_cp = kind == PilotKind::Actor;
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -125,17 +162,144 @@ fn run(cli: Cli) -> Result<()> {
         let link = onboard::autopilot_link::AutopilotLink::connect(&url, vehicle.system_id(), tlog)
             .await?;
         tracing::info!(vehicle = vehicle.index(), autopilot = %url, "connected");
-        onboard::runtime::run(link, None, params, Box::new(HoldPilot), shutdown_signal())
+        let cp = if with_cp {
+            let cp = onboard::cp_link::CpLink::connect(
+                config.cp_address,
+                vehicle,
+                key,
+                config.signing.link_id,
+            )
+            .await
+            .with_context(|| format!("opening the CP link to {}", config.cp_address))?;
+            tracing::info!(vehicle = vehicle.index(), cp = %config.cp_address, "CP link open");
+            Some(cp)
+        } else {
+            None
+        };
+        onboard::runtime::run(link, cp, params, pilot, shutdown_signal())
             .await
             .map_err(anyhow::Error::from)
     })?;
     tracing::info!(
+        vehicle = vehicle.index(),
         decisions = summary.decisions,
         setpoints = summary.setpoints,
+        interventions = summary.interventions,
         reached_offboard = summary.reached_offboard,
+        observations_sent = summary.observations_sent,
+        coordination_received = summary.coordination_received,
+        gradients_sent = summary.gradients_sent,
         "onboard stopped"
     );
+    if let Some(learner) = learner {
+        let r: onboard::learning::LearnerReport = learner.join();
+        tracing::info!(
+            vehicle = vehicle.index(),
+            transitions = r.transitions,
+            critic_updates = r.updates,
+            steps_dropped = r.steps_dropped,
+            gradients = r.gradients,
+            gradients_superseded = r.gradients_superseded,
+            gradients_dropped = r.gradients_dropped,
+            actor_snapshots = r.actor_snapshots,
+            "learner stopped"
+        );
+    }
     Ok(())
+}
+
+/// This vehicle's networks from the checkpoint, with the config's sizes.
+fn load_policy(
+    dir: &std::path::Path,
+    vehicle: msg::ids::VehicleId,
+    config: &onboard::config::Config,
+) -> Result<onboard::checkpoint::VehiclePolicy> {
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
+        config.learning.seed ^ vehicle.index() as u64,
+    );
+    let learn = config.learning.critic || config.learning.actor;
+    onboard::checkpoint::load(dir, vehicle, &config.net, &config.task, learn, &mut rng)
+        .with_context(|| {
+            format!(
+                "loading vehicle {}'s networks from the checkpoint {}",
+                vehicle.index(),
+                dir.display()
+            )
+        })
+}
+
+/// The actor pilot of the checkpoint, with the learner thread when the critic loaded.
+fn actor_pilot(
+    dir: &std::path::Path,
+    vehicle: msg::ids::VehicleId,
+    config: &onboard::config::Config,
+) -> Result<(
+    onboard::pilot::ActorPilot,
+    Option<onboard::learning::LearnerThread>,
+)> {
+    let k = config.net.coord_dim;
+    if k > msg::onboard_to_ground::MAX_COORDINATION_DIM {
+        bail!(
+            "[net] coord_dim = {k}, but the CP link carries at most {} coordination values",
+            msg::onboard_to_ground::MAX_COORDINATION_DIM
+        );
+    }
+    let loaded = load_policy(dir, vehicle, config)?;
+    tracing::info!(
+        vehicle = vehicle.index(),
+        checkpoint = %loaded.manifest_path.display(),
+        agents = loaded.agents,
+        critic = ?loaded.critic,
+        "loaded the actor agents.{}.actor",
+        vehicle.index()
+    );
+    let pilot = onboard::pilot::ActorPilot::new(
+        loaded.learner.actor().freeze(),
+        k,
+        &config.task,
+        vehicle,
+        config.cp_system_id,
+    )
+    .context("building the actor pilot")?;
+    let learn = config.learning.critic || config.learning.actor;
+    if !learn {
+        tracing::info!(
+            vehicle = vehicle.index(),
+            "[learning] is off: flying the frozen actor"
+        );
+        return Ok((pilot, None));
+    }
+    if loaded.critic == onboard::checkpoint::CriticState::Absent {
+        tracing::warn!(
+            vehicle = vehicle.index(),
+            "the checkpoint holds no critic for this vehicle: flying the frozen actor without learning"
+        );
+        return Ok((pilot, None));
+    }
+    let params = onboard::learning::LearningParams {
+        vehicle,
+        actor: config.learning.actor,
+        queue_steps: config.learning.queue_steps,
+        actor_sync_updates: config.learning.actor_sync_updates,
+        seed: config.learning.seed,
+    };
+    let (link, thread) =
+        onboard::learning::spawn(loaded.learner, params).context("starting the learner thread")?;
+    tracing::info!(
+        vehicle = vehicle.index(),
+        actor = config.learning.actor,
+        "learning online: critic (eqs. 6-7){}, dQ/da_c uploaded to the CP",
+        if config.learning.actor {
+            " and actor (eq. 2)"
+        } else {
+            ""
+        }
+    );
+    let explore = config
+        .learning
+        .actor
+        .then_some((config.net.ou, config.learning.seed));
+    Ok((pilot.with_learning(link, explore), Some(thread)))
 }
 
 /// Completes on Ctrl-C or SIGTERM.

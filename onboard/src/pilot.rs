@@ -6,15 +6,31 @@
 //! 3. runs the actor on `o_i` and the last coordination action held (zeros before the first);
 //! 4. scales the action with `task::ActionScaler` (world or body frame, per the task config)
 //!    into a velocity request, and returns the observation for upload to the CP.
+//!
+//! With learning attached ([`ActorPilot::with_learning`]) it also completes the previous
+//! step's transition `<o, a, a_c, r, o', a_c'>` and hands it, with a request for `dQ/da_c` at
+//! the current step, to the learner thread ([`crate::learning`]); `r` is the simulator's
+//! HMAAC_STEP_RESULT reward when one arrived, else the task's reward computed from this UAV's
+//! own explored map (cells new to *its own* map; no victims or collisions known locally).
+//! Without a step result the own map is marked at the cell under the vehicle's position. With
+//! actor learning on, OU exploration noise is added to the action and the actor snapshots the
+//! learner sends are swapped in between steps. Computed gradients go out through
+//! [`Pilot::poll_uploads`].
 
+use msg::HmaacMessage;
 use msg::ids::{Target, VehicleId};
-use msg::onboard_to_ground::Observation;
-use policy::FrozenActor;
+use msg::onboard_to_ground::{CoordinationGradient, Observation};
+use policy::{FrozenActor, OuConfig, OuNoise};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use task::observation::ObservationHeader;
+use task::reward::{RewardCounts, RewardWeights, reward};
 use task::{
-    ActionScaler, Cell, EgoReading, ExploredMap, ObservationBuilder, ObservationInput, TaskConfig,
+    ActionScaler, Cell, EgoReading, ExploredMap, GridSpec, ObservationBuilder, ObservationInput,
+    TaskConfig,
 };
 
+use crate::learning::{GradientRequest, LearnerLink, OwnedTransition, StepJob};
 use crate::runtime::{Decision, DecisionInput, Pilot};
 
 /// Why the pilot cannot fly with this actor.
@@ -53,6 +69,19 @@ pub struct ActorPilot {
     vehicle: VehicleId,
     cp: Target,
     episode: u32,
+    area: GridSpec,
+    weights: RewardWeights,
+    learning: Option<Learning>,
+}
+
+/// The learning side of the pilot.
+#[derive(Debug)]
+struct Learning {
+    link: LearnerLink,
+    /// `(o, a, a_c)` of the previous step, waiting for `r`, `o'` and `a_c'`.
+    prev: Option<(Vec<f32>, Vec<f32>, Vec<f32>)>,
+    /// OU exploration noise and its RNG (actor learning only).
+    noise: Option<(OuNoise, ChaCha8Rng)>,
 }
 
 impl ActorPilot {
@@ -91,7 +120,32 @@ impl ActorPilot {
             vehicle,
             cp: Target::cp(cp_system_id),
             episode: 0,
+            area: task.area,
+            weights: task.reward,
+            learning: None,
         })
+    }
+
+    /// Attaches the learner thread: transitions and gradient requests go to `link`; with
+    /// `explore` (actor learning), actions get OU noise of that config, seeded by `seed`.
+    pub fn with_learning(mut self, link: LearnerLink, explore: Option<(OuConfig, u64)>) -> Self {
+        let noise = explore.map(|(config, seed)| {
+            (
+                OuNoise::new(3, config),
+                ChaCha8Rng::seed_from_u64(seed ^ self.vehicle.index() as u64),
+            )
+        });
+        self.learning = Some(Learning {
+            link,
+            prev: None,
+            noise,
+        });
+        self
+    }
+
+    /// The learner link, if learning is attached.
+    pub fn learner(&self) -> Option<&LearnerLink> {
+        self.learning.as_ref().map(|l| &l.link)
     }
 
     /// This UAV's own explored map.
@@ -102,17 +156,33 @@ impl ActorPilot {
 
 impl Pilot for ActorPilot {
     fn decide(&mut self, input: &DecisionInput<'_>) -> Decision {
-        if let Some(result) = input.last_result {
-            if result.episode != self.episode {
-                self.episode = result.episode;
-                self.own_map.clear();
-            }
-            let cell = Cell {
-                row: i32::from(result.cell.0),
-                col: i32::from(result.cell.1),
-            };
-            self.own_map.mark_footprint(cell, self.footprint);
+        if let Some(actor) = self.learning.as_ref().and_then(|l| l.link.take_actor()) {
+            self.actor = actor;
         }
+        let new_cells = match input.last_result {
+            Some(result) => {
+                if result.episode != self.episode {
+                    self.episode = result.episode;
+                    self.own_map.clear();
+                    if let Some(l) = &mut self.learning {
+                        // the world was reset: the open transition does not continue
+                        l.prev = None;
+                        if let Some((noise, _)) = &mut l.noise {
+                            noise.reset();
+                        }
+                    }
+                }
+                let cell = Cell {
+                    row: i32::from(result.cell.0),
+                    col: i32::from(result.cell.1),
+                };
+                self.own_map.mark_footprint(cell, self.footprint)
+            }
+            None => self
+                .area
+                .cell_at([input.position_ned_m[0], input.position_ned_m[1]])
+                .map_or(0, |cell| self.own_map.mark_footprint(cell, self.footprint)),
+        };
         if let Some(grid) = input.ego_grid
             && let Ok(reading) = EgoReading::from_wire(grid)
         {
@@ -135,18 +205,72 @@ impl Pilot for ActorPilot {
                 vehicle: self.vehicle,
             },
         );
-        let coord = input.coordination.unwrap_or(&self.zeros);
-        let coord = if coord.len() == self.zeros.len() {
-            coord
-        } else {
-            &self.zeros
-        };
+        let held = input.coordination.filter(|c| c.len() == self.zeros.len());
+        let coord = held.unwrap_or(&self.zeros);
         let raw = self.actor.act(&self.obs, coord);
-        let action = [raw[0], raw[1], raw[2]];
+        let mut action = [raw[0], raw[1], raw[2]];
+        if let Some(l) = &mut self.learning {
+            if let Some((noise, rng)) = &mut l.noise {
+                for (a, n) in action.iter_mut().zip(noise.sample(rng)) {
+                    *a = (*a + n).clamp(-1.0, 1.0);
+                }
+            }
+            let r = match input.last_result {
+                Some(result) => result.reward,
+                None => reward(
+                    &self.weights,
+                    &RewardCounts {
+                        cells_new: new_cells,
+                        victims_new: 0,
+                        collisions: 0,
+                    },
+                )
+                .total(),
+            };
+            let transition = l
+                .prev
+                .take()
+                .map(|(obs, action, prev_coord)| OwnedTransition {
+                    obs,
+                    action,
+                    coord: prev_coord,
+                    reward: r,
+                    next_obs: self.obs.clone(),
+                    next_coord: coord.to_vec(),
+                });
+            let gradient = held
+                .zip(input.coordination_key)
+                .map(|(c, (episode, step))| GradientRequest {
+                    episode,
+                    step,
+                    obs: self.obs.clone(),
+                    coord: c.to_vec(),
+                });
+            l.prev = Some((self.obs.clone(), action.to_vec(), coord.to_vec()));
+            if transition.is_some() || gradient.is_some() {
+                l.link.offer(StepJob {
+                    transition,
+                    gradient,
+                });
+            }
+        }
         let scaled = self.scaler.scale(action, input.yaw_rad).setpoint;
         Decision {
             request: [scaled.v_north_m_s, scaled.v_east_m_s, scaled.yaw_rate_rad_s],
             upload: Some(upload),
+        }
+    }
+
+    fn poll_uploads(&mut self, out: &mut Vec<HmaacMessage>) {
+        let Some(l) = &self.learning else { return };
+        while let Some(g) = l.link.take_gradient() {
+            out.push(HmaacMessage::CoordinationGradient(CoordinationGradient {
+                target: self.cp,
+                step: g.step,
+                episode: g.episode,
+                vehicle: self.vehicle,
+                gradient: g.gradient,
+            }));
         }
     }
 }
@@ -175,6 +299,7 @@ mod tests {
             ego_grid: None,
             last_result: None,
             coordination,
+            coordination_key: coordination.map(|_| (0, 3)),
         }
     }
 
@@ -211,5 +336,63 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(err, PilotError::Shape { .. }), "{err}");
+    }
+
+    #[test]
+    fn with_learning_it_feeds_transitions_and_uploads_gradients_for_the_held_step() {
+        let task = task();
+        let obs_len = ObservationBuilder::new(&task).layout().len();
+        let raw: policy::RawNetConfig = toml::from_str(
+            "actor_hidden = [16]\ncritic_state_hidden = [8]\ncritic_action_hidden = [8]\n\
+             critic_hidden = [16]\nbatch_size = 2\nreplay_capacity = 32\n",
+        )
+        .unwrap();
+        let net = raw.validate().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let learner = policy::UavLearner::new(&net, obs_len, 3, &mut rng);
+        let frozen = learner.actor().freeze();
+        let v = VehicleId::new(1).unwrap();
+        let params = crate::learning::LearningParams {
+            vehicle: v,
+            actor: false,
+            queue_steps: 64,
+            actor_sync_updates: 1,
+            seed: 2,
+        };
+        let (link, thread) = crate::learning::spawn(learner, params).unwrap();
+        let mut pilot = ActorPilot::new(frozen, 8, &task, v, 240)
+            .unwrap()
+            .with_learning(link, None);
+        let a_c = [0.25f32; 8];
+        let mut uploads = Vec::new();
+        for step in 0..6u32 {
+            let mut i = input(Some(&a_c));
+            i.step = step;
+            // flies east one cell per step: each step explores a cell new to its own map
+            i.position_ned_m[1] = 2.5 + 5.0 * f64::from(step);
+            pilot.decide(&i);
+        }
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+        while uploads.is_empty() && std::time::Instant::now() < deadline {
+            pilot.poll_uploads(&mut uploads);
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let Some(HmaacMessage::CoordinationGradient(g)) = uploads.first() else {
+            panic!("a gradient upload: {uploads:?}")
+        };
+        assert_eq!(
+            (g.vehicle, g.episode, g.step, g.gradient.len()),
+            (v, 0, 3, 8)
+        );
+        assert_eq!(
+            pilot.own_map().count(),
+            6,
+            "marked from the position without a simulator"
+        );
+        drop(pilot);
+        let report = thread.join();
+        assert_eq!(report.steps_queued, 6);
+        assert_eq!(report.transitions, 5, "the first step has no predecessor");
+        assert!(report.updates > 0, "{report:?}");
     }
 }

@@ -53,6 +53,8 @@ pub struct DecisionInput<'a> {
     pub last_result: Option<&'a StepResult>,
     /// The last coordination action received from the CP (None before the first, or without a CP).
     pub coordination: Option<&'a [f32]>,
+    /// The CP step `(episode, step)` that produced [`Self::coordination`].
+    pub coordination_key: Option<(u32, u32)>,
 }
 
 /// What the pilot decided for one step.
@@ -69,6 +71,11 @@ pub struct Decision {
 pub trait Pilot: Send {
     /// The decision for this step.
     fn decide(&mut self, input: &DecisionInput<'_>) -> Decision;
+
+    /// Messages for the CP that became ready since the last call (coordination gradients
+    /// computed off the decision loop); polled after every decision and every setpoint tick.
+    /// Must not block.
+    fn poll_uploads(&mut self, _out: &mut Vec<HmaacMessage>) {}
 }
 
 /// What to do when asked to stop.
@@ -112,6 +119,8 @@ pub struct RunSummary {
     pub observations_sent: u64,
     /// Coordination actions accepted from the CP.
     pub coordination_received: u64,
+    /// Coordination gradients uploaded to the CP.
+    pub gradients_sent: u64,
 }
 
 /// Why the runtime stopped with an error.
@@ -235,6 +244,29 @@ fn heartbeat() -> MavMessage {
     })
 }
 
+/// Decisions between two info-level "flying" log lines (every decision is logged at debug).
+const LOG_EVERY_DECISIONS: u32 = 10;
+
+/// Sends what the pilot has ready for the CP (dropped without a CP link).
+async fn send_uploads(
+    pilot: &mut dyn Pilot,
+    cp: Option<&mut CpLink>,
+    buf: &mut Vec<HmaacMessage>,
+    summary: &mut RunSummary,
+) -> Result<(), RuntimeError> {
+    buf.clear();
+    pilot.poll_uploads(buf);
+    if let Some(cp) = cp {
+        for m in buf.drain(..) {
+            cp.send(&m).await?;
+            if matches!(m, HmaacMessage::CoordinationGradient(_)) {
+                summary.gradients_sent += 1;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Runs until `shutdown` completes (or the start-up fails).
 pub async fn run(
     mut link: AutopilotLink,
@@ -256,7 +288,9 @@ pub async fn run(
     let mut current = Command::Hold;
     let mut last_decision = None::<Instant>;
     let mut last_decision_boot_ms = 0u32;
+    let mut uploads = Vec::new();
     tokio::pin!(shutdown);
+    tracing::info!(vehicle = vehicle.index(), cp = cp.is_some(), "runtime up");
 
     // Speak first: PX4 latches the first sender on a link.
     link.send(&heartbeat()).await?;
@@ -297,11 +331,31 @@ pub async fn run(
                         ego_grid: view.ego_grid.as_ref(),
                         last_result: view.step_results.last(),
                         coordination: cp.as_ref().and_then(|c| c.coordination()).map(|a| a.action.as_slice()),
+                        coordination_key: cp.as_ref().and_then(|c| c.coordination()).map(|a| (a.episode, a.step)),
                     };
+                    let _step = tracing::debug_span!("step", vehicle = vehicle.index(), step = input.step).entered();
                     let decision = pilot.decide(&input);
+                    tracing::debug!(
+                        step = input.step,
+                        cp_step = ?input.coordination_key,
+                        reward = input.last_result.map(|r| r.reward),
+                        "decision"
+                    );
+                    if (input.step + 1) % LOG_EVERY_DECISIONS == 0 {
+                        tracing::info!(
+                            vehicle = vehicle.index(),
+                            step = input.step,
+                            cp_step = ?input.coordination_key,
+                            coordination_received = cp.as_ref().map_or(0, |c| c.stats().coordination_received),
+                            gradients_sent = summary.gradients_sent,
+                            "flying"
+                        );
+                    }
+                    drop(_step);
                     if let (Some(cp), Some(obs)) = (cp.as_mut(), decision.upload) {
                         cp.send(&HmaacMessage::Observation(obs)).await?;
                     }
+                    send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
                     let (cmd, why) = params.safety.apply([p[0], p[1]], decision.request);
                     if why != Default::default() {
                         summary.interventions += 1;
@@ -314,6 +368,7 @@ pub async fn run(
                 }
             }
             _ = ticker.tick() => {
+                send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
                 let now = Instant::now();
                 if last_heartbeat_sent.is_none_or(|t| now - t >= HEARTBEAT_PERIOD) {
                     link.send(&heartbeat()).await?;
