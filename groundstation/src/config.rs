@@ -37,6 +37,46 @@ pub struct RawConfig {
     pub cache_window_steps: usize,
     /// Seed of the policy's initial weights (default 1).
     pub seed: u64,
+    /// `[checkpoint]`: periodic checkpoints of the CP learner, resumed from at start.
+    pub checkpoint: RawCheckpoint,
+    /// `[stats]`: per-UAV statistics.
+    pub stats: RawStats,
+}
+
+/// `[checkpoint]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawCheckpoint {
+    /// Directory of the CP's checkpoints (`checkpoint.json` + weights); empty = none (default).
+    pub dir: String,
+    /// Decision steps between checkpoints, 1..=1000000 (default 100).
+    pub interval_steps: u64,
+}
+
+impl Default for RawCheckpoint {
+    fn default() -> Self {
+        Self {
+            dir: String::new(),
+            interval_steps: 100,
+        }
+    }
+}
+
+/// `[stats]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawStats {
+    /// Decision steps between logs of the per-UAV statistics, 0..=1000000 (0: only at
+    /// shutdown; default 100).
+    pub log_interval_steps: u64,
+}
+
+impl Default for RawStats {
+    fn default() -> Self {
+        Self {
+            log_interval_steps: 100,
+        }
+    }
 }
 
 /// `[network]`.
@@ -60,6 +100,8 @@ impl Default for RawConfig {
             net: policy::RawNetConfig::default(),
             cache_window_steps: 8,
             seed: 1,
+            checkpoint: RawCheckpoint::default(),
+            stats: RawStats::default(),
         }
     }
 }
@@ -95,6 +137,12 @@ pub struct Config {
     pub cache_window_steps: usize,
     /// Seed of the initial weights.
     pub seed: u64,
+    /// Directory of the periodic checkpoints, if any.
+    pub checkpoint_dir: Option<std::path::PathBuf>,
+    /// Decision steps between checkpoints.
+    pub checkpoint_interval_steps: u64,
+    /// Decision steps between statistics logs (0: only at shutdown).
+    pub stats_log_interval_steps: u64,
 }
 
 impl Validate for RawConfig {
@@ -136,6 +184,20 @@ impl Validate for RawConfig {
                 1..=1000,
             )?,
             seed: self.seed,
+            checkpoint_dir: match self.checkpoint.dir.trim() {
+                "" => None,
+                dir => Some(dir.into()),
+            },
+            checkpoint_interval_steps: check_range(
+                "checkpoint.interval_steps",
+                self.checkpoint.interval_steps,
+                1..=1_000_000,
+            )?,
+            stats_log_interval_steps: check_range(
+                "stats.log_interval_steps",
+                self.stats.log_interval_steps,
+                0..=1_000_000,
+            )?,
         })
     }
 }
@@ -166,6 +228,19 @@ mod tests {
         assert_eq!(embedded, defaults);
         assert_eq!(embedded.system_id, 240);
         assert_eq!(embedded.signing.key_file, None);
+        assert_eq!(embedded.checkpoint_dir, None);
+        assert_eq!(embedded.checkpoint_interval_steps, 100);
+    }
+
+    #[test]
+    fn checkpoint_and_stats_keys_are_read() {
+        let text = "[checkpoint]\ndir = \"cp-ckpt\"\ninterval_steps = 5\n[stats]\nlog_interval_steps = 0\n";
+        let c = msg::config::load_str::<RawConfig>(text, "gs.toml").unwrap();
+        assert_eq!(c.checkpoint_dir.as_deref(), Some(Path::new("cp-ckpt")));
+        assert_eq!(
+            (c.checkpoint_interval_steps, c.stats_log_interval_steps),
+            (5, 0)
+        );
     }
 
     #[test]
@@ -175,6 +250,15 @@ mod tests {
             ("system_id = 100", "system_id"),
             ("coordination_dim = 17", "coordination_dim"),
             ("[network]\nbind = \"nowhere\"", "network.bind"),
+            (
+                "[checkpoint]\ninterval_steps = 0",
+                "checkpoint.interval_steps",
+            ),
+            ("[checkpoint]\nevery = 3", "every"),
+            (
+                "[stats]\nlog_interval_steps = 2000000",
+                "stats.log_interval_steps",
+            ),
         ] {
             let err = msg::config::load_str::<RawConfig>(text, "gs.toml").unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");

@@ -32,6 +32,44 @@ pub struct UavEntry {
     /// Its latest low-level actions with the (episode, step) each was taken at, newest last,
     /// at most [`ACTION_HISTORY`] (MAAC only).
     pub actions: Vec<((u32, u32), Vec<f32>)>,
+    /// How late its observations arrive after the first one of the same step (the step's
+    /// start), ms.
+    pub observation_lag_ms: Latency,
+    /// Coordination action sent -> its gradient received, ms (downlink + the UAV's learner +
+    /// uplink).
+    pub gradient_rtt_ms: Latency,
+    /// When the latest coordination actions were sent to it, newest last, at most
+    /// [`SENT_HISTORY`].
+    pub sent_at: Vec<((u32, u32), Duration)>,
+}
+
+/// Coordination actions whose send time is kept per UAV for the gradient round trip.
+pub const SENT_HISTORY: usize = 16;
+
+/// Running mean and maximum of a latency, ms.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Latency {
+    /// Samples.
+    pub count: u64,
+    /// Sum of the samples, ms.
+    pub sum_ms: f64,
+    /// Largest sample, ms.
+    pub max_ms: f64,
+}
+
+impl Latency {
+    /// Adds a sample.
+    pub fn record(&mut self, d: Duration) {
+        let ms = d.as_secs_f64() * 1e3;
+        self.count += 1;
+        self.sum_ms += ms;
+        self.max_ms = self.max_ms.max(ms);
+    }
+
+    /// The mean, ms (`None` without samples).
+    pub fn mean_ms(&self) -> Option<f64> {
+        (self.count > 0).then(|| self.sum_ms / self.count as f64)
+    }
 }
 
 /// Low-level actions kept per UAV for the MAAC relay (uploads may overtake the step they serve).
@@ -47,6 +85,22 @@ impl UavEntry {
             self.actions.remove(0);
         }
         self.actions.push((key, action));
+    }
+
+    /// Records that its coordination action of `key` left at `now`.
+    pub fn record_sent(&mut self, key: (u32, u32), now: Duration) {
+        if self.sent_at.len() == SENT_HISTORY {
+            self.sent_at.remove(0);
+        }
+        self.sent_at.push((key, now));
+    }
+
+    /// Records the arrival at `now` of its gradient for `key` (the round trip, when the action
+    /// of `key` is still remembered).
+    pub fn record_gradient(&mut self, key: (u32, u32), now: Duration) {
+        if let Some((_, sent)) = self.sent_at.iter().find(|(k, _)| *k == key) {
+            self.gradient_rtt_ms.record(now.saturating_sub(*sent));
+        }
     }
 
     /// Its action at `key`, if it arrived.
@@ -123,6 +177,9 @@ impl Fleet {
                     last_step: key,
                     missed_steps: 0,
                     actions: Vec::new(),
+                    observation_lag_ms: Latency::default(),
+                    gradient_rtt_ms: Latency::default(),
+                    sent_at: Vec::new(),
                 });
             }
         }
@@ -196,5 +253,23 @@ mod tests {
             "beyond max_vehicles"
         );
         assert_eq!(fleet.known().count(), 2);
+    }
+
+    #[test]
+    fn gradient_round_trips_are_measured_from_the_send_time() {
+        let a: SocketAddr = "127.0.0.1:5000".parse().unwrap();
+        let mut fleet = Fleet::new(4);
+        fleet.observe(a, obs(1, 0), Duration::ZERO);
+        let e = fleet.get_mut(VehicleId::new(1).unwrap()).unwrap();
+        for step in 0..20 {
+            e.record_sent((0, step), Duration::from_millis(100 * u64::from(step)));
+        }
+        e.record_gradient((0, 19), Duration::from_millis(1930));
+        e.record_gradient((0, 18), Duration::from_millis(1850));
+        e.record_gradient((0, 1), Duration::from_millis(5000));
+        assert_eq!(e.gradient_rtt_ms.count, 2, "step 1 is no longer remembered");
+        assert!((e.gradient_rtt_ms.mean_ms().unwrap() - 40.0).abs() < 1e-9);
+        assert!((e.gradient_rtt_ms.max_ms - 50.0).abs() < 1e-9);
+        assert_eq!(Latency::default().mean_ms(), None);
     }
 }

@@ -14,6 +14,7 @@ use msg::onboard_to_ground::Observation;
 use policy::HighLevelVariant;
 use policy::learner::CpLearner;
 
+use crate::checkpoint::{CheckpointSink, Snapshot};
 use crate::runtime::Coordinator;
 
 /// Steps whose row order is remembered, so late gradients find their UAV's row.
@@ -32,6 +33,8 @@ pub struct HmaacCoordinator {
     order: VecDeque<RowOrder>,
     rejected_observations: u64,
     rejected_gradients: u64,
+    steps: u64,
+    checkpoints: Option<(CheckpointSink, u64)>,
 }
 
 impl HmaacCoordinator {
@@ -45,7 +48,16 @@ impl HmaacCoordinator {
             order: VecDeque::new(),
             rejected_observations: 0,
             rejected_gradients: 0,
+            steps: 0,
+            checkpoints: None,
         }
+    }
+
+    /// Hands a snapshot of `mu_h` and its Adam to `sink` every `interval_steps` decision steps
+    /// (at least 1), and a last one when dropped.
+    pub fn with_checkpoints(mut self, sink: CheckpointSink, interval_steps: u64) -> Self {
+        self.checkpoints = Some((sink, interval_steps.max(1)));
+        self
     }
 
     /// The learner (for checkpoints).
@@ -68,6 +80,14 @@ impl HmaacCoordinator {
         }
         observation.write_vector(out);
         true
+    }
+}
+
+impl Drop for HmaacCoordinator {
+    fn drop(&mut self) {
+        if let Some((sink, _)) = &self.checkpoints {
+            sink.offer(Snapshot::of(&self.learner, self.steps));
+        }
     }
 }
 
@@ -102,6 +122,12 @@ impl Coordinator for HmaacCoordinator {
         let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
         let actions = self.learner.coordinate(key, &refs);
         self.rows = rows;
+        self.steps += 1;
+        if let Some((sink, every)) = &self.checkpoints
+            && self.steps % every == 0
+        {
+            sink.offer(Snapshot::of(&self.learner, self.steps));
+        }
         if self.order.len() == ORDER_WINDOW {
             self.order.pop_front();
         }

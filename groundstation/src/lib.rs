@@ -4,6 +4,8 @@
 //!
 //! # Layout
 //!
+//! - [`checkpoint`]: `mu_h` from a `lab train` run checkpoint, periodic atomic checkpoints of
+//!   the CP learner (weights + Adam) on a writer thread, and resuming from them.
 //! - [`config`]: `config/groundstation.toml`, loaded and validated once into [`config::Config`].
 //! - [`fleet`]: the per-UAV table (address, latest observation and its age, counters; pure).
 //! - [`hmaac`]: the HMAAC high-level policy (`policy::learner::CpLearner`) as the runtime's
@@ -12,9 +14,10 @@
 //!   UAVs reported or the deadline passed, coordination actions out, gradients to the
 //!   [`runtime::Coordinator`] (the high-level policy).
 //!
-//! The HMAAC coordinator (the high-level policy and its checkpoints) arrives with the learners;
-//! until then the binary validates configs (`--check-config`).
+//! `main.rs` is the binary: `--checkpoint DIR` starts `mu_h` from a run checkpoint, `[checkpoint]
+//! dir` is resumed from unless `--fresh`, `--stats-out FILE` exports the per-UAV statistics.
 
+pub mod checkpoint;
 pub mod config;
 pub mod fleet;
 pub mod hmaac;

@@ -59,6 +59,92 @@ pub struct CpParams {
     pub max_vehicles: usize,
     /// How long a step waits for late observations after the first one arrives.
     pub step_deadline: Duration,
+    /// Decision steps between two logs of the per-UAV statistics (0: only at shutdown).
+    pub stats_log_interval_steps: u64,
+}
+
+/// One UAV's link statistics as the CP measured them (logged, and exported on shutdown).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct UavStats {
+    /// Vehicle index.
+    pub vehicle: usize,
+    /// Observations received (unique, in order).
+    pub observations: u64,
+    /// Steps whose observation never arrived.
+    pub missed_steps: u64,
+    /// `observations / (observations + missed_steps)`.
+    pub delivery_ratio: f64,
+    /// Coordination actions sent to it.
+    pub actions_sent: u64,
+    /// Gradients applied.
+    pub gradients: u64,
+    /// Gradients dropped because their step had left the cache.
+    pub gradients_late: u64,
+    /// Mean lag of its observations behind the first of the same step, ms.
+    pub observation_lag_mean_ms: Option<f64>,
+    /// Largest such lag, ms.
+    pub observation_lag_max_ms: f64,
+    /// Mean time from its coordination action to its gradient for it, ms.
+    pub gradient_rtt_mean_ms: Option<f64>,
+    /// Largest such round trip, ms.
+    pub gradient_rtt_max_ms: f64,
+}
+
+impl UavStats {
+    /// Columns of [`Self::csv_row`].
+    pub const CSV_HEADER: &'static str = "vehicle,observations,missed_steps,delivery_ratio,actions_sent,\
+gradients,gradients_late,observation_lag_mean_ms,observation_lag_max_ms,gradient_rtt_mean_ms,gradient_rtt_max_ms";
+
+    /// The statistics of one fleet entry.
+    pub fn of(vehicle: VehicleId, e: &crate::fleet::UavEntry) -> Self {
+        Self {
+            vehicle: vehicle.index(),
+            observations: e.observations,
+            missed_steps: e.missed_steps,
+            delivery_ratio: e.delivery_ratio(),
+            actions_sent: e.actions_sent,
+            gradients: e.gradients,
+            gradients_late: e.gradients_late,
+            observation_lag_mean_ms: e.observation_lag_ms.mean_ms(),
+            observation_lag_max_ms: e.observation_lag_ms.max_ms,
+            gradient_rtt_mean_ms: e.gradient_rtt_ms.mean_ms(),
+            gradient_rtt_max_ms: e.gradient_rtt_ms.max_ms,
+        }
+    }
+
+    /// One CSV row (empty cells for means without samples).
+    pub fn csv_row(&self) -> String {
+        let opt = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v:.3}"));
+        format!(
+            "{},{},{},{:.6},{},{},{},{},{:.3},{},{:.3}",
+            self.vehicle,
+            self.observations,
+            self.missed_steps,
+            self.delivery_ratio,
+            self.actions_sent,
+            self.gradients,
+            self.gradients_late,
+            opt(self.observation_lag_mean_ms),
+            self.observation_lag_max_ms,
+            opt(self.gradient_rtt_mean_ms),
+            self.gradient_rtt_max_ms
+        )
+    }
+
+    fn log(&self) {
+        tracing::info!(
+            vehicle = self.vehicle,
+            observations = self.observations,
+            delivery_ratio = self.delivery_ratio,
+            actions_sent = self.actions_sent,
+            gradients = self.gradients,
+            gradients_late = self.gradients_late,
+            observation_lag_mean_ms = self.observation_lag_mean_ms,
+            gradient_rtt_mean_ms = self.gradient_rtt_mean_ms,
+            gradient_rtt_max_ms = self.gradient_rtt_max_ms,
+            "uav link"
+        );
+    }
 }
 
 /// What a run did.
@@ -78,6 +164,8 @@ pub struct CpSummary {
     pub rx: RxStats,
     /// Per UAV: (vehicle, observations, delivery ratio).
     pub uavs: Vec<(VehicleId, u64, f64)>,
+    /// Per UAV: every statistic, in vehicle order.
+    pub stats: Vec<UavStats>,
 }
 
 /// Why the CP stopped with an error.
@@ -90,6 +178,7 @@ pub enum CpError {
 
 struct Pending {
     key: (u32, u32),
+    started: Instant,
     deadline: Instant,
     /// UAVs that had reported before this step began: the step runs early once all of them
     /// reported it. The first step (nobody known yet) always waits for the deadline, since the CP
@@ -136,8 +225,9 @@ pub async fn run(
             () = async { if let Some(d) = deadline { tokio::time::sleep_until(d).await } else { std::future::pending().await } } => {
                 if let Some(p) = pending.take() {
                     summary.deadline_steps += 1;
-                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, relay_actions, &mut summary).await?;
+                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, relay_actions, Instant::now() - start, &mut summary).await?;
                     (done_key, any_done) = (p.key, true);
+                    log_stats(&fleet, &params, &summary);
                 }
             }
             received = socket.recv_from(&mut buf) => {
@@ -154,13 +244,20 @@ pub async fn run(
                                 continue;
                             }
                             if pending.as_ref().is_none_or(|p| key > p.key) {
-                                pending = Some(Pending { key, deadline: Instant::now() + params.step_deadline, expected });
+                                let at = Instant::now();
+                                pending = Some(Pending { key, started: at, deadline: at + params.step_deadline, expected });
+                            }
+                            if let (Some(p), Some(entry)) = (&pending, fleet.get_mut(vehicle))
+                                && p.key == key
+                            {
+                                entry.observation_lag_ms.record(Instant::now() - p.started);
                             }
                         }
                         Ok((_, HmaacMessage::CoordinationGradient(g))) => {
                             let accepted = coordinator.apply_gradient(g.vehicle, g.episode, g.step, &g.gradient);
                             if let Some(entry) = fleet.get_mut(g.vehicle) {
                                 if accepted { entry.gradients += 1 } else { entry.gradients_late += 1 }
+                                entry.record_gradient((g.episode, g.step), now);
                             }
                             if accepted { summary.gradients.0 += 1 } else { summary.gradients.1 += 1 }
                         }
@@ -184,8 +281,9 @@ pub async fn run(
                     if complete {
                         let key = p.key;
                         pending = None;
-                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, &mut summary).await?;
+                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, Instant::now() - start, &mut summary).await?;
                         (done_key, any_done) = (key, true);
+                        log_stats(&fleet, &params, &summary);
                     }
                 }
             }
@@ -196,15 +294,27 @@ pub async fn run(
         .known()
         .map(|(v, e)| (v, e.observations, e.delivery_ratio()))
         .collect();
-    for (v, observations, ratio) in &summary.uavs {
-        tracing::info!(
-            vehicle = v.index(),
-            observations,
-            delivery_ratio = ratio,
-            "uav link"
-        );
+    summary.stats = fleet.known().map(|(v, e)| UavStats::of(v, e)).collect();
+    for s in &summary.stats {
+        s.log();
     }
     Ok(summary)
+}
+
+/// Every `stats_log_interval_steps` steps: the per-UAV statistics.
+fn log_stats(fleet: &Fleet, params: &CpParams, summary: &CpSummary) {
+    let every = params.stats_log_interval_steps;
+    if every > 0 && summary.steps % every == 0 {
+        tracing::info!(
+            steps = summary.steps,
+            gradients_applied = summary.gradients.0,
+            gradients_late = summary.gradients.1,
+            "CP running"
+        );
+        for (v, e) in fleet.known() {
+            UavStats::of(v, e).log();
+        }
+    }
 }
 
 /// The team's actions of step `prev` in blocks for the MAAC critic, one set for everyone.
@@ -248,8 +358,10 @@ async fn run_step(
     coordinator: &mut dyn Coordinator,
     (episode, step): (u32, u32),
     relay_actions: bool,
+    now: Duration,
     summary: &mut CpSummary,
 ) -> Result<(), CpError> {
+    tracing::debug!(episode, step, uavs = fleet.known().count(), "decision step");
     let known: Vec<(VehicleId, Observation, SocketAddr)> = fleet
         .known()
         .map(|(v, e)| (v, e.observation.clone(), e.address))
@@ -284,6 +396,7 @@ async fn run_step(
                 summary.actions_sent += 1;
                 if let Some(entry) = fleet.get_mut(*vehicle) {
                     entry.actions_sent += 1;
+                    entry.record_sent((episode, step), now);
                 }
             }
             Err(err) => {
@@ -557,6 +670,7 @@ mod tests {
             system_id: 240,
             max_vehicles: 200,
             step_deadline: Duration::from_millis(deadline_ms),
+            stats_log_interval_steps: 0,
         };
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
         let server = tokio::spawn(run(
