@@ -63,3 +63,12 @@ fn a_typo_in_any_config_is_an_error_naming_file_and_key() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_onboard_ships_the_networks_lab_trains() {
+    // a default `lab train` checkpoint loads into the default onboard (its [net] and [task])
+    let onboard = onboard::config::Config::embedded().unwrap();
+    assert_eq!(onboard.net, lab::train::net_config());
+    let lab = lab::config::Config::embedded().unwrap();
+    assert_eq!(onboard.task.observation, lab.task.observation);
+}

@@ -108,6 +108,7 @@ fn observations_reach_the_cp_and_coordination_reaches_the_uavs_through_a_lossy_r
             system_id: 240,
             max_vehicles: 200,
             step_deadline: Duration::from_millis(60),
+            stats_log_interval_steps: 0,
         };
         let mut stop = stop_rx.clone();
         let cp = tokio::spawn(groundstation::runtime::run(

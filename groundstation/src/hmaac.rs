@@ -124,7 +124,7 @@ impl Coordinator for HmaacCoordinator {
         self.rows = rows;
         self.steps += 1;
         if let Some((sink, every)) = &self.checkpoints
-            && self.steps % every == 0
+            && self.steps.is_multiple_of(*every)
         {
             sink.offer(Snapshot::of(&self.learner, self.steps));
         }

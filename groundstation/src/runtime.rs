@@ -304,7 +304,7 @@ pub async fn run(
 /// Every `stats_log_interval_steps` steps: the per-UAV statistics.
 fn log_stats(fleet: &Fleet, params: &CpParams, summary: &CpSummary) {
     let every = params.stats_log_interval_steps;
-    if every > 0 && summary.steps % every == 0 {
+    if every > 0 && summary.steps.is_multiple_of(every) {
         tracing::info!(
             steps = summary.steps,
             gradients_applied = summary.gradients.0,

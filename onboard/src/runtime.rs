@@ -4,7 +4,8 @@
 //!
 //! Timing: setpoints stream at [`SETPOINT_PERIOD`] (tokio's clock, so tests can pause it). A
 //! decision step begins when the simulator's HMAAC_STEP_RESULT for the previous step arrives;
-//! next to a real autopilot (no simulator) every `decision_period` of autopilot time.
+//! next to a real autopilot (no simulator: no step result ever arrived) every
+//! `decision_period` of autopilot time.
 //!
 //! Failsafes: while the autopilot is silent for [`LINK_TIMEOUT`] no setpoint is sent, so PX4's
 //! own offboard-loss failsafe takes over; when it speaks again the start-up sequence resumes
@@ -289,6 +290,7 @@ pub async fn run(
     let mut last_decision = None::<Instant>;
     let mut last_decision_boot_ms = 0u32;
     let mut uploads = Vec::new();
+    let mut sim_paced = false;
     tokio::pin!(shutdown);
     tracing::info!(vehicle = vehicle.index(), cp = cp.is_some(), "runtime up");
 
@@ -320,7 +322,11 @@ pub async fn run(
                     view.update(m);
                 }
                 let new_result = view.step_results.len() > before;
-                let period_over = view.step_results.is_empty()
+                // once a simulator reports steps, they alone pace the decisions (a timer-paced
+                // decision racing the step result would split one world step in two)
+                sim_paced |= new_result;
+                let period_over = !sim_paced
+                    && view.step_results.is_empty()
                     && view.time_boot_ms.saturating_sub(last_decision_boot_ms) as u128 >= params.decision_period.as_millis();
                 if startup.phase() == Phase::Ready && (new_result || period_over) {
                     let Some(((p, _), yaw)) = view.position_ned_m.zip(view.yaw_rad) else { continue };
@@ -341,7 +347,7 @@ pub async fn run(
                         reward = input.last_result.map(|r| r.reward),
                         "decision"
                     );
-                    if (input.step + 1) % LOG_EVERY_DECISIONS == 0 {
+                    if (input.step + 1).is_multiple_of(LOG_EVERY_DECISIONS) {
                         tracing::info!(
                             vehicle = vehicle.index(),
                             step = input.step,

@@ -91,25 +91,29 @@ fn a_checkpoint_it_cannot_fly_is_a_clear_error_at_start_up() {
     let ckpt = dir.join("run");
     write_checkpoint(&ckpt, NET, "hmaac");
 
-    let cases: Vec<(&str, Box<dyn Fn() -> (bool, String)>, &str)> = vec![
+    let nothing = dir.join("nothing");
+    let cases = [
         (
             "no checkpoint",
-            Box::new(|| onboard(&config, 0, None)),
+            0,
+            None,
             "--pilot actor needs a run checkpoint",
         ),
         (
             "vehicle beyond N",
-            Box::new(|| onboard(&config, 2, Some(&ckpt))),
+            2,
+            Some(ckpt.as_path()),
             "holds 2 UAVs (vehicles 0..2); vehicle 2 is not one of them",
         ),
         (
             "missing directory",
-            Box::new(|| onboard(&config, 0, Some(&dir.join("nothing")))),
+            0,
+            Some(nothing.as_path()),
             "does not exist",
         ),
     ];
-    for (what, run, expected) in &cases {
-        let (ok, stderr) = run();
+    for (what, vehicle, checkpoint, expected) in cases {
+        let (ok, stderr) = onboard(&config, vehicle, checkpoint);
         assert!(!ok, "{what}: exited 0");
         assert!(stderr.contains(expected), "{what}: {stderr}");
         assert!(!stderr.contains("panicked"), "{what}: {stderr}");
