@@ -9,8 +9,13 @@
 //! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
 //! - [`autopilot_link`]: the MAVLink UDP link to the autopilot (codec, `.tlog` recording).
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
+//! - [`checkpoint`]: this vehicle's actor (and critic, targets, Adam) from a `lab train` run
+//!   checkpoint, every mismatch a clear error before any weights are read.
+//! - [`learning`]: the learner thread (critic fine-tuning, optional actor, `dQ/da_c` for the
+//!   CP) behind bounded, never-blocking channels.
 //! - [`pilot`]: the frozen HMAAC actor as a [`runtime::Pilot`] (task observation builder, last
-//!   coordination action held, task action scaling).
+//!   coordination action held, task action scaling; transitions and gradient requests to the
+//!   learner, gradients out through [`runtime::Pilot::poll_uploads`]).
 //! - [`runtime`]: the event loop: start-up, a [`runtime::Pilot`] per decision step, safe
 //!   setpoints, failsafes, land on shutdown.
 //! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
@@ -18,8 +23,8 @@
 //! - [`vehicle_view`]: the autopilot's state as its MAVLink stream shows it (pure).
 //! - [`startup`]: heartbeat, position, setpoint stream, arm, take-off, OFFBOARD (pure state machine).
 //!
-//! The runtime (autopilot link, decision loop, learning thread, failsafes) arrives with the
-//! onboard/groundstation issue; until then the binary validates configs (`--check-config`).
+//! The binary (`main.rs`): `--pilot actor --checkpoint DIR` flies vehicle I's actor
+//! `agents.{I}.actor` and learns online; `--pilot hold` is the bring-up flight.
 
 pub mod autopilot_link;
 pub mod autopilot_url;
