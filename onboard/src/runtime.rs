@@ -4,7 +4,8 @@
 //!
 //! Timing: setpoints stream at [`SETPOINT_PERIOD`] (tokio's clock, so tests can pause it). A
 //! decision step begins when the simulator's HMAAC_STEP_RESULT for the previous step arrives;
-//! next to a real autopilot (no simulator) every `decision_period` of autopilot time.
+//! next to a real autopilot (no simulator: no step result ever arrived) every
+//! `decision_period` of autopilot time.
 //!
 //! Failsafes: while the autopilot is silent for [`LINK_TIMEOUT`] no setpoint is sent, so PX4's
 //! own offboard-loss failsafe takes over; when it speaks again the start-up sequence resumes
@@ -53,6 +54,8 @@ pub struct DecisionInput<'a> {
     pub last_result: Option<&'a StepResult>,
     /// The last coordination action received from the CP (None before the first, or without a CP).
     pub coordination: Option<&'a [f32]>,
+    /// The CP step `(episode, step)` that produced [`Self::coordination`].
+    pub coordination_key: Option<(u32, u32)>,
 }
 
 /// What the pilot decided for one step.
@@ -69,6 +72,11 @@ pub struct Decision {
 pub trait Pilot: Send {
     /// The decision for this step.
     fn decide(&mut self, input: &DecisionInput<'_>) -> Decision;
+
+    /// Messages for the CP that became ready since the last call (coordination gradients
+    /// computed off the decision loop); polled after every decision and every setpoint tick.
+    /// Must not block.
+    fn poll_uploads(&mut self, _out: &mut Vec<HmaacMessage>) {}
 }
 
 /// What to do when asked to stop.
@@ -112,6 +120,8 @@ pub struct RunSummary {
     pub observations_sent: u64,
     /// Coordination actions accepted from the CP.
     pub coordination_received: u64,
+    /// Coordination gradients uploaded to the CP.
+    pub gradients_sent: u64,
 }
 
 /// Why the runtime stopped with an error.
@@ -235,6 +245,29 @@ fn heartbeat() -> MavMessage {
     })
 }
 
+/// Decisions between two info-level "flying" log lines (every decision is logged at debug).
+const LOG_EVERY_DECISIONS: u32 = 10;
+
+/// Sends what the pilot has ready for the CP (dropped without a CP link).
+async fn send_uploads(
+    pilot: &mut dyn Pilot,
+    cp: Option<&mut CpLink>,
+    buf: &mut Vec<HmaacMessage>,
+    summary: &mut RunSummary,
+) -> Result<(), RuntimeError> {
+    buf.clear();
+    pilot.poll_uploads(buf);
+    if let Some(cp) = cp {
+        for m in buf.drain(..) {
+            cp.send(&m).await?;
+            if matches!(m, HmaacMessage::CoordinationGradient(_)) {
+                summary.gradients_sent += 1;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Runs until `shutdown` completes (or the start-up fails).
 pub async fn run(
     mut link: AutopilotLink,
@@ -256,7 +289,10 @@ pub async fn run(
     let mut current = Command::Hold;
     let mut last_decision = None::<Instant>;
     let mut last_decision_boot_ms = 0u32;
+    let mut uploads = Vec::new();
+    let mut sim_paced = false;
     tokio::pin!(shutdown);
+    tracing::info!(vehicle = vehicle.index(), cp = cp.is_some(), "runtime up");
 
     // Speak first: PX4 latches the first sender on a link.
     link.send(&heartbeat()).await?;
@@ -286,7 +322,11 @@ pub async fn run(
                     view.update(m);
                 }
                 let new_result = view.step_results.len() > before;
-                let period_over = view.step_results.is_empty()
+                // once a simulator reports steps, they alone pace the decisions (a timer-paced
+                // decision racing the step result would split one world step in two)
+                sim_paced |= new_result;
+                let period_over = !sim_paced
+                    && view.step_results.is_empty()
                     && view.time_boot_ms.saturating_sub(last_decision_boot_ms) as u128 >= params.decision_period.as_millis();
                 if startup.phase() == Phase::Ready && (new_result || period_over) {
                     let Some(((p, _), yaw)) = view.position_ned_m.zip(view.yaw_rad) else { continue };
@@ -297,11 +337,31 @@ pub async fn run(
                         ego_grid: view.ego_grid.as_ref(),
                         last_result: view.step_results.last(),
                         coordination: cp.as_ref().and_then(|c| c.coordination()).map(|a| a.action.as_slice()),
+                        coordination_key: cp.as_ref().and_then(|c| c.coordination()).map(|a| (a.episode, a.step)),
                     };
+                    let _step = tracing::debug_span!("step", vehicle = vehicle.index(), step = input.step).entered();
                     let decision = pilot.decide(&input);
+                    tracing::debug!(
+                        step = input.step,
+                        cp_step = ?input.coordination_key,
+                        reward = input.last_result.map(|r| r.reward),
+                        "decision"
+                    );
+                    if (input.step + 1).is_multiple_of(LOG_EVERY_DECISIONS) {
+                        tracing::info!(
+                            vehicle = vehicle.index(),
+                            step = input.step,
+                            cp_step = ?input.coordination_key,
+                            coordination_received = cp.as_ref().map_or(0, |c| c.stats().coordination_received),
+                            gradients_sent = summary.gradients_sent,
+                            "flying"
+                        );
+                    }
+                    drop(_step);
                     if let (Some(cp), Some(obs)) = (cp.as_mut(), decision.upload) {
                         cp.send(&HmaacMessage::Observation(obs)).await?;
                     }
+                    send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
                     let (cmd, why) = params.safety.apply([p[0], p[1]], decision.request);
                     if why != Default::default() {
                         summary.interventions += 1;
@@ -314,6 +374,7 @@ pub async fn run(
                 }
             }
             _ = ticker.tick() => {
+                send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
                 let now = Instant::now();
                 if last_heartbeat_sent.is_none_or(|t| now - t >= HEARTBEAT_PERIOD) {
                     link.send(&heartbeat()).await?;

@@ -370,12 +370,7 @@ impl Learners for HmaacLearners {
             .zip(&names)
             .flat_map(|(a, n)| a.learner.checkpoint_load_entries(n))
             .collect();
-        let (policy, adam) = cp.policy_and_adam_mut();
-        entries.push(LoadEntry {
-            name: run::HIGH_LEVEL,
-            network: policy,
-            optimizer: Some(adam),
-        });
+        entries.push(cp.load_entry(run::HIGH_LEVEL, true));
         checkpoint::load(path, meta, &mut entries)
             .with_context(|| format!("loading the checkpoint {}", path.display()))
     }

@@ -5,6 +5,7 @@ use std::collections::VecDeque;
 use rand::Rng;
 
 use crate::adam::Adam;
+use crate::checkpoint::LoadEntry;
 use crate::config::NetConfig;
 use crate::high_level::{HighLevelPolicy, HighLevelTape};
 use crate::network::{Gradients, Network};
@@ -87,14 +88,18 @@ impl CpLearner {
     pub fn policy_mut(&mut self) -> &mut HighLevelPolicy {
         &mut self.policy
     }
-    /// `mu_h` and its Adam, mutable together (checkpoint loading with optimiser state).
-    pub fn policy_and_adam_mut(&mut self) -> (&mut HighLevelPolicy, &mut Adam) {
-        (&mut self.policy, &mut self.adam)
-    }
-
     /// Its optimiser.
     pub fn adam(&self) -> &Adam {
         &self.adam
+    }
+    /// A checkpoint entry that loads `mu_h` (and, with `optimizer`, its Adam state) from the
+    /// network called `name`.
+    pub fn load_entry<'a>(&'a mut self, name: &'a str, optimizer: bool) -> LoadEntry<'a> {
+        LoadEntry {
+            name,
+            network: &mut self.policy,
+            optimizer: optimizer.then_some(&mut self.adam),
+        }
     }
     /// Coordination width `k`.
     pub fn coord_dim(&self) -> usize {

@@ -339,3 +339,20 @@ fn uav_checkpoint_entries_round_trip() {
     assert_eq!(fresh.actor_adam(), trained.actor_adam());
     assert_eq!(fresh.critic_adam(), trained.critic_adam());
 }
+
+#[test]
+fn update_critic_steps_only_the_critic_and_its_target() {
+    let (mut l, mut rng) = filled(11, 32);
+    let (actor, target_actor) = (l.actor().clone(), l.target_actor().clone());
+    let (critic, target_critic) = (l.critic().clone(), l.target_critic().clone());
+    let stats = l.update_critic(&mut rng).expect("a batch is ready");
+    assert!(stats.critic_loss.is_finite());
+    assert_eq!(l.actor(), &actor);
+    assert_eq!(l.target_actor(), &target_actor);
+    assert_ne!(l.critic().params(), critic.params());
+    assert_ne!(l.target_critic().params(), target_critic.params());
+    assert_eq!(
+        (l.critic_adam().step_count(), l.actor_adam().step_count()),
+        (1, 0)
+    );
+}

@@ -140,6 +140,41 @@ impl UavLearner {
     pub fn critic_adam(&self) -> &Adam {
         &self.critic_adam
     }
+    /// Checkpoint entries that load into this learner, in [`AgentNet::ALL`] order (actor,
+    /// critic, target actor, target critic) under `names`; with `optimizers`, the actor's and
+    /// the critic's Adam state are restored too (the targets have none).
+    ///
+    /// [`AgentNet::ALL`]: crate::checkpoint::run::AgentNet::ALL
+    pub fn load_entries<'a>(
+        &'a mut self,
+        names: [&'a str; 4],
+        optimizers: bool,
+    ) -> [LoadEntry<'a>; 4] {
+        let [actor, critic, target_actor, target_critic] = names;
+        [
+            LoadEntry {
+                name: actor,
+                network: &mut self.actor,
+                optimizer: optimizers.then_some(&mut self.actor_adam),
+            },
+            LoadEntry {
+                name: critic,
+                network: &mut self.critic,
+                optimizer: optimizers.then_some(&mut self.critic_adam),
+            },
+            LoadEntry {
+                name: target_actor,
+                network: &mut self.target_actor,
+                optimizer: None,
+            },
+            LoadEntry {
+                name: target_critic,
+                network: &mut self.target_critic,
+                optimizer: None,
+            },
+        ]
+    }
+
     /// The local replay `D_i`.
     pub fn replay(&self) -> &ReplayBuffer {
         &self.replay
@@ -242,6 +277,27 @@ impl UavLearner {
             critic_grad_norm: critic_loss.1,
             actor_q,
             actor_grad_norm,
+        })
+    }
+
+    /// The critic half of [`Self::update`] alone: one critic step (eqs. 6-7) on a minibatch
+    /// drawn with `rng` and the soft update of the target critic; the actor and its target are
+    /// untouched (for a UAV that flies a fixed actor and fine-tunes only its critic).
+    /// `actor_q` and `actor_grad_norm` of the result are 0. `None` (and no draw) while the
+    /// buffer holds less than a batch.
+    pub fn update_critic<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<UpdateStats> {
+        if !self.ready() {
+            return None;
+        }
+        self.replay
+            .sample_into(self.batch_size, rng, &mut self.batch);
+        let (critic_loss, critic_grad_norm) = self.critic_step();
+        soft_update(&mut self.target_critic, &self.critic, self.tau);
+        Some(UpdateStats {
+            critic_loss,
+            critic_grad_norm,
+            actor_q: 0.0,
+            actor_grad_norm: 0.0,
         })
     }
 
