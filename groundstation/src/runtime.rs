@@ -11,7 +11,13 @@
 //!
 //! Signing: with a key every frame out is signed and every frame in must be (unsigned, forged
 //! and replayed frames are dropped and counted).
+//!
+//! Step timing: every decision step leaves a [`StepTiming`] in [`CpSummary::step_timings`] (the
+//! most recent [`STEP_TIMING_HISTORY`]): from its trigger (the datagram that completed the step
+//! read off the socket, or the deadline firing) to the policy's output and to the last `a_c`
+//! handed to the socket. Three clock reads per step; `lab bench --only cp` reads them.
 
+use std::collections::VecDeque;
 use std::future::Future;
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -78,6 +84,27 @@ pub struct CpSummary {
     pub rx: RxStats,
     /// Per UAV: (vehicle, observations, delivery ratio).
     pub uavs: Vec<(VehicleId, u64, f64)>,
+    /// Timing of the most recent steps, oldest first (at most [`STEP_TIMING_HISTORY`]).
+    pub step_timings: VecDeque<StepTiming>,
+}
+
+/// Steps whose [`StepTiming`] a run keeps (the most recent; 27 min at 10 Hz).
+pub const STEP_TIMING_HISTORY: usize = 16_384;
+
+/// How long one decision step took on the CP, from its trigger: the datagram that completed the
+/// step read off the socket (its decoding included), or the deadline firing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepTiming {
+    /// The step, (episode, step).
+    pub key: (u32, u32),
+    /// UAVs the step served.
+    pub vehicles: usize,
+    /// Whether the deadline triggered it (some UAV silent).
+    pub at_deadline: bool,
+    /// Trigger to the coordinator's actions.
+    pub coordinated: Duration,
+    /// Trigger to the last coordination action handed to the socket.
+    pub sent: Duration,
 }
 
 /// Why the CP stopped with an error.
@@ -136,13 +163,15 @@ pub async fn run(
             () = async { if let Some(d) = deadline { tokio::time::sleep_until(d).await } else { std::future::pending().await } } => {
                 if let Some(p) = pending.take() {
                     summary.deadline_steps += 1;
-                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, relay_actions, &mut summary).await?;
+                    let trigger = (Instant::now(), true);
+                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, relay_actions, trigger, &mut summary).await?;
                     (done_key, any_done) = (p.key, true);
                 }
             }
             received = socket.recv_from(&mut buf) => {
                 let (n, from) = received?;
-                let now = Instant::now() - start;
+                let arrived = Instant::now();
+                let now = arrived - start;
                 for item in decoder.decode_hmaac(&buf[..n]) {
                     match item {
                         Ok((_, HmaacMessage::Observation(obs))) => {
@@ -184,7 +213,7 @@ pub async fn run(
                     if complete {
                         let key = p.key;
                         pending = None;
-                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, &mut summary).await?;
+                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, (arrived, false), &mut summary).await?;
                         (done_key, any_done) = (key, true);
                     }
                 }
@@ -248,6 +277,7 @@ async fn run_step(
     coordinator: &mut dyn Coordinator,
     (episode, step): (u32, u32),
     relay_actions: bool,
+    (trigger, at_deadline): (Instant, bool),
     summary: &mut CpSummary,
 ) -> Result<(), CpError> {
     let known: Vec<(VehicleId, Observation, SocketAddr)> = fleet
@@ -256,6 +286,7 @@ async fn run_step(
         .collect();
     let views: Vec<(VehicleId, &Observation)> = known.iter().map(|(v, o, _)| (*v, o)).collect();
     let actions = coordinator.coordinate(episode, step, &views);
+    let coordinated = trigger.elapsed();
     summary.steps += 1;
     if relay_actions && step > 0 {
         let blocks = peer_blocks(fleet, (episode, step - 1));
@@ -291,6 +322,16 @@ async fn run_step(
             }
         }
     }
+    if summary.step_timings.len() == STEP_TIMING_HISTORY {
+        summary.step_timings.pop_front();
+    }
+    summary.step_timings.push_back(StepTiming {
+        key: (episode, step),
+        vehicles: known.len(),
+        at_deadline,
+        coordinated,
+        sent: trigger.elapsed(),
+    });
     Ok(())
 }
 
@@ -422,6 +463,22 @@ mod tests {
         );
         assert_eq!(summary.actions_sent, 9);
         assert_eq!(summary.uavs.len(), 3);
+        let timings: Vec<_> = summary
+            .step_timings
+            .iter()
+            .map(|t| (t.key.1, t.vehicles, t.at_deadline))
+            .collect();
+        assert_eq!(
+            timings,
+            [(0, 3, true), (1, 3, true), (2, 3, false)],
+            "one timing per step"
+        );
+        assert!(
+            summary
+                .step_timings
+                .iter()
+                .all(|t| t.coordinated <= t.sent && t.sent < Duration::from_secs(1))
+        );
     }
     #[tokio::test(flavor = "current_thread")]
     async fn relays_the_teams_previous_actions_to_maac_uavs() {

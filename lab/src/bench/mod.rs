@@ -2,7 +2,7 @@
 //! the issue asks for one. Speed is measured here, never asserted in tests.
 //!
 //! ```text
-//! lab bench [--only quad|world] [--json] [--seconds S] [--vehicles N] [--agents N] [--python PATH]
+//! lab bench [--only quad|world|policy|cp] [--json] [--seconds S] [--vehicles N] [--agents N] [--python PATH]
 //! ```
 //!
 //! - [`Bench::Quad`] ([`quad`]): quadrotor physics (RK4, 1 kHz) with the full PX4 cascade every
@@ -19,6 +19,19 @@
 //!   are the config's `[world]` and `[task]`. The issue's target is 1e6 env-steps/s; its
 //!   comparison is VMAS on this CPU (1024 vectorised envs of a simpler 6-agent scenario), about
 //!   0.11e6 env-steps/s, quoted, not run here.
+//! - [`Bench::Policy`] ([`policy`]): the UAV actor's batch-1 forward (`FrozenActor`, the onboard
+//!   path; key `actor_forward_b1_us`) and one round of DDPG updates of 6 `UavLearner`s at
+//!   minibatch 128 with the default `NetConfig`, on one thread (`ddpg_update_round_ms`) and on
+//!   two as `lab train` runs them (`ddpg_update_round_2threads_ms`), medians; then the same
+//!   networks and update in NumPy (`lab/bench/ddpg_numpy.py`, found and run like the quad
+//!   baseline, one BLAS thread), keys `numpy_actor_forward_b1_us`, `numpy_ddpg_update_round_ms`
+//!   and the ratios `actor_speedup_vs_numpy`, `ddpg_speedup_vs_numpy`. The issue's PyTorch
+//!   figures (about 50 us and 30 ms) are quoted in the table, not measured.
+//! - [`Bench::Cp`] ([`cp`]): the groundstation's CP event loop (embedded default config, `set`
+//!   high-level policy) in-process on its own thread, 200 simulated UAVs over loopback UDP at
+//!   10 Hz; keys `cp_step_{p50,p99,max}_us` (last observation read to last `a_c` sent, timed by
+//!   the CP), `cp_steps`, `cp_cpu_percent`, the UAV-side round trip, and the same with 6 UAVs
+//!   (`cp_n6_*`). Target: p99 under 2 ms.
 //!
 //! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
 //! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
@@ -31,6 +44,9 @@
 //! A new bench adds a [`Bench`] variant, a module, and an arm in [`run`] that adds its figures
 //! to the [`Report`].
 
+pub mod cp;
+pub mod policy;
+pub mod python;
 pub mod quad;
 pub mod world;
 
@@ -49,17 +65,23 @@ pub enum Bench {
     Quad,
     /// The kinematic search world: 6 UAVs, world step and every observation, one thread.
     World,
+    /// The UAV actor forward and a round of DDPG updates, and the NumPy baseline of both.
+    Policy,
+    /// The groundstation's CP loop against 200 simulated UAVs over loopback UDP at 10 Hz.
+    Cp,
 }
 
 impl Bench {
     /// Every bench, in the order a plain `lab bench` runs them.
-    pub const ALL: [Bench; 2] = [Bench::Quad, Bench::World];
+    pub const ALL: [Bench; 4] = [Bench::Quad, Bench::World, Bench::Policy, Bench::Cp];
 
     /// The name used in tables.
     pub fn name(self) -> &'static str {
         match self {
             Bench::Quad => "quad",
             Bench::World => "world",
+            Bench::Policy => "policy",
+            Bench::Cp => "cp",
         }
     }
 }
@@ -102,6 +124,13 @@ pub fn quad_numpy_script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("bench")
         .join("quad_numpy.py")
+}
+
+/// `lab/bench/ddpg_numpy.py`.
+pub fn ddpg_numpy_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench")
+        .join("ddpg_numpy.py")
 }
 
 /// One line of the table.
@@ -170,9 +199,209 @@ pub fn run(only: Option<Bench>, options: &Options) -> Result<Report> {
         match bench {
             Bench::Quad => run_quad(&mut report, options)?,
             Bench::World => run_world(&mut report, options)?,
+            Bench::Policy => run_policy(&mut report, options)?,
+            Bench::Cp => run_cp(&mut report, options)?,
         }
     }
     Ok(report)
+}
+
+fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
+    let b = Bench::Policy;
+    let net = crate::train::net_config();
+    let obs_dim = task::ObservationBuilder::new(&options.task).layout().len();
+    let m = policy::measure(&net, obs_dim, options.seconds)?;
+    let f = &mut report.figures;
+    f.insert("actor_forward_b1_us".into(), m.actor_forward_b1_us.into());
+    f.insert("ddpg_update_round_ms".into(), m.ddpg_update_round_ms.into());
+    f.insert(
+        "ddpg_update_round_2threads_ms".into(),
+        m.ddpg_update_round_2threads_ms.into(),
+    );
+    f.insert("actor_input_dim".into(), m.actor_input_dim.into());
+    f.insert("critic_state_dim".into(), m.critic_state_dim.into());
+    f.insert("action_dim".into(), m.action_dim.into());
+    f.insert("ddpg_batch_size".into(), m.batch_size.into());
+    f.insert("ddpg_agents".into(), m.agents.into());
+    f.insert("actor_simd_level".into(), m.simd_level.into());
+    f.insert("actor_forward_samples".into(), m.actor_forward_samples.into());
+    f.insert("ddpg_rounds".into(), m.ddpg_rounds.into());
+    f.insert("ddpg_rounds_2threads".into(), m.ddpg_rounds_2threads.into());
+    report.row(
+        b,
+        "actor_forward_b1_us",
+        format!("{:.2}", m.actor_forward_b1_us),
+        format!(
+            "Rust FrozenActor::act, {} -> {:?} -> {}, batch 1, {} kernels, median of {} samples of              {} calls; the issue's PyTorch figure: about {:.0} us (quoted, not measured here)",
+            m.actor_input_dim,
+            net.actor_hidden,
+            m.action_dim,
+            m.simd_level,
+            m.actor_forward_samples,
+            policy::FORWARD_CALLS_PER_SAMPLE,
+            policy::PYTORCH_REFERENCE_ACTOR_US,
+        ),
+    );
+    report.row(
+        b,
+        "ddpg_update_round_ms",
+        format!("{:.2}", m.ddpg_update_round_ms),
+        format!(
+            "{} UavLearner::update at minibatch {} one after the other, 1 thread, median of {}              rounds; the issue's PyTorch figure: about {:.0} ms (quoted, not measured here)",
+            m.agents,
+            m.batch_size,
+            m.ddpg_rounds,
+            policy::PYTORCH_REFERENCE_ROUND_MS,
+        ),
+    );
+    report.row(
+        b,
+        "ddpg_update_round_2threads_ms",
+        format!("{:.2}", m.ddpg_update_round_2threads_ms),
+        format!(
+            "the same round on 2 threads (std::thread::scope per round, as lab train), median of              {} rounds",
+            m.ddpg_rounds_2threads
+        ),
+    );
+
+    let np = policy::numpy(
+        &options.python,
+        &ddpg_numpy_script(),
+        &net,
+        obs_dim,
+        options.seconds,
+    );
+    let f = &mut report.figures;
+    f.insert("numpy_python".into(), np.python.clone().into());
+    match (
+        np.figure("numpy_actor_forward_b1_us"),
+        np.figure("numpy_ddpg_update_round_ms"),
+        &np.result,
+    ) {
+        (Some(actor_us), Some(round_ms), Ok(details)) => {
+            let actor_ratio = actor_us / m.actor_forward_b1_us;
+            let round_ratio = round_ms / m.ddpg_update_round_ms;
+            f.insert("numpy_actor_forward_b1_us".into(), actor_us.into());
+            f.insert("numpy_ddpg_update_round_ms".into(), round_ms.into());
+            f.insert("actor_speedup_vs_numpy".into(), actor_ratio.into());
+            f.insert("ddpg_speedup_vs_numpy".into(), round_ratio.into());
+            for (k, v) in policy::numpy_details(Some(details)) {
+                f.insert(k.into(), v);
+            }
+            let version = details
+                .get("numpy_version")
+                .and_then(Value::as_str)
+                .unwrap_or("?")
+                .to_owned();
+            report.row(
+                b,
+                "numpy_actor_forward_b1_us",
+                format!("{actor_us:.2}"),
+                format!(
+                    "NumPy {version} ({}), same actor, float32, 1 BLAS thread; Rust is                      {actor_ratio:.1}x faster",
+                    np.python
+                ),
+            );
+            report.row(
+                b,
+                "numpy_ddpg_update_round_ms",
+                format!("{round_ms:.2}"),
+                format!(
+                    "NumPy, same networks, minibatch draw, Adam and soft updates, 1 thread; Rust                      (1 thread) is {round_ratio:.1}x faster"
+                ),
+            );
+        }
+        (_, _, result) => {
+            let reason = match result {
+                Err(reason) => reason.clone(),
+                Ok(_) => "the script printed no figures".to_owned(),
+            };
+            for key in [
+                "numpy_actor_forward_b1_us",
+                "numpy_ddpg_update_round_ms",
+                "actor_speedup_vs_numpy",
+                "ddpg_speedup_vs_numpy",
+            ] {
+                f.insert(key.into(), Value::Null);
+            }
+            f.insert("numpy_policy_error".into(), reason.clone().into());
+            report.row(
+                b,
+                "numpy_ddpg_update_round_ms",
+                "n/a".into(),
+                format!("NumPy baseline not run: {reason}"),
+            );
+        }
+    }
+    Ok(())
+}
+
+fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
+    let b = Bench::Cp;
+    let config = groundstation::config::Config::embedded()
+        .map_err(|e| anyhow::anyhow!("the groundstation's embedded config: {e}"))?;
+    for (prefix, uavs) in [("cp", cp::UAVS), ("cp_n6", cp::BASELINE_UAVS)] {
+        let m = cp::measure(&config, uavs, options.seconds)?;
+        let f = &mut report.figures;
+        let key = |k: &str| format!("{prefix}_{k}");
+        f.insert(key("uavs"), m.uavs.into());
+        f.insert(key("rate_hz"), m.rate_hz.into());
+        f.insert(key("high_level"), m.high_level.into());
+        f.insert(key("steps"), m.steps.into());
+        f.insert(key("deadline_steps"), m.deadline_steps.into());
+        f.insert(key("step_p50_us"), m.step_p50_us.into());
+        f.insert(key("step_p99_us"), m.step_p99_us.into());
+        f.insert(key("step_max_us"), m.step_max_us.into());
+        f.insert(key("step_mean_us"), m.step_mean_us.into());
+        f.insert(key("coordinate_p50_us"), m.coordinate_p50_us.into());
+        f.insert(key("coordinate_p99_us"), m.coordinate_p99_us.into());
+        f.insert(key("roundtrip_p50_us"), m.roundtrip_p50_us.into());
+        f.insert(key("roundtrip_p99_us"), m.roundtrip_p99_us.into());
+        f.insert(key("unanswered_steps"), m.unanswered_steps.into());
+        f.insert(key("cpu_percent"), m.cpu_percent.into());
+        f.insert(key("measured_wall_s"), m.measured_s.into());
+        if prefix == "cp" {
+            f.insert("cp_target_p99_us".into(), cp::TARGET_P99_US.into());
+        }
+        report.row(
+            b,
+            &key("step_p99_us"),
+            format!("{:.0}", m.step_p99_us),
+            format!(
+                "{} UAVs at {} Hz over loopback UDP, CP ({} policy) on its own thread: last                  observation read -> last a_c sent, p50 {:.0} us, p99 {:.0} us, max {:.0} us over                  {} steps ({} at the deadline); policy output at p50 {:.0} us; target p99 < {:.0} us",
+                m.uavs,
+                m.rate_hz,
+                m.high_level,
+                m.step_p50_us,
+                m.step_p99_us,
+                m.step_max_us,
+                m.steps,
+                m.deadline_steps,
+                m.coordinate_p50_us,
+                cp::TARGET_P99_US,
+            ),
+        );
+        report.row(
+            b,
+            &key("roundtrip_p50_us"),
+            format!("{:.0}", m.roundtrip_p50_us),
+            format!(
+                "UAV side: last observation sent -> the last UAV's a_c received, p99 {:.0} us; {}                  steps unanswered",
+                m.roundtrip_p99_us, m.unanswered_steps
+            ),
+        );
+        report.row(
+            b,
+            &key("cpu_percent"),
+            m.cpu_percent
+                .map_or_else(|| "n/a".into(), |c| format!("{c:.1}")),
+            format!(
+                "CP thread CPU time over the {:.1} s window, % of one core",
+                m.measured_s
+            ),
+        );
+    }
+    Ok(())
 }
 
 fn run_world(report: &mut Report, options: &Options) -> Result<()> {

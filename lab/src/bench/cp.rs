@@ -1,0 +1,455 @@
+//! The `cp` bench: the real Coordination Point event loop (`groundstation::runtime::run` with
+//! the HMAAC coordinator and the groundstation's embedded default config, so the `set`
+//! high-level policy) on its own thread and tokio runtime, bound to `127.0.0.1:0`, against
+//! simulated UAVs over loopback UDP.
+//!
+//! # The simulated UAVs
+//!
+//! [`UAVS`] (200) plain UDP sockets on `127.0.0.1`, one per UAV, driven from the bench thread at
+//! [`RATE_HZ`] (10 Hz): every period each UAV sends its `HMAAC_OBSERVATION` for the step
+//! (4 scalars and a 7x7x3 grid, random but fixed per UAV, encoded with its own
+//! `msg::codec::Encoder`, system id `i + 1`), all in one burst (the worst case: every UAV
+//! reports at the same instant). UAV `N - 1`, which the CP serves last, waits for its
+//! `HMAAC_COORDINATION`; the others' replies are drained before the next step.
+//!
+//! # Figures
+//!
+//! - `cp_step_{p50,p99,max}_us`: per step, on the CP, from the step's trigger (the datagram that
+//!   completed the step read off the socket, decoding included; or the deadline firing) to the
+//!   last `a_c` handed to the socket: [`groundstation::runtime::StepTiming::sent`], read from the
+//!   CP's summary. `cp_coordinate_{p50,p99}_us` is the part up to the policy's output.
+//! - `cp_roundtrip_{p50,p99}_us`: seen from the UAVs, from the last observation's `send_to`
+//!   returning to UAV `N - 1` reading its `a_c` (includes the CP reading the queued burst).
+//! - `cp_cpu_percent`: the CP thread's CPU time over the measured window (from
+//!   `/proc/self/task/<tid>/schedstat`, else `.../stat`), as a percentage of one core.
+//! - The same step with [`BASELINE_UAVS`] (6) UAVs, keys `cp_n6_*`, for context.
+//!
+//! Steps: the CP's first step always waits for its deadline (200 ms; it cannot know N yet), so
+//! a warm-up of `max(2, rate * seconds / 4)` steps comes first, then `max(`[`MIN_STEPS`]`, rate
+//! * seconds)` measured steps (so `--seconds 60` measures 600).
+
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use groundstation::config::Config;
+use groundstation::hmaac::HmaacCoordinator;
+use groundstation::runtime::{CpParams, CpSummary};
+use msg::HmaacMessage;
+use msg::codec::{Decoder, Encoder};
+use msg::grid::PackedGrid;
+use msg::ids::{ONBOARD_COMPONENT_ID, Target, VehicleId};
+use msg::onboard_to_ground::Observation;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// UAVs of the headline figure.
+pub const UAVS: usize = 200;
+/// UAVs of the baseline in the same run.
+pub const BASELINE_UAVS: usize = 6;
+/// Observation rate of every UAV, Hz.
+pub const RATE_HZ: f64 = 10.0;
+/// Fewest measured steps.
+pub const MIN_STEPS: u64 = 5;
+/// The target for `cp_step_p99_us`.
+pub const TARGET_P99_US: f64 = 2000.0;
+/// How long UAV `N - 1` waits for its action before the step counts as unanswered.
+pub const REPLY_TIMEOUT: Duration = Duration::from_secs(2);
+/// Seed of the simulated observations.
+pub const BENCH_SEED: u64 = 1;
+
+/// What one run measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measurement {
+    /// Simulated UAVs.
+    pub uavs: usize,
+    /// Their observation rate, Hz.
+    pub rate_hz: f64,
+    /// The CP's high-level policy (`set` or `flat`).
+    pub high_level: &'static str,
+    /// Steps in the measured window that the CP timed.
+    pub steps: usize,
+    /// Of those, steps run at the deadline (an observation lost or late).
+    pub deadline_steps: usize,
+    /// Trigger to last `a_c` sent, us: median, 99th percentile, maximum, mean.
+    pub step_p50_us: f64,
+    /// See [`Self::step_p50_us`].
+    pub step_p99_us: f64,
+    /// See [`Self::step_p50_us`].
+    pub step_max_us: f64,
+    /// See [`Self::step_p50_us`].
+    pub step_mean_us: f64,
+    /// Trigger to the policy's output, us: median and 99th percentile.
+    pub coordinate_p50_us: f64,
+    /// See [`Self::coordinate_p50_us`].
+    pub coordinate_p99_us: f64,
+    /// UAV-side round trip, us: median and 99th percentile.
+    pub roundtrip_p50_us: f64,
+    /// See [`Self::roundtrip_p50_us`].
+    pub roundtrip_p99_us: f64,
+    /// Measured steps whose last action never reached UAV `N - 1`.
+    pub unanswered_steps: u64,
+    /// CP thread CPU time over the window, % of one core (`None` without `/proc`).
+    pub cpu_percent: Option<f64>,
+    /// Wall time of the measured window, s.
+    pub measured_s: f64,
+}
+
+/// Nearest-rank percentile `p` (0..=1) of sorted `v`; 0 for none.
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = (p * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+fn sorted(mut v: Vec<f64>) -> Vec<f64> {
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// This thread's id, from `/proc/thread-self` (`<pid>/task/<tid>`).
+fn current_tid() -> Option<u32> {
+    let link = std::fs::read_link("/proc/thread-self").ok()?;
+    link.file_name()?.to_str()?.parse().ok()
+}
+
+/// CPU time of thread `tid` of this process so far.
+fn thread_cpu(tid: u32) -> Option<Duration> {
+    let task = format!("/proc/self/task/{tid}");
+    if let Ok(text) = std::fs::read_to_string(format!("{task}/schedstat"))
+        && let Some(ns) = text.split_whitespace().next().and_then(|f| f.parse().ok())
+    {
+        return Some(Duration::from_nanos(ns));
+    }
+    // utime and stime, fields 14 and 15, in clock ticks (USER_HZ, 100 on Linux)
+    let text = std::fs::read_to_string(format!("{task}/stat")).ok()?;
+    let after = text.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
+    Some(Duration::from_millis(ticks * 10))
+}
+
+/// The CP thread: its address, its thread id, and how to stop it.
+struct Cp {
+    addr: SocketAddr,
+    tid: Option<u32>,
+    stop: tokio::sync::oneshot::Sender<()>,
+    thread: std::thread::JoinHandle<Result<CpSummary>>,
+}
+
+impl Cp {
+    /// Starts the CP of `config` (unsigned, on `127.0.0.1:0`) on its own thread.
+    fn start(config: &Config) -> Result<Self> {
+        if config.coordination_dim != config.net.coord_dim {
+            bail!(
+                "groundstation config: coordination_dim = {} but [net] coord_dim = {}",
+                config.coordination_dim,
+                config.net.coord_dim
+            );
+        }
+        let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let learner = policy::learner::CpLearner::new(
+            &config.net,
+            obs_dim,
+            config.max_vehicles,
+            config.cache_window_steps,
+            &mut rng,
+        );
+        let coordinator = HmaacCoordinator::new(learner, obs_dim, config.max_vehicles);
+        let params = CpParams {
+            system_id: config.system_id,
+            max_vehicles: config.max_vehicles,
+            step_deadline: config.step_deadline,
+        };
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (stop, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let thread = std::thread::Builder::new()
+            .name("cp".into())
+            .spawn(move || -> Result<CpSummary> {
+                let runtime = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .context("starting the CP's runtime")?;
+                runtime.block_on(async move {
+                    let socket = tokio::net::UdpSocket::bind("127.0.0.1:0")
+                        .await
+                        .context("binding the CP socket")?;
+                    let addr = socket.local_addr().context("the CP socket's address")?;
+                    let _ = ready_tx.send((addr, current_tid()));
+                    let shutdown = async move {
+                        let _ = stop_rx.await;
+                    };
+                    groundstation::runtime::run(
+                        socket,
+                        params,
+                        None,
+                        0,
+                        Box::new(coordinator),
+                        shutdown,
+                    )
+                    .await
+                    .context("running the CP")
+                })
+            })
+            .context("spawning the CP thread")?;
+        match ready_rx.recv_timeout(Duration::from_secs(10)) {
+            Ok((addr, tid)) => Ok(Self {
+                addr,
+                tid,
+                stop,
+                thread,
+            }),
+            Err(_) => match thread.join() {
+                Ok(Err(e)) => Err(e),
+                _ => bail!("the CP thread did not start"),
+            },
+        }
+    }
+
+    fn stop(self) -> Result<CpSummary> {
+        let _ = self.stop.send(());
+        match self.thread.join() {
+            Ok(result) => result,
+            Err(_) => bail!("the CP thread panicked"),
+        }
+    }
+}
+
+/// One simulated UAV.
+#[derive(Debug)]
+struct Uav {
+    socket: UdpSocket,
+    encoder: Encoder,
+    observation: Observation,
+}
+
+fn uavs(n: usize, obs_dim: usize) -> Result<Vec<Uav>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(BENCH_SEED);
+    (0..n)
+        .map(|i| {
+            let vehicle = VehicleId::new(i).context("vehicle index beyond the id range")?;
+            let mut grid = PackedGrid::new(7, 3).context("7x7x3 grid")?;
+            for c in 0..3 {
+                for r in 0..7 {
+                    for col in 0..7 {
+                        grid.set(c, r, col, policy::random::uniform(&mut rng, 0.0, 1.0) < 0.3);
+                    }
+                }
+            }
+            let observation = Observation {
+                target: Target::cp(msg::ids::DEFAULT_CP_SYSTEM_ID),
+                step: 0,
+                episode: 0,
+                vehicle,
+                layout: 1,
+                scalars: (0..4).map(|_| policy::random::uniform(&mut rng, -1.0, 1.0)).collect(),
+                grid,
+            };
+            if observation.vector_len() != obs_dim {
+                bail!(
+                    "cp bench: the simulated observation has {} values, the CP's layout {obs_dim}",
+                    observation.vector_len()
+                );
+            }
+            let socket = UdpSocket::bind("127.0.0.1:0").context("binding a UAV socket")?;
+            let system_id = u8::try_from(i + 1).context("UAV system id")?;
+            Ok(Uav {
+                socket,
+                encoder: Encoder::new(system_id, ONBOARD_COMPONENT_ID),
+                observation,
+            })
+        })
+        .collect()
+}
+
+/// Runs `uavs` simulated UAVs against the CP of `config` for about `seconds` of measured steps.
+pub fn measure(config: &Config, n: usize, seconds: f64) -> Result<Measurement> {
+    if n == 0 || n > config.max_vehicles {
+        bail!(
+            "cp bench: {n} UAVs, the CP serves 1..={}",
+            config.max_vehicles
+        );
+    }
+    let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
+    let mut fleet = uavs(n, obs_dim)?;
+    let cp = Cp::start(config)?;
+    let outcome = drive(&cp, &mut fleet, seconds);
+    let summary = cp.stop()?;
+    let run = outcome?;
+
+    let timed: Vec<_> = summary
+        .step_timings
+        .iter()
+        .filter(|t| t.key.0 == 0 && run.measured.contains(&t.key.1))
+        .collect();
+    if timed.is_empty() {
+        bail!("cp bench: the CP timed no step of the measured window");
+    }
+    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    let sent = sorted(timed.iter().map(|t| us(t.sent)).collect());
+    let coordinated = sorted(timed.iter().map(|t| us(t.coordinated)).collect());
+    let roundtrip = sorted(run.roundtrip_us);
+    let high_level = match config.net.high_level {
+        policy::HighLevelVariant::Flat => "flat",
+        policy::HighLevelVariant::Set => "set",
+    };
+    Ok(Measurement {
+        uavs: n,
+        rate_hz: RATE_HZ,
+        high_level,
+        steps: timed.len(),
+        deadline_steps: timed.iter().filter(|t| t.at_deadline).count(),
+        step_p50_us: percentile(&sent, 0.5),
+        step_p99_us: percentile(&sent, 0.99),
+        step_max_us: sent.last().copied().unwrap_or(0.0),
+        step_mean_us: sent.iter().sum::<f64>() / sent.len() as f64,
+        coordinate_p50_us: percentile(&coordinated, 0.5),
+        coordinate_p99_us: percentile(&coordinated, 0.99),
+        roundtrip_p50_us: percentile(&roundtrip, 0.5),
+        roundtrip_p99_us: percentile(&roundtrip, 0.99),
+        unanswered_steps: run.unanswered,
+        cpu_percent: run.cpu_percent,
+        measured_s: run.measured_s,
+    })
+}
+
+/// What the UAV side saw.
+struct Run {
+    measured: std::ops::Range<u32>,
+    roundtrip_us: Vec<f64>,
+    unanswered: u64,
+    cpu_percent: Option<f64>,
+    measured_s: f64,
+}
+
+/// The UAVs' side: warm-up steps, then the measured steps, at [`RATE_HZ`].
+fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64) -> Result<Run> {
+    let warmup = ((RATE_HZ * seconds / 4.0).ceil() as u64).max(2);
+    let steps = ((RATE_HZ * seconds).ceil() as u64).max(MIN_STEPS);
+    let (warmup, total) = (
+        u32::try_from(warmup).context("too many steps")?,
+        u32::try_from(warmup + steps).context("too many steps")?,
+    );
+    let Some((probe, others)) = fleet.split_last_mut() else {
+        bail!("cp bench: no UAVs");
+    };
+    probe
+        .socket
+        .set_read_timeout(Some(REPLY_TIMEOUT))
+        .context("UAV socket timeout")?;
+    for u in others.iter() {
+        u.socket
+            .set_nonblocking(true)
+            .context("UAV socket mode")?;
+    }
+    let period = Duration::from_secs_f64(1.0 / RATE_HZ);
+    let mut decoder = Decoder::new();
+    let mut frames: Vec<Vec<u8>> = Vec::with_capacity(others.len() + 1);
+    let mut buf = [0u8; 512];
+    let mut roundtrip_us = Vec::new();
+    let mut unanswered = 0;
+    let mut window_start = None;
+    let mut tick = Instant::now();
+    for step in 0..total {
+        if step == warmup {
+            window_start = Some((Instant::now(), cp.tid.and_then(thread_cpu)));
+        }
+        frames.clear();
+        for u in others.iter_mut().chain(std::iter::once(&mut *probe)) {
+            u.observation.step = step;
+            let message = HmaacMessage::Observation(u.observation.clone());
+            frames.push(u.encoder.encode_hmaac(&message).context("encoding")?);
+        }
+        if let Some(wait) = tick.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        for (u, frame) in others
+            .iter()
+            .chain(std::iter::once(&*probe))
+            .zip(&frames)
+        {
+            u.socket.send_to(frame, cp.addr).context("sending")?;
+        }
+        let sent = Instant::now();
+        let answered = loop {
+            match probe.socket.recv(&mut buf) {
+                Ok(len) => {
+                    let done = decoder.decode_hmaac(&buf[..len]).into_iter().any(|m| {
+                        matches!(m, Ok((_, HmaacMessage::Coordination(a))) if a.step == step)
+                    });
+                    if done {
+                        break true;
+                    }
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    break false;
+                }
+                Err(e) => return Err(e).context("receiving"),
+            }
+        };
+        let roundtrip = sent.elapsed();
+        if step >= warmup {
+            if answered {
+                roundtrip_us.push(roundtrip.as_secs_f64() * 1e6);
+            } else {
+                unanswered += 1;
+            }
+        }
+        for u in others.iter() {
+            while u.socket.recv(&mut buf).is_ok() {}
+        }
+        tick = (tick + period).max(Instant::now());
+    }
+    let end = Instant::now();
+    let (start, cpu0) = window_start.context("no measured step")?;
+    let wall = end - start;
+    let cpu1 = cp.tid.and_then(thread_cpu);
+    let cpu_percent = match (cpu0, cpu1) {
+        (Some(a), Some(b)) => Some(100.0 * b.saturating_sub(a).as_secs_f64() / wall.as_secs_f64()),
+        _ => None,
+    };
+    Ok(Run {
+        measured: warmup..total,
+        roundtrip_us,
+        unanswered,
+        cpu_percent,
+        measured_s: wall.as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 0.5), 50.0);
+        assert_eq!(percentile(&v, 0.99), 99.0);
+        assert_eq!(percentile(&v, 1.0), 100.0);
+        assert_eq!(percentile(&[7.0], 0.99), 7.0);
+        assert_eq!(percentile(&[], 0.5), 0.0);
+    }
+
+    #[test]
+    fn this_threads_cpu_time_is_readable_and_grows() {
+        let Some(tid) = current_tid() else {
+            return; // no /proc
+        };
+        let a = thread_cpu(tid).expect("cpu time");
+        let mut x = 0u64;
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_millis(30) {
+            x = std::hint::black_box(x.wrapping_add(1));
+        }
+        assert!(thread_cpu(tid).expect("cpu time") > a);
+    }
+}
