@@ -1,5 +1,5 @@
-//! `lab bench --only quad --json` and `lab bench --only world --json` run end to end and print
-//! one well-formed JSON object. Speed is measured by the bench itself and never asserted here:
+//! `lab bench --only quad|world|policy|cp --json` run end to end and print one well-formed JSON
+//! object. Speed is measured by the bench itself and never asserted here:
 //! only that the figures exist, are finite and positive, and that a missing Python is reported
 //! rather than fatal.
 
@@ -78,6 +78,71 @@ fn world_bench_prints_a_positive_finite_figure() {
     let value = bench_json(&["--only", "world", "--agents", "2"], &[]);
     assert_eq!(value["world_agents"], 2);
     positive(&value, "world_env_steps_per_s");
+}
+
+#[test]
+fn policy_bench_prints_its_keys() {
+    let value = bench_json(&["--only", "policy"], &[]);
+    positive(&value, "actor_forward_b1_us");
+    positive(&value, "ddpg_update_round_ms");
+    positive(&value, "ddpg_update_round_2threads_ms");
+    assert_eq!(value["actor_input_dim"], 159);
+    assert_eq!(value["critic_state_dim"], 151);
+    assert_eq!(value["action_dim"], 3);
+    assert_eq!(value["ddpg_agents"], 6);
+    assert_eq!(value["ddpg_batch_size"], 128);
+    if value["numpy_ddpg_update_round_ms"].is_null() {
+        assert!(value["numpy_policy_error"].is_string(), "{value}");
+    } else {
+        for key in [
+            "numpy_actor_forward_b1_us",
+            "numpy_ddpg_update_round_ms",
+            "actor_speedup_vs_numpy",
+            "ddpg_speedup_vs_numpy",
+        ] {
+            positive(&value, key);
+        }
+    }
+    assert!(value.get("world_env_steps_per_s").is_none(), "{value}");
+    // a missing interpreter is a reason, not a failure
+    let value = bench_json(
+        &["--only", "policy", "--python", "/nonexistent/python3"],
+        &[],
+    );
+    positive(&value, "ddpg_update_round_ms");
+    assert!(value["numpy_ddpg_update_round_ms"].is_null(), "{value}");
+    let reason = value["numpy_policy_error"].as_str().expect("reason");
+    assert!(reason.contains("/nonexistent/python3"), "{reason}");
+}
+
+#[test]
+fn cp_bench_prints_its_keys() {
+    let value = bench_json(&["--only", "cp"], &[]);
+    for prefix in ["cp", "cp_n6"] {
+        for key in [
+            "step_p50_us",
+            "step_p99_us",
+            "step_max_us",
+            "coordinate_p50_us",
+            "roundtrip_p50_us",
+            "steps",
+        ] {
+            positive(&value, &format!("{prefix}_{key}"));
+        }
+        let p50 = positive(&value, &format!("{prefix}_step_p50_us"));
+        let p99 = positive(&value, &format!("{prefix}_step_p99_us"));
+        let max = positive(&value, &format!("{prefix}_step_max_us"));
+        assert!(p50 <= p99 && p99 <= max, "{value}");
+        assert_eq!(value[format!("{prefix}_unanswered_steps")], 0, "{value}");
+        assert_eq!(value[format!("{prefix}_high_level")], "set", "{value}");
+        // CPU use is a percentage of one core where /proc exists
+        if let Some(cpu) = value[format!("{prefix}_cpu_percent")].as_f64() {
+            assert!((0.0..=100.0).contains(&cpu), "{value}");
+        }
+    }
+    assert_eq!(value["cp_uavs"], 200);
+    assert_eq!(value["cp_n6_uavs"], 6);
+    assert!(value.get("actor_forward_b1_us").is_none(), "{value}");
 }
 
 #[test]

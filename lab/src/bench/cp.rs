@@ -83,6 +83,9 @@ pub struct Measurement {
     pub coordinate_p50_us: f64,
     /// See [`Self::coordinate_p50_us`].
     pub coordinate_p99_us: f64,
+    /// The policy's output to the last `a_c` sent (encoding and `send_to` of every action), us,
+    /// median.
+    pub send_p50_us: f64,
     /// UAV-side round trip, us: median and 99th percentile.
     pub roundtrip_p50_us: f64,
     /// See [`Self::roundtrip_p50_us`].
@@ -245,7 +248,9 @@ fn uavs(n: usize, obs_dim: usize) -> Result<Vec<Uav>> {
                 episode: 0,
                 vehicle,
                 layout: 1,
-                scalars: (0..4).map(|_| policy::random::uniform(&mut rng, -1.0, 1.0)).collect(),
+                scalars: (0..4)
+                    .map(|_| policy::random::uniform(&mut rng, -1.0, 1.0))
+                    .collect(),
                 grid,
             };
             if observation.vector_len() != obs_dim {
@@ -291,6 +296,12 @@ pub fn measure(config: &Config, n: usize, seconds: f64) -> Result<Measurement> {
     let us = |d: Duration| d.as_secs_f64() * 1e6;
     let sent = sorted(timed.iter().map(|t| us(t.sent)).collect());
     let coordinated = sorted(timed.iter().map(|t| us(t.coordinated)).collect());
+    let sending = sorted(
+        timed
+            .iter()
+            .map(|t| us(t.sent.saturating_sub(t.coordinated)))
+            .collect(),
+    );
     let roundtrip = sorted(run.roundtrip_us);
     let high_level = match config.net.high_level {
         policy::HighLevelVariant::Flat => "flat",
@@ -308,6 +319,7 @@ pub fn measure(config: &Config, n: usize, seconds: f64) -> Result<Measurement> {
         step_mean_us: sent.iter().sum::<f64>() / sent.len() as f64,
         coordinate_p50_us: percentile(&coordinated, 0.5),
         coordinate_p99_us: percentile(&coordinated, 0.99),
+        send_p50_us: percentile(&sending, 0.5),
         roundtrip_p50_us: percentile(&roundtrip, 0.5),
         roundtrip_p99_us: percentile(&roundtrip, 0.99),
         unanswered_steps: run.unanswered,
@@ -341,9 +353,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64) -> Result<Run> {
         .set_read_timeout(Some(REPLY_TIMEOUT))
         .context("UAV socket timeout")?;
     for u in others.iter() {
-        u.socket
-            .set_nonblocking(true)
-            .context("UAV socket mode")?;
+        u.socket.set_nonblocking(true).context("UAV socket mode")?;
     }
     let period = Duration::from_secs_f64(1.0 / RATE_HZ);
     let mut decoder = Decoder::new();
@@ -366,20 +376,16 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64) -> Result<Run> {
         if let Some(wait) = tick.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
-        for (u, frame) in others
-            .iter()
-            .chain(std::iter::once(&*probe))
-            .zip(&frames)
-        {
+        for (u, frame) in others.iter().chain(std::iter::once(&*probe)).zip(&frames) {
             u.socket.send_to(frame, cp.addr).context("sending")?;
         }
         let sent = Instant::now();
         let answered = loop {
             match probe.socket.recv(&mut buf) {
                 Ok(len) => {
-                    let done = decoder.decode_hmaac(&buf[..len]).into_iter().any(|m| {
-                        matches!(m, Ok((_, HmaacMessage::Coordination(a))) if a.step == step)
-                    });
+                    let done = decoder.decode_hmaac(&buf[..len]).into_iter().any(
+                        |m| matches!(m, Ok((_, HmaacMessage::Coordination(a))) if a.step == step),
+                    );
                     if done {
                         break true;
                     }

@@ -224,7 +224,10 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
     f.insert("ddpg_batch_size".into(), m.batch_size.into());
     f.insert("ddpg_agents".into(), m.agents.into());
     f.insert("actor_simd_level".into(), m.simd_level.into());
-    f.insert("actor_forward_samples".into(), m.actor_forward_samples.into());
+    f.insert(
+        "actor_forward_samples".into(),
+        m.actor_forward_samples.into(),
+    );
     f.insert("ddpg_rounds".into(), m.ddpg_rounds.into());
     f.insert("ddpg_rounds_2threads".into(), m.ddpg_rounds_2threads.into());
     report.row(
@@ -355,6 +358,7 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         f.insert(key("step_mean_us"), m.step_mean_us.into());
         f.insert(key("coordinate_p50_us"), m.coordinate_p50_us.into());
         f.insert(key("coordinate_p99_us"), m.coordinate_p99_us.into());
+        f.insert(key("send_p50_us"), m.send_p50_us.into());
         f.insert(key("roundtrip_p50_us"), m.roundtrip_p50_us.into());
         f.insert(key("roundtrip_p99_us"), m.roundtrip_p99_us.into());
         f.insert(key("unanswered_steps"), m.unanswered_steps.into());
@@ -368,7 +372,8 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
             &key("step_p99_us"),
             format!("{:.0}", m.step_p99_us),
             format!(
-                "{} UAVs at {} Hz over loopback UDP, CP ({} policy) on its own thread: last                  observation read -> last a_c sent, p50 {:.0} us, p99 {:.0} us, max {:.0} us over                  {} steps ({} at the deadline); policy output at p50 {:.0} us; target p99 < {:.0} us",
+                "{} UAVs at {} Hz over loopback UDP, CP ({} policy) on its own thread: last                  observation read -> last a_c sent, p50 {:.0} us, p99 {:.0} us, max {:.0} us over                  {} steps ({} at the deadline); of the p50: policy output at {:.0} us, then {:.0} \
+                 us to encode and send every a_c; target p99 < {:.0} us",
                 m.uavs,
                 m.rate_hz,
                 m.high_level,
@@ -378,6 +383,7 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
                 m.steps,
                 m.deadline_steps,
                 m.coordinate_p50_us,
+                m.send_p50_us,
                 cp::TARGET_P99_US,
             ),
         );

@@ -373,12 +373,14 @@ mod tests {
 
     #[test]
     fn the_parity_case_holds_the_update_it_describes() {
-        let mut raw = policy::RawNetConfig::default();
-        raw.actor_hidden = vec![8, 8];
-        raw.critic_hidden = vec![8];
-        raw.critic_state_hidden = vec![4];
-        raw.critic_action_hidden = vec![4];
-        raw.batch_size = 4;
+        let raw = policy::RawNetConfig {
+            actor_hidden: vec![8, 8],
+            critic_hidden: vec![8],
+            critic_state_hidden: vec![4],
+            critic_action_hidden: vec![4],
+            batch_size: 4,
+            ..Default::default()
+        };
         let net = msg::config::Validate::validate(raw).unwrap();
         let (case, result) = parity_case(&net, 5, 3);
         assert_eq!(case["batch"]["obs"].as_array().map(Vec::len), Some(20));

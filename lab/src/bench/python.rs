@@ -94,10 +94,7 @@ fn run(
             .and_then(Value::as_f64)
             .is_some_and(|x| x.is_finite() && x > 0.0);
         if !ok {
-            return Err(format!(
-                "{} printed no positive {key}",
-                script.display()
-            ));
+            return Err(format!("{} printed no positive {key}", script.display()));
         }
     }
     Ok(object)
