@@ -2,7 +2,8 @@
 //! the issue asks for one. Speed is measured here, never asserted in tests.
 //!
 //! ```text
-//! lab bench [--only quad|world|policy|cp] [--json] [--seconds S] [--vehicles N] [--agents N] [--python PATH]
+//! lab bench [--only quad|world|policy|cp] [--json] [--seconds S] [--vehicles N] [--agents N]
+//!           [--python PATH]
 //! ```
 //!
 //! - [`Bench::Quad`] ([`quad`]): quadrotor physics (RK4, 1 kHz) with the full PX4 cascade every
@@ -235,7 +236,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
         "actor_forward_b1_us",
         format!("{:.2}", m.actor_forward_b1_us),
         format!(
-            "Rust FrozenActor::act, {} -> {:?} -> {}, batch 1, {} kernels, median of {} samples of              {} calls; the issue's PyTorch figure: about {:.0} us (quoted, not measured here)",
+            "Rust FrozenActor::act, {} -> {:?} -> {}, batch 1, {} kernels, median of {} samples \
+             of {} calls; the issue's PyTorch figure: about {:.0} us (quoted, not measured here)",
             m.actor_input_dim,
             net.actor_hidden,
             m.action_dim,
@@ -250,7 +252,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
         "ddpg_update_round_ms",
         format!("{:.2}", m.ddpg_update_round_ms),
         format!(
-            "{} UavLearner::update at minibatch {} one after the other, 1 thread, median of {}              rounds; the issue's PyTorch figure: about {:.0} ms (quoted, not measured here)",
+            "{} UavLearner::update at minibatch {} one after the other, 1 thread, median of {} \
+             rounds; the issue's PyTorch figure: about {:.0} ms (quoted, not measured here)",
             m.agents,
             m.batch_size,
             m.ddpg_rounds,
@@ -262,7 +265,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
         "ddpg_update_round_2threads_ms",
         format!("{:.2}", m.ddpg_update_round_2threads_ms),
         format!(
-            "the same round on 2 threads (std::thread::scope per round, as lab train), median of              {} rounds",
+            "the same round on 2 threads (std::thread::scope per round, as lab train), median of \
+             {} rounds",
             m.ddpg_rounds_2threads
         ),
     );
@@ -301,7 +305,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
                 "numpy_actor_forward_b1_us",
                 format!("{actor_us:.2}"),
                 format!(
-                    "NumPy {version} ({}), same actor, float32, 1 BLAS thread; Rust is                      {actor_ratio:.1}x faster",
+                    "NumPy {version} ({}), same actor, float32, 1 BLAS thread; Rust is \
+                     {actor_ratio:.1}x faster",
                     np.python
                 ),
             );
@@ -310,7 +315,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
                 "numpy_ddpg_update_round_ms",
                 format!("{round_ms:.2}"),
                 format!(
-                    "NumPy, same networks, minibatch draw, Adam and soft updates, 1 thread; Rust                      (1 thread) is {round_ratio:.1}x faster"
+                    "NumPy, same networks, minibatch draw, Adam and soft updates, 1 thread; Rust \
+                     (1 thread) is {round_ratio:.1}x faster"
                 ),
             );
         }
@@ -372,7 +378,9 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
             &key("step_p99_us"),
             format!("{:.0}", m.step_p99_us),
             format!(
-                "{} UAVs at {} Hz over loopback UDP, CP ({} policy) on its own thread: last                  observation read -> last a_c sent, p50 {:.0} us, p99 {:.0} us, max {:.0} us over                  {} steps ({} at the deadline); of the p50: policy output at {:.0} us, then {:.0} \
+                "{} UAVs at {} Hz over loopback UDP, CP ({} policy) on its own thread: last \
+                 observation read -> last a_c sent, p50 {:.0} us, p99 {:.0} us, max {:.0} us over \
+                 {} steps ({} at the deadline); of the p50: policy output at {:.0} us, then {:.0} \
                  us to encode and send every a_c; target p99 < {:.0} us",
                 m.uavs,
                 m.rate_hz,
@@ -392,7 +400,8 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
             &key("roundtrip_p50_us"),
             format!("{:.0}", m.roundtrip_p50_us),
             format!(
-                "UAV side: last observation sent -> the last UAV's a_c received, p99 {:.0} us; {}                  steps unanswered",
+                "UAV side: last observation sent -> the last UAV's a_c received, p99 {:.0} us; {} \
+                 steps unanswered",
                 m.roundtrip_p99_us, m.unanswered_steps
             ),
         );
@@ -497,7 +506,8 @@ fn run_quad(report: &mut Report, options: &Options) -> Result<()> {
         "quad_vehicle_steps_per_s",
         format!("{:.3e}", m.vehicle_steps_per_s),
         format!(
-            "Rust, {} vehicles, RK4 1 kHz + PX4 cascade, 1 thread, {:.2} s measured, {:.1} s simulated",
+            "Rust, {} vehicles, RK4 1 kHz + PX4 cascade, 1 thread, {:.2} s measured, {:.1} s \
+             simulated",
             m.vehicles, m.measured_s, m.simulated_s
         ),
     );
