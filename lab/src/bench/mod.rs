@@ -305,8 +305,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
                 "numpy_actor_forward_b1_us",
                 format!("{actor_us:.2}"),
                 format!(
-                    "NumPy {version} ({}), same actor, float32, 1 BLAS thread; Rust is \
-                     {actor_ratio:.1}x faster",
+                    "NumPy {version} ({}), same actor, float32, 1 BLAS thread; NumPy / Rust = \
+                     {actor_ratio:.2} (actor_speedup_vs_numpy)",
                     np.python
                 ),
             );
@@ -315,8 +315,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
                 "numpy_ddpg_update_round_ms",
                 format!("{round_ms:.2}"),
                 format!(
-                    "NumPy, same networks, minibatch draw, Adam and soft updates, 1 thread; Rust \
-                     (1 thread) is {round_ratio:.1}x faster"
+                    "NumPy, same networks, minibatch draw, Adam and soft updates, 1 thread; \
+                     NumPy / Rust (1 thread) = {round_ratio:.2} (ddpg_speedup_vs_numpy)"
                 ),
             );
         }
