@@ -68,7 +68,10 @@ fn a_typo_in_any_config_is_an_error_naming_file_and_key() {
 fn the_onboard_ships_the_networks_lab_trains() {
     // a default `lab train` checkpoint loads into the default onboard (its [net] and [task])
     let onboard = onboard::config::Config::embedded().unwrap();
-    assert_eq!(onboard.net, lab::config::Config::embedded().expect("lab config").net);
+    assert_eq!(
+        onboard.net,
+        lab::config::Config::embedded().expect("lab config").net
+    );
     let lab = lab::config::Config::embedded().unwrap();
     assert_eq!(onboard.task.observation, lab.task.observation);
 }

@@ -20,6 +20,7 @@ policy::Adam, the global gradient norm computed every step); actor step: `a = mu
 `dQ/da` through the *updated* critic, `dL/da = -dQ/da / n`, backprop, Adam; then the soft
 updates `theta' <- tau theta + (1 - tau) theta'` of both targets. Defaults are the Rust
 NetConfig's: lr 1e-3 (actor), 5e-3 (critic), betas 0.9/0.999, eps 1e-8, gamma 0.95, tau 0.01,
+actor_preact_l2 1e-3 (the actor loss adds it times mean(z^2) over the tanh pre-activations z),
 no gradient clipping.
 
 Usage:
@@ -138,8 +139,9 @@ def mlp_forward(layers, x, output):
     return acts
 
 
-def mlp_backward(layers, acts, dy, output, grads=None, want_input=False):
-    """Backprop `dy` (dL/d output); adds dW, db into `grads` [(gW, gb), ...] when given."""
+def mlp_backward(layers, acts, dy, output, grads=None, want_input=False, preact_l2=0.0):
+    """Backprop `dy` (dL/d output) plus `preact_l2 * mean(z^2)` over the output pre-activations
+    `z`; adds dW, db into `grads` [(gW, gb), ...] when given."""
     d = dy
     for i in range(len(layers) - 1, -1, -1):
         w, _ = layers[i]
@@ -149,6 +151,14 @@ def mlp_backward(layers, acts, dy, output, grads=None, want_input=False):
             d = d * (y > 0)
         elif kind == "tanh":
             d = d * (F32(1.0) - y * y)
+        if i + 1 == len(layers) and preact_l2 != 0.0:
+            if kind == "tanh":
+                eps = np.finfo(np.float32).eps
+                yc = np.clip(y, F32(-1.0) + eps, F32(1.0) - eps)
+                z = F32(0.5) * np.log((F32(1.0) + yc) / (F32(1.0) - yc))
+            else:
+                z = y
+            d = d + F32(2.0 * preact_l2 / d.size) * z
         if grads is not None:
             gw, gb = grads[i]
             gw += d.T @ acts[i]
@@ -167,11 +177,11 @@ class Actor:
         self.acts = mlp_forward(self.layers, np.concatenate([obs, coord], axis=1), "tanh")
         return self.acts[-1]
 
-    def backward(self, d_action, grad_flat):
+    def backward(self, d_action, grad_flat, preact_l2=0.0):
         g = self.net.grad_views(grad_flat)
         grads = [(g[n], g[n[:-len("weight")] + "bias"]) for n in self.net.names
                  if n.endswith(".weight")]
-        mlp_backward(self.layers, self.acts, d_action, "tanh", grads)
+        mlp_backward(self.layers, self.acts, d_action, "tanh", grads, preact_l2=preact_l2)
 
 
 class Critic:
@@ -255,6 +265,7 @@ class Learner:
         self.actor_grad = np.zeros_like(actor_net.flat)
         self.critic_grad = np.zeros_like(critic_net.flat)
         self.gamma, self.tau = F32(hp["gamma"]), hp["tau"]
+        self.preact_l2 = hp["actor_preact_l2"]
 
     def update(self, b):
         """One update on minibatch `b` (dict of arrays); returns (critic loss, mean Q)."""
@@ -273,7 +284,7 @@ class Learner:
         mean_q = float(np.mean(q_pi.astype(np.float64)))
         dq_da = self.critic.action_gradient()
         self.actor_grad.fill(0.0)
-        self.actor.backward(-dq_da * F32(1.0 / n), self.actor_grad)
+        self.actor.backward(-dq_da * F32(1.0 / n), self.actor_grad, self.preact_l2)
         self.actor_adam.step(self.actor.net.flat, self.actor_grad)
         soft_update(self.target_actor.net, self.actor.net, self.tau)
         soft_update(self.target_critic.net, self.critic.net, self.tau)
@@ -300,7 +311,7 @@ class Replay:
 
 
 DEFAULT_HP = {"actor_lr": 1e-3, "critic_lr": 5e-3, "beta1": 0.9, "beta2": 0.999, "eps": 1e-8,
-              "gamma": 0.95, "tau": 0.01}
+              "gamma": 0.95, "tau": 0.01, "actor_preact_l2": 1e-3}
 
 
 def median_us(fn, reps, seconds):

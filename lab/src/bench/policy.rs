@@ -317,6 +317,7 @@ pub fn parity_case(net: &NetConfig, obs_dim: usize, seed: u64) -> (Value, Parity
             "actor_lr": net.actor_adam.lr, "critic_lr": net.critic_adam.lr,
             "beta1": net.actor_adam.beta1, "beta2": net.actor_adam.beta2,
             "eps": net.actor_adam.eps, "gamma": net.gamma, "tau": net.tau,
+            "actor_preact_l2": net.actor_preact_l2,
         },
     });
     let stats = learner.update(&mut rng);

@@ -444,6 +444,10 @@ mod tests {
         assert_eq!(b.coord, vec![0.25, 0.75]);
         assert_eq!(b.next_coord, vec![-1.0, 1.0]);
         assert_eq!(b.done, vec![0.0], "the horizon is not terminal");
-        assert_eq!(b.reward, vec![2.0 * NetConfig::default().reward_scale], "stored scaled");
+        assert_eq!(
+            b.reward,
+            vec![2.0 * NetConfig::default().reward_scale],
+            "stored scaled"
+        );
     }
 }
