@@ -194,7 +194,7 @@ pub fn evaluate(
     if let Some(h) = setup.horizon {
         task.episode.horizon_steps = h;
     }
-    let mut world_config = config.world.clone();
+    let mut world_config = config.world;
     if let Some(s) = setup.scenario {
         world_config.layout.scenario = s;
     }

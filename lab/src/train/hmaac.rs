@@ -381,13 +381,15 @@ mod tests {
     use super::*;
 
     fn agent() -> Agent {
-        let mut net = NetConfig::default();
-        net.actor_hidden = vec![4];
-        net.critic_state_hidden = vec![4];
-        net.critic_action_hidden = vec![4];
-        net.critic_hidden = vec![4];
-        net.coord_dim = 2;
-        net.replay_capacity = 8;
+        let net = NetConfig {
+            actor_hidden: vec![4],
+            critic_state_hidden: vec![4],
+            critic_action_hidden: vec![4],
+            critic_hidden: vec![4],
+            coord_dim: 2,
+            replay_capacity: 8,
+            ..NetConfig::default()
+        };
         Agent {
             learner: UavLearner::new(&net, 5, ACTION_DIM, &mut super::super::seeded(0, 0)),
             rng: super::super::seeded(0, 1),
