@@ -4,7 +4,9 @@
 //!
 //! - **UAV-obstacle:** the straight segment from the vehicle's position at the previous
 //!   evaluation to its position now passes through the interior of an obstacle or building
-//!   cell ([`enters_blocked`]). Sweeping the segment catches a diagonal move that clips an
+//!   cell, or either end lies outside the search area: the area's edge is a wall
+//!   ([`enters_blocked`]). That is what the observation says (cells outside the area read as
+//!   obstacles), so a learner is never told "obstacle" about a place it may fly into freely. Sweeping the segment catches a diagonal move that clips an
 //!   obstacle's corner between two free cells; grazing an edge or corner does not count. At
 //!   most one obstacle collision per vehicle per step, however many cells the segment crosses.
 //! - **UAV-UAV:** two vehicles whose horizontal distance now is at most the collision radius
@@ -45,6 +47,11 @@ pub fn enters_blocked_between(
     to_cell: Cell,
 ) -> bool {
     let spec = map.spec();
+    if !spec.contains_cell(from_cell) || !spec.contains_cell(to_cell) {
+        // The area's edge is a wall (the area is convex, so a segment with both ends inside
+        // stays inside).
+        return true;
+    }
     if from_cell == to_cell {
         // A segment inside one cell's closed square can only meet that cell's interior.
         return map.is_blocked(from_cell)
@@ -52,7 +59,7 @@ pub fn enters_blocked_between(
     }
     let last_row = i32::from(spec.rows()) - 1;
     let last_col = i32::from(spec.cols()) - 1;
-    // Cells of the segment's bounding box, clipped to the area (outside there is nothing).
+    // Cells of the segment's bounding box (both ends are inside the area).
     let (r0, r1) = (
         from_cell.row.min(to_cell.row).max(0),
         from_cell.row.max(to_cell.row).min(last_row),
@@ -152,8 +159,11 @@ mod tests {
         assert!(!enters_blocked(&map, [7.5, 12.5], [12.5, 7.5]));
         // Along its southern edge.
         assert!(!enters_blocked(&map, [10.0, 5.0], [10.0, 20.0]));
-        // Outside the area nothing is blocked.
-        assert!(!enters_blocked(&map, [-10.0, -10.0], [-20.0, 300.0]));
+        // The area's edge is a wall: leaving it, or being outside, collides.
+        assert!(enters_blocked(&map, [2.5, 2.5], [-0.5, 2.5]), "across the south edge");
+        assert!(enters_blocked(&map, [97.5, 50.0], [100.5, 50.0]), "across the north edge");
+        assert!(enters_blocked(&map, [-10.0, -10.0], [-20.0, 300.0]), "outside");
+        assert!(!enters_blocked(&map, [0.5, 0.5], [0.5, 99.5]), "inside, along the south edge");
         assert!(!enters_blocked(&map, [f64::NAN, 12.5], [12.5, 12.5]));
     }
 
