@@ -38,6 +38,10 @@ pub struct RawConfig {
     pub layout_seed: String,
     /// Seed of the detector's misses and false alarms (default 1).
     pub noise_seed: u64,
+    /// Hold the world (no steps scored, no HMAAC_STEP_RESULT or HMAAC_EGO_GRID) until every
+    /// vehicle is in OFFBOARD, so the first episode is flown rather than spent taking off
+    /// (default false: the world steps from boot).
+    pub wait_for_offboard: bool,
     /// `[home]`: the geographic origin of the shared local frame.
     pub home: RawHome,
     /// `[task]`: the search task (area, observation, reward, horizon, decision period).
@@ -61,6 +65,7 @@ impl Default for RawConfig {
             bind_address: "0.0.0.0".to_owned(),
             layout_seed: "test:0".to_owned(),
             noise_seed: 1,
+            wait_for_offboard: false,
             task: RawTaskConfig::default(),
             world: RawWorldConfig::default(),
             home: RawHome::default(),
@@ -106,6 +111,11 @@ pub struct Config {
     pub bind_address: std::net::IpAddr,
     /// Layout and detector seeds of the world.
     pub episode_seed: EpisodeSeed,
+    /// The world waits until every vehicle is in OFFBOARD before its first step.
+    pub wait_for_offboard: bool,
+    /// Where each finished episode's results go (JSON, see [`crate::results`]). Set by
+    /// `sitl --results FILE` only; no config key.
+    pub results: Option<std::path::PathBuf>,
     /// The search task.
     pub task: TaskConfig,
     /// The world.
@@ -145,6 +155,8 @@ impl Validate for RawConfig {
                 })?,
                 noise: self.noise_seed,
             },
+            wait_for_offboard: self.wait_for_offboard,
+            results: None,
             task: self.task.validate().map_err(|e| e.within("task"))?,
             world: self.world.validate().map_err(|e| e.within("world"))?,
             home: Home {

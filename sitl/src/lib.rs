@@ -28,6 +28,7 @@ pub mod control;
 pub mod dynamics;
 pub mod endpoint;
 pub mod radio;
+pub mod results;
 pub mod runtime;
 pub mod sim;
 pub mod vehicle;

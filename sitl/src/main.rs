@@ -29,6 +29,13 @@ struct Cli {
     /// Offset added to every PX4 SITL port (overrides `port_offset`).
     #[arg(long)]
     port_offset: Option<u16>,
+    /// Write each finished episode's results here (JSON, atomically: metrics, radio counters,
+    /// victims and every vehicle's position after each step; see `sitl::results`).
+    #[arg(long)]
+    results: Option<PathBuf>,
+    /// Hold the world until every vehicle is in OFFBOARD (sets `wait_for_offboard`).
+    #[arg(long)]
+    wait_for_offboard: bool,
     /// Validate the config, print it and exit.
     #[arg(long)]
     check_config: bool,
@@ -66,6 +73,12 @@ fn run(cli: Cli) -> Result<()> {
         config.port_offset =
             msg::config::check_range("--port-offset", k, 0..=sitl::config::MAX_PORT_OFFSET)
                 .map_err(anyhow::Error::msg)?;
+    }
+    if cli.results.is_some() {
+        config.results = cli.results.clone();
+    }
+    if cli.wait_for_offboard {
+        config.wait_for_offboard = true;
     }
     if cli.check_config {
         // a closed pipe (`| head`) is not an error

@@ -229,6 +229,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>) -> Result<RunSummary, SitlErr
     let summary = simulate(
         &mut sim,
         config.speed_factor,
+        config.results.as_deref(),
         &sockets.send,
         &rx,
         &stop,
@@ -244,6 +245,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>) -> Result<RunSummary, SitlErr
 fn simulate(
     sim: &mut Sim,
     speed: f64,
+    results: Option<&std::path::Path>,
     send: &Senders,
     rx: &Receiver<Inbound>,
     stop: &AtomicBool,
@@ -277,6 +279,22 @@ fn simulate(
         for emit in out.drain(..) {
             if !deliver(send, &onboard_addr, &emit) {
                 send_failures += 1;
+            }
+        }
+        if let (Some(path), Some(episode)) = (results, sim.take_results()) {
+            match crate::results::write_atomic(path, &episode) {
+                Ok(()) => tracing::info!(
+                    file = %path.display(),
+                    episode = episode.episode,
+                    explored = episode.explored_cells,
+                    victims = episode.victims_found,
+                    collisions_uav = episode.collisions_uav,
+                    collisions_obstacle = episode.collisions_obstacle,
+                    "episode results written"
+                ),
+                Err(err) => {
+                    tracing::error!(file = %path.display(), %err, "episode results not written")
+                }
             }
         }
         let due = start + sim.now().div_f64(speed);

@@ -21,6 +21,7 @@ use crate::dynamics::Quadrotor;
 use crate::endpoint::links::LinkKind;
 use crate::endpoint::{Outgoing, VehicleEndpoint};
 use crate::radio::{Radio, Relayed};
+use crate::results::{EpisodeInfo, EpisodeRecorder, EpisodeResults, LinkCount, VictimResult};
 use crate::vehicle::Vehicle;
 use crate::world::{EpisodeSeed, World, WorldError};
 use msg::link::Direction;
@@ -74,6 +75,12 @@ pub struct Sim {
     episode: u32,
     decision_period: Duration,
     next_decision: Duration,
+    /// The world has begun stepping (always, unless waiting for OFFBOARD).
+    world_started: bool,
+    /// Episodes are recorded (`sitl --results`).
+    record: bool,
+    recorder: Option<EpisodeRecorder>,
+    finished: Option<EpisodeResults>,
 }
 
 impl Sim {
@@ -118,7 +125,67 @@ impl Sim {
             episode_seed: config.episode_seed,
             episode: 0,
             world,
-        })
+            world_started: !config.wait_for_offboard,
+            record: config.results.is_some(),
+            recorder: None,
+            finished: None,
+        }
+        .with_recording_started())
+    }
+
+    fn with_recording_started(mut self) -> Self {
+        if self.world_started {
+            self.begin_recording();
+        }
+        self
+    }
+
+    /// Starts recording the world's current episode (when recording is on).
+    fn begin_recording(&mut self) {
+        if !self.record {
+            return;
+        }
+        let info = EpisodeInfo {
+            layout_seed: self.world.seed().layout.to_string(),
+            noise_seed: self.world.seed().noise,
+            episode: self.episode,
+            horizon_steps: self.world.task().episode.horizon_steps,
+            decision_period_s: self.decision_period.as_secs_f64(),
+            area_cells: self.world.spec().cells().count() as u32,
+        };
+        // the world's poses: the start cells, on the ground
+        let start: Vec<[f64; 3]> = self
+            .world
+            .vehicles()
+            .iter()
+            .map(|v| [v.position_ne_m[0], v.position_ne_m[1], 0.0])
+            .collect();
+        self.recorder = Some(EpisodeRecorder::start(info, &start, self.link_counts()));
+    }
+
+    /// Every link's radio counters so far, if the radio is on.
+    fn link_counts(&self) -> Option<Vec<LinkCount>> {
+        let radio = self.radio.as_ref()?;
+        Some(
+            (0..self.vehicles.len())
+                .filter_map(|i| {
+                    radio
+                        .stats(i)
+                        .map(|(up, down)| crate::results::link_count(i, &up, &down))
+                })
+                .collect(),
+        )
+    }
+
+    /// The results of the latest finished episode not taken yet (recording is on with
+    /// [`Config::results`]).
+    pub fn take_results(&mut self) -> Option<EpisodeResults> {
+        self.finished.take()
+    }
+
+    /// Whether the world has begun stepping (see [`Config::wait_for_offboard`]).
+    pub fn world_started(&self) -> bool {
+        self.world_started
     }
 
     /// Simulated time since start.
@@ -223,7 +290,18 @@ impl Sim {
         self.step_radio(out);
         if self.now >= self.next_decision {
             self.next_decision += self.decision_period;
-            self.step_world(out);
+            if self.world_started {
+                self.step_world(out);
+            } else if self
+                .vehicles
+                .iter()
+                .all(|v| v.commander.mode() == crate::autopilot::modes::FlightMode::Offboard)
+            {
+                // the first step is scored one full period from now
+                self.world_started = true;
+                tracing::info!(t = ?self.now, "every vehicle is in OFFBOARD: the world starts");
+                self.begin_recording();
+            }
         }
     }
 
@@ -247,6 +325,7 @@ impl Sim {
                 tracing::error!(%err, "world reset failed");
                 return;
             }
+            self.begin_recording();
         }
         for (i, v) in self.vehicles.iter().enumerate() {
             let p = v.state.position_ned_m;
@@ -264,6 +343,7 @@ impl Sim {
                 return;
             }
         };
+        self.record_step(&outcome);
         let time_boot_ms = (self.now.as_millis() % (u128::from(u32::MAX) + 1)) as u32;
         for (i, uav) in outcome.uavs.iter().enumerate() {
             let Some(id) = VehicleId::new(i) else { break };
@@ -309,6 +389,45 @@ impl Sim {
                     Err(err) => tracing::warn!(vehicle = i, %err, "sensor message invalid"),
                 }
             }
+        }
+    }
+
+    /// Adds a scored step to the recording; at the horizon, the recording becomes the results.
+    fn record_step(&mut self, outcome: &crate::world::StepOutcome) {
+        let Some(recorder) = &mut self.recorder else {
+            return;
+        };
+        let poses: Vec<[f64; 3]> = self
+            .vehicles
+            .iter()
+            .map(|v| {
+                let p = v.state.position_ned_m;
+                [p.x, p.y, 0.0 - p.z]
+            })
+            .collect();
+        let now_s = self.now.as_secs_f64();
+        recorder.record(now_s, &outcome.team, &outcome.uavs, &poses);
+        if !outcome.done {
+            return;
+        }
+        let spec = *self.world.spec();
+        let victims = self.world.victims();
+        let victims: Vec<VictimResult> = victims
+            .cells()
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| {
+                let [north_m, east_m] = spec.cell_center(c);
+                VictimResult {
+                    north_m,
+                    east_m,
+                    found: victims.is_found(i),
+                }
+            })
+            .collect();
+        let radio = self.link_counts();
+        if let Some(recorder) = self.recorder.take() {
+            self.finished = Some(recorder.finish(now_s, radio, victims));
         }
     }
 
