@@ -20,7 +20,10 @@
 //! - [`train`]: `lab train --algo hmaac`, HMAAC trained in-process over the lossy link
 //!   (Algorithm 1), with `metrics.csv`, `training.png` and a checkpoint.
 //!
-//! Evaluation, experiments and the swarm launcher arrive with their issues.
+//! - [`swarm`]: `lab swarm`, the deployed stack (sitl, groundstation, N onboard) as supervised
+//!   child processes flying one search episode, with its results table, JSON and figure.
+//!
+//! Experiments arrive with their issue.
 
 pub mod baselines;
 pub mod bench;
@@ -32,5 +35,6 @@ pub mod plot;
 pub mod progress;
 pub mod radio;
 pub mod render;
+pub mod swarm;
 pub mod train;
 pub mod trained;

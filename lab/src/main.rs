@@ -158,6 +158,45 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fly one search episode with the deployed stack as processes on 127.0.0.1: sitl (N
+    /// vehicles, its radio losing --loss of the datagrams), the groundstation (the CP, its
+    /// mu_h from the checkpoint) and N `onboard --pilot actor`. Prints the results (explored
+    /// cells, collisions, victims, radio delivery ratio) and writes OUT/swarm.json,
+    /// OUT/trajectories.png, OUT/sitl-episode.json and every child's log in OUT/logs/.
+    Swarm {
+        /// Number of UAVs, 1..=200.
+        #[arg(long, default_value_t = 6)]
+        vehicles: usize,
+        /// Loss probability of both link directions, 0..=1.
+        #[arg(long)]
+        loss: f64,
+        /// Shadow zones: datagrams whose line of sight to the CP crosses a building are lost.
+        #[arg(long)]
+        shadow: bool,
+        /// A `lab train --algo hmaac` output directory for N UAVs (default: the newest one under
+        /// --runs, trained there first if there is none).
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// Where to look for (and train) a checkpoint without --checkpoint.
+        #[arg(long, default_value = lab::swarm::DEFAULT_RUNS)]
+        runs: PathBuf,
+        /// Simulated seconds per wall-clock second (sitl's speed factor), 0.1..=1000.
+        #[arg(long, default_value_t = lab::swarm::DEFAULT_SPEED)]
+        speed: f64,
+        /// Seed: the layout test:S and the detector and radio seeds (default: layout test:0,
+        /// the config's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Decision steps of the episode (default: the config's task.episode.horizon_steps).
+        #[arg(long)]
+        horizon: Option<u32>,
+        /// Print exactly one JSON object on stdout instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Output directory.
+        #[arg(long, default_value = lab::swarm::DEFAULT_OUT)]
+        out: PathBuf,
+    },
     /// Validate the config, print it and exit.
     CheckConfig,
 }
@@ -206,6 +245,52 @@ fn run(cli: Cli) -> Result<()> {
     let mut config =
         lab::config::Config::load(cli.config.as_deref()).context("loading the lab config")?;
     match cli.command {
+        Command::Swarm {
+            vehicles,
+            loss,
+            shadow,
+            checkpoint,
+            runs,
+            speed,
+            seed,
+            horizon,
+            json,
+            out,
+        } => {
+            let config_text = match &cli.config {
+                Some(path) => std::fs::read_to_string(path)
+                    .with_context(|| format!("reading {}", path.display()))?,
+                None => lab::config::EMBEDDED.to_owned(),
+            };
+            let request = lab::swarm::SwarmRequest {
+                vehicles: check("--vehicles", vehicles, 1..=msg::ids::MAX_VEHICLES)?,
+                loss: check("--loss", loss, 0.0..=1.0)?,
+                shadow,
+                checkpoint,
+                runs,
+                speed: check("--speed", speed, 0.1..=1000.0)?,
+                seed,
+                horizon: horizon
+                    .map(|h| check("--horizon", h, 1..=task::config::MAX_HORIZON_STEPS))
+                    .transpose()?,
+                out,
+                bin_dir: lab::swarm::own_dir()?,
+            };
+            // fail before any training when a binary is missing
+            lab::swarm::binaries(&request.bin_dir)?;
+            let checkpoint = lab::swarm::resolve_checkpoint(&config, &request, |line| {
+                eprintln!("lab swarm: {line}");
+            })?;
+            // from here on Ctrl-C/SIGTERM stop the children first
+            let interrupted = lab::swarm::supervisor::watch_interrupts()?;
+            let report =
+                lab::swarm::run(&config, &config_text, &request, &checkpoint, &interrupted)?;
+            if json {
+                print_stdout(&format!("{}\n", report.json()))?;
+            } else {
+                print_stdout(&report.table())?;
+            }
+        }
         Command::CheckConfig => print_stdout(&format!("{config:#?}\n"))?,
         Command::Train {
             algo,
