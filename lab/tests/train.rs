@@ -103,20 +103,43 @@ fn maac_and_reinforce_train_evaluate_and_resume() {
         let out = temp_dir(algo);
         let o = out.to_str().expect("utf-8 path");
         let base = [
-            "train", "--algo", algo, "--agents", "2", "--loss", "0.3", "--horizon", "40",
-            "--seed", "3", "--out", o,
+            "train",
+            "--algo",
+            algo,
+            "--agents",
+            "2",
+            "--loss",
+            "0.3",
+            "--horizon",
+            "40",
+            "--seed",
+            "3",
+            "--out",
+            o,
         ];
         let mut first = base.to_vec();
         first.extend_from_slice(&["--episodes", "2"]);
         let run = lab(&first);
-        assert!(run.status.success(), "{algo}: {}", String::from_utf8_lossy(&run.stderr));
+        assert!(
+            run.status.success(),
+            "{algo}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
         // Resume up to 4 episodes: the two missing ones are appended.
         let mut resume = base.to_vec();
         resume.extend_from_slice(&["--episodes", "4", "--resume"]);
         let run = lab(&resume);
-        assert!(run.status.success(), "{algo} resume: {}", String::from_utf8_lossy(&run.stderr));
+        assert!(
+            run.status.success(),
+            "{algo} resume: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
         let csv = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics.csv");
-        let episodes: Vec<&str> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+        let episodes: Vec<&str> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap())
+            .collect();
         assert_eq!(episodes, ["0", "1", "2", "3"], "{algo}: {csv}");
         // Resuming a finished run is refused.
         let run = lab(&resume);
@@ -126,8 +149,16 @@ fn maac_and_reinforce_train_evaluate_and_resume() {
         let report = eval_json(&out, &["--episodes", "2", "--horizon", "20"]);
         assert_eq!(report["method"], algo);
         assert_eq!(report["agents"], 2);
-        for key in ["explored_mean", "explored_std", "collisions_mean", "victims_mean"] {
-            assert!(report[key].as_f64().is_some_and(f64::is_finite), "{algo} {key}: {report}");
+        for key in [
+            "explored_mean",
+            "explored_std",
+            "collisions_mean",
+            "victims_mean",
+        ] {
+            assert!(
+                report[key].as_f64().is_some_and(f64::is_finite),
+                "{algo} {key}: {report}"
+            );
         }
         // Neither method talks to the CP at test time.
         assert!(report["delivered_ratio"].is_null(), "{report}");
@@ -140,11 +171,34 @@ fn eval_refuses_corrupt_and_mismatched_checkpoints_with_a_clear_error() {
     let out = temp_dir("corrupt");
     let o = out.to_str().expect("utf-8 path");
     let run = lab(&[
-        "train", "--algo", "reinforce", "--agents", "2", "--loss", "0", "--episodes", "1",
-        "--horizon", "5", "--out", o,
+        "train",
+        "--algo",
+        "reinforce",
+        "--agents",
+        "2",
+        "--loss",
+        "0",
+        "--episodes",
+        "1",
+        "--horizon",
+        "5",
+        "--out",
+        o,
     ]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let run = lab(&["eval", "--checkpoint", o, "--agents", "3", "--episodes", "1"]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let run = lab(&[
+        "eval",
+        "--checkpoint",
+        o,
+        "--agents",
+        "3",
+        "--episodes",
+        "1",
+    ]);
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("trained for 2 UAVs"));
     // Truncate the weights file the manifest names.
@@ -158,7 +212,10 @@ fn eval_refuses_corrupt_and_mismatched_checkpoints_with_a_clear_error() {
     let run = lab(&["eval", "--checkpoint", o, "--episodes", "1"]);
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(stderr.contains("lab:") && !stderr.contains("panicked"), "{stderr}");
+    assert!(
+        stderr.contains("lab:") && !stderr.contains("panicked"),
+        "{stderr}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -170,15 +227,44 @@ fn a_short_hmaac_run_explores_clearly_more_than_its_untrained_policy() {
     let trained = temp_dir("trained");
     for (dir, episodes, horizon) in [(&untrained, "1", "5"), (&trained, "4", "60")] {
         let run = lab(&[
-            "train", "--algo", "hmaac", "--agents", "3", "--loss", "0.3", "--seed", "5",
-            "--episodes", episodes, "--horizon", horizon, "--out",
+            "train",
+            "--algo",
+            "hmaac",
+            "--agents",
+            "3",
+            "--loss",
+            "0.3",
+            "--seed",
+            "5",
+            "--episodes",
+            episodes,
+            "--horizon",
+            horizon,
+            "--out",
             dir.to_str().expect("utf-8 path"),
         ]);
-        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
     }
-    let args = ["--episodes", "4", "--horizon", "60", "--seed", "9", "--loss", "0.3"];
-    let before = eval_json(&untrained, &args)["explored_mean"].as_f64().expect("number");
-    let after = eval_json(&trained, &args)["explored_mean"].as_f64().expect("number");
+    let args = [
+        "--episodes",
+        "4",
+        "--horizon",
+        "60",
+        "--seed",
+        "9",
+        "--loss",
+        "0.3",
+    ];
+    let before = eval_json(&untrained, &args)["explored_mean"]
+        .as_f64()
+        .expect("number");
+    let after = eval_json(&trained, &args)["explored_mean"]
+        .as_f64()
+        .expect("number");
     assert!(
         after >= 2.0 * before + 10.0,
         "trained HMAAC explored {after} cells, untrained {before}"
