@@ -433,8 +433,10 @@ fn fly(
             ]),
         ))?;
     }
-    // start-up (take-off to OFFBOARD) plus the episode three times over, plus a minute
-    let deadline = Instant::now() + STARTUP + plan.episode_wall() * 3;
+    // start-up (take-off to OFFBOARD) plus ten times the episode's wall time: a debug build
+    // or a busy machine runs sitl behind its speed factor
+    let allowed = STARTUP + plan.episode_wall() * 10;
+    let deadline = Instant::now() + allowed;
     loop {
         if interrupted.load(Ordering::Relaxed) {
             bail!("interrupted (SIGINT/SIGTERM): every child was stopped");
@@ -456,7 +458,7 @@ fn fly(
             let started = sup.has_line(sitl, "the world starts");
             bail!(
                 "no episode results after {:.0} s ({}); sitl's last lines:\n{}",
-                (STARTUP + plan.episode_wall() * 3).as_secs_f64(),
+                allowed.as_secs_f64(),
                 if started {
                     "the world started: sitl may not keep up with --speed"
                 } else {
