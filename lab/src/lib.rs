@@ -28,6 +28,7 @@
 pub mod baselines;
 pub mod bench;
 pub mod config;
+pub mod demo;
 pub mod episode;
 pub mod eval;
 pub mod link_check;

@@ -158,6 +158,45 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The main job: train HMAAC (and MAAC, REINFORCE next to it) for N UAVs with the default
+    /// config, evaluate them and a random walk on unseen test layouts, fly HMAAC as the
+    /// deployed processes in sitl over the lossy radio, and print the comparison table
+    /// (OUT/comparison.csv/json, OUT/explored.png, OUT/training.png, OUT/swarm/).
+    Demo {
+        /// Number of UAVs, 1..=200.
+        #[arg(long, default_value_t = 6)]
+        vehicles: usize,
+        /// Loss probability of both link directions, 0..=1.
+        #[arg(long, default_value_t = 0.3)]
+        loss: f64,
+        /// Output directory (finished runs in it are reused).
+        #[arg(long, default_value = "demo")]
+        out: PathBuf,
+        /// Retrain from scratch even when finished runs are in --out.
+        #[arg(long)]
+        fresh: bool,
+        /// HMAAC's training episodes.
+        #[arg(long, default_value_t = lab::train::DEFAULT_EPISODES)]
+        episodes: u32,
+        /// MAAC's training episodes.
+        #[arg(long, default_value_t = lab::demo::MAAC_EPISODES)]
+        maac_episodes: u32,
+        /// REINFORCE's training episodes.
+        #[arg(long, default_value_t = lab::demo::REINFORCE_EPISODES)]
+        reinforce_episodes: u32,
+        /// Test episodes of each evaluation.
+        #[arg(long, default_value_t = lab::demo::EVAL_EPISODES)]
+        eval_episodes: u32,
+        /// Decision steps per episode everywhere (default: the config's horizon).
+        #[arg(long)]
+        horizon: Option<u32>,
+        /// sitl's speed factor for the deployed flight.
+        #[arg(long, default_value_t = lab::swarm::DEFAULT_SPEED)]
+        speed: f64,
+        /// Print exactly one JSON object on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Fly one search episode with the deployed stack as processes on 127.0.0.1: sitl (N
     /// vehicles, its radio losing --loss of the datagrams), the groundstation (the CP, its
     /// mu_h from the checkpoint) and N `onboard --pilot actor`. Prints the results (explored
@@ -245,6 +284,53 @@ fn run(cli: Cli) -> Result<()> {
     let mut config =
         lab::config::Config::load(cli.config.as_deref()).context("loading the lab config")?;
     match cli.command {
+        Command::Demo {
+            vehicles,
+            loss,
+            out,
+            fresh,
+            episodes,
+            maac_episodes,
+            reinforce_episodes,
+            eval_episodes,
+            horizon,
+            speed,
+            json,
+        } => {
+            let config_text = match &cli.config {
+                Some(path) => std::fs::read_to_string(path)
+                    .with_context(|| format!("reading {}", path.display()))?,
+                None => lab::config::EMBEDDED.to_owned(),
+            };
+            let request = lab::demo::DemoRequest {
+                vehicles: check("--vehicles", vehicles, 1..=msg::ids::MAX_VEHICLES)?,
+                loss: check("--loss", loss, 0.0..=1.0)?,
+                out,
+                fresh,
+                hmaac_episodes: check("--episodes", episodes, 1..=1_000_000)?,
+                maac_episodes: check("--maac-episodes", maac_episodes, 1..=1_000_000)?,
+                reinforce_episodes: check(
+                    "--reinforce-episodes",
+                    reinforce_episodes,
+                    1..=1_000_000,
+                )?,
+                eval_episodes: check("--eval-episodes", eval_episodes, 1..=100_000)?,
+                horizon: horizon
+                    .map(|h| check("--horizon", h, 1..=task::config::MAX_HORIZON_STEPS))
+                    .transpose()?,
+                speed: check("--speed", speed, 0.1..=1000.0)?,
+                bin_dir: lab::swarm::own_dir()?,
+            };
+            let interrupted = lab::swarm::supervisor::watch_interrupts()?;
+            let report = lab::demo::run(&config, &config_text, &request, &interrupted, |line| {
+                eprintln!("lab demo: {line}");
+            })?;
+            if json {
+                print_stdout(&format!("{}\n", report.json()))?;
+            } else {
+                print_stdout(&report.table())?;
+            }
+        }
         Command::Swarm {
             vehicles,
             loss,

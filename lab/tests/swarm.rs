@@ -22,7 +22,9 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 const HORIZON: &str = "10";
-const SPEED: &str = "20";
+// Above about 10 the onboard's wall-clock setpoint stream can trip the offboard-loss failsafe on a
+// loaded machine (see `lab::swarm::DEFAULT_SPEED`).
+const SPEED: &str = "5";
 
 fn lab() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_lab"))

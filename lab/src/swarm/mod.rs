@@ -41,8 +41,10 @@ use supervisor::{ChildSpec, Supervisor};
 pub const DEFAULT_RUNS: &str = "runs";
 /// Default output directory.
 pub const DEFAULT_OUT: &str = "swarm";
-/// sitl's default speed factor in `lab swarm`.
-pub const DEFAULT_SPEED: f64 = 10.0;
+/// sitl's default speed factor in `lab swarm`. The onboard streams its setpoints on wall time (about
+/// 20 a second), so above about 10 the vehicles' offboard-loss failsafe (`COM_OF_LOSS_T`, 1 s
+/// simulated) can trip on a loaded machine; 5 keeps four setpoints per simulated second.
+pub const DEFAULT_SPEED: f64 = 5.0;
 /// How long each child has to exit after SIGTERM before SIGKILL.
 pub const GRACE: Duration = Duration::from_secs(10);
 /// How long a child may take to come up.

@@ -160,10 +160,22 @@ mod tests {
         // Along its southern edge.
         assert!(!enters_blocked(&map, [10.0, 5.0], [10.0, 20.0]));
         // The area's edge is a wall: leaving it, or being outside, collides.
-        assert!(enters_blocked(&map, [2.5, 2.5], [-0.5, 2.5]), "across the south edge");
-        assert!(enters_blocked(&map, [97.5, 50.0], [100.5, 50.0]), "across the north edge");
-        assert!(enters_blocked(&map, [-10.0, -10.0], [-20.0, 300.0]), "outside");
-        assert!(!enters_blocked(&map, [0.5, 0.5], [0.5, 99.5]), "inside, along the south edge");
+        assert!(
+            enters_blocked(&map, [2.5, 2.5], [-0.5, 2.5]),
+            "across the south edge"
+        );
+        assert!(
+            enters_blocked(&map, [97.5, 50.0], [100.5, 50.0]),
+            "across the north edge"
+        );
+        assert!(
+            enters_blocked(&map, [-10.0, -10.0], [-20.0, 300.0]),
+            "outside"
+        );
+        assert!(
+            !enters_blocked(&map, [0.5, 0.5], [0.5, 99.5]),
+            "inside, along the south edge"
+        );
         assert!(!enters_blocked(&map, [f64::NAN, 12.5], [12.5, 12.5]));
     }
 

@@ -1,0 +1,395 @@
+//! `lab demo`: the README's main job in one command. On a fresh machine it
+//!
+//! 1. trains HMAAC for N UAVs (default 6) with the default config and budget, and the two
+//!    learned baselines next to it (MAAC with [`MAAC_EPISODES`], REINFORCE with
+//!    [`REINFORCE_EPISODES`]), all at the demo's p on training layouts, into `OUT/{algo}`
+//!    (a finished run found there is reused, an interrupted one resumed);
+//! 2. evaluates the three frozen learners and the random walk on the same unseen test layouts
+//!    with the same detector noise ([`crate::eval`]); HMAAC flies over the lossy link as
+//!    deployed;
+//! 3. flies the HMAAC checkpoint as the deployed processes in sitl over its lossy radio
+//!    ([`crate::swarm`], one episode on layout `test:0`);
+//! 4. prints the comparison table and writes `OUT/comparison.csv`, `OUT/comparison.json`,
+//!    `OUT/explored.png` (explored cells vs step, test-layout means) and
+//!    `OUT/training.png` (the three learners' training curves), next to each run's own files
+//!    and the swarm's `OUT/swarm/trajectories.png`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+use serde_json::{Value, json};
+
+use crate::config::Config;
+use crate::eval::{EvalReport, EvalSetup, evaluate};
+use crate::plot::{Chart, Series, line_chart};
+use crate::swarm::SwarmRequest;
+use crate::swarm::results::SwarmReport;
+use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
+
+/// MAAC's training budget in the demo (episodes), sized with HMAAC's default budget to keep
+/// the whole demo within 10 minutes on a 2-core machine.
+pub const MAAC_EPISODES: u32 = 30;
+/// REINFORCE's training budget in the demo (cheap: one update per episode).
+pub const REINFORCE_EPISODES: u32 = 60;
+/// Test episodes of each evaluation.
+pub const EVAL_EPISODES: u32 = 10;
+
+/// What `lab demo` runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoRequest {
+    /// UAVs.
+    pub vehicles: usize,
+    /// Loss probability of both link directions (training, evaluation and the sitl radio).
+    pub loss: f64,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Retrain even when finished runs are found in `out`.
+    pub fresh: bool,
+    /// HMAAC's training episodes.
+    pub hmaac_episodes: u32,
+    /// MAAC's training episodes.
+    pub maac_episodes: u32,
+    /// REINFORCE's training episodes.
+    pub reinforce_episodes: u32,
+    /// Test episodes of each evaluation.
+    pub eval_episodes: u32,
+    /// Decision steps per episode everywhere (default: the config's horizon).
+    pub horizon: Option<u32>,
+    /// sitl's speed factor.
+    pub speed: f64,
+    /// Where `sitl`, `groundstation` and `onboard` are.
+    pub bin_dir: PathBuf,
+}
+
+/// One row of the comparison.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Method.
+    pub method: String,
+    /// Where it ran (`lab, N test layouts` or `sitl, test:0`).
+    pub setting: String,
+    /// Explored cells at the horizon (mean).
+    pub explored: f64,
+    /// Collisions per episode (mean).
+    pub collisions: f64,
+    /// Inter-agent collisions per episode (mean).
+    pub collisions_uav: f64,
+    /// Victims found (mean).
+    pub victims: f64,
+    /// Uplink delivery ratio (`None`: sends nothing).
+    pub delivered: Option<f64>,
+}
+
+impl Row {
+    fn from_eval(r: &EvalReport) -> Self {
+        Row {
+            method: r.method.clone(),
+            setting: format!("lab, {} test layouts", r.episodes.len()),
+            explored: r.explored().0,
+            collisions: r.collisions().0,
+            collisions_uav: r.collisions_uav().0,
+            victims: r.victims().0,
+            delivered: r.delivered_ratio,
+        }
+    }
+
+    fn from_swarm(r: &SwarmReport) -> Self {
+        Row {
+            method: "hmaac".to_owned(),
+            setting: "sitl + groundstation + onboard, test:0".to_owned(),
+            explored: f64::from(r.episode.explored_cells),
+            collisions: r.collisions() as f64,
+            collisions_uav: r.episode.collisions_uav as f64,
+            victims: f64::from(r.episode.victims_found),
+            delivered: r.delivered_ratio(),
+        }
+    }
+
+    fn json(&self) -> Value {
+        json!({
+            "method": self.method,
+            "setting": self.setting,
+            "explored": self.explored,
+            "collisions": self.collisions,
+            "collisions_uav": self.collisions_uav,
+            "victims": self.victims,
+            "delivered_ratio": self.delivered,
+        })
+    }
+}
+
+/// What the demo produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoReport {
+    /// UAVs.
+    pub vehicles: usize,
+    /// Loss probability.
+    pub loss: f64,
+    /// The comparison rows (lab evaluations, then the sitl flight).
+    pub rows: Vec<Row>,
+    /// Wall time, s.
+    pub wall_s: f64,
+}
+
+impl DemoReport {
+    /// The comparison as a text table.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "HMAAC demo: {} UAVs, communication loss p = {}, {:.0} s\n\n",
+            self.vehicles, self.loss, self.wall_s
+        );
+        let _ = writeln!(
+            s,
+            "{:<12} {:<40} {:>9} {:>11} {:>8} {:>8} {:>9}",
+            "method", "where", "explored", "collisions", "uav-uav", "victims", "delivery"
+        );
+        for r in &self.rows {
+            let d = r
+                .delivered
+                .map_or_else(|| "-".to_owned(), |d| format!("{d:.2}"));
+            let _ = writeln!(
+                s,
+                "{:<12} {:<40} {:>9.1} {:>11.1} {:>8.1} {:>8.1} {:>9}",
+                r.method, r.setting, r.explored, r.collisions, r.collisions_uav, r.victims, d
+            );
+        }
+        s
+    }
+
+    /// The comparison as one JSON object.
+    pub fn json(&self) -> Value {
+        json!({
+            "vehicles": self.vehicles,
+            "loss": self.loss,
+            "wall_time_s": self.wall_s,
+            "rows": self.rows.iter().map(Row::json).collect::<Vec<_>>(),
+        })
+    }
+
+    fn csv(&self) -> String {
+        let mut s = "method,setting,explored,collisions,collisions_uav,victims,delivered_ratio\n"
+            .to_owned();
+        for r in &self.rows {
+            let d = r.delivered.map_or_else(String::new, |d| format!("{d:.4}"));
+            let _ = writeln!(
+                s,
+                "{},{},{:.2},{:.2},{:.2},{:.2},{d}",
+                r.method, r.setting, r.explored, r.collisions, r.collisions_uav, r.victims
+            );
+        }
+        s
+    }
+}
+
+/// Episodes already in a run directory's `metrics.csv` (0 without one).
+fn episodes_done(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .map(|t| t.lines().count().saturating_sub(1))
+        .unwrap_or(0)
+}
+
+/// Trains `algo` into `dir` unless a finished run is there (resumes an interrupted one).
+fn ensure_trained(
+    config: &Config,
+    algo: Algo,
+    episodes: u32,
+    request: &DemoRequest,
+    dir: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<()> {
+    let done = episodes_done(dir);
+    let have_checkpoint = dir.join(CHECKPOINT_FILE).exists();
+    if !request.fresh && have_checkpoint && done >= episodes as usize {
+        progress(&format!(
+            "{}: reusing the finished run in {} ({done} episodes)",
+            algo.name(),
+            dir.display()
+        ));
+        return Ok(());
+    }
+    let resume = !request.fresh && have_checkpoint && done > 0;
+    if request.fresh && dir.exists() {
+        std::fs::remove_dir_all(dir).with_context(|| format!("clearing {}", dir.display()))?;
+    }
+    progress(&format!(
+        "{}: training {episodes} episodes into {}{}",
+        algo.name(),
+        dir.display(),
+        if resume { " (resuming)" } else { "" }
+    ));
+    let train = TrainRequest {
+        algo,
+        agents: request.vehicles,
+        loss: request.loss,
+        shadow: false,
+        episodes,
+        seed: config.seed,
+        horizon: request.horizon,
+        out: dir.to_path_buf(),
+        resume,
+    };
+    let bar = crate::progress::bar(u64::from(episodes), algo.name());
+    crate::train::train(config, &train, |done, _, line| {
+        bar.set_position(u64::from(done));
+        if let Some(line) = line {
+            crate::progress::line(&bar, &format!("  {}: {line}", algo.name()));
+        }
+    })
+    .with_context(|| format!("training {}", algo.name()))?;
+    bar.finish_and_clear();
+    Ok(())
+}
+
+/// Runs the demo as described in the module docs; `progress` gets one line per stage.
+pub fn run(
+    config: &Config,
+    config_text: &str,
+    request: &DemoRequest,
+    interrupted: &AtomicBool,
+    mut progress: impl FnMut(&str),
+) -> Result<DemoReport> {
+    let started = std::time::Instant::now();
+    crate::swarm::binaries(&request.bin_dir)?;
+    std::fs::create_dir_all(&request.out)
+        .with_context(|| format!("creating {}", request.out.display()))?;
+    let budgets = [
+        (Algo::Hmaac, request.hmaac_episodes),
+        (Algo::Maac, request.maac_episodes),
+        (Algo::Reinforce, request.reinforce_episodes),
+    ];
+    for (algo, episodes) in budgets {
+        let dir = request.out.join(algo.name());
+        ensure_trained(config, algo, episodes, request, &dir, &mut progress)?;
+    }
+
+    let mut link = config.link;
+    link.uplink.loss_probability = request.loss;
+    link.downlink.loss_probability = request.loss;
+    let setup = EvalSetup {
+        agents: request.vehicles,
+        loss: request.loss,
+        shadow: false,
+        episodes: request.eval_episodes,
+        seed: config.seed,
+        horizon: request.horizon,
+        scenario: None,
+    };
+    let mut reports = Vec::new();
+    for (algo, _) in budgets {
+        progress(&format!(
+            "{}: evaluating on {} test layouts",
+            algo.name(),
+            request.eval_episodes
+        ));
+        let dir = request.out.join(algo.name());
+        let mut team = crate::trained::load(&dir, config, &link, config.seed, false)?;
+        reports.push(evaluate(config, &setup, team.as_mut(), |_| {})?);
+    }
+    progress("random walk: evaluating on the same test layouts");
+    let mut walk = crate::baselines::RandomWalkTeam::new(request.vehicles, config.seed);
+    reports.push(evaluate(config, &setup, &mut walk, |_| {})?);
+
+    progress(&format!(
+        "hmaac: flying the deployed stack in sitl ({} onboard processes, groundstation, radio p = {})",
+        request.vehicles, request.loss
+    ));
+    let swarm = SwarmRequest {
+        vehicles: request.vehicles,
+        loss: request.loss,
+        shadow: false,
+        checkpoint: Some(request.out.join(Algo::Hmaac.name())),
+        runs: request.out.clone(),
+        speed: request.speed,
+        seed: None,
+        horizon: request.horizon,
+        out: request.out.join("swarm"),
+        bin_dir: request.bin_dir.clone(),
+    };
+    let checkpoint = request.out.join(Algo::Hmaac.name());
+    let flown = crate::swarm::run(config, config_text, &swarm, &checkpoint, interrupted)
+        .context("flying HMAAC in sitl")?;
+
+    let mut rows: Vec<Row> = reports.iter().map(Row::from_eval).collect();
+    rows.push(Row::from_swarm(&flown));
+    let report = DemoReport {
+        vehicles: request.vehicles,
+        loss: request.loss,
+        rows,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    write_figures(request, &reports, &budgets.map(|b| b.0))?;
+    let csv = request.out.join("comparison.csv");
+    std::fs::write(&csv, report.csv()).with_context(|| format!("writing {}", csv.display()))?;
+    let js = request.out.join("comparison.json");
+    std::fs::write(&js, format!("{}\n", report.json()))
+        .with_context(|| format!("writing {}", js.display()))?;
+    Ok(report)
+}
+
+fn write_figures(request: &DemoRequest, reports: &[EvalReport], algos: &[Algo]) -> Result<()> {
+    let series: Vec<Series> = reports
+        .iter()
+        .map(|r| Series {
+            name: r.method.clone(),
+            points: r
+                .explored_per_step()
+                .iter()
+                .enumerate()
+                .map(|(t, &e)| ((t + 1) as f64, e))
+                .collect(),
+            band: None,
+        })
+        .collect();
+    let title = format!(
+        "Explored cells, {} UAVs, p = {}, {} test layouts",
+        request.vehicles, request.loss, request.eval_episodes
+    );
+    let png = request.out.join("explored.png");
+    line_chart(
+        &png,
+        &Chart {
+            title: &title,
+            x_label: "step",
+            y_label: "explored cells",
+        },
+        &series,
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    let mut curves = Vec::new();
+    for algo in algos {
+        let path = request.out.join(algo.name()).join("metrics.csv");
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let points: Vec<(f64, f64)> = text
+            .lines()
+            .skip(1)
+            .filter_map(|l| {
+                let mut f = l.split(',');
+                Some((f.next()?.parse().ok()?, f.next()?.parse().ok()?))
+            })
+            .collect();
+        curves.push(Series {
+            name: algo.name().to_owned(),
+            points,
+            band: None,
+        });
+    }
+    let title = format!(
+        "Training, {} UAVs, p = {}: mean reward per agent",
+        request.vehicles, request.loss
+    );
+    let png = request.out.join("training.png");
+    line_chart(
+        &png,
+        &Chart {
+            title: &title,
+            x_label: "episode",
+            y_label: "mean reward per agent",
+        },
+        &curves,
+    )
+    .with_context(|| format!("drawing {}", png.display()))?;
+    Ok(())
+}
