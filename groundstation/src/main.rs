@@ -132,6 +132,10 @@ fn run(cli: Cli) -> Result<()> {
         actions = summary.actions_sent,
         gradients_applied = summary.gradients.0,
         gradients_late = summary.gradients.1,
+        rx_frames = summary.rx.frames,
+        rx_rejected = summary.rx.rejected(),
+        rx_signing_rejected = summary.rx.signing_rejected(),
+        rx_garbage_bytes = summary.rx.garbage_bytes,
         "Coordination Point stopped"
     );
     if let Some(path) = &cli.stats_out {

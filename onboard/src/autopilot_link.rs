@@ -233,6 +233,14 @@ impl AutopilotLink {
         }
     }
 
+    /// The local address of a UDP link (None for serial).
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::Udp { socket, .. } => socket.local_addr().ok(),
+            Transport::Serial { .. } => None,
+        }
+    }
+
     /// Flushes the recording.
     pub fn flush(&mut self) -> Result<(), LinkError> {
         if let Some(log) = &mut self.tlog {

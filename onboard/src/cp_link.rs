@@ -150,6 +150,11 @@ impl CpLink {
         self.held.as_ref()
     }
 
+    /// The local address the link sends from and receives on.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        self.socket.local_addr().ok()
+    }
+
     /// Link counters.
     pub fn stats(&self) -> CpLinkStats {
         self.stats

@@ -161,7 +161,8 @@ fn run(cli: Cli) -> Result<()> {
     let summary = runtime.block_on(async {
         let link = onboard::autopilot_link::AutopilotLink::connect(&url, vehicle.system_id(), tlog)
             .await?;
-        tracing::info!(vehicle = vehicle.index(), autopilot = %url, "connected");
+        let local = link.local_addr().map(|a| a.port());
+        tracing::info!(vehicle = vehicle.index(), autopilot = %url, local_port = ?local, "connected");
         let cp = if with_cp {
             let cp = onboard::cp_link::CpLink::connect(
                 config.cp_address,
@@ -171,7 +172,8 @@ fn run(cli: Cli) -> Result<()> {
             )
             .await
             .with_context(|| format!("opening the CP link to {}", config.cp_address))?;
-            tracing::info!(vehicle = vehicle.index(), cp = %config.cp_address, "CP link open");
+            let local = cp.local_addr().map(|a| a.port());
+            tracing::info!(vehicle = vehicle.index(), cp = %config.cp_address, local_port = ?local, "CP link open");
             Some(cp)
         } else {
             None
@@ -189,6 +191,11 @@ fn run(cli: Cli) -> Result<()> {
         observations_sent = summary.observations_sent,
         coordination_received = summary.coordination_received,
         gradients_sent = summary.gradients_sent,
+        autopilot_frames = summary.autopilot_rx.frames,
+        autopilot_rejected = summary.autopilot_rx.rejected(),
+        cp_frames = summary.cp_rx.frames,
+        cp_rejected = summary.cp_rx.rejected(),
+        cp_signing_rejected = summary.cp_rx.signing_rejected(),
         "onboard stopped"
     );
     if let Some(learner) = learner {

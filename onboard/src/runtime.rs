@@ -122,6 +122,10 @@ pub struct RunSummary {
     pub coordination_received: u64,
     /// Coordination gradients uploaded to the CP.
     pub gradients_sent: u64,
+    /// Frame-level counters of the autopilot link (rejected frames by reason).
+    pub autopilot_rx: msg::codec::RxStats,
+    /// Frame-level counters of the CP link (zero without one).
+    pub cp_rx: msg::codec::RxStats,
 }
 
 /// Why the runtime stopped with an error.
@@ -424,9 +428,11 @@ pub async fn run(
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     link.flush()?;
+    summary.autopilot_rx = *link.rx_stats();
     if let Some(cp) = &cp {
         summary.coordination_received = cp.stats().coordination_received;
         summary.observations_sent = cp.stats().sent;
+        summary.cp_rx = *cp.rx_stats();
     }
     Ok(summary)
 }

@@ -94,6 +94,8 @@ fn run(cli: Cli) -> Result<()> {
         inbound_dropped = summary.inbound_dropped,
         send_failures = summary.send_failures,
         contacts = summary.contacts,
+        frames = summary.frames,
+        rejected = summary.rejected,
         "sitl stopped"
     );
     Ok(())

@@ -62,6 +62,10 @@ pub struct RunSummary {
     pub send_failures: u64,
     /// Vehicle-vehicle contacts.
     pub contacts: u64,
+    /// MAVLink frames accepted on the vehicles' links (every vehicle, both links).
+    pub frames: u64,
+    /// Frames the vehicles' links rejected (bad CRC, truncated, unknown id, too long, ...).
+    pub rejected: u64,
 }
 
 /// Which socket a datagram came in on.
@@ -149,10 +153,11 @@ fn bind_all(config: &Config, sim: &Sim) -> Result<Sockets, SitlError> {
                 index,
                 "radio to CP",
             )?;
+            let cp_side_port = cp_side.local_addr()?.port();
             radio.push([uav_side.try_clone()?, cp_side.try_clone()?]);
             recv.push((index, Source::RadioUav, uav_side));
             recv.push((index, Source::RadioCp, cp_side));
-            tracing::info!(vehicle = index, relay = relay_port, cp = %config.radio.cp_address, "radio up");
+            tracing::info!(vehicle = index, relay = relay_port, cp_side = cp_side_port, cp = %config.radio.cp_address, "radio up");
         }
     }
     let send = Senders {
@@ -265,7 +270,11 @@ fn simulate(
                     sim.receive(packet.vehicle, kind, packet.from, &packet.bytes, &mut out)
                 }
                 Source::RadioUav => {
-                    if let Some(slot) = onboard_addr.get_mut(packet.vehicle) {
+                    // noise relays like anything else, but only a sender of real frames is the
+                    // onboard the downlink goes back to
+                    if let Some(slot) = onboard_addr.get_mut(packet.vehicle)
+                        && carries_a_frame(&packet.bytes)
+                    {
                         *slot = Some(packet.from);
                     }
                     sim.radio_in(packet.vehicle, Direction::Up, packet.bytes);
@@ -312,7 +321,17 @@ fn simulate(
         inbound_dropped: dropped.load(Ordering::Relaxed),
         send_failures,
         contacts: sim.contacts(),
+        frames: sim.endpoints().iter().map(|e| e.stats().frames).sum(),
+        rejected: sim.endpoints().iter().map(|e| e.stats().rejected).sum(),
     }
+}
+
+/// Whether `bytes` hold at least one MAVLink frame whose checksum holds (signatures unchecked:
+/// the radio has no key).
+fn carries_a_frame(bytes: &[u8]) -> bool {
+    msg::codec::Decoder::new()
+        .decode(bytes)
+        .any(|f| matches!(f, Ok(_) | Err(msg::codec::FrameError::Parse { .. })))
 }
 
 /// Sends one datagram from the right socket; `false` if it could not go (unknown onboard, full buffer).

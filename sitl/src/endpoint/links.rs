@@ -9,7 +9,9 @@
 //!
 //! PX4 latches the first sender on a link forever; here a link answers every peer it has heard
 //! (at most [`MAX_PEERS`], the oldest forgotten first), like pymavlink's and MAVSDK's `udpin`, so
-//! a restarted client is served again. Until anyone is heard, streams go to the default remote,
+//! a restarted client is served again. A sender counts as heard once one of its frames passed the
+//! checksum, so noise neither displaces a client nor silences the default remote. Until anyone is
+//! heard, streams go to the default remote,
 //! which is how MAVSDK and QGroundControl, which only listen, discover the vehicle.
 
 use std::net::{Ipv4Addr, SocketAddr};

@@ -190,11 +190,18 @@ impl VehicleEndpoint {
         now: Duration,
         out: &mut Vec<Outgoing>,
     ) {
-        self.link_mut(kind).peers.heard(from, now);
         let mut frames = Vec::new();
         let link = self.link_mut(kind);
         for item in link.decoder.decode(datagram) {
             frames.push(item);
+        }
+        // Only a sender of at least one frame whose checksum held becomes a peer: noise must not
+        // displace the real clients (MAX_PEERS) nor turn the default remote off.
+        if frames
+            .iter()
+            .any(|f| matches!(f, Ok(_) | Err(FrameError::Parse { .. })))
+        {
+            link.peers.heard(from, now);
         }
         for item in frames {
             match item {

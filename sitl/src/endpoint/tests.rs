@@ -183,3 +183,48 @@ fn telemetry_follows_the_default_rates_until_a_peer_is_heard() {
         .count();
     assert_eq!(attitudes, 100, "ATTITUDE at 100 Hz on the API link");
 }
+
+#[test]
+fn noise_does_not_make_its_sender_a_peer() {
+    let (mut e, mut v, mut enc) = setup();
+    let mut out = Vec::new();
+    // garbage and a frame with a broken checksum: counted, not answered, default remote kept
+    let mut bad = enc.encode(&MavMessage::HEARTBEAT(Default::default()));
+    let last = bad.len() - 1;
+    bad[last] ^= 0xFF;
+    e.receive(
+        &mut v,
+        LinkKind::Gcs,
+        GCS,
+        &[0xFD, 1, 2, 3],
+        Duration::ZERO,
+        &mut out,
+    );
+    e.receive(&mut v, LinkKind::Gcs, GCS, &bad, Duration::ZERO, &mut out);
+    assert!(e.stats().rejected >= 2, "{:?}", e.stats());
+    out.clear();
+    for ms in 0..1100 {
+        e.tick(&mut v, Duration::from_millis(ms), &mut out);
+    }
+    let gcs: Vec<_> = out.iter().filter(|o| o.link == LinkKind::Gcs).collect();
+    assert!(!gcs.is_empty() && gcs.iter().all(|o| o.to.port() == 14550));
+    // a valid frame does make its sender a peer
+    let good = enc.encode(&MavMessage::HEARTBEAT(Default::default()));
+    e.receive(
+        &mut v,
+        LinkKind::Gcs,
+        GCS,
+        &good,
+        Duration::from_millis(1100),
+        &mut out,
+    );
+    out.clear();
+    for ms in 1100..2200 {
+        e.tick(&mut v, Duration::from_millis(ms), &mut out);
+    }
+    assert!(
+        out.iter()
+            .filter(|o| o.link == LinkKind::Gcs)
+            .all(|o| o.to == GCS)
+    );
+}
