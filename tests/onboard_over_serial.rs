@@ -83,10 +83,7 @@ fn onboard_flies_sitl_over_a_pty_serial_link_at_921600_baud() {
         tokio::spawn(async move {
             let mut frames = StreamDecoder::new(msg::codec::Decoder::new().accept_mavlink1(true));
             let mut buf = [0u8; 512];
-            loop {
-                let Ok(n) = from_onboard.read(&mut buf).await else {
-                    break;
-                };
+            while let Ok(n) = from_onboard.read(&mut buf).await {
                 if n == 0 {
                     break;
                 }
