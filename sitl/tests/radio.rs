@@ -51,12 +51,15 @@ fn relays_with_the_configured_loss_and_publishes_link_stats() {
         .set_read_timeout(Some(Duration::from_millis(50)))
         .unwrap();
     let relay = ("127.0.0.1", 14700 + offset);
-    // Wait for the radio to come up: send until the CP hears anything.
+    // Wait for the radio to come up: send until the CP hears anything. The radio takes as the
+    // onboard only a sender of well-formed MAVLink (noise must not redirect the downlink), so
+    // the greeting is a real frame; the payloads after it are opaque bytes, relayed as they are.
     let deadline = Instant::now() + Duration::from_secs(15);
     let mut buf = [0u8; 2048];
     let mut cp_peer = None;
+    let hello = msg::codec::Encoder::new(1, 191).encode(&MavMessage::HEARTBEAT(Default::default()));
     while cp_peer.is_none() && Instant::now() < deadline {
-        onboard.send_to(b"hello", relay).unwrap();
+        onboard.send_to(&hello, relay).unwrap();
         if let Ok((_, from)) = cp.recv_from(&mut buf) {
             cp_peer = Some(from);
         }
