@@ -16,6 +16,8 @@
 //! - [`pilot`]: the frozen HMAAC actor as a [`runtime::Pilot`] (task observation builder, last
 //!   coordination action held, task action scaling; transitions and gradient requests to the
 //!   learner, gradients out through [`runtime::Pilot::poll_uploads`]).
+//! - [`record`]: `--record-observations FILE`, every decision's inputs, command and
+//!   observation as JSON lines (the lab/sitl parity test reads them).
 //! - [`runtime`]: the event loop: start-up, a [`runtime::Pilot`] per decision step, safe
 //!   setpoints, failsafes, land on shutdown.
 //! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
@@ -33,6 +35,7 @@ pub mod config;
 pub mod cp_link;
 pub mod learning;
 pub mod pilot;
+pub mod record;
 pub mod runtime;
 pub mod safety;
 pub mod startup;

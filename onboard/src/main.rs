@@ -36,6 +36,11 @@ struct Cli {
     /// Record the autopilot link to this `.tlog` (readable by pymavlink's mavlogdump.py).
     #[arg(long)]
     tlog: Option<PathBuf>,
+    /// Write every decision (simulator step, ego-grid step, position and heading estimate,
+    /// request, streamed command, observation vector) to FILE as JSON lines; format in
+    /// `onboard/src/record.rs`.
+    #[arg(long, value_name = "FILE")]
+    record_observations: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -135,6 +140,13 @@ fn run(cli: Cli) -> Result<()> {
             let (pilot, learner) = actor_pilot(dir, vehicle, &config)?;
             (Box::new(pilot), learner)
         }
+    };
+    let pilot: Box<dyn onboard::runtime::Pilot> = match &cli.record_observations {
+        Some(path) => Box::new(
+            onboard::record::RecordingPilot::create(pilot, config.safety, path)
+                .with_context(|| format!("creating {}", path.display()))?,
+        ),
+        None => pilot,
     };
     let tlog = cli
         .tlog

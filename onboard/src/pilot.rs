@@ -12,7 +12,8 @@
 //! the current step, to the learner thread ([`crate::learning`]); `r` is the simulator's
 //! HMAAC_STEP_RESULT reward when one arrived, else the task's reward computed from this UAV's
 //! own explored map (cells new to *its own* map; no victims or collisions known locally).
-//! Without a step result the own map is marked at the cell under the vehicle's position. With
+//! Without a step result the own map is marked at the cell under the vehicle's position; the
+//! first step result clears what was marked so (the simulator's episode starts then). With
 //! actor learning on, OU exploration noise is added to the action and the actor snapshots the
 //! learner sends are swapped in between steps. Computed gradients go out through
 //! [`Pilot::poll_uploads`].
@@ -69,6 +70,8 @@ pub struct ActorPilot {
     vehicle: VehicleId,
     cp: Target,
     episode: u32,
+    /// A step result has arrived: the simulator's world paces this pilot.
+    sim_paced: bool,
     area: GridSpec,
     weights: RewardWeights,
     learning: Option<Learning>,
@@ -120,6 +123,7 @@ impl ActorPilot {
             vehicle,
             cp: Target::cp(cp_system_id),
             episode: 0,
+            sim_paced: false,
             area: task.area,
             weights: task.reward,
             learning: None,
@@ -161,7 +165,11 @@ impl Pilot for ActorPilot {
         }
         let new_cells = match input.last_result {
             Some(result) => {
-                if result.episode != self.episode {
+                // The first result starts the simulator's episode like a new one: cells marked
+                // from the position before it (timer-paced decisions while the world waits for
+                // OFFBOARD) are not in the world's map of this UAV, so they go.
+                if result.episode != self.episode || !self.sim_paced {
+                    self.sim_paced = true;
                     self.episode = result.episode;
                     self.own_map.clear();
                     if let Some(l) = &mut self.learning {
@@ -279,6 +287,7 @@ impl Pilot for ActorPilot {
 mod tests {
     use super::*;
     use msg::config::Validate;
+    use msg::sitl_to_onboard::StepResult;
     use rand::SeedableRng;
 
     fn task() -> TaskConfig {
@@ -321,6 +330,47 @@ mod tests {
         let a = pilot.decide(&input(None)).request;
         let b = pilot.decide(&input(Some(&[1.0; 3]))).request;
         assert_eq!(a, b);
+    }
+
+    fn result(step: u32, cell: (i16, i16)) -> StepResult {
+        StepResult {
+            target: Target::onboard(VehicleId::new(0).unwrap()),
+            step,
+            episode: 0,
+            vehicle: VehicleId::new(0).unwrap(),
+            reward: 1.0,
+            terms: Default::default(),
+            cell,
+            cells_new: 1,
+            victims_detected: 0,
+            victims_new: 0,
+            collisions_uav: 0,
+            collisions_obstacle: 0,
+            done: false,
+        }
+    }
+
+    #[test]
+    fn the_first_step_result_drops_cells_marked_before_the_episode() {
+        let task = task();
+        let obs_len = ObservationBuilder::new(&task).layout().len();
+        let v = VehicleId::new(0).unwrap();
+        let mut pilot = ActorPilot::new(actor(obs_len, 8), 8, &task, v, 240).unwrap();
+        // before the world starts: timer-paced, marked at the position (cell (10, 19))
+        pilot.decide(&input(None));
+        assert_eq!(pilot.own_map().count(), 1);
+        // the world's step 1 saw it in cell (10, 18): only that one is the world's
+        let first = result(1, (10, 18));
+        let mut i = input(None);
+        i.last_result = Some(&first);
+        pilot.decide(&i);
+        assert_eq!(pilot.own_map().count(), 1);
+        assert!(pilot.own_map().bits().get(10, 18) && !pilot.own_map().bits().get(10, 19));
+        // later results of the same episode add up
+        let second = result(2, (10, 17));
+        i.last_result = Some(&second);
+        pilot.decide(&i);
+        assert_eq!(pilot.own_map().count(), 2);
     }
 
     #[test]

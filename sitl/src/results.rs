@@ -23,6 +23,7 @@
 //! | `radio` | `null` without the radio; else `delivered_ratio` (datagrams delivered / sent, both directions, all vehicles; `null` if none was sent) and `links` (per vehicle and direction: sent, delivered, dropped, shadowed) |
 //! | `victims` | every victim: `north_m`, `east_m`, `found` |
 //! | `trajectories` | per vehicle, `[north_m, east_m, altitude_m]` at the episode start and after every step |
+//! | `motion` | per vehicle, `{heading_rad, velocity_ne_m_s}` at the same instants (at the start: the world's start state, heading 0 at rest); what the world was given besides the position, so the step can be replayed (`World::set_vehicle_pose`); empty in files written before it |
 
 use std::path::Path;
 
@@ -116,6 +117,15 @@ pub struct VictimResult {
     pub found: bool,
 }
 
+/// A vehicle's heading and horizontal velocity at one instant of [`EpisodeResults::motion`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Motion {
+    /// Heading, rad from north, clockwise positive (the pose the world scored).
+    pub heading_rad: f64,
+    /// Horizontal velocity, `[v_north_m_s, v_east_m_s]`.
+    pub velocity_ne_m_s: [f64; 2],
+}
+
 /// What one episode did; the JSON object of the module docs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeResults {
@@ -167,6 +177,10 @@ pub struct EpisodeResults {
     pub victims: Vec<VictimResult>,
     /// Per vehicle, `[north_m, east_m, altitude_m]` at the start and after every step.
     pub trajectories: Vec<Vec<[f64; 3]>>,
+    /// Per vehicle, heading and horizontal velocity at the same instants as `trajectories`
+    /// (empty when read from a file written before this field).
+    #[serde(default)]
+    pub motion: Vec<Vec<Motion>>,
 }
 
 /// Where an episode's results come from, fixed when it starts.
@@ -192,6 +206,7 @@ pub struct EpisodeRecorder {
     info: EpisodeInfo,
     metrics: EpisodeMetrics,
     trajectories: Vec<Vec<[f64; 3]>>,
+    motion: Vec<Vec<Motion>>,
     radio_start: Option<Vec<LinkCount>>,
     started_s: Option<f64>,
 }
@@ -211,18 +226,37 @@ impl EpisodeRecorder {
                     t
                 })
                 .collect(),
+            motion: start
+                .iter()
+                .map(|_| {
+                    let mut m = Vec::with_capacity(horizon as usize + 1);
+                    m.push(Motion::default());
+                    m
+                })
+                .collect(),
             info,
             radio_start: radio,
             started_s: None,
         }
     }
 
-    /// One scored step at simulated time `now_s`, with the poses at its end.
-    pub fn record(&mut self, now_s: f64, team: &StepMetrics, uavs: &[UavStep], poses: &[[f64; 3]]) {
+    /// One scored step at simulated time `now_s`, with the poses at its end (positions and
+    /// `motion`, per vehicle).
+    pub fn record(
+        &mut self,
+        now_s: f64,
+        team: &StepMetrics,
+        uavs: &[UavStep],
+        poses: &[[f64; 3]],
+        motion: &[Motion],
+    ) {
         self.started_s.get_or_insert(now_s);
         self.metrics.record_step(team, uavs);
         for (t, p) in self.trajectories.iter_mut().zip(poses) {
             t.push(*p);
+        }
+        for (t, m) in self.motion.iter_mut().zip(motion) {
+            t.push(*m);
         }
     }
 
@@ -274,6 +308,7 @@ impl EpisodeRecorder {
             radio,
             victims,
             trajectories: self.trajectories,
+            motion: self.motion,
         }
     }
 }
@@ -341,7 +376,11 @@ mod tests {
             collisions_obstacle: 1,
             ..UavStep::default()
         };
-        r.record(1.0, &team, &[uav], &[[1.0, 2.0, 10.0]]);
+        let m = Motion {
+            heading_rad: 0.5,
+            velocity_ne_m_s: [1.0, 1.0],
+        };
+        r.record(1.0, &team, &[uav], &[[1.0, 2.0, 10.0]], &[m]);
         r.record(
             2.0,
             &StepMetrics {
@@ -351,6 +390,7 @@ mod tests {
             },
             &[UavStep::default()],
             &[[2.0, 3.0, 10.0]],
+            &[m],
         );
         let after = vec![LinkCount {
             vehicle: 0,
@@ -368,6 +408,7 @@ mod tests {
         assert_eq!(res.collisions_obstacle, 1);
         assert_eq!(res.started_s, 1.0);
         assert_eq!(res.trajectories[0].len(), 3);
+        assert_eq!(res.motion[0], vec![Motion::default(), m, m]);
         let radio = res.radio.as_ref().unwrap();
         // 10 up, 10 down sent in the episode; 7 + 3 delivered
         assert_eq!(radio.links[0].up, count(10, 7));
@@ -375,6 +416,11 @@ mod tests {
         let text = serde_json::to_string(&res).unwrap();
         let back: EpisodeResults = serde_json::from_str(&text).unwrap();
         assert_eq!(back, res);
+        // a file without `motion` (written before it) still reads
+        let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+        value.as_object_mut().unwrap().remove("motion");
+        let old: EpisodeResults = serde_json::from_value(value).unwrap();
+        assert!(old.motion.is_empty());
     }
 
     #[test]

@@ -21,7 +21,9 @@ use crate::dynamics::Quadrotor;
 use crate::endpoint::links::LinkKind;
 use crate::endpoint::{Outgoing, VehicleEndpoint};
 use crate::radio::{Radio, Relayed};
-use crate::results::{EpisodeInfo, EpisodeRecorder, EpisodeResults, LinkCount, VictimResult};
+use crate::results::{
+    EpisodeInfo, EpisodeRecorder, EpisodeResults, LinkCount, Motion, VictimResult,
+};
 use crate::vehicle::Vehicle;
 use crate::world::{EpisodeSeed, World, WorldError};
 use msg::link::Direction;
@@ -365,8 +367,10 @@ impl Sim {
                     vehicle: id,
                 })
             });
+            // The ego grid goes first: the onboard decides as soon as the step result arrives
+            // (one datagram each), and that decision must see this step's reading, as the lab's
+            // observation does.
             let messages = [
-                Some(msg::HmaacMessage::StepResult(result)),
                 match grid {
                     Some(Ok(g)) => Some(msg::HmaacMessage::EgoGrid(g)),
                     Some(Err(err)) => {
@@ -375,6 +379,7 @@ impl Sim {
                     }
                     None => None,
                 },
+                Some(msg::HmaacMessage::StepResult(result)),
             ];
             for message in messages.into_iter().flatten() {
                 match message.to_mav() {
@@ -405,8 +410,16 @@ impl Sim {
                 [p.x, p.y, 0.0 - p.z]
             })
             .collect();
+        let motion: Vec<Motion> = self
+            .vehicles
+            .iter()
+            .map(|v| Motion {
+                heading_rad: v.state.yaw_rad(),
+                velocity_ne_m_s: [v.state.velocity_ned_m_s.x, v.state.velocity_ned_m_s.y],
+            })
+            .collect();
         let now_s = self.now.as_secs_f64();
-        recorder.record(now_s, &outcome.team, &outcome.uavs, &poses);
+        recorder.record(now_s, &outcome.team, &outcome.uavs, &poses, &motion);
         if !outcome.done {
             return;
         }
