@@ -20,13 +20,17 @@
 //! - [`train`]: `lab train --algo hmaac`, HMAAC trained in-process over the lossy link
 //!   (Algorithm 1), with `metrics.csv`, `training.png` and a checkpoint.
 //!
-//! Evaluation, experiments and the swarm launcher arrive with their issues.
+//! - [`experiment`]: `lab experiment fig4..fig8|scaling|all`, the paper's Section IV figures
+//!   (train, freeze, test on unseen layouts, several seeds) plus a scaling study and a summary.
+//!
+//! The swarm launcher arrives with its issue.
 
 pub mod baselines;
 pub mod bench;
 pub mod config;
 pub mod episode;
 pub mod eval;
+pub mod experiment;
 pub mod link_check;
 pub mod plot;
 pub mod progress;

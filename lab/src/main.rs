@@ -160,6 +160,42 @@ enum Command {
     },
     /// Validate the config, print it and exit.
     CheckConfig,
+    /// The paper's experiments (Figs. 4-8) and a scaling study: train every learner over the
+    /// lossy link (cached in DIR/runs), freeze, evaluate with the baselines on test layouts over
+    /// several seeds; writes DIR/figN.csv+png, DIR/scaling.csv+png and DIR/summary.md.
+    Experiment(ExperimentArgs),
+}
+
+/// `lab experiment` arguments.
+#[derive(Debug, clap::Args)]
+struct ExperimentArgs {
+    /// What to produce.
+    #[arg(value_enum)]
+    figure: lab::experiment::Figure,
+    /// Smoke-test sizes: N in {2, 3}, 1 seed, 2 training episodes, 30-step horizons.
+    #[arg(long)]
+    quick: bool,
+    /// Seeds (default 1 with --quick, else 3).
+    #[arg(long)]
+    seeds: Option<u32>,
+    /// Training episodes per run (default 2 with --quick, else lab train's default).
+    #[arg(long)]
+    episodes: Option<u32>,
+    /// Decision steps per episode, training and test (default 30 with --quick, else the config's).
+    #[arg(long)]
+    horizon: Option<u32>,
+    /// Test episodes per evaluation (default 2 with --quick, else 10).
+    #[arg(long)]
+    test_episodes: Option<u32>,
+    /// Team sizes of Figs. 4 and 6-8, comma separated (default 2,3 with --quick, else 3,6,9,12).
+    #[arg(long, value_delimiter = ',')]
+    agents: Option<Vec<usize>>,
+    /// Team sizes of the scaling study (default 3,6 with --quick, else 6,12,25,50).
+    #[arg(long, value_delimiter = ',')]
+    scaling_agents: Option<Vec<usize>>,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 /// `--baseline` values.
@@ -207,6 +243,29 @@ fn run(cli: Cli) -> Result<()> {
         lab::config::Config::load(cli.config.as_deref()).context("loading the lab config")?;
     match cli.command {
         Command::CheckConfig => print_stdout(&format!("{config:#?}\n"))?,
+        Command::Experiment(args) => {
+            let request = lab::experiment::ExperimentRequest {
+                figure: args.figure,
+                quick: args.quick,
+                seeds: args.seeds,
+                episodes: args.episodes,
+                horizon: args.horizon,
+                test_episodes: args.test_episodes,
+                agents: args.agents,
+                scaling_agents: args.scaling_agents,
+                out: args.out,
+            };
+            let done = lab::experiment::run(&config, &request)?;
+            print_stdout(&format!(
+                "experiment: {} trainings run, {} reused, {} evaluations in {:.1} s; wrote {} in {}\n",
+                done.trainings_run,
+                done.trainings_cached,
+                done.evaluations,
+                done.elapsed.as_secs_f64(),
+                done.files.join(", "),
+                request.out.display()
+            ))?;
+        }
         Command::Train {
             algo,
             agents,

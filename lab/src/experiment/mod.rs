@@ -1,0 +1,309 @@
+//! `lab experiment fig4|fig5|fig6|fig7|fig8|scaling|all [--quick] [--seeds K] --out DIR`: the
+//! paper's Section IV figures, regenerated from in-process runs, plus a scaling study.
+//!
+//! - [`protocol`]: methods, sizes, seeds, the training cache under `DIR/runs/` and the memoised
+//!   evaluations on test layouts;
+//! - [`figures`]: Figs. 4-8 (`DIR/figN.csv` + `DIR/figN.png`);
+//! - [`scaling`]: the `set` `mu_h` up to large N with MAVLink bytes per UAV per step
+//!   (`DIR/scaling.csv` + `.png`);
+//! - [`summary`]: `DIR/summary.md`, the table and the ordering verdict;
+//! - [`panels`]: the multi-panel PNG charts.
+//!
+//! Every figure of one invocation shares the checkpoints and evaluations, and a later
+//! invocation with the same `DIR` reuses the trained runs.
+
+pub mod figures;
+pub mod panels;
+pub mod protocol;
+pub mod scaling;
+pub mod summary;
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+use crate::config::Config;
+use protocol::{
+    EvalKey, FIGURE_METHODS, LEARNERS, Lab, Method, Plan, SCALING_LOSS, TEST_LOSSES, permille,
+};
+
+/// What to produce.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, clap::ValueEnum)]
+pub enum Figure {
+    /// Total reward per agent vs training episode (N = 3, 6, 9; p = 0.4).
+    Fig4,
+    /// Explored cells vs step (N = 6; p = 0, 0.3, 0.6).
+    Fig5,
+    /// Explored cells at the horizon vs number of agents.
+    Fig6,
+    /// Inter-agent collisions per episode vs number of agents.
+    Fig7,
+    /// Shadow zones: explored cells and collisions vs number of agents.
+    Fig8,
+    /// The set high-level policy up to large N, with bytes per UAV per step.
+    Scaling,
+    /// Every figure, the scaling study and the summary.
+    All,
+}
+
+impl Figure {
+    /// The figures `self` stands for.
+    pub fn expand(self) -> Vec<Figure> {
+        use Figure::*;
+        match self {
+            All => vec![Fig4, Fig5, Fig6, Fig7, Fig8, Scaling],
+            f => vec![f],
+        }
+    }
+}
+
+/// One `lab experiment` invocation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentRequest {
+    /// What to produce.
+    pub figure: Figure,
+    /// The smoke-test sizes ([`Plan::quick`]).
+    pub quick: bool,
+    /// Seeds (default: 1 with `--quick`, 3 otherwise).
+    pub seeds: Option<u32>,
+    /// Training episodes per run (overrides the plan's).
+    pub episodes: Option<u32>,
+    /// Steps per episode (overrides the plan's).
+    pub horizon: Option<u32>,
+    /// Test episodes per evaluation (overrides the plan's).
+    pub test_episodes: Option<u32>,
+    /// Team sizes of Figs. 4 and 6-8 (overrides the plan's).
+    pub agents: Option<Vec<usize>>,
+    /// Team sizes of the scaling study (overrides the plan's).
+    pub scaling_agents: Option<Vec<usize>>,
+    /// Output directory.
+    pub out: PathBuf,
+}
+
+/// What an invocation did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentSummary {
+    /// Files written, relative to `out`.
+    pub files: Vec<String>,
+    /// Training runs done (not cached).
+    pub trainings_run: u32,
+    /// Training runs reused from `DIR/runs`.
+    pub trainings_cached: u32,
+    /// Evaluations run.
+    pub evaluations: usize,
+    /// Wall time.
+    pub elapsed: Duration,
+}
+
+/// The plan of a request, checked.
+pub fn plan(config: &Config, request: &ExperimentRequest) -> Result<Plan> {
+    let seeds = request.seeds.unwrap_or(if request.quick { 1 } else { 3 });
+    if !(1..=100).contains(&seeds) {
+        bail!("--seeds must be in 1..=100");
+    }
+    let mut plan = if request.quick {
+        Plan::quick(seeds)
+    } else {
+        Plan::full(config, seeds)
+    };
+    if let Some(e) = request.episodes {
+        if !(1..=1_000_000).contains(&e) {
+            bail!("--episodes must be in 1..=1000000");
+        }
+        plan.train_episodes = e;
+    }
+    if let Some(h) = request.horizon {
+        if !(1..=task::config::MAX_HORIZON_STEPS).contains(&h) {
+            bail!(
+                "--horizon must be in 1..={}",
+                task::config::MAX_HORIZON_STEPS
+            );
+        }
+        plan.horizon = h;
+    }
+    if let Some(t) = request.test_episodes {
+        if !(1..=100_000).contains(&t) {
+            bail!("--test-episodes must be in 1..=100000");
+        }
+        plan.test_episodes = t;
+    }
+    let check = |flag: &str, list: &[usize]| -> Result<Vec<usize>> {
+        if list.is_empty()
+            || list
+                .iter()
+                .any(|n| !(1..=msg::ids::MAX_VEHICLES).contains(n))
+        {
+            bail!(
+                "{flag}: give team sizes in 1..={}, comma separated",
+                msg::ids::MAX_VEHICLES
+            );
+        }
+        let mut v = list.to_vec();
+        v.sort_unstable();
+        v.dedup();
+        Ok(v)
+    };
+    if let Some(a) = &request.agents {
+        plan.agents = check("--agents", a)?;
+        plan.fig4_agents = plan.agents.clone();
+        plan.fig5_agents = if plan.agents.contains(&6) {
+            6
+        } else {
+            plan.agents[plan.agents.len() / 2]
+        };
+    }
+    if let Some(a) = &request.scaling_agents {
+        plan.scaling_agents = check("--scaling-agents", a)?;
+    }
+    Ok(plan)
+}
+
+/// A training run: (learner, N, shadow zones, seed).
+pub type TrainKey = (Method, usize, bool, u64);
+
+/// The trainings and evaluations `figures` need.
+pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<EvalKey>) {
+    let mut trains = BTreeSet::new();
+    let mut evals = BTreeSet::new();
+    let mut eval = |method: Method, agents: usize, loss: f64, shadow: bool| {
+        for &seed in &plan.seeds {
+            evals.insert(EvalKey {
+                method,
+                agents,
+                loss_permille: permille(loss),
+                shadow,
+                seed,
+            });
+        }
+    };
+    for f in figures {
+        match f {
+            Figure::Fig4 | Figure::All => {}
+            Figure::Fig5 => {
+                for m in FIGURE_METHODS {
+                    for p in TEST_LOSSES {
+                        eval(m, plan.fig5_agents, p, false);
+                    }
+                }
+            }
+            Figure::Fig6 | Figure::Fig7 => {
+                for m in FIGURE_METHODS {
+                    for p in TEST_LOSSES {
+                        for &n in &plan.agents {
+                            eval(m, n, p, false);
+                        }
+                    }
+                }
+            }
+            Figure::Fig8 => {
+                for m in FIGURE_METHODS {
+                    for &n in &plan.agents {
+                        eval(m, n, 0.0, true);
+                    }
+                }
+            }
+            Figure::Scaling => {
+                for m in scaling::SCALING_METHODS {
+                    for &n in &plan.scaling_agents {
+                        eval(m, n, SCALING_LOSS, false);
+                    }
+                }
+            }
+        }
+        if *f == Figure::Fig4 {
+            for m in LEARNERS {
+                for &n in &plan.fig4_agents {
+                    for &seed in &plan.seeds {
+                        trains.insert((m, n, false, seed));
+                    }
+                }
+            }
+        }
+    }
+    for k in &evals {
+        if k.method.algo().is_some() {
+            trains.insert((k.method, k.agents, k.shadow, k.seed));
+        }
+    }
+    (trains, evals)
+}
+
+/// Runs `request` (see the [module docs](self)).
+pub fn run(config: &Config, request: &ExperimentRequest) -> Result<ExperimentSummary> {
+    let started = Instant::now();
+    let plan = plan(config, request)?;
+    let figures = request.figure.expand();
+    let out = &request.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let (trains, evals) = jobs(&plan, &figures);
+    let bar = crate::progress::bar((trains.len() + evals.len()) as u64, "jobs");
+    crate::progress::line(
+        &bar,
+        &format!(
+            "experiment {:?}: {} trainings ({} episodes of {} steps), {} evaluations ({} test \
+             episodes), seeds {:?}, agents {:?}, into {}",
+            request.figure,
+            trains.len(),
+            plan.train_episodes,
+            plan.horizon,
+            evals.len(),
+            plan.test_episodes,
+            plan.seeds,
+            plan.agents,
+            out.display()
+        ),
+    );
+    let mut lab = Lab::new(config, &plan, out, bar.clone());
+    let mut files = Vec::new();
+    for f in &figures {
+        let written: &[&str] = match f {
+            Figure::Fig4 => {
+                figures::fig4(&mut lab, out)?;
+                &["fig4.csv", "fig4.png"]
+            }
+            Figure::Fig5 => {
+                figures::fig5(&mut lab, out)?;
+                &["fig5.csv", "fig5.png"]
+            }
+            Figure::Fig6 => {
+                figures::fig6(&mut lab, out)?;
+                &["fig6.csv", "fig6.png"]
+            }
+            Figure::Fig7 => {
+                figures::fig7(&mut lab, out)?;
+                &["fig7.csv", "fig7.png"]
+            }
+            Figure::Fig8 => {
+                figures::fig8(&mut lab, out)?;
+                &["fig8.csv", "fig8.png"]
+            }
+            Figure::Scaling => {
+                scaling::scaling(&mut lab, config, out)?;
+                &["scaling.csv", "scaling.png"]
+            }
+            Figure::All => &[],
+        };
+        files.extend(written.iter().map(|s| (*s).to_owned()));
+        crate::progress::line(
+            &bar,
+            &format!(
+                "{:?} done ({:.0} s): {}",
+                f,
+                started.elapsed().as_secs_f64(),
+                written.join(", ")
+            ),
+        );
+    }
+    summary::write_summary(&lab, &plan, out, started.elapsed().as_secs_f64())?;
+    files.push("summary.md".to_owned());
+    bar.finish_and_clear();
+    Ok(ExperimentSummary {
+        files,
+        trainings_run: lab.trainings_run,
+        trainings_cached: lab.trainings_cached,
+        evaluations: lab.results().len(),
+        elapsed: started.elapsed(),
+    })
+}
