@@ -142,7 +142,7 @@ impl crate::eval::TeamPolicy for BoustrophedonTeam {
                 }
                 match path_to(&spec, &parent, goal) {
                     Some(path) if !path.is_empty() => {
-                        *out = steer(world, i, &path);
+                        *out = steer(world, i, &path, known);
                         break;
                     }
                     // On the goal but not explored yet (it is marked after the step): hold.
@@ -228,7 +228,47 @@ mod tests {
     }
 
     #[test]
-    fn more_uavs_cover_faster_and_a_blocked_cell_is_skipped() {
+    fn on_layouts_with_obstacles_it_detours_and_beats_the_random_walk() {
+        use crate::eval::{EvalSetup, evaluate};
+        let config = crate::config::Config::embedded().unwrap();
+        let setup = EvalSetup {
+            agents: 3,
+            loss: 0.0,
+            shadow: false,
+            episodes: 3,
+            seed: 5,
+            horizon: Some(150),
+            scenario: None,
+        };
+        let mut sweep = BoustrophedonTeam::new(3);
+        let b = evaluate(&config, &setup, &mut sweep, |_| {}).unwrap();
+        let mut walk = crate::baselines::RandomWalkTeam::new(3, 5);
+        let r = evaluate(&config, &setup, &mut walk, |_| {}).unwrap();
+        assert!(
+            b.explored().0 > r.explored().0,
+            "{} vs {}",
+            b.line(),
+            r.line()
+        );
+        // Obstacles are sensed before they are reached, so hardly any is hit.
+        let obstacle_hits: f64 = b
+            .episodes
+            .iter()
+            .map(|m| m.collisions_obstacle as f64)
+            .sum::<f64>()
+            / 3.0;
+        assert!(
+            obstacle_hits < 5.0,
+            "{obstacle_hits} obstacle hits per episode"
+        );
+        assert_eq!(
+            sweep.strip(0).len() + sweep.strip(1).len() + sweep.strip(2).len(),
+            400
+        );
+    }
+
+    #[test]
+    fn more_uavs_cover_faster() {
         let (rows, cols) = (10u16, 10u16);
         let mut one = empty_world(rows, cols, 1, 60);
         let mut four = empty_world(rows, cols, 4, 60);

@@ -256,7 +256,7 @@ impl crate::eval::TeamPolicy for FrontierTeam {
             if let Some((_, goal)) = best
                 && let Some(path) = path_to(&spec, &parent, goal)
             {
-                *out = steer(world, i, &path);
+                *out = steer(world, i, &path, obstacles);
             }
         }
     }

@@ -13,7 +13,10 @@
 //! [`steer`] looks down the planned path for the furthest cell reached in a straight line from
 //! the UAV's cell (the next turn) and flies at it with speed `min(v_max, d / period,
 //! 0.8 sqrt(2 a_max d))`, `d` the distance to that cell's centre: full speed on straight legs,
-//! braking early enough for the kinematic acceleration bound before a turn. The velocity is
+//! braking early enough for the kinematic acceleration bound before a turn. A UAV turning while
+//! it still moves faster than 1 m/s towards a cell it knows to be blocked first stops over the
+//! centre of its own cell (the acceleration bound forbids turning on the spot, and momentum
+//! would carry it into the obstacle). The velocity is
 //! written in the action frame of the task (`world`: north/east; `body`: forward/right at the
 //! current heading) with zero yaw rate, so it goes through [`task::ActionScaler`] like any
 //! actor's action.
@@ -24,6 +27,11 @@ use sitl::world::World;
 use task::action::ACTION_DIM;
 use task::config::Frame;
 use task::{Cell, GridSpec};
+
+/// Speed above which a UAV stops over its cell before turning, m/s.
+const TURN_SPEED_M_S: f64 = 1.0;
+/// Fraction of the braking-distance speed `sqrt(2 a d)` flown towards a stop.
+const BRAKING: f64 = 0.8;
 
 /// Static obstacles a UAV has sensed so far (row-major over the area).
 #[derive(Debug, Clone, PartialEq)]
@@ -129,8 +137,9 @@ pub fn path_to(spec: &GridSpec, parent: &[usize], goal: Cell) -> Option<Vec<Cell
 }
 
 /// The action that flies vehicle `i` along `path` (the cells after its current one); zero
-/// (hover) for an empty path. See the [module docs](self).
-pub fn steer(world: &World, i: usize, path: &[Cell]) -> [f32; ACTION_DIM] {
+/// (hover) for an empty path; `known` are the obstacles it has sensed. See the
+/// [module docs](self).
+pub fn steer(world: &World, i: usize, path: &[Cell], known: &KnownObstacles) -> [f32; ACTION_DIM] {
     let (Some(v), Some(&first)) = (world.vehicles().get(i), path.first()) else {
         return [0.0; ACTION_DIM];
     };
@@ -146,6 +155,28 @@ pub fn steer(world: &World, i: usize, path: &[Cell]) -> [f32; ACTION_DIM] {
             break;
         }
     }
+    // Turning: stop over the current cell first (the kinematic model cannot turn on the spot,
+    // and momentum would carry the UAV into whatever lies ahead of the old heading).
+    let vel = v.velocity_ne_m_s;
+    let speed_now = vel[0].hypot(vel[1]);
+    let along = vel[0] * f64::from(step.0) + vel[1] * f64::from(step.1);
+    let ahead = |component: f64, dn: i32, de: i32| {
+        component.abs() > TURN_SPEED_M_S
+            && known.is_blocked(here.offset(
+                dn * component.signum() as i32,
+                de * component.signum() as i32,
+            ))
+            && spec.contains_cell(here.offset(
+                dn * component.signum() as i32,
+                de * component.signum() as i32,
+            ))
+    };
+    if speed_now > TURN_SPEED_M_S
+        && along < 0.7 * speed_now
+        && (ahead(vel[0], 1, 0) || ahead(vel[1], 0, 1))
+    {
+        aim = here;
+    }
     let c = spec.cell_center(aim);
     let p = v.position_ne_m;
     let d = [c[0] - p[0], c[1] - p[1]];
@@ -159,7 +190,7 @@ pub fn steer(world: &World, i: usize, path: &[Cell]) -> [f32; ACTION_DIM] {
     let accel = world.config().kinematics.max_accel_m_s2.max(0.0);
     let speed = max
         .min(dist / period)
-        .min(0.8 * (2.0 * accel * dist).sqrt());
+        .min(BRAKING * (2.0 * accel * dist).sqrt());
     let (vn, ve) = (d[0] / dist * speed, d[1] / dist * speed);
     let (a0, a1) = match task.action.frame {
         Frame::World => (vn, ve),

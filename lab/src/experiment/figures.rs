@@ -104,6 +104,8 @@ pub fn fig4(lab: &mut Lab<'_>, out: &Path) -> Result<()> {
             x_label: "training episode".into(),
             y_label: "total reward per agent".into(),
             series: lines,
+            colors: LEARNERS.iter().map(|m| m.color()).collect(),
+            y_from_zero: false,
         });
     }
     write(&out.join("fig4.csv"), &csv)?;
@@ -151,6 +153,8 @@ pub fn fig5(lab: &mut Lab<'_>, out: &Path) -> Result<()> {
             x_label: "steps".into(),
             y_label: "explored cells".into(),
             series: lines,
+            colors: FIGURE_METHODS.iter().map(|m| m.color()).collect(),
+            y_from_zero: true,
         });
     }
     write(&out.join("fig5.csv"), &csv)?;
@@ -193,6 +197,8 @@ fn vs_agents(
             x_label: "number of agents".into(),
             y_label: y_label.into(),
             series: lines,
+            colors: FIGURE_METHODS.iter().map(|m| m.color()).collect(),
+            y_from_zero: true,
         });
     }
     Ok((csv, figure))
@@ -259,12 +265,16 @@ pub fn fig8(lab: &mut Lab<'_>, out: &Path) -> Result<()> {
             x_label: "number of agents".into(),
             y_label: "explored cells".into(),
             series: explored,
+            colors: FIGURE_METHODS.iter().map(|m| m.color()).collect(),
+            y_from_zero: true,
         },
         Panel {
             title: "(c) inter-agent collisions".into(),
             x_label: "number of agents".into(),
             y_label: "collisions per episode".into(),
             series: collisions,
+            colors: FIGURE_METHODS.iter().map(|m| m.color()).collect(),
+            y_from_zero: true,
         },
     ];
     panels::draw(

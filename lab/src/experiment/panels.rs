@@ -19,6 +19,11 @@ pub struct Panel {
     pub y_label: String,
     /// The lines, in legend order.
     pub series: Vec<Series>,
+    /// Palette index of each series (so a method keeps its colour across figures); a series
+    /// past the end takes its position.
+    pub colors: Vec<usize>,
+    /// Start the y axis at 0 (counts), not at the smallest value.
+    pub y_from_zero: bool,
 }
 
 fn draw_err(path: &Path, e: impl std::fmt::Display) -> PlotError {
@@ -76,11 +81,14 @@ pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> Result<(), PlotError>
         .map_err(|e| draw_err(path, e))?;
     let areas = root.split_evenly((1, panels.len()));
     for (panel, area) in panels.iter().zip(&areas) {
-        let Some(((x0, x1), (y0, y1))) = ranges(&panel.series) else {
+        let Some(((x0, x1), (mut y0, y1))) = ranges(&panel.series) else {
             area.titled(&format!("{} (no data)", panel.title), ("sans-serif", 16))
                 .map_err(|e| draw_err(path, e))?;
             continue;
         };
+        if panel.y_from_zero {
+            y0 = y0.min(0.0);
+        }
         let mut ctx = ChartBuilder::on(area)
             .caption(&panel.title, ("sans-serif", 17))
             .margin(10)
@@ -95,7 +103,7 @@ pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> Result<(), PlotError>
             .draw()
             .map_err(|e| draw_err(path, e))?;
         for (i, s) in panel.series.iter().enumerate() {
-            let c = color(i);
+            let c = color(panel.colors.get(i).copied().unwrap_or(i));
             if let Some(band) = &s.band {
                 let polygon: Vec<(f64, f64)> = band
                     .iter()
@@ -155,6 +163,8 @@ mod tests {
             x_label: "agents".into(),
             y_label: "cells".into(),
             series: vec![series(1.0), series(2.0)],
+            colors: vec![3],
+            y_from_zero: true,
         };
         draw(&path, "test", &[panel("(a)"), panel("(b)")]).unwrap();
         assert_eq!(&std::fs::read(&path).unwrap()[1..4], b"PNG");

@@ -108,6 +108,11 @@ impl Method {
         }
     }
 
+    /// Palette index: the same colour for a method in every figure.
+    pub fn color(self) -> usize {
+        self as usize
+    }
+
     /// The learning algorithm, for a learner.
     pub fn algo(self) -> Option<Algo> {
         match self {

@@ -230,12 +230,16 @@ pub fn scaling(lab: &mut Lab<'_>, config: &Config, out: &Path) -> Result<()> {
             x_label: "number of agents".into(),
             y_label: "explored cells".into(),
             series: explored,
+            colors: SCALING_METHODS.iter().map(|m| m.color()).collect(),
+            y_from_zero: true,
         },
         Panel {
             title: "(b) radio traffic (MAVLink 2 frames)".into(),
             x_label: "number of agents".into(),
             y_label: "bytes per UAV per step (up + down)".into(),
             series: bytes,
+            colors: vec![Method::HmaacSet.color(), Method::Maac.color()],
+            y_from_zero: true,
         },
     ];
     panels::draw(&png, "Scaling: the set high-level policy vs MAAC", &figure)
