@@ -16,9 +16,11 @@
 //! first cell of its strip, in sweep order, that it has not explored itself and does not know
 //! to be blocked; it flies there along a 4-connected breadth-first path around the obstacles
 //! it knows (a local detour), so a blocked cell is simply skipped. A goal no path reaches
-//! (walled in, or cut off for the moment by teammates) is skipped too. The same search treats
-//! the cells where the UAV's own sensor sees another vehicle as blocked, a local detour around
-//! teammates that needs no link; beyond that the plan is static. After the last cell of its
+//! (walled in by known obstacles) is skipped too. The same search treats the cells where the
+//! UAV's own sensor sees another vehicle as blocked, a local detour around teammates that needs
+//! no link; when teammates close every way, it flies the obstacle-only path (they move on). A
+//! goal not reached after [`GIVE_UP_STEPS`] steps of trying (a head-on deadlock with a
+//! teammate, a detour that keeps failing) is skipped. Beyond that the plan is static. After the last cell of its
 //! strip the UAV hovers.
 
 use sitl::world::World;
@@ -27,11 +29,16 @@ use task::action::ACTION_DIM;
 
 use super::nav::{KnownObstacles, bfs, path_to, steer};
 
+/// Steps a UAV tries to reach one goal before it skips it.
+pub const GIVE_UP_STEPS: u32 = 15;
+
 /// One UAV's strip and progress.
 #[derive(Debug, Clone, PartialEq)]
 struct Sweeper {
     strip: Vec<Cell>,
     next: usize,
+    /// Steps spent on the current goal, and which goal that is.
+    tries: (usize, u32),
     known: Option<KnownObstacles>,
 }
 
@@ -68,6 +75,7 @@ impl BoustrophedonTeam {
                 Sweeper {
                     strip: Vec::new(),
                     next: 0,
+                    tries: (0, 0),
                     known: None,
                 };
                 agents
@@ -107,6 +115,7 @@ impl crate::eval::TeamPolicy for BoustrophedonTeam {
             }
             u.strip = strip;
             u.next = 0;
+            u.tries = (0, 0);
             match &mut u.known {
                 Some(k) => k.clear(),
                 None => u.known = Some(KnownObstacles::new(&spec)),
@@ -135,12 +144,28 @@ impl crate::eval::TeamPolicy for BoustrophedonTeam {
             let (parent, _) = bfs(&spec, here, i, |c| {
                 known.is_blocked(c) || (c != here && vehicle_near(c))
             });
+            // Only obstacles make a goal unreachable; teammates in the way just force the
+            // path through them (they move on).
+            let (static_parent, _) = bfs(&spec, here, i, |c| known.is_blocked(c));
+            // A goal tried for too long (a deadlock with a teammate, a detour that keeps
+            // failing) is given up.
+            if u.tries.0 == u.next {
+                u.tries.1 += 1;
+                if u.tries.1 > GIVE_UP_STEPS {
+                    u.next += 1;
+                }
+            }
+            if u.tries.0 != u.next {
+                u.tries = (u.next, 0);
+            }
             while let Some(&goal) = u.strip.get(u.next) {
                 if own.is_explored(goal) || known.is_blocked(goal) {
                     u.next += 1;
                     continue;
                 }
-                match path_to(&spec, &parent, goal) {
+                let path =
+                    path_to(&spec, &parent, goal).or_else(|| path_to(&spec, &static_parent, goal));
+                match path {
                     Some(path) if !path.is_empty() => {
                         *out = steer(world, i, &path, known);
                         break;
@@ -246,7 +271,11 @@ mod tests {
         let r = evaluate(&config, &setup, &mut walk, |_| {}).unwrap();
         assert!(
             b.explored().0 > r.explored().0,
-            "{} vs {}",
+            "{:?} {} vs {}",
+            b.episodes
+                .iter()
+                .map(|m| m.cells_explored)
+                .collect::<Vec<_>>(),
             b.line(),
             r.line()
         );
