@@ -1,29 +1,30 @@
 //! `lab`: the in-process laboratory. It runs the same world, task and learners as the deployed
-//! stack with no sockets: training, evaluation, the paper's experiments and benchmarks.
+//! stack: training, evaluation, the paper's experiments and benchmarks without sockets, and the
+//! deployed stack itself as supervised processes (`lab swarm`, `lab demo`).
 //!
 //! # Layout
 //!
-//! - [`config`]: `config/lab.toml` (`seed`, `[task]`, `[world]`, `[link]`), validated once into
-//!   [`config::Config`].
-//! - [`baselines`]: classical policies; [`baselines::RandomWalk`] for now.
-//! - [`episode`]: one episode of the kinematic world driven by a policy, recorded (trajectories,
-//!   episode metrics) and turned into a figure; `lab render`.
-//! - [`link_check`]: `lab link`, the link model run alone over a message stream, with a report
-//!   of measured against configured loss, loss-run lengths, latency, duplicates and reordering.
-//! - [`bench`](mod@bench): `lab bench`, throughput benchmarks (the quadrotor physics + PX4 cascade against
-//!   a NumPy baseline of the same model; the kinematic world with every observation), as a
-//!   table or one JSON object.
+//! - [`config`]: `config/lab.toml` (`seed`, `[task]`, `[world]`, `[link]`, `[net]`), validated
+//!   once into [`config::Config`].
 //! - [`radio`]: the in-process UAV <-> CP radio (one seeded link per UAV on the decision-step
-//!   timeline), shared by training and evaluation.
-//! - [`plot`]: PNG line charts (with spread bands) in the vendored DejaVu Sans font.
-//! - [`render`]: a PNG of one episode (area, buildings, shadow zones, CP, trajectories, victims).
-//! - [`train`]: `lab train --algo hmaac`, HMAAC trained in-process over the lossy link
-//!   (Algorithm 1), with `metrics.csv`, `training.png` and a checkpoint.
-//!
+//!   timeline), shared by training, evaluation and the baselines that talk.
+//! - [`train`]: `lab train --algo hmaac|maac|reinforce`: one driver (world, observations,
+//!   metrics, checkpoints, `--resume`) and one [`train::Learners`] per algorithm.
+//! - [`eval`]: `lab eval`, a [`eval::TeamPolicy`] on the test layouts; [`trained`] flies
+//!   checkpoints as team policies (HMAAC over the radio, as deployed).
+//! - [`baselines`]: classical team policies (random walk, boustrophedon, greedy frontier).
+//! - [`experiment`]: `lab experiment fig4..fig8|scaling|all`, the paper's Section IV figures
+//!   (train, freeze, test on unseen layouts, several seeds) plus a scaling study and a summary.
 //! - [`swarm`]: `lab swarm`, the deployed stack (sitl, groundstation, N onboard) as supervised
 //!   child processes flying one search episode, with its results table, JSON and figure.
-//!
-//! Experiments arrive with their issue.
+//! - [`demo`]: `lab demo`, the main job: train, evaluate, fly in sitl, compare.
+//! - [`episode`]: one episode of the kinematic world driven by a policy, recorded and turned
+//!   into a figure; [`render`] paints it (`lab render`).
+//! - [`link_check`]: `lab link`, the link model run alone, measured against its config.
+//! - [`bench`](mod@bench): `lab bench`, the hot paths next to their baselines (quad physics vs
+//!   NumPy, the world, the policy vs NumPy, the CP loop over loopback UDP).
+//! - [`plot`]: PNG line charts (with spread bands) in the vendored DejaVu Sans font;
+//!   [`progress`]: progress bars for long work.
 
 pub mod baselines;
 pub mod bench;
@@ -31,6 +32,7 @@ pub mod config;
 pub mod demo;
 pub mod episode;
 pub mod eval;
+pub mod experiment;
 pub mod link_check;
 pub mod plot;
 pub mod progress;
