@@ -5,8 +5,8 @@
 //! (their observations, their own maps); the loop, the action scaling and the world are the
 //! ones every lab run shares ([`crate::episode::run`]). The policies:
 //!
-//! - a trained checkpoint ([`crate::train::Trained`]): HMAAC flies its actors on the `a_c` the CP
-//!   computes from the observations that reach it over the lossy [`Radio`] (each UAV keeps the
+//! - a trained checkpoint ([`crate::trained::load`]): HMAAC flies its actors on the `a_c` the CP
+//!   computes from the observations that reach it over the lossy [`crate::radio::Radio`] (each UAV keeps the
 //!   last `a_c` it received), as deployed; the other learners fly their actors alone;
 //! - the classical baselines ([`crate::baselines`]).
 //!

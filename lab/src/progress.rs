@@ -1,6 +1,6 @@
 //! Progress bars for long lab work (training, evaluation, experiments), on stderr. They draw
 //! only on a terminal; in a pipe or a test they are silent, and the periodic summary lines the
-//! commands print go through [`line`] so they appear either way.
+//! commands print go through [`line()`] so they appear either way.
 
 use indicatif::{ProgressBar, ProgressStyle};
 

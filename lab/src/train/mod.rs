@@ -7,7 +7,7 @@
 //! algorithm is a [`Learners`] value that chooses the team's actions each step and learns from
 //! the rewards and next observations:
 //!
-//! - [`hmaac`]: Algorithm 1 (UAV learners, the CP's `mu_h`, gradients over the [`Radio`]);
+//! - [`hmaac`]: Algorithm 1 (UAV learners, the CP's `mu_h`, gradients over the [`crate::radio::Radio`]);
 //! - [`maac`]: MAAC, actions exchanged through the CP relay over the same radio;
 //! - [`reinforce`]: decentralised REINFORCE, no communication.
 //!
