@@ -38,8 +38,7 @@ use msg::signing::{
     FixedSigningClock, Signer, SigningKey, SigningTimestamp, SystemSigningClock, Verifier,
 };
 use msg::{HmaacMessage, MavMessage, Message};
-use policy::checkpoint::run::{self, AgentNet};
-use policy::checkpoint::{self, SaveEntry};
+use policy::checkpoint::run;
 use policy::learner::UavLearner;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -190,37 +189,6 @@ fn write_checkpoint(dir: &Path, agents: usize) {
         .map(|_| UavLearner::new(&net, obs_dim, 3, &mut rng))
         .collect();
     let high = policy::learner::CpLearner::new(&net, obs_dim, agents, 8, &mut rng);
-    let names: Vec<[String; 4]> = (0..agents)
-        .map(|i| AgentNet::ALL.map(|r| run::agent_net_name(i, r)))
-        .collect();
-    let mut entries = Vec::new();
-    for (l, n) in learners.iter().zip(&names) {
-        entries.push(SaveEntry {
-            name: &n[0],
-            network: l.actor(),
-            optimizer: Some(l.actor_adam()),
-        });
-        entries.push(SaveEntry {
-            name: &n[1],
-            network: l.critic(),
-            optimizer: Some(l.critic_adam()),
-        });
-        entries.push(SaveEntry {
-            name: &n[2],
-            network: l.target_actor(),
-            optimizer: None,
-        });
-        entries.push(SaveEntry {
-            name: &n[3],
-            network: l.target_critic(),
-            optimizer: None,
-        });
-    }
-    entries.push(SaveEntry {
-        name: run::HIGH_LEVEL,
-        network: high.policy(),
-        optimizer: Some(high.adam()),
-    });
     let meta = run::run_meta(
         "hmaac",
         &net,
@@ -230,7 +198,8 @@ fn write_checkpoint(dir: &Path, agents: usize) {
         "",
     );
     std::fs::create_dir_all(dir).unwrap();
-    checkpoint::save(&dir.join(run::RUN_MANIFEST), &meta, &entries).unwrap();
+    let uavs: Vec<&UavLearner> = learners.iter().collect();
+    run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
 }
 
 fn free_udp_port() -> u16 {

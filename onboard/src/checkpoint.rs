@@ -276,7 +276,6 @@ pub fn load<R: Rng + ?Sized>(
 mod tests {
     use super::*;
     use msg::config::Validate;
-    use policy::checkpoint::SaveEntry;
     use rand::SeedableRng;
 
     fn small_net() -> NetConfig {
@@ -296,41 +295,11 @@ mod tests {
         let learners: Vec<UavLearner> = (0..agents)
             .map(|_| UavLearner::new(net, obs_dim, 3, &mut rng))
             .collect();
-        let high = net.build_high_level(obs_dim, agents, &mut rng);
-        let names: Vec<[String; 4]> = (0..agents)
-            .map(|i| AgentNet::ALL.map(|r| run::agent_net_name(i, r)))
-            .collect();
-        let mut entries = Vec::new();
-        for (l, n) in learners.iter().zip(&names) {
-            entries.push(SaveEntry {
-                name: &n[0],
-                network: l.actor(),
-                optimizer: Some(l.actor_adam()),
-            });
-            entries.push(SaveEntry {
-                name: &n[1],
-                network: l.critic(),
-                optimizer: Some(l.critic_adam()),
-            });
-            entries.push(SaveEntry {
-                name: &n[2],
-                network: l.target_actor(),
-                optimizer: None,
-            });
-            entries.push(SaveEntry {
-                name: &n[3],
-                network: l.target_critic(),
-                optimizer: None,
-            });
-        }
-        entries.push(SaveEntry {
-            name: run::HIGH_LEVEL,
-            network: &high,
-            optimizer: None,
-        });
+        let high = policy::learner::CpLearner::new(net, obs_dim, agents, 8, &mut rng);
         let meta = run::run_meta(algorithm, net, 1, obs_dim, agents, "");
         std::fs::create_dir_all(dir).unwrap();
-        checkpoint::save(&dir.join(run::RUN_MANIFEST), &meta, &entries).unwrap();
+        let uavs: Vec<&UavLearner> = learners.iter().collect();
+        run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
         learners
     }
 

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use msg::config::Validate;
-use policy::checkpoint::run::{self, AgentNet};
-use policy::checkpoint::{self, SaveEntry};
+use policy::checkpoint;
+use policy::checkpoint::run;
 use policy::learner::UavLearner;
 use rand::SeedableRng;
 
@@ -24,35 +24,11 @@ fn write_checkpoint(dir: &Path, net_toml: &str, algorithm: &str) {
     let learners: Vec<UavLearner> = (0..2)
         .map(|_| UavLearner::new(&net, obs_dim, 3, &mut rng))
         .collect();
-    let names: Vec<[String; 4]> = (0..2)
-        .map(|i| AgentNet::ALL.map(|r| run::agent_net_name(i, r)))
-        .collect();
-    let mut entries = Vec::new();
-    for (l, n) in learners.iter().zip(&names) {
-        entries.push(SaveEntry {
-            name: &n[0],
-            network: l.actor(),
-            optimizer: Some(l.actor_adam()),
-        });
-        entries.push(SaveEntry {
-            name: &n[1],
-            network: l.critic(),
-            optimizer: Some(l.critic_adam()),
-        });
-        entries.push(SaveEntry {
-            name: &n[2],
-            network: l.target_actor(),
-            optimizer: None,
-        });
-        entries.push(SaveEntry {
-            name: &n[3],
-            network: l.target_critic(),
-            optimizer: None,
-        });
-    }
+    let high = policy::learner::CpLearner::new(&net, obs_dim, 2, 8, &mut rng);
     let meta = run::run_meta(algorithm, &net, 1, obs_dim, 2, "");
     std::fs::create_dir_all(dir).unwrap();
-    checkpoint::save(&dir.join(run::RUN_MANIFEST), &meta, &entries).unwrap();
+    let uavs: Vec<&UavLearner> = learners.iter().collect();
+    run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
 }
 
 /// Runs `onboard --pilot actor` and returns (success, stderr).

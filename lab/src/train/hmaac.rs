@@ -30,7 +30,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use policy::checkpoint::run::{self, AgentNames, AgentNet};
-use policy::checkpoint::{self, CheckpointMeta, LoadEntry, SaveEntry};
+use policy::checkpoint::{self, CheckpointMeta, LoadEntry};
 use policy::learner::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey, UavLearner};
 use policy::replay::Transition;
 use policy::{NetConfig, Network};
@@ -346,19 +346,8 @@ impl Learners for HmaacLearners {
     }
 
     fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
-        let mut entries: Vec<SaveEntry<'_>> = self
-            .agents
-            .iter()
-            .zip(&names)
-            .flat_map(|(a, n)| a.learner.checkpoint_entries(n))
-            .collect();
-        entries.push(SaveEntry {
-            name: run::HIGH_LEVEL,
-            network: self.cp.policy(),
-            optimizer: Some(self.cp.adam()),
-        });
-        checkpoint::save(path, meta, &entries)
+        let uavs: Vec<&UavLearner> = self.agents.iter().map(|a| &a.learner).collect();
+        run::save_hmaac(path, meta, &uavs, &self.cp)
             .with_context(|| format!("saving the checkpoint {}", path.display()))
     }
 

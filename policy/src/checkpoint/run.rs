@@ -12,8 +12,11 @@
 //! [`config_hash`] over the network settings, the observation width and the algorithm's input
 //! sizes, so a checkpoint trained with other sizes is refused at load with a clear error.
 
-use super::CheckpointMeta;
+use std::path::Path;
+
+use super::{CheckpointError, CheckpointMeta, SaveEntry};
 use crate::config::NetConfig;
+use crate::learner::{CpLearner, UavLearner};
 
 /// The network name of the CP's high-level policy `mu_h`.
 pub const HIGH_LEVEL: &str = "high_level";
@@ -135,6 +138,30 @@ pub fn run_meta(
         obs_layout_version,
         config_hash: config_hash(net, obs_dim, extra),
     }
+}
+
+/// Saves an HMAAC run checkpoint atomically at `path` (a manifest such as `DIR/checkpoint.json`):
+/// every UAV's networks with their Adam state under `agents.{i}.*` (in `uavs` order) and the
+/// CP's `mu_h` with its Adam under [`HIGH_LEVEL`]. What `lab train --algo hmaac` writes, and what
+/// the tests that need a checkpoint write.
+pub fn save_hmaac(
+    path: &Path,
+    meta: &CheckpointMeta,
+    uavs: &[&UavLearner],
+    cp: &CpLearner,
+) -> Result<(), CheckpointError> {
+    let names: Vec<AgentNames> = (0..uavs.len()).map(AgentNames::new).collect();
+    let mut entries: Vec<SaveEntry<'_>> = uavs
+        .iter()
+        .zip(&names)
+        .flat_map(|(l, n)| l.checkpoint_entries(n))
+        .collect();
+    entries.push(SaveEntry {
+        name: HIGH_LEVEL,
+        network: cp.policy(),
+        optimizer: Some(cp.adam()),
+    });
+    super::save(path, meta, &entries)
 }
 
 #[cfg(test)]
