@@ -2,41 +2,18 @@
 //! (heartbeat, position, MIS_TAKEOFF_ALT, arm, take-off, OFFBOARD), one decision per simulator
 //! step with a scripted pilot, safe setpoints, and a landing commanded on shutdown.
 
+mod common;
+
 use std::net::UdpSocket;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use msg::MavMessage;
 use msg::codec::Decoder;
-use msg::ids::VehicleId;
 use onboard::autopilot_link::AutopilotLink;
 use onboard::autopilot_url::AutopilotUrl;
-use onboard::runtime::{Decision, DecisionInput, OnShutdown, Pilot, RuntimeParams, run};
-use onboard::safety::RawSafetyConfig;
-use onboard::startup::StartupParams;
-
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Flies east at 2 m/s and records what it saw.
-struct East(Arc<Mutex<Vec<[f64; 3]>>>);
-
-impl Pilot for East {
-    fn decide(&mut self, input: &DecisionInput<'_>) -> Decision {
-        self.0.lock().unwrap().push(input.position_ned_m);
-        Decision {
-            request: [0.0, 2.0, 0.0],
-            upload: None,
-        }
-    }
-}
+use onboard::runtime::run;
 
 #[test]
 fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
@@ -47,7 +24,7 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
         sitl.display()
     );
     let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
-    let _sitl = Guard(
+    let _sitl = common::Guard(
         Command::new(&sitl)
             .args(["--speed", "4", "--port-offset", &offset.to_string()])
             .stdout(Stdio::null())
@@ -61,16 +38,7 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
         .unwrap();
 
     let seen = Arc::new(Mutex::new(Vec::new()));
-    let params = RuntimeParams {
-        vehicle: VehicleId::new(0).unwrap(),
-        safety: msg::config::Validate::validate(RawSafetyConfig::default()).unwrap(),
-        startup: StartupParams {
-            takeoff_alt_m: 5.0,
-            ..StartupParams::default()
-        },
-        decision_period: Duration::from_secs(1),
-        on_shutdown: OnShutdown::Land,
-    };
+    let params = common::params();
     let tlog_path = std::env::temp_dir().join(format!("hmaac-onboard-{}.tlog", std::process::id()));
     let tlog = onboard::tlog::TlogWriter::create(&tlog_path).unwrap();
     let runtime = tokio::runtime::Builder::new_current_thread()
@@ -89,18 +57,10 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
                     tokio::time::sleep(Duration::from_millis(50)).await;
                 }
             };
-            run(link, None, params, Box::new(East(recorder)), done).await
+            run(link, None, params, Box::new(common::East(recorder)), done).await
         })
         .expect("the runtime ran");
-    assert!(summary.reached_offboard, "{summary:?}");
-    assert!(summary.decisions >= 8, "{summary:?}");
-    let positions = seen.lock().unwrap().clone();
-    let (first, last) = (positions[1], positions[positions.len() - 1]);
-    assert!(last[1] - first[1] > 4.0, "flew east: {first:?} -> {last:?}");
-    assert!(
-        (-last[2] - 5.0).abs() < 0.6,
-        "at the take-off height: {last:?}"
-    );
+    common::assert_flew_east(&summary, &seen.lock().unwrap());
 
     // After shutdown the vehicle lands: the GCS link shows AUTO.LAND.
     let mut decoder = Decoder::new();

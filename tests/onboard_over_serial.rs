@@ -4,45 +4,22 @@
 //! forwards whole MAVLink frames to sitl's API UDP port and writes sitl's datagrams back,
 //! paced at 921600 baud (10 bits per byte: 92 160 bytes/s, what the UART would carry).
 
+mod common;
+
 use std::net::UdpSocket as StdUdpSocket;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use msg::codec::StreamDecoder;
-use msg::ids::VehicleId;
 use onboard::autopilot_link::AutopilotLink;
 use onboard::autopilot_url::AutopilotUrl;
-use onboard::runtime::{Decision, DecisionInput, OnShutdown, Pilot, RuntimeParams, run};
-use onboard::safety::RawSafetyConfig;
-use onboard::startup::StartupParams;
+use onboard::runtime::run;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio_serial::SerialPort;
 
 const BAUD: u32 = 921_600;
-
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Flies east at 2 m/s and records what it saw.
-struct East(Arc<Mutex<Vec<[f64; 3]>>>);
-
-impl Pilot for East {
-    fn decide(&mut self, input: &DecisionInput<'_>) -> Decision {
-        self.0.lock().unwrap().push(input.position_ned_m);
-        Decision {
-            request: [0.0, 2.0, 0.0],
-            upload: None,
-        }
-    }
-}
 
 #[test]
 fn onboard_flies_sitl_over_a_pty_serial_link_at_921600_baud() {
@@ -53,7 +30,7 @@ fn onboard_flies_sitl_over_a_pty_serial_link_at_921600_baud() {
         sitl.display()
     );
     let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
-    let _sitl = Guard(
+    let _sitl = common::Guard(
         Command::new(&sitl)
             .args(["--speed", "4", "--port-offset", &offset.to_string()])
             .stdout(Stdio::null())
@@ -121,23 +98,14 @@ fn onboard_flies_sitl_over_a_pty_serial_link_at_921600_baud() {
         let link = AutopilotLink::connect(&url, 1, None)
             .await
             .expect("serial link opens");
-        let params = RuntimeParams {
-            vehicle: VehicleId::new(0).unwrap(),
-            safety: msg::config::Validate::validate(RawSafetyConfig::default()).unwrap(),
-            startup: StartupParams {
-                takeoff_alt_m: 5.0,
-                ..StartupParams::default()
-            },
-            decision_period: Duration::from_secs(1),
-            on_shutdown: OnShutdown::Land,
-        };
+        let params = common::params();
         let done = async move {
             let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
             while watched.lock().unwrap().len() < 8 && tokio::time::Instant::now() < deadline {
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
         };
-        let summary = run(link, None, params, Box::new(East(recorder)), done).await;
+        let summary = run(link, None, params, Box::new(common::East(recorder)), done).await;
         drop(slave);
         summary
     });
@@ -147,15 +115,7 @@ fn onboard_flies_sitl_over_a_pty_serial_link_at_921600_baud() {
     );
     eprintln!("serial bridge: {up_bytes} bytes to sitl, {down_bytes} to the onboard");
     let summary = summary.expect("the runtime ran");
-    assert!(summary.reached_offboard, "{summary:?}");
-    assert!(summary.decisions >= 8, "{summary:?}");
-    let positions = seen.lock().unwrap().clone();
-    let (first, last) = (positions[1], positions[positions.len() - 1]);
-    assert!(last[1] - first[1] > 4.0, "flew east: {first:?} -> {last:?}");
-    assert!(
-        (-last[2] - 5.0).abs() < 0.6,
-        "at the take-off height: {last:?}"
-    );
+    common::assert_flew_east(&summary, &seen.lock().unwrap());
     let (up, down) = (
         to_sitl.load(Ordering::Relaxed),
         to_onboard.load(Ordering::Relaxed),
