@@ -41,8 +41,9 @@ enum Command {
     /// zones, the CP, every UAV's trajectory, victims found and missed.
     ///
     /// The UAVs fly the random walk (each keeps a random direction at full speed for 3..=10
-    /// steps, then picks another; a collision ends its leg). It is the only policy until the
-    /// learners land. Prints a one-line summary: explored cells, victims found, collisions.
+    /// steps, then picks another; a collision ends its leg); trained policies are evaluated with
+    /// `lab eval` and drawn by `lab swarm`. Prints a one-line summary: explored cells, victims
+    /// found, collisions.
     Render {
         /// Run seed: detector noise and the random walk's stream (default: the config's seed).
         #[arg(long)]
