@@ -11,107 +11,20 @@
 //!   restarted CP logs that it resumed with the checkpoint's Adam step count, and the UAVs get
 //!   fresh coordination actions again.
 
-use std::io::{BufRead, BufReader};
+mod common;
+
+use common::{Proc, binary};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-use msg::config::Validate;
 use policy::checkpoint;
 use policy::checkpoint::run;
-use policy::learner::UavLearner;
-use rand::SeedableRng;
 
 /// The `[net]` of every process here (the checkpoint is trained with it).
 const NET: &str = "[net]\nactor_hidden = [32, 32]\ncritic_state_hidden = [16]\n\
 critic_action_hidden = [16]\ncritic_hidden = [32]\nhigh_level = \"flat\"\nhigh_level_hidden = [32]\n\
 batch_size = 8\nreplay_capacity = 1000\n";
-
-/// Kills (SIGKILL) and reaps on drop, so a failing test leaves no process behind.
-struct Proc {
-    child: Child,
-    lines: Arc<Mutex<Vec<(Instant, String)>>>,
-}
-
-impl Proc {
-    fn spawn(cmd: &mut Command) -> Self {
-        let mut child = cmd
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("process starts");
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        let stderr = child.stderr.take().unwrap();
-        let sink = lines.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                sink.lock().unwrap().push((Instant::now(), line));
-            }
-        });
-        Self { child, lines }
-    }
-
-    fn log(&self) -> Vec<(Instant, String)> {
-        self.lines.lock().unwrap().clone()
-    }
-
-    fn text(&self) -> String {
-        self.log()
-            .into_iter()
-            .map(|(_, l)| l)
-            .collect::<Vec<_>>()
-            .join("\n")
-    }
-
-    fn wait_for_line(&self, needle: &str, timeout: Duration) -> Option<String> {
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            if let Some((_, l)) = self.log().into_iter().find(|(_, l)| l.contains(needle)) {
-                return Some(l);
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        None
-    }
-
-    /// SIGTERM, then the exit status (SIGKILL after 20 s).
-    fn stop(&mut self) -> std::process::ExitStatus {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
-        let deadline = Instant::now() + Duration::from_secs(20);
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                // the reader thread drains the pipe to EOF
-                std::thread::sleep(Duration::from_millis(100));
-                return status;
-            }
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                return self.child.wait().unwrap();
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn binary(name: &str) -> PathBuf {
-    let path = hmaac::ports::target_dir("debug").join(name);
-    assert!(
-        path.exists(),
-        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
-        path.display()
-    );
-    path
-}
 
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("hmaac-deployed-{}-{name}", std::process::id()));
@@ -120,41 +33,18 @@ fn temp(name: &str) -> PathBuf {
     dir
 }
 
-/// A run checkpoint of `agents` fresh HMAAC UAVs and a flat `mu_h`, named as `lab train` names
-/// it (`agents.{i}.*`, `high_level`), with the metadata of [`run::run_meta`].
-fn write_checkpoint(dir: &Path, agents: usize) {
-    let raw: policy::RawNetConfig = toml::from_str(NET.trim_start_matches("[net]\n")).unwrap();
-    let net = raw.validate().unwrap();
-    let obs_dim = task::ObservationBuilder::new(&task::TaskConfig::default())
-        .layout()
-        .len();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let learners: Vec<UavLearner> = (0..agents)
-        .map(|_| UavLearner::new(&net, obs_dim, 3, &mut rng))
-        .collect();
-    let high = policy::learner::CpLearner::new(&net, obs_dim, agents, 8, &mut rng);
-    let meta = run::run_meta(
-        "hmaac",
-        &net,
-        u32::from(task::observation::LAYOUT_VERSION),
-        obs_dim,
-        agents,
-        "",
-    );
-    std::fs::create_dir_all(dir).unwrap();
-    let uavs: Vec<&UavLearner> = learners.iter().collect();
-    run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
-}
-
 fn sitl(vehicles: usize, offset: u16) -> Proc {
-    Proc::spawn(Command::new(binary("sitl")).args([
-        "--vehicles",
-        &vehicles.to_string(),
-        "--speed",
-        "4",
-        "--port-offset",
-        &offset.to_string(),
-    ]))
+    Proc::spawn(
+        "sitl",
+        Command::new(binary("sitl")).args([
+            "--vehicles",
+            &vehicles.to_string(),
+            "--speed",
+            "4",
+            "--port-offset",
+            &offset.to_string(),
+        ]),
+    )
 }
 
 fn onboard(dir: &Path, vehicle: usize, offset: u16, cp_port: u16, checkpoint: &Path) -> Proc {
@@ -169,6 +59,7 @@ fn onboard(dir: &Path, vehicle: usize, offset: u16, cp_port: u16, checkpoint: &P
     )
     .unwrap();
     Proc::spawn(
+        "onboard",
         Command::new(binary("onboard"))
             .args(["--config", config.to_str().unwrap()])
             .args(["--vehicle", &vehicle.to_string(), "--pilot", "actor"])
@@ -205,7 +96,7 @@ fn decision(line: &str) -> Option<(u64, Option<String>)> {
 fn onboard_flies_a_checkpoint_actor_and_fine_tunes_its_critic() {
     let dir = temp("one");
     let ckpt = dir.join("run");
-    write_checkpoint(&ckpt, 2);
+    common::write_checkpoint(&ckpt, 2, NET);
     let offset = hmaac::ports::free_offset(&[14580, 14581, 18570, 18571, 14540, 14541, 14550])
         .expect("free ports");
     let _sitl = sitl(2, offset);
@@ -251,7 +142,7 @@ fn onboard_flies_a_checkpoint_actor_and_fine_tunes_its_critic() {
 fn a_killed_cp_resumes_from_its_checkpoint_while_the_uavs_keep_flying() {
     let dir = temp("two");
     let ckpt = dir.join("run");
-    write_checkpoint(&ckpt, 2);
+    common::write_checkpoint(&ckpt, 2, NET);
     let offset = hmaac::ports::free_offset(&[14580, 14581, 18570, 18571, 14540, 14541, 14550])
         .expect("free ports");
     let cp_port = free_udp_port();
@@ -268,6 +159,7 @@ fn a_killed_cp_resumes_from_its_checkpoint_while_the_uavs_keep_flying() {
     .unwrap();
     let gs = |extra: &[&str]| {
         Proc::spawn(
+            "groundstation",
             Command::new(binary("groundstation"))
                 .args(["--config", gs_config.to_str().unwrap()])
                 .args(extra)

@@ -19,17 +19,18 @@
 //! the kernel). The expected counts come from a local `msg::codec::Decoder` configured as the
 //! receiver's.
 
+mod common;
+
+use common::{Proc, binary};
 use std::collections::{BTreeMap, BTreeSet};
-use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
+use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use msg::codec::{Decoder, Encoder};
-use msg::config::Validate;
 use msg::dialect::hmaac::{COMMAND_LONG_DATA, HEARTBEAT_DATA};
 use msg::grid::PackedGrid;
 use msg::ids::{Target, VehicleId};
@@ -38,8 +39,6 @@ use msg::signing::{
     FixedSigningClock, Signer, SigningKey, SigningTimestamp, SystemSigningClock, Verifier,
 };
 use msg::{HmaacMessage, MavMessage, Message};
-use policy::checkpoint::run;
-use policy::learner::UavLearner;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -51,155 +50,11 @@ const NET: &str = "[net]\nactor_hidden = [32, 32]\ncritic_state_hidden = [16]\n\
 critic_action_hidden = [16]\ncritic_hidden = [32]\nhigh_level = \"flat\"\nhigh_level_hidden = [32]\n\
 batch_size = 8\nreplay_capacity = 1000\n";
 
-/// Kills (SIGKILL) and reaps on drop, so a failing test leaves no process behind.
-struct Proc {
-    name: String,
-    child: Child,
-    lines: Arc<Mutex<Vec<(Instant, String)>>>,
-}
-
-impl Proc {
-    fn spawn(name: &str, cmd: &mut Command) -> Self {
-        let mut child = cmd
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("process starts");
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        let stderr = child.stderr.take().unwrap();
-        let sink = lines.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                sink.lock()
-                    .unwrap()
-                    .push((Instant::now(), strip_ansi(&line)));
-            }
-        });
-        Self {
-            name: name.to_owned(),
-            child,
-            lines,
-        }
-    }
-
-    fn log(&self) -> Vec<(Instant, String)> {
-        self.lines.lock().unwrap().clone()
-    }
-
-    fn text(&self) -> String {
-        let log = self.log();
-        let tail = log.len().saturating_sub(60);
-        log[tail..]
-            .iter()
-            .map(|(_, l)| l.as_str())
-            .collect::<Vec<_>>()
-            .join("\n")
-    }
-
-    fn line(&self, needle: &str) -> Option<String> {
-        self.log()
-            .into_iter()
-            .map(|(_, l)| l)
-            .find(|l| l.contains(needle))
-    }
-
-    fn count_since(&self, needle: &str, since: Instant) -> usize {
-        self.log()
-            .iter()
-            .filter(|(t, l)| *t >= since && l.contains(needle))
-            .count()
-    }
-
-    fn pid(&self) -> u32 {
-        self.child.id()
-    }
-
-    /// SIGTERM, then the exit status (SIGKILL after 20 s).
-    fn stop(&mut self) -> std::process::ExitStatus {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.pid().to_string()])
-            .status();
-        let deadline = Instant::now() + Duration::from_secs(20);
-        loop {
-            if let Some(status) = self.child.try_wait().unwrap() {
-                // the reader thread drains the pipe to EOF
-                std::thread::sleep(Duration::from_millis(100));
-                return status;
-            }
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                return self.child.wait().unwrap();
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// `line` without terminal colour codes (`ESC [ ... m`; sitl colours its log even into a pipe).
-fn strip_ansi(line: &str) -> String {
-    let mut out = String::with_capacity(line.len());
-    let mut chars = line.chars();
-    while let Some(c) = chars.next() {
-        if c == '\u{1b}' {
-            for c in chars.by_ref() {
-                if c.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-fn binary(name: &str) -> PathBuf {
-    let path = hmaac::ports::target_dir("debug").join(name);
-    assert!(
-        path.exists(),
-        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
-        path.display()
-    );
-    path
-}
-
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("hmaac-hostile-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-/// A run checkpoint of `agents` fresh HMAAC UAVs and a flat `mu_h`, as `lab train` names it.
-fn write_checkpoint(dir: &Path, agents: usize) {
-    let raw: policy::RawNetConfig = toml::from_str(NET.trim_start_matches("[net]\n")).unwrap();
-    let net = raw.validate().unwrap();
-    let obs_dim = task::ObservationBuilder::new(&task::TaskConfig::default())
-        .layout()
-        .len();
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let learners: Vec<UavLearner> = (0..agents)
-        .map(|_| UavLearner::new(&net, obs_dim, 3, &mut rng))
-        .collect();
-    let high = policy::learner::CpLearner::new(&net, obs_dim, agents, 8, &mut rng);
-    let meta = run::run_meta(
-        "hmaac",
-        &net,
-        u32::from(task::observation::LAYOUT_VERSION),
-        obs_dim,
-        agents,
-        "",
-    );
-    std::fs::create_dir_all(dir).unwrap();
-    let uavs: Vec<&UavLearner> = learners.iter().collect();
-    run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
 }
 
 fn free_udp_port() -> u16 {
@@ -489,7 +344,7 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
     let started = Instant::now();
     let dir = temp(if signed { "signed" } else { "plain" });
     let ckpt = dir.join("run");
-    write_checkpoint(&ckpt, vehicles);
+    common::write_checkpoint(&ckpt, vehicles, NET);
     let mut base = Vec::new();
     for i in 0..vehicles as u16 {
         base.extend([14580 + i, 18570 + i, 14540 + i, 14700 + i]);
@@ -575,8 +430,8 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
                 Instant::now() < deadline,
                 "{} flies with coordination\n{}\nCP:\n{}",
                 u.name,
-                u.text(),
-                cp.text()
+                u.tail(60),
+                cp.tail(60)
             );
             std::thread::sleep(Duration::from_millis(100));
         }
@@ -704,7 +559,7 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
             later.len() >= 4,
             "{} keeps deciding after the attack: {later:?}\n{}",
             u.name,
-            u.text()
+            u.tail(60)
         );
         let during = decisions_between(u, flying, hostile_end);
         assert!(
@@ -732,7 +587,7 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
     assert!(
         cp.count_since("decision step", hostile_end + Duration::from_millis(500)) >= 4,
         "the CP keeps running steps\n{}",
-        cp.text()
+        cp.tail(60)
     );
     // nobody answers noise
     hostile.set_nonblocking(true).unwrap();
@@ -747,13 +602,13 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
     let mut exits = BTreeMap::new();
     for u in &mut uavs {
         let status = u.stop();
-        assert!(status.success(), "{}: {status}\n{}", u.name, u.text());
+        assert!(status.success(), "{}: {status}\n{}", u.name, u.tail(60));
         exits.insert(u.name.clone(), u.line("onboard stopped").unwrap());
     }
     let status = cp.stop();
-    assert!(status.success(), "CP: {status}\n{}", cp.text());
+    assert!(status.success(), "CP: {status}\n{}", cp.tail(60));
     let status = sitl.stop();
-    assert!(status.success(), "sitl: {status}\n{}", sitl.text());
+    assert!(status.success(), "sitl: {status}\n{}", sitl.tail(60));
     for p in std::iter::once(&sitl)
         .chain(&uavs)
         .chain(std::iter::once(&cp))
@@ -762,7 +617,7 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
             !p.log().iter().any(|(_, l)| l.contains("panicked")),
             "{} panicked\n{}",
             p.name,
-            p.text()
+            p.tail(60)
         );
     }
     let sitl_line = sitl.line("sitl stopped").unwrap();

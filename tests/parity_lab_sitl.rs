@@ -59,18 +59,16 @@
 //! paragraph (sitl sent the step result before the ego grid). Set `PARITY_KEEP=1` to keep the
 //! run's files (configs, sitl results, onboard records) in the temp directory.
 
-use std::io::{BufRead, BufReader};
+mod common;
+
+use common::{Proc, binary};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use msg::config::Validate;
 use msg::onboard_to_ground::Observation;
 use onboard::record::Record;
-use policy::checkpoint::run;
-use policy::learner::UavLearner;
-use rand::SeedableRng;
 use sitl::results::EpisodeResults;
 use sitl::world::{VehicleState, World};
 use task::observation::SCALARS;
@@ -99,100 +97,6 @@ const NET: &str = "[net]\nactor_hidden = [32, 32]\ncritic_state_hidden = [16]\n\
 critic_action_hidden = [16]\ncritic_hidden = [32]\nhigh_level = \"flat\"\nhigh_level_hidden = [32]\n\
 batch_size = 8\nreplay_capacity = 1000\nactor_final_init = 1.0\n";
 
-/// Kills (SIGKILL) and reaps on drop, so a failing test leaves no process behind.
-struct Proc {
-    name: String,
-    child: Child,
-    lines: Arc<Mutex<Vec<String>>>,
-}
-
-impl Proc {
-    fn spawn(name: &str, cmd: &mut Command) -> Self {
-        let mut child = cmd
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("process starts");
-        let lines = Arc::new(Mutex::new(Vec::new()));
-        let stderr = child.stderr.take().unwrap();
-        let sink = lines.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                sink.lock().unwrap().push(line);
-            }
-        });
-        Self {
-            name: name.to_owned(),
-            child,
-            lines,
-        }
-    }
-
-    fn tail(&self) -> String {
-        let lines = self.lines.lock().unwrap();
-        let from = lines.len().saturating_sub(20);
-        format!("--- {} ---\n{}", self.name, lines[from..].join("\n"))
-    }
-
-    /// SIGTERM, then wait (SIGKILL after 10 s).
-    fn stop(&mut self) {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while self.child.try_wait().unwrap().is_none() {
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn binary(name: &str) -> PathBuf {
-    let path = hmaac::ports::target_dir("debug").join(name);
-    assert!(
-        path.exists(),
-        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
-        path.display()
-    );
-    path
-}
-
-/// A run checkpoint of `agents` fresh HMAAC UAVs and a flat `mu_h`, as `lab train` names it.
-fn write_checkpoint(dir: &Path, agents: usize) {
-    let raw: policy::RawNetConfig = toml::from_str(NET.trim_start_matches("[net]\n")).unwrap();
-    let net = raw.validate().unwrap();
-    let obs_dim = ObservationBuilder::new(&task::TaskConfig::default())
-        .layout()
-        .len();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let learners: Vec<UavLearner> = (0..agents)
-        .map(|_| UavLearner::new(&net, obs_dim, 3, &mut rng))
-        .collect();
-    let high = policy::learner::CpLearner::new(&net, obs_dim, agents, 8, &mut rng);
-    let meta = run::run_meta(
-        "hmaac",
-        &net,
-        u32::from(task::observation::LAYOUT_VERSION),
-        obs_dim,
-        agents,
-        "",
-    );
-    std::fs::create_dir_all(dir).unwrap();
-    let uavs: Vec<&UavLearner> = learners.iter().collect();
-    run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
-}
-
 /// The onboard's records of vehicle `i`, by the simulator step they answer (episode 0 only).
 fn read_records(path: &Path) -> Vec<Record> {
     let text = std::fs::read_to_string(path).unwrap_or_default();
@@ -212,7 +116,7 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let ckpt = dir.join("run");
-    write_checkpoint(&ckpt, VEHICLES);
+    common::write_checkpoint(&ckpt, VEHICLES, NET);
 
     let offset = hmaac::ports::free_offset(&[
         14580, 14581, 18570, 18571, 14540, 14541, 14550, 14700, 14701,
@@ -286,12 +190,12 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
     while !results_path.exists() && Instant::now() < deadline {
         for p in &mut procs {
             if let Some(status) = p.child.try_wait().unwrap() {
-                panic!("{} exited early ({status})\n{}", p.name, p.tail());
+                panic!("{} exited early ({status})\n{}", p.name, p.tail(20));
             }
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    let logs: Vec<String> = procs.iter().map(Proc::tail).collect();
+    let logs: Vec<String> = procs.iter().map(|p| p.tail(20)).collect();
     assert!(
         results_path.exists(),
         "no sitl results within 120 s\n{}",

@@ -61,3 +61,180 @@ pub fn assert_flew_east(summary: &onboard::runtime::RunSummary, seen: &[[f64; 3]
         "at the take-off height: {last:?}"
     );
 }
+
+/// A child whose stderr lines are collected (timestamped, colour codes stripped); killed
+/// (SIGKILL) and reaped on drop, so a failing test leaves no process behind.
+pub struct Proc {
+    pub name: String,
+    pub child: Child,
+    lines: Arc<Mutex<Vec<(std::time::Instant, String)>>>,
+}
+
+impl Proc {
+    /// Starts `cmd` with stdout discarded and stderr collected.
+    pub fn spawn(name: &str, cmd: &mut std::process::Command) -> Self {
+        use std::io::{BufRead, BufReader};
+        let mut child = cmd
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("process starts");
+        let lines = Arc::new(Mutex::new(Vec::new()));
+        let stderr = child.stderr.take().unwrap();
+        let sink = lines.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                sink.lock()
+                    .unwrap()
+                    .push((std::time::Instant::now(), strip_ansi(&line)));
+            }
+        });
+        Self {
+            name: name.to_owned(),
+            child,
+            lines,
+        }
+    }
+
+    /// Every line so far, with the instant it was read.
+    pub fn log(&self) -> Vec<(std::time::Instant, String)> {
+        self.lines.lock().unwrap().clone()
+    }
+
+    /// Every line so far, joined.
+    pub fn text(&self) -> String {
+        self.log()
+            .into_iter()
+            .map(|(_, l)| l)
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    /// The last `n` lines under a `--- name ---` header (for failure messages).
+    pub fn tail(&self, n: usize) -> String {
+        let log = self.log();
+        let from = log.len().saturating_sub(n);
+        let lines: Vec<&str> = log[from..].iter().map(|(_, l)| l.as_str()).collect();
+        format!("--- {} ---\n{}", self.name, lines.join("\n"))
+    }
+
+    /// The first line containing `needle`.
+    pub fn line(&self, needle: &str) -> Option<String> {
+        self.log()
+            .into_iter()
+            .map(|(_, l)| l)
+            .find(|l| l.contains(needle))
+    }
+
+    /// [`Self::line`], waiting up to `timeout` for it.
+    pub fn wait_for_line(&self, needle: &str, timeout: Duration) -> Option<String> {
+        let deadline = std::time::Instant::now() + timeout;
+        while std::time::Instant::now() < deadline {
+            if let Some(l) = self.line(needle) {
+                return Some(l);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    /// Lines containing `needle` read at or after `since`.
+    pub fn count_since(&self, needle: &str, since: std::time::Instant) -> usize {
+        self.log()
+            .iter()
+            .filter(|(t, l)| *t >= since && l.contains(needle))
+            .count()
+    }
+
+    /// The child's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// SIGTERM, then the exit status (SIGKILL after 20 s).
+    pub fn stop(&mut self) -> std::process::ExitStatus {
+        let _ = std::process::Command::new("kill")
+            .args(["-TERM", &self.pid().to_string()])
+            .status();
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                // the reader thread drains the pipe to EOF
+                std::thread::sleep(Duration::from_millis(100));
+                return status;
+            }
+            if std::time::Instant::now() > deadline {
+                let _ = self.child.kill();
+                return self.child.wait().unwrap();
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// `line` without terminal colour codes (`ESC [ ... m`; the binaries colour their logs even
+/// into a pipe).
+pub fn strip_ansi(line: &str) -> String {
+    let mut out = String::with_capacity(line.len());
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A debug binary of this workspace (built first by `cargo build --bins`; scripts/test does).
+pub fn binary(name: &str) -> std::path::PathBuf {
+    let path = hmaac::ports::target_dir("debug").join(name);
+    assert!(
+        path.exists(),
+        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
+        path.display()
+    );
+    path
+}
+
+/// A run checkpoint of `agents` fresh HMAAC UAVs and a `mu_h` (seed 7) in `dir`, with the
+/// networks of `net_toml` (a `[net]` table) and the names and metadata `lab train` writes.
+pub fn write_checkpoint(dir: &std::path::Path, agents: usize, net_toml: &str) {
+    use msg::config::Validate as _;
+    use policy::checkpoint::run;
+    use policy::learner::{CpLearner, UavLearner};
+    use rand::SeedableRng as _;
+    let raw: policy::RawNetConfig = toml::from_str(net_toml.trim_start_matches("[net]\n")).unwrap();
+    let net = raw.validate().unwrap();
+    let obs_dim = task::ObservationBuilder::new(&task::TaskConfig::default())
+        .layout()
+        .len();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let learners: Vec<UavLearner> = (0..agents)
+        .map(|_| UavLearner::new(&net, obs_dim, 3, &mut rng))
+        .collect();
+    let high = CpLearner::new(&net, obs_dim, agents, 8, &mut rng);
+    let meta = run::run_meta(
+        "hmaac",
+        &net,
+        u32::from(task::observation::LAYOUT_VERSION),
+        obs_dim,
+        agents,
+        "",
+    );
+    std::fs::create_dir_all(dir).unwrap();
+    let uavs: Vec<&UavLearner> = learners.iter().collect();
+    run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
+}
