@@ -334,11 +334,7 @@ fn run(cli: Cli) -> Result<()> {
             speed,
             json,
         } => {
-            let config_text = match &cli.config {
-                Some(path) => std::fs::read_to_string(path)
-                    .with_context(|| format!("reading {}", path.display()))?,
-                None => lab::config::EMBEDDED.to_owned(),
-            };
+            let config_text = config_text(cli.config.as_deref())?;
             let request = lab::demo::DemoRequest {
                 vehicles: check("--vehicles", vehicles, 1..=msg::ids::MAX_VEHICLES)?,
                 loss: check("--loss", loss, 0.0..=1.0)?,
@@ -380,11 +376,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
             out,
         } => {
-            let config_text = match &cli.config {
-                Some(path) => std::fs::read_to_string(path)
-                    .with_context(|| format!("reading {}", path.display()))?,
-                None => lab::config::EMBEDDED.to_owned(),
-            };
+            let config_text = config_text(cli.config.as_deref())?;
             let request = lab::swarm::SwarmRequest {
                 vehicles: check("--vehicles", vehicles, 1..=msg::ids::MAX_VEHICLES)?,
                 loss: check("--loss", loss, 0.0..=1.0)?,
@@ -621,6 +613,16 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The lab config's text (`--config` or the embedded one), handed to child processes.
+fn config_text(path: Option<&std::path::Path>) -> Result<String> {
+    match path {
+        Some(path) => {
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+        }
+        None => Ok(lab::config::EMBEDDED.to_owned()),
+    }
 }
 
 /// Writes `text` to stdout; a closed pipe (`lab ... | head`) is a clean end, not an error.

@@ -36,7 +36,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use msg::link::{LinkConfig, splitmix64};
-use policy::checkpoint::CheckpointMeta;
+use policy::checkpoint::run::AgentNames;
+use policy::checkpoint::{CheckpointMeta, LoadEntry, SaveEntry};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sitl::world::{EpisodeSeed, LayoutSeed, World};
@@ -244,6 +245,63 @@ pub trait Learners {
     fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()>;
     /// Loads weights and optimiser state from a checkpoint (nothing changes on error).
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()>;
+}
+
+/// A learner whose networks go into a run checkpoint under `agents.{i}.*`.
+pub(crate) trait AgentCheckpoint {
+    fn save_entries<'a>(&'a self, names: &'a AgentNames) -> Vec<SaveEntry<'a>>;
+    fn load_entries<'a>(&'a mut self, names: &'a AgentNames) -> Vec<LoadEntry<'a>>;
+}
+
+macro_rules! agent_checkpoint {
+    ($($t:ty),*) => {$(
+        impl AgentCheckpoint for $t {
+            fn save_entries<'a>(&'a self, names: &'a AgentNames) -> Vec<SaveEntry<'a>> {
+                self.checkpoint_entries(names)
+            }
+            fn load_entries<'a>(&'a mut self, names: &'a AgentNames) -> Vec<LoadEntry<'a>> {
+                self.checkpoint_load_entries(names)
+            }
+        }
+    )*};
+}
+agent_checkpoint!(
+    policy::learner::MaacLearner,
+    policy::learner::ReinforceLearner
+);
+
+/// Saves one learner per UAV (UAV order) as a run checkpoint, atomically.
+pub(crate) fn save_team<'a, L: AgentCheckpoint + 'a>(
+    path: &Path,
+    meta: &CheckpointMeta,
+    learners: impl Iterator<Item = &'a L>,
+) -> Result<()> {
+    let learners: Vec<&L> = learners.collect();
+    let names: Vec<AgentNames> = (0..learners.len()).map(AgentNames::new).collect();
+    let entries: Vec<SaveEntry<'_>> = learners
+        .iter()
+        .zip(&names)
+        .flat_map(|(l, n)| l.save_entries(n))
+        .collect();
+    policy::checkpoint::save(path, meta, &entries)
+        .with_context(|| format!("saving the checkpoint {}", path.display()))
+}
+
+/// Loads one learner per UAV (UAV order) from a run checkpoint; nothing changes on error.
+pub(crate) fn load_team<'a, L: AgentCheckpoint + 'a>(
+    path: &Path,
+    meta: &CheckpointMeta,
+    learners: impl Iterator<Item = &'a mut L>,
+) -> Result<()> {
+    let mut learners: Vec<&mut L> = learners.collect();
+    let names: Vec<AgentNames> = (0..learners.len()).map(AgentNames::new).collect();
+    let mut entries: Vec<LoadEntry<'_>> = learners
+        .iter_mut()
+        .zip(&names)
+        .flat_map(|(l, n)| l.load_entries(n))
+        .collect();
+    policy::checkpoint::load(path, meta, &mut entries)
+        .with_context(|| format!("loading the checkpoint {}", path.display()))
 }
 
 /// A seeded stream of the run.

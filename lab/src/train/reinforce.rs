@@ -5,9 +5,8 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
-use policy::checkpoint::run::AgentNames;
-use policy::checkpoint::{self, CheckpointMeta, LoadEntry, SaveEntry};
+use anyhow::Result;
+use policy::checkpoint::CheckpointMeta;
 use policy::learner::ReinforceLearner;
 use rand_chacha::ChaCha8Rng;
 use sitl::world::World;
@@ -118,26 +117,10 @@ impl Learners for ReinforceLearners {
     }
 
     fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
-        let entries: Vec<SaveEntry<'_>> = self
-            .agents
-            .iter()
-            .zip(&names)
-            .flat_map(|(a, n)| a.learner.checkpoint_entries(n))
-            .collect();
-        checkpoint::save(path, meta, &entries)
-            .with_context(|| format!("saving the checkpoint {}", path.display()))
+        super::save_team(path, meta, self.agents.iter().map(|a| &a.learner))
     }
 
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
-        let mut entries: Vec<LoadEntry<'_>> = self
-            .agents
-            .iter_mut()
-            .zip(&names)
-            .flat_map(|(a, n)| a.learner.checkpoint_load_entries(n))
-            .collect();
-        checkpoint::load(path, meta, &mut entries)
-            .with_context(|| format!("loading the checkpoint {}", path.display()))
+        super::load_team(path, meta, self.agents.iter_mut().map(|a| &mut a.learner))
     }
 }
