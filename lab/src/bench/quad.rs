@@ -30,7 +30,6 @@
 
 use std::hint::black_box;
 use std::path::Path;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -294,40 +293,18 @@ fn run_numpy(
     vehicles: usize,
     seconds: f64,
 ) -> Result<(f64, serde_json::Map<String, Value>), String> {
-    let output = Command::new(python)
-        .arg(script)
-        .args(["--vehicles", &vehicles.to_string()])
-        .args(["--seconds", &seconds.to_string()])
-        .output()
-        .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
-    if !output.status.success() {
-        let stderr = String::from_utf8_lossy(&output.stderr);
-        let last = stderr
-            .lines()
-            .rev()
-            .find(|l| !l.trim().is_empty())
-            .unwrap_or("no message");
-        return Err(format!(
-            "{} {} exited with {}: {}",
-            python.display(),
-            script.display(),
-            output.status,
-            last.trim()
-        ));
-    }
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let object: serde_json::Map<String, Value> = serde_json::from_str(stdout.trim())
-        .map_err(|e| format!("{} printed no JSON object: {e}", script.display()))?;
+    const KEY: &str = "numpy_quad_vehicle_steps_per_s";
+    let args = [
+        "--vehicles".to_owned(),
+        vehicles.to_string(),
+        "--seconds".to_owned(),
+        seconds.to_string(),
+    ];
+    let object = super::python::run_json(python, script, &args, None, &[KEY]).result?;
     let figure = object
-        .get("numpy_quad_vehicle_steps_per_s")
+        .get(KEY)
         .and_then(Value::as_f64)
-        .filter(|x| x.is_finite() && *x > 0.0)
-        .ok_or_else(|| {
-            format!(
-                "{} printed no positive numpy_quad_vehicle_steps_per_s",
-                script.display()
-            )
-        })?;
+        .ok_or_else(|| format!("{} printed no positive {KEY}", script.display()))?;
     Ok((figure, object))
 }
 
