@@ -223,8 +223,8 @@ fn battery(rng: &mut ChaCha8Rng, judge: Judge, key: Option<&SigningKey>) -> Vec<
                 step,
                 episode: 0,
                 vehicle: VehicleId::new(0).unwrap(),
-                layout: 1,
-                scalars: vec![0.1, 0.2, 1.0, 0.0],
+                layout: 2,
+                scalars: vec![0.1, 0.2, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                 grid: PackedGrid::new(7, 3).unwrap(),
             })
         };

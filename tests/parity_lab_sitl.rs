@@ -21,7 +21,7 @@
 //!
 //! 1. **Replay.** The replayed world's team metrics (explored cells per step, collisions,
 //!    victims, detections) equal sitl's exactly: same world, same poses, same detector draws.
-//! 2. **Grid channels** (obstacles, other vehicles, own explored map; 147 of 151 values):
+//! 2. **Grid channels** (obstacles, other vehicles, own explored map; 147 of 155 values):
 //!    **exactly equal**, every vehicle, every step, with no exception near cell borders. This
 //!    holds because the onboard never bins its own position estimate into cells: the grid is
 //!    centred on the cell of sitl's HMAAC_EGO_GRID and its own map is marked at the cells of
@@ -29,7 +29,8 @@
 //!    counts the steps where the estimate lies in another cell than the truth (a pose within
 //!    the estimate error of a border: up to 0.17 m with stale telemetry, see 3), which a
 //!    centring on the estimate would have got wrong; that count is printed, not asserted.
-//! 3. **Scalars** (normalised position, cos/sin of heading). The onboard takes them from the
+//! 3. **Scalars** (normalised position, cos/sin of heading, velocity, position in the cell).
+//!    The world is given sitl's recorded velocity too (`World::set_vehicle_velocity`). The onboard takes them from the
 //!    last LOCAL_POSITION_NED (30 Hz on the API link) and ATTITUDE (100 Hz) before the step
 //!    result. It reads its socket in order, so however late it runs (wall time), its estimate
 //!    is the truth at the simulated time those were sent: in general up to one stream period
@@ -37,8 +38,10 @@
 //!    period, sitl's streams (scheduled from t = 0) fire on the very physics tick the step is
 //!    scored on, and a tick's telemetry goes out before its step result, so the estimate is the
 //!    truth rounded to f32 (half an ulp at 100 m is 3.8e-6 m per axis). Asserted:
-//!    `|dp| <= `[`POSITION_TOL_M`] (2e-5 m), `|dpsi| <= `[`HEADING_TOL_RAD`] (1e-6 rad), and the
-//!    four scalars within [`SCALAR_TOL`] (1e-6) of the lab's. Measured: 3.9e-6 m, 1.1e-7 rad.
+//!    `|dp| <= `[`POSITION_TOL_M`] (2e-5 m), `|dpsi| <= `[`HEADING_TOL_RAD`] (1e-6 rad), the
+//!    position, heading and velocity scalars within [`SCALAR_TOL`] (1e-6) of the lab's, and the
+//!    two position-in-cell scalars (`2 dp / cell_m` per axis) within [`CELL_SCALAR_TOL`] (1e-5).
+//!    Measured: 3.9e-6 m, 1.1e-7 rad.
 //!    Changing the stream rates or the period breaks the alignment; the bound to use then is the
 //!    staleness one above.
 //! 4. **Upload.** Every recorded observation reached the CP socket through the radio (p = 0)
@@ -71,7 +74,7 @@ use msg::onboard_to_ground::Observation;
 use onboard::record::Record;
 use sitl::results::EpisodeResults;
 use sitl::world::{VehicleState, World};
-use task::observation::SCALARS;
+use task::observation::{SCALAR_CELL_NORTH, SCALARS};
 use task::{ObservationBuilder, VelocitySetpoint};
 
 /// Decision steps of the episode.
@@ -84,8 +87,11 @@ const SPEED: f64 = 2.0;
 const POSITION_TOL_M: f64 = 2e-5;
 /// Onboard heading estimate vs sitl's truth, rad.
 const HEADING_TOL_RAD: f64 = 1e-6;
-/// The four observation scalars, onboard vs lab.
+/// The observation scalars, onboard vs lab (but the position in the cell).
 const SCALAR_TOL: f32 = 1e-6;
+/// The position-in-cell scalars, onboard vs lab: `2 * POSITION_TOL_M / cell_m` (5 m cells) with
+/// f32 rounding.
+const CELL_SCALAR_TOL: f32 = 1e-5;
 /// Kinematic vs physics, one decision period from the true state, m.
 const ONE_STEP_BOUND_M: f64 = 1.2;
 /// Kinematic vs physics, open loop from the true state after step 1, m.
@@ -241,6 +247,9 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
             world
                 .set_vehicle_pose(i, [n, e], results.motion[i][at].heading_rad)
                 .unwrap();
+            world
+                .set_vehicle_velocity(i, results.motion[i][at].velocity_ne_m_s)
+                .unwrap();
         }
         let outcome = world.evaluate_step().unwrap();
         explored.push(outcome.team.cells_explored);
@@ -297,8 +306,13 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
             max(&mut heading_rad, dpsi);
             for s in 0..SCALARS {
                 let d = (onboard[s] - obs[s]).abs();
+                let tol = if s >= SCALAR_CELL_NORTH {
+                    CELL_SCALAR_TOL
+                } else {
+                    SCALAR_TOL
+                };
                 assert!(
-                    d <= SCALAR_TOL,
+                    d <= tol,
                     "vehicle {i} step {k}: scalar {s} differs by {d:e}"
                 );
                 max(&mut scalar_norm, f64::from(d));

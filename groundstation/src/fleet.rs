@@ -219,8 +219,8 @@ mod tests {
             step,
             episode: 0,
             vehicle: VehicleId::new(vehicle).unwrap(),
-            layout: 1,
-            scalars: vec![0.0; 4],
+            layout: 2,
+            scalars: vec![0.0; 8],
             grid: PackedGrid::new(7, 3).unwrap(),
         }
     }

@@ -185,8 +185,8 @@ mod tests {
             step,
             episode: 0,
             vehicle: VehicleId::new(vehicle).unwrap(),
-            layout: 1,
-            scalars: vec![0.1 * vehicle as f32, 0.2, 1.0, 0.0],
+            layout: 2,
+            scalars: vec![0.1 * vehicle as f32, 0.2, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             grid,
         }
     }

@@ -49,8 +49,8 @@ fn answers_an_observation_and_stops_on_sigterm() {
             step,
             episode: 0,
             vehicle: VehicleId::new(2).unwrap(),
-            layout: 1,
-            scalars: vec![0.1, 0.9, 1.0, 0.0],
+            layout: 2,
+            scalars: vec![0.1, 0.9, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             grid,
         });
         step += 1;

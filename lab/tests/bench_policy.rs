@@ -1,7 +1,7 @@
 //! The NumPy baseline of `lab bench --only policy` (`lab/bench/ddpg_numpy.py`) is the same actor
 //! and the same DDPG update as the Rust learner, so the bench's ratios compare like with like.
 //!
-//! One `UavLearner` with the default sizes (actor 159 -> 256 -> 256 -> 256 -> 3, critic
+//! One `UavLearner` with the default sizes (actor 163 -> 256 -> 256 -> 256 -> 3, critic
 //! 151 + 3 -> 64 | 64 -> 256 -> 1, minibatch 128) and random weights and replay: Rust's
 //! `FrozenActor` output at batch 1, then one `UavLearner::update` (on the minibatch the test
 //! draws with a copy of the learner's RNG, so it knows which rows the update used); the same

@@ -86,8 +86,8 @@ fn policy_bench_prints_its_keys() {
     positive(&value, "actor_forward_b1_us");
     positive(&value, "ddpg_update_round_ms");
     positive(&value, "ddpg_update_round_2threads_ms");
-    assert_eq!(value["actor_input_dim"], 159);
-    assert_eq!(value["critic_state_dim"], 151);
+    assert_eq!(value["actor_input_dim"], 163);
+    assert_eq!(value["critic_state_dim"], 155);
     assert_eq!(value["action_dim"], 3);
     assert_eq!(value["ddpg_agents"], 6);
     assert_eq!(value["ddpg_batch_size"], 128);

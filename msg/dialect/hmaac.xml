@@ -52,14 +52,14 @@
   </enums>
   <messages>
     <message id="61000" name="HMAAC_OBSERVATION">
-      <description>Observation o_i of one UAV for one decision step, uploaded to the Coordination Point (UAV to CP). Layout version 1 (the default observation): scalars = [north position normalised to the area, range 0..1 inside it; east position normalised likewise; cos(heading); sin(heading)], grid = 7 x 7 cells x 3 channels {static obstacles, other vehicles sensed, cells explored in this UAV's own map}. Other layouts (for example the obstacle-only grid) change scalar_count, grid_side and grid_channels; the observation vector is scalars[0..scalar_count] followed by the grid bits as 0/1 in bit order.</description>
+      <description>Observation o_i of one UAV for one decision step, uploaded to the Coordination Point (UAV to CP). Layout version 2 (the default observation): scalars = [north position normalised to the area, -1..1 inside it; east position normalised likewise; cos(heading); sin(heading); velocity north and east (forward and right with a body-frame observation) divided by the speed of a unit action, -2..2; position inside the grid's centre cell along north and east, -1 at the south or west edge to +1 at the north or east edge, -2..2], grid = 7 x 7 cells x 3 channels {static obstacles, other vehicles sensed, cells explored in this UAV's own map}. Other layouts (for example the obstacle-only grid) change scalar_count, grid_side and grid_channels; the observation vector is scalars[0..scalar_count] followed by the grid bits as 0/1 in bit order.</description>
       <field type="uint32_t" name="step">Decision step inside the episode.</field>
       <field type="uint32_t" name="episode">Episode counter.</field>
       <field type="float[8]" name="scalars">Continuous observation terms, the first scalar_count used, the rest zero. Range -4..4 (normalised positions may leave 0..1 by the geofence margin).</field>
       <field type="uint8_t" name="target_system">System id of the Coordination Point.</field>
       <field type="uint8_t" name="target_component">Component id of the Coordination Point.</field>
       <field type="uint8_t" name="vehicle">0-based vehicle index i, range 0..199.</field>
-      <field type="uint8_t" name="layout">Observation layout version, range 1..1 (1 = the layout described above).</field>
+      <field type="uint8_t" name="layout">Observation layout version, range 2..2 (2 = the layout described above; 1, without the velocity and in-cell terms, is no longer accepted).</field>
       <field type="uint8_t" name="scalar_count">Number of scalars used, range 0..8.</field>
       <field type="uint8_t" name="grid_side">Grid side length in cells, odd, range 1..21.</field>
       <field type="uint8_t" name="grid_channels">Number of grid channels (bit planes), range 1..8.</field>

@@ -460,7 +460,7 @@ fn wire_sizes_of_the_main_messages() {
         step: 1,
         episode: 0,
         vehicle: crate::ids::VehicleId::new(0).unwrap(),
-        layout: 1,
+        layout: 2,
         scalars: vec![0.5, 0.5, 1.0, 0.0],
         grid: {
             let mut g = crate::grid::PackedGrid::new(7, 3).unwrap();

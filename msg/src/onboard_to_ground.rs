@@ -9,7 +9,7 @@ use crate::ids::{Target, VehicleId};
 /// Largest number of continuous observation terms in one upload.
 pub const MAX_OBSERVATION_SCALARS: usize = 8;
 /// Observation layout versions this build understands.
-pub const SUPPORTED_OBSERVATION_LAYOUTS: std::ops::RangeInclusive<u8> = 1..=1;
+pub const SUPPORTED_OBSERVATION_LAYOUTS: std::ops::RangeInclusive<u8> = 2..=2;
 /// Largest coordination-action dimension k.
 pub const MAX_COORDINATION_DIM: usize = 16;
 
@@ -19,7 +19,7 @@ const GRAD: &str = "HMAAC_COORDINATION_GRADIENT";
 /// Observation `o_i` of one UAV at one step (`HMAAC_OBSERVATION`).
 ///
 /// The observation vector is `scalars` followed by the grid cells as 0/1 in bit order
-/// ([`PackedGrid`]); layout version 1 is documented in `dialect/hmaac.xml`.
+/// ([`PackedGrid`]); layout version 2 is documented in `dialect/hmaac.xml`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
     /// The Coordination Point.
@@ -57,7 +57,7 @@ fn check_layout(layout: u8) -> Result<u8, MsgError> {
     if SUPPORTED_OBSERVATION_LAYOUTS.contains(&layout) {
         Ok(layout)
     } else {
-        Err(checks::out_of_range(OBS, "layout", layout, "1..=1"))
+        Err(checks::out_of_range(OBS, "layout", layout, "2..=2"))
     }
 }
 

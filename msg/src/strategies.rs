@@ -70,7 +70,7 @@ pub fn observation() -> impl Strategy<Value = Observation> {
                 step,
                 episode,
                 vehicle,
-                layout: 1,
+                layout: 2,
                 scalars,
                 grid,
             },

@@ -296,7 +296,14 @@ mod tests {
             .map(|_| UavLearner::new(net, obs_dim, 3, &mut rng))
             .collect();
         let high = policy::learner::CpLearner::new(net, obs_dim, agents, 8, &mut rng);
-        let meta = run::run_meta(algorithm, net, 1, obs_dim, agents, "");
+        let meta = run::run_meta(
+            algorithm,
+            net,
+            u32::from(task::observation::LAYOUT_VERSION),
+            obs_dim,
+            agents,
+            "",
+        );
         std::fs::create_dir_all(dir).unwrap();
         let uavs: Vec<&UavLearner> = learners.iter().collect();
         run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();

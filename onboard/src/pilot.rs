@@ -198,6 +198,7 @@ impl Pilot for ActorPilot {
         }
         let observation = ObservationInput {
             position_ne_m: [input.position_ned_m[0], input.position_ned_m[1]],
+            velocity_ne_m_s: [input.velocity_ned_m_s[0], input.velocity_ned_m_s[1]],
             heading_rad: input.yaw_rad,
             reading: &self.reading,
             own_map: &self.own_map,
@@ -304,6 +305,7 @@ mod tests {
         DecisionInput {
             step: 4,
             position_ned_m: [52.5, 97.5, -10.0],
+            velocity_ned_m_s: [1.0, -0.5, 0.0],
             yaw_rad: 0.3,
             ego_grid: None,
             last_result: None,
@@ -324,7 +326,10 @@ mod tests {
         assert!(speed <= task.action.max_speed_m_s + 1e-9, "{d:?}");
         assert!(d.request[2].abs() <= task.action.max_yaw_rate_rad_s + 1e-9);
         let upload = d.upload.unwrap();
-        assert_eq!((upload.vehicle, upload.step, upload.layout), (v, 4, 1));
+        assert_eq!(
+            (upload.vehicle, upload.step, upload.layout),
+            (v, 4, task::observation::LAYOUT_VERSION)
+        );
         assert_eq!(upload.vector_len(), obs_len);
         // without a coordination action (or a wrong-sized one) it flies on zeros, deterministically
         let a = pilot.decide(&input(None)).request;

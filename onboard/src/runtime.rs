@@ -46,6 +46,8 @@ pub struct DecisionInput<'a> {
     pub step: u32,
     /// Local NED position, m.
     pub position_ned_m: [f64; 3],
+    /// Local NED velocity, m/s (LOCAL_POSITION_NED's `vx, vy, vz`).
+    pub velocity_ned_m_s: [f64; 3],
     /// Heading, rad.
     pub yaw_rad: f64,
     /// The simulator's ego grid, if one has arrived.
@@ -337,6 +339,7 @@ pub async fn run(
                     let input = DecisionInput {
                         step: summary.decisions,
                         position_ned_m: p,
+                        velocity_ned_m_s: view.velocity_ned_m_s,
                         yaw_rad: yaw,
                         ego_grid: view.ego_grid.as_ref(),
                         last_result: view.step_results.last(),

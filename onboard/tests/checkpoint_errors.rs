@@ -25,7 +25,14 @@ fn write_checkpoint(dir: &Path, net_toml: &str, algorithm: &str) {
         .map(|_| UavLearner::new(&net, obs_dim, 3, &mut rng))
         .collect();
     let high = policy::learner::CpLearner::new(&net, obs_dim, 2, 8, &mut rng);
-    let meta = run::run_meta(algorithm, &net, 1, obs_dim, 2, "");
+    let meta = run::run_meta(
+        algorithm,
+        &net,
+        u32::from(task::observation::LAYOUT_VERSION),
+        obs_dim,
+        2,
+        "",
+    );
     std::fs::create_dir_all(dir).unwrap();
     let uavs: Vec<&UavLearner> = learners.iter().collect();
     run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
@@ -102,7 +109,7 @@ fn a_checkpoint_it_cannot_fly_is_a_clear_error_at_start_up() {
     assert!(!ok);
     assert!(
         stderr
-            .contains("`agents.0.actor` tensor `0.weight` is [16, 159] in the file but [256, 159]"),
+            .contains("`agents.0.actor` tensor `0.weight` is [16, 163] in the file but [256, 163]"),
         "{stderr}"
     );
 

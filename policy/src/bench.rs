@@ -22,7 +22,7 @@ pub struct ActorForwardBench {
 }
 
 impl ActorForwardBench {
-    /// The actor `cfg` describes, for `obs_dim` observations (151 for the default task),
+    /// The actor `cfg` describes, for `obs_dim` observations (155 for the default task),
     /// `cfg.coord_dim` coordination inputs and `action_dim` actions (3).
     pub fn new(cfg: &NetConfig, obs_dim: usize, action_dim: usize, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -337,6 +337,10 @@ impl Sim {
             {
                 tracing::warn!(vehicle = i, %err, "pose not given to the world");
             }
+            let u = v.state.velocity_ned_m_s;
+            if let Err(err) = self.world.set_vehicle_velocity(i, [u.x, u.y]) {
+                tracing::warn!(vehicle = i, %err, "velocity not given to the world");
+            }
         }
         let outcome = match self.world.evaluate_step() {
             Ok(outcome) => outcome.clone(),

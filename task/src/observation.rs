@@ -1,9 +1,9 @@
 //! The observation `o_i`: its layout (documented here and only here) and its builder.
 //!
-//! # Layout version 1
+//! # Layout version 2
 //!
-//! The flat vector (what the actor reads) has [`ObservationLayout::len`] `= 4 + side^2 * C`
-//! `f32` values (151 by default, 53 for the obstacle-only variant):
+//! The flat vector (what the actor reads) has [`ObservationLayout::len`] `= 8 + side^2 * C`
+//! `f32` values (155 by default, 57 for the obstacle-only variant):
 //!
 //! | index | value | range |
 //! |---|---|---|
@@ -11,7 +11,17 @@
 //! | 1 | `east_norm = 2 * east_m / (cols * cell_m) - 1` | same |
 //! | 2 | `cos(heading)` | `-1..=1` |
 //! | 3 | `sin(heading)` (heading from north, clockwise positive) | `-1..=1` |
-//! | `4 + (c * side + r) * side + k` | grid cell (channel `c`, row `r`, column `k`) as 0.0 / 1.0 | `{0, 1}` |
+//! | 4 | velocity along the action's first axis / `action.max_speed_m_s`: `v_north` in the world frame, `v_forward` in the body frame | `-1..=1` within the speed limit, clamped to `-2..=2` |
+//! | 5 | the same along the second axis: `v_east`, or `v_right` in the body frame | same |
+//! | 6 | `cell_north = 2 * (north_m - south edge) / cell_m - 1`: where in the grid's centre cell (the reading's centre) the UAV is, south edge -1, north edge +1 | `-1..=1` when the position lies in that cell, clamped to `-2..=2` |
+//! | 7 | `cell_east = 2 * (east_m - west edge) / cell_m - 1`: west edge -1, east edge +1 | same |
+//! | `8 + (c * side + r) * side + k` | grid cell (channel `c`, row `r`, column `k`) as 0.0 / 1.0 | `{0, 1}` |
+//!
+//! Layout 1 had only the first four terms. With velocity and the position inside the cell the
+//! observation holds what decides the next step's collision (the acceleration bound makes the
+//! velocity carry over between steps, and how far the cell edge is decides whether a push
+//! reaches the neighbour); without them a critic sees the same observation and action end in a
+//! collision or not by chance, and learns a flat value around the obstacle.
 //!
 //! The grid is `side x side` (default 7) cells centred on the UAV's cell, which is
 //! `(side / 2, side / 2)`. Its channels `c`:
@@ -30,8 +40,8 @@
 //!   rounded NED offset `dn = round(f cos(psi) - s sin(psi))`, `de = round(f sin(psi) +
 //!   s cos(psi))` (nearest-neighbour rotation; at multiples of 90 degrees a permutation).
 //!
-//! The wire form ([`msg::onboard_to_ground::Observation`], `HMAAC_OBSERVATION` layout 1) carries
-//! the same thing: `scalars` = indices 0..4, `grid` = a [`PackedGrid`] whose bit order,
+//! The wire form ([`msg::onboard_to_ground::Observation`], `HMAAC_OBSERVATION` layout 2) carries
+//! the same thing: `scalars` = indices 0..8, `grid` = a [`PackedGrid`] whose bit order,
 //! `(c * side + r) * side + k`, is the vector's grid order, so
 //! `Observation::write_vector` gives back exactly the vector [`ObservationBuilder::write`] writes
 //! (tested below). The body/world variant is not on the wire; both ends read it from config.
@@ -55,9 +65,9 @@ use crate::grid::{GridSpec, floor_to_i32};
 use crate::sensor::EgoReading;
 
 /// `HMAAC_OBSERVATION.layout` of the layout documented above.
-pub const LAYOUT_VERSION: u8 = 1;
+pub const LAYOUT_VERSION: u8 = 2;
 /// Number of continuous terms before the grid.
-pub const SCALARS: usize = 4;
+pub const SCALARS: usize = 8;
 /// Index of `north_norm`.
 pub const SCALAR_NORTH: usize = 0;
 /// Index of `east_norm`.
@@ -66,6 +76,19 @@ pub const SCALAR_EAST: usize = 1;
 pub const SCALAR_COS_HEADING: usize = 2;
 /// Index of `sin(heading)`.
 pub const SCALAR_SIN_HEADING: usize = 3;
+/// Index of the velocity along the action's first axis (north, or forward in the body frame).
+pub const SCALAR_VELOCITY_0: usize = 4;
+/// Index of the velocity along the action's second axis (east, or right in the body frame).
+pub const SCALAR_VELOCITY_1: usize = 5;
+/// Index of `cell_north`, the position inside the cell along north.
+pub const SCALAR_CELL_NORTH: usize = 6;
+/// Index of `cell_east`, the position inside the cell along east.
+pub const SCALAR_CELL_EAST: usize = 7;
+/// Bound of the velocity terms (twice the speed of a unit action).
+pub const VELOCITY_BOUND: f32 = 2.0;
+/// Bound of the position-in-cell terms (a position up to half a cell outside the grid's centre
+/// cell, e.g. a stale reading).
+pub const CELL_OFFSET_BOUND: f32 = 2.0;
 /// Grid channel of static obstacles and buildings.
 pub const CHANNEL_OBSTACLES: usize = 0;
 /// Grid channel of other vehicles (full variant only).
@@ -119,12 +142,12 @@ impl ObservationLayout {
         usize::from(self.side).pow(2) * self.channel_count()
     }
 
-    /// Length of the flat vector, `4 + grid_cells`.
+    /// Length of the flat vector, `8 + grid_cells`.
     pub fn len(&self) -> usize {
         SCALARS + self.grid_cells()
     }
 
-    /// Always `false`: there are always the four scalars.
+    /// Always `false`: there are always the eight scalars.
     pub fn is_empty(&self) -> bool {
         false
     }
@@ -142,6 +165,8 @@ impl ObservationLayout {
 pub struct ObservationInput<'a> {
     /// Horizontal position, local NED `[north_m, east_m]`.
     pub position_ne_m: [f64; 2],
+    /// Horizontal velocity, local NED `[v_north_m_s, v_east_m_s]`.
+    pub velocity_ne_m_s: [f64; 2],
     /// Heading, rad from north, clockwise positive.
     pub heading_rad: f64,
     /// The latest world-aligned sensor reading (obstacles, other vehicles).
@@ -235,6 +260,8 @@ pub struct BufferTooShort {
 pub struct ObservationBuilder {
     layout: ObservationLayout,
     spec: GridSpec,
+    /// m/s of a unit velocity term (`action.max_speed_m_s`; 0 gives zero terms).
+    speed_unit_m_s: f64,
 }
 
 impl ObservationBuilder {
@@ -243,6 +270,7 @@ impl ObservationBuilder {
         Self {
             layout: config.observation_layout(),
             spec: config.area,
+            speed_unit_m_s: config.action.max_speed_m_s,
         }
     }
 
@@ -251,12 +279,42 @@ impl ObservationBuilder {
         &self.layout
     }
 
-    /// The four continuous terms.
+    /// The eight continuous terms.
     pub fn scalars(&self, input: &ObservationInput<'_>) -> [f32; SCALARS] {
         let [north, east] = self.spec.normalized(input.position_ne_m);
         let heading = finite_or_zero(input.heading_rad);
         let (sin, cos) = heading.sin_cos();
-        [north, east, cos as f32, sin as f32]
+        let [vn, ve] = input.velocity_ne_m_s.map(finite_or_zero);
+        let (v0, v1) = match self.layout.frame {
+            Frame::World => (vn, ve),
+            // Forward and right of the heading (the inverse of the action's body rotation).
+            Frame::Body => (vn * cos + ve * sin, -vn * sin + ve * cos),
+        };
+        let unit = |v: f64| {
+            if self.speed_unit_m_s > 0.0 {
+                ((v / self.speed_unit_m_s) as f32).clamp(-VELOCITY_BOUND, VELOCITY_BOUND)
+            } else {
+                0.0
+            }
+        };
+        // Relative to the cell the grid is centred on (the reading's), so the offset and the
+        // grid agree even when a position estimate lies just across the cell's edge.
+        let cell_m = self.spec.cell_m();
+        let [south, west] = self.spec.cell_origin(input.reading.center());
+        let in_cell = |x: f64, edge: f64| {
+            ((2.0 * (finite_or_zero(x) - edge) / cell_m - 1.0) as f32)
+                .clamp(-CELL_OFFSET_BOUND, CELL_OFFSET_BOUND)
+        };
+        [
+            north,
+            east,
+            cos as f32,
+            sin as f32,
+            unit(v0),
+            unit(v1),
+            in_cell(input.position_ne_m[0], south),
+            in_cell(input.position_ne_m[1], west),
+        ]
     }
 
     /// The grid, as bit rows.
@@ -381,7 +439,7 @@ impl ObservationBuilder {
         Ok(())
     }
 
-    /// The wire form, `HMAAC_OBSERVATION` layout 1 (allocates the scalar vector).
+    /// The wire form, `HMAAC_OBSERVATION` layout 2 (allocates the scalar vector).
     pub fn wire(&self, input: &ObservationInput<'_>, header: ObservationHeader) -> Observation {
         Observation {
             target: header.target,
@@ -513,6 +571,7 @@ mod tests {
         fn input(&self, heading_rad: f64) -> ObservationInput<'_> {
             ObservationInput {
                 position_ne_m: self.position,
+                velocity_ne_m_s: [0.0; 2],
                 heading_rad,
                 reading: &self.reading,
                 own_map: &self.own,
@@ -523,16 +582,59 @@ mod tests {
     #[test]
     fn layout_lengths_and_indices() {
         let full = config(GridChannels::Full, Frame::World).observation_layout();
-        assert_eq!(full.len(), 4 + 147);
+        assert_eq!(full.len(), SCALARS + 147);
         assert_eq!(full.grid_cells(), 147);
-        assert_eq!(full.grid_index(0, 0, 0), Some(4));
-        assert_eq!(full.grid_index(2, 6, 6), Some(150));
-        assert_eq!(full.grid_index(1, 3, 3), Some(4 + 49 + 24));
+        assert_eq!(full.grid_index(0, 0, 0), Some(SCALARS));
+        assert_eq!(full.grid_index(2, 6, 6), Some(154));
+        assert_eq!(full.grid_index(1, 3, 3), Some(SCALARS + 49 + 24));
         assert_eq!(full.grid_index(3, 0, 0), None);
         let paper = config(GridChannels::ObstaclesOnly, Frame::World).observation_layout();
         assert_eq!(paper.grid_cells(), 49);
-        assert_eq!(paper.len(), 53);
+        assert_eq!(paper.len(), 57);
         assert_eq!(paper.grid_index(1, 0, 0), None);
+    }
+
+    #[test]
+    fn velocity_and_position_inside_the_cell() {
+        let s = scene(7);
+        let world = ObservationBuilder::new(&config(GridChannels::Full, Frame::World));
+        let body = ObservationBuilder::new(&config(GridChannels::Full, Frame::Body));
+        // Cell (10, 10) spans 50..55 m on both axes: 1.25 m north of its south edge is -0.5,
+        // 4.5 m east of its west edge is 0.8.
+        let input = ObservationInput {
+            position_ne_m: [51.25, 54.5],
+            velocity_ne_m_s: [2.5, -5.0],
+            ..s.input(FRAC_PI_2)
+        };
+        let v = world.scalars(&input);
+        assert_eq!(v[SCALAR_VELOCITY_0], 0.5);
+        assert_eq!(v[SCALAR_VELOCITY_1], -1.0);
+        assert!((v[SCALAR_CELL_NORTH] + 0.5).abs() < 1e-6);
+        assert!((v[SCALAR_CELL_EAST] - 0.8).abs() < 1e-6);
+        // Facing east, north is to the left and west is behind.
+        let b = body.scalars(&input);
+        assert!((b[SCALAR_VELOCITY_0] + 1.0).abs() < 1e-6, "forward {b:?}");
+        assert!((b[SCALAR_VELOCITY_1] + 0.5).abs() < 1e-6, "right {b:?}");
+        assert_eq!(b[SCALAR_CELL_NORTH..], v[SCALAR_CELL_NORTH..]);
+        // A cell centre reads 0. The offset is taken in the reading's centre cell: a position
+        // estimate 1 m across its north edge reads beyond +1, far outside it is clamped.
+        let centre = world.scalars(&s.input(0.0));
+        assert_eq!(centre[SCALAR_CELL_NORTH..], [0.0, 0.0]);
+        let across = world.scalars(&ObservationInput {
+            position_ne_m: [56.0, 52.5],
+            ..s.input(0.0)
+        });
+        assert!((across[SCALAR_CELL_NORTH] - 1.4).abs() < 1e-6);
+        let far = world.scalars(&ObservationInput {
+            position_ne_m: [-100.0, 52.5],
+            ..s.input(0.0)
+        });
+        assert_eq!(far[SCALAR_CELL_NORTH], -CELL_OFFSET_BOUND);
+        // No speed scale: the velocity terms are 0.
+        let mut still = config(GridChannels::Full, Frame::World);
+        still.action.max_speed_m_s = 0.0;
+        let v = ObservationBuilder::new(&still).scalars(&input);
+        assert_eq!(v[SCALAR_VELOCITY_0..SCALAR_CELL_NORTH], [0.0, 0.0]);
     }
 
     #[test]
@@ -544,7 +646,9 @@ mod tests {
         // Scalars: the centre of cell (10, 10) is (52.5, 52.5) m -> 0.05; heading north.
         assert!((v[0] - 0.05).abs() < 1e-6 && (v[1] - 0.05).abs() < 1e-6);
         assert_eq!((v[2], v[3]), (1.0, 0.0));
-        let ones: Vec<usize> = (0..v.len()).filter(|&i| i >= 4 && v[i] == 1.0).collect();
+        let ones: Vec<usize> = (0..v.len())
+            .filter(|&i| i >= SCALARS && v[i] == 1.0)
+            .collect();
         let expected = vec![
             // Obstacle 2 north, 1 east: row 3 - 2 = 1, column 3 + 1 = 4.
             layout.grid_index(CHANNEL_OBSTACLES, 1, 4).unwrap(),
@@ -561,7 +665,7 @@ mod tests {
         assert_eq!(ones, expected_sorted);
         assert_eq!(
             expected,
-            vec![4 + 11, 4 + 45, 4 + 49 + 23, 4 + 98 + 24, 4 + 98 + 25]
+            vec![8 + 11, 8 + 45, 8 + 49 + 23, 8 + 98 + 24, 8 + 98 + 25]
         );
     }
 
@@ -574,6 +678,7 @@ mod tests {
         let own = ExploredMap::new(&spec);
         let input = ObservationInput {
             position_ne_m: spec.cell_center(corner),
+            velocity_ne_m_s: [0.0; 2],
             heading_rad: 0.0,
             reading: &reading,
             own_map: &own,
@@ -625,10 +730,10 @@ mod tests {
         let s = scene(7);
         let builder = ObservationBuilder::new(&config(GridChannels::ObstaclesOnly, Frame::World));
         let v = vector(&builder, &s.input(0.0));
-        assert_eq!(v.len(), 53);
-        assert_eq!(v[4 + 11], 1.0);
-        assert_eq!(v[4 + 45], 1.0);
-        assert_eq!(v[4..].iter().filter(|&&x| x == 1.0).count(), 2);
+        assert_eq!(v.len(), 57);
+        assert_eq!(v[8 + 11], 1.0);
+        assert_eq!(v[8 + 45], 1.0);
+        assert_eq!(v[8..].iter().filter(|&&x| x == 1.0).count(), 2);
         let wire = builder.wire(&s.input(0.0), header());
         assert_eq!(wire.grid.channels(), 1);
         assert_eq!(wire.grid.cell_count(), 49);
@@ -666,12 +771,16 @@ mod tests {
         let builder = ObservationBuilder::new(&TaskConfig::default());
         let mut input = s.input(f64::NAN);
         input.position_ne_m = [f64::NAN, f64::INFINITY];
+        input.velocity_ne_m_s = [f64::NAN, f64::INFINITY];
         let v = vector(&builder, &input);
-        assert_eq!(&v[..4], &[0.0, 4.0, 1.0, 0.0]);
+        assert_eq!(&v[..SCALARS], &[0.0, 4.0, 1.0, 0.0, 0.0, 0.0, -2.0, -2.0]);
+        input.velocity_ne_m_s = [1e9, -1e9];
+        let v = vector(&builder, &input);
+        assert_eq!(&v[4..6], &[VELOCITY_BOUND, -VELOCITY_BOUND]);
         let mut short = [0.0; 10];
         assert_eq!(
             builder.write(&input, &mut short),
-            Err(BufferTooShort { need: 151, got: 10 })
+            Err(BufferTooShort { need: 155, got: 10 })
         );
         // A reading smaller than the grid: the uncovered ring reads as blocked.
         let small = EgoReading::sense(&s.map, Cell::new(10, 10), 3).unwrap();

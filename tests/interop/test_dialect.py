@@ -72,7 +72,7 @@ def random_message(hmaac, rng):
         count = rng.randint(0, 8)
         return hmaac.MAVLink_hmaac_observation_message(
             step=u32(rng), episode=u32(rng), scalars=floats(rng, count, 8, -4, 4),
-            target_system=u8(rng), target_component=u8(rng), vehicle=rng.randint(0, 199), layout=1,
+            target_system=u8(rng), target_component=u8(rng), vehicle=rng.randint(0, 199), layout=2,
             scalar_count=count, grid_side=side, grid_channels=channels, grid=bits)
     if kind == 1:
         count = rng.randint(1, 16)

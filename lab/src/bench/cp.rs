@@ -248,8 +248,8 @@ fn uavs(n: usize, obs_dim: usize) -> Result<Vec<Uav>> {
                 step: 0,
                 episode: 0,
                 vehicle,
-                layout: 1,
-                scalars: (0..4)
+                layout: task::observation::LAYOUT_VERSION,
+                scalars: (0..task::observation::SCALARS)
                     .map(|_| policy::random::uniform(&mut rng, -1.0, 1.0))
                     .collect(),
                 grid,

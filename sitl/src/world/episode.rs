@@ -299,6 +299,26 @@ impl World {
         Ok(())
     }
 
+    /// Sets vehicle `index`'s velocity field to one computed elsewhere (the quadrotor physics),
+    /// so its observation's velocity terms describe it. Only the observation reads it under
+    /// external motion; [`Self::step`] starts from it.
+    pub fn set_vehicle_velocity(
+        &mut self,
+        index: usize,
+        velocity_ne_m_s: [f64; 2],
+    ) -> Result<(), WorldError> {
+        let vehicles = self.vehicles.len();
+        let v = self
+            .vehicles
+            .get_mut(index)
+            .ok_or(WorldError::NoSuchVehicle { index, vehicles })?;
+        if !velocity_ne_m_s.iter().all(|x| x.is_finite()) {
+            return Err(WorldError::NonFinitePose(index));
+        }
+        v.velocity_ne_m_s = velocity_ne_m_s;
+        Ok(())
+    }
+
     /// Scores the step that ended at the current poses (set by [`Self::set_vehicle_pose`])
     /// with the same rules as [`Self::step`], without moving anything.
     pub fn evaluate_step(&mut self) -> Result<&StepOutcome, WorldError> {
@@ -486,11 +506,13 @@ impl World {
         self.readings.get(index)
     }
 
-    /// Everything vehicle `index`'s observation is built from (true pose, reading, own map).
+    /// Everything vehicle `index`'s observation is built from (true pose and velocity, reading,
+    /// own map).
     pub fn observation_input(&self, index: usize) -> Option<ObservationInput<'_>> {
         let v = self.vehicles.get(index)?;
         Some(ObservationInput {
             position_ne_m: v.position_ne_m,
+            velocity_ne_m_s: v.velocity_ne_m_s,
             heading_rad: v.heading_rad,
             reading: &self.readings[index],
             own_map: &self.own_maps[index],

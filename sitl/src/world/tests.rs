@@ -456,7 +456,8 @@ fn observations_through_the_wire_equal_the_direct_ones() {
                 own_map: onboard_map,
                 ..direct
             };
-            let (mut a, mut b) = (vec![0.0; 151], vec![0.0; 151]);
+            let len = builder.layout().len();
+            let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
             builder.write(&direct, &mut a).unwrap();
             builder.write(&onboard, &mut b).unwrap();
             assert_eq!(a, b, "step {t} vehicle {i}");
