@@ -102,6 +102,6 @@ pub fn stats(s: &RxStats) -> Value {
         "bad_crc": s.bad_crc, "unknown_message": s.unknown_message, "bad_length": s.bad_length,
         "unsupported_flags": s.unsupported_flags, "parse_errors": s.parse_errors,
         "mavlink1_rejected": s.mavlink1_rejected, "unsigned": s.unsigned, "forged": s.forged,
-        "replayed": s.replayed,
+        "replayed": s.replayed, "foreign_sender": s.foreign_sender, "before_peer": s.before_peer,
     })
 }

@@ -11,6 +11,10 @@
 //! the socket takes them; with signing on (second test), unsigned, wrongly signed and stale-signed
 //! HMAAC frames too.
 //!
+//! Each onboard's autopilot link also gets well-formed frames in its autopilot's name (system
+//! i + 1, component 1) from the hostile socket: it must drop them, since they do not come from
+//! its peer, and count them as `autopilot_foreign`.
+//!
 //! What must hold: every process keeps working (the onboards keep deciding on the simulator's
 //! steps with fresh coordination from the CP, the CP keeps running steps, HEARTBEATs keep
 //! arriving on the GCS port), nobody answers the hostile socket, everybody exits 0 on SIGTERM
@@ -31,7 +35,9 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use msg::codec::{Decoder, Encoder};
-use msg::dialect::hmaac::{COMMAND_LONG_DATA, HEARTBEAT_DATA};
+use msg::dialect::hmaac::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot,
+};
 use msg::grid::PackedGrid;
 use msg::ids::{Target, VehicleId};
 use msg::onboard_to_ground::Observation;
@@ -249,6 +255,32 @@ fn battery(rng: &mut ChaCha8Rng, judge: Judge, key: Option<&SigningKey>) -> Vec<
         }
     }
     out
+}
+
+/// Frames [`impostor`] sends to each onboard's autopilot link.
+const IMPOSTOR_FRAMES: u64 = 20;
+
+/// Valid HEARTBEATs and LOCAL_POSITION_NEDs of system `system_id`'s autopilot (component 1), one
+/// frame per datagram: an onboard's autopilot link drops them (not from its peer) and counts
+/// them as `autopilot_foreign`.
+fn impostor(system_id: u8) -> Vec<Vec<u8>> {
+    let mut enc = Encoder::new(system_id, 1);
+    (0..IMPOSTOR_FRAMES)
+        .map(|i| {
+            enc.encode(&if i % 2 == 0 {
+                MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                    autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+                    ..HEARTBEAT_DATA::default()
+                })
+            } else {
+                MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    x: 400.0,
+                    y: -400.0,
+                    ..Default::default()
+                })
+            })
+        })
+        .collect()
 }
 
 fn decoder(judge: Judge, key: Option<&SigningKey>) -> Decoder {
@@ -509,9 +541,14 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
     let mut sent = 0usize;
     for t in &targets {
         let extras = key.as_ref().filter(|_| t.signing_extras);
-        let datagrams = battery(&mut rng, t.judge, extras);
+        let mut datagrams = battery(&mut rng, t.judge, extras);
         *paced.entry(t.counter).or_default() +=
             expected(t.judge, key.as_ref(), t.limit, &datagrams);
+        if let Counter::OnboardAutopilot(i) = t.counter {
+            // well-formed frames in the vehicle's autopilot's name, from the wrong address
+            datagrams.extend(impostor(i as u8 + 1));
+            *paced.entry(t.counter).or_default() += IMPOSTOR_FRAMES;
+        }
         for d in &datagrams {
             hostile.send_to(d, ("127.0.0.1", t.port)).unwrap();
             sent += 1;
@@ -634,6 +671,11 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
         observed.insert(
             Counter::OnboardAutopilot(i),
             num(line, "autopilot_rejected"),
+        );
+        let foreign = num(line, "autopilot_foreign");
+        assert!(
+            (IMPOSTOR_FRAMES * 95 / 100..=IMPOSTOR_FRAMES).contains(&foreign),
+            "{line}"
         );
         observed.insert(Counter::OnboardCp(i), num(line, "cp_rejected"));
         if signed {

@@ -139,10 +139,19 @@ pub struct RxStats {
     pub forged: u64,
     /// [`FrameError::Replayed`].
     pub replayed: u64,
+    /// Well-formed frames from a sender that is not the link's peer (an autopilot link's
+    /// configured `udpout` address, or the autopilot a `udpin` link latched onto), dropped by the
+    /// transport after decoding. Not counted in `frames`.
+    pub foreign_sender: u64,
+    /// Well-formed frames that reached a `udpin` link before any autopilot HEARTBEAT latched its
+    /// peer, dropped (expected during start-up, so not in [`Self::rejected`]). Not counted in
+    /// `frames`.
+    pub before_peer: u64,
 }
 
 impl RxStats {
-    /// Frames rejected for any reason.
+    /// Frames rejected for any reason (malformed, refused by the signing check, or from a foreign
+    /// sender).
     pub fn rejected(&self) -> u64 {
         self.truncated
             + self.bad_crc
@@ -154,6 +163,7 @@ impl RxStats {
             + self.unsigned
             + self.forged
             + self.replayed
+            + self.foreign_sender
     }
 
     /// Frames rejected by the signing check (unsigned, forged, replayed).

@@ -2,17 +2,26 @@
 //! optionally recorded to a `.tlog`.
 //!
 //! `udpout:IP:PORT` sends to that address from an ephemeral port (PX4 SITL latches the first
-//! sender, so we speak first: a heartbeat); `udpin:IP:PORT` binds there and answers whoever spoke
-//! last; `serial:DEVICE:BAUD` opens the port with tokio-serial (8N1, no flow control) and
-//! reassembles frames split across reads with `msg::codec::StreamDecoder`. MAVLink 1 frames are
-//! accepted inbound (PX4 may send them before it hears MAVLink 2).
+//! sender, so we speak first: a heartbeat); `udpin:IP:PORT` binds there and latches onto the
+//! first autopilot that sends it a HEARTBEAT (component 1, a real autopilot type), the way PX4
+//! latches its partner; `serial:DEVICE:BAUD` opens the port with tokio-serial (8N1, no flow
+//! control) and reassembles frames split across reads with `msg::codec::StreamDecoder`. MAVLink 1
+//! frames are accepted inbound (PX4 may send them before it hears MAVLink 2).
+//!
+//! A UDP link has exactly one peer: the configured `udpout` address, or the latched `udpin`
+//! autopilot. Datagrams from anyone else are still decoded (malformed frames count by reason in
+//! [`RxStats`], as from the peer), but their well-formed frames are dropped and counted as
+//! `foreign_sender`: another process on the host or the network cannot feed the vehicle view a
+//! position, a mode or a step result. Until a `udpin` link has latched, well-formed frames other
+//! than the latching heartbeat's datagram are dropped and counted as `before_peer`.
 
 use std::net::SocketAddr;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use msg::MavMessage;
-use msg::codec::{Decoder, Encoder, StreamDecoder};
-use msg::ids::ONBOARD_COMPONENT_ID;
+use msg::codec::{Decoder, Encoder, Frame, RxStats, StreamDecoder};
+use msg::dialect::hmaac::MavAutopilot;
+use msg::ids::{AUTOPILOT_COMPONENT_ID, ONBOARD_COMPONENT_ID};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::UdpSocket;
 use tokio_serial::SerialPortBuilderExt;
@@ -44,13 +53,41 @@ pub enum LinkError {
     Tlog(#[from] TlogError),
 }
 
+/// Who a UDP link talks to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Peer {
+    /// `udpout`: the configured address, from the start.
+    Fixed(SocketAddr),
+    /// `udpin`: the first sender of an autopilot HEARTBEAT, once one arrived.
+    Latched(Option<SocketAddr>),
+}
+
+impl Peer {
+    fn address(self) -> Option<SocketAddr> {
+        match self {
+            Self::Fixed(a) => Some(a),
+            Self::Latched(a) => a,
+        }
+    }
+}
+
+/// A HEARTBEAT of an autopilot (component 1, not `MAV_AUTOPILOT_INVALID`, which ground
+/// stations and companion computers send): what a `udpin` link latches onto.
+fn is_autopilot_heartbeat(frame: &Frame) -> bool {
+    frame.header.component_id == AUTOPILOT_COMPONENT_ID
+        && matches!(&frame.message, MavMessage::HEARTBEAT(h) if h.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID)
+}
+
 #[derive(Debug)]
 enum Transport {
     Udp {
         socket: UdpSocket,
-        peer: Option<SocketAddr>,
-        fixed_peer: bool,
+        peer: Peer,
         decoder: Decoder,
+        /// Well-formed frames from other senders, dropped.
+        foreign: u64,
+        /// Well-formed frames before a `udpin` latch, dropped.
+        before_peer: u64,
     },
     Serial {
         port: tokio_serial::SerialStream,
@@ -96,16 +133,18 @@ impl AutopilotLink {
                 };
                 Transport::Udp {
                     socket: UdpSocket::bind(local).await.map_err(io)?,
-                    peer: Some(*addr),
-                    fixed_peer: true,
+                    peer: Peer::Fixed(*addr),
                     decoder: decoder(),
+                    foreign: 0,
+                    before_peer: 0,
                 }
             }
             AutopilotUrl::UdpIn(addr) => Transport::Udp {
                 socket: UdpSocket::bind(addr).await.map_err(io)?,
-                peer: None,
-                fixed_peer: false,
+                peer: Peer::Latched(None),
                 decoder: decoder(),
+                foreign: 0,
+                before_peer: 0,
             },
             AutopilotUrl::Serial { device, baud } => Transport::Serial {
                 port: tokio_serial::new(device, *baud)
@@ -148,7 +187,7 @@ impl AutopilotLink {
         }
     }
 
-    /// Sends one message (dropped silently while a `udpin` link has heard nobody).
+    /// Sends one message (dropped silently while a `udpin` link has not latched an autopilot).
     pub async fn send(&mut self, message: &MavMessage) -> Result<(), LinkError> {
         let bytes = self.encoder.encode(message);
         let url = &self.url;
@@ -158,7 +197,9 @@ impl AutopilotLink {
         };
         match &mut self.transport {
             Transport::Udp { socket, peer, .. } => {
-                let Some(peer) = *peer else { return Ok(()) };
+                let Some(peer) = peer.address() else {
+                    return Ok(());
+                };
                 socket.send_to(&bytes, peer).await.map_err(io)?;
             }
             Transport::Serial { port, .. } => port.write_all(&bytes).await.map_err(io)?,
@@ -184,18 +225,40 @@ impl AutopilotLink {
             Transport::Udp {
                 socket,
                 peer,
-                fixed_peer,
                 decoder,
+                foreign,
+                before_peer,
             } => {
                 let (n, from) = socket.recv_from(&mut self.buf).await.map_err(io)?;
-                if !*fixed_peer {
-                    *peer = Some(from);
-                }
-                for frame in decoder.decode(&self.buf[..n]).flatten() {
-                    if self.tlog.is_some() {
-                        record.push(self.buf[frame.offset..frame.offset + frame.wire_len].to_vec());
+                // decode first: malformed frames count by reason whoever sent them
+                let frames: Vec<Frame> = decoder.decode(&self.buf[..n]).flatten().collect();
+                let accepted = match *peer {
+                    Peer::Fixed(a) | Peer::Latched(Some(a)) => {
+                        if from != a {
+                            *foreign += frames.len() as u64;
+                        }
+                        from == a
                     }
-                    out.push(frame.message);
+                    Peer::Latched(None) => {
+                        let latch = frames.iter().any(is_autopilot_heartbeat);
+                        if latch {
+                            *peer = Peer::Latched(Some(from));
+                            tracing::info!(url = %url, autopilot = %from, "autopilot link latched");
+                        } else {
+                            *before_peer += frames.len() as u64;
+                        }
+                        latch
+                    }
+                };
+                if accepted {
+                    for frame in frames {
+                        if self.tlog.is_some() {
+                            record.push(
+                                self.buf[frame.offset..frame.offset + frame.wire_len].to_vec(),
+                            );
+                        }
+                        out.push(frame.message);
+                    }
                 }
             }
             Transport::Serial { port, decoder } => {
@@ -225,11 +288,33 @@ impl AutopilotLink {
         Ok(out)
     }
 
-    /// Decoder counters (rejected frames by reason).
-    pub fn rx_stats(&self) -> &msg::codec::RxStats {
+    /// Receive counters: rejected frames by reason, and (UDP) frames dropped for their sender.
+    pub fn rx_stats(&self) -> RxStats {
         match &self.transport {
-            Transport::Udp { decoder, .. } => decoder.stats(),
-            Transport::Serial { decoder, .. } => decoder.stats(),
+            Transport::Udp {
+                decoder,
+                foreign,
+                before_peer,
+                ..
+            } => {
+                let d = decoder.stats();
+                RxStats {
+                    frames: d.frames.saturating_sub(foreign + before_peer),
+                    foreign_sender: *foreign,
+                    before_peer: *before_peer,
+                    ..*d
+                }
+            }
+            Transport::Serial { decoder, .. } => *decoder.stats(),
+        }
+    }
+
+    /// The peer a UDP link talks to: the `udpout` address, or the autopilot a `udpin` link
+    /// latched onto (None before that, and for serial).
+    pub fn peer(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::Udp { peer, .. } => peer.address(),
+            Transport::Serial { .. } => None,
         }
     }
 
@@ -294,6 +379,127 @@ mod tests {
             .unwrap();
         assert!(n > 0 && buf[0] == 0xFD);
         assert_eq!(link.rx_stats().frames, 2);
+    }
+
+    fn autopilot_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            ..HEARTBEAT_DATA::default()
+        })
+    }
+
+    fn position(x: f32) -> MavMessage {
+        MavMessage::LOCAL_POSITION_NED(msg::dialect::hmaac::LOCAL_POSITION_NED_DATA {
+            x,
+            ..Default::default()
+        })
+    }
+
+    async fn next(link: &mut AutopilotLink) -> Vec<MavMessage> {
+        tokio::time::timeout(std::time::Duration::from_secs(5), link.recv())
+            .await
+            .expect("a datagram")
+            .expect("no I/O error")
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn udpout_accepts_only_its_autopilot_and_counts_the_others() {
+        let autopilot = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let stranger = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let url = AutopilotUrl::UdpOut(autopilot.local_addr().unwrap());
+        let mut link = AutopilotLink::connect(&url, 1, None).await.unwrap();
+        let ours = link.local_addr().unwrap();
+        let ours: SocketAddr = ([127, 0, 0, 1], ours.port()).into();
+        let (mut real, mut fake) = (Encoder::new(1, 1), Encoder::new(1, 1));
+        // the stranger speaks for the same system: two frames in one datagram, then garbage
+        let mut both = fake.encode(&autopilot_heartbeat());
+        both.extend(fake.encode(&position(500.0)));
+        stranger.send_to(&both, ours).await.unwrap();
+        assert!(next(&mut link).await.is_empty());
+        let mut bad = fake.encode(&position(500.0));
+        let last = bad.len() - 1;
+        bad[last] ^= 0x55;
+        stranger.send_to(&bad, ours).await.unwrap();
+        assert!(next(&mut link).await.is_empty());
+        autopilot
+            .send_to(&real.encode(&position(1.0)), ours)
+            .await
+            .unwrap();
+        assert_eq!(next(&mut link).await, vec![position(1.0)]);
+        let stats = link.rx_stats();
+        assert_eq!(
+            (stats.frames, stats.foreign_sender, stats.bad_crc),
+            (1, 2, 1)
+        );
+        assert_eq!(stats.rejected(), 3, "foreign frames count as rejected");
+        assert_eq!(link.peer(), Some(autopilot.local_addr().unwrap()));
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn udpin_latches_the_first_autopilot_heartbeat_and_ignores_everyone_else() {
+        let url = AutopilotUrl::UdpIn(([127, 0, 0, 1], 0).into());
+        let mut link = AutopilotLink::connect(&url, 1, None).await.unwrap();
+        let ours = link.local_addr().unwrap();
+        let gcs = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let autopilot = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let impostor = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        // nothing to send to yet
+        link.send(&autopilot_heartbeat()).await.unwrap();
+        assert_eq!(link.peer(), None);
+        // a ground station's heartbeat (component 190, no autopilot) and a position: no latch
+        let mut qgc = Encoder::new(255, 190);
+        gcs.send_to(
+            &qgc.encode(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())),
+            ours,
+        )
+        .await
+        .unwrap();
+        assert!(next(&mut link).await.is_empty());
+        gcs.send_to(&qgc.encode(&position(500.0)), ours)
+            .await
+            .unwrap();
+        assert!(next(&mut link).await.is_empty());
+        assert_eq!(link.peer(), None);
+        // the autopilot's heartbeat latches it, and its datagram is accepted whole
+        let mut px4 = Encoder::new(1, 1);
+        let mut first = px4.encode(&autopilot_heartbeat());
+        first.extend(px4.encode(&position(1.0)));
+        autopilot.send_to(&first, ours).await.unwrap();
+        assert_eq!(
+            next(&mut link).await,
+            vec![autopilot_heartbeat(), position(1.0)]
+        );
+        assert_eq!(link.peer(), Some(autopilot.local_addr().unwrap()));
+        // a second autopilot later changes nothing
+        let mut other = Encoder::new(1, 1);
+        impostor
+            .send_to(&other.encode(&autopilot_heartbeat()), ours)
+            .await
+            .unwrap();
+        assert!(next(&mut link).await.is_empty());
+        assert_eq!(link.peer(), Some(autopilot.local_addr().unwrap()));
+        // replies go to the latched autopilot only
+        link.send(&position(2.0)).await.unwrap();
+        let mut buf = [0u8; 512];
+        let (n, from) = tokio::time::timeout(
+            std::time::Duration::from_secs(5),
+            autopilot.recv_from(&mut buf),
+        )
+        .await
+        .unwrap()
+        .unwrap();
+        assert_eq!(from.port(), ours.port());
+        let got: Vec<MavMessage> = Decoder::new()
+            .decode(&buf[..n])
+            .flatten()
+            .map(|f| f.message)
+            .collect();
+        assert_eq!(got, vec![position(2.0)]);
+        let stats = link.rx_stats();
+        assert_eq!(
+            (stats.frames, stats.before_peer, stats.foreign_sender),
+            (2, 2, 1)
+        );
     }
 
     #[test]

@@ -46,7 +46,17 @@ impl std::str::FromStr for AutopilotUrl {
                 .map_err(|_| format!("{r:?} is not IP:PORT"))
         };
         match scheme {
-            "udpout" => Ok(Self::UdpOut(addr(rest)?)),
+            "udpout" => {
+                let a = addr(rest)?;
+                // the link only accepts datagrams from this address, and nobody answers from
+                // 0.0.0.0 (MAVSDK refuses it too)
+                if a.ip().is_unspecified() || a.port() == 0 {
+                    return Err(format!(
+                        "udpout needs the autopilot's address, {a} is not one"
+                    ));
+                }
+                Ok(Self::UdpOut(a))
+            }
             "udpin" => Ok(Self::UdpIn(addr(rest)?)),
             "serial" => {
                 let (device, baud) = rest
@@ -109,6 +119,8 @@ mod tests {
             "",
             "tcp:1.2.3.4:5",
             "udpout:localhost",
+            "udpout:0.0.0.0:14580",
+            "udpout:127.0.0.1:0",
             "serial:/dev/ttyS0",
             "serial::9600",
             "serial:/dev/x:12",

@@ -205,6 +205,8 @@ fn run(cli: Cli) -> Result<()> {
         gradients_sent = summary.gradients_sent,
         autopilot_frames = summary.autopilot_rx.frames,
         autopilot_rejected = summary.autopilot_rx.rejected(),
+        autopilot_foreign = summary.autopilot_rx.foreign_sender,
+        autopilot_before_peer = summary.autopilot_rx.before_peer,
         cp_frames = summary.cp_rx.frames,
         cp_rejected = summary.cp_rx.rejected(),
         cp_signing_rejected = summary.cp_rx.signing_rejected(),

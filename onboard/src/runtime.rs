@@ -428,7 +428,7 @@ pub async fn run(
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     link.flush()?;
-    summary.autopilot_rx = *link.rx_stats();
+    summary.autopilot_rx = link.rx_stats();
     if let Some(cp) = &cp {
         summary.coordination_received = cp.stats().coordination_received;
         summary.observations_sent = cp.stats().sent;
