@@ -39,6 +39,12 @@
 //!    longer, so messages sent after it overtake it.
 //! 5. **Duplication.** With probability `duplicate_probability` a second copy is queued with its
 //!    own latency sample (no reorder hold).
+//! 6. **Queue overflow.** At most `max_in_flight` copies wait in the channel. A message that
+//!    survives steps 1-2 while the queue is full is lost and counted as
+//!    [`dropped_overflow`](ChannelStats::dropped_overflow) ([`SendFate::DroppedOverflow`]),
+//!    the way a full radio buffer drops what arrives (tail drop); a duplicate copy that finds only
+//!    one free slot is simply not made. Without the cap, a long latency with a flood of messages
+//!    would grow the queue (and the radio's memory) without bound.
 //!
 //! Surviving copies wait in an in-flight queue ordered by (delivery time, send sequence, copy),
 //! a [`BinaryHeap`] of [`Reverse`] keys, so ties are broken the same way every run.
@@ -102,6 +108,15 @@ pub const DEFAULT_REORDER_DELAY_MS: f64 = 20.0;
 
 /// Default `burst.loss_in_bad`: every message sent in the bad state is lost.
 pub const DEFAULT_LOSS_IN_BAD: f64 = 1.0;
+
+/// Default `max_in_flight`: copies one direction of one vehicle's link holds at once. A UAV
+/// and the CP exchange a few messages per 1 s decision step, so 1024 covers minutes of the
+/// largest latency the model allows while bounding a flood to about 1024 datagrams (under 1 MB
+/// of the radio's memory per direction and vehicle with the dialect's largest frames).
+pub const DEFAULT_MAX_IN_FLIGHT: usize = 1024;
+
+/// Largest accepted `max_in_flight`.
+pub const MAX_IN_FLIGHT_LIMIT: usize = 1 << 20;
 
 /// Which way a message travels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -185,6 +200,9 @@ pub struct RawChannelConfig {
     pub reorder_probability: f64,
     /// Extra delay in milliseconds of a reordered message. Range `0 ..= 60000`; default: `20.0`.
     pub reorder_delay_ms: f64,
+    /// Most copies waiting in this direction at once; a message arriving while it is full is
+    /// lost and counted as `dropped_overflow`. Range `1 ..= 1048576`; default: `1024`.
+    pub max_in_flight: usize,
 }
 
 impl Default for RawChannelConfig {
@@ -197,6 +215,7 @@ impl Default for RawChannelConfig {
             duplicate_probability: 0.0,
             reorder_probability: 0.0,
             reorder_delay_ms: DEFAULT_REORDER_DELAY_MS,
+            max_in_flight: DEFAULT_MAX_IN_FLIGHT,
         }
     }
 }
@@ -288,6 +307,8 @@ pub struct ChannelConfig {
     pub reorder_probability: f64,
     /// Extra delay of a held-back message, `0 ..= 60 s`.
     pub reorder_delay: Duration,
+    /// Most copies in flight at once, `1 ..= 1048576` (a hand-built 0 acts as 1).
+    pub max_in_flight: usize,
 }
 
 impl ChannelConfig {
@@ -301,6 +322,7 @@ impl ChannelConfig {
             duplicate_probability: 0.0,
             reorder_probability: 0.0,
             reorder_delay: Duration::from_millis(DEFAULT_REORDER_DELAY_MS as u64),
+            max_in_flight: DEFAULT_MAX_IN_FLIGHT,
         }
     }
 
@@ -406,6 +428,11 @@ impl Validate for RawChannelConfig {
                 0.0..=1.0,
             )?,
             reorder_delay: delay_ms("reorder_delay_ms", self.reorder_delay_ms)?,
+            max_in_flight: check_range(
+                "max_in_flight",
+                self.max_in_flight,
+                1..=MAX_IN_FLIGHT_LIMIT,
+            )?,
         })
     }
 }
@@ -475,6 +502,8 @@ pub enum SendFate {
     DroppedBurst,
     /// Lost because the caller reported the UAV -> CP segment blocked (shadow zone).
     Shadowed,
+    /// Survived the loss model but found the in-flight queue full (`max_in_flight`).
+    DroppedOverflow,
 }
 
 impl SendFate {
@@ -488,7 +517,10 @@ impl SendFate {
         match self {
             SendFate::Scheduled { .. } => 1,
             SendFate::Duplicated { .. } => 2,
-            SendFate::DroppedRandom | SendFate::DroppedBurst | SendFate::Shadowed => 0,
+            SendFate::DroppedRandom
+            | SendFate::DroppedBurst
+            | SendFate::Shadowed
+            | SendFate::DroppedOverflow => 0,
         }
     }
 }
@@ -502,7 +534,8 @@ pub struct ChannelStats {
     pub delivered: u64,
     /// Messages handed out at least once (each message counted once).
     pub delivered_unique: u64,
-    /// Messages lost for any reason: `dropped_random + dropped_burst + shadowed`.
+    /// Messages lost for any reason: `dropped_random + dropped_burst + shadowed +
+    /// dropped_overflow`.
     pub dropped: u64,
     /// Messages lost to the independent loss.
     pub dropped_random: u64,
@@ -510,6 +543,8 @@ pub struct ChannelStats {
     pub dropped_burst: u64,
     /// Messages lost in a shadow zone.
     pub shadowed: u64,
+    /// Messages lost because the in-flight queue was full (`max_in_flight`).
+    pub dropped_overflow: u64,
     /// Messages given an extra copy.
     pub duplicated: u64,
     /// Messages whose first copy was handed out after a copy of a message sent later.
@@ -553,6 +588,7 @@ impl AddAssign for ChannelStats {
         self.dropped_random += other.dropped_random;
         self.dropped_burst += other.dropped_burst;
         self.shadowed += other.shadowed;
+        self.dropped_overflow += other.dropped_overflow;
         self.duplicated += other.duplicated;
         self.reordered += other.reordered;
         self.latency_sum = self.latency_sum.saturating_add(other.latency_sum);
@@ -793,6 +829,18 @@ impl<T: Clone> Channel<T> {
                 SendFate::DroppedRandom
             })
         };
+        // the cap comes last, so the loss fate of message k never depends on the queue
+        let room = self
+            .config
+            .max_in_flight
+            .max(1)
+            .saturating_sub(self.queue.len());
+        let lost = lost.or_else(|| {
+            (room == 0).then(|| {
+                self.stats.dropped_overflow += 1;
+                SendFate::DroppedOverflow
+            })
+        });
         if let Some(fate) = lost {
             self.stats.dropped += 1;
             return fate;
@@ -803,7 +851,7 @@ impl<T: Clone> Channel<T> {
         if held {
             at = at.saturating_add(self.config.reorder_delay);
         }
-        let duplicate = draws.duplicate < self.config.duplicate_probability;
+        let duplicate = draws.duplicate < self.config.duplicate_probability && room >= 2;
         let duplicate_at = now.saturating_add(self.delay(draws.duplicate_latency));
 
         let copy = |copy: u8, deliver_at: Duration, item: T| {
@@ -1250,8 +1298,12 @@ mod tests {
     #[test]
     fn shadowing_takes_precedence_and_still_advances_the_burst_chain() {
         // Blocking every message must not change the loss fates of a twin channel's later
-        // messages: the chain and the draws advance the same way.
-        let config = busy();
+        // messages: the chain and the draws advance the same way. (Nothing is drained, so the
+        // cap is lifted: a full queue in one twin would be a different fate, rightly.)
+        let config = ChannelConfig {
+            max_in_flight: MAX_IN_FLIGHT_LIMIT,
+            ..busy()
+        };
         let mut a: Channel<u32> = Channel::new(&config, 77);
         let mut b: Channel<u32> = Channel::new(&config, 77);
         for i in 0..500 {
@@ -1350,7 +1402,7 @@ mod tests {
         assert_eq!(total.delivered, a.stats().delivered + b.stats().delivered);
         assert_eq!(
             total.dropped,
-            total.dropped_random + total.dropped_burst + total.shadowed
+            total.dropped_random + total.dropped_burst + total.shadowed + total.dropped_overflow
         );
         assert_eq!(ChannelStats::default().delivery_ratio(), 1.0);
         assert_eq!(ChannelStats::default().mean_latency(), None);
@@ -1387,6 +1439,11 @@ mod tests {
         assert_eq!(err.key, "uplink.jitter_ms");
         let err = invalid("[uplink]\nreorder_delay_ms = inf");
         assert_eq!(err.key, "uplink.reorder_delay_ms");
+        let err = invalid("[downlink]\nmax_in_flight = 0");
+        assert_eq!(err.key, "downlink.max_in_flight");
+        assert_eq!(err.allowed, "1 ..= 1048576");
+        let err = invalid("[uplink]\nmax_in_flight = 1048577");
+        assert_eq!(err.key, "uplink.max_in_flight");
 
         let text = load_str::<RawLinkConfig>("[uplink]\nloss_probability = 1.5", "link.toml")
             .unwrap_err()
@@ -1407,6 +1464,8 @@ mod tests {
             ),
             ("[sidelink]\nloss_probability = 0.1", "sidelink"),
             ("[downlink.burst]\np_good_to_bad = 0.1", "p_bad_to_good"),
+            ("[uplink]\nmax_in_flight = -1", "max_in_flight"),
+            ("[uplink]\nmax_in_flight = 2.5", "max_in_flight"),
         ] {
             let err = load_str::<RawLinkConfig>(text, "link.toml").unwrap_err();
             assert!(matches!(err, ConfigError::Parse { .. }), "{err}");
@@ -1431,6 +1490,7 @@ mod tests {
             [downlink]
             loss_probability = 0.1
             reorder_delay_ms = 5
+            max_in_flight = 64
         "#;
         let config = load_str::<RawLinkConfig>(text, "link.toml").unwrap();
         let expected = LinkConfig {
@@ -1446,9 +1506,11 @@ mod tests {
                 duplicate_probability: 0.01,
                 reorder_probability: 0.02,
                 reorder_delay: ms(20),
+                max_in_flight: DEFAULT_MAX_IN_FLIGHT,
             },
             downlink: ChannelConfig {
                 reorder_delay: ms(5),
+                max_in_flight: 64,
                 ..ChannelConfig::bernoulli(0.1)
             },
         };
@@ -1496,6 +1558,101 @@ mod tests {
         assert_eq!(stats.delivered, 10);
     }
 
+    /// A 10 s latency and a message per millisecond: without the cap 10 000 would wait.
+    fn flooded(cap: usize) -> ChannelConfig {
+        ChannelConfig {
+            latency: ms(10_000),
+            jitter: ms(5_000),
+            max_in_flight: cap,
+            ..ChannelConfig::bernoulli(0.2)
+        }
+    }
+
+    #[test]
+    fn the_in_flight_queue_is_capped_and_overflow_is_counted_apart_from_loss() {
+        let cap = 100;
+        let mut channel = Channel::new(&flooded(cap), 9);
+        let mut got = Vec::new();
+        let mut peak = 0;
+        for i in 0..20_000u64 {
+            let now = MS * i as u32;
+            let fate = channel.send(now, i, false);
+            if fate == SendFate::DroppedOverflow {
+                assert_eq!(channel.in_flight(), cap, "overflow only when full");
+            }
+            channel.drain_due(now, &mut got);
+            peak = peak.max(channel.in_flight());
+        }
+        assert_eq!(peak, cap, "the queue never holds more than max_in_flight");
+        channel.drain_due(Duration::MAX, &mut got);
+        let s = channel.stats();
+        assert!(s.dropped_overflow > 10_000, "{s:?}");
+        // overflow is its own counter, part of `dropped`; random loss keeps its rate
+        assert_eq!(s.dropped, s.dropped_random + s.dropped_overflow);
+        let rate = s.dropped_random as f64 / s.sent as f64;
+        assert!((rate - 0.2).abs() < 0.02, "random loss {rate}");
+        assert_eq!(s.delivered + s.dropped, s.sent);
+        assert_eq!(got.len() as u64, s.delivered);
+        // the loss model's own fates are those of the uncapped channel (common random numbers)
+        let (uncapped, _, _) = run(&flooded(MAX_IN_FLIGHT_LIMIT), 9, 20_000);
+        let (capped, _, _) = run(&flooded(cap), 9, 20_000);
+        for (a, b) in uncapped.iter().zip(&capped) {
+            if *a == SendFate::DroppedRandom {
+                assert_eq!(b, a);
+            } else {
+                assert_ne!(*b, SendFate::DroppedRandom);
+            }
+        }
+    }
+
+    #[test]
+    fn a_capped_channel_is_deterministic() {
+        let config = ChannelConfig {
+            max_in_flight: 16,
+            latency: ms(200),
+            ..busy()
+        };
+        let (fates_a, got_a, chan_a) = run(&config, 5, 5_000);
+        let (fates_b, got_b, chan_b) = run(&config, 5, 5_000);
+        assert_eq!(fates_a, fates_b);
+        assert_eq!(got_a, got_b);
+        assert_eq!(chan_a.stats(), chan_b.stats());
+        assert!(chan_a.stats().dropped_overflow > 0);
+        assert!(fates_a.contains(&SendFate::DroppedOverflow));
+    }
+
+    #[test]
+    fn a_duplicate_needs_two_free_slots() {
+        let config = ChannelConfig {
+            latency: ms(1_000),
+            duplicate_probability: 1.0,
+            max_in_flight: 3,
+            ..ChannelConfig::lossless()
+        };
+        let mut channel = Channel::new(&config, 1);
+        assert!(matches!(
+            channel.send(Duration::ZERO, 0, false),
+            SendFate::Duplicated { .. }
+        ));
+        // one slot left: the copy is not made, the message still goes
+        assert!(matches!(
+            channel.send(Duration::ZERO, 1, false),
+            SendFate::Scheduled { .. }
+        ));
+        assert_eq!(
+            channel.send(Duration::ZERO, 2, false),
+            SendFate::DroppedOverflow
+        );
+        assert_eq!(channel.in_flight(), 3);
+        let s = channel.stats();
+        assert_eq!((s.duplicated, s.dropped_overflow, s.dropped), (1, 1, 1));
+        let mut got = Vec::new();
+        channel.drain_due(Duration::MAX, &mut got);
+        assert_eq!(got, vec![0, 0, 1]);
+        // freed slots take messages again
+        assert!(!channel.send(ms(2_000), 3, false).is_lost());
+    }
+
     mod props {
         use super::*;
         use proptest::prelude::*;
@@ -1521,8 +1678,9 @@ mod tests {
                 probability(),
                 probability(),
                 0.0..=MAX_DELAY_MS,
+                prop_oneof![Just(1usize), 1usize..50, Just(DEFAULT_MAX_IN_FLIGHT)],
             )
-                .prop_map(|(loss, burst, lat, jit, dup, reo, delay)| {
+                .prop_map(|(loss, burst, lat, jit, dup, reo, delay, cap)| {
                     RawChannelConfig {
                         loss_probability: loss,
                         burst,
@@ -1531,6 +1689,7 @@ mod tests {
                         duplicate_probability: dup,
                         reorder_probability: reo,
                         reorder_delay_ms: delay,
+                        max_in_flight: cap,
                     }
                 })
         }
@@ -1555,6 +1714,7 @@ mod tests {
                 for (i, (gap_us, blocked)) in steps.iter().enumerate() {
                     now += Duration::from_micros(*gap_us);
                     copies += channel.send(now, i, *blocked).copies() as u64;
+                    prop_assert!(channel.in_flight() <= config.max_in_flight);
                     while let Some(due) = channel.next_delivery_time().filter(|t| *t <= now) {
                         prop_assert!(due >= last_due);
                         last_due = due;
@@ -1571,6 +1731,7 @@ mod tests {
                 prop_assert_eq!(
                     stats.dropped,
                     stats.dropped_random + stats.dropped_burst + stats.shadowed
+                        + stats.dropped_overflow
                 );
                 prop_assert!(stats.shadowed <= steps.iter().filter(|(_, b)| *b).count() as u64);
             }

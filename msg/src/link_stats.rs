@@ -14,7 +14,7 @@ pub struct DirectionCounters {
     pub sent: u32,
     /// Deliveries (duplicates included).
     pub delivered: u32,
-    /// Messages lost (random, burst and shadow).
+    /// Messages lost (random, burst, shadow and in-flight queue overflow).
     pub dropped: u32,
     /// The part of `dropped` lost to shadow zones.
     pub shadowed: u32,

@@ -185,6 +185,7 @@ impl Radio {
                 down_sent = down.sent,
                 down_delivery = down.delivery_ratio(),
                 shadowed = up.shadowed + down.shadowed,
+                overflow = up.dropped_overflow + down.dropped_overflow,
                 "radio link"
             );
             let stats = LinkStatistics {
@@ -254,22 +255,46 @@ mod tests {
     #[test]
     fn empirical_loss_through_the_radio_matches_p() {
         let mut radio = Radio::new(&config(0.3, false), 1, [0.0, 0.0]);
-        for i in 0..20_000u64 {
-            radio.send(
-                0,
-                Direction::Down,
-                Duration::from_millis(i),
-                vec![0],
-                [0.0, 0.0],
-                &NoOcclusion,
-            );
-        }
         let mut out = Vec::new();
+        for i in 0..20_000u64 {
+            let now = Duration::from_millis(i);
+            radio.send(0, Direction::Down, now, vec![0], [0.0, 0.0], &NoOcclusion);
+            // relayed as it comes due, as the sitl loop does (and within max_in_flight)
+            radio.drain_due(now, &mut out);
+        }
         radio.drain_due(Duration::from_secs(100), &mut out);
         let delivered = out.len() as f64 / 20_000.0;
         assert!((delivered - 0.7).abs() < 0.015, "{delivered}");
         let (_, down) = radio.stats(0).unwrap();
         assert_eq!(down.sent, 20_000);
+    }
+
+    #[test]
+    fn a_flood_under_a_long_latency_is_capped_by_max_in_flight() {
+        let raw: RawRadioConfig =
+            toml::from_str("[link.uplink]\nlatency_ms = 5000\nmax_in_flight = 50\n").unwrap();
+        let mut radio = Radio::new(&raw.validate().unwrap(), 1, [0.0, 0.0]);
+        for i in 0..1_000u64 {
+            radio.send(
+                0,
+                Direction::Up,
+                Duration::from_millis(i),
+                vec![0; 200],
+                [0.0, 0.0],
+                &NoOcclusion,
+            );
+        }
+        let (up, _) = radio.stats(0).unwrap();
+        assert_eq!((up.dropped_overflow, up.dropped_random), (950, 0));
+        let mut out = Vec::new();
+        radio.drain_due(Duration::from_secs(10), &mut out);
+        assert_eq!(out.len(), 50);
+        let bad = "[link.downlink]\nmax_in_flight = 0\n";
+        let err = toml::from_str::<RawRadioConfig>(bad)
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert_eq!(err.key, "link.downlink.max_in_flight", "{err}");
     }
 
     #[test]

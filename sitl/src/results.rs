@@ -20,7 +20,7 @@
 //! | `collisions_uav`, `collisions_obstacle` | UAV-UAV collisions (pairs), UAV-obstacle collisions |
 //! | `detections`, `false_alarms`, `mean_reward_per_uav` | detector reports, false ones, reward |
 //! | `explored_per_step` | team explored cells after each step |
-//! | `radio` | `null` without the radio; else `delivered_ratio` (datagrams delivered / sent, both directions, all vehicles; `null` if none was sent) and `links` (per vehicle and direction: sent, delivered, dropped, shadowed) |
+//! | `radio` | `null` without the radio; else `delivered_ratio` (datagrams delivered / sent, both directions, all vehicles; `null` if none was sent) and `links` (per vehicle and direction: sent, delivered, dropped, shadowed, overflow) |
 //! | `victims` | every victim: `north_m`, `east_m`, `found` |
 //! | `trajectories` | per vehicle, `[north_m, east_m, altitude_m]` at the episode start and after every step |
 //! | `motion` | per vehicle, `{heading_rad, velocity_ne_m_s}` at the same instants (at the start: the world's start state, heading 0 at rest); what the world was given besides the position, so the step can be replayed (`World::set_vehicle_pose`); empty in files written before it |
@@ -44,10 +44,14 @@ pub struct DirectionCount {
     pub sent: u64,
     /// Datagrams handed out at least once.
     pub delivered: u64,
-    /// Datagrams lost (random, burst, shadow zone).
+    /// Datagrams lost (random, burst, shadow zone, queue overflow).
     pub dropped: u64,
     /// Of those, lost in a shadow zone.
     pub shadowed: u64,
+    /// Of those, lost because the radio's in-flight queue was full (`max_in_flight`; absent in
+    /// files written before the cap: 0).
+    #[serde(default)]
+    pub overflow: u64,
 }
 
 impl DirectionCount {
@@ -57,6 +61,7 @@ impl DirectionCount {
             delivered: s.delivered_unique,
             dropped: s.dropped,
             shadowed: s.shadowed,
+            overflow: s.dropped_overflow,
         }
     }
 
@@ -66,6 +71,7 @@ impl DirectionCount {
             delivered: self.delivered.saturating_sub(earlier.delivered),
             dropped: self.dropped.saturating_sub(earlier.dropped),
             shadowed: self.shadowed.saturating_sub(earlier.shadowed),
+            overflow: self.overflow.saturating_sub(earlier.overflow),
         }
     }
 }
@@ -353,6 +359,7 @@ mod tests {
             delivered,
             dropped: sent - delivered,
             shadowed: 0,
+            overflow: 0,
         }
     }
 
