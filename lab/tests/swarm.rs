@@ -8,6 +8,8 @@
 //! - `an_unreachable_cp_still_flies_the_episode`: p = 1.0, nothing reaches the CP, the episode
 //!   is flown to the horizon and every child exits cleanly.
 //! - `sigint_stops_lab_and_every_child`: SIGINT to lab mid-episode.
+//! - `a_sigkilled_lab_takes_every_child_with_it`: SIGKILL to lab mid-episode (no code of lab
+//!   runs): the kernel's parent-death signal stops every child within seconds (Linux).
 //! - `a_child_dying_mid_episode_is_reported_and_the_others_stopped`: onboard 1 SIGKILLed
 //!   mid-episode.
 //! - `a_failing_child_is_reported_and_every_child_stopped`: a checkpoint for 2 UAVs flown by 3
@@ -266,6 +268,63 @@ fn sigint_stops_lab_and_every_child() {
     for (name, pid) in children {
         assert!(!alive(pid), "{name} (pid {pid}) is still running");
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Whether `pid` runs: it exists and is not a zombie (an orphan is reaped by whoever adopted it,
+/// and a container's init may never do that).
+fn running(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // `pid (comm) S ...`: the state follows the last ')'
+    let state = stat
+        .rsplit(')')
+        .next()
+        .and_then(|r| r.split_whitespace().next());
+    !matches!(state, Some("Z" | "X"))
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_sigkilled_lab_takes_every_child_with_it() {
+    siblings_built();
+    let dir = temp("sigkill");
+    let (mut child, stderr) = long_episode(&dir);
+    let children = started_children(&stderr.lock().unwrap());
+    assert_eq!(children.len(), 4, "{}", stderr.lock().unwrap());
+    for (name, pid) in &children {
+        assert!(running(*pid), "{name} (pid {pid}) runs before the kill");
+    }
+    signal(child.id(), nix::sys::signal::Signal::SIGKILL);
+    let status = wait_exit(&mut child, Duration::from_secs(10));
+    assert_eq!(
+        std::os::unix::process::ExitStatusExt::signal(&status),
+        Some(9)
+    );
+    let killed = Instant::now();
+    let deadline = killed + Duration::from_secs(10);
+    loop {
+        let left: Vec<&(String, u32)> = children.iter().filter(|(_, p)| running(*p)).collect();
+        if left.is_empty() {
+            break;
+        }
+        if Instant::now() > deadline {
+            // leave nothing behind for the next test, then fail
+            for (_, pid) in &left {
+                let _ = nix::sys::signal::kill(
+                    nix::unistd::Pid::from_raw(*pid as i32),
+                    nix::sys::signal::Signal::SIGKILL,
+                );
+            }
+            panic!("still running 10 s after lab's SIGKILL: {left:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    eprintln!(
+        "every child gone {:?} after lab's SIGKILL",
+        killed.elapsed()
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -7,7 +7,14 @@
 //!
 //! [`watch_interrupts`] turns SIGINT/SIGTERM of lab itself into a flag the caller polls.
 //!
-//! What is left: a lab killed with SIGKILL cannot stop its children (nothing runs in it then).
+//! A lab killed with SIGKILL runs no code, so it cannot stop its children; on Linux the kernel
+//! does it instead. Every child is started with `PR_SET_PDEATHSIG` = SIGTERM (set in `pre_exec`,
+//! between fork and exec, and kept across exec), so it gets SIGTERM, and shuts down cleanly, as
+//! soon as its parent goes. The kernel sends that signal when the *thread* that forked the child
+//! exits, not the process, so children are forked by one spawner thread the supervisor owns and
+//! ends only after every child is reaped (a caller's short-lived thread would take its children
+//! with it). If lab dies between the fork and the `prctl`, the child sees a different parent
+//! and does not start. Elsewhere there is no such guarantee.
 
 use std::collections::VecDeque;
 use std::ffi::OsString;
@@ -74,7 +81,90 @@ struct Supervised {
 #[derive(Debug, Default)]
 pub struct Supervisor {
     children: Vec<Supervised>,
+    /// Declared last: dropped after [`Supervisor`]'s `Drop` has reaped every child.
+    spawner: Option<Spawner>,
 }
+
+/// One request to the spawner thread: the command and where to send the child.
+type SpawnRequest = (Command, std::sync::mpsc::Sender<std::io::Result<Child>>);
+
+/// The thread that forks every child of a [`Supervisor`] (see the module docs for why): it
+/// lives until the supervisor drops its sender.
+#[derive(Debug)]
+struct Spawner {
+    requests: Option<std::sync::mpsc::Sender<SpawnRequest>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Spawner {
+    fn start() -> Result<Self> {
+        let (tx, rx) = std::sync::mpsc::channel::<SpawnRequest>();
+        let thread = std::thread::Builder::new()
+            .name("lab-spawner".into())
+            .spawn(move || {
+                for (mut cmd, reply) in rx {
+                    let _ = reply.send(cmd.spawn());
+                }
+            })
+            .context("starting the spawner thread")?;
+        Ok(Self {
+            requests: Some(tx),
+            thread: Some(thread),
+        })
+    }
+
+    fn spawn(&self, cmd: Command) -> std::io::Result<Child> {
+        let gone = || std::io::Error::other("the spawner thread is gone");
+        let (tx, rx) = std::sync::mpsc::channel();
+        self.requests
+            .as_ref()
+            .ok_or_else(gone)?
+            .send((cmd, tx))
+            .map_err(|_| gone())?;
+        rx.recv().map_err(|_| gone())?
+    }
+}
+
+impl Drop for Spawner {
+    fn drop(&mut self) {
+        self.requests = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Makes `cmd`'s child get SIGTERM when the thread that forks it exits (Linux); see the module
+/// docs.
+#[cfg(target_os = "linux")]
+#[allow(unsafe_code)] // `pre_exec` is unsafe: the one way to run code between fork and exec
+fn die_with_parent(cmd: &mut Command) {
+    let parent = std::process::id();
+    // SAFETY: the closure runs in the forked child before exec and calls only the
+    // async-signal-safe `prctl` and `getppid`, allocating nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGTERM as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            // lab died before the prctl took effect: nobody would stop this child
+            if u32::try_from(libc::getppid()).ok() != Some(parent) {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn die_with_parent(_cmd: &mut Command) {}
 
 /// `exit N` or `signal N`.
 pub fn describe(status: ExitStatus) -> String {
@@ -112,7 +202,8 @@ impl Supervisor {
         Self::default()
     }
 
-    /// Starts `spec` in a new process group; returns its index.
+    /// Starts `spec` in a new process group, set to get SIGTERM when lab dies (Linux); returns
+    /// its index.
     pub fn spawn(&mut self, spec: ChildSpec) -> Result<usize> {
         let log = std::fs::File::create(&spec.log)
             .with_context(|| format!("creating {}", spec.log.display()))?;
@@ -123,8 +214,13 @@ impl Supervisor {
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .process_group(0);
-        let mut child = cmd
-            .spawn()
+        die_with_parent(&mut cmd);
+        if self.spawner.is_none() {
+            self.spawner = Some(Spawner::start()?);
+        }
+        let spawner = self.spawner.as_ref().context("no spawner thread")?;
+        let mut child = spawner
+            .spawn(cmd)
             .with_context(|| format!("starting {} ({})", spec.name, spec.program.display()))?;
         let pid = child.id();
         tracing::debug!(name = %spec.name, pid, "child started");
@@ -416,6 +512,37 @@ mod tests {
         assert!(exits[0].clean && !exits[0].killed, "{exits:?}");
         let log = std::fs::read_to_string(dir.join("sleeper.log")).unwrap();
         assert_eq!(log.trim(), "ready");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn children_outlive_the_thread_that_asked_for_them() {
+        // PR_SET_PDEATHSIG fires when the forking thread exits: the spawner thread forks, so a
+        // caller's short-lived thread does not take the child with it
+        let dir = std::env::temp_dir().join(format!("lab-supervisor-t-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("sleeper.log");
+        let mut s = std::thread::spawn(move || {
+            let mut s = Supervisor::new();
+            s.spawn(ChildSpec {
+                name: "sleeper".into(),
+                program: "sh".into(),
+                args: vec!["-c".into(), "echo ready >&2; exec sleep 30".into()],
+                env: Vec::new(),
+                log,
+            })
+            .unwrap();
+            s
+        })
+        .join()
+        .unwrap();
+        let never = AtomicBool::new(false);
+        s.wait_for_line(0, "ready", Duration::from_secs(10), &never)
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(s.poll_exit().unwrap(), None, "the child still runs");
+        let exits = s.stop_all(&[vec![0]], Duration::from_secs(5));
+        assert!(exits[0].clean && exits[0].exit == "signal 15", "{exits:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
