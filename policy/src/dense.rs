@@ -100,6 +100,27 @@ impl Dense {
         );
     }
 
+    /// `y += x W[:, cols]^T` for `batch` rows of `x [batch x cols.len()]`: the layer's product
+    /// with some of its inputs (no bias).
+    pub fn forward_cols(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        batch: usize,
+        cols: Range<usize>,
+        y: &mut [f32],
+    ) {
+        kernel::linear_accumulate_cols(
+            x,
+            self.weight(params),
+            batch,
+            self.n_in,
+            self.n_out,
+            cols,
+            y,
+        );
+    }
+
     /// Adds `dL/dW` and `dL/db` for this layer into `grads` (a whole-network gradient buffer).
     pub fn backward_params(&self, x: &[f32], dy: &[f32], batch: usize, grads: &mut [f32]) {
         let (w, b) =

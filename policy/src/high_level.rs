@@ -201,7 +201,29 @@ impl SetPolicy {
                 row[e_dim..].copy_from_slice(&first[e_dim..]);
             }
         }
-        self.rho.run(&self.params, &mut tape.rho)
+        // rho's first layer on [e_i | p] is e_i W_e^T + (p W_p^T + b): the pooled half is the
+        // same for every row of a batch, so it is computed once per batch, not once per UAV
+        // (a quarter of the forward's multiply-adds at the default sizes). The tape still
+        // records [e_i | p], which backward reads.
+        let params = &self.params;
+        let per_batch = agents * e_dim;
+        self.rho
+            .run_with_first(params, &mut tape.rho, |layer, z, _rows, y| {
+                let n_out = layer.n_out;
+                for ((eb, zb), yb) in e
+                    .chunks_exact(per_batch)
+                    .zip(z.chunks_exact(2 * per_batch))
+                    .zip(y.chunks_exact_mut(agents * n_out))
+                {
+                    let (first, rest) = yb.split_at_mut(n_out);
+                    first.copy_from_slice(layer.bias(params));
+                    layer.forward_cols(params, &zb[e_dim..2 * e_dim], 1, e_dim..2 * e_dim, first);
+                    for row in rest.chunks_exact_mut(n_out) {
+                        row.copy_from_slice(first);
+                    }
+                    layer.forward_cols(params, eb, agents, 0..e_dim, yb);
+                }
+            })
     }
 
     /// Adds `dL/dtheta_h` for `d_coord [batch x n x k]` into `grads`.
@@ -468,6 +490,28 @@ mod tests {
             for f in 0..K {
                 assert!((out[f] - out2[(agents - 1) * K + f]).abs() < 1e-6);
             }
+        }
+    }
+
+    /// The pooled first head layer (pool columns once per batch) gives the numbers of the plain
+    /// product over every `[e_i | p]` row, at the default sizes, on both kernel routes.
+    #[test]
+    fn pooled_head_layer_matches_the_plain_product() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let p = SetPolicy::new(151, 8, &[256, 256], &[256], Init::Torch, &mut rng);
+        for (batch, agents) in [(1, 200), (1, 6), (1, 3), (2, 7)] {
+            let obs = random_vec(&mut rng, batch * agents * 151, 1.0);
+            let mut tape = SetTape::default();
+            let got = p.forward(&obs, batch, agents, &mut tape).to_vec();
+            let mut plain = tape.rho.clone();
+            let want = p.rho.run(&p.params, &mut plain);
+            let worst = got
+                .iter()
+                .zip(want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-6, "batch {batch} x {agents}: {worst}");
+            assert_eq!(tape.rho.batch(), plain.batch());
         }
     }
 

@@ -4,6 +4,9 @@
 //! - forward: `y = x W^T + b`
 //! - input gradient: `dx[:, cols] = dy W[:, cols]`
 //! - parameter gradient: `dW += dy^T x`, `db += sum over rows of dy`
+//! - partial forward: `y += x W[:, cols]^T` for `x [batch x cols.len()]`, the product with
+//!   some input columns only (the set policy feeds its pooled columns once per batch instead
+//!   of once per row, [`crate::SetPolicy`])
 //!
 //! When every dimension of a product exceeds [`GEMM_THRESHOLD`], it goes to nalgebra's `gemm`,
 //! which hands it to `matrixmultiply` (packed, register-blocked, AVX-512/AVX2 chosen at run
@@ -49,6 +52,46 @@ pub(crate) fn linear_forward(
         yv.gemm(1.0, &wv, &xv, 1.0);
     } else {
         simd::forward_rows(SimdLevel::detect(), x, w, b, batch, n_in, n_out, y);
+    }
+}
+
+/// `y += x W[:, cols]^T`, accumulating into `y [batch x n_out]`; `x [batch x cols.len()]`,
+/// `w [n_out x n_in]`.
+#[allow(clippy::too_many_arguments)] // BLAS-style: three operands, three sizes, a range, output.
+pub(crate) fn linear_accumulate_cols(
+    x: &[f32],
+    w: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    cols: Range<usize>,
+    y: &mut [f32],
+) {
+    let nc = cols.len();
+    assert!(
+        cols.end <= n_in && w.len() == n_in * n_out,
+        "partial forward columns out of range"
+    );
+    assert!(
+        x.len() == batch * nc && y.len() == batch * n_out,
+        "partial forward buffer lengths"
+    );
+    if nc == 0 {
+        return;
+    }
+    if use_gemm([batch, nc, n_out]) {
+        // Y^T [out x batch] += A [out x nc] * X^T [nc x batch], A(o, i) = W[o, cols.start + i];
+        // the view ends at the last used weight, so it never reads past `w`.
+        let a = DMatrixView::from_slice_with_strides(&w[cols.start..], n_out, nc, n_in, 1);
+        let xv = DMatrixView::from_slice(x, nc, batch);
+        let mut yv = DMatrixViewMut::from_slice(y, n_out, batch);
+        yv.gemm(1.0, &a, &xv, 1.0);
+    } else {
+        for (xr, yr) in x.chunks_exact(nc).zip(y.chunks_exact_mut(n_out)) {
+            for (yv, wr) in yr.iter_mut().zip(w.chunks_exact(n_in)) {
+                *yv += simd::dot(xr, &wr[cols.clone()]);
+            }
+        }
     }
 }
 
@@ -134,7 +177,7 @@ mod tests {
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
-    /// Both routes (gemm and loops) agree with an f64 reference for all three products.
+    /// Both routes (gemm and loops) agree with an f64 reference for all four products.
     #[test]
     fn products_match_reference_on_both_routes() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
@@ -163,6 +206,20 @@ mod tests {
                         .map(|o| f64::from(dy[r * n_out + o] * w[o * n_in + i]))
                         .sum();
                     assert!((f64::from(dx[r * cols.len() + j]) - e).abs() < 1e-4);
+                }
+            }
+            let xc = random_vec(&mut rng, batch * cols.len(), 1.0);
+            let mut acc = y.clone();
+            linear_accumulate_cols(&xc, &w, batch, n_in, n_out, cols.clone(), &mut acc);
+            for r in 0..batch {
+                for o in 0..n_out {
+                    let e: f64 = f64::from(y[r * n_out + o])
+                        + cols
+                            .clone()
+                            .enumerate()
+                            .map(|(j, i)| f64::from(xc[r * cols.len() + j] * w[o * n_in + i]))
+                            .sum::<f64>();
+                    assert!((f64::from(acc[r * n_out + o]) - e).abs() < 1e-4);
                 }
             }
             let mut dw = vec![1.0; n_in * n_out];

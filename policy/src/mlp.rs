@@ -135,12 +135,30 @@ impl Stack {
 
     /// Runs the layers on the tape's input; returns the output `[batch x n_out]`.
     pub(crate) fn run<'t>(&self, params: &[f32], tape: &'t mut MlpTape) -> &'t [f32] {
+        self.run_with_first(params, tape, |layer, x, batch, y| {
+            layer.forward(params, x, batch, y);
+        })
+    }
+
+    /// [`Self::run`] with the first layer's pre-activation `x W_0^T + b_0` written by
+    /// `first(layer_0, x, batch, y)` instead, for an owner that knows a cheaper way to the same
+    /// product (the set policy's pooled columns). The tape records the same activations.
+    pub(crate) fn run_with_first<'t>(
+        &self,
+        params: &[f32],
+        tape: &'t mut MlpTape,
+        first: impl FnOnce(&Dense, &[f32], usize, &mut [f32]),
+    ) -> &'t [f32] {
         let batch = tape.batch;
+        let mut first = Some(first);
         for (l, layer) in self.layers.iter().enumerate() {
             let (before, after) = tape.acts.split_at_mut(l + 1);
             let y = &mut after[0];
             y.resize(batch * layer.n_out, 0.0);
-            layer.forward(params, &before[l], batch, y);
+            match first.take() {
+                Some(f) => f(layer, &before[l], batch, y),
+                None => layer.forward(params, &before[l], batch, y),
+            }
             self.activation(l).apply(y);
         }
         &tape.acts[self.layers.len()]

@@ -197,6 +197,22 @@ fn reduce<const L: usize>(mut acc: [f32; L]) -> f32 {
     acc[0]
 }
 
+/// `sum_i a[i] b[i]` over the common length: 16 lanes (vectorised at the baseline level), the
+/// lanes summed pairwise, then the tail.
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+    const L: usize = 16;
+    let n = a.len().min(b.len());
+    let full = n / L * L;
+    let mut acc = [0f32; L];
+    for (ac, bc) in a[..full].chunks_exact(L).zip(b[..full].chunks_exact(L)) {
+        for l in 0..L {
+            acc[l] += ac[l] * bc[l];
+        }
+    }
+    let tail: f32 = a[full..n].iter().zip(&b[full..n]).map(|(x, y)| x * y).sum();
+    reduce(acc) + tail
+}
+
 /// Four output rows at a time share each load of `x`; 16 lanes per row (fused multiply-add
 /// when `FMA`).
 /// (Written with zipped chunk iterators: the indexed form of the same loop was not vectorised.)
