@@ -105,13 +105,27 @@ impl Coordinator for HmaacCoordinator {
         } else {
             observations.iter().map(|(v, _)| Some(*v)).collect()
         };
+        // which observation fills each row: the set policy's rows are the observations in
+        // order; the flat policy's row `i` is vehicle `i` (found through its index, no search)
+        let mut source: Vec<Option<usize>> = vec![None; slots.len()];
+        if flat {
+            for (at, (v, _)) in observations.iter().enumerate() {
+                if let Some(row) = source.get_mut(v.index()) {
+                    row.get_or_insert(at);
+                }
+            }
+        } else {
+            source
+                .iter_mut()
+                .enumerate()
+                .for_each(|(at, s)| *s = Some(at));
+        }
         let mut rows = std::mem::take(&mut self.rows);
         rows.resize_with(slots.len(), Vec::new);
-        for (row, slot) in rows.iter_mut().zip(&slots) {
-            let found = slot.and_then(|v| observations.iter().find(|(w, _)| *w == v));
-            match found {
-                Some((_, obs)) => {
-                    self.vector(obs, row);
+        for (row, at) in rows.iter_mut().zip(&source) {
+            match at {
+                Some(at) => {
+                    self.vector(observations[*at].1, row);
                 }
                 None => {
                     row.clear();
@@ -131,18 +145,20 @@ impl Coordinator for HmaacCoordinator {
         if self.order.len() == ORDER_WINDOW {
             self.order.pop_front();
         }
-        self.order.push_back((key, slots.clone()));
-        // one action per requested UAV, in the runtime's order
-        observations
-            .iter()
-            .map(|(v, _)| {
-                slots
-                    .iter()
-                    .position(|s| *s == Some(*v))
-                    .and_then(|i| actions.get(i).cloned())
-                    .unwrap_or_else(|| vec![0.0; self.learner.coord_dim()])
-            })
-            .collect()
+        self.order.push_back((key, slots));
+        // one action per requested UAV, in the runtime's order (moved out of the rows, not copied)
+        let mut by_row: Vec<Option<Vec<f32>>> = actions.into_iter().map(Some).collect();
+        let mut out = vec![Vec::new(); observations.len()];
+        for (row, at) in source.iter().enumerate() {
+            if let (Some(at), Some(action)) = (at, by_row.get_mut(row).and_then(Option::take)) {
+                out[*at] = action;
+            }
+        }
+        let k = self.learner.coord_dim();
+        for action in out.iter_mut().filter(|a| a.is_empty()) {
+            action.resize(k, 0.0);
+        }
+        out
     }
 
     fn apply_gradient(

@@ -392,12 +392,13 @@ async fn run_step(
     summary: &mut CpSummary,
 ) -> Result<(), CpError> {
     tracing::debug!(episode, step, uavs = fleet.known().count(), "decision step");
-    let known: Vec<(VehicleId, Observation, SocketAddr)> = fleet
-        .known()
-        .map(|(v, e)| (v, e.observation.clone(), e.address))
-        .collect();
-    let views: Vec<(VehicleId, &Observation)> = known.iter().map(|(v, o, _)| (*v, o)).collect();
+    // the policy reads the fleet's observations in place (no copies); the borrow ends before
+    // the per-UAV counters are updated below
+    let views: Vec<(VehicleId, &Observation)> =
+        fleet.known().map(|(v, e)| (v, &e.observation)).collect();
     let actions = coordinator.coordinate(episode, step, &views);
+    drop(views);
+    let known: Vec<(VehicleId, SocketAddr)> = fleet.known().map(|(v, e)| (v, e.address)).collect();
     let coordinated = trigger.elapsed();
     summary.steps += 1;
     if relay_actions && step > 0 {
@@ -405,7 +406,7 @@ async fn run_step(
         for block in &blocks {
             match encoder.encode_hmaac(block) {
                 Ok(bytes) => {
-                    for (_, _, address) in &known {
+                    for (_, address) in &known {
                         socket.send_to(&bytes, address).await?;
                     }
                     summary.peer_blocks_sent += known.len() as u64;
@@ -414,7 +415,7 @@ async fn run_step(
             }
         }
     }
-    for ((vehicle, _, address), action) in known.iter().zip(actions) {
+    for ((vehicle, address), action) in known.iter().zip(actions) {
         let message = HmaacMessage::Coordination(CoordinationAction {
             target: Target::onboard(*vehicle),
             step,
