@@ -24,6 +24,12 @@
 //! PyTorch: `phi = nn.Sequential(Linear(obs, 256), ReLU(), Linear(256, 256), ReLU())`,
 //! `rho = nn.Sequential(Linear(512, 256), ReLU(), Linear(256, k), Tanh())`; tensors `phi.*`, `rho.*`.
 //!
+//! The forward pass splits rho's first weight `W = [W_e | W_p]` and computes
+//! `[e_i | p] W^T + b = e_i W_e^T + (p W_p^T + b)`, the pooled term once per batch instead of once
+//! per UAV: at the default sizes that is a quarter fewer multiply-adds (the CP's step at 200
+//! UAVs), with the same numbers as the plain product to within float rounding (a test holds it to
+//! 1e-6). The tape still records `[e_i | p]`, so backward is the plain one.
+//!
 //! Both backpropagate an upstream `dL/da_c [B x N x k]` to their parameters: HMAAC's eq. 5 on
 //! the CP side, with `dL/da_c,i = -dQ_i/da_c` uploaded by UAV `i` (rows of UAVs that sent no
 //! gradient are zero; gradients of several UAVs for the same step add in one pass).
