@@ -191,5 +191,29 @@ mod tests {
             med / 1e3,
             6.0 * med / 1e3
         );
+
+        // The CP's set high-level policy over 200 UAVs (the `lab bench --only cp` step), back to
+        // back and after 100 ms idle (the CP's rhythm at 10 Hz: cold caches).
+        let mut set_cfg = cfg.clone();
+        set_cfg.high_level = crate::high_level::HighLevelVariant::Set;
+        let uavs = 200;
+        let policy = set_cfg.build_high_level(obs_dim, uavs, &mut rng);
+        let obs = random_vec(&mut rng, uavs * obs_dim, 1.0);
+        let mut tape = crate::high_level::HighLevelTape::default();
+        let mut forward = || policy.forward(&obs, 1, uavs, &mut tape)[0];
+        let hot = median_us(200, &mut forward);
+        let mut idle: Vec<f64> = (0..30)
+            .map(|_| {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+                let t = Instant::now();
+                black_box(forward());
+                t.elapsed().as_secs_f64() * 1e6
+            })
+            .collect();
+        idle.sort_by(f64::total_cmp);
+        println!(
+            "set high-level forward, {uavs} UAVs: median {hot:.0} us back to back, {:.0} us after 100 ms idle",
+            idle[idle.len() / 2]
+        );
     }
 }
