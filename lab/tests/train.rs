@@ -222,12 +222,19 @@ fn eval_refuses_corrupt_and_mismatched_checkpoints_with_a_clear_error() {
 #[test]
 fn a_short_hmaac_run_explores_clearly_more_than_its_untrained_policy() {
     // Untrained: one 5-step episode never fills a minibatch, so the networks stay as built
-    // (the actor's outputs are near 0: the UAVs barely move).
+    // (the actor's outputs are near 0: the UAVs barely move). The run uses the paper's critic
+    // rate without clipping, which learns to move within a few episodes; the defaults (critic
+    // 1e-3, clip 1) are slower to start and steadier later (README), too slow for a debug test.
     let untrained = temp_dir("untrained");
     let trained = temp_dir("trained");
+    let config = untrained.with_extension("toml");
+    std::fs::write(&config, "[net]\ncritic_lr = 5e-3\nmax_grad_norm = 1e6\n").expect("config");
+    let config = config.to_str().expect("utf-8 path");
     for (dir, episodes, horizon) in [(&untrained, "1", "5"), (&trained, "4", "60")] {
         let run = lab(&[
             "train",
+            "--config",
+            config,
             "--algo",
             "hmaac",
             "--agents",
@@ -250,6 +257,8 @@ fn a_short_hmaac_run_explores_clearly_more_than_its_untrained_policy() {
         );
     }
     let args = [
+        "--config",
+        config,
         "--episodes",
         "4",
         "--horizon",
@@ -271,4 +280,5 @@ fn a_short_hmaac_run_explores_clearly_more_than_its_untrained_policy() {
     );
     let _ = std::fs::remove_dir_all(&untrained);
     let _ = std::fs::remove_dir_all(&trained);
+    let _ = std::fs::remove_file(config);
 }

@@ -13,12 +13,13 @@
 //! set_head_hidden = [256]               # set mu_h head rho hidden widths; 0..=8 layers of 1..=4096
 //! coord_dim = 8                         # k, coordination values per UAV; 1..=64
 //! actor_lr = 1e-3                       # paper; 1e-7..=1
-//! critic_lr = 5e-3                      # paper; 1e-7..=1
+//! critic_lr = 1e-3                      # the paper's 5e-3 diverged here (see below); 1e-7..=1
 //! high_level_lr = 1e-3                  # 1e-7..=1
 //! adam_beta1 = 0.9                      # 0..=0.999999
 //! adam_beta2 = 0.999                    # 0..=0.999999
 //! adam_eps = 1e-8                       # 1e-12..=1
-//! # max_grad_norm = 10.0                # optional global gradient-norm clip; 1e-6..=1e6; absent = off
+//! max_grad_norm = 1.0                   # global gradient-norm clip of every Adam step; 1e-6..=1e6
+//!                                       # (1e6 is practically off; the paper has none)
 //! gamma = 0.95                          # discount; 0..=1
 //! tau = 0.01                            # soft target update rate; 1e-6..=1
 //! ou_theta = 0.15                       # OU mean reversion, 1/s; 0..=10, ou_theta * ou_dt <= 1
@@ -38,6 +39,13 @@
 //! reward_scale = 0.01                   # rewards are multiplied by this before they enter a replay
 //!                                       # buffer or a return (so values are in units of one paper
 //!                                       # collision, -100); 1e-6..=1e6
+//! explore_epsilon = 0.0                 # DDPG learners: probability that an exploring step takes a
+//!                                       # uniform random action instead of actor + OU; 0..=1
+//! target_noise = 0.0                    # DDPG learners: std of the Gaussian added to the target
+//!                                       # actor's action in the TD target (TD3's smoothing); 0..=1
+//! target_noise_clip = 0.5               # that noise is clipped to +-this; 0..=1
+//! policy_delay = 1                      # DDPG learners: actor and target updates every this many
+//!                                       # critic updates (TD3's delay); 1..=16
 //! reinforce_log_std_init = -0.5         # REINFORCE: initial log std of the Gaussian policy; -5..=1
 //! reinforce_value_lr = 1e-3             # REINFORCE: value baseline learning rate; 1e-7..=1
 //! reinforce_epochs = 1                  # REINFORCE: gradient steps per finished episode; 1..=64
@@ -136,7 +144,10 @@ pub struct RawNetConfig {
     pub coord_dim: usize,
     /// Actor learning rate, `1e-7..=1`. Default `1e-3` (paper).
     pub actor_lr: f64,
-    /// Critic learning rate, `1e-7..=1`. Default `5e-3` (paper).
+    /// Critic learning rate, `1e-7..=1`. Default `1e-3`. The paper's `5e-3` diverged in our
+    /// runs: with it (and no clipping) the HMAAC critic loss grew 15x over 80 episodes of 3 UAVs
+    /// and the collisions with it; `1e-3` with `max_grad_norm = 1` kept it flat (README,
+    /// "Training and evaluation").
     pub critic_lr: f64,
     /// High-level policy learning rate, `1e-7..=1`. Default `1e-3` (the actor's).
     pub high_level_lr: f64,
@@ -146,7 +157,8 @@ pub struct RawNetConfig {
     pub adam_beta2: f64,
     /// Adam epsilon, `1e-12..=1`. Default `1e-8`.
     pub adam_eps: f64,
-    /// Global gradient-norm clip, `1e-6..=1e6`; absent means no clipping (the default).
+    /// Global gradient-norm clip of every Adam step, `1e-6..=1e6`. Default `1.0` (the paper has
+    /// none; `1e6` is practically off).
     pub max_grad_norm: Option<f64>,
     /// Discount, `0..=1`. Default `0.95`.
     pub gamma: f64,
@@ -182,6 +194,17 @@ pub struct RawNetConfig {
     /// critics learn values in units of one collision of the paper's reward (-100), which keeps
     /// their targets near 1 instead of in the thousands.
     pub reward_scale: f64,
+    /// HMAAC and MAAC: probability, `0..=1`, that an exploring action is drawn uniformly from
+    /// `[-1, 1]^3` instead of actor plus OU noise. Default `0`.
+    pub explore_epsilon: f64,
+    /// HMAAC and MAAC: standard deviation, `0..=1`, of the Gaussian noise added to the target
+    /// actor's action in the TD target (TD3's target policy smoothing). Default `0` (off).
+    pub target_noise: f64,
+    /// The target noise is clipped to `±target_noise_clip`, `0..=1`. Default `0.5`.
+    pub target_noise_clip: f64,
+    /// HMAAC and MAAC: the actor and the targets are updated every `policy_delay`-th critic
+    /// update, `1..=16` (TD3's delayed policy update). Default `1` (every update).
+    pub policy_delay: usize,
     /// REINFORCE: initial log standard deviation of every action dimension, `-5..=1` (the range
     /// the learned values are clamped to). Default `-0.5` (`sigma = 0.61`).
     pub reinforce_log_std_init: f64,
@@ -204,12 +227,12 @@ impl Default for RawNetConfig {
             set_head_hidden: vec![256],
             coord_dim: 8,
             actor_lr: 1e-3,
-            critic_lr: 5e-3,
+            critic_lr: 1e-3,
             high_level_lr: 1e-3,
             adam_beta1: 0.9,
             adam_beta2: 0.999,
             adam_eps: 1e-8,
-            max_grad_norm: None,
+            max_grad_norm: Some(1.0),
             gamma: 0.95,
             tau: 0.01,
             ou_theta: 0.15,
@@ -225,6 +248,10 @@ impl Default for RawNetConfig {
             critic_final_init: 3e-3,
             actor_preact_l2: 1e-3,
             reward_scale: 0.01,
+            explore_epsilon: 0.0,
+            target_noise: 0.0,
+            target_noise_clip: 0.5,
+            policy_delay: 1,
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
             reinforce_epochs: 1,
@@ -279,12 +306,51 @@ pub struct NetConfig {
     pub actor_preact_l2: f32,
     /// Factor applied to rewards before they are stored in a replay buffer.
     pub reward_scale: f32,
+    /// Probability of a uniform random exploring action (DDPG learners).
+    pub explore_epsilon: f32,
+    /// TD3 target policy smoothing (DDPG learners).
+    pub target_smoothing: TargetSmoothing,
+    /// Critic updates per actor and target update (DDPG learners).
+    pub policy_delay: usize,
     /// REINFORCE: initial log standard deviation of the Gaussian policy.
     pub reinforce_log_std_init: f32,
     /// REINFORCE: the value baseline's optimiser (`reinforce_value_lr`, the shared Adam keys).
     pub reinforce_value_adam: AdamConfig,
     /// REINFORCE: gradient steps per finished episode.
     pub reinforce_epochs: usize,
+}
+
+/// TD3's target policy smoothing: `a' = clamp(mu'(o') + clamp(N(0, std^2), -clip, clip), -1, 1)`
+/// in the TD target. `std = 0` is off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetSmoothing {
+    /// Standard deviation of the noise.
+    pub std: f32,
+    /// Bound of the noise.
+    pub clip: f32,
+}
+
+impl TargetSmoothing {
+    /// Whether any noise is added.
+    pub fn is_on(&self) -> bool {
+        self.std > 0.0 && self.clip > 0.0
+    }
+
+    /// Fills `out` with one clipped draw per value (two `next_u64` each, see
+    /// [`crate::random::standard_normal`]).
+    pub fn sample_into<R: Rng + ?Sized>(&self, rng: &mut R, len: usize, out: &mut Vec<f32>) {
+        out.clear();
+        out.extend((0..len).map(|_| {
+            (crate::random::standard_normal(rng) as f32 * self.std).clamp(-self.clip, self.clip)
+        }));
+    }
+
+    /// Adds `noise` to the target actions in place, keeping them in `[-1, 1]`.
+    pub fn apply(noise: &[f32], actions: &mut [f32]) {
+        for (a, z) in actions.iter_mut().zip(noise) {
+            *a = (*a + z).clamp(-1.0, 1.0);
+        }
+    }
 }
 
 impl Default for NetConfig {
@@ -492,6 +558,12 @@ impl Validate for RawNetConfig {
             )?),
             actor_preact_l2: rate("actor_preact_l2", self.actor_preact_l2, 0.0..=10.0)?,
             reward_scale: rate("reward_scale", self.reward_scale, 1e-6..=1e6)?,
+            explore_epsilon: rate("explore_epsilon", self.explore_epsilon, 0.0..=1.0)?,
+            target_smoothing: TargetSmoothing {
+                std: rate("target_noise", self.target_noise, 0.0..=1.0)?,
+                clip: rate("target_noise_clip", self.target_noise_clip, 0.0..=1.0)?,
+            },
+            policy_delay: check_range("policy_delay", self.policy_delay, 1..=16)?,
             reinforce_log_std_init: rate(
                 "reinforce_log_std_init",
                 self.reinforce_log_std_init,
@@ -529,7 +601,7 @@ mod tests {
             ),
             (64, 64, 256)
         );
-        assert_eq!((c.actor_adam.lr, c.critic_adam.lr), (1e-3, 5e-3));
+        assert_eq!((c.actor_adam.lr, c.critic_adam.lr), (1e-3, 1e-3));
         assert_eq!(
             (c.gamma, c.tau, c.batch_size, c.coord_dim),
             (0.95, 0.01, 128, 8)
@@ -537,7 +609,11 @@ mod tests {
         assert_eq!((c.ou.theta, c.ou.sigma), (0.15, 0.2));
         assert_eq!(c.high_level, HighLevelVariant::Flat);
         assert_eq!(c.actor_head, ActorHead::Tanh);
-        assert_eq!(c.actor_adam.max_grad_norm, None);
+        assert_eq!(c.actor_adam.max_grad_norm, Some(1.0));
+        assert_eq!(c.critic_adam.max_grad_norm, Some(1.0));
+        assert_eq!(c.explore_epsilon, 0.0);
+        assert!(!c.target_smoothing.is_on());
+        assert_eq!(c.policy_delay, 1);
         assert_eq!(
             (
                 c.reinforce_log_std_init,
@@ -600,6 +676,12 @@ mod tests {
             ("reinforce_value_lr = nan", "reinforce_value_lr"),
             ("reinforce_epochs = 0", "reinforce_epochs"),
             ("reinforce_epochs = 65", "reinforce_epochs"),
+            ("explore_epsilon = 1.5", "explore_epsilon"),
+            ("explore_epsilon = nan", "explore_epsilon"),
+            ("target_noise = -0.1", "target_noise"),
+            ("target_noise_clip = 2.0", "target_noise_clip"),
+            ("policy_delay = 0", "policy_delay"),
+            ("policy_delay = 17", "policy_delay"),
         ] {
             match load(text) {
                 Err(ConfigError::Invalid { invalid, .. }) => assert_eq!(invalid.key, key, "{text}"),

@@ -60,7 +60,8 @@
 //!
 //! Measured on the project machine (2-core Xeon VM with AVX-512, baseline x86-64 build,
 //! release, best of repeated runs; other work was running on the cores, so treat +-10% as
-//! noise). Workload: the default actor `159 -> 256 -> 256 -> 256 -> 3`, 172k weights (688 KB).
+//! noise). Workload: the default actor of observation layout 1, `159 -> 256 -> 256 -> 256 -> 3`, 172k
+//! weights (688 KB); layout 2 (today's default) adds 4 inputs, 1k weights.
 //! Rows marked *scratch* come from a throwaway benchmark binary written to pick the kernels
 //! (since deleted); the others from `cargo test --release -p policy -- --ignored --nocapture
 //! timings` ([`bench`](mod@bench)).

@@ -1,4 +1,6 @@
-//! [`OuNoise`]: Ornstein-Uhlenbeck exploration noise added to the actor's output.
+//! [`OuNoise`]: Ornstein-Uhlenbeck exploration noise added to the actor's output, and
+//! [`explore_action`], the exploring step of the DDPG learners (OU noise, or with probability
+//! `epsilon` a uniform random action).
 //!
 //! Euler-Maruyama steps of `dx = theta (mu - x) dt + sigma dW`, one per decision:
 //!
@@ -88,11 +90,63 @@ impl OuNoise {
     }
 }
 
+/// Turns the actor's deterministic `action` into an exploring one: the OU process steps
+/// (always, so its trajectory does not depend on `epsilon`), then with probability `epsilon` the
+/// action is replaced by a uniform draw from `[-1, 1]` per component, otherwise the OU state is
+/// added. Draws: the OU step, then (only when `epsilon > 0`) one uniform, then (only when it
+/// hits) one uniform per component. The caller clamps to `[-1, 1]`.
+pub fn explore_action<R: Rng + ?Sized>(
+    action: &mut [f32],
+    noise: &mut OuNoise,
+    epsilon: f32,
+    rng: &mut R,
+) {
+    let ou = noise.sample(rng);
+    if epsilon > 0.0 && random::unit(rng) < f64::from(epsilon) {
+        action
+            .iter_mut()
+            .for_each(|x| *x = random::uniform(rng, -1.0, 1.0));
+    } else {
+        for (x, n) in action.iter_mut().zip(ou) {
+            *x += n;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn epsilon_exploration_replaces_the_action_at_the_configured_rate() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut noise = OuNoise::new(3, OuConfig::default());
+        let (mut replaced, trials) = (0, 20_000);
+        for _ in 0..trials {
+            // an action no OU step reaches from 5: only a uniform draw lands in [-1, 1]
+            let mut a = [5.0f32; 3];
+            explore_action(&mut a, &mut noise, 0.25, &mut rng);
+            if a.iter().all(|x| (-1.0..=1.0).contains(x)) {
+                replaced += 1;
+            }
+        }
+        let rate = f64::from(replaced) / f64::from(trials);
+        assert!((rate - 0.25).abs() < 0.015, "rate {rate}");
+        // epsilon = 0: exactly the OU noise, and the same OU trajectory as plain sampling
+        let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(9), ChaCha8Rng::seed_from_u64(9));
+        let (mut n1, mut n2) = (
+            OuNoise::new(3, OuConfig::default()),
+            OuNoise::new(3, OuConfig::default()),
+        );
+        for _ in 0..50 {
+            let mut a = [0.1f32, -0.2, 0.3];
+            explore_action(&mut a, &mut n1, 0.0, &mut r1);
+            let ou = n2.sample(&mut r2);
+            assert_eq!(a, [0.1 + ou[0], -0.2 + ou[1], 0.3 + ou[2]]);
+        }
+    }
 
     #[test]
     fn noise_is_seeded_resets_and_has_the_stationary_spread() {

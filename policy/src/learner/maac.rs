@@ -45,10 +45,10 @@ use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
-use crate::config::NetConfig;
+use crate::config::{NetConfig, TargetSmoothing};
 use crate::critic::{Critic, CriticTape, CriticWrt};
 use crate::network::{Gradients, Network};
-use crate::noise::OuNoise;
+use crate::noise::{OuNoise, explore_action};
 use crate::replay::{Batch, ReplayBuffer, Transition, TransitionDims};
 use crate::target::{hard_update, soft_update};
 
@@ -144,6 +144,15 @@ pub struct MaacLearner {
     replay: ReplayBuffer,
     batch: Batch,
     gamma: f32,
+    explore_epsilon: f32,
+    smoothing: TargetSmoothing,
+    policy_delay: usize,
+    /// Critic updates so far (the policy delay counts them).
+    critic_updates: u64,
+    /// The target-smoothing draws of the current minibatch (own actions only).
+    target_noise: Vec<f32>,
+    /// The target actor's (smoothed) next own actions of the minibatch.
+    next_own: Vec<f32>,
     preact_l2: f32,
     reward_scale: f32,
     tau: f32,
@@ -202,6 +211,12 @@ impl MaacLearner {
             replay: ReplayBuffer::new(dims, config.replay_capacity),
             batch: Batch::default(),
             gamma: config.gamma,
+            explore_epsilon: config.explore_epsilon,
+            smoothing: config.target_smoothing,
+            policy_delay: config.policy_delay,
+            critic_updates: 0,
+            target_noise: Vec::new(),
+            next_own: Vec::new(),
             preact_l2: config.actor_preact_l2,
             reward_scale: config.reward_scale,
             tau: config.tau,
@@ -312,16 +327,15 @@ impl MaacLearner {
         )
     }
 
-    /// `a = clamp(mu(o) + noise, -1, 1)`; the OU process advances only when `explore`.
+    /// `a = clamp(mu(o) + noise, -1, 1)` (or, with probability `explore_epsilon`, a uniform
+    /// random action: [`explore_action`]); the OU process advances only when `explore`.
     pub fn act<R: Rng + ?Sized>(&mut self, obs: &[f32], explore: bool, rng: &mut R) -> Vec<f32> {
         let mut a = self
             .actor
             .forward(obs, &[], 1, &mut self.actor_tape)
             .to_vec();
         if explore {
-            for (x, n) in a.iter_mut().zip(self.noise.sample(rng)) {
-                *x += n;
-            }
+            explore_action(&mut a, &mut self.noise, self.explore_epsilon, rng);
         }
         a.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
         a
@@ -407,7 +421,23 @@ impl MaacLearner {
         }
         self.replay
             .sample_into(self.batch_size, rng, &mut self.batch);
+        if self.smoothing.is_on() {
+            let len = self.batch.size * self.action_dim;
+            self.smoothing.sample_into(rng, len, &mut self.target_noise);
+        } else {
+            self.target_noise.clear();
+        }
         let (critic_loss, critic_grad_norm) = self.critic_step();
+        self.critic_updates += 1;
+        if !self.critic_updates.is_multiple_of(self.policy_delay as u64) {
+            // TD3's delay: the actor and both targets wait for the next policy update.
+            return Some(UpdateStats {
+                critic_loss,
+                actor_q: 0.0,
+                critic_grad_norm,
+                actor_grad_norm: 0.0,
+            });
+        }
         let actor_q = self.actor_gradient();
         let actor_grad_norm = self
             .actor_adam
@@ -436,7 +466,16 @@ impl MaacLearner {
         let next_own =
             self.target_actor
                 .forward(&batch.next_obs, &[], n, &mut self.target_actor_tape);
-        with_own_block(&mut self.joint, &batch.next_coord, next_own, width, own);
+        self.next_own.clear();
+        self.next_own.extend_from_slice(next_own);
+        TargetSmoothing::apply(&self.target_noise, &mut self.next_own);
+        with_own_block(
+            &mut self.joint,
+            &batch.next_coord,
+            &self.next_own,
+            width,
+            own,
+        );
         let next_q = self.target_critic.forward(
             &batch.next_obs,
             &self.joint,

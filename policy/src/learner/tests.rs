@@ -70,8 +70,13 @@ pub(super) fn bits(v: &[f32]) -> Vec<u32> {
 
 /// A learner whose buffer holds `rows` random transitions.
 fn filled(seed: u64, rows: usize) -> (UavLearner, ChaCha8Rng) {
+    filled_with(&small_config(), seed, rows)
+}
+
+/// [`filled`] with another config.
+fn filled_with(config: &NetConfig, seed: u64, rows: usize) -> (UavLearner, ChaCha8Rng) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut l = UavLearner::new(&small_config(), OBS, ACT, &mut rng);
+    let mut l = UavLearner::new(config, OBS, ACT, &mut rng);
     for i in 0..rows {
         let (o, a, c) = (
             rand_vec(&mut rng, OBS),
@@ -354,5 +359,78 @@ fn update_critic_steps_only_the_critic_and_its_target() {
     assert_eq!(
         (l.critic_adam().step_count(), l.actor_adam().step_count()),
         (1, 0)
+    );
+}
+
+#[test]
+fn policy_delay_steps_the_actor_and_the_targets_every_other_update() {
+    let config = NetConfig {
+        policy_delay: 2,
+        ..small_config()
+    };
+    let (mut l, mut rng) = filled_with(&config, 12, 32);
+    let (actor, target_actor, target_critic) = (
+        l.actor().clone(),
+        l.target_actor().clone(),
+        l.target_critic().clone(),
+    );
+    let first = l.update(&mut rng).expect("a batch is ready");
+    assert_eq!((first.actor_q, first.actor_grad_norm), (0.0, 0.0));
+    assert_eq!(l.actor(), &actor, "no actor step on the first update");
+    assert_eq!(l.target_actor(), &target_actor);
+    assert_eq!(l.target_critic(), &target_critic, "targets wait too");
+    l.update(&mut rng).expect("a batch is ready");
+    assert_ne!(l.actor().params(), actor.params());
+    assert_ne!(l.target_actor().params(), target_actor.params());
+    assert_ne!(l.target_critic().params(), target_critic.params());
+    assert_eq!(
+        (l.critic_adam().step_count(), l.actor_adam().step_count()),
+        (2, 1)
+    );
+}
+
+#[test]
+fn target_smoothing_changes_the_critic_step_and_stays_seeded() {
+    let smooth = NetConfig {
+        target_smoothing: crate::config::TargetSmoothing {
+            std: 0.3,
+            clip: 0.5,
+        },
+        ..small_config()
+    };
+    let run = |config: &NetConfig| {
+        let (mut l, mut rng) = filled_with(config, 21, 32);
+        l.update(&mut rng).unwrap();
+        bits(&l.critic().params())
+    };
+    let plain = run(&small_config());
+    let (a, b) = (run(&smooth), run(&smooth));
+    assert_eq!(a, b, "seeded");
+    assert_ne!(a, plain, "the noise reaches the TD target");
+}
+
+#[test]
+fn target_noise_is_clipped() {
+    let s = crate::config::TargetSmoothing {
+        std: 1.0,
+        clip: 0.1,
+    };
+    let mut out = Vec::new();
+    s.sample_into(&mut ChaCha8Rng::seed_from_u64(4), 1000, &mut out);
+    assert_eq!(out.len(), 1000);
+    assert!(out.iter().all(|z| z.abs() <= 0.1));
+    assert!(
+        out.iter().filter(|z| z.abs() == 0.1).count() > 500,
+        "std 10x the clip"
+    );
+    let mut actions = vec![0.95, -0.95, 0.0];
+    crate::config::TargetSmoothing::apply(&[0.1, -0.1, 0.05], &mut actions);
+    assert_eq!(actions, vec![1.0, -1.0, 0.05]);
+    assert!(
+        !crate::config::TargetSmoothing {
+            std: 0.0,
+            clip: 0.5
+        }
+        .is_on()
     );
 }

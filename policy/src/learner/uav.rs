@@ -6,11 +6,11 @@ use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
-use crate::config::NetConfig;
+use crate::config::{NetConfig, TargetSmoothing};
 use crate::coordination::coord_gradient;
 use crate::critic::{Critic, CriticTape, CriticWrt};
 use crate::network::{Gradients, Network};
-use crate::noise::OuNoise;
+use crate::noise::{OuNoise, explore_action};
 use crate::replay::{Batch, ReplayBuffer, Transition, TransitionDims};
 use crate::target::{hard_update, soft_update};
 
@@ -46,6 +46,13 @@ pub struct UavLearner {
     replay: ReplayBuffer,
     batch: Batch,
     gamma: f32,
+    explore_epsilon: f32,
+    smoothing: TargetSmoothing,
+    policy_delay: usize,
+    /// Critic updates so far (the policy delay counts them).
+    critic_updates: u64,
+    /// The target-smoothing draws of the current minibatch.
+    target_noise: Vec<f32>,
     tau: f32,
     preact_l2: f32,
     reward_scale: f32,
@@ -56,6 +63,8 @@ pub struct UavLearner {
     target_critic_tape: CriticTape,
     d_q: Vec<f32>,
     d_action: Vec<f32>,
+    /// The target actor's (smoothed) next actions of the minibatch.
+    next_action: Vec<f32>,
     target: Vec<f32>,
 }
 
@@ -90,6 +99,11 @@ impl UavLearner {
             replay: ReplayBuffer::new(dims, config.replay_capacity),
             batch: Batch::default(),
             gamma: config.gamma,
+            explore_epsilon: config.explore_epsilon,
+            smoothing: config.target_smoothing,
+            policy_delay: config.policy_delay,
+            critic_updates: 0,
+            target_noise: Vec::new(),
             tau: config.tau,
             preact_l2: config.actor_preact_l2,
             reward_scale: config.reward_scale,
@@ -104,6 +118,7 @@ impl UavLearner {
             target_critic_tape: CriticTape::default(),
             d_q: Vec::new(),
             d_action: Vec::new(),
+            next_action: Vec::new(),
             target: Vec::new(),
         }
     }
@@ -237,9 +252,7 @@ impl UavLearner {
             .forward(obs, coord, 1, &mut self.actor_tape)
             .to_vec();
         if explore {
-            for (x, n) in a.iter_mut().zip(self.noise.sample(rng)) {
-                *x += n;
-            }
+            explore_action(&mut a, &mut self.noise, self.explore_epsilon, rng);
         }
         a.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
         a
@@ -268,16 +281,37 @@ impl UavLearner {
         }
         self.replay
             .sample_into(self.batch_size, rng, &mut self.batch);
-        let critic_loss = self.critic_step();
+        self.draw_target_noise(rng);
+        let (critic_loss, critic_grad_norm) = self.critic_step();
+        self.critic_updates += 1;
+        if !self.critic_updates.is_multiple_of(self.policy_delay as u64) {
+            // TD3's delay: the actor and both targets wait for the next policy update.
+            return Some(UpdateStats {
+                critic_loss,
+                critic_grad_norm,
+                actor_q: 0.0,
+                actor_grad_norm: 0.0,
+            });
+        }
         let (actor_q, actor_grad_norm) = self.actor_step();
         soft_update(&mut self.target_actor, &self.actor, self.tau);
         soft_update(&mut self.target_critic, &self.critic, self.tau);
         Some(UpdateStats {
-            critic_loss: critic_loss.0,
-            critic_grad_norm: critic_loss.1,
+            critic_loss,
+            critic_grad_norm,
             actor_q,
             actor_grad_norm,
         })
+    }
+
+    /// The target-smoothing noise of the minibatch just drawn (nothing, and no draw, when off).
+    fn draw_target_noise<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        if self.smoothing.is_on() {
+            let len = self.batch.action.len();
+            self.smoothing.sample_into(rng, len, &mut self.target_noise);
+        } else {
+            self.target_noise.clear();
+        }
     }
 
     /// The critic half of [`Self::update`] alone: one critic step (eqs. 6-7) on a minibatch
@@ -291,6 +325,7 @@ impl UavLearner {
         }
         self.replay
             .sample_into(self.batch_size, rng, &mut self.batch);
+        self.draw_target_noise(rng);
         let (critic_loss, critic_grad_norm) = self.critic_step();
         soft_update(&mut self.target_critic, &self.critic, self.tau);
         Some(UpdateStats {
@@ -308,9 +343,15 @@ impl UavLearner {
         let next_a =
             self.target_actor
                 .forward(&b.next_obs, &b.next_coord, n, &mut self.target_actor_tape);
-        let next_q =
-            self.target_critic
-                .forward(&b.next_obs, next_a, n, &mut self.target_critic_tape);
+        self.next_action.clear();
+        self.next_action.extend_from_slice(next_a);
+        TargetSmoothing::apply(&self.target_noise, &mut self.next_action);
+        let next_q = self.target_critic.forward(
+            &b.next_obs,
+            &self.next_action,
+            n,
+            &mut self.target_critic_tape,
+        );
         self.target.clear();
         self.target.extend(
             b.reward
