@@ -64,7 +64,7 @@ fn world_bench_prints_a_positive_finite_figure() {
     assert_eq!(value["world_agents"], 6);
     assert!((agent_steps / env_steps - 6.0).abs() < 1e-9, "{value}");
     assert_eq!(value["world_horizon_steps"], 200);
-    assert_eq!(value["world_observation_len"], 151);
+    assert_eq!(value["world_observation_len"], 155);
     positive(&value, "world_measured_wall_s");
     positive(&value, "world_measured_env_steps");
     for phase in ["policy", "step", "reset", "observe"] {

@@ -292,7 +292,9 @@ pub async fn run(
     let mut last_heard = None::<Instant>;
     let mut lost = false;
     let mut last_heartbeat_sent = None::<Instant>;
-    let mut current = Command::Hold;
+    // The last decision's velocity request; the safety limits are applied to it again at every
+    // setpoint with the latest position, so the fence acts between decisions too.
+    let mut current: Option<[f64; 3]> = None;
     let mut last_decision = None::<Instant>;
     let mut last_decision_boot_ms = 0u32;
     let mut uploads = Vec::new();
@@ -369,11 +371,11 @@ pub async fn run(
                         cp.send(&HmaacMessage::Observation(obs)).await?;
                     }
                     send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
-                    let (cmd, why) = params.safety.apply([p[0], p[1]], decision.request);
+                    let (_, why) = params.safety.apply([p[0], p[1]], decision.request);
                     if why != Default::default() {
                         summary.interventions += 1;
                     }
-                    current = cmd;
+                    current = Some(decision.request);
                     summary.decisions += 1;
                     last_decision = Some(Instant::now());
                     last_decision_boot_ms = view.time_boot_ms;
@@ -404,9 +406,13 @@ pub async fn run(
                 }
                 summary.reached_offboard |= startup.phase() == Phase::Ready;
                 let stalled = last_decision.is_none_or(|t| now - t > params.decision_period * 3);
-                let cmd = if startup.phase() == Phase::Ready && !stalled { current } else { Command::Hold };
                 if let Some((p, _)) = view.position_ned_m {
-                    let hold = ([p[0], p[1], p[2]], view.yaw_rad.unwrap_or(0.0));
+                    let cmd = match current {
+                        Some(request) if startup.phase() == Phase::Ready && !stalled => params.safety.apply([p[0], p[1]], request).0,
+                        _ => Command::Hold,
+                    };
+                    let [hold_n, hold_e] = params.safety.hold_point([p[0], p[1]]);
+                    let hold = ([hold_n, hold_e, p[2]], view.yaw_rad.unwrap_or(0.0));
                     link.send(&setpoint(vehicle, cmd, hold, params.startup.takeoff_alt_m)).await?;
                     summary.setpoints += 1;
                 }

@@ -3,13 +3,20 @@
 //! it, the vehicle is told to hold). Pure.
 //!
 //! The geofence is the area rectangle grown by a margin. A velocity setpoint is kept while the
-//! vehicle is inside the fence; near the fence the outward component is removed (so the vehicle
-//! can slide along the edge and come back in); outside the fence the vehicle holds position
-//! (`Hold`), and only a setpoint pointing back inside is accepted.
+//! vehicle is inside the fence, except that on each axis its component towards the fence is
+//! limited to `sqrt(2 a d)`, `d` the distance left to the fence and `a` the braking
+//! acceleration, so the vehicle can still stop before it; at the fence the outward component is
+//! removed (so the vehicle can slide along the edge and come back in); outside the fence the
+//! vehicle holds (`Hold`), at the nearest point of the fence ([`SafetyLimits::hold_point`]: an
+//! overshoot is flown back, not hovered in), and only a setpoint pointing back inside is
+//! accepted.
 
 use serde::Deserialize;
 
 use msg::config::{InvalidValue, Validate, check_range};
+
+/// How far inside the fence a vehicle that crossed it holds, m.
+pub const HOLD_INSET_M: f64 = 1.0;
 
 /// `[safety]` of `config/onboard.toml`.
 #[derive(Debug, Clone, Deserialize)]
@@ -26,6 +33,9 @@ pub struct RawSafetyConfig {
     /// How far outside the area the fence lies, m, 0..=1000 (default 15: room for the start cells
     /// next to the CP).
     pub margin_m: f64,
+    /// Braking acceleration the outward speed limit near the fence assumes, m/s^2, 0.1..=20
+    /// (default 2: below the autopilot's 3 m/s^2 horizontal bound, so it can keep it).
+    pub brake_accel_m_s2: f64,
 }
 
 impl Default for RawSafetyConfig {
@@ -36,6 +46,7 @@ impl Default for RawSafetyConfig {
             area_north_m: [0.0, 100.0],
             area_east_m: [0.0, 100.0],
             margin_m: 15.0,
+            brake_accel_m_s2: 2.0,
         }
     }
 }
@@ -49,6 +60,8 @@ pub struct SafetyLimits {
     pub max_yaw_rate_rad_s: f64,
     /// Fence rectangle (north min, north max, east min, east max), m.
     pub fence: [f64; 4],
+    /// Braking acceleration of the outward speed limit, m/s^2.
+    pub brake_accel_m_s2: f64,
 }
 
 impl Validate for RawSafetyConfig {
@@ -58,6 +71,7 @@ impl Validate for RawSafetyConfig {
         let speed = check_range("max_speed_m_s", self.max_speed_m_s, 0.0..=20.0)?;
         let yaw = check_range("max_yaw_rate_rad_s", self.max_yaw_rate_rad_s, 0.0..=5.0)?;
         let margin = check_range("margin_m", self.margin_m, 0.0..=1000.0)?;
+        let brake = check_range("brake_accel_m_s2", self.brake_accel_m_s2, 0.1..=20.0)?;
         let extent = |key: &str, [lo, hi]: [f64; 2]| {
             let lo = check_range(key, lo, -1e5..=1e5)?;
             let hi = check_range(key, hi, -1e5..=1e5)?;
@@ -76,6 +90,7 @@ impl Validate for RawSafetyConfig {
             max_speed_m_s: speed,
             max_yaw_rate_rad_s: yaw,
             fence: [n0 - margin, n1 + margin, e0 - margin, e1 + margin],
+            brake_accel_m_s2: brake,
         })
     }
 }
@@ -108,6 +123,26 @@ pub struct Interventions {
 }
 
 impl SafetyLimits {
+    /// Where a [`Command::Hold`] at `position_ne_m` holds: the position itself inside the fence,
+    /// outside it the nearest point [`HOLD_INSET_M`] inside the fence (a position hold exactly
+    /// on the edge would hover across it; non-finite input is returned as is).
+    pub fn hold_point(&self, position_ne_m: [f64; 2]) -> [f64; 2] {
+        let [n0, n1, e0, e1] = self.fence;
+        let [n, e] = position_ne_m;
+        if !(n.is_finite() && e.is_finite()) {
+            return position_ne_m;
+        }
+        let back = |x: f64, lo: f64, hi: f64| {
+            if (lo..=hi).contains(&x) {
+                x
+            } else {
+                let inset = HOLD_INSET_M.min((hi - lo) / 2.0);
+                x.clamp(lo + inset, hi - inset)
+            }
+        };
+        [back(n, n0, n1), back(e, e0, e1)]
+    }
+
     /// The command for a requested velocity at `position_ne_m`.
     pub fn apply(&self, position_ne_m: [f64; 2], request: [f64; 3]) -> (Command, Interventions) {
         let mut why = Interventions::default();
@@ -149,6 +184,19 @@ impl SafetyLimits {
             ve = 0.0;
             why.fenced = true;
         }
+        // room to brake: towards a fence edge at most sqrt(2 a d)
+        let limit = |v: f64, lo: f64, hi: f64, x: f64, why: &mut Interventions| {
+            let d = if v > 0.0 { hi - x } else { x - lo };
+            let cap = (2.0 * self.brake_accel_m_s2 * d.max(0.0)).sqrt();
+            if v.abs() > cap {
+                why.fenced = true;
+                v.signum() * cap
+            } else {
+                v
+            }
+        };
+        vn = limit(vn, n0, n1, n, &mut why);
+        ve = limit(ve, e0, e1, e, &mut why);
         (
             Command::Velocity {
                 north_m_s: vn,
@@ -213,6 +261,41 @@ mod tests {
     }
 
     #[test]
+    fn towards_the_fence_the_speed_leaves_room_to_brake() {
+        let l = limits(); // fence north at 115 m, brake 2 m/s^2
+        // 4 m left: at most sqrt(2 * 2 * 4) = 4 m/s north; east untouched
+        let (cmd, why) = l.apply([111.0, 50.0], [4.5, 2.0, 0.0]);
+        assert_eq!(
+            cmd,
+            Command::Velocity {
+                north_m_s: 4.0,
+                east_m_s: 2.0,
+                yaw_rate_rad_s: 0.0
+            }
+        );
+        assert!(why.fenced);
+        // away from the fence nothing changes, and far from it neither
+        assert_eq!(
+            l.apply([111.0, 50.0], [-5.0, 0.0, 0.0]).1,
+            Interventions::default()
+        );
+        assert_eq!(
+            l.apply([50.0, 50.0], [5.0, 0.0, 0.0]).1,
+            Interventions::default()
+        );
+        // the west edge (-15 m): 1 m left gives 2 m/s
+        let (cmd, _) = l.apply([50.0, -14.0], [0.0, -5.0, 0.0]);
+        assert_eq!(
+            cmd,
+            Command::Velocity {
+                north_m_s: 0.0,
+                east_m_s: -2.0,
+                yaw_rate_rad_s: 0.0
+            }
+        );
+    }
+
+    #[test]
     fn outside_the_fence_hold_unless_heading_back() {
         let l = limits();
         assert_eq!(l.apply([130.0, 50.0], [1.0, 0.0, 0.0]).0, Command::Hold);
@@ -229,6 +312,21 @@ mod tests {
             l.apply([130.0, 130.0], [-1.0, -1.0, 0.0]).0,
             Command::Velocity { .. }
         ));
+    }
+
+    #[test]
+    fn a_hold_outside_the_fence_holds_on_it() {
+        let l = limits(); // fence -15..115 on both axes
+        assert_eq!(l.hold_point([50.0, 60.0]), [50.0, 60.0]);
+        assert_eq!(l.hold_point([118.0, 60.0]), [114.0, 60.0]);
+        assert_eq!(l.hold_point([-20.0, 130.0]), [-14.0, 114.0]);
+        assert_eq!(
+            l.hold_point([115.0, 60.0]),
+            [115.0, 60.0],
+            "on the fence is inside"
+        );
+        let nan = l.hold_point([f64::NAN, 1.0]);
+        assert!(nan[0].is_nan() && nan[1] == 1.0);
     }
 
     #[test]
@@ -254,5 +352,10 @@ mod tests {
             ..RawSafetyConfig::default()
         };
         assert_eq!(bad.validate().unwrap_err().key, "max_speed_m_s");
+        let bad = RawSafetyConfig {
+            brake_accel_m_s2: 0.0,
+            ..RawSafetyConfig::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().key, "brake_accel_m_s2");
     }
 }

@@ -178,6 +178,9 @@ impl Plan {
             "area_east_m".into(),
             Value::Array(vec![0.0.into(), self.area_m[1].into()]),
         );
+        // The search area's edge is a wall in the task (leaving it counts as a collision every
+        // step, and the lab's motion model never leaves it): the fence is the area itself.
+        safety.insert("margin_m".into(), 0.0.into());
         root.insert("task".into(), Value::Table(shared.task.clone()));
         root.insert("net".into(), Value::Table(shared.net.clone()));
         render(root)
