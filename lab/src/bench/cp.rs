@@ -12,6 +12,11 @@
 //! reports at the same instant). UAV `N - 1`, which the CP serves last, waits for its
 //! `HMAAC_COORDINATION`; the others' replies are drained before the next step.
 //!
+//! With gradients (the `cp_grad_*` run), every UAV then also uploads an
+//! `HMAAC_COORDINATION_GRADIENT` for the step it was just served (`k` values, random but fixed
+//! per UAV), all in one burst right after the replies, so they reach the CP in the idle time
+//! before the next step's observations, as an onboard's gradient does (it follows its action).
+//!
 //! # Figures
 //!
 //! - `cp_step_{p50,p99,max}_us`: per step, on the CP, from the step's trigger (the datagram that
@@ -22,6 +27,10 @@
 //!   returning to UAV `N - 1` reading its `a_c` (includes the CP reading the queued burst).
 //! - `cp_cpu_percent`: the CP thread's CPU time over the measured window (from
 //!   `/proc/self/task/<tid>/schedstat`, else `.../stat`), as a percentage of one core.
+//! - The same 200 UAVs also uploading a gradient every step, keys `cp_grad_*`: the step time now
+//!   includes whatever the CP does with the gradients inside the step, and `cp_grad_cpu_percent`
+//!   whatever it does with them between steps; `cp_grad_gradients_{sent,applied,dropped}` count
+//!   them (applied and dropped as the CP's summary reports).
 //! - The same step with [`BASELINE_UAVS`] (6) UAVs, keys `cp_n6_*`, for context.
 //!
 //! Steps: the CP's first step always waits for its deadline (200 ms; it cannot know N yet), so
@@ -39,7 +48,7 @@ use msg::HmaacMessage;
 use msg::codec::{Decoder, Encoder};
 use msg::grid::PackedGrid;
 use msg::ids::{ONBOARD_COMPONENT_ID, Target, VehicleId};
-use msg::onboard_to_ground::Observation;
+use msg::onboard_to_ground::{CoordinationGradient, Observation};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -96,6 +105,12 @@ pub struct Measurement {
     pub cpu_percent: Option<f64>,
     /// Wall time of the measured window, s.
     pub measured_s: f64,
+    /// Gradients the UAVs uploaded over the whole run (warm-up included; 0 without gradients).
+    pub gradients_sent: u64,
+    /// Of the gradients the CP received, accepted and dropped (its summary's counts).
+    pub gradients_applied: u64,
+    /// See [`Self::gradients_applied`].
+    pub gradients_dropped: u64,
 }
 
 /// Nearest-rank percentile `p` (0..=1) of sorted `v`; 0 for none.
@@ -228,9 +243,10 @@ struct Uav {
     socket: UdpSocket,
     encoder: Encoder,
     observation: Observation,
+    gradient: CoordinationGradient,
 }
 
-fn uavs(n: usize, obs_dim: usize) -> Result<Vec<Uav>> {
+fn uavs(n: usize, obs_dim: usize, coord_dim: usize) -> Result<Vec<Uav>> {
     let mut rng = ChaCha8Rng::seed_from_u64(BENCH_SEED);
     (0..n)
         .map(|i| {
@@ -260,19 +276,30 @@ fn uavs(n: usize, obs_dim: usize) -> Result<Vec<Uav>> {
                     observation.vector_len()
                 );
             }
+            let gradient = CoordinationGradient {
+                target: Target::cp(msg::ids::DEFAULT_CP_SYSTEM_ID),
+                step: 0,
+                episode: 0,
+                vehicle,
+                gradient: (0..coord_dim)
+                    .map(|_| policy::random::uniform(&mut rng, -0.1, 0.1))
+                    .collect(),
+            };
             let socket = UdpSocket::bind("127.0.0.1:0").context("binding a UAV socket")?;
             let system_id = u8::try_from(i + 1).context("UAV system id")?;
             Ok(Uav {
                 socket,
                 encoder: Encoder::new(system_id, ONBOARD_COMPONENT_ID),
                 observation,
+                gradient,
             })
         })
         .collect()
 }
 
-/// Runs `uavs` simulated UAVs against the CP of `config` for about `seconds` of measured steps.
-pub fn measure(config: &Config, n: usize, seconds: f64) -> Result<Measurement> {
+/// Runs `uavs` simulated UAVs against the CP of `config` for about `seconds` of measured steps;
+/// with `gradients`, each also uploads a coordination gradient every step.
+pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Result<Measurement> {
     if n == 0 || n > config.max_vehicles {
         bail!(
             "cp bench: {n} UAVs, the CP serves 1..={}",
@@ -280,9 +307,9 @@ pub fn measure(config: &Config, n: usize, seconds: f64) -> Result<Measurement> {
         );
     }
     let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
-    let mut fleet = uavs(n, obs_dim)?;
+    let mut fleet = uavs(n, obs_dim, config.coordination_dim)?;
     let cp = Cp::start(config)?;
-    let outcome = drive(&cp, &mut fleet, seconds);
+    let outcome = drive(&cp, &mut fleet, seconds, gradients);
     let summary = cp.stop()?;
     let run = outcome?;
 
@@ -326,6 +353,9 @@ pub fn measure(config: &Config, n: usize, seconds: f64) -> Result<Measurement> {
         unanswered_steps: run.unanswered,
         cpu_percent: run.cpu_percent,
         measured_s: run.measured_s,
+        gradients_sent: run.gradients_sent,
+        gradients_applied: summary.gradients.0,
+        gradients_dropped: summary.gradients.1,
     })
 }
 
@@ -336,10 +366,12 @@ struct Run {
     unanswered: u64,
     cpu_percent: Option<f64>,
     measured_s: f64,
+    gradients_sent: u64,
 }
 
-/// The UAVs' side: warm-up steps, then the measured steps, at [`RATE_HZ`].
-fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64) -> Result<Run> {
+/// The UAVs' side: warm-up steps, then the measured steps, at [`RATE_HZ`] (with `gradients`,
+/// every UAV's gradient for the step after the step's replies).
+fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Run> {
     let warmup = ((RATE_HZ * seconds / 4.0).ceil() as u64).max(2);
     let steps = ((RATE_HZ * seconds).ceil() as u64).max(MIN_STEPS);
     let (warmup, total) = (
@@ -362,6 +394,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64) -> Result<Run> {
     let mut buf = [0u8; 512];
     let mut roundtrip_us = Vec::new();
     let mut unanswered = 0;
+    let mut gradients_sent = 0;
     let mut window_start = None;
     let mut tick = Instant::now();
     for step in 0..total {
@@ -413,6 +446,18 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64) -> Result<Run> {
         for u in others.iter() {
             while u.socket.recv(&mut buf).is_ok() {}
         }
+        if gradients {
+            frames.clear();
+            for u in others.iter_mut().chain(std::iter::once(&mut *probe)) {
+                u.gradient.step = step;
+                let message = HmaacMessage::CoordinationGradient(u.gradient.clone());
+                frames.push(u.encoder.encode_hmaac(&message).context("encoding")?);
+            }
+            for (u, frame) in others.iter().chain(std::iter::once(&*probe)).zip(&frames) {
+                u.socket.send_to(frame, cp.addr).context("sending")?;
+            }
+            gradients_sent += frames.len() as u64;
+        }
         tick = (tick + period).max(Instant::now());
     }
     let end = Instant::now();
@@ -429,6 +474,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64) -> Result<Run> {
         unanswered,
         cpu_percent,
         measured_s: wall.as_secs_f64(),
+        gradients_sent,
     })
 }
 

@@ -31,8 +31,10 @@
 //! - [`Bench::Cp`] ([`cp`]): the groundstation's CP event loop (embedded default config, `set`
 //!   high-level policy) in-process on its own thread, 200 simulated UAVs over loopback UDP at
 //!   10 Hz; keys `cp_step_{p50,p99,max}_us` (last observation read to last `a_c` sent, timed by
-//!   the CP), `cp_steps`, `cp_cpu_percent`, the UAV-side round trip, and the same with 6 UAVs
-//!   (`cp_n6_*`). Target: p99 under 2 ms.
+//!   the CP), `cp_steps`, `cp_cpu_percent`, the UAV-side round trip; the same 200 UAVs each also
+//!   uploading an `HMAAC_COORDINATION_GRADIENT` every step (`cp_grad_*`, with
+//!   `cp_grad_gradients_{sent,applied,dropped}`); and the same with 6 UAVs (`cp_n6_*`). Target:
+//!   p99 under 2 ms.
 //!
 //! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
 //! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
@@ -349,8 +351,12 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
     let b = Bench::Cp;
     let config = groundstation::config::Config::embedded()
         .map_err(|e| anyhow::anyhow!("the groundstation's embedded config: {e}"))?;
-    for (prefix, uavs) in [("cp", cp::UAVS), ("cp_n6", cp::BASELINE_UAVS)] {
-        let m = cp::measure(&config, uavs, options.seconds)?;
+    for (prefix, uavs, gradients) in [
+        ("cp", cp::UAVS, false),
+        ("cp_grad", cp::UAVS, true),
+        ("cp_n6", cp::BASELINE_UAVS, false),
+    ] {
+        let m = cp::measure(&config, uavs, options.seconds, gradients)?;
         let f = &mut report.figures;
         let key = |k: &str| format!("{prefix}_{k}");
         f.insert(key("uavs"), m.uavs.into());
@@ -370,6 +376,11 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         f.insert(key("unanswered_steps"), m.unanswered_steps.into());
         f.insert(key("cpu_percent"), m.cpu_percent.into());
         f.insert(key("measured_wall_s"), m.measured_s.into());
+        if gradients {
+            f.insert(key("gradients_sent"), m.gradients_sent.into());
+            f.insert(key("gradients_applied"), m.gradients_applied.into());
+            f.insert(key("gradients_dropped"), m.gradients_dropped.into());
+        }
         if prefix == "cp" {
             f.insert("cp_target_p99_us".into(), cp::TARGET_P99_US.into());
         }
@@ -378,12 +389,21 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
             &key("step_p99_us"),
             format!("{:.0}", m.step_p99_us),
             format!(
-                "{} UAVs at {} Hz over loopback UDP, CP ({} policy) on its own thread: last \
+                "{} UAVs at {} Hz over loopback UDP{}, CP ({} policy) on its own thread: last \
                  observation read -> last a_c sent, p50 {:.0} us, p99 {:.0} us, max {:.0} us over \
                  {} steps ({} at the deadline); of the p50: policy output at {:.0} us, then {:.0} \
                  us to encode and send every a_c; target p99 < {:.0} us",
                 m.uavs,
                 m.rate_hz,
+                if gradients {
+                    format!(
+                        ", each also uploading a gradient per step ({} sent, {} applied, {} \
+                         dropped by the CP)",
+                        m.gradients_sent, m.gradients_applied, m.gradients_dropped
+                    )
+                } else {
+                    String::new()
+                },
                 m.high_level,
                 m.step_p50_us,
                 m.step_p99_us,
