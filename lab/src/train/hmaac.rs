@@ -10,10 +10,11 @@
 //!    step (one message per direction per UAV per step).
 //! 2. **CP** (at `t + 0.4 period`): drains what arrived, keeps the latest observation of every
 //!    UAV (stale for silent UAVs, zeros before the first one of the episode), applies every
-//!    arrived gradient to the step it belongs to if that step is still cached (summed, one Adam
-//!    step per decision step: [`policy::CpLearner::accumulate_gradient`] then
-//!    [`policy::CpLearner::step`]; late ones are dropped and counted), and computes
-//!    `a_c = mu_h(o_1..o_N)` for step `(episode, t)`.
+//!    arrived gradient to the step it belongs to if that step is still cached (recorded by
+//!    [`policy::CpLearner::accumulate_gradient`], late ones dropped and counted), then runs
+//!    [`policy::CpLearner::decision_step`]: one backward pass per step with arrivals, one Adam
+//!    step on the sum, and `a_c = mu_h(o_1..o_N)` for step `(episode, t)`. The groundstation's
+//!    coordinator runs the same call, so the lab and the deployed CP learn by one rule.
 //! 3. **Downlink** (sent at `t + 0.4 period`, read at `t + 0.8 period`): `a_c,i` to each UAV;
 //!    a UAV that receives nothing keeps the last `a_c` it held (zeros before the first).
 //! 4. Each UAV acts with OU exploration noise on the `a_c` it holds, the world steps, and the
@@ -282,10 +283,10 @@ impl Learners for HmaacLearners {
                 }
             }
         });
-        self.cp.step();
+        // one Adam step on what arrived, then a_c: the deployed CP's rule too
         let key = (episode, self.t);
         let refs: Vec<&[f32]> = self.cp_obs.iter().map(Vec::as_slice).collect();
-        let coords = self.cp.coordinate(key, &refs);
+        let coords = self.cp.decision_step(key, &refs);
         // 3. Downlink.
         for (i, coord) in coords.into_iter().enumerate() {
             self.radio

@@ -16,40 +16,67 @@ pub type StepKey = (u64, u32);
 /// Steps whose forward tapes the CP keeps by default (`cache_window_steps`).
 pub const DEFAULT_CACHE_WINDOW_STEPS: usize = 8;
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 struct Cached {
     key: StepKey,
     agents: usize,
     tape: HighLevelTape,
+    /// `dL/da_c [agents x k]` of the gradients accepted for this step and not yet
+    /// back-propagated: `-g` in the rows of the UAVs that sent one (summed), zeros elsewhere.
+    d_coord: Vec<f32>,
+    /// Gradients summed into `d_coord` since its last backward pass.
+    pending: u64,
 }
 
 /// The CP learner: `mu_h` (flat or set, from [`NetConfig::high_level`]), its Adam, and the
 /// forward tapes of the last `window` steps.
 ///
-/// **Gradient application: never waits for all UAVs.** Each gradient that arrives for a cached
-/// step is back-propagated alone (its UAV's rows of `dL/da_c` are `-g_i`, the others zero):
-/// [`Self::apply_gradient`] steps Adam at once; [`Self::accumulate_gradient`] + [`Self::step`]
-/// sum whatever arrived in one delivery round and take one Adam step on the sum (what
-/// `lab train` does: one step per CP decision step, however many UAVs got through). The CP
-/// never waits for UAVs that may never be heard from again. A tape
-/// holds the activations of the forward pass of its step; backpropagation uses the current
-/// parameters, so a gradient that arrives after other steps were applied is slightly stale
-/// (the usual delayed-gradient approximation).
+/// **Gradient application: never waits for all UAVs; one backward pass per step.** A gradient
+/// that arrives for a cached step is only recorded ([`Self::accumulate_gradient`]: its UAV's row
+/// of that step's `dL/da_c` gets `-g_i`, summed if the UAV sends two). [`Self::step`] then runs
+/// one backward pass per cached step that received any, with every arrived UAV's row in one
+/// `dL/da_c` (zeros for the others), and takes one Adam step on the sum. Backward is linear in
+/// `dL/da_c`, so this is the sum of the per-UAV backward passes (a test holds it to 1e-6) at the
+/// cost of one: a pass costs the same whatever number of rows are non-zero. The rule of both
+/// the lab and the deployed CP is [`Self::decision_step`]: one Adam step on whatever arrived
+/// since the last decision step, then the next `a_c` (one step per CP decision step, however
+/// many UAVs got through). [`Self::apply_gradient`] is accumulate + step, for one gradient on
+/// its own. The CP never waits for UAVs that may never be heard from again. A tape holds the
+/// activations of the forward pass of its step; backpropagation uses the current parameters,
+/// so a gradient that arrives after other steps were applied is slightly stale (the usual
+/// delayed-gradient approximation). A step that leaves the window with gradients still pending
+/// is back-propagated as it leaves, so an accepted gradient is always in the next Adam step.
 #[derive(Debug, Clone)]
 pub struct CpLearner {
     policy: HighLevelPolicy,
     adam: Adam,
     grads: Gradients,
+    /// Whether `grads` holds backward passes since the last Adam step (else it is stale).
+    grads_live: bool,
     window: usize,
     cache: VecDeque<Cached>,
-    spare: Vec<HighLevelTape>,
+    spare: Vec<Cached>,
     obs_dim: usize,
     coord_dim: usize,
     input: Vec<f32>,
-    d_coord: Vec<f32>,
     applied: u64,
     dropped: u64,
     pending: u64,
+}
+
+/// Back-propagates `entry`'s pending `dL/da_c` into `grads` (zeroing `grads` first when it holds
+/// nothing since the last Adam step), then clears the pending rows.
+fn flush(policy: &HighLevelPolicy, grads: &mut Gradients, live: &mut bool, entry: &mut Cached) {
+    if entry.pending == 0 {
+        return;
+    }
+    if !*live {
+        grads.zero();
+        *live = true;
+    }
+    policy.backward(&mut entry.tape, &entry.d_coord, grads);
+    entry.d_coord.fill(0.0);
+    entry.pending = 0;
 }
 
 impl CpLearner {
@@ -66,6 +93,7 @@ impl CpLearner {
         Self {
             adam: Adam::for_network(config.high_level_adam, &policy),
             grads: policy.zero_gradients(),
+            grads_live: false,
             policy,
             window: window.max(1),
             cache: VecDeque::new(),
@@ -73,7 +101,6 @@ impl CpLearner {
             obs_dim,
             coord_dim: config.coord_dim,
             input: Vec::new(),
-            d_coord: Vec::new(),
             applied: 0,
             dropped: 0,
             pending: 0,
@@ -105,7 +132,7 @@ impl CpLearner {
     pub fn coord_dim(&self) -> usize {
         self.coord_dim
     }
-    /// Gradients applied so far.
+    /// Gradients accepted so far (each in the Adam step that follows its acceptance).
     pub fn applied(&self) -> u64 {
         self.applied
     }
@@ -114,9 +141,26 @@ impl CpLearner {
         self.dropped
     }
 
+    /// Gradients accepted since the last Adam step (waiting for [`Self::step`]).
+    pub fn pending(&self) -> u64 {
+        self.pending
+    }
+
+    /// The CP's decision step, the one rule of the lab and the deployed CP: [`Self::step`] (one
+    /// Adam step on the gradients accepted since the last decision step, if any), then
+    /// [`Self::coordinate`] for `key`.
+    ///
+    /// # Panics
+    /// As [`Self::coordinate`].
+    pub fn decision_step(&mut self, key: StepKey, observations: &[&[f32]]) -> Vec<Vec<f32>> {
+        self.step();
+        self.coordinate(key, observations)
+    }
+
     /// `a_c,i` for every UAV from `observations` (one per UAV, the CP's latest, stale for
     /// silent UAVs), and caches the forward tape under `key` (evicting the oldest beyond the
-    /// window; a repeated key replaces its entry).
+    /// window; a repeated key replaces its entry; gradients still pending for an entry that
+    /// goes are back-propagated first, for the next [`Self::step`]).
     ///
     /// # Panics
     /// If an observation is not `obs_dim` wide, or (flat) the count differs from N.
@@ -134,20 +178,36 @@ impl CpLearner {
         }
         if let Some(at) = self.cache.iter().position(|c| c.key == key) {
             let old = self.cache.remove(at).expect("position is in range");
-            self.spare.push(old.tape);
+            self.retire(old);
         }
         while self.cache.len() >= self.window {
             let old = self.cache.pop_front().expect("window is at least 1");
-            self.spare.push(old.tape);
+            self.retire(old);
         }
-        let mut tape = self.spare.pop().unwrap_or_default();
-        let out = self.policy.forward(&self.input, 1, agents, &mut tape);
+        let mut entry = self.spare.pop().unwrap_or_default();
+        let out = self.policy.forward(&self.input, 1, agents, &mut entry.tape);
         let result = out
             .chunks_exact(self.coord_dim)
             .map(<[f32]>::to_vec)
             .collect();
-        self.cache.push_back(Cached { key, agents, tape });
+        entry.key = key;
+        entry.agents = agents;
+        entry.d_coord.clear();
+        entry.d_coord.resize(agents * self.coord_dim, 0.0);
+        entry.pending = 0;
+        self.cache.push_back(entry);
         result
+    }
+
+    /// An entry leaving the cache: its pending gradients into `grads`, its buffers to `spare`.
+    fn retire(&mut self, mut entry: Cached) {
+        flush(
+            &self.policy,
+            &mut self.grads,
+            &mut self.grads_live,
+            &mut entry,
+        );
+        self.spare.push(entry);
     }
 
     /// Whether the tape of `key` is still cached.
@@ -155,9 +215,9 @@ impl CpLearner {
         self.cache.iter().any(|c| c.key == key)
     }
 
-    /// Eq. 5 on the CP: back-propagates `-dQ/da_c` (ascent on `Q_i`) through the tape of
-    /// `key` for UAV `uav`'s output rows and takes one Adam step. `false` (and counted as
-    /// dropped) when `key` is no longer cached or `uav` was not part of that step.
+    /// Eq. 5 on the CP for one gradient on its own: [`Self::accumulate_gradient`] then
+    /// [`Self::step`] (with any other pending gradients, one Adam step). `false` (and counted
+    /// as dropped) when `key` is no longer cached or `uav` was not part of that step.
     ///
     /// # Panics
     /// If `dq_dac` is not `k` wide.
@@ -167,9 +227,10 @@ impl CpLearner {
         ok
     }
 
-    /// [`Self::apply_gradient`] without the Adam step: adds this UAV's `dL/dtheta_h` to the
-    /// pending sum, for a caller that steps once per batch of arrivals ([`Self::step`]).
-    /// Same refusal rules.
+    /// Records UAV `uav`'s `dQ/da_c` for step `key`: its row of that step's `dL/da_c` gets
+    /// `-dq_dac` (ascent on `Q_i`; summed with an earlier one of the same UAV and step). No
+    /// backward pass here: [`Self::step`] runs one per step with pending rows. `false` (and
+    /// counted as dropped) when `key` is no longer cached or `uav` was not part of that step.
     ///
     /// # Panics
     /// If `dq_dac` is not `k` wide.
@@ -189,28 +250,29 @@ impl CpLearner {
             return false;
         }
         let k = self.coord_dim;
-        self.d_coord.clear();
-        self.d_coord.resize(entry.agents * k, 0.0);
-        for (d, g) in self.d_coord[uav * k..(uav + 1) * k].iter_mut().zip(dq_dac) {
-            *d = -g;
+        for (d, g) in entry.d_coord[uav * k..(uav + 1) * k].iter_mut().zip(dq_dac) {
+            *d -= g;
         }
-        if self.pending == 0 {
-            self.grads.zero();
-        }
-        self.policy
-            .backward(&mut entry.tape, &self.d_coord, &mut self.grads);
+        entry.pending += 1;
         self.pending += 1;
         self.applied += 1;
         true
     }
 
-    /// One Adam step on the sum of the gradients accumulated since the last step; `false` (no
-    /// step) when nothing was accumulated.
+    /// One backward pass per cached step with pending gradients (all its UAVs' rows at once),
+    /// then one Adam step on the sum; `false` (no step) when nothing was accepted since the last
+    /// step.
     pub fn step(&mut self) -> bool {
         if self.pending == 0 {
             return false;
         }
-        self.adam.step_network(&mut self.policy, &self.grads);
+        for entry in &mut self.cache {
+            flush(&self.policy, &mut self.grads, &mut self.grads_live, entry);
+        }
+        if self.grads_live {
+            self.adam.step_network(&mut self.policy, &self.grads);
+        }
+        self.grads_live = false;
         self.pending = 0;
         true
     }

@@ -10,9 +10,12 @@
 //!   updates; [`UavLearner::coord_gradient`] is the UAV half of eq. 5, the `dQ_i/da_c` a
 //!   connected UAV uploads.
 //! - [`CpLearner`]: the CP's high-level policy `mu_h` with its Adam and a bounded window of
-//!   forward tapes keyed by [`StepKey`]; [`CpLearner::apply_gradient`] is the CP half of eq. 5
-//!   (gradient ascent on `Q_i` through `mu_h`) for a step still cached, and refuses (counts as
-//!   dropped) a late one.
+//!   forward tapes keyed by [`StepKey`]; [`CpLearner::accumulate_gradient`] records an uploaded
+//!   `dQ_i/da_c` for a step still cached (refuses, counts as dropped, a late one) and
+//!   [`CpLearner::step`] is the CP half of eq. 5 (gradient ascent on `Q_i` through `mu_h`): one
+//!   backward pass per step with every arrived UAV's row, one Adam step.
+//!   [`CpLearner::decision_step`] (step, then the next `a_c`) is the rule the lab and the
+//!   deployed CP share.
 //!
 //! Baselines (section IV):
 //!

@@ -309,6 +309,166 @@ fn accumulated_gradients_take_one_step_on_their_sum() {
     }
 }
 
+/// The old per-gradient path, kept as the reference: every accepted gradient is its own
+/// backward pass (its UAV's rows of `dL/da_c` are `-g`, the others zero) through the tape of its
+/// step, summed into one gradient buffer, one Adam step per decision step.
+struct PerRowReference {
+    policy: crate::high_level::HighLevelPolicy,
+    adam: crate::adam::Adam,
+    grads: crate::network::Gradients,
+    window: usize,
+    tapes: std::collections::VecDeque<(StepKey, usize, crate::high_level::HighLevelTape)>,
+    pending: bool,
+}
+
+impl PerRowReference {
+    fn new(cp: &CpLearner, window: usize) -> Self {
+        Self {
+            policy: cp.policy().clone(),
+            adam: cp.adam().clone(),
+            grads: cp.policy().zero_gradients(),
+            window,
+            tapes: std::collections::VecDeque::new(),
+            pending: false,
+        }
+    }
+
+    fn coordinate(&mut self, key: StepKey, obs: &[Vec<f32>]) -> Vec<f32> {
+        if self.tapes.len() == self.window {
+            self.tapes.pop_front();
+        }
+        let mut tape = crate::high_level::HighLevelTape::default();
+        let out = self
+            .policy
+            .forward(&obs.concat(), 1, obs.len(), &mut tape)
+            .to_vec();
+        self.tapes.push_back((key, obs.len(), tape));
+        out
+    }
+
+    fn accumulate(&mut self, key: StepKey, uav: usize, g: &[f32]) -> bool {
+        let Some((_, agents, tape)) = self.tapes.iter_mut().find(|(k, ..)| *k == key) else {
+            return false;
+        };
+        if uav >= *agents {
+            return false;
+        }
+        if !self.pending {
+            self.grads.zero();
+        }
+        let mut d = vec![0.0; *agents * K];
+        for (d, g) in d[uav * K..(uav + 1) * K].iter_mut().zip(g) {
+            *d = -g;
+        }
+        self.policy.backward(tape, &d, &mut self.grads);
+        self.pending = true;
+        true
+    }
+
+    fn step(&mut self) {
+        if std::mem::take(&mut self.pending) {
+            self.adam.step_network(&mut self.policy, &self.grads);
+        }
+    }
+}
+
+/// Largest `|a - b| / max(|b|, 1e-2)` over two parameter (or output) vectors.
+fn max_relative_error(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs() / y.abs().max(1e-2))
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn one_backward_per_step_equals_the_sum_of_per_uav_backwards() {
+    for variant in [HighLevelVariant::Flat, HighLevelVariant::Set] {
+        let agents = 12;
+        let window = 3;
+        let (mut cp, _) = cp(variant, agents, window);
+        let initial = cp.policy().params().to_vec();
+        let mut reference = PerRowReference::new(&cp, window);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for t in 0..8u32 {
+            // what arrived since the last decision step: a random half of the UAVs for step
+            // t - 1, one of them twice, one late one for t - 2 (still cached), one for an
+            // evicted step and one for a UAV outside the step (both refused)
+            let mut arrivals: Vec<(StepKey, usize, Vec<f32>)> = Vec::new();
+            if t >= 1 {
+                for uav in 0..agents {
+                    if random::uniform(&mut rng, 0.0, 1.0) < 0.5 {
+                        arrivals.push(((0, t - 1), uav, rand_vec(&mut rng, K)));
+                    }
+                }
+                arrivals.push(((0, t - 1), 3, rand_vec(&mut rng, K)));
+                arrivals.push(((0, t - 1), agents, rand_vec(&mut rng, K)));
+            }
+            if t >= 2 {
+                arrivals.push(((0, t - 2), 5, rand_vec(&mut rng, K)));
+            }
+            if t >= 4 {
+                arrivals.push(((0, t - 4), 0, rand_vec(&mut rng, K)));
+            }
+            for (key, uav, g) in &arrivals {
+                let accepted = cp.accumulate_gradient(*key, *uav, g);
+                assert_eq!(
+                    accepted,
+                    reference.accumulate(*key, *uav, g),
+                    "{variant:?} t {t}"
+                );
+            }
+            reference.step();
+            let obs: Vec<Vec<f32>> = (0..agents).map(|_| rand_vec(&mut rng, OBS)).collect();
+            let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+            let ours = cp.decision_step((0, t), &refs).concat();
+            assert_eq!(cp.pending(), 0);
+            let theirs = reference.coordinate((0, t), &obs);
+            let (p_err, a_err) = (
+                max_relative_error(cp.policy().params(), reference.policy.params()),
+                max_relative_error(&ours, &theirs),
+            );
+            assert!(
+                p_err <= 1e-6 && a_err <= 1e-6,
+                "{variant:?} t {t}: parameters {p_err:e}, a_c {a_err:e}"
+            );
+        }
+        assert_eq!(cp.adam().step_count(), reference.adam.step_count());
+        assert_eq!(
+            cp.adam().step_count(),
+            7,
+            "one Adam step per decision step with arrivals"
+        );
+        assert_eq!(
+            cp.dropped(),
+            7 + 4,
+            "out-of-range (t >= 1) and evicted (t >= 4) refused"
+        );
+        assert_ne!(
+            cp.policy().params(),
+            &initial[..],
+            "the test moved the parameters"
+        );
+    }
+}
+
+#[test]
+fn a_step_leaving_the_window_with_pending_gradients_still_counts() {
+    let (mut a, obs) = cp(HighLevelVariant::Set, 3, 1);
+    let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+    let mut b = a.clone();
+    for cp in [&mut a, &mut b] {
+        cp.coordinate((0, 0), &refs);
+        assert!(cp.accumulate_gradient((0, 0), 1, &[1.0, -0.5]));
+    }
+    // `a` evicts step 0 (window 1) before its Adam step; `b` steps first
+    a.coordinate((0, 1), &refs);
+    assert!(a.step());
+    assert!(b.step());
+    assert_eq!(a.policy().params(), b.policy().params());
+    assert_eq!(a.adam().step_count(), 1);
+}
+
 #[test]
 fn uav_checkpoint_entries_round_trip() {
     use crate::checkpoint::run::{AgentNames, AgentNet, run_meta};
