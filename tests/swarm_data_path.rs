@@ -46,7 +46,7 @@ impl Coordinator for Scripted {
             .collect()
     }
 
-    fn apply_gradient(&mut self, _v: VehicleId, _e: u32, _s: u32, _g: &[f32]) -> bool {
+    fn accumulate_gradient(&mut self, _v: VehicleId, _e: u32, _s: u32, _g: &[f32]) -> bool {
         false
     }
 }

@@ -21,7 +21,7 @@ pub struct UavEntry {
     pub observations: u64,
     /// Coordination actions sent.
     pub actions_sent: u64,
-    /// Gradients received.
+    /// Gradients accepted (applied in the CP's next decision step).
     pub gradients: u64,
     /// Gradients dropped because their step had left the cache.
     pub gradients_late: u64,

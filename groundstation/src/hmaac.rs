@@ -6,6 +6,16 @@
 //! (the paper's, fixed N), rows are the vehicles `0..N`, zeros for any not heard yet, and
 //! vehicles beyond N get no action. An observation of the wrong length (another layout) counts
 //! as not heard.
+//!
+//! Gradients: accumulate, then one step per decision step, the lab's rule. An uploaded
+//! `dQ/da_c` that passes the checks (its step's row order still remembered, `k` wide, finite) is
+//! only recorded in its UAV's row of its step ([`CpLearner::accumulate_gradient`], no backward
+//! pass); each [`Coordinator::coordinate`] first applies everything accepted since the last
+//! one, one backward pass per step with arrivals and one Adam step on the sum, then computes the
+//! new `a_c` ([`CpLearner::decision_step`], what `lab train` calls each step). The step is
+//! therefore never run per gradient: 200 UAVs cost one backward pass per decision step, not
+//! 200. Gradients still pending when the coordinator is dropped get a last Adam step before
+//! the final checkpoint, so every accepted gradient is applied.
 
 use std::collections::VecDeque;
 
@@ -85,6 +95,8 @@ impl HmaacCoordinator {
 
 impl Drop for HmaacCoordinator {
     fn drop(&mut self) {
+        // gradients that arrived after the last decision step: applied, not lost
+        self.learner.step();
         if let Some((sink, _)) = &self.checkpoints {
             sink.offer(Snapshot::of(&self.learner, self.steps));
         }
@@ -134,7 +146,8 @@ impl Coordinator for HmaacCoordinator {
             }
         }
         let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
-        let actions = self.learner.coordinate(key, &refs);
+        // the gradients accepted since the last decision step, one Adam step, then a_c
+        let actions = self.learner.decision_step(key, &refs);
         self.rows = rows;
         self.steps += 1;
         if let Some((sink, every)) = &self.checkpoints
@@ -161,7 +174,7 @@ impl Coordinator for HmaacCoordinator {
         out
     }
 
-    fn apply_gradient(
+    fn accumulate_gradient(
         &mut self,
         vehicle: VehicleId,
         episode: u32,
@@ -181,7 +194,7 @@ impl Coordinator for HmaacCoordinator {
         else {
             return false;
         };
-        self.learner.apply_gradient(key, row, gradient)
+        self.learner.accumulate_gradient(key, row, gradient)
     }
 }
 
@@ -236,28 +249,65 @@ mod tests {
                     .all(|x| x.len() == 8 && x.iter().all(|v| (-1.0..=1.0).contains(v)))
             );
             assert!(
-                c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 8]),
+                c.accumulate_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 8]),
                 "{variant}"
             );
             assert!(
-                !c.apply_gradient(VehicleId::new(1).unwrap(), 0, 0, &[0.5; 8]) || variant == "flat"
+                !c.accumulate_gradient(VehicleId::new(1).unwrap(), 0, 0, &[0.5; 8])
+                    || variant == "flat"
             );
             assert!(
-                !c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 3]),
+                !c.accumulate_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 3]),
                 "wrong width refused"
             );
             assert!(
-                !c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[f32::NAN; 8]),
+                !c.accumulate_gradient(VehicleId::new(2).unwrap(), 0, 0, &[f32::NAN; 8]),
                 "NaN refused"
             );
             for step in 1..=10 {
                 c.coordinate(0, step, &views);
             }
             assert!(
-                !c.apply_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 8]),
+                !c.accumulate_gradient(VehicleId::new(2).unwrap(), 0, 0, &[0.5; 8]),
                 "step 0 left the cache"
             );
             assert_eq!(c.rejected().1, 2);
+        }
+    }
+
+    #[test]
+    fn gradients_wait_for_the_next_decision_step_and_take_one_adam_step() {
+        for variant in ["set", "flat"] {
+            let mut c = coordinator(variant, 3);
+            let (a, b) = (obs(0, 0), obs(2, 0));
+            let views = [(a.vehicle, &a), (b.vehicle, &b)];
+            c.coordinate(0, 0, &views);
+            let before = c.learner().policy().clone();
+            for (vehicle, g) in [(0, 0.5), (2, -0.25), (2, 0.1)] {
+                assert!(
+                    c.accumulate_gradient(VehicleId::new(vehicle).unwrap(), 0, 0, &[g; 8]),
+                    "{variant}"
+                );
+            }
+            assert!(!c.accumulate_gradient(VehicleId::new(0).unwrap(), 0, 5, &[0.5; 8]));
+            assert_eq!(c.learner().pending(), 3, "{variant}");
+            assert_eq!(
+                c.learner().policy(),
+                &before,
+                "{variant}: nothing applied between decision steps"
+            );
+            assert_eq!(c.learner().adam().step_count(), 0);
+            assert_eq!((c.learner().applied(), c.learner().dropped()), (3, 0));
+            c.coordinate(0, 1, &views);
+            assert_eq!(
+                c.learner().adam().step_count(),
+                1,
+                "{variant}: one Adam step for the three"
+            );
+            assert_eq!(c.learner().pending(), 0);
+            assert_ne!(c.learner().policy(), &before);
+            c.coordinate(0, 2, &views);
+            assert_eq!(c.learner().adam().step_count(), 1, "no arrivals, no step");
         }
     }
 

@@ -1,6 +1,8 @@
 //! The Coordination Point (CP): collects observations from every UAV over one lossy UDP socket,
 //! runs the high-level policy, sends each UAV its coordination action and applies the gradients
-//! the UAVs upload.
+//! the UAVs upload: accumulated as they arrive, then one backward pass per step and one Adam step
+//! at the start of each decision step, before its coordination actions (the rule `lab train`
+//! uses; see [`hmaac`]).
 //!
 //! # Layout
 //!
@@ -11,8 +13,8 @@
 //! - [`hmaac`]: the HMAAC high-level policy (`policy::learner::CpLearner`) as the runtime's
 //!   coordinator, with every network input checked first.
 //! - [`runtime`]: the event loop on one UDP socket: observations in, a decision step when all
-//!   UAVs reported or the deadline passed, coordination actions out, gradients to the
-//!   [`runtime::Coordinator`] (the high-level policy).
+//!   UAVs reported or the deadline passed, coordination actions out, gradients recorded by the
+//!   [`runtime::Coordinator`] (the high-level policy) for its next decision step.
 //!
 //! `main.rs` is the binary: `--checkpoint DIR` starts `mu_h` from a run checkpoint, `[checkpoint]
 //! dir` is resumed from unless `--fresh`, `--stats-out FILE` exports the per-UAV statistics.

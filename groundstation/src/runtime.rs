@@ -5,6 +5,14 @@
 //! coordination action, which goes back to the address the UAV last spoke from. Uploaded
 //! gradients go to the coordinator, which accepts them only for steps it still caches.
 //!
+//! Gradients: accumulated as they arrive, applied once per decision step. A gradient read off
+//! the socket only records its UAV's row for its step ([`Coordinator::accumulate_gradient`]);
+//! the coordinator applies everything accepted since the last decision step with one Adam step
+//! at the start of the next one, before it computes that step's `a_c` (the rule `lab train`
+//! uses: `policy::learner::CpLearner::decision_step`, one backward pass per step with pending
+//! rows). The counts (`gradients`, `gradients_late` per UAV, [`CpSummary::gradients`]) are of
+//! gradients accepted into that sum and refused as late.
+//!
 //! MAAC: UAVs that upload their own action (HMAAC_PEER_ACTIONS, one entry) get, with every
 //! step, the team's actions of the previous step in blocks (the `valid` mask marks the UAVs whose
 //! action for that step arrived). HMAAC UAVs never send actions, and then nothing is relayed.
@@ -45,9 +53,11 @@ pub trait Coordinator: Send {
         observations: &[(VehicleId, &Observation)],
     ) -> Vec<Vec<f32>>;
 
-    /// A UAV's `dQ/da_c` for the action it got at (`episode`, `step`); `false` when that step's
-    /// forward pass is no longer cached (the gradient is dropped).
-    fn apply_gradient(
+    /// Records a UAV's `dQ/da_c` for the action it got at (`episode`, `step`), to be applied
+    /// with the others that arrive before the next decision step, in one optimiser step at the
+    /// start of the next [`Self::coordinate`]; `false` when that step's forward pass is no
+    /// longer cached (the gradient is dropped).
+    fn accumulate_gradient(
         &mut self,
         vehicle: VehicleId,
         episode: u32,
@@ -82,7 +92,7 @@ pub struct UavStats {
     pub delivery_ratio: f64,
     /// Coordination actions sent to it.
     pub actions_sent: u64,
-    /// Gradients applied.
+    /// Gradients accepted (applied in the CP's next decision step).
     pub gradients: u64,
     /// Gradients dropped because their step had left the cache.
     pub gradients_late: u64,
@@ -283,7 +293,8 @@ pub async fn run(
                             }
                         }
                         Ok((_, HmaacMessage::CoordinationGradient(g))) => {
-                            let accepted = coordinator.apply_gradient(g.vehicle, g.episode, g.step, &g.gradient);
+                            // recorded only; applied in the next decision step (see the module doc)
+                            let accepted = coordinator.accumulate_gradient(g.vehicle, g.episode, g.step, &g.gradient);
                             if let Some(entry) = fleet.get_mut(g.vehicle) {
                                 if accepted { entry.gradients += 1 } else { entry.gradients_late += 1 }
                                 entry.record_gradient((g.episode, g.step), now);
@@ -475,7 +486,7 @@ mod tests {
                 .collect()
         }
 
-        fn apply_gradient(&mut self, _v: VehicleId, _e: u32, step: u32, _g: &[f32]) -> bool {
+        fn accumulate_gradient(&mut self, _v: VehicleId, _e: u32, step: u32, _g: &[f32]) -> bool {
             step + 2 > self.last
         }
     }
