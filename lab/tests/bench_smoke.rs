@@ -118,7 +118,7 @@ fn policy_bench_prints_its_keys() {
 #[test]
 fn cp_bench_prints_its_keys() {
     let value = bench_json(&["--only", "cp"], &[]);
-    for prefix in ["cp", "cp_n6"] {
+    for prefix in ["cp", "cp_grad", "cp_n6"] {
         for key in [
             "step_p50_us",
             "step_p99_us",
@@ -141,7 +141,16 @@ fn cp_bench_prints_its_keys() {
         }
     }
     assert_eq!(value["cp_uavs"], 200);
+    assert_eq!(value["cp_grad_uavs"], 200);
     assert_eq!(value["cp_n6_uavs"], 6);
+    // the gradient run uploads one per UAV per step, and the CP takes them
+    let sent = positive(&value, "cp_grad_gradients_sent");
+    let applied = positive(&value, "cp_grad_gradients_applied");
+    let dropped = value["cp_grad_gradients_dropped"]
+        .as_f64()
+        .expect("dropped count");
+    assert!(applied + dropped <= sent, "{value}");
+    assert!(value.get("cp_gradients_sent").is_none(), "{value}");
     assert!(value.get("actor_forward_b1_us").is_none(), "{value}");
 }
 
