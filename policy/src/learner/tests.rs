@@ -561,7 +561,7 @@ fn target_smoothing_changes_the_critic_step_and_stays_seeded() {
     let run = |config: &NetConfig| {
         let (mut l, mut rng) = filled_with(config, 21, 32);
         l.update(&mut rng).unwrap();
-        bits(&l.critic().params())
+        bits(l.critic().params())
     };
     let plain = run(&small_config());
     let (a, b) = (run(&smooth), run(&smooth));
