@@ -286,11 +286,7 @@ impl World {
         position_ne_m: [f64; 2],
         heading_rad: f64,
     ) -> Result<(), WorldError> {
-        let vehicles = self.vehicles.len();
-        let v = self
-            .vehicles
-            .get_mut(index)
-            .ok_or(WorldError::NoSuchVehicle { index, vehicles })?;
+        let v = self.vehicle_mut(index)?;
         if !(position_ne_m.iter().all(|x| x.is_finite()) && heading_rad.is_finite()) {
             return Err(WorldError::NonFinitePose(index));
         }
@@ -307,16 +303,19 @@ impl World {
         index: usize,
         velocity_ne_m_s: [f64; 2],
     ) -> Result<(), WorldError> {
-        let vehicles = self.vehicles.len();
-        let v = self
-            .vehicles
-            .get_mut(index)
-            .ok_or(WorldError::NoSuchVehicle { index, vehicles })?;
+        let v = self.vehicle_mut(index)?;
         if !velocity_ne_m_s.iter().all(|x| x.is_finite()) {
             return Err(WorldError::NonFinitePose(index));
         }
         v.velocity_ne_m_s = velocity_ne_m_s;
         Ok(())
+    }
+
+    fn vehicle_mut(&mut self, index: usize) -> Result<&mut VehicleState, WorldError> {
+        let vehicles = self.vehicles.len();
+        self.vehicles
+            .get_mut(index)
+            .ok_or(WorldError::NoSuchVehicle { index, vehicles })
     }
 
     /// Scores the step that ended at the current poses (set by [`Self::set_vehicle_pose`])
