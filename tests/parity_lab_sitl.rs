@@ -49,6 +49,9 @@
 //! 5. **Kinematic vs physics.** From sitl's true state after step `k` (position, velocity,
 //!    heading), the world's kinematic model follows the command the onboard streamed for step
 //!    `k` (recorded) for one period; its position is compared with sitl's after step `k + 1`.
+//!    Steps that end outside the area are skipped and counted (the kinematic model has a wall
+//!    there, the physics none); the CP is placed west of the area (`[world.cp] east_m = -10`)
+//!    so the UAVs start at its west edge, and at least two thirds of the steps must be compared.
 //!    The two differ because the setpoint reaches the autopilot up to one setpoint period
 //!    (50 ms of wall time, [`SPEED`] times that in simulated time) after the step, and the
 //!    PX4-style velocity loop responds more slowly than the kinematic model's 3 m/s^2
@@ -152,6 +155,7 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
         format!(
             "vehicles = {VEHICLES}\nlayout_seed = \"test:3\"\nnoise_seed = 11\n\
              [task.episode]\nhorizon_steps = {HORIZON}\n\
+             [world.cp]\nnorth_m = 50.0\neast_m = -10.0\n\
              [radio]\nenabled = true\ncp_address = \"{cp_addr}\"\nseed = 5\n\
              [radio.link.uplink]\nloss_probability = 0.0\nlatency_ms = 0.0\njitter_ms = 0.0\n\
              [radio.link.downlink]\nloss_probability = 0.0\nlatency_ms = 0.0\njitter_ms = 0.0\n"
@@ -386,8 +390,20 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
     };
     let (mut one_step, mut open_loop) = (0.0f64, 0.0f64);
     let mut one_step_all = Vec::new();
+    // The lab's kinematic model has a wall at the area's edge and the physics has none, so a
+    // step that ends outside the area is not a comparison of the two motions; it is skipped
+    // and counted (the CP sits west of the area, so the UAVs start at its west edge with room).
+    let inside = |i: usize, k: usize| {
+        let [n, e, _] = results.trajectories[i][k];
+        spec.contains_point([n, e])
+    };
+    let mut outside_steps = 0usize;
     for i in 0..VEHICLES {
         for k in 1..HORIZON {
+            if !inside(i, k as usize + 1) {
+                outside_steps += 1;
+                continue;
+            }
             let mut s = state(i, k as usize);
             model.advance(&mut s, &setpoint(i, k));
             let d = dist(&s, i, k as usize + 1);
@@ -410,6 +426,12 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
             max(&mut open_loop, d);
         }
     }
+    assert!(
+        one_step_all.len() * 3 >= 2 * VEHICLES * (HORIZON as usize - 1),
+        "only {} of {} steps stayed inside the area",
+        one_step_all.len(),
+        VEHICLES * (HORIZON as usize - 1)
+    );
     one_step_all.sort_by(f64::total_cmp);
     let median = one_step_all[one_step_all.len() / 2];
 
@@ -418,7 +440,8 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
          max position estimate error {scalar_pos_m:.2e} m, max scalar difference {scalar_norm:.2e}, \
          max heading error {heading_rad:.2e} rad; estimate in another cell than the truth at \
          {estimate_in_other_cell} of {} steps; uploads checked {checked_uploads}; kinematic vs \
-         physics one step median {median:.3} m max {one_step:.3} m, open loop over \
+         physics one step median {median:.3} m max {one_step:.3} m ({outside_steps} steps ending \
+         outside the area skipped), open loop over \
          {OPEN_LOOP_STEPS} steps max {open_loop:.3} m; flown in {flown_s:.1} s",
         VEHICLES * HORIZON as usize
     );
