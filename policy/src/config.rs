@@ -337,9 +337,13 @@ impl TargetSmoothing {
     }
 
     /// Fills `out` with one clipped draw per value (two `next_u64` each, see
-    /// [`crate::random::standard_normal`]).
+    /// [`crate::random::standard_normal`]) when on; empties it (no draw) when off, which
+    /// [`Self::apply`] then treats as no noise.
     pub fn sample_into<R: Rng + ?Sized>(&self, rng: &mut R, len: usize, out: &mut Vec<f32>) {
         out.clear();
+        if !self.is_on() {
+            return;
+        }
         out.extend((0..len).map(|_| {
             (crate::random::standard_normal(rng) as f32 * self.std).clamp(-self.clip, self.clip)
         }));

@@ -421,12 +421,8 @@ impl MaacLearner {
         }
         self.replay
             .sample_into(self.batch_size, rng, &mut self.batch);
-        if self.smoothing.is_on() {
-            let len = self.batch.size * self.action_dim;
-            self.smoothing.sample_into(rng, len, &mut self.target_noise);
-        } else {
-            self.target_noise.clear();
-        }
+        let len = self.batch.size * self.action_dim;
+        self.smoothing.sample_into(rng, len, &mut self.target_noise);
         let (critic_loss, critic_grad_norm) = self.critic_step();
         self.critic_updates += 1;
         if !self.critic_updates.is_multiple_of(self.policy_delay as u64) {

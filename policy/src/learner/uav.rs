@@ -306,12 +306,8 @@ impl UavLearner {
 
     /// The target-smoothing noise of the minibatch just drawn (nothing, and no draw, when off).
     fn draw_target_noise<R: Rng + ?Sized>(&mut self, rng: &mut R) {
-        if self.smoothing.is_on() {
-            let len = self.batch.action.len();
-            self.smoothing.sample_into(rng, len, &mut self.target_noise);
-        } else {
-            self.target_noise.clear();
-        }
+        let len = self.batch.action.len();
+        self.smoothing.sample_into(rng, len, &mut self.target_noise);
     }
 
     /// The critic half of [`Self::update`] alone: one critic step (eqs. 6-7) on a minibatch
