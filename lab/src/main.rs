@@ -254,10 +254,10 @@ struct ExperimentArgs {
     /// Smoke-test sizes: N in {2, 3}, 1 seed, 2 training episodes, 30-step horizons.
     #[arg(long)]
     quick: bool,
-    /// Seeds (default 1 with --quick, else 3).
+    /// Seeds (default 1 with --quick, else 2).
     #[arg(long)]
     seeds: Option<u32>,
-    /// Training episodes per run (default 2 with --quick, else lab train's default).
+    /// Training episodes per run (default 2 with --quick, else 40).
     #[arg(long)]
     episodes: Option<u32>,
     /// Decision steps per episode, training and test (default 30 with --quick, else the config's).
@@ -266,10 +266,10 @@ struct ExperimentArgs {
     /// Test episodes per evaluation (default 2 with --quick, else 10).
     #[arg(long)]
     test_episodes: Option<u32>,
-    /// Team sizes of Figs. 4 and 6-8, comma separated (default 2,3 with --quick, else 3,6,9,12).
+    /// Team sizes of Figs. 4 and 6-8, comma separated (default 2,3 with --quick, else 3,6,9).
     #[arg(long, value_delimiter = ',')]
     agents: Option<Vec<usize>>,
-    /// Team sizes of the scaling study (default 3,6 with --quick, else 6,12,25,50).
+    /// Team sizes of the scaling study (default 3,6 with --quick, else 6,12,25).
     #[arg(long, value_delimiter = ',')]
     scaling_agents: Option<Vec<usize>>,
     /// Output directory.

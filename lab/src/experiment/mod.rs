@@ -66,7 +66,7 @@ pub struct ExperimentRequest {
     pub figure: Figure,
     /// The smoke-test sizes ([`Plan::quick`]).
     pub quick: bool,
-    /// Seeds (default: 1 with `--quick`, 3 otherwise).
+    /// Seeds (default: 1 with `--quick`, [`protocol::FULL_SEEDS`] otherwise).
     pub seeds: Option<u32>,
     /// Training episodes per run (overrides the plan's).
     pub episodes: Option<u32>,
@@ -99,7 +99,11 @@ pub struct ExperimentSummary {
 
 /// The plan of a request, checked.
 pub fn plan(config: &Config, request: &ExperimentRequest) -> Result<Plan> {
-    let seeds = request.seeds.unwrap_or(if request.quick { 1 } else { 3 });
+    let seeds = request.seeds.unwrap_or(if request.quick {
+        1
+    } else {
+        protocol::FULL_SEEDS
+    });
     if !(1..=100).contains(&seeds) {
         bail!("--seeds must be in 1..=100");
     }
@@ -306,4 +310,59 @@ pub fn run(config: &Config, request: &ExperimentRequest) -> Result<ExperimentSum
         evaluations: lab.results().len(),
         elapsed: started.elapsed(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request(quick: bool) -> ExperimentRequest {
+        ExperimentRequest {
+            figure: Figure::All,
+            quick,
+            seeds: None,
+            episodes: None,
+            horizon: None,
+            test_episodes: None,
+            agents: None,
+            scaling_agents: None,
+            out: PathBuf::from("unused"),
+        }
+    }
+
+    #[test]
+    fn the_full_plan_is_the_one_the_readme_reports() {
+        let config = Config::embedded().unwrap();
+        let plan = plan(&config, &request(false)).unwrap();
+        assert_eq!(plan.agents, [3, 6, 9]);
+        assert_eq!(plan.scaling_agents, [6, 12, 25]);
+        assert_eq!(plan.seeds, [1, 2]);
+        assert_eq!(plan.train_episodes, 40);
+        assert_eq!(plan.horizon, config.task.episode.horizon_steps);
+        let (trains, evals) = jobs(&plan, &Figure::All.expand());
+        // 3 learners x {3, 6, 9} x {Bernoulli, shadow} x 2 seeds, plus the set mu_h at
+        // {6, 12, 25} and MAAC at {12, 25} for the scaling study, each with 2 seeds.
+        assert_eq!(trains.len(), 46);
+        assert_eq!(evals.len(), 162);
+    }
+
+    #[test]
+    fn flags_override_the_plan_and_bad_sizes_are_refused() {
+        let config = Config::embedded().unwrap();
+        let mut r = request(false);
+        r.agents = Some(vec![9, 3, 3]);
+        r.seeds = Some(1);
+        let p = plan(&config, &r).unwrap();
+        assert_eq!(p.agents, [3, 9]);
+        assert_eq!(p.fig5_agents, 9);
+        assert_eq!(p.seeds, [1]);
+        r.agents = Some(vec![0]);
+        assert!(plan(&config, &r).is_err());
+        r.agents = None;
+        r.seeds = Some(0);
+        assert!(plan(&config, &r).is_err());
+        let q = plan(&config, &request(true)).unwrap();
+        assert_eq!(q.seeds, [1]);
+        assert_eq!(q.agents, [2, 3]);
+    }
 }

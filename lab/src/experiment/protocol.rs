@@ -152,6 +152,13 @@ impl EvalKey {
     }
 }
 
+/// Training episodes per run of the full-size protocol (fewer than `lab train`'s default, so
+/// that the whole protocol fits in about 1.5 h on two cores).
+pub const FULL_TRAIN_EPISODES: u32 = 40;
+
+/// Seeds of the full-size protocol.
+pub const FULL_SEEDS: u32 = 2;
+
 /// What to run: sizes, seeds and budgets.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
@@ -174,15 +181,16 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// The full-size protocol (see the README's results section for its cost).
+    /// The full-size protocol: what the README's results section shows, about 1.5 h on a 2-core
+    /// machine. Larger protocols (N = 12, three seeds, scaling to N = 50) are the flags away.
     pub fn full(config: &Config, seeds: u32) -> Self {
         Self {
-            agents: vec![3, 6, 9, 12],
+            agents: vec![3, 6, 9],
             fig4_agents: vec![3, 6, 9],
             fig5_agents: 6,
-            scaling_agents: vec![6, 12, 25, 50],
+            scaling_agents: vec![6, 12, 25],
             seeds: (1..=u64::from(seeds.max(1))).collect(),
-            train_episodes: crate::train::DEFAULT_EPISODES,
+            train_episodes: FULL_TRAIN_EPISODES,
             horizon: config.task.episode.horizon_steps,
             test_episodes: 10,
         }
