@@ -65,6 +65,19 @@ fn ranges(series: &[Series]) -> Option<((f64, f64), (f64, f64))> {
     Some(((x0, x1), (y0 - pad, y1 + pad)))
 }
 
+/// A tick label: as many decimals as an axis spanning `span` needs (none when `whole`, an axis
+/// of counts such as team sizes).
+pub fn tick(value: f64, span: f64, whole: bool) -> String {
+    let decimals = if whole || span >= 20.0 {
+        0
+    } else if span >= 2.0 {
+        1
+    } else {
+        2
+    };
+    format!("{value:.decimals$}")
+}
+
 /// Writes `panels` side by side (480 px wide each, 520 px high) to `path`.
 pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> Result<(), PlotError> {
     register_font();
@@ -96,7 +109,22 @@ pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> Result<(), PlotError>
             .y_label_area_size(64)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| draw_err(path, e))?;
+        let whole_x = panel
+            .series
+            .iter()
+            .flat_map(|s| &s.points)
+            .all(|p| !p.0.is_finite() || p.0.fract() == 0.0);
+        let x_fmt = move |v: &f64| tick(*v, x1 - x0, whole_x);
+        let y_fmt = move |v: &f64| tick(*v, y1 - y0, false);
         ctx.configure_mesh()
+            .x_labels(if whole_x && x1 - x0 <= 12.0 {
+                (x1 - x0) as usize + 1
+            } else {
+                10
+            })
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
+            .light_line_style(BLACK.mix(0.04))
             .x_desc(panel.x_label.as_str())
             .y_desc(panel.y_label.as_str())
             .label_style(("sans-serif", 13))
@@ -170,5 +198,13 @@ mod tests {
         assert_eq!(&std::fs::read(&path).unwrap()[1..4], b"PNG");
         assert!(draw(&path, "x", &[]).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn tick_labels_carry_the_decimals_their_axis_needs() {
+        assert_eq!(tick(6.0, 6.0, true), "6");
+        assert_eq!(tick(250.0, 300.0, false), "250");
+        assert_eq!(tick(2.5, 4.0, false), "2.5");
+        assert_eq!(tick(0.25, 0.6, false), "0.25");
     }
 }
