@@ -23,8 +23,8 @@
 //!   [`replay`]: [`ReplayBuffer`] and its named [`Batch`]; [`random`]: the seeded draws.
 //! - [`learner`]: the HMAAC learners, [`UavLearner`] (eqs. 2, 6-7 and the UAV half of eq. 5)
 //!   and [`CpLearner`] (`mu_h` with a bounded tape window, the CP half of eq. 5), and the
-//!   baselines [`MaacLearner`] (critic over the team action received over the lossy link;
-//!   skips steps without it) and [`ReinforceLearner`] (Gaussian policy, Monte-Carlo returns,
+//!   baselines [`MaacLearner`] (critic over the team action received over the lossy link,
+//!   lost entries filled by [`PeerActions`]; an isolated UAV skips the step) and [`ReinforceLearner`] (Gaussian policy, Monte-Carlo returns,
 //!   value baseline).
 //! - [`config`]: [`RawNetConfig`] -> [`NetConfig`] (sizes, rates, noise, replay, heads) and the
 //!   `build_*` constructors.
@@ -139,8 +139,8 @@ pub use high_level::{
 };
 pub use kernel::GEMM_THRESHOLD;
 pub use learner::{
-    CpLearner, MaacLearner, MaacStep, MaacTransition, ReinforceLearner, ReinforceStats, StepKey,
-    UavLearner, UpdateStats, complete_joint,
+    CpLearner, MaacLearner, MaacStep, MaacTransition, PeerActions, ReinforceLearner,
+    ReinforceStats, StepKey, UavLearner, UpdateStats, complete_joint,
 };
 pub use mlp::{Mlp, MlpTape};
 pub use network::{Gradients, Network, ParamLayout, TensorSpec};

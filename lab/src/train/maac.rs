@@ -5,16 +5,17 @@
 //! took at `t - 1`; the CP relays the team's block for `t - 1` with a validity mask (what
 //! arrived) down to every UAV. So UAV `i` learns the team's `A_s` at step `s + 1` and `A_{s+1}`
 //! at step `s + 2`: its transition of step `s` is completed and learnt from at step `s + 2`
-//! ([`MaacLearner::step`]), or skipped when a block it needs is missing or incomplete (an
-//! isolated UAV skips its update, as the paper describes). The last two transitions of an
-//! episode never get their next team action and are skipped too.
+//! ([`MaacLearner::step`]), or skipped when a block it needs did not arrive (an isolated UAV
+//! skips its update, as the paper describes). Inside an arrived block, a teammate whose upload
+//! was lost counts with the last action the UAV received from it ([`PeerActions`]). The last
+//! two transitions of an episode never get their next team action and are skipped too.
 
 use std::collections::VecDeque;
 use std::path::Path;
 
 use anyhow::Result;
 use policy::checkpoint::CheckpointMeta;
-use policy::learner::{MaacLearner, MaacStep, MaacTransition, complete_joint};
+use policy::learner::{MaacLearner, MaacStep, MaacTransition, PeerActions};
 use rand_chacha::ChaCha8Rng;
 use sitl::world::World;
 use task::action::ACTION_DIM;
@@ -53,7 +54,9 @@ struct Pending {
 struct Agent {
     learner: MaacLearner,
     rng: ChaCha8Rng,
-    /// Team blocks received this episode, by step (complete ones only; `None`: incomplete).
+    /// The team's latest actions received.
+    peers: PeerActions,
+    /// Team actions received this episode, by step (`None`: not every teammate heard from yet).
     blocks: VecDeque<(u32, Option<Vec<f32>>)>,
     pending: VecDeque<Pending>,
     last_action: Option<Vec<f32>>,
@@ -130,6 +133,7 @@ impl MaacLearners {
                     &mut seeded(seed, 1000 + i as u64),
                 ),
                 rng: seeded(seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
+                peers: PeerActions::new(n, ACTION_DIM, i),
                 blocks: VecDeque::new(),
                 pending: VecDeque::new(),
                 last_action: None,
@@ -163,6 +167,7 @@ impl Learners for MaacLearners {
         self.t = 0;
         for a in &mut self.agents {
             a.learner.reset_noise();
+            a.peers.reset();
             a.blocks.clear();
             a.pending.clear();
             a.last_action = None;
@@ -230,7 +235,7 @@ impl Learners for MaacLearners {
                 } = m
                     && e == episode
                 {
-                    let block = complete_joint(&actions, &valid, i).map(<[f32]>::to_vec);
+                    let block = agents[i].peers.merge(step, &actions, &valid);
                     agents[i].blocks.push_back((step, block));
                 }
             });
@@ -289,5 +294,44 @@ impl Learners for MaacLearners {
 
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
         super::load_team(path, meta, self.agents.iter_mut().map(|a| &mut a.learner))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::Config;
+    use crate::train::{Algo, EpisodeRow, TrainRequest, train};
+
+    #[test]
+    fn maac_learns_at_the_papers_training_loss_with_six_uavs() {
+        // With the strict rule (every teammate's action in both blocks) a UAV of 6 at p = 0.4
+        // would keep about 0.2 % of its steps and never fill a minibatch of 16 in two episodes.
+        let mut config = Config::embedded().unwrap();
+        config.net.actor_hidden = vec![8];
+        config.net.critic_state_hidden = vec![8];
+        config.net.critic_action_hidden = vec![8];
+        config.net.critic_hidden = vec![8];
+        config.net.batch_size = 16;
+        let out = std::env::temp_dir().join(format!("hmaac-maac-p04-{}", std::process::id()));
+        let request = TrainRequest {
+            algo: Algo::Maac,
+            agents: 6,
+            loss: 0.4,
+            shadow: false,
+            episodes: 2,
+            seed: 5,
+            horizon: Some(60),
+            out: out.clone(),
+            resume: false,
+        };
+        train(&config, &request, |_, _, _| {}).unwrap();
+        let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+        let last = csv.lines().last().and_then(EpisodeRow::parse).unwrap();
+        assert!(
+            last.critic_loss.is_finite(),
+            "no MAAC update in the second episode: {csv}"
+        );
+        assert!((0.45..0.75).contains(&last.delivery_ratio), "{csv}");
+        std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -4,9 +4,11 @@
 //! `Q_i(o_i, a_1..a_N)` over its own observation and *every* UAV's action (the action branch is
 //! `A N` wide, blocks in UAV order), their targets, two Adams, OU noise and a local replay.
 //! The others' actions arrive over the lossy link, so each step's team action is an
-//! `Option`: a UAV that did not receive every other UAV's action for a step does not store that
-//! transition and skips its update for that step (the paper: an isolated UAV "cannot perform
-//! the update for both its actor and critic"); [`MaacLearner::skipped`] counts those steps.
+//! `Option`: a UAV without one for a step does not store that transition and skips its update
+//! for that step (the paper: an isolated UAV "cannot perform the update for both its actor and
+//! critic"); [`MaacLearner::skipped`] counts those steps. Which received block makes a team
+//! action is the caller's rule: [`super::PeerActions`] (a lost teammate's entry is its last
+//! action received; what `lab train` uses) or the strict [`complete_joint`].
 //!
 //! # Transitions and the target
 //!

@@ -21,8 +21,9 @@
 //!
 //! - [`MaacLearner`]: MAAC (Aerial-DeepSearch), actor `mu_i(o_i)` and critic
 //!   `Q_i(o_i, a_1..a_N)` over the team action received over the lossy link
-//!   ([`MaacTransition`], [`complete_joint`]); a step without every peer action is neither
-//!   stored nor learned from ([`MaacStep::Skipped`], counted).
+//!   ([`MaacTransition`]); [`PeerActions`] fills a teammate's lost action with its last one
+//!   received, and a step without a team action (the UAV isolated) is neither stored nor
+//!   learned from ([`MaacStep::Skipped`], counted).
 //! - [`ReinforceLearner`]: decentralised REINFORCE, a Gaussian policy (mean network and
 //!   [`crate::LogStd`]) with Monte-Carlo returns and a learned value baseline, one update per
 //!   episode ([`ReinforceStats`]); no communication.
@@ -31,18 +32,21 @@
 //! [`crate::checkpoint::load`] with `checkpoint_entries` / `checkpoint_load_entries`, named by
 //! [`crate::checkpoint::run::AgentNames`] (roles and names in [`crate::checkpoint::run`]).
 //!
-//! Files: `uav.rs`, `cp.rs`, `maac.rs`, `reinforce.rs` hold one learner each; `entries.rs` the
+//! Files: `uav.rs`, `cp.rs`, `maac.rs`, `reinforce.rs` hold one learner each; `peers.rs` MAAC's
+//! memory of the team's actions; `entries.rs` the
 //! checkpoint entries the two DDPG-style learners share; tests sit in `tests.rs` (HMAAC),
 //! `maac_tests.rs` and `reinforce_tests.rs`.
 
 mod cp;
 mod entries;
 mod maac;
+mod peers;
 mod reinforce;
 mod uav;
 
 pub use cp::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey};
 pub use maac::{MaacLearner, MaacStep, MaacTransition, complete_joint};
+pub use peers::PeerActions;
 pub use reinforce::{ReinforceLearner, ReinforceStats};
 pub use uav::{UavLearner, UpdateStats};
 
