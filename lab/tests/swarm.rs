@@ -364,8 +364,11 @@ fn a_failing_child_is_reported_and_every_child_stopped() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{stderr}");
     assert!(out.stdout.is_empty(), "no JSON on failure");
+    // Both refuse it at start-up; whichever exits first is the one reported.
+    let groundstation = stderr.contains("max_vehicles = 3");
+    let onboard = stderr.contains("onboard-2") && stderr.contains("vehicle 2 is not one of them");
     assert!(
-        stderr.contains("exited with exit 1") && stderr.contains("max_vehicles = 3"),
+        stderr.contains("exited with exit 1") && (groundstation || onboard),
         "names the child and the cause: {stderr}"
     );
     let children = started_children(&stderr);
