@@ -1,8 +1,8 @@
 //! `lab demo`: the README's main job in one command. On a fresh machine it
 //!
 //! 1. trains HMAAC for N UAVs (default 6) with the default config and budget, and the two
-//!    learned baselines next to it (MAAC with [`MAAC_EPISODES`], REINFORCE with
-//!    [`REINFORCE_EPISODES`]), all at the demo's p on training layouts, into `OUT/{algo}`
+//!    learned baselines next to it on a second thread (MAAC with [`MAAC_EPISODES`], REINFORCE
+//!    with [`REINFORCE_EPISODES`]), all at the demo's p on training layouts, into `OUT/{algo}`
 //!    (a finished run found there is reused, an interrupted one resumed);
 //! 2. evaluates the three frozen learners and the random walk on the same unseen test layouts
 //!    with the same detector noise ([`crate::eval`]); HMAAC flies over the lossy link as
@@ -17,8 +17,10 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
+use std::sync::{Mutex, PoisonError};
 
 use anyhow::{Context, Result};
+use indicatif::MultiProgress;
 use serde_json::{Value, json};
 
 use crate::config::Config;
@@ -190,14 +192,16 @@ fn episodes_done(dir: &Path) -> usize {
         .unwrap_or(0)
 }
 
-/// Trains `algo` into `dir` unless a finished run is there (resumes an interrupted one).
+/// Trains `algo` into `dir` unless a finished run is there (resumes an interrupted one); its
+/// bar joins `bars`.
 fn ensure_trained(
     config: &Config,
     algo: Algo,
     episodes: u32,
     request: &DemoRequest,
     dir: &Path,
-    progress: &mut dyn FnMut(&str),
+    progress: &(dyn Fn(&str) + Sync),
+    bars: &MultiProgress,
 ) -> Result<()> {
     let done = episodes_done(dir);
     let have_checkpoint = dir.join(CHECKPOINT_FILE).exists();
@@ -230,7 +234,7 @@ fn ensure_trained(
         out: dir.to_path_buf(),
         resume,
     };
-    let bar = crate::progress::bar(u64::from(episodes), algo.name());
+    let bar = bars.add(crate::progress::bar(u64::from(episodes), algo.name()));
     crate::train::train(config, &train, |done, _, line| {
         bar.set_position(u64::from(done));
         if let Some(line) = line {
@@ -242,13 +246,42 @@ fn ensure_trained(
     Ok(())
 }
 
+/// Trains HMAAC and, on a second thread beside it, MAAC then REINFORCE. HMAAC's training keeps
+/// about 1.4 of the 2 cores busy, so the baselines mostly use what it leaves idle; every run
+/// has its own seeded streams, so the results do not depend on the overlap.
+fn train_all(
+    config: &Config,
+    request: &DemoRequest,
+    budgets: &[(Algo, u32)],
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<()> {
+    let bars = MultiProgress::new();
+    let say = |line: &str| bars.suspend(|| progress(line));
+    let train = |list: &[(Algo, u32)]| -> Result<()> {
+        for &(algo, episodes) in list {
+            let dir = request.out.join(algo.name());
+            ensure_trained(config, algo, episodes, request, &dir, &say, &bars)?;
+        }
+        Ok(())
+    };
+    let (first, rest) = budgets.split_at(budgets.len().min(1));
+    std::thread::scope(|s| {
+        let baselines = s.spawn(|| train(rest));
+        let hmaac = train(first);
+        let baselines = baselines
+            .join()
+            .unwrap_or_else(|_| Err(anyhow::anyhow!("the baselines' training thread panicked")));
+        hmaac.and(baselines)
+    })
+}
+
 /// Runs the demo as described in the module docs; `progress` gets one line per stage.
 pub fn run(
     config: &Config,
     config_text: &str,
     request: &DemoRequest,
     interrupted: &AtomicBool,
-    mut progress: impl FnMut(&str),
+    progress: impl FnMut(&str) + Send,
 ) -> Result<DemoReport> {
     let started = std::time::Instant::now();
     crate::swarm::binaries(&request.bin_dir)?;
@@ -259,10 +292,9 @@ pub fn run(
         (Algo::Maac, request.maac_episodes),
         (Algo::Reinforce, request.reinforce_episodes),
     ];
-    for (algo, episodes) in budgets {
-        let dir = request.out.join(algo.name());
-        ensure_trained(config, algo, episodes, request, &dir, &mut progress)?;
-    }
+    let sink = Mutex::new(progress);
+    let progress = |line: &str| (sink.lock().unwrap_or_else(PoisonError::into_inner))(line);
+    train_all(config, request, &budgets, &progress)?;
 
     let mut link = config.link;
     link.uplink.loss_probability = request.loss;
