@@ -133,7 +133,9 @@ fn fly_with_a_stranger(udpin: bool) -> (RunSummary, Vec<[f64; 3]>, u64) {
         let sitl = sitl();
         let done = async move {
             let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
-            while watched.lock().unwrap().len() < 10 && tokio::time::Instant::now() < deadline {
+            while !common::flown_east(&watched.lock().unwrap(), 10)
+                && tokio::time::Instant::now() < deadline
+            {
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
             stop_in.store(true, Ordering::Relaxed);

@@ -206,7 +206,22 @@ fn a_killed_cp_resumes_from_its_checkpoint_while_the_uavs_keep_flying() {
     let _ = cp.child.wait();
     let killed = Instant::now();
     let saved_step = adam_step(&manifest).unwrap();
-    std::thread::sleep(Duration::from_secs(4));
+    // The outage lasts until every UAV has decided 5 times without its CP (at least 4 s; a
+    // loaded machine stretches the decision period in wall time).
+    let settled = killed + Duration::from_millis(500);
+    let outage_decisions = |u: &Proc| {
+        u.log()
+            .into_iter()
+            .filter(|(t, _)| *t > settled)
+            .filter_map(|(_, l)| decision(&l))
+            .count()
+    };
+    let deadline = killed + Duration::from_secs(30);
+    while Instant::now() < killed + Duration::from_secs(4)
+        || (Instant::now() < deadline && uavs.iter().any(|u| outage_decisions(u) < 5))
+    {
+        std::thread::sleep(Duration::from_millis(100));
+    }
     for (i, u) in uavs.iter_mut().enumerate() {
         assert!(
             u.child.try_wait().unwrap().is_none(),
@@ -233,7 +248,7 @@ fn a_killed_cp_resumes_from_its_checkpoint_while_the_uavs_keep_flying() {
         let outage: Vec<(u64, Option<String>)> = u
             .log()
             .into_iter()
-            .filter(|(t, _)| *t > killed + Duration::from_millis(500) && *t < restarted)
+            .filter(|(t, _)| *t > settled && *t < restarted)
             .filter_map(|(_, l)| decision(&l))
             .collect();
         assert!(

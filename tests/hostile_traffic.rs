@@ -587,8 +587,18 @@ fn fly_under_fire(vehicles: usize, signed: bool) {
         hostile_end - flood_start
     );
 
-    // still flying 3 s later: decisions with fresh coordination, CP steps, GCS heartbeats
-    std::thread::sleep(Duration::from_secs(3));
+    // still flying afterwards: decisions with fresh coordination, CP steps, GCS heartbeats. The
+    // window is at least 3 s and lasts until every UAV and the CP have 4 steps in it (up to
+    // 30 s: a loaded machine stretches the decision period in wall time).
+    let settled = hostile_end + Duration::from_millis(500);
+    let deadline = hostile_end + Duration::from_secs(30);
+    while Instant::now() < hostile_end + Duration::from_secs(3)
+        || (Instant::now() < deadline
+            && (cp.count_since("decision step", settled) < 4
+                || uavs.iter().any(|u| decisions_since(u, settled).len() < 4)))
+    {
+        std::thread::sleep(Duration::from_millis(100));
+    }
     let after = Instant::now();
     for (i, u) in uavs.iter().enumerate() {
         let later = decisions_since(u, hostile_end + Duration::from_millis(500));

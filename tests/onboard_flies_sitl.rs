@@ -53,7 +53,9 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
             let link = AutopilotLink::connect(&url, 1, Some(tlog)).await.unwrap();
             let done = async move {
                 let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
-                while watched.lock().unwrap().len() < 8 && tokio::time::Instant::now() < deadline {
+                while !common::flown_east(&watched.lock().unwrap(), 8)
+                    && tokio::time::Instant::now() < deadline
+                {
                     tokio::time::sleep(Duration::from_millis(50)).await;
                 }
             };

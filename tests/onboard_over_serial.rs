@@ -243,7 +243,9 @@ fn fly_over_serial(hostile: Option<u64>) -> Flight {
         let params = common::params();
         let done = async move {
             let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
-            while watched.lock().unwrap().len() < 8 && tokio::time::Instant::now() < deadline {
+            while !common::flown_east(&watched.lock().unwrap(), 8)
+                && tokio::time::Instant::now() < deadline
+            {
                 tokio::time::sleep(Duration::from_millis(50)).await;
             }
         };
