@@ -153,7 +153,7 @@ impl EvalKey {
 }
 
 /// Training episodes per run of the full-size protocol (fewer than `lab train`'s default, so
-/// that the whole protocol fits in about 1.5 h on two cores).
+/// that the whole protocol runs in a few hours on two cores).
 pub const FULL_TRAIN_EPISODES: u32 = 40;
 
 /// Seeds of the full-size protocol.
@@ -181,7 +181,7 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// The full-size protocol: what the README's results section shows, about 1.5 h on a 2-core
+    /// The full-size protocol: what the README's results section shows, a few hours on a 2-core
     /// machine. Larger protocols (N = 12, three seeds, scaling to N = 50) are the flags away.
     pub fn full(config: &Config, seeds: u32) -> Self {
         Self {
