@@ -32,7 +32,7 @@ use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
 
 /// MAAC's training budget in the demo (episodes), sized with HMAAC's default budget to keep
 /// the whole demo within 10 minutes on a 2-core machine.
-pub const MAAC_EPISODES: u32 = 30;
+pub const MAAC_EPISODES: u32 = 15;
 /// REINFORCE's training budget in the demo (cheap: one update per episode).
 pub const REINFORCE_EPISODES: u32 = 60;
 /// Test episodes of each evaluation.
