@@ -246,9 +246,10 @@ fn ensure_trained(
     Ok(())
 }
 
-/// Trains HMAAC and, on a second thread beside it, MAAC then REINFORCE. HMAAC's training keeps
-/// about 1.4 of the 2 cores busy, so the baselines mostly use what it leaves idle; every run
-/// has its own seeded streams, so the results do not depend on the overlap.
+/// Trains HMAAC and, on a second thread beside it, MAAC then REINFORCE (`budgets[0]` is HMAAC's).
+/// The overlap saves part of MAAC's time, not all of it: measured on 2 cores, 30 MAAC episodes
+/// beside HMAAC's 60 added about 50 s to HMAAC's own 340 s. Every run has its own seeded
+/// streams, so the results do not depend on the overlap.
 fn train_all(
     config: &Config,
     request: &DemoRequest,
