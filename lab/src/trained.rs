@@ -48,6 +48,7 @@ pub struct HmaacTeam {
     episode: u64,
     global_step: u64,
     coord_dim: usize,
+    head: policy::ActorHead,
 }
 
 impl HmaacTeam {
@@ -76,6 +77,7 @@ impl HmaacTeam {
             episode: 0,
             global_step: 0,
             coord_dim,
+            head: config.net.actor_head,
         }
     }
 }
@@ -154,7 +156,7 @@ impl TeamPolicy for HmaacTeam {
         });
         for (i, out) in actions.iter_mut().enumerate().take(n) {
             let a = self.actors[i].act(&self.obs[i], &self.held[i].1);
-            out.copy_from_slice(&a[..ACTION_DIM]);
+            *out = self.head.to_action(a);
         }
         self.global_step += 1;
     }

@@ -29,6 +29,7 @@
 //! batch_size = 128                      # minibatch; 1..=65536
 //! actor_head = "tanh"                   # "tanh" (continuous [-1,1]^3) or "gumbel" (discrete)
 //! discrete_actions = 9                  # actions of the gumbel head; 2..=1024
+//! discrete_hold = true                  # gumbel head: move 0 is hold (else every move flies)
 //! gumbel_temperature = 1.0              # 1e-3..=100
 //! gumbel_hard = true                    # straight-through one-hot samples
 //! actor_final_init = 3e-3               # U(-x, x) for the actor's and mu_h's last layer; 1e-6..=1
@@ -46,6 +47,15 @@
 //! target_noise_clip = 0.5               # that noise is clipped to +-this; 0..=1
 //! policy_delay = 1                      # DDPG learners: actor and target updates every this many
 //!                                       # critic updates (TD3's delay); 1..=16
+//! share_uav_networks = false            # HMAAC training: one actor, critic and replay for all
+//!                                       # UAVs, fed by every UAV's transitions (each UAV still
+//!                                       # deploys its own copy); false = one learner per UAV (paper)
+//! shaping_unexplored = 0.0              # training: potential-based shaping toward the nearest
+//!                                       # cell unexplored in the UAV's own map, reward units per
+//!                                       # cell (task::shaping); 0..=100, 0 = off (paper)
+//! updates_per_step = 1.0                # HMAAC training: learner updates per decision step (per
+//!                                       # UAV when not shared, per team step when shared); fractions
+//!                                       # accumulate (0.25 = one update every 4 steps); 0.01..=64
 //! reinforce_log_std_init = -0.5         # REINFORCE: initial log std of the Gaussian policy; -5..=1
 //! reinforce_value_lr = 1e-3             # REINFORCE: value baseline learning rate; 1e-7..=1
 //! reinforce_epochs = 1                  # REINFORCE: gradient steps per finished episode; 1..=64
@@ -105,6 +115,8 @@ pub enum ActorHead {
     Gumbel {
         /// Number of discrete actions.
         actions: usize,
+        /// Whether move 0 is hold ([`crate::discrete`]); without it every move flies.
+        hold: bool,
         /// Temperature and straight-through setting.
         softmax: GumbelSoftmax,
     },
@@ -178,6 +190,9 @@ pub struct RawNetConfig {
     pub actor_head: ActorHeadKind,
     /// Discrete actions of the Gumbel head, `2..=1024`. Default `9`.
     pub discrete_actions: usize,
+    /// The Gumbel head's move 0 is hold (`policy::discrete`); `false`: every move flies at full
+    /// speed. Default `true`.
+    pub discrete_hold: bool,
     /// Gumbel-softmax temperature, `1e-3..=100`. Default `1.0`.
     pub gumbel_temperature: f64,
     /// Straight-through (one-hot) Gumbel samples. Default `true`.
@@ -205,6 +220,17 @@ pub struct RawNetConfig {
     /// HMAAC and MAAC: the actor and the targets are updated every `policy_delay`-th critic
     /// update, `1..=16` (TD3's delayed policy update). Default `1` (every update).
     pub policy_delay: usize,
+    /// HMAAC training: one actor, critic and replay shared by every UAV (fed by all UAVs'
+    /// transitions; each UAV still deploys and fine-tunes its own copy). Default `false` (the
+    /// paper: one learner per UAV).
+    pub share_uav_networks: bool,
+    /// HMAAC training: learner updates per decision step, `0.01..=64` (per UAV when not shared,
+    /// per team step when shared); fractions accumulate. Default `1` (the paper's Algorithm 1).
+    pub updates_per_step: f64,
+    /// Training: weight of the potential-based shaping toward the nearest cell unexplored in
+    /// the UAV's own map (`task::shaping`), paper reward units per cell, `0..=100`. Default `0`
+    /// (off, the paper's reward).
+    pub shaping_unexplored: f64,
     /// REINFORCE: initial log standard deviation of every action dimension, `-5..=1` (the range
     /// the learned values are clamped to). Default `-0.5` (`sigma = 0.61`).
     pub reinforce_log_std_init: f64,
@@ -242,6 +268,7 @@ impl Default for RawNetConfig {
             batch_size: 128,
             actor_head: ActorHeadKind::Tanh,
             discrete_actions: 9,
+            discrete_hold: true,
             gumbel_temperature: 1.0,
             gumbel_hard: true,
             actor_final_init: 3e-3,
@@ -252,6 +279,9 @@ impl Default for RawNetConfig {
             target_noise: 0.0,
             target_noise_clip: 0.5,
             policy_delay: 1,
+            share_uav_networks: false,
+            updates_per_step: 1.0,
+            shaping_unexplored: 0.0,
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
             reinforce_epochs: 1,
@@ -312,6 +342,12 @@ pub struct NetConfig {
     pub target_smoothing: TargetSmoothing,
     /// Critic updates per actor and target update (DDPG learners).
     pub policy_delay: usize,
+    /// One learner for all UAVs in training (HMAAC).
+    pub share_uav_networks: bool,
+    /// Learner updates per decision step (HMAAC training).
+    pub updates_per_step: f32,
+    /// Weight of the shaping toward the unexplored area (training).
+    pub shaping_unexplored: f32,
     /// REINFORCE: initial log standard deviation of the Gaussian policy.
     pub reinforce_log_std_init: f32,
     /// REINFORCE: the value baseline's optimiser (`reinforce_value_lr`, the shared Adam keys).
@@ -510,6 +546,7 @@ impl Validate for RawNetConfig {
             ActorHeadKind::Tanh => ActorHead::Tanh,
             ActorHeadKind::Gumbel => ActorHead::Gumbel {
                 actions: check_range("discrete_actions", self.discrete_actions, 2..=1024)?,
+                hold: self.discrete_hold,
                 softmax: GumbelSoftmax {
                     temperature: rate("gumbel_temperature", self.gumbel_temperature, 1e-3..=100.0)?,
                     hard: self.gumbel_hard,
@@ -568,6 +605,9 @@ impl Validate for RawNetConfig {
                 clip: rate("target_noise_clip", self.target_noise_clip, 0.0..=1.0)?,
             },
             policy_delay: check_range("policy_delay", self.policy_delay, 1..=16)?,
+            share_uav_networks: self.share_uav_networks,
+            updates_per_step: rate("updates_per_step", self.updates_per_step, 0.01..=64.0)?,
+            shaping_unexplored: rate("shaping_unexplored", self.shaping_unexplored, 0.0..=100.0)?,
             reinforce_log_std_init: rate(
                 "reinforce_log_std_init",
                 self.reinforce_log_std_init,
@@ -686,6 +726,9 @@ mod tests {
             ("target_noise_clip = 2.0", "target_noise_clip"),
             ("policy_delay = 0", "policy_delay"),
             ("policy_delay = 17", "policy_delay"),
+            ("updates_per_step = 0.0", "updates_per_step"),
+            ("updates_per_step = 65.0", "updates_per_step"),
+            ("shaping_unexplored = -1.0", "shaping_unexplored"),
         ] {
             match load(text) {
                 Err(ConfigError::Invalid { invalid, .. }) => assert_eq!(invalid.key, key, "{text}"),

@@ -16,7 +16,8 @@
 //! - [`critic`]: [`Critic`] `Q_i(o_i, a)` (own action, or all UAVs' for MAAC);
 //!   [`coordination`]: [`coord_gradient`], the `dQ_i/da_c` a UAV uploads (eq. 5).
 //! - [`high_level`]: [`HighLevelPolicy`] `mu_h(o_1..o_N)`, [`FlatPolicy`] and [`SetPolicy`].
-//! - [`gumbel`]: [`GumbelSoftmax`] for the discrete-action variant.
+//! - [`gumbel`]: [`GumbelSoftmax`] for the discrete-action variant; [`discrete`]: what its
+//!   moves mean as continuous actions ([`discrete::move_action`], [`ActorHead::to_action`]).
 //! - [`gaussian`]: [`LogStd`] (learned log standard deviations, a one-tensor network) and the
 //!   Gaussian log-density with its gradients, for REINFORCE.
 //! - [`adam`]: [`Adam`]; [`target`]: [`soft_update`]; [`noise`]: [`OuNoise`];
@@ -107,6 +108,7 @@ pub mod critic;
 pub mod dense;
 pub mod frozen;
 pub mod gaussian;
+pub mod discrete;
 pub mod gumbel;
 pub mod high_level;
 mod kernel;

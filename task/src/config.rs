@@ -73,14 +73,19 @@ pub enum GridChannels {
     Full,
     /// The paper's grid: static obstacles only.
     ObstaclesOnly,
+    /// The three channels of `Full` and a fourth, coarse one: the UAV's own explored map at
+    /// [`crate::observation::COARSE_BLOCK_CELLS`] cells per grid cell (global context: where
+    /// its unexplored area lies beyond the fine grid).
+    FullCoarse,
 }
 
 impl GridChannels {
-    /// Number of channels (3 or 1).
+    /// Number of channels (3, 1 or 4).
     pub fn count(self) -> u8 {
         match self {
             GridChannels::Full => 3,
             GridChannels::ObstaclesOnly => 1,
+            GridChannels::FullCoarse => 4,
         }
     }
 }

@@ -18,6 +18,8 @@
 //!   clamped, NaN counted).
 //! - [`reward`]: the paper's reward, [`reward::reward`] over [`RewardCounts`] with
 //!   [`RewardWeights`].
+//! - [`shaping`]: potential-based shaping toward the nearest unexplored cell (a training
+//!   signal; the optimal policy of the paper's reward is unchanged).
 //! - [`metrics`]: [`UavStep`] (one UAV's step, convertible to `HMAAC_STEP_RESULT`),
 //!   [`StepMetrics`], [`LinkCounts`], [`EpisodeMetrics`].
 //! - [`config`]: the `[task]` table, [`RawTaskConfig`] -> [`TaskConfig`].
@@ -37,6 +39,7 @@ pub mod metrics;
 pub mod observation;
 pub mod reward;
 pub mod sensor;
+pub mod shaping;
 
 pub use action::{ActionCounters, ActionScaler, ScaledAction, VelocitySetpoint};
 pub use config::{Frame, GridChannels, RawTaskConfig, TaskConfig};

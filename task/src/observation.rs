@@ -97,7 +97,12 @@ pub const CHANNEL_VEHICLES: usize = 1;
 pub const CHANNEL_EXPLORED: usize = 2;
 
 const MAX_SIDE: usize = MAX_GRID_SIDE as usize;
-const MAX_CHANNELS: usize = 3;
+/// Grid channel of the coarse own explored map (`full_coarse` only).
+pub const CHANNEL_COARSE: usize = 3;
+/// Side, in area cells, of the block one coarse cell stands for.
+pub const COARSE_BLOCK_CELLS: i32 = 3;
+
+const MAX_CHANNELS: usize = 4;
 
 /// The shape of the observation for one config (see the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -336,6 +341,45 @@ impl ObservationBuilder {
         match self.layout.frame {
             Frame::World => self.world_grid(input, full, grid),
             Frame::Body => self.body_grid(input, full, grid),
+        }
+        if usize::from(grid.channels) > CHANNEL_COARSE {
+            self.coarse_grid(input, grid);
+        }
+    }
+
+    /// Channel 3: grid cell `(r, k)` stands for the `B x B` block of area cells (`B =`
+    /// [`COARSE_BLOCK_CELLS`]) centred `B` times the cell's offset away from the centre cell
+    /// (rotated like the fine grid in the body frame); it reads 1 when most of the block's cells
+    /// are explored in the UAV's own map (cells off the area count as explored).
+    fn coarse_grid(&self, input: &ObservationInput<'_>, grid: &mut ObservationGrid) {
+        let side = usize::from(self.layout.side);
+        let h = (side / 2) as i32;
+        let center = input.reading.center();
+        let explored = input.own_map.bits();
+        let (sin, cos) = finite_or_zero(input.heading_rad).sin_cos();
+        let b = COARSE_BLOCK_CELLS;
+        let half = b / 2;
+        let need = (b * b) / 2 + 1;
+        for r in 0..side {
+            let mut row = 0u32;
+            for k in 0..side {
+                let (f, s) = (h - r as i32, k as i32 - h);
+                let (dn, de) = match self.layout.frame {
+                    Frame::World => (f, s),
+                    Frame::Body => {
+                        let (f, s) = (f64::from(f), f64::from(s));
+                        (round_to_i32(f * cos - s * sin), round_to_i32(f * sin + s * cos))
+                    }
+                };
+                let c = center.offset(dn * b, de * b);
+                let mut seen = 0;
+                for i in -half..=half {
+                    let bits = explored.window(c.row + i, c.col - half, b as u32);
+                    seen += bits.count_ones() as i32;
+                }
+                row |= u32::from(seen >= need) << k;
+            }
+            grid.rows[CHANNEL_COARSE][r] = row;
         }
     }
 

@@ -34,7 +34,7 @@ use policy::checkpoint::run::{self, AgentNames, AgentNet};
 use policy::checkpoint::{self, CheckpointMeta, LoadEntry};
 use policy::learner::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey, UavLearner};
 use policy::replay::Transition;
-use policy::{NetConfig, Network};
+use policy::{NetConfig, Network, OuNoise};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sitl::world::World;
@@ -68,20 +68,29 @@ struct Open {
     next_obs: Vec<f32>,
 }
 
-/// One UAV's side of the run.
+/// One UAV's side of the run (its learner is [`HmaacLearners::learners`]`[learner_of(i)]`).
 #[derive(Debug)]
 struct Agent {
-    learner: UavLearner,
+    noise: OuNoise,
     rng: ChaCha8Rng,
     held_key: Option<StepKey>,
     held_coord: Vec<f32>,
     pending_grad: Option<(StepKey, Vec<f32>)>,
     open: Option<Open>,
-    loss_sum: f64,
-    updates: u64,
 }
 
 impl Agent {
+    fn new(learner: &UavLearner, rng: ChaCha8Rng, coord_dim: usize) -> Self {
+        Self {
+            noise: learner.new_noise(),
+            rng,
+            held_key: None,
+            held_coord: vec![0.0; coord_dim],
+            pending_grad: None,
+            open: None,
+        }
+    }
+
     /// Step 3 on the UAV: a received `a_c` replaces the held one only if it belongs to this
     /// episode and is newer (a reordered older copy is ignored); with nothing received the
     /// UAV keeps the last `a_c` it held.
@@ -92,9 +101,10 @@ impl Agent {
         }
     }
 
-    fn close(&mut self) {
+    /// Stores the open transition, completed with the `a_c'` held now, in `learner`.
+    fn close(&mut self, learner: &mut UavLearner) {
         if let Some(o) = self.open.take() {
-            self.learner.store(&Transition {
+            learner.store(&Transition {
                 obs: &o.obs,
                 action: &o.action,
                 coord: &o.coord,
@@ -106,18 +116,38 @@ impl Agent {
         }
     }
 
-    /// Step 5: one update, then the coordination gradient at the observation acted on.
-    fn learn(&mut self) {
-        if let Some(s) = self.learner.update(&mut self.rng) {
-            self.loss_sum += f64::from(s.critic_loss);
-            self.updates += 1;
-        }
+    /// The coordination gradient at the observation acted on, for the CP step that produced
+    /// the held `a_c` (uploaded with the next observation).
+    fn compute_gradient(&mut self, learner: &mut UavLearner) {
         self.pending_grad = match (self.held_key, &self.open) {
-            (Some(key), Some(o)) => {
-                Some((key, self.learner.coord_gradient(&o.obs, &self.held_coord)))
-            }
+            (Some(key), Some(o)) => Some((key, learner.coord_gradient(&o.obs, &self.held_coord))),
             _ => None,
         };
+    }
+}
+
+/// One learner with its update stream and its share of the update budget.
+#[derive(Debug)]
+struct Slot {
+    learner: UavLearner,
+    rng: ChaCha8Rng,
+    /// Fractional updates carried over ([`NetConfig::updates_per_step`] below 1).
+    credit: f32,
+    loss_sum: f64,
+    updates: u64,
+}
+
+impl Slot {
+    /// `updates_per_step` worth of updates (critic eqs. 6-7, actor eq. 2).
+    fn learn(&mut self, updates_per_step: f32) {
+        self.credit += updates_per_step;
+        while self.credit >= 1.0 {
+            self.credit -= 1.0;
+            if let Some(s) = self.learner.update(&mut self.rng) {
+                self.loss_sum += f64::from(s.critic_loss);
+                self.updates += 1;
+            }
+        }
     }
 }
 
@@ -166,10 +196,13 @@ pub fn load_policies(
     Ok((actors, high))
 }
 
-/// HMAAC's team: one [`UavLearner`] per UAV, the CP's [`CpLearner`] and the radio between.
+/// HMAAC's team: one [`UavLearner`] per UAV (the paper) or one shared by all
+/// ([`NetConfig::share_uav_networks`]), the CP's [`CpLearner`] and the radio between.
 #[derive(Debug)]
 pub struct HmaacLearners {
     agents: Vec<Agent>,
+    /// N learners, or one when shared.
+    slots: Vec<Slot>,
     cp: CpLearner,
     radio: Radio<Msg>,
     cp_obs: Vec<Vec<f32>>,
@@ -180,6 +213,8 @@ pub struct HmaacLearners {
     up0: UplinkCounts,
     applied0: u64,
     dropped0: u64,
+    updates_per_step: f32,
+    head: policy::ActorHead,
     threads: usize,
 }
 
@@ -190,19 +225,29 @@ impl HmaacLearners {
         let n = spec.agents;
         let k = net.coord_dim;
         let (seed, first) = (spec.seed, u64::from(spec.first_episode));
+        let stream = seed ^ first.wrapping_mul(0x9e37_79b9);
+        let learners = if net.share_uav_networks { 1 } else { n };
+        let slots: Vec<Slot> = (0..learners)
+            .map(|i| Slot {
+                learner: UavLearner::new(
+                    net,
+                    spec.obs_dim,
+                    ACTION_DIM,
+                    &mut seeded(seed, 1000 + i as u64),
+                ),
+                rng: seeded(stream, 3000 + i as u64),
+                credit: 0.0,
+                loss_sum: 0.0,
+                updates: 0,
+            })
+            .collect();
         let agents = (0..n)
             .map(|i| {
-                let mut init = seeded(seed, 1000 + i as u64);
-                Agent {
-                    learner: UavLearner::new(net, spec.obs_dim, ACTION_DIM, &mut init),
-                    rng: seeded(seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
-                    held_key: None,
-                    held_coord: vec![0.0; k],
-                    pending_grad: None,
-                    open: None,
-                    loss_sum: 0.0,
-                    updates: 0,
-                }
+                Agent::new(
+                    &slots[i.min(learners - 1)].learner,
+                    seeded(stream, 2000 + i as u64),
+                    k,
+                )
             })
             .collect();
         let cp = CpLearner::new(
@@ -214,6 +259,7 @@ impl HmaacLearners {
         );
         Self {
             agents,
+            slots,
             cp,
             radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
             cp_obs: vec![vec![0.0; spec.obs_dim]; n],
@@ -224,8 +270,20 @@ impl HmaacLearners {
             up0: UplinkCounts::default(),
             applied0: 0,
             dropped0: 0,
+            updates_per_step: net.updates_per_step,
+            head: net.actor_head,
             threads: std::thread::available_parallelism().map_or(1, |p| p.get().min(2)),
         }
+    }
+
+    /// Whether every UAV shares one learner.
+    fn shared(&self) -> bool {
+        self.slots.len() == 1 && self.agents.len() > 1
+    }
+
+    /// The learner UAV `i` acts and learns with.
+    fn slot_of(&self, i: usize) -> usize {
+        i.min(self.slots.len() - 1)
     }
 }
 
@@ -234,13 +292,15 @@ impl Learners for HmaacLearners {
         self.episode = episode;
         self.t = 0;
         for a in &mut self.agents {
-            a.learner.reset_noise();
+            a.noise.reset();
             a.held_key = None;
             a.held_coord.fill(0.0);
             a.pending_grad = None;
             a.open = None;
-            a.loss_sum = 0.0;
-            a.updates = 0;
+        }
+        for s in &mut self.slots {
+            s.loss_sum = 0.0;
+            s.updates = 0;
         }
         self.cp_obs.iter_mut().for_each(|o| o.fill(0.0));
         self.up0 = self.radio.uplink();
@@ -299,10 +359,12 @@ impl Learners for HmaacLearners {
             }
         });
         // 4. Close the last transition with the a_c held now, act with noise.
+        let last = self.slots.len() - 1;
         for (i, a) in self.agents.iter_mut().enumerate() {
-            a.close();
-            let act = a.learner.act(&obs[i], &a.held_coord, true, &mut a.rng);
-            actions[i].copy_from_slice(&act[..ACTION_DIM]);
+            let learner = &mut self.slots[i.min(last)].learner;
+            a.close(learner);
+            let act = learner.act_with_noise(&obs[i], &a.held_coord, Some(&mut a.noise), &mut a.rng);
+            actions[i] = self.head.to_action(&act);
             self.pending_actions[i] = act;
             self.pending_obs[i].clone_from(&obs[i]);
         }
@@ -319,26 +381,46 @@ impl Learners for HmaacLearners {
                 next_obs: next_obs[i].clone(),
             });
         }
-        // 5. Learn (two threads; each UAV has its own RNG, so the schedule does not matter).
-        let chunk = self.agents.len().div_ceil(self.threads);
-        std::thread::scope(|s| {
-            for part in self.agents.chunks_mut(chunk) {
-                s.spawn(move || part.iter_mut().for_each(Agent::learn));
+        // 5. Learn: each learner its updates (one per UAV on two threads, each with its own
+        // RNG so the schedule does not matter; or the shared one), then every UAV's gradient.
+        let ups = self.updates_per_step;
+        if self.shared() {
+            let slot = &mut self.slots[0];
+            slot.learn(ups);
+            for a in &mut self.agents {
+                a.compute_gradient(&mut slot.learner);
             }
-        });
+        } else {
+            let chunk = self.agents.len().div_ceil(self.threads);
+            std::thread::scope(|s| {
+                for (agents, slots) in self
+                    .agents
+                    .chunks_mut(chunk)
+                    .zip(self.slots.chunks_mut(chunk))
+                {
+                    s.spawn(move || {
+                        for (a, slot) in agents.iter_mut().zip(slots) {
+                            slot.learn(ups);
+                            a.compute_gradient(&mut slot.learner);
+                        }
+                    });
+                }
+            });
+        }
         self.t += 1;
     }
 
     fn end_episode(&mut self) -> LearnStats {
-        for a in &mut self.agents {
-            a.close();
+        let last = self.slots.len() - 1;
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            a.close(&mut self.slots[i.min(last)].learner);
         }
-        let updates: u64 = self.agents.iter().map(|a| a.updates).sum();
+        let updates: u64 = self.slots.iter().map(|s| s.updates).sum();
         LearnStats {
             critic_loss: if updates == 0 {
                 f64::NAN
             } else {
-                self.agents.iter().map(|a| a.loss_sum).sum::<f64>() / updates as f64
+                self.slots.iter().map(|s| s.loss_sum).sum::<f64>() / updates as f64
             },
             delivery_ratio: self.radio.uplink().ratio_since(&self.up0),
             grads_applied: self.cp.applied() - self.applied0,
@@ -347,18 +429,22 @@ impl Learners for HmaacLearners {
     }
 
     fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        let uavs: Vec<&UavLearner> = self.agents.iter().map(|a| &a.learner).collect();
+        // shared: every UAV gets its own copy of the one learner (what it deploys)
+        let uavs: Vec<&UavLearner> = (0..self.agents.len())
+            .map(|i| &self.slots[self.slot_of(i)].learner)
+            .collect();
         run::save_hmaac(path, meta, &uavs, &self.cp)
             .with_context(|| format!("saving the checkpoint {}", path.display()))
     }
 
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        let names: Vec<AgentNames> = (0..self.agents.len()).map(AgentNames::new).collect();
-        let (agents, cp) = (&mut self.agents, &mut self.cp);
-        let mut entries: Vec<LoadEntry<'_>> = agents
+        // shared: the one learner resumes from UAV 0's copy (all copies are equal)
+        let names: Vec<AgentNames> = (0..self.slots.len()).map(AgentNames::new).collect();
+        let (slots, cp) = (&mut self.slots, &mut self.cp);
+        let mut entries: Vec<LoadEntry<'_>> = slots
             .iter_mut()
             .zip(&names)
-            .flat_map(|(a, n)| a.learner.checkpoint_load_entries(n))
+            .flat_map(|(s, n)| s.learner.checkpoint_load_entries(n))
             .collect();
         entries.push(cp.load_entry(run::HIGH_LEVEL, true));
         checkpoint::load(path, meta, &mut entries)
@@ -370,7 +456,7 @@ impl Learners for HmaacLearners {
 mod tests {
     use super::*;
 
-    fn agent() -> Agent {
+    fn agent() -> (Agent, UavLearner) {
         let net = NetConfig {
             actor_hidden: vec![4],
             critic_state_hidden: vec![4],
@@ -380,21 +466,13 @@ mod tests {
             replay_capacity: 8,
             ..NetConfig::default()
         };
-        Agent {
-            learner: UavLearner::new(&net, 5, ACTION_DIM, &mut super::super::seeded(0, 0)),
-            rng: super::super::seeded(0, 1),
-            held_key: None,
-            held_coord: vec![0.0; 2],
-            pending_grad: None,
-            open: None,
-            loss_sum: 0.0,
-            updates: 0,
-        }
+        let learner = UavLearner::new(&net, 5, ACTION_DIM, &mut super::super::seeded(0, 0));
+        (Agent::new(&learner, super::super::seeded(0, 1), 2), learner)
     }
 
     #[test]
     fn a_uav_keeps_the_last_coordination_action_it_received() {
-        let mut a = agent();
+        let (mut a, _) = agent();
         a.receive(3, (3, 4), vec![0.5, -0.5]);
         assert_eq!(
             (a.held_key, a.held_coord.clone()),
@@ -413,7 +491,7 @@ mod tests {
 
     #[test]
     fn a_stored_transition_carries_the_next_held_coordination_action_and_no_terminal() {
-        let mut a = agent();
+        let (mut a, mut learner) = agent();
         a.held_key = Some((0, 0));
         a.held_coord = vec![0.25, 0.75];
         a.open = Some(Open {
@@ -423,14 +501,13 @@ mod tests {
             reward: 2.0,
             next_obs: vec![2.0; 5],
         });
-        a.learn();
+        a.compute_gradient(&mut learner);
         let (key, g) = a.pending_grad.clone().expect("a gradient for the held a_c");
         assert_eq!((key, g.len()), ((0, 0), 2));
         a.receive(0, (0, 1), vec![-1.0, 1.0]);
-        a.close();
+        a.close(&mut learner);
         assert!(a.open.is_none());
-        let b = a
-            .learner
+        let b = learner
             .replay()
             .sample(1, &mut super::super::seeded(0, 2));
         assert_eq!(b.coord, vec![0.25, 0.75]);

@@ -445,7 +445,13 @@ pub fn train(
         learners.begin_episode(episode);
         let mut metrics = EpisodeMetrics::new(n, task.episode.horizon_steps);
         write_observations(&world, &builder, &mut obs);
+        let shaping = config.net.shaping_unexplored;
+        let gamma = config.net.gamma;
+        let mut phi = vec![0.0f32; n];
         while !world.is_done() {
+            if shaping > 0.0 {
+                potentials(&world, &mut phi);
+            }
             learners.act(global_step, &world, &obs, &mut actions);
             for ((sp, a), v) in setpoints.iter_mut().zip(&actions).zip(world.vehicles()) {
                 *sp = scaler.scale(*a, v.heading_rad).setpoint;
@@ -454,6 +460,13 @@ pub fn train(
             metrics.record_step(&outcome.team, &outcome.uavs);
             for (r, u) in rewards.iter_mut().zip(&outcome.uavs) {
                 *r = u.reward();
+            }
+            if shaping > 0.0 {
+                let before = phi.clone();
+                potentials(&world, &mut phi);
+                for ((r, &b), &a) in rewards.iter_mut().zip(&before).zip(&phi) {
+                    *r += task::shaping::shaping_term(shaping, gamma, b, a);
+                }
             }
             write_observations(&world, &builder, &mut next);
             learners.learn(&rewards, &next, world.is_done());
@@ -525,6 +538,15 @@ pub fn train(
         ran: request.episodes - first,
         elapsed: started.elapsed(),
     })
+}
+
+/// Every UAV's shaping potential ([`task::shaping::potential`]) in the world's current state.
+fn potentials(world: &World, out: &mut [f32]) {
+    let spec = world.spec();
+    for (i, (p, v)) in out.iter_mut().zip(world.vehicles()).enumerate() {
+        let own = world.own_map(i).expect("vehicle index in range");
+        *p = task::shaping::potential(own, world.map(), spec.cell_unbounded(v.position_ne_m));
+    }
 }
 
 /// Every UAV's observation of the world's current state.

@@ -6,7 +6,8 @@ use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
-use crate::config::{NetConfig, TargetSmoothing};
+use crate::config::{ActorHead, NetConfig, TargetSmoothing};
+use crate::gumbel::{GumbelSoftmax, GumbelTape, argmax};
 use crate::coordination::coord_gradient;
 use crate::critic::{Critic, CriticTape, CriticWrt};
 use crate::network::{Gradients, Network};
@@ -66,6 +67,12 @@ pub struct UavLearner {
     /// The target actor's (smoothed) next actions of the minibatch.
     next_action: Vec<f32>,
     target: Vec<f32>,
+    /// The discrete variant's Gumbel-softmax head (`None`: a tanh head).
+    gumbel: Option<GumbelSoftmax>,
+    /// Gumbel draws of the minibatch's actor step.
+    actor_gumbel: Vec<f32>,
+    gumbel_tape: GumbelTape,
+    d_logits: Vec<f32>,
 }
 
 impl UavLearner {
@@ -79,6 +86,8 @@ impl UavLearner {
         rng: &mut R,
     ) -> Self {
         let coord = config.coord_dim;
+        // the critic takes what the actor emits: a continuous action, or the (relaxed) one-hot
+        let action_dim = config.actor_head.output_dim(action_dim);
         let actor = config.build_actor(obs_dim, coord, action_dim, rng);
         let critic = config.build_critic(obs_dim, action_dim, rng);
         let mut target_actor = actor.clone();
@@ -120,7 +129,19 @@ impl UavLearner {
             d_action: Vec::new(),
             next_action: Vec::new(),
             target: Vec::new(),
+            gumbel: match config.actor_head {
+                ActorHead::Tanh => None,
+                ActorHead::Gumbel { softmax, .. } => Some(softmax),
+            },
+            actor_gumbel: Vec::new(),
+            gumbel_tape: GumbelTape::default(),
+            d_logits: Vec::new(),
         }
+    }
+
+    /// Width of the stored action: 3 continuous values, or the Gumbel head's one-hot.
+    pub fn action_dim(&self) -> usize {
+        self.actor.dims().action
     }
 
     /// The online actor.
@@ -240,6 +261,8 @@ impl UavLearner {
     }
 
     /// `a = clamp(mu(o, a_c) + noise, -1, 1)`; the OU process advances only when `explore`.
+    /// A Gumbel head returns a one-hot: a Gumbel sample when exploring (or, with probability
+    /// `explore_epsilon`, a uniform move), the argmax when not.
     pub fn act<R: Rng + ?Sized>(
         &mut self,
         obs: &[f32],
@@ -247,15 +270,56 @@ impl UavLearner {
         explore: bool,
         rng: &mut R,
     ) -> Vec<f32> {
+        let config = *self.noise.config();
+        let mut noise = std::mem::replace(&mut self.noise, OuNoise::new(0, config));
+        let a = self.act_with_noise(obs, coord, explore.then_some(&mut noise), rng);
+        self.noise = noise;
+        a
+    }
+
+    /// [`Self::act`] with the caller's noise process: for a learner shared by several UAVs,
+    /// each of which keeps its own OU state.
+    pub fn act_with_noise<R: Rng + ?Sized>(
+        &mut self,
+        obs: &[f32],
+        coord: &[f32],
+        noise: Option<&mut OuNoise>,
+        rng: &mut R,
+    ) -> Vec<f32> {
         let mut a = self
             .actor
             .forward(obs, coord, 1, &mut self.actor_tape)
             .to_vec();
-        if explore {
-            explore_action(&mut a, &mut self.noise, self.explore_epsilon, rng);
+        if let Some(g) = self.gumbel {
+            let n = a.len();
+            let pick = match noise {
+                Some(_) if self.explore_epsilon > 0.0
+                    && crate::random::unit(rng) < f64::from(self.explore_epsilon) =>
+                {
+                    ((crate::random::unit(rng) * n as f64) as usize).min(n - 1)
+                }
+                Some(_) => {
+                    let hard = GumbelSoftmax { hard: true, ..g };
+                    argmax(hard.forward(&a, n, rng, &mut self.gumbel_tape))
+                }
+                None => argmax(&a),
+            };
+            a.fill(0.0);
+            a[pick] = 1.0;
+            return a;
+        }
+        if let Some(noise) = noise {
+            explore_action(&mut a, noise, self.explore_epsilon, rng);
         }
         a.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
         a
+    }
+
+    /// A fresh noise process of this learner's kind (one per UAV when the learner is shared).
+    pub fn new_noise(&self) -> OuNoise {
+        let mut n = self.noise.clone();
+        n.reset();
+        n
     }
 
     /// Stores one transition in `D_i`, its reward multiplied by the configured `reward_scale`.
@@ -307,6 +371,16 @@ impl UavLearner {
     /// The target-smoothing noise of the minibatch just drawn (nothing, and no draw, when off).
     fn draw_target_noise<R: Rng + ?Sized>(&mut self, rng: &mut R) {
         let len = self.batch.action.len();
+        if self.gumbel.is_some() {
+            // the Gumbel head: the target's next action and the actor step's sample
+            self.target_noise.clear();
+            self.target_noise
+                .extend((0..len).map(|_| crate::random::gumbel(rng)));
+            self.actor_gumbel.clear();
+            self.actor_gumbel
+                .extend((0..len).map(|_| crate::random::gumbel(rng)));
+            return;
+        }
         self.smoothing.sample_into(rng, len, &mut self.target_noise);
     }
 
@@ -340,8 +414,19 @@ impl UavLearner {
             self.target_actor
                 .forward(&b.next_obs, &b.next_coord, n, &mut self.target_actor_tape);
         self.next_action.clear();
-        self.next_action.extend_from_slice(next_a);
-        TargetSmoothing::apply(&self.target_noise, &mut self.next_action);
+        match self.gumbel {
+            Some(g) => {
+                // a' = a hard Gumbel sample of the target actor's logits
+                let n = self.actor.dims().action;
+                let hard = GumbelSoftmax { hard: true, ..g };
+                let y = hard.forward_with_noise(next_a, &self.target_noise, n, &mut self.gumbel_tape);
+                self.next_action.extend_from_slice(y);
+            }
+            None => {
+                self.next_action.extend_from_slice(next_a);
+                TargetSmoothing::apply(&self.target_noise, &mut self.next_action);
+            }
+        }
         let next_q = self.target_critic.forward(
             &b.next_obs,
             &self.next_action,
@@ -388,12 +473,25 @@ impl UavLearner {
         let a = self
             .actor
             .forward(&b.obs, &b.coord, n, &mut self.actor_tape);
+        // the Gumbel head: Q at a straight-through sample of the logits
+        let a = match self.gumbel {
+            Some(g) => {
+                let k = self.actor.dims().action;
+                g.forward_with_noise(a, &self.actor_gumbel, k, &mut self.gumbel_tape)
+            }
+            None => a,
+        };
         let q = self.critic.forward(&b.obs, a, n, &mut self.critic_tape);
         let mean_q = q.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
         let dq_da = self.critic.action_gradient(&mut self.critic_tape);
         let inv = 1.0 / n as f32;
         self.d_action.clear();
         self.d_action.extend(dq_da.iter().map(|g| -g * inv));
+        if let Some(g) = self.gumbel {
+            self.d_logits.resize(self.d_action.len(), 0.0);
+            g.backward(&self.gumbel_tape, &self.d_action, &mut self.d_logits);
+            std::mem::swap(&mut self.d_action, &mut self.d_logits);
+        }
         self.actor_grads.zero();
         self.actor.backward_regularized(
             &mut self.actor_tape,
@@ -409,16 +507,32 @@ impl UavLearner {
 
     /// `g_i = dQ_i(o, mu_i(o, a_c))/da_c` for the current observation and held coordination
     /// action (eq. 5, UAV side): what a connected UAV uploads for the CP step that produced `a_c`.
+    /// A Gumbel head is taken through its noise-free straight-through sample: `Q` at the
+    /// argmax one-hot, the gradient through the softmax of the logits.
     pub fn coord_gradient(&mut self, obs: &[f32], coord: &[f32]) -> Vec<f32> {
         let a = self.actor.forward(obs, coord, 1, &mut self.actor_tape);
-        self.critic.forward(obs, a, 1, &mut self.critic_tape);
-        coord_gradient(
-            &self.actor,
-            &self.critic,
-            &mut self.actor_tape,
-            &mut self.critic_tape,
-        )
-        .to_vec()
+        let Some(g) = self.gumbel else {
+            self.critic.forward(obs, a, 1, &mut self.critic_tape);
+            return coord_gradient(
+                &self.actor,
+                &self.critic,
+                &mut self.actor_tape,
+                &mut self.critic_tape,
+            )
+            .to_vec();
+        };
+        let k = a.len();
+        let zeros = vec![0.0; k];
+        let hard = GumbelSoftmax { hard: true, ..g };
+        let y = hard.forward_with_noise(a, &zeros, k, &mut self.gumbel_tape);
+        self.critic.forward(obs, y, 1, &mut self.critic_tape);
+        let dq_dy = self.critic.action_gradient(&mut self.critic_tape);
+        let mut d_logits = vec![0.0; k];
+        hard.backward(&self.gumbel_tape, dq_dy, &mut d_logits);
+        self.actor
+            .backward(&mut self.actor_tape, &d_logits, None, crate::actor::ActorWrt::Coord)
+            .coord
+            .to_vec()
     }
 
     /// The actor step of [`Self::update`] alone on `batch` (critic untouched); for tests.
@@ -444,9 +558,21 @@ impl UavLearner {
             n,
             &mut self.target_actor_tape,
         );
+        let next_a = match self.gumbel {
+            // the Gumbel head: the argmax one-hot
+            Some(_) => {
+                let k = self.actor.dims().action;
+                let mut y = vec![0.0; next_a.len()];
+                for (row, out) in next_a.chunks_exact(k).zip(y.chunks_exact_mut(k)) {
+                    out[argmax(row)] = 1.0;
+                }
+                y
+            }
+            None => next_a.to_vec(),
+        };
         let next_q =
             self.target_critic
-                .forward(&batch.next_obs, next_a, n, &mut self.target_critic_tape);
+                .forward(&batch.next_obs, &next_a, n, &mut self.target_critic_tape);
         let y: Vec<f32> = batch
             .reward
             .iter()
