@@ -122,7 +122,8 @@ enum Command {
         resume: bool,
     },
     /// Evaluate a frozen policy on the test layouts (never seen in training): a trained
-    /// checkpoint (HMAAC flies over the lossy link, as deployed) or a classical baseline.
+    /// checkpoint (HMAAC flies over the lossy link, as deployed) or a classical baseline
+    /// (random walk, greedy frontier over the shared map, boustrophedon strips).
     Eval {
         /// A `lab train` output directory (or its checkpoint.json).
         #[arg(
@@ -131,9 +132,11 @@ enum Command {
             required_unless_present = "baseline"
         )]
         checkpoint: Option<PathBuf>,
-        /// A classical baseline instead of a checkpoint.
+        /// A classical baseline instead of a checkpoint: the same planners, seeds and link the
+        /// experiments fly (`frontier` shares its maps over the lossy link, so --loss and
+        /// --shadow apply to it; `random` and `boustrophedon` send nothing).
         #[arg(long, value_enum)]
-        baseline: Option<BaselineArg>,
+        baseline: Option<lab::baselines::Baseline>,
         /// Number of UAVs (a checkpoint fixes it: must match if given; baselines default to 6).
         #[arg(long)]
         agents: Option<usize>,
@@ -275,13 +278,6 @@ struct ExperimentArgs {
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
-}
-
-/// `--baseline` values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum BaselineArg {
-    /// Each UAV flies a random direction for 3..=10 steps; a collision ends the leg.
-    Random,
 }
 
 /// `--scenario` values (`world.layout.scenario`).
@@ -498,10 +494,13 @@ fn run(cli: Cli) -> Result<()> {
                 .transpose()?;
             let mut policy: Box<dyn lab::eval::TeamPolicy> = match (&checkpoint, baseline) {
                 (Some(dir), _) => lab::trained::load(dir, &config, &link, seed, shadow)?,
-                (None, Some(BaselineArg::Random)) => Box::new(lab::baselines::RandomWalkTeam::new(
+                (None, Some(baseline)) => baseline.team(
                     agents.unwrap_or(6),
+                    &link,
                     seed,
-                )),
+                    config.task.episode.decision_period,
+                    shadow,
+                ),
                 (None, None) => anyhow::bail!("give --checkpoint DIR or --baseline"),
             };
             let team = policy.agents();

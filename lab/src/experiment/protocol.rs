@@ -35,7 +35,7 @@ use indicatif::ProgressBar;
 use policy::high_level::HighLevelVariant;
 use sitl::world::Scenario;
 
-use crate::baselines::{BoustrophedonTeam, FrontierTeam, RandomWalkTeam};
+use crate::baselines::Baseline;
 use crate::config::Config;
 use crate::eval::{EvalReport, EvalSetup, TeamPolicy};
 use crate::train::{Algo, TrainRequest};
@@ -345,11 +345,15 @@ impl<'a> Lab<'a> {
         link.downlink.loss_probability = key.loss();
         let period = self.config.task.episode.decision_period;
         Ok(match key.method {
-            Method::RandomWalk => Box::new(RandomWalkTeam::new(key.agents, key.seed)),
-            Method::Boustrophedon => Box::new(BoustrophedonTeam::new(key.agents)),
-            Method::Frontier => Box::new(FrontierTeam::new(
-                key.agents, &link, key.seed, period, key.shadow,
-            )),
+            Method::RandomWalk => {
+                Baseline::Random.team(key.agents, &link, key.seed, period, key.shadow)
+            }
+            Method::Boustrophedon => {
+                Baseline::Boustrophedon.team(key.agents, &link, key.seed, period, key.shadow)
+            }
+            Method::Frontier => {
+                Baseline::Frontier.team(key.agents, &link, key.seed, period, key.shadow)
+            }
             learner => {
                 let dir = self.ensure_trained(learner, key.agents, key.shadow, key.seed)?;
                 let config = self.config_for(learner, key.shadow);
@@ -443,4 +447,61 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
     let mean = values.iter().sum::<f64>() / n;
     let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
     (mean, var.sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The experiments' baselines are the ones `lab eval --baseline` builds: the same team
+    /// from [`Baseline::team`], with the key's link, seed and shadow zones, on the same
+    /// layouts, give episode for episode the same totals.
+    #[test]
+    fn experiment_baselines_are_the_eval_baselines() {
+        let config = Config::embedded().unwrap();
+        let plan = Plan::quick(1);
+        let out = std::env::temp_dir().join(format!("lab-protocol-{}", std::process::id()));
+        let mut lab = Lab::new(&config, &plan, &out, ProgressBar::hidden());
+        for (method, baseline) in [
+            (Method::RandomWalk, Baseline::Random),
+            (Method::Frontier, Baseline::Frontier),
+            (Method::Boustrophedon, Baseline::Boustrophedon),
+        ] {
+            for (loss, shadow) in [(0.3, false), (0.0, true)] {
+                let key = EvalKey {
+                    method,
+                    agents: 3,
+                    loss_permille: permille(loss),
+                    shadow,
+                    seed: 4,
+                };
+                let from_experiment = lab.evaluate(key).unwrap().clone();
+                let mut link = config.link;
+                link.uplink.loss_probability = loss;
+                link.downlink.loss_probability = loss;
+                let mut team =
+                    baseline.team(3, &link, 4, config.task.episode.decision_period, shadow);
+                let setup = EvalSetup {
+                    agents: 3,
+                    loss,
+                    shadow,
+                    episodes: plan.test_episodes,
+                    seed: 4,
+                    horizon: Some(plan.horizon),
+                    scenario: Some(if shadow {
+                        Scenario::ShadowZones
+                    } else {
+                        Scenario::Random
+                    }),
+                };
+                let from_eval =
+                    crate::eval::evaluate(&config, &setup, team.as_mut(), |_| {}).unwrap();
+                assert_eq!(from_experiment.method, method.name());
+                assert_eq!(from_eval.method, method.name());
+                assert_eq!(from_experiment.episodes, from_eval.episodes, "{method:?}");
+                assert_eq!(from_experiment.delivered_ratio, from_eval.delivered_ratio);
+            }
+        }
+        assert!(!out.exists(), "baselines train nothing");
+    }
 }
