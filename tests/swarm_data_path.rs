@@ -132,7 +132,8 @@ fn observations_reach_the_cp_and_coordination_reaches_the_uavs_through_a_lossy_r
             let cp_link = CpLink::connect(relay, vehicle, None, 0).await.unwrap();
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i as u64);
             let actor = net.build_actor(obs_len, 8, 3, &mut rng).freeze();
-            let pilot = ActorPilot::new(actor, 8, &task, vehicle, 240).unwrap();
+            let pilot =
+                ActorPilot::new(actor, policy::ActorHead::Tanh, 8, &task, vehicle, 240).unwrap();
             let params = RuntimeParams {
                 vehicle,
                 safety: RawSafetyConfig::default().validate().unwrap(),

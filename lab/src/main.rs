@@ -180,7 +180,7 @@ enum Command {
         #[arg(long)]
         fresh: bool,
         /// HMAAC's training episodes.
-        #[arg(long, default_value_t = lab::train::DEFAULT_EPISODES)]
+        #[arg(long, default_value_t = lab::demo::HMAAC_EPISODES)]
         episodes: u32,
         /// MAAC's training episodes.
         #[arg(long, default_value_t = lab::demo::MAAC_EPISODES)]

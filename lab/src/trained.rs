@@ -49,6 +49,8 @@ pub struct HmaacTeam {
     global_step: u64,
     coord_dim: usize,
     head: policy::ActorHead,
+    /// The seeded draws of a sampling discrete head.
+    rng: rand_chacha::ChaCha8Rng,
 }
 
 impl HmaacTeam {
@@ -78,6 +80,7 @@ impl HmaacTeam {
             global_step: 0,
             coord_dim,
             head: config.net.actor_head,
+            rng: rand::SeedableRng::seed_from_u64(msg::link::splitmix64(seed ^ 0xd15c)),
         }
     }
 }
@@ -156,7 +159,7 @@ impl TeamPolicy for HmaacTeam {
         });
         for (i, out) in actions.iter_mut().enumerate().take(n) {
             let a = self.actors[i].act(&self.obs[i], &self.held[i].1);
-            *out = self.head.to_action(a);
+            *out = self.head.frozen_action(a, &mut self.rng);
         }
         self.global_step += 1;
     }
@@ -222,6 +225,7 @@ pub fn load_plain_actors(
     algo: crate::train::Algo,
     agents: usize,
 ) -> Result<Vec<policy::Actor>> {
+    let config = &*crate::train::config_for(algo, config);
     let net = &config.net;
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);

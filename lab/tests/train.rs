@@ -282,3 +282,75 @@ fn a_short_hmaac_run_explores_clearly_more_than_its_untrained_policy() {
     let _ = std::fs::remove_dir_all(&trained);
     let _ = std::fs::remove_file(config);
 }
+
+/// The learning ladder, rung 1: one UAV in an empty 10 x 10 area, the discrete shared learner
+/// of config/lab.toml (with small networks so a debug build trains it in seconds). Untrained,
+/// its argmax move is the same everywhere and it flies into the edge; after 20 short episodes it
+/// must sweep a good part of the area. Fails when the discrete learner stops learning.
+#[test]
+fn ladder_one_uav_in_an_empty_area_learns_to_sweep_it() {
+    let untrained = temp_dir("ladder-untrained");
+    let trained = temp_dir("ladder-trained");
+    let config = untrained.with_extension("toml");
+    std::fs::write(
+        &config,
+        "[task.area]\nrows = 10\ncols = 10\n[task.reward]\ncollision = -10.0\n\
+         [world.layout]\nobstacle_density = 0.0\nbuildings = 0\nvictims = 0\n\
+         [net]\nshare_uav_networks = true\nupdates_per_step = 1.0\nactor_head = \"gumbel\"\n\
+         discrete_actions = 8\ndiscrete_hold = false\nactor_hidden = [64, 64]\n\
+         critic_hidden = [64]\nbatch_size = 64\n",
+    )
+    .expect("config");
+    let config = config.to_str().expect("utf-8 path");
+    for (dir, episodes, horizon) in [(&untrained, "1", "5"), (&trained, "20", "60")] {
+        let run = lab(&[
+            "train",
+            "--config",
+            config,
+            "--agents",
+            "1",
+            "--loss",
+            "0",
+            "--seed",
+            "5",
+            "--episodes",
+            episodes,
+            "--horizon",
+            horizon,
+            "--out",
+            dir.to_str().expect("utf-8 path"),
+        ]);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    let args = [
+        "--config",
+        config,
+        "--episodes",
+        "4",
+        "--horizon",
+        "60",
+        "--seed",
+        "9",
+        "--loss",
+        "0",
+    ];
+    let before = eval_json(&untrained, &args)["explored_mean"]
+        .as_f64()
+        .expect("number");
+    let after = eval_json(&trained, &args)["explored_mean"]
+        .as_f64()
+        .expect("number");
+    // measured: 10 cells untrained, 38 trained (of at most 60 in 60 steps)
+    assert!(
+        after >= 30.0 && after >= 2.0 * before + 10.0,
+        "trained explored {after} cells of 100 in 60 steps, untrained {before}"
+    );
+    for d in [&untrained, &trained] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    let _ = std::fs::remove_file(config);
+}

@@ -276,6 +276,7 @@ fn actor_pilot(
     );
     let pilot = onboard::pilot::ActorPilot::new(
         loaded.learner.actor().freeze(),
+        config.net.actor_head,
         k,
         &config.task,
         vehicle,

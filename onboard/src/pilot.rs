@@ -21,7 +21,7 @@
 use msg::HmaacMessage;
 use msg::ids::{Target, VehicleId};
 use msg::onboard_to_ground::{CoordinationGradient, Observation};
-use policy::{FrozenActor, OuConfig, OuNoise};
+use policy::{ActorHead, FrozenActor, OuConfig, OuNoise};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use task::observation::ObservationHeader;
@@ -60,6 +60,10 @@ pub enum PilotError {
 #[derive(Debug)]
 pub struct ActorPilot {
     actor: FrozenActor,
+    /// How the actor's output becomes a velocity action (tanh, or a Gumbel head's moves).
+    head: ActorHead,
+    /// The draws of a sampling Gumbel head (`discrete_sample`), seeded by the vehicle index.
+    frozen_rng: ChaCha8Rng,
     builder: ObservationBuilder,
     scaler: ActionScaler,
     own_map: ExploredMap,
@@ -89,9 +93,12 @@ struct Learning {
 
 impl ActorPilot {
     /// A pilot for `vehicle` flying `actor` (whose input is the task's observation followed by
-    /// `coord_dim` coordination values), uploading to the CP with system id `cp_system_id`.
+    /// `coord_dim` coordination values, whose output `head` turns into an action: three tanh
+    /// values, or a Gumbel head's logits whose largest entry is the move, see
+    /// [`policy::discrete`]), uploading to the CP with system id `cp_system_id`.
     pub fn new(
         actor: FrozenActor,
+        head: ActorHead,
         coord_dim: usize,
         task: &TaskConfig,
         vehicle: VehicleId,
@@ -100,7 +107,7 @@ impl ActorPilot {
         let builder = ObservationBuilder::new(task);
         let obs_len = builder.layout().len();
         let dims = actor.dims();
-        if dims.obs != obs_len || dims.coord != coord_dim || dims.action != 3 {
+        if dims.obs != obs_len || dims.coord != coord_dim || dims.action != head.output_dim(3) {
             return Err(PilotError::Shape {
                 actor: dims.obs + dims.coord,
                 obs: obs_len,
@@ -113,6 +120,8 @@ impl ActorPilot {
             EgoReading::empty(side, Cell { row: 0, col: 0 }).ok_or(PilotError::Sensor(side))?;
         Ok(Self {
             actor,
+            head,
+            frozen_rng: ChaCha8Rng::seed_from_u64(0xd15c ^ vehicle.index() as u64),
             builder,
             scaler: ActionScaler::new(&task.action),
             own_map: ExploredMap::new(&task.area),
@@ -217,12 +226,34 @@ impl Pilot for ActorPilot {
         let held = input.coordination.filter(|c| c.len() == self.zeros.len());
         let coord = held.unwrap_or(&self.zeros);
         let raw = self.actor.act(&self.obs, coord);
-        let mut action = [raw[0], raw[1], raw[2]];
+        // `stored`: what the critic takes (the action, or the Gumbel head's one-hot move)
+        let (mut action, mut stored) = (self.head.to_action(raw), Vec::new());
+        if let ActorHead::Gumbel { sample, .. } = self.head {
+            let mut logits = raw.to_vec();
+            // exploring (actor learning) or a sampling head: a Gumbel-max draw of the move
+            let rng = match self.learning.as_mut().and_then(|l| l.noise.as_mut()) {
+                Some((_, rng)) => Some(rng),
+                None => sample.then_some(&mut self.frozen_rng),
+            };
+            if let Some(rng) = rng {
+                logits
+                    .iter_mut()
+                    .for_each(|l| *l += policy::random::gumbel(rng));
+            }
+            action = self.head.to_action(&logits);
+            let best = policy::gumbel::argmax(&logits);
+            stored = (0..logits.len())
+                .map(|j| f32::from(u8::from(j == best)))
+                .collect();
+        }
         if let Some(l) = &mut self.learning {
-            if let Some((noise, rng)) = &mut l.noise {
+            if let (ActorHead::Tanh, Some((noise, rng))) = (self.head, &mut l.noise) {
                 for (a, n) in action.iter_mut().zip(noise.sample(rng)) {
                     *a = (*a + n).clamp(-1.0, 1.0);
                 }
+            }
+            if stored.is_empty() {
+                stored = action.to_vec();
             }
             let r = match input.last_result {
                 Some(result) => result.reward,
@@ -255,7 +286,7 @@ impl Pilot for ActorPilot {
                     obs: self.obs.clone(),
                     coord: c.to_vec(),
                 });
-            l.prev = Some((self.obs.clone(), action.to_vec(), coord.to_vec()));
+            l.prev = Some((self.obs.clone(), stored, coord.to_vec()));
             if transition.is_some() || gradient.is_some() {
                 l.link.offer(StepJob {
                     transition,
@@ -319,7 +350,8 @@ mod tests {
         let task = task();
         let obs_len = ObservationBuilder::new(&task).layout().len();
         let v = VehicleId::new(2).unwrap();
-        let mut pilot = ActorPilot::new(actor(obs_len, 8), 8, &task, v, 240).unwrap();
+        let mut pilot =
+            ActorPilot::new(actor(obs_len, 8), ActorHead::Tanh, 8, &task, v, 240).unwrap();
         let a_c = [0.5f32; 8];
         let d = pilot.decide(&input(Some(&a_c)));
         let speed = d.request[0].hypot(d.request[1]);
@@ -360,7 +392,8 @@ mod tests {
         let task = task();
         let obs_len = ObservationBuilder::new(&task).layout().len();
         let v = VehicleId::new(0).unwrap();
-        let mut pilot = ActorPilot::new(actor(obs_len, 8), 8, &task, v, 240).unwrap();
+        let mut pilot =
+            ActorPilot::new(actor(obs_len, 8), ActorHead::Tanh, 8, &task, v, 240).unwrap();
         // before the world starts: timer-paced, marked at the position (cell (10, 19))
         pilot.decide(&input(None));
         assert_eq!(pilot.own_map().count(), 1);
@@ -384,6 +417,7 @@ mod tests {
         let obs_len = ObservationBuilder::new(&task).layout().len();
         let err = ActorPilot::new(
             actor(obs_len + 1, 8),
+            ActorHead::Tanh,
             8,
             &task,
             VehicleId::new(0).unwrap(),
@@ -415,7 +449,7 @@ mod tests {
             seed: 2,
         };
         let (link, thread) = crate::learning::spawn(learner, params).unwrap();
-        let mut pilot = ActorPilot::new(frozen, 8, &task, v, 240)
+        let mut pilot = ActorPilot::new(frozen, ActorHead::Tanh, 8, &task, v, 240)
             .unwrap()
             .with_learning(link, None);
         let a_c = [0.25f32; 8];

@@ -30,6 +30,10 @@
 //! actor_head = "tanh"                   # "tanh" (continuous [-1,1]^3) or "gumbel" (discrete)
 //! discrete_actions = 9                  # actions of the gumbel head; 2..=1024
 //! discrete_hold = true                  # gumbel head: move 0 is hold (else every move flies)
+//! entropy_bonus = 0.0                   # gumbel head: weight of the policy's entropy in the actor
+//!                                       # loss (keeps the categorical policy from collapsing); 0..=10
+//! discrete_sample = false               # gumbel head, frozen (eval, deployed): sample the move from
+//!                                       # the policy's softmax (seeded) instead of its argmax
 //! gumbel_temperature = 1.0              # 1e-3..=100
 //! gumbel_hard = true                    # straight-through one-hot samples
 //! actor_final_init = 3e-3               # U(-x, x) for the actor's and mu_h's last layer; 1e-6..=1
@@ -117,6 +121,8 @@ pub enum ActorHead {
         actions: usize,
         /// Whether move 0 is hold ([`crate::discrete`]); without it every move flies.
         hold: bool,
+        /// Frozen, the move is sampled from the categorical policy (else its argmax).
+        sample: bool,
         /// Temperature and straight-through setting.
         softmax: GumbelSoftmax,
     },
@@ -193,6 +199,12 @@ pub struct RawNetConfig {
     /// The Gumbel head's move 0 is hold (`policy::discrete`); `false`: every move flies at full
     /// speed. Default `true`.
     pub discrete_hold: bool,
+    /// A frozen Gumbel head (evaluation, deployed UAVs) samples its move from the policy's
+    /// categorical distribution with a seeded RNG instead of taking the argmax. Default `false`.
+    pub discrete_sample: bool,
+    /// Gumbel head: weight `alpha` of the entropy bonus `-alpha H(softmax(logits))` in the actor
+    /// loss, `0..=10`. Default `0` (off).
+    pub entropy_bonus: f64,
     /// Gumbel-softmax temperature, `1e-3..=100`. Default `1.0`.
     pub gumbel_temperature: f64,
     /// Straight-through (one-hot) Gumbel samples. Default `true`.
@@ -269,6 +281,8 @@ impl Default for RawNetConfig {
             actor_head: ActorHeadKind::Tanh,
             discrete_actions: 9,
             discrete_hold: true,
+            discrete_sample: false,
+            entropy_bonus: 0.0,
             gumbel_temperature: 1.0,
             gumbel_hard: true,
             actor_final_init: 3e-3,
@@ -348,6 +362,8 @@ pub struct NetConfig {
     pub updates_per_step: f32,
     /// Weight of the shaping toward the unexplored area (training).
     pub shaping_unexplored: f32,
+    /// Entropy bonus of the Gumbel head's actor loss.
+    pub entropy_bonus: f32,
     /// REINFORCE: initial log standard deviation of the Gaussian policy.
     pub reinforce_log_std_init: f32,
     /// REINFORCE: the value baseline's optimiser (`reinforce_value_lr`, the shared Adam keys).
@@ -547,6 +563,7 @@ impl Validate for RawNetConfig {
             ActorHeadKind::Gumbel => ActorHead::Gumbel {
                 actions: check_range("discrete_actions", self.discrete_actions, 2..=1024)?,
                 hold: self.discrete_hold,
+                sample: self.discrete_sample,
                 softmax: GumbelSoftmax {
                     temperature: rate("gumbel_temperature", self.gumbel_temperature, 1e-3..=100.0)?,
                     hard: self.gumbel_hard,
@@ -608,6 +625,7 @@ impl Validate for RawNetConfig {
             share_uav_networks: self.share_uav_networks,
             updates_per_step: rate("updates_per_step", self.updates_per_step, 0.01..=64.0)?,
             shaping_unexplored: rate("shaping_unexplored", self.shaping_unexplored, 0.0..=100.0)?,
+            entropy_bonus: rate("entropy_bonus", self.entropy_bonus, 0.0..=10.0)?,
             reinforce_log_std_init: rate(
                 "reinforce_log_std_init",
                 self.reinforce_log_std_init,
@@ -729,6 +747,7 @@ mod tests {
             ("updates_per_step = 0.0", "updates_per_step"),
             ("updates_per_step = 65.0", "updates_per_step"),
             ("shaping_unexplored = -1.0", "shaping_unexplored"),
+            ("entropy_bonus = 11.0", "entropy_bonus"),
         ] {
             match load(text) {
                 Err(ConfigError::Invalid { invalid, .. }) => assert_eq!(invalid.key, key, "{text}"),

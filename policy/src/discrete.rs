@@ -61,6 +61,30 @@ impl ActorHead {
             ActorHead::Gumbel { actions, hold, .. } => move_action(argmax(out), *actions, *hold),
         }
     }
+
+    /// What a frozen actor flies for the output `out`: [`Self::to_action`], except that a
+    /// Gumbel head with `discrete_sample` draws its move from its categorical policy (the
+    /// Gumbel-max trick, `argmax(l + g)`, one draw per logit from `rng`).
+    pub fn frozen_action<R: rand::Rng + ?Sized>(&self, out: &[f32], rng: &mut R) -> [f32; 3] {
+        match self {
+            ActorHead::Gumbel {
+                actions,
+                hold,
+                sample: true,
+                ..
+            } => {
+                let mut best = (0, f32::NEG_INFINITY);
+                for (j, &l) in out.iter().enumerate() {
+                    let v = l + crate::random::gumbel(rng);
+                    if v > best.1 {
+                        best = (j, v);
+                    }
+                }
+                move_action(best.0, *actions, *hold)
+            }
+            _ => self.to_action(out),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -84,7 +108,10 @@ mod tests {
         ];
         for (j, w) in want.iter().enumerate() {
             let a = move_action(j, 9, true);
-            assert!((a[0] - w[0]).abs() < 1e-6 && (a[1] - w[1]).abs() < 1e-6, "{j}: {a:?}");
+            assert!(
+                (a[0] - w[0]).abs() < 1e-6 && (a[1] - w[1]).abs() < 1e-6,
+                "{j}: {a:?}"
+            );
             assert_eq!(a[2], 0.0);
         }
         assert_eq!(move_action(9, 9, true), [0.0; 3], "out of range is hold");
@@ -95,10 +122,14 @@ mod tests {
 
     #[test]
     fn heads_turn_outputs_into_actions() {
-        assert_eq!(ActorHead::Tanh.to_action(&[0.5, -0.25, 1.0]), [0.5, -0.25, 1.0]);
+        assert_eq!(
+            ActorHead::Tanh.to_action(&[0.5, -0.25, 1.0]),
+            [0.5, -0.25, 1.0]
+        );
         let g = ActorHead::Gumbel {
             actions: 9,
             hold: true,
+            sample: false,
             softmax: GumbelSoftmax {
                 temperature: 1.0,
                 hard: true,
@@ -108,5 +139,28 @@ mod tests {
         logits[3] = 2.0;
         assert_eq!(g.to_action(&logits), [0.0, 1.0, 0.0], "east");
         assert_eq!(g.to_action(&[0.0; 9]), [0.0; 3], "ties go to hold");
+    }
+
+    #[test]
+    fn a_sampling_head_draws_moves_at_the_softmax_rates() {
+        use rand::SeedableRng;
+        let g = ActorHead::Gumbel {
+            actions: 2,
+            hold: false,
+            sample: true,
+            softmax: GumbelSoftmax {
+                temperature: 1.0,
+                hard: true,
+            },
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // logits (ln 3, 0): move 0 (north) with probability 3/4
+        let logits = [3.0f32.ln(), 0.0];
+        let trials = 20_000;
+        let north = (0..trials)
+            .filter(|_| g.frozen_action(&logits, &mut rng)[0] > 0.5)
+            .count();
+        let rate = north as f64 / f64::from(trials);
+        assert!((rate - 0.75).abs() < 0.015, "rate {rate}");
     }
 }

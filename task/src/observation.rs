@@ -368,7 +368,10 @@ impl ObservationBuilder {
                     Frame::World => (f, s),
                     Frame::Body => {
                         let (f, s) = (f64::from(f), f64::from(s));
-                        (round_to_i32(f * cos - s * sin), round_to_i32(f * sin + s * cos))
+                        (
+                            round_to_i32(f * cos - s * sin),
+                            round_to_i32(f * sin + s * cos),
+                        )
                     }
                 };
                 let c = center.offset(dn * b, de * b);

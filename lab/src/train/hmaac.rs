@@ -363,7 +363,8 @@ impl Learners for HmaacLearners {
         for (i, a) in self.agents.iter_mut().enumerate() {
             let learner = &mut self.slots[i.min(last)].learner;
             a.close(learner);
-            let act = learner.act_with_noise(&obs[i], &a.held_coord, Some(&mut a.noise), &mut a.rng);
+            let act =
+                learner.act_with_noise(&obs[i], &a.held_coord, Some(&mut a.noise), &mut a.rng);
             actions[i] = self.head.to_action(&act);
             self.pending_actions[i] = act;
             self.pending_obs[i].clone_from(&obs[i]);
@@ -507,9 +508,7 @@ mod tests {
         a.receive(0, (0, 1), vec![-1.0, 1.0]);
         a.close(&mut learner);
         assert!(a.open.is_none());
-        let b = learner
-            .replay()
-            .sample(1, &mut super::super::seeded(0, 2));
+        let b = learner.replay().sample(1, &mut super::super::seeded(0, 2));
         assert_eq!(b.coord, vec![0.25, 0.75]);
         assert_eq!(b.next_coord, vec![-1.0, 1.0]);
         assert_eq!(b.done, vec![0.0], "the horizon is not terminal");

@@ -309,8 +309,23 @@ pub(crate) fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(splitmix64(seed ^ splitmix64(stream)))
 }
 
+/// The config `algo` trains and flies with: HMAAC takes `[net]` as written; MAAC and REINFORCE
+/// keep the continuous (tanh / Gaussian) head whatever `actor_head` says, because their discrete
+/// variants are not built yet.
+pub fn config_for(algo: Algo, config: &Config) -> std::borrow::Cow<'_, Config> {
+    match (algo, config.net.actor_head) {
+        (Algo::Maac | Algo::Reinforce, policy::ActorHead::Gumbel { .. }) => {
+            let mut c = config.clone();
+            c.net.actor_head = policy::ActorHead::Tanh;
+            std::borrow::Cow::Owned(c)
+        }
+        _ => std::borrow::Cow::Borrowed(config),
+    }
+}
+
 /// The checkpoint metadata of `algo` for `agents` UAVs with the config's networks.
 pub fn checkpoint_meta(algo: Algo, config: &Config, agents: usize) -> CheckpointMeta {
+    let config = &*config_for(algo, config);
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     policy::checkpoint::run::run_meta(
         algo.name(),
@@ -354,6 +369,7 @@ pub fn train(
     request: &TrainRequest,
     mut progress: impl FnMut(u32, u32, Option<&str>),
 ) -> Result<TrainSummary> {
+    let config = &*config_for(request.algo, config);
     let n = request.agents;
     if !(1..=msg::ids::MAX_VEHICLES).contains(&n) {
         bail!("--agents must be in 1..={}", msg::ids::MAX_VEHICLES);

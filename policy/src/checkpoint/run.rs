@@ -116,8 +116,20 @@ impl AgentNames {
 }
 
 /// FNV-1a 64 over the network settings, the observation width and `extra` (the algorithm's own
-/// input sizes, e.g. `"maac"`), as 16 hex digits.
+/// input sizes, e.g. `"maac"`), as 16 hex digits. Settings that only steer how a run trains
+/// (`share_uav_networks`, `updates_per_step`, `shaping_unexplored`, `entropy_bonus`) or how a frozen discrete head
+/// picks its move (`discrete_sample`) are left out: a checkpoint trained with any of them loads
+/// wherever the networks' shapes and meaning agree.
 pub fn config_hash(net: &NetConfig, obs_dim: usize, extra: &str) -> String {
+    let defaults = NetConfig::default();
+    let mut net = net.clone();
+    net.share_uav_networks = defaults.share_uav_networks;
+    net.updates_per_step = defaults.updates_per_step;
+    net.shaping_unexplored = defaults.shaping_unexplored;
+    net.entropy_bonus = defaults.entropy_bonus;
+    if let crate::config::ActorHead::Gumbel { sample, .. } = &mut net.actor_head {
+        *sample = false;
+    }
     let text = format!("{net:?}/obs={obs_dim}/{extra}");
     format!("{:016x}", super::manifest::fnv1a64(text.as_bytes()))
 }
@@ -194,5 +206,35 @@ mod tests {
         let mut other = net.clone();
         other.coord_dim += 1;
         assert_ne!(base, config_hash(&other, 151, ""));
+    }
+    #[test]
+    fn training_only_settings_leave_the_hash_alone() {
+        let net = NetConfig::default();
+        let base = config_hash(&net, 151, "");
+        let trained = NetConfig {
+            share_uav_networks: true,
+            updates_per_step: 0.5,
+            shaping_unexplored: 1.0,
+            entropy_bonus: 0.01,
+            ..net.clone()
+        };
+        assert_eq!(base, config_hash(&trained, 151, ""));
+        let head = |sample| NetConfig {
+            actor_head: crate::config::ActorHead::Gumbel {
+                actions: 8,
+                hold: false,
+                sample,
+                softmax: crate::gumbel::GumbelSoftmax {
+                    temperature: 1.0,
+                    hard: true,
+                },
+            },
+            ..net.clone()
+        };
+        assert_ne!(base, config_hash(&head(false), 151, ""));
+        assert_eq!(
+            config_hash(&head(false), 151, ""),
+            config_hash(&head(true), 151, "")
+        );
     }
 }

@@ -7,9 +7,9 @@ use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
 use crate::config::{ActorHead, NetConfig, TargetSmoothing};
-use crate::gumbel::{GumbelSoftmax, GumbelTape, argmax};
 use crate::coordination::coord_gradient;
 use crate::critic::{Critic, CriticTape, CriticWrt};
+use crate::gumbel::{GumbelSoftmax, GumbelTape, argmax};
 use crate::network::{Gradients, Network};
 use crate::noise::{OuNoise, explore_action};
 use crate::replay::{Batch, ReplayBuffer, Transition, TransitionDims};
@@ -73,6 +73,10 @@ pub struct UavLearner {
     actor_gumbel: Vec<f32>,
     gumbel_tape: GumbelTape,
     d_logits: Vec<f32>,
+    /// The actor step's logits (Gumbel head).
+    logits: Vec<f32>,
+    /// Weight of the policy-entropy bonus in the actor loss (Gumbel head).
+    entropy_bonus: f32,
 }
 
 impl UavLearner {
@@ -136,6 +140,8 @@ impl UavLearner {
             actor_gumbel: Vec::new(),
             gumbel_tape: GumbelTape::default(),
             d_logits: Vec::new(),
+            logits: Vec::new(),
+            entropy_bonus: config.entropy_bonus,
         }
     }
 
@@ -293,8 +299,9 @@ impl UavLearner {
         if let Some(g) = self.gumbel {
             let n = a.len();
             let pick = match noise {
-                Some(_) if self.explore_epsilon > 0.0
-                    && crate::random::unit(rng) < f64::from(self.explore_epsilon) =>
+                Some(_)
+                    if self.explore_epsilon > 0.0
+                        && crate::random::unit(rng) < f64::from(self.explore_epsilon) =>
                 {
                     ((crate::random::unit(rng) * n as f64) as usize).min(n - 1)
                 }
@@ -419,7 +426,8 @@ impl UavLearner {
                 // a' = a hard Gumbel sample of the target actor's logits
                 let n = self.actor.dims().action;
                 let hard = GumbelSoftmax { hard: true, ..g };
-                let y = hard.forward_with_noise(next_a, &self.target_noise, n, &mut self.gumbel_tape);
+                let y =
+                    hard.forward_with_noise(next_a, &self.target_noise, n, &mut self.gumbel_tape);
                 self.next_action.extend_from_slice(y);
             }
             None => {
@@ -477,6 +485,8 @@ impl UavLearner {
         let a = match self.gumbel {
             Some(g) => {
                 let k = self.actor.dims().action;
+                self.logits.clear();
+                self.logits.extend_from_slice(a);
                 g.forward_with_noise(a, &self.actor_gumbel, k, &mut self.gumbel_tape)
             }
             None => a,
@@ -490,6 +500,23 @@ impl UavLearner {
         if let Some(g) = self.gumbel {
             self.d_logits.resize(self.d_action.len(), 0.0);
             g.backward(&self.gumbel_tape, &self.d_action, &mut self.d_logits);
+            if self.entropy_bonus > 0.0 {
+                // loss - alpha * H(softmax(l)) per row: dL/dl_j += alpha p_j (ln p_j + H) / n
+                let k = self.actor.dims().action;
+                let w = self.entropy_bonus * inv;
+                let mut p = vec![0.0f32; k];
+                for (row, d) in self
+                    .logits
+                    .chunks_exact(k)
+                    .zip(self.d_logits.chunks_exact_mut(k))
+                {
+                    crate::activation::softmax_rows(row, k, &mut p);
+                    let h: f32 = -p.iter().map(|&q| q * q.max(1e-12).ln()).sum::<f32>();
+                    for (dj, &pj) in d.iter_mut().zip(&p) {
+                        *dj += w * pj * (pj.max(1e-12).ln() + h);
+                    }
+                }
+            }
             std::mem::swap(&mut self.d_action, &mut self.d_logits);
         }
         self.actor_grads.zero();
@@ -530,7 +557,12 @@ impl UavLearner {
         let mut d_logits = vec![0.0; k];
         hard.backward(&self.gumbel_tape, dq_dy, &mut d_logits);
         self.actor
-            .backward(&mut self.actor_tape, &d_logits, None, crate::actor::ActorWrt::Coord)
+            .backward(
+                &mut self.actor_tape,
+                &d_logits,
+                None,
+                crate::actor::ActorWrt::Coord,
+            )
             .coord
             .to_vec()
     }
