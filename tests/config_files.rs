@@ -16,7 +16,7 @@ fn load(path: &Path) -> Result<(), String> {
     let outcome = match name {
         "groundstation.toml" => groundstation::config::Config::load(Some(path)).map(drop),
         "onboard.toml" => onboard::config::Config::load(Some(path)).map(drop),
-        "lab.toml" => lab::config::Config::load(Some(path)).map(drop),
+        "lab.toml" | "paper.toml" => lab::config::Config::load(Some(path)).map(drop),
         "sitl.toml" => sitl::config::Config::load(Some(path)).map(drop),
         other => {
             return Err(format!(
@@ -67,11 +67,29 @@ fn a_typo_in_any_config_is_an_error_naming_file_and_key() {
 #[test]
 fn the_onboard_ships_the_networks_lab_trains() {
     // a default `lab train` checkpoint loads into the default onboard (its [net] and [task])
+    // (the training-only keys, such as share_uav_networks, are the lab's alone)
     let onboard = onboard::config::Config::embedded().unwrap();
-    assert_eq!(
-        onboard.net,
-        lab::config::Config::embedded().expect("lab config").net
-    );
-    let lab = lab::config::Config::embedded().unwrap();
+    let lab = lab::config::Config::embedded().expect("lab config");
+    assert_eq!(onboard.net.deployed(), lab.net.deployed());
     assert_eq!(onboard.task.observation, lab.task.observation);
+    assert_eq!(onboard.task.reward, lab.task.reward);
+    let gs = groundstation::config::Config::embedded().unwrap();
+    assert_eq!(gs.net.actor_head, lab.net.actor_head);
+}
+
+#[test]
+fn the_paper_preset_is_the_code_defaults_and_differs_from_lab_toml_in_the_learner() {
+    // config/paper.toml: the paper's reward and per-UAV tanh learners, i.e. the code defaults
+    let paper = lab::config::Config::load(Some(&config_dir().join("paper.toml"))).unwrap();
+    assert_eq!(paper.task, task::TaskConfig::default());
+    assert_eq!(paper.task.reward.collision, -100.0);
+    assert_eq!(paper.net, policy::NetConfig::default());
+    assert_eq!(paper.net.actor_head, policy::ActorHead::Tanh);
+    let lab = lab::config::Config::embedded().unwrap();
+    assert_ne!(lab.net, paper.net);
+    assert!(lab.net.share_uav_networks && !paper.net.share_uav_networks);
+    // everything but the learner and the reward weights is the same
+    assert_eq!(lab.world, paper.world);
+    assert_eq!(lab.link, paper.link);
+    assert_eq!(lab.task.observation, paper.task.observation);
 }

@@ -219,12 +219,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_config_equals_the_defaults_but_for_the_set_policy() {
+    fn embedded_config_equals_the_defaults_but_for_the_set_policy_and_the_lab_head() {
         let mut embedded = Config::embedded().unwrap();
         // the CP serves any N, so it ships the set policy; the code default is the paper's flat one
         assert_eq!(embedded.net.high_level, policy::HighLevelVariant::Set);
+        // the lab's learner (config/lab.toml): 8 compass moves, sampled; the code default is tanh
+        assert!(matches!(
+            embedded.net.actor_head,
+            policy::ActorHead::Gumbel {
+                actions: 8,
+                hold: false,
+                sample: true,
+                ..
+            }
+        ));
         let defaults = RawConfig::default().validate().unwrap();
         embedded.net.high_level = defaults.net.high_level;
+        embedded.net.actor_head = defaults.net.actor_head;
         assert_eq!(embedded, defaults);
         assert_eq!(embedded.system_id, 240);
         assert_eq!(embedded.signing.key_file, None);

@@ -129,8 +129,12 @@ mod tests {
         let config = Config::embedded().unwrap();
         assert_eq!(config.link.uplink.loss_probability, 0.3);
         assert_eq!(config.link.downlink.latency, Duration::from_millis(20));
-        // The shipped file writes out the defaults of both tables.
-        assert_eq!(config.task, TaskConfig::default());
+        // The shipped file writes out the defaults of both tables but for the collision weight:
+        // -10 instead of the paper's -100 (config/paper.toml keeps it).
+        assert_eq!(config.task.reward.collision, -10.0);
+        let mut task = config.task.clone();
+        task.reward = TaskConfig::default().reward;
+        assert_eq!(task, TaskConfig::default());
         assert_eq!(config.world, WorldConfig::default());
         assert_eq!(config.task.episode.decision_period, Duration::from_secs(1));
         assert_eq!(config.task.episode.horizon_steps, 200);

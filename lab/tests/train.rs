@@ -68,7 +68,12 @@ fn hmaac_tiny_run_writes_metrics_chart_and_a_loadable_checkpoint() {
     let (actors, high) = lab::train::load_policies(&path, &config, 2).expect("checkpoint loads");
     assert_eq!(actors.len(), 2);
     use policy::Network as _;
-    assert_ne!(actors[0].params(), actors[1].params());
+    if config.net.share_uav_networks {
+        // one shared learner: every UAV deploys a copy of the same actor
+        assert_eq!(actors[0].params(), actors[1].params());
+    } else {
+        assert_ne!(actors[0].params(), actors[1].params());
+    }
     assert!(high.params().iter().all(|p| p.is_finite()));
     // The wrong N is a clear error, not a panic.
     assert!(lab::train::load_policies(&path, &config, 3).is_err());

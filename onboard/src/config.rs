@@ -282,19 +282,30 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_config_equals_the_defaults() {
-        assert_eq!(
-            Config::embedded().unwrap(),
-            RawConfig::default().validate().unwrap()
-        );
+    fn embedded_config_equals_the_defaults_but_for_the_lab_head_and_collision() {
+        let mut embedded = Config::embedded().unwrap();
+        // config/lab.toml's learner: 8 compass moves, sampled (the code default is tanh), and a
+        // collision weight of -10 (the code default is the paper's -100)
+        assert!(matches!(
+            embedded.net.actor_head,
+            policy::ActorHead::Gumbel {
+                actions: 8,
+                hold: false,
+                sample: true,
+                ..
+            }
+        ));
+        assert_eq!(embedded.task.reward.collision, -10.0);
+        let defaults = RawConfig::default().validate().unwrap();
+        embedded.net.actor_head = defaults.net.actor_head;
+        embedded.task.reward = defaults.task.reward;
+        assert_eq!(embedded, defaults);
     }
 
     #[test]
-    fn the_embedded_net_is_what_lab_trains_with_and_learning_defaults_to_the_critic() {
+    fn learning_defaults_to_the_critic() {
+        // tests/config_files.rs checks that the embedded [net] and [task] are what lab trains with
         let config = Config::embedded().unwrap();
-        // lab::train::net_config() is NetConfig::default(); tests/config_files.rs checks it too
-        assert_eq!(config.net, policy::NetConfig::default());
-        assert_eq!(config.task, task::TaskConfig::default());
         assert_eq!(config.checkpoint, None);
         assert!(config.learning.critic && !config.learning.actor);
     }

@@ -418,6 +418,21 @@ impl Default for NetConfig {
 }
 
 impl NetConfig {
+    /// This config with the training-only keys (`share_uav_networks`, `updates_per_step`,
+    /// `shaping_unexplored`, `entropy_bonus`) at their defaults: what a deployed process (onboard,
+    /// groundstation) needs to match a checkpoint, since those keys shape how a run learned, not
+    /// the networks it wrote.
+    pub fn deployed(&self) -> NetConfig {
+        let defaults = NetConfig::default();
+        NetConfig {
+            share_uav_networks: defaults.share_uav_networks,
+            updates_per_step: defaults.updates_per_step,
+            shaping_unexplored: defaults.shaping_unexplored,
+            entropy_bonus: defaults.entropy_bonus,
+            ..self.clone()
+        }
+    }
+
     /// An actor for `obs_dim` observations, `coord_dim` coordination inputs (the config's
     /// `coord_dim` for HMAAC, 0 without coordination) and a continuous action of
     /// `action_dim` (the Gumbel head replaces it with `discrete_actions` logits).

@@ -188,8 +188,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_config_equals_the_defaults_but_for_the_radio_loss() {
+    fn embedded_config_equals_the_defaults_but_for_the_radio_loss_and_collision() {
         let mut embedded = Config::embedded().unwrap();
+        // the lab's collision weight (config/lab.toml): -10 instead of the paper's -100
+        assert_eq!(embedded.task.reward.collision, -10.0);
+        embedded.task.reward = task::TaskConfig::default().reward;
         // the shipped radio models the paper's p = 0.3 (off until enabled); the code default is lossless
         assert_eq!(
             embedded.radio.link,

@@ -121,12 +121,7 @@ impl AgentNames {
 /// picks its move (`discrete_sample`) are left out: a checkpoint trained with any of them loads
 /// wherever the networks' shapes and meaning agree.
 pub fn config_hash(net: &NetConfig, obs_dim: usize, extra: &str) -> String {
-    let defaults = NetConfig::default();
-    let mut net = net.clone();
-    net.share_uav_networks = defaults.share_uav_networks;
-    net.updates_per_step = defaults.updates_per_step;
-    net.shaping_unexplored = defaults.shaping_unexplored;
-    net.entropy_bonus = defaults.entropy_bonus;
+    let mut net = net.deployed();
     if let crate::config::ActorHead::Gumbel { sample, .. } = &mut net.actor_head {
         *sample = false;
     }
