@@ -132,7 +132,7 @@ mod tests {
         // The shipped file writes out the defaults of both tables but for the collision weight:
         // -10 instead of the paper's -100 (config/paper.toml keeps it).
         assert_eq!(config.task.reward.collision, -10.0);
-        let mut task = config.task.clone();
+        let mut task = config.task;
         task.reward = TaskConfig::default().reward;
         assert_eq!(task, TaskConfig::default());
         assert_eq!(config.world, WorldConfig::default());

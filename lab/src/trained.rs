@@ -175,18 +175,31 @@ impl TeamPolicy for HmaacTeam {
 pub struct ActorTeam {
     name: String,
     actors: Vec<FrozenActor>,
+    /// The actors' head (MAAC may fly the discrete one; REINFORCE's mean is tanh).
+    head: policy::ActorHead,
+    /// The seeded draws of a sampling discrete head.
+    rng: rand_chacha::ChaCha8Rng,
     builder: ObservationBuilder,
     obs: Vec<f32>,
 }
 
 impl ActorTeam {
-    /// A team called `name` of `actors` (UAV order).
-    pub fn new(config: &Config, name: &str, actors: Vec<FrozenActor>) -> Self {
+    /// A team called `name` of `actors` (UAV order) with output `head`; `seed` seeds a
+    /// sampling discrete head's draws.
+    pub fn new(
+        config: &Config,
+        name: &str,
+        actors: Vec<FrozenActor>,
+        head: policy::ActorHead,
+        seed: u64,
+    ) -> Self {
         let builder = ObservationBuilder::new(&config.task);
         let obs = vec![0.0; builder.layout().len()];
         Self {
             name: name.to_owned(),
             actors,
+            head,
+            rng: rand::SeedableRng::seed_from_u64(msg::link::splitmix64(seed ^ 0xd15c)),
             builder,
             obs,
         }
@@ -211,9 +224,8 @@ impl TeamPolicy for ActorTeam {
                 .write(&input, &mut self.obs)
                 .expect("buffer sized to the layout");
             let a = self.actors[i].act(&self.obs, &[]);
-            for (o, &x) in out.iter_mut().zip(a) {
-                *o = x.clamp(-1.0, 1.0);
-            }
+            *out = self.head.frozen_action(a, &mut self.rng);
+            out.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
         }
     }
 }
@@ -304,10 +316,13 @@ pub fn load(
                 crate::train::Algo::Reinforce
             };
             let actors = load_plain_actors(&manifest_path, config, algo, agents)?;
+            let head = crate::train::config_for(algo, config).net.actor_head;
             Ok(Box::new(ActorTeam::new(
                 config,
                 name,
                 actors.iter().map(policy::Actor::freeze).collect(),
+                head,
+                seed,
             )))
         }
         other => bail!(

@@ -112,6 +112,10 @@ pub struct MaacLearners {
     episode: u64,
     t: u32,
     pending_obs: Vec<Vec<f32>>,
+    /// Width of one UAV's action as learnt and relayed (3, or the Gumbel head's one-hot).
+    width: usize,
+    /// The actor head: what each relayed action means as a setpoint.
+    head: policy::ActorHead,
     up0: UplinkCounts,
     skipped0: u64,
     threads: usize,
@@ -122,6 +126,8 @@ impl MaacLearners {
     pub fn new(spec: &RunSpec<'_>) -> Self {
         let n = spec.agents;
         let (seed, first) = (spec.seed, u64::from(spec.first_episode));
+        let head = spec.config.net.actor_head;
+        let width = head.output_dim(ACTION_DIM);
         let agents = (0..n)
             .map(|i| Agent {
                 learner: MaacLearner::new(
@@ -133,7 +139,7 @@ impl MaacLearners {
                     &mut seeded(seed, 1000 + i as u64),
                 ),
                 rng: seeded(seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
-                peers: PeerActions::new(n, ACTION_DIM, i),
+                peers: PeerActions::new(n, width, i),
                 blocks: VecDeque::new(),
                 pending: VecDeque::new(),
                 last_action: None,
@@ -144,11 +150,13 @@ impl MaacLearners {
         Self {
             agents,
             radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
-            relay: vec![0.0; n * ACTION_DIM],
+            relay: vec![0.0; n * width],
             relay_valid: vec![false; n],
             episode: 0,
             t: 0,
             pending_obs: vec![Vec::new(); n],
+            width,
+            head,
             up0: UplinkCounts::default(),
             skipped0: 0,
             threads: std::thread::available_parallelism().map_or(1, |p| p.get().min(2)),
@@ -202,7 +210,7 @@ impl Learners for MaacLearners {
             // CP: the block of t - 1, relayed to everyone.
             self.relay.fill(0.0);
             self.relay_valid.fill(false);
-            let (relay, valid) = (&mut self.relay, &mut self.relay_valid);
+            let (relay, valid, w) = (&mut self.relay, &mut self.relay_valid, self.width);
             self.radio.cp_receive(global_step, |i, m| {
                 if let Msg::Action {
                     episode: e,
@@ -211,8 +219,9 @@ impl Learners for MaacLearners {
                 } = m
                     && e == episode
                     && step + 1 == t
+                    && action.len() == w
                 {
-                    relay[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(&action);
+                    relay[i * w..(i + 1) * w].copy_from_slice(&action);
                     valid[i] = true;
                 }
             });
@@ -242,7 +251,7 @@ impl Learners for MaacLearners {
         }
         for (i, a) in self.agents.iter_mut().enumerate() {
             let act = a.learner.act(&obs[i], true, &mut a.rng);
-            actions[i].copy_from_slice(&act[..ACTION_DIM]);
+            actions[i] = self.head.to_action(&act);
             a.last_action = Some(act);
             self.pending_obs[i].clone_from(&obs[i]);
         }

@@ -309,12 +309,12 @@ pub(crate) fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(splitmix64(seed ^ splitmix64(stream)))
 }
 
-/// The config `algo` trains and flies with: HMAAC takes `[net]` as written; MAAC and REINFORCE
-/// keep the continuous (tanh / Gaussian) head whatever `actor_head` says, because their discrete
-/// variants are not built yet.
+/// The config `algo` trains and flies with: HMAAC and MAAC take `[net]` as written; REINFORCE
+/// keeps its Gaussian policy (a tanh mean) whatever `actor_head` says, because its categorical
+/// variant is not built.
 pub fn config_for(algo: Algo, config: &Config) -> std::borrow::Cow<'_, Config> {
     match (algo, config.net.actor_head) {
-        (Algo::Maac | Algo::Reinforce, policy::ActorHead::Gumbel { .. }) => {
+        (Algo::Reinforce, policy::ActorHead::Gumbel { .. }) => {
             let mut c = config.clone();
             c.net.actor_head = policy::ActorHead::Tanh;
             std::borrow::Cow::Owned(c)

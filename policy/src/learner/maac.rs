@@ -47,14 +47,15 @@ use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
-use crate::config::{NetConfig, TargetSmoothing};
+use crate::config::NetConfig;
 use crate::critic::{Critic, CriticTape, CriticWrt};
 use crate::network::{Gradients, Network};
-use crate::noise::{OuNoise, explore_action};
+use crate::noise::OuNoise;
 use crate::replay::{Batch, ReplayBuffer, Transition, TransitionDims};
 use crate::target::{hard_update, soft_update};
 
 use super::UpdateStats;
+use super::head::DdpgHead;
 
 /// One MAAC step of UAV `i` to learn from (borrowed).
 #[derive(Debug, Clone, Copy)]
@@ -146,14 +147,12 @@ pub struct MaacLearner {
     replay: ReplayBuffer,
     batch: Batch,
     gamma: f32,
-    explore_epsilon: f32,
-    smoothing: TargetSmoothing,
     policy_delay: usize,
     /// Critic updates so far (the policy delay counts them).
     critic_updates: u64,
-    /// The target-smoothing draws of the current minibatch (own actions only).
-    target_noise: Vec<f32>,
-    /// The target actor's (smoothed) next own actions of the minibatch.
+    /// The actor's output head (tanh or Gumbel-softmax) with its minibatch draws (own actions).
+    head: DdpgHead,
+    /// The target actor's (smoothed or sampled) next own actions of the minibatch.
     next_own: Vec<f32>,
     preact_l2: f32,
     reward_scale: f32,
@@ -175,8 +174,10 @@ pub struct MaacLearner {
 impl MaacLearner {
     /// The learner of UAV `uav` in a team of `agents`, for `obs_dim` observations and
     /// `action_dim` continuous actions per UAV, with the sizes, rates, noise and replay of
-    /// `config` (its `coord_dim` is not used); targets start as copies. Continuous actions
-    /// (the `tanh` actor head), like [`super::UavLearner`].
+    /// `config` (its `coord_dim` is not used); targets start as copies. The actor head is the
+    /// config's, as in [`super::UavLearner`]: with the Gumbel head every UAV's action (its own
+    /// and each block of the team action) is the one-hot of its move, `discrete_actions` wide
+    /// ([`Self::action_dim`]).
     ///
     /// # Panics
     /// If `uav >= agents` or a width is 0.
@@ -189,8 +190,10 @@ impl MaacLearner {
         rng: &mut R,
     ) -> Self {
         assert!(uav < agents, "UAV {uav} is not in a team of {agents}");
-        let joint = agents * action_dim;
         let actor = config.build_actor(obs_dim, 0, action_dim, rng);
+        // what the actor emits: the continuous action, or the Gumbel head's one-hot
+        let action_dim = config.actor_head.output_dim(action_dim);
+        let joint = agents * action_dim;
         let critic = config.build_critic(obs_dim, joint, rng);
         let mut target_actor = actor.clone();
         let mut target_critic = critic.clone();
@@ -213,11 +216,9 @@ impl MaacLearner {
             replay: ReplayBuffer::new(dims, config.replay_capacity),
             batch: Batch::default(),
             gamma: config.gamma,
-            explore_epsilon: config.explore_epsilon,
-            smoothing: config.target_smoothing,
             policy_delay: config.policy_delay,
             critic_updates: 0,
-            target_noise: Vec::new(),
+            head: DdpgHead::new(config),
             next_own: Vec::new(),
             preact_l2: config.actor_preact_l2,
             reward_scale: config.reward_scale,
@@ -248,6 +249,11 @@ impl MaacLearner {
     /// Team size `N`.
     pub fn agents(&self) -> usize {
         self.agents
+    }
+    /// Width of one UAV's action as stored and relayed: the continuous action, or the Gumbel
+    /// head's one-hot.
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
     }
     /// The online actor `mu_i(o_i)`.
     pub fn actor(&self) -> &Actor {
@@ -330,16 +336,16 @@ impl MaacLearner {
     }
 
     /// `a = clamp(mu(o) + noise, -1, 1)` (or, with probability `explore_epsilon`, a uniform
-    /// random action: [`explore_action`]); the OU process advances only when `explore`.
+    /// random action: [`crate::noise::explore_action`]); the OU process advances only when
+    /// `explore`. A Gumbel head returns a one-hot: a Gumbel sample when exploring (or a uniform
+    /// move with probability `explore_epsilon`), the argmax when not.
     pub fn act<R: Rng + ?Sized>(&mut self, obs: &[f32], explore: bool, rng: &mut R) -> Vec<f32> {
         let mut a = self
             .actor
             .forward(obs, &[], 1, &mut self.actor_tape)
             .to_vec();
-        if explore {
-            explore_action(&mut a, &mut self.noise, self.explore_epsilon, rng);
-        }
-        a.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+        self.head
+            .act(&mut a, explore.then_some(&mut self.noise), rng);
         a
     }
 
@@ -424,7 +430,7 @@ impl MaacLearner {
         self.replay
             .sample_into(self.batch_size, rng, &mut self.batch);
         let len = self.batch.size * self.action_dim;
-        self.smoothing.sample_into(rng, len, &mut self.target_noise);
+        self.head.draw(len, rng);
         let (critic_loss, critic_grad_norm) = self.critic_step();
         self.critic_updates += 1;
         if !self.critic_updates.is_multiple_of(self.policy_delay as u64) {
@@ -456,17 +462,21 @@ impl MaacLearner {
         self.uav * self.action_dim..(self.uav + 1) * self.action_dim
     }
 
-    /// `y = r + gamma (1 - done) Q'(o', A')` for `batch` into `self.target`.
-    fn td_targets(&mut self, batch: &Batch) {
+    /// `y = r + gamma (1 - done) Q'(o', A')` for `batch` into `self.target`; the own next
+    /// action with the minibatch's draws, or (`greedy`) without any.
+    fn td_targets(&mut self, batch: &Batch, greedy: bool) {
         let n = batch.size;
+        let k = self.action_dim;
         let own = self.own_block();
-        let width = self.agents * self.action_dim;
+        let width = self.agents * k;
         let next_own =
             self.target_actor
                 .forward(&batch.next_obs, &[], n, &mut self.target_actor_tape);
-        self.next_own.clear();
-        self.next_own.extend_from_slice(next_own);
-        TargetSmoothing::apply(&self.target_noise, &mut self.next_own);
+        if greedy {
+            self.next_own = self.head.greedy_actions(next_own, k);
+        } else {
+            self.head.target_actions(next_own, k, &mut self.next_own);
+        }
         with_own_block(
             &mut self.joint,
             &batch.next_coord,
@@ -494,7 +504,7 @@ impl MaacLearner {
     /// Critic step on `self.batch`; returns (loss before the step, gradient norm).
     fn critic_step(&mut self) -> (f32, f32) {
         let batch = std::mem::take(&mut self.batch);
-        self.td_targets(&batch);
+        self.td_targets(&batch, false);
         let n = batch.size;
         let q = self
             .critic
@@ -527,8 +537,11 @@ impl MaacLearner {
         let b = &self.batch;
         let n = b.size;
         let own = self.own_block();
-        let width = self.agents * self.action_dim;
+        let k = self.action_dim;
+        let width = self.agents * k;
         let a = self.actor.forward(&b.obs, &[], n, &mut self.actor_tape);
+        // the Gumbel head: Q at a straight-through sample of the logits
+        let a = self.head.actor_actions(a, k);
         with_own_block(&mut self.joint, &b.coord, a, width, own.clone());
         let q = self
             .critic
@@ -541,6 +554,7 @@ impl MaacLearner {
             self.d_action
                 .extend(row[own.clone()].iter().map(|g| -g * inv));
         }
+        self.head.actor_backward(&mut self.d_action, k, inv);
         self.actor_grads.zero();
         self.actor.backward_regularized(
             &mut self.actor_tape,
@@ -574,17 +588,19 @@ impl MaacLearner {
         let own = self.own_block();
         let width = self.agents * self.action_dim;
         let a = self.actor.forward(obs, &[], batch, &mut self.actor_tape);
-        with_own_block(&mut self.joint, joint, a, width, own);
+        let a = self.head.greedy_actions(a, self.action_dim);
+        with_own_block(&mut self.joint, joint, &a, width, own);
         let q = self
             .critic
             .forward(obs, &self.joint, batch, &mut self.critic_tape);
         (q.iter().map(|&v| f64::from(v)).sum::<f64>() / batch as f64) as f32
     }
 
-    /// Mean squared TD error on `batch` (a sample of [`Self::replay`]) without stepping; for
-    /// tests and logs.
+    /// Mean squared TD error on `batch` (a sample of [`Self::replay`]) without stepping or
+    /// drawing (the own next action without smoothing noise, a Gumbel head's argmax); for tests
+    /// and logs.
     pub fn td_loss(&mut self, batch: &Batch) -> f32 {
-        self.td_targets(batch);
+        self.td_targets(batch, true);
         let q = self
             .critic
             .forward(&batch.obs, &batch.coord, batch.size, &mut self.critic_tape);

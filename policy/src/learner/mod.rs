@@ -34,11 +34,13 @@
 //!
 //! Files: `uav.rs`, `cp.rs`, `maac.rs`, `reinforce.rs` hold one learner each; `peers.rs` MAAC's
 //! memory of the team's actions; `entries.rs` the
-//! checkpoint entries the two DDPG-style learners share; tests sit in `tests.rs` (HMAAC),
+//! checkpoint entries the two DDPG-style learners share; `head.rs` their actor head (tanh or
+//! Gumbel-softmax: exploring, TD-target and actor-step actions); tests sit in `tests.rs` (HMAAC),
 //! `maac_tests.rs` and `reinforce_tests.rs`.
 
 mod cp;
 mod entries;
+mod head;
 mod maac;
 mod peers;
 mod reinforce;

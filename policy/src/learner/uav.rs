@@ -6,14 +6,16 @@ use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
-use crate::config::{ActorHead, NetConfig, TargetSmoothing};
+use crate::config::NetConfig;
 use crate::coordination::coord_gradient;
 use crate::critic::{Critic, CriticTape, CriticWrt};
-use crate::gumbel::{GumbelSoftmax, GumbelTape, argmax};
+use crate::gumbel::{GumbelSoftmax, GumbelTape};
 use crate::network::{Gradients, Network};
-use crate::noise::{OuNoise, explore_action};
+use crate::noise::OuNoise;
 use crate::replay::{Batch, ReplayBuffer, Transition, TransitionDims};
 use crate::target::{hard_update, soft_update};
+
+use super::head::DdpgHead;
 
 /// What one [`UavLearner::update`] did.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,13 +49,9 @@ pub struct UavLearner {
     replay: ReplayBuffer,
     batch: Batch,
     gamma: f32,
-    explore_epsilon: f32,
-    smoothing: TargetSmoothing,
     policy_delay: usize,
     /// Critic updates so far (the policy delay counts them).
     critic_updates: u64,
-    /// The target-smoothing draws of the current minibatch.
-    target_noise: Vec<f32>,
     tau: f32,
     preact_l2: f32,
     reward_scale: f32,
@@ -67,16 +65,10 @@ pub struct UavLearner {
     /// The target actor's (smoothed) next actions of the minibatch.
     next_action: Vec<f32>,
     target: Vec<f32>,
-    /// The discrete variant's Gumbel-softmax head (`None`: a tanh head).
-    gumbel: Option<GumbelSoftmax>,
-    /// Gumbel draws of the minibatch's actor step.
-    actor_gumbel: Vec<f32>,
-    gumbel_tape: GumbelTape,
-    d_logits: Vec<f32>,
-    /// The actor step's logits (Gumbel head).
-    logits: Vec<f32>,
-    /// Weight of the policy-entropy bonus in the actor loss (Gumbel head).
-    entropy_bonus: f32,
+    /// The actor's output head: tanh or Gumbel-softmax, with its minibatch draws.
+    head: DdpgHead,
+    /// The straight-through tape of [`Self::coord_gradient`].
+    coord_tape: GumbelTape,
 }
 
 impl UavLearner {
@@ -112,11 +104,8 @@ impl UavLearner {
             replay: ReplayBuffer::new(dims, config.replay_capacity),
             batch: Batch::default(),
             gamma: config.gamma,
-            explore_epsilon: config.explore_epsilon,
-            smoothing: config.target_smoothing,
             policy_delay: config.policy_delay,
             critic_updates: 0,
-            target_noise: Vec::new(),
             tau: config.tau,
             preact_l2: config.actor_preact_l2,
             reward_scale: config.reward_scale,
@@ -133,15 +122,8 @@ impl UavLearner {
             d_action: Vec::new(),
             next_action: Vec::new(),
             target: Vec::new(),
-            gumbel: match config.actor_head {
-                ActorHead::Tanh => None,
-                ActorHead::Gumbel { softmax, .. } => Some(softmax),
-            },
-            actor_gumbel: Vec::new(),
-            gumbel_tape: GumbelTape::default(),
-            d_logits: Vec::new(),
-            logits: Vec::new(),
-            entropy_bonus: config.entropy_bonus,
+            head: DdpgHead::new(config),
+            coord_tape: GumbelTape::default(),
         }
     }
 
@@ -296,29 +278,7 @@ impl UavLearner {
             .actor
             .forward(obs, coord, 1, &mut self.actor_tape)
             .to_vec();
-        if let Some(g) = self.gumbel {
-            let n = a.len();
-            let pick = match noise {
-                Some(_)
-                    if self.explore_epsilon > 0.0
-                        && crate::random::unit(rng) < f64::from(self.explore_epsilon) =>
-                {
-                    ((crate::random::unit(rng) * n as f64) as usize).min(n - 1)
-                }
-                Some(_) => {
-                    let hard = GumbelSoftmax { hard: true, ..g };
-                    argmax(hard.forward(&a, n, rng, &mut self.gumbel_tape))
-                }
-                None => argmax(&a),
-            };
-            a.fill(0.0);
-            a[pick] = 1.0;
-            return a;
-        }
-        if let Some(noise) = noise {
-            explore_action(&mut a, noise, self.explore_epsilon, rng);
-        }
-        a.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+        self.head.act(&mut a, noise, rng);
         a
     }
 
@@ -352,7 +312,7 @@ impl UavLearner {
         }
         self.replay
             .sample_into(self.batch_size, rng, &mut self.batch);
-        self.draw_target_noise(rng);
+        self.head.draw(self.batch.action.len(), rng);
         let (critic_loss, critic_grad_norm) = self.critic_step();
         self.critic_updates += 1;
         if !self.critic_updates.is_multiple_of(self.policy_delay as u64) {
@@ -375,22 +335,6 @@ impl UavLearner {
         })
     }
 
-    /// The target-smoothing noise of the minibatch just drawn (nothing, and no draw, when off).
-    fn draw_target_noise<R: Rng + ?Sized>(&mut self, rng: &mut R) {
-        let len = self.batch.action.len();
-        if self.gumbel.is_some() {
-            // the Gumbel head: the target's next action and the actor step's sample
-            self.target_noise.clear();
-            self.target_noise
-                .extend((0..len).map(|_| crate::random::gumbel(rng)));
-            self.actor_gumbel.clear();
-            self.actor_gumbel
-                .extend((0..len).map(|_| crate::random::gumbel(rng)));
-            return;
-        }
-        self.smoothing.sample_into(rng, len, &mut self.target_noise);
-    }
-
     /// The critic half of [`Self::update`] alone: one critic step (eqs. 6-7) on a minibatch
     /// drawn with `rng` and the soft update of the target critic; the actor and its target are
     /// untouched (for a UAV that flies a fixed actor and fine-tunes only its critic).
@@ -402,7 +346,7 @@ impl UavLearner {
         }
         self.replay
             .sample_into(self.batch_size, rng, &mut self.batch);
-        self.draw_target_noise(rng);
+        self.head.draw(self.batch.action.len(), rng);
         let (critic_loss, critic_grad_norm) = self.critic_step();
         soft_update(&mut self.target_critic, &self.critic, self.tau);
         Some(UpdateStats {
@@ -420,21 +364,9 @@ impl UavLearner {
         let next_a =
             self.target_actor
                 .forward(&b.next_obs, &b.next_coord, n, &mut self.target_actor_tape);
-        self.next_action.clear();
-        match self.gumbel {
-            Some(g) => {
-                // a' = a hard Gumbel sample of the target actor's logits
-                let n = self.actor.dims().action;
-                let hard = GumbelSoftmax { hard: true, ..g };
-                let y =
-                    hard.forward_with_noise(next_a, &self.target_noise, n, &mut self.gumbel_tape);
-                self.next_action.extend_from_slice(y);
-            }
-            None => {
-                self.next_action.extend_from_slice(next_a);
-                TargetSmoothing::apply(&self.target_noise, &mut self.next_action);
-            }
-        }
+        // a' = the target actor's (smoothed) action, or a hard Gumbel sample of its logits
+        let k = self.actor.dims().action;
+        self.head.target_actions(next_a, k, &mut self.next_action);
         let next_q = self.target_critic.forward(
             &b.next_obs,
             &self.next_action,
@@ -478,47 +410,19 @@ impl UavLearner {
     fn actor_step(&mut self) -> (f32, f32) {
         let b = &self.batch;
         let n = b.size;
+        let k = self.actor.dims().action;
         let a = self
             .actor
             .forward(&b.obs, &b.coord, n, &mut self.actor_tape);
         // the Gumbel head: Q at a straight-through sample of the logits
-        let a = match self.gumbel {
-            Some(g) => {
-                let k = self.actor.dims().action;
-                self.logits.clear();
-                self.logits.extend_from_slice(a);
-                g.forward_with_noise(a, &self.actor_gumbel, k, &mut self.gumbel_tape)
-            }
-            None => a,
-        };
+        let a = self.head.actor_actions(a, k);
         let q = self.critic.forward(&b.obs, a, n, &mut self.critic_tape);
         let mean_q = q.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
         let dq_da = self.critic.action_gradient(&mut self.critic_tape);
         let inv = 1.0 / n as f32;
         self.d_action.clear();
         self.d_action.extend(dq_da.iter().map(|g| -g * inv));
-        if let Some(g) = self.gumbel {
-            self.d_logits.resize(self.d_action.len(), 0.0);
-            g.backward(&self.gumbel_tape, &self.d_action, &mut self.d_logits);
-            if self.entropy_bonus > 0.0 {
-                // loss - alpha * H(softmax(l)) per row: dL/dl_j += alpha p_j (ln p_j + H) / n
-                let k = self.actor.dims().action;
-                let w = self.entropy_bonus * inv;
-                let mut p = vec![0.0f32; k];
-                for (row, d) in self
-                    .logits
-                    .chunks_exact(k)
-                    .zip(self.d_logits.chunks_exact_mut(k))
-                {
-                    crate::activation::softmax_rows(row, k, &mut p);
-                    let h: f32 = -p.iter().map(|&q| q * q.max(1e-12).ln()).sum::<f32>();
-                    for (dj, &pj) in d.iter_mut().zip(&p) {
-                        *dj += w * pj * (pj.max(1e-12).ln() + h);
-                    }
-                }
-            }
-            std::mem::swap(&mut self.d_action, &mut self.d_logits);
-        }
+        self.head.actor_backward(&mut self.d_action, k, inv);
         self.actor_grads.zero();
         self.actor.backward_regularized(
             &mut self.actor_tape,
@@ -538,7 +442,7 @@ impl UavLearner {
     /// argmax one-hot, the gradient through the softmax of the logits.
     pub fn coord_gradient(&mut self, obs: &[f32], coord: &[f32]) -> Vec<f32> {
         let a = self.actor.forward(obs, coord, 1, &mut self.actor_tape);
-        let Some(g) = self.gumbel else {
+        let Some(g) = self.head.gumbel() else {
             self.critic.forward(obs, a, 1, &mut self.critic_tape);
             return coord_gradient(
                 &self.actor,
@@ -551,11 +455,11 @@ impl UavLearner {
         let k = a.len();
         let zeros = vec![0.0; k];
         let hard = GumbelSoftmax { hard: true, ..g };
-        let y = hard.forward_with_noise(a, &zeros, k, &mut self.gumbel_tape);
+        let y = hard.forward_with_noise(a, &zeros, k, &mut self.coord_tape);
         self.critic.forward(obs, y, 1, &mut self.critic_tape);
         let dq_dy = self.critic.action_gradient(&mut self.critic_tape);
         let mut d_logits = vec![0.0; k];
-        hard.backward(&self.gumbel_tape, dq_dy, &mut d_logits);
+        hard.backward(&self.coord_tape, dq_dy, &mut d_logits);
         self.actor
             .backward(
                 &mut self.actor_tape,
@@ -577,7 +481,9 @@ impl UavLearner {
     /// Mean `Q(o, mu(o, a_c))` over `batch` rows (no parameter change); for tests and logs.
     pub fn mean_q(&mut self, obs: &[f32], coord: &[f32], batch: usize) -> f32 {
         let a = self.actor.forward(obs, coord, batch, &mut self.actor_tape);
-        let q = self.critic.forward(obs, a, batch, &mut self.critic_tape);
+        // a Gumbel head: Q at the argmax one-hot
+        let a = self.head.greedy_actions(a, self.actor.dims().action);
+        let q = self.critic.forward(obs, &a, batch, &mut self.critic_tape);
         (q.iter().map(|&v| f64::from(v)).sum::<f64>() / batch as f64) as f32
     }
 
@@ -590,18 +496,8 @@ impl UavLearner {
             n,
             &mut self.target_actor_tape,
         );
-        let next_a = match self.gumbel {
-            // the Gumbel head: the argmax one-hot
-            Some(_) => {
-                let k = self.actor.dims().action;
-                let mut y = vec![0.0; next_a.len()];
-                for (row, out) in next_a.chunks_exact(k).zip(y.chunks_exact_mut(k)) {
-                    out[argmax(row)] = 1.0;
-                }
-                y
-            }
-            None => next_a.to_vec(),
-        };
+        // the Gumbel head: the argmax one-hot
+        let next_a = self.head.greedy_actions(next_a, self.actor.dims().action);
         let next_q =
             self.target_critic
                 .forward(&batch.next_obs, &next_a, n, &mut self.target_critic_tape);

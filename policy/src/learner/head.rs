@@ -1,0 +1,350 @@
+//! [`DdpgHead`]: the actor's output head as the two DDPG-style learners ([`super::UavLearner`]
+//! and [`super::MaacLearner`]) use it, so the continuous and the discrete variant are one code
+//! path in both.
+//!
+//! - **tanh** (continuous): the actor's output is the action. Exploring adds OU noise (or, with
+//!   probability `explore_epsilon`, a uniform action) and clamps to `[-1, 1]`; the TD target's
+//!   next action gets TD3's smoothing noise when configured.
+//! - **Gumbel** (discrete): the actor's output are logits and the action the critic sees is a
+//!   one-hot. Exploring draws a hard Gumbel-softmax sample (or a uniform move with probability
+//!   `explore_epsilon`), frozen it takes the argmax; the TD target's next action is a hard
+//!   Gumbel sample of the target actor's logits; the actor step evaluates the critic at a
+//!   straight-through sample and takes the soft gradient back to the logits, plus an optional
+//!   entropy bonus.
+//!
+//! Every random draw comes from the caller's RNG, in a fixed order per minibatch
+//! ([`DdpgHead::draw`]).
+
+use rand::Rng;
+
+use crate::config::{ActorHead, NetConfig, TargetSmoothing};
+use crate::gumbel::{GumbelSoftmax, GumbelTape, argmax};
+use crate::noise::{OuNoise, explore_action};
+
+/// The head's state and scratch.
+#[derive(Debug, Clone)]
+pub(crate) struct DdpgHead {
+    /// The Gumbel-softmax of a discrete head (`None`: tanh).
+    gumbel: Option<GumbelSoftmax>,
+    smoothing: TargetSmoothing,
+    explore_epsilon: f32,
+    entropy_bonus: f32,
+    /// Per-minibatch draws: the TD target's (smoothing or Gumbel) and the actor step's (Gumbel).
+    target_noise: Vec<f32>,
+    actor_noise: Vec<f32>,
+    tape: GumbelTape,
+    logits: Vec<f32>,
+    d_logits: Vec<f32>,
+    probs: Vec<f32>,
+}
+
+impl DdpgHead {
+    /// The head `config` asks for.
+    pub(crate) fn new(config: &NetConfig) -> Self {
+        Self {
+            gumbel: match config.actor_head {
+                ActorHead::Tanh => None,
+                ActorHead::Gumbel { softmax, .. } => Some(softmax),
+            },
+            smoothing: config.target_smoothing,
+            explore_epsilon: config.explore_epsilon,
+            entropy_bonus: config.entropy_bonus,
+            target_noise: Vec::new(),
+            actor_noise: Vec::new(),
+            tape: GumbelTape::default(),
+            logits: Vec::new(),
+            d_logits: Vec::new(),
+            probs: Vec::new(),
+        }
+    }
+
+    /// The Gumbel-softmax of a discrete head.
+    pub(crate) fn gumbel(&self) -> Option<GumbelSoftmax> {
+        self.gumbel
+    }
+
+    /// Turns the actor's output `a` (one row) into the action to fly and store, in place:
+    /// with `noise` (exploring) the noisy, clamped action or a Gumbel sample; without, the
+    /// clamped output or the argmax one-hot.
+    pub(crate) fn act<R: Rng + ?Sized>(
+        &mut self,
+        a: &mut [f32],
+        noise: Option<&mut OuNoise>,
+        rng: &mut R,
+    ) {
+        let Some(g) = self.gumbel else {
+            if let Some(noise) = noise {
+                explore_action(a, noise, self.explore_epsilon, rng);
+            }
+            a.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+            return;
+        };
+        let n = a.len();
+        let pick = match noise {
+            Some(_)
+                if self.explore_epsilon > 0.0
+                    && crate::random::unit(rng) < f64::from(self.explore_epsilon) =>
+            {
+                ((crate::random::unit(rng) * n as f64) as usize).min(n - 1)
+            }
+            Some(_) => {
+                let hard = GumbelSoftmax { hard: true, ..g };
+                argmax(hard.forward(a, n, rng, &mut self.tape))
+            }
+            None => argmax(a),
+        };
+        a.fill(0.0);
+        a[pick] = 1.0;
+    }
+
+    /// Draws the minibatch's noise for `len` action values: two Gumbel draws per value (the TD
+    /// target's sample, then the actor step's) for a discrete head, the smoothing noise (if on)
+    /// for a continuous one.
+    pub(crate) fn draw<R: Rng + ?Sized>(&mut self, len: usize, rng: &mut R) {
+        if self.gumbel.is_some() {
+            self.target_noise.clear();
+            self.target_noise
+                .extend((0..len).map(|_| crate::random::gumbel(rng)));
+            self.actor_noise.clear();
+            self.actor_noise
+                .extend((0..len).map(|_| crate::random::gumbel(rng)));
+            return;
+        }
+        self.smoothing.sample_into(rng, len, &mut self.target_noise);
+    }
+
+    /// The TD target's next actions for the target actor's outputs `raw` (rows of `k`), into
+    /// `out`: a hard Gumbel sample with the drawn noise, or the smoothed continuous action.
+    pub(crate) fn target_actions(&mut self, raw: &[f32], k: usize, out: &mut Vec<f32>) {
+        out.clear();
+        match self.gumbel {
+            Some(g) => {
+                let hard = GumbelSoftmax { hard: true, ..g };
+                out.extend_from_slice(hard.forward_with_noise(
+                    raw,
+                    &self.target_noise,
+                    k,
+                    &mut self.tape,
+                ));
+            }
+            None => {
+                out.extend_from_slice(raw);
+                TargetSmoothing::apply(&self.target_noise, out);
+            }
+        }
+    }
+
+    /// The noise-free next actions of [`Self::target_actions`] (argmax one-hot or the output
+    /// itself), for a TD loss that draws nothing.
+    pub(crate) fn greedy_actions(&self, raw: &[f32], k: usize) -> Vec<f32> {
+        if self.gumbel.is_none() {
+            return raw.to_vec();
+        }
+        let mut y = vec![0.0; raw.len()];
+        for (row, out) in raw.chunks_exact(k).zip(y.chunks_exact_mut(k)) {
+            out[argmax(row)] = 1.0;
+        }
+        y
+    }
+
+    /// The actions the actor step evaluates the critic at, for the online actor's outputs
+    /// `raw` (rows of `k`): the output itself, or a straight-through Gumbel sample.
+    pub(crate) fn actor_actions<'a>(&'a mut self, raw: &'a [f32], k: usize) -> &'a [f32] {
+        match self.gumbel {
+            Some(g) => {
+                self.logits.clear();
+                self.logits.extend_from_slice(raw);
+                g.forward_with_noise(raw, &self.actor_noise, k, &mut self.tape)
+            }
+            None => raw,
+        }
+    }
+
+    /// Turns `d_action` (the actor loss's gradient with respect to the actions of
+    /// [`Self::actor_actions`], `1/n` already applied) into its gradient with respect to the
+    /// actor's outputs, in place; a discrete head adds the entropy bonus
+    /// `-entropy_bonus * mean H(softmax(l))` to the loss.
+    pub(crate) fn actor_backward(&mut self, d_action: &mut Vec<f32>, k: usize, inv_batch: f32) {
+        let Some(g) = self.gumbel else {
+            return;
+        };
+        self.d_logits.resize(d_action.len(), 0.0);
+        g.backward(&self.tape, d_action, &mut self.d_logits);
+        if self.entropy_bonus > 0.0 {
+            // dL/dl_j += alpha p_j (ln p_j + H) / n per row
+            let w = self.entropy_bonus * inv_batch;
+            self.probs.resize(k, 0.0);
+            for (row, d) in self
+                .logits
+                .chunks_exact(k)
+                .zip(self.d_logits.chunks_exact_mut(k))
+            {
+                crate::activation::softmax_rows(row, k, &mut self.probs);
+                let h: f32 = -self
+                    .probs
+                    .iter()
+                    .map(|&q| q * q.max(1e-12).ln())
+                    .sum::<f32>();
+                for (dj, &pj) in d.iter_mut().zip(&self.probs) {
+                    *dj += w * pj * (pj.max(1e-12).ln() + h);
+                }
+            }
+        }
+        std::mem::swap(d_action, &mut self.d_logits);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    use super::super::tests::{rand_vec, small_config};
+    use super::super::{MaacLearner, MaacTransition, UavLearner};
+    use crate::config::{ActorHead, NetConfig};
+    use crate::gumbel::{GumbelSoftmax, argmax};
+    use crate::replay::Transition;
+
+    const OBS: usize = 6;
+    const MOVES: usize = 5;
+    /// The one move that pays.
+    const GOOD: usize = 3;
+
+    fn discrete(entropy_bonus: f32) -> NetConfig {
+        NetConfig {
+            actor_head: ActorHead::Gumbel {
+                actions: MOVES,
+                hold: false,
+                sample: false,
+                softmax: GumbelSoftmax {
+                    temperature: 1.0,
+                    hard: true,
+                },
+            },
+            replay_capacity: 256,
+            batch_size: 32,
+            entropy_bonus,
+            ..small_config()
+        }
+    }
+
+    fn one_hot(j: usize) -> Vec<f32> {
+        let mut a = vec![0.0; MOVES];
+        a[j] = 1.0;
+        a
+    }
+
+    fn is_one_hot(a: &[f32]) -> bool {
+        a.len() == MOVES
+            && a.iter().filter(|&&x| x == 1.0).count() == 1
+            && a.iter().all(|&x| x == 0.0 || x == 1.0)
+    }
+
+    /// A one-step bandit: every move tried equally often, reward 1 for [`GOOD`], 0 otherwise,
+    /// every transition terminal. The critic learns `Q(o, a) = [a = GOOD]` and the actor's
+    /// argmax must move to it, through the straight-through Gumbel sample.
+    #[test]
+    fn the_uav_learner_with_the_gumbel_head_learns_the_paying_move() {
+        let config = discrete(0.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut l = UavLearner::new(&config, OBS, 3, &mut rng);
+        assert_eq!(l.action_dim(), MOVES);
+        let coord = vec![0.0; config.coord_dim];
+        for i in 0..256 {
+            let o = rand_vec(&mut rng, OBS);
+            let j = i % MOVES;
+            l.store(&Transition {
+                obs: &o,
+                action: &one_hot(j),
+                coord: &coord,
+                reward: if j == GOOD { 100.0 } else { 0.0 },
+                next_obs: &o,
+                next_coord: &coord,
+                done: true,
+            });
+        }
+        let probe: Vec<Vec<f32>> = (0..20).map(|_| rand_vec(&mut rng, OBS)).collect();
+        for _ in 0..600 {
+            assert!(l.update(&mut rng).is_some());
+        }
+        for o in &probe {
+            let greedy = l.act(o, &coord, false, &mut rng);
+            assert!(is_one_hot(&greedy), "{greedy:?}");
+            assert_eq!(argmax(&greedy), GOOD, "{greedy:?}");
+            assert!(is_one_hot(&l.act(o, &coord, true, &mut rng)));
+        }
+    }
+
+    /// The same bandit for MAAC: the team's other blocks are random one-hots that do not matter.
+    #[test]
+    fn the_maac_learner_with_the_gumbel_head_learns_the_paying_move() {
+        let config = discrete(0.0);
+        let (agents, me) = (3, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut l = MaacLearner::new(&config, OBS, 3, agents, me, &mut rng);
+        assert_eq!(l.action_dim(), MOVES);
+        for i in 0..256 {
+            let o = rand_vec(&mut rng, OBS);
+            let j = i % MOVES;
+            let team: Vec<f32> = (0..agents)
+                .flat_map(|u| one_hot(if u == me { j } else { (i * 7 + u) % MOVES }))
+                .collect();
+            assert!(l.store(&MaacTransition {
+                obs: &o,
+                action: &one_hot(j),
+                joint: Some(&team),
+                reward: if j == GOOD { 100.0 } else { 0.0 },
+                next_obs: &o,
+                next_joint: None,
+                done: true,
+            }));
+        }
+        for _ in 0..600 {
+            assert!(l.update(&mut rng).is_some());
+        }
+        for _ in 0..20 {
+            let o = rand_vec(&mut rng, OBS);
+            let greedy = l.act(&o, false, &mut rng);
+            assert!(is_one_hot(&greedy), "{greedy:?}");
+            assert_eq!(argmax(&greedy), GOOD, "{greedy:?}");
+            assert!(is_one_hot(&l.act(&o, true, &mut rng)));
+        }
+    }
+
+    /// With the entropy bonus the policy stays more spread over the moves than without.
+    #[test]
+    fn the_entropy_bonus_keeps_the_policy_spread() {
+        let entropy_after = |bonus: f32| {
+            let config = discrete(bonus);
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let mut l = UavLearner::new(&config, OBS, 3, &mut rng);
+            let coord = vec![0.0; config.coord_dim];
+            for i in 0..256 {
+                let o = rand_vec(&mut rng, OBS);
+                let j = i % MOVES;
+                l.store(&Transition {
+                    obs: &o,
+                    action: &one_hot(j),
+                    coord: &coord,
+                    reward: if j == GOOD { 100.0 } else { 0.0 },
+                    next_obs: &o,
+                    next_coord: &coord,
+                    done: true,
+                });
+            }
+            for _ in 0..400 {
+                l.update(&mut rng);
+            }
+            let o = rand_vec(&mut rng, OBS);
+            let logits = l.actor().clone().freeze().act(&o, &coord).to_vec();
+            let mut p = vec![0.0; MOVES];
+            crate::activation::softmax_rows(&logits, MOVES, &mut p);
+            -p.iter().map(|&q| q * q.max(1e-12).ln()).sum::<f32>()
+        };
+        let (plain, bonus) = (entropy_after(0.0), entropy_after(0.5));
+        assert!(
+            bonus > plain + 0.1,
+            "entropy {plain} without, {bonus} with the bonus"
+        );
+    }
+}
