@@ -54,6 +54,8 @@
 //! share_uav_networks = false            # HMAAC training: one actor, critic and replay for all
 //!                                       # UAVs, fed by every UAV's transitions (each UAV still
 //!                                       # deploys its own copy); false = one learner per UAV (paper)
+//! n_step = 1                            # HMAAC training: steps per stored return (n-step TD
+//!                                       # target with gamma^n; 1 = the paper's one-step); 1..=16
 //! shaping_unexplored = 0.0              # training: potential-based shaping toward the nearest
 //!                                       # cell unexplored in the UAV's own map, reward units per
 //!                                       # cell (task::shaping); 0..=100, 0 = off (paper)
@@ -239,6 +241,11 @@ pub struct RawNetConfig {
     /// HMAAC training: learner updates per decision step, `0.01..=64` (per UAV when not shared,
     /// per team step when shared); fractions accumulate. Default `1` (the paper's Algorithm 1).
     pub updates_per_step: f64,
+    /// HMAAC training: steps per stored return, `1..=16`: a transition carries
+    /// `r_t + gamma r_{t+1} + .. + gamma^(n-1) r_{t+n-1}` and bootstraps from step `t + n` with
+    /// `gamma^n` (the last `n - 1` steps of an episode, which have no `n`-step successor, are not
+    /// stored). Default `1` (the paper's one-step TD target, eqs. 6-7).
+    pub n_step: usize,
     /// Training: weight of the potential-based shaping toward the nearest cell unexplored in
     /// the UAV's own map (`task::shaping`), paper reward units per cell, `0..=100`. Default `0`
     /// (off, the paper's reward).
@@ -295,6 +302,7 @@ impl Default for RawNetConfig {
             policy_delay: 1,
             share_uav_networks: false,
             updates_per_step: 1.0,
+            n_step: 1,
             shaping_unexplored: 0.0,
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
@@ -360,6 +368,8 @@ pub struct NetConfig {
     pub share_uav_networks: bool,
     /// Learner updates per decision step (HMAAC training).
     pub updates_per_step: f32,
+    /// Steps per stored return (HMAAC training).
+    pub n_step: usize,
     /// Weight of the shaping toward the unexplored area (training).
     pub shaping_unexplored: f32,
     /// Entropy bonus of the Gumbel head's actor loss.
@@ -419,7 +429,7 @@ impl Default for NetConfig {
 
 impl NetConfig {
     /// This config with the training-only keys (`share_uav_networks`, `updates_per_step`,
-    /// `shaping_unexplored`, `entropy_bonus`) at their defaults: what a deployed process (onboard,
+    /// `n_step`, `shaping_unexplored`, `entropy_bonus`) at their defaults: what a deployed process (onboard,
     /// groundstation) needs to match a checkpoint, since those keys shape how a run learned, not
     /// the networks it wrote.
     pub fn deployed(&self) -> NetConfig {
@@ -427,6 +437,7 @@ impl NetConfig {
         NetConfig {
             share_uav_networks: defaults.share_uav_networks,
             updates_per_step: defaults.updates_per_step,
+            n_step: defaults.n_step,
             shaping_unexplored: defaults.shaping_unexplored,
             entropy_bonus: defaults.entropy_bonus,
             ..self.clone()
@@ -639,6 +650,7 @@ impl Validate for RawNetConfig {
             policy_delay: check_range("policy_delay", self.policy_delay, 1..=16)?,
             share_uav_networks: self.share_uav_networks,
             updates_per_step: rate("updates_per_step", self.updates_per_step, 0.01..=64.0)?,
+            n_step: check_range("n_step", self.n_step, 1..=16)?,
             shaping_unexplored: rate("shaping_unexplored", self.shaping_unexplored, 0.0..=100.0)?,
             entropy_bonus: rate("entropy_bonus", self.entropy_bonus, 0.0..=10.0)?,
             reinforce_log_std_init: rate(
@@ -761,6 +773,8 @@ mod tests {
             ("policy_delay = 17", "policy_delay"),
             ("updates_per_step = 0.0", "updates_per_step"),
             ("updates_per_step = 65.0", "updates_per_step"),
+            ("n_step = 0", "n_step"),
+            ("n_step = 17", "n_step"),
             ("shaping_unexplored = -1.0", "shaping_unexplored"),
             ("entropy_bonus = 11.0", "entropy_bonus"),
         ] {

@@ -19,7 +19,9 @@
 //!    a UAV that receives nothing keeps the last `a_c` it held (zeros before the first).
 //! 4. Each UAV acts with OU exploration noise on the `a_c` it holds, the world steps, and the
 //!    previous step's transition is completed with `a_c'` = the `a_c` held now and stored
-//!    (`done` is always false: the world has no terminal states, the horizon only cuts).
+//!    (`done` is always false: the world has no terminal states, the horizon only cuts). With
+//!    `n_step = n > 1` the last `n` completed steps make one transition: the discounted sum of
+//!    their rewards, bootstrapping from the newest's `o'` and `a_c'` with `gamma^n`.
 //! 5. Each UAV whose replay holds a batch runs one update (critic eqs. 6-7, actor eq. 2), then
 //!    computes `g_i = dQ_i/da_c` (eq. 5) at `(o_t, a_c)` for the CP step that produced the
 //!    `a_c` it holds; it goes up with the next observation. The UAV updates run on two threads
@@ -68,7 +70,14 @@ struct Open {
     next_obs: Vec<f32>,
 }
 
-/// One UAV's side of the run (its learner is [`HmaacLearners::learners`]`[learner_of(i)]`).
+/// A one-step transition completed with its `a_c'`, waiting in the n-step window.
+#[derive(Debug)]
+struct Closed {
+    open: Open,
+    next_coord: Vec<f32>,
+}
+
+/// One UAV's side of the run (its learner is [`HmaacLearners::slots`]`[slot_of(i)]`).
 #[derive(Debug)]
 struct Agent {
     noise: OuNoise,
@@ -77,17 +86,25 @@ struct Agent {
     held_coord: Vec<f32>,
     pending_grad: Option<(StepKey, Vec<f32>)>,
     open: Option<Open>,
+    /// The last closed steps, oldest first: `n_step` of them make one stored transition.
+    window: std::collections::VecDeque<Closed>,
+    /// `n_step` and the discount its returns sum with.
+    n_step: usize,
+    gamma: f32,
 }
 
 impl Agent {
-    fn new(learner: &UavLearner, rng: ChaCha8Rng, coord_dim: usize) -> Self {
+    fn new(learner: &UavLearner, rng: ChaCha8Rng, net: &NetConfig) -> Self {
         Self {
             noise: learner.new_noise(),
             rng,
             held_key: None,
-            held_coord: vec![0.0; coord_dim],
+            held_coord: vec![0.0; net.coord_dim],
             pending_grad: None,
             open: None,
+            window: std::collections::VecDeque::with_capacity(net.n_step),
+            n_step: net.n_step,
+            gamma: net.gamma,
         }
     }
 
@@ -101,19 +118,36 @@ impl Agent {
         }
     }
 
-    /// Stores the open transition, completed with the `a_c'` held now, in `learner`.
+    /// Completes the open transition with the `a_c'` held now; once `n_step` steps are closed,
+    /// stores the oldest with the discounted sum of their rewards, bootstrapping from the
+    /// newest's `o'` and `a_c'` (the learner discounts that with `gamma^n`).
     fn close(&mut self, learner: &mut UavLearner) {
-        if let Some(o) = self.open.take() {
-            learner.store(&Transition {
-                obs: &o.obs,
-                action: &o.action,
-                coord: &o.coord,
-                reward: o.reward,
-                next_obs: &o.next_obs,
-                next_coord: &self.held_coord,
-                done: false,
-            });
+        let Some(open) = self.open.take() else {
+            return;
+        };
+        self.window.push_back(Closed {
+            open,
+            next_coord: self.held_coord.clone(),
+        });
+        if self.window.len() < self.n_step {
+            return;
         }
+        let reward = self
+            .window
+            .iter()
+            .rev()
+            .fold(0.0f32, |acc, c| c.open.reward + self.gamma * acc);
+        let (first, last) = (&self.window[0], &self.window[self.window.len() - 1]);
+        learner.store(&Transition {
+            obs: &first.open.obs,
+            action: &first.open.action,
+            coord: &first.open.coord,
+            reward,
+            next_obs: &last.open.next_obs,
+            next_coord: &last.next_coord,
+            done: false,
+        });
+        self.window.pop_front();
     }
 
     /// The coordination gradient at the observation acted on, for the CP step that produced
@@ -223,14 +257,18 @@ impl HmaacLearners {
     pub fn new(spec: &RunSpec<'_>) -> Self {
         let net: &NetConfig = &spec.config.net;
         let n = spec.agents;
-        let k = net.coord_dim;
         let (seed, first) = (spec.seed, u64::from(spec.first_episode));
         let stream = seed ^ first.wrapping_mul(0x9e37_79b9);
         let learners = if net.share_uav_networks { 1 } else { n };
+        // n-step returns bootstrap with gamma^n
+        let learner_net = NetConfig {
+            gamma: net.gamma.powi(net.n_step as i32),
+            ..net.clone()
+        };
         let slots: Vec<Slot> = (0..learners)
             .map(|i| Slot {
                 learner: UavLearner::new(
-                    net,
+                    &learner_net,
                     spec.obs_dim,
                     ACTION_DIM,
                     &mut seeded(seed, 1000 + i as u64),
@@ -246,7 +284,7 @@ impl HmaacLearners {
                 Agent::new(
                     &slots[i.min(learners - 1)].learner,
                     seeded(stream, 2000 + i as u64),
-                    k,
+                    net,
                 )
             })
             .collect();
@@ -297,6 +335,8 @@ impl Learners for HmaacLearners {
             a.held_coord.fill(0.0);
             a.pending_grad = None;
             a.open = None;
+            // an episode's last n - 1 steps have no n-step successor: dropped
+            a.window.clear();
         }
         for s in &mut self.slots {
             s.loss_sum = 0.0;
@@ -457,18 +497,60 @@ impl Learners for HmaacLearners {
 mod tests {
     use super::*;
 
-    fn agent() -> (Agent, UavLearner) {
-        let net = NetConfig {
+    fn net(n_step: usize) -> NetConfig {
+        NetConfig {
             actor_hidden: vec![4],
             critic_state_hidden: vec![4],
             critic_action_hidden: vec![4],
             critic_hidden: vec![4],
             coord_dim: 2,
             replay_capacity: 8,
+            n_step,
             ..NetConfig::default()
-        };
-        let learner = UavLearner::new(&net, 5, ACTION_DIM, &mut super::super::seeded(0, 0));
-        (Agent::new(&learner, super::super::seeded(0, 1), 2), learner)
+        }
+    }
+
+    fn agent_with(net: &NetConfig) -> (Agent, UavLearner) {
+        let learner = UavLearner::new(net, 5, ACTION_DIM, &mut super::super::seeded(0, 0));
+        (
+            Agent::new(&learner, super::super::seeded(0, 1), net),
+            learner,
+        )
+    }
+
+    fn agent() -> (Agent, UavLearner) {
+        agent_with(&net(1))
+    }
+
+    #[test]
+    fn n_step_transitions_sum_the_discounted_rewards_and_bootstrap_from_the_nth_step() {
+        let config = net(3);
+        let (mut a, mut learner) = agent_with(&config);
+        let gamma = config.gamma;
+        for t in 0..4u8 {
+            let t = f32::from(t);
+            a.open = Some(Open {
+                obs: vec![t; 5],
+                action: vec![0.0; 3],
+                coord: vec![t, t],
+                reward: t + 1.0,
+                next_obs: vec![t + 1.0; 5],
+            });
+            a.held_coord = vec![t + 1.0, t + 1.0];
+            a.close(&mut learner);
+        }
+        // steps 0..3 make two 3-step transitions: from step 0 (to o_3) and from step 1 (to o_4)
+        assert_eq!(learner.replay().len(), 2);
+        let b = learner.replay().sample(16, &mut super::super::seeded(0, 2));
+        let scale = config.reward_scale;
+        for row in 0..b.size {
+            let start = b.obs[row * 5];
+            let r = (start + 1.0) + gamma * (start + 2.0) + gamma * gamma * (start + 3.0);
+            assert!((b.reward[row] - r * scale).abs() < 1e-6, "{b:?}");
+            assert_eq!(b.next_obs[row * 5], start + 3.0, "bootstraps from o_(t+3)");
+            assert_eq!(b.next_coord[row * 2], start + 3.0, "with the a_c held then");
+            assert_eq!(b.coord[row * 2], start, "acted on a_c_t");
+        }
     }
 
     #[test]
