@@ -312,6 +312,7 @@ pub fn run(
         seed: config.seed,
         horizon: request.horizon,
         scenario: None,
+        training_layouts: false,
     };
     let mut reports = Vec::new();
     for (algo, _) in budgets {

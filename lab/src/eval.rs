@@ -56,6 +56,8 @@ pub struct EvalSetup {
     pub horizon: Option<u32>,
     /// Layout generator (default: the config's).
     pub scenario: Option<Scenario>,
+    /// Fly the training layouts `train:k` instead of `test:k` (validation).
+    pub training_layouts: bool,
 }
 
 /// Every episode's totals of one evaluation.
@@ -144,6 +146,7 @@ impl EvalReport {
             "agents": self.setup.agents,
             "loss": self.setup.loss,
             "shadow": self.setup.shadow,
+            "layouts": if self.setup.training_layouts { "train" } else { "test" },
             "episodes": self.episodes.len(),
             "seed": self.setup.seed,
             "explored_mean": explored_mean,
@@ -183,6 +186,17 @@ pub fn episode_seed(seed: u64, k: u64) -> EpisodeSeed {
     EpisodeSeed::new(LayoutSeed::Test(k), splitmix64(seed ^ 0x7e57 ^ k))
 }
 
+/// Episode `k` of `setup`: test layout `k` ([`episode_seed`]), or training layout `k` with the
+/// same detector seed.
+fn setup_episode_seed(setup: &EvalSetup, k: u64) -> EpisodeSeed {
+    let s = episode_seed(setup.seed, k);
+    if setup.training_layouts {
+        EpisodeSeed::new(LayoutSeed::Train(k), s.noise)
+    } else {
+        s
+    }
+}
+
 /// Runs `policy` on `setup.episodes` test layouts.
 pub fn evaluate(
     config: &Config,
@@ -203,14 +217,14 @@ pub fn evaluate(
         &world_config,
         &task,
         setup.agents,
-        episode_seed(setup.seed, 0),
+        setup_episode_seed(setup, 0),
     )
     .context("building the evaluation world")?;
     let before = policy.uplink();
     let mut episodes = Vec::with_capacity(setup.episodes as usize);
     for k in 0..u64::from(setup.episodes) {
         world
-            .reset(episode_seed(setup.seed, k))
+            .reset(setup_episode_seed(setup, k))
             .with_context(|| format!("resetting the world for test layout {k}"))?;
         policy.begin_episode(k, &world);
         let recording = crate::episode::run(&mut world, &scaler, |w, a| policy.act(w, a))

@@ -149,6 +149,10 @@ enum Command {
         /// Layout generator (default: the config's world.layout.scenario).
         #[arg(long, value_enum)]
         scenario: Option<ScenarioArg>,
+        /// Fly the training layouts train:0..K instead of the test layouts: a validation run to
+        /// choose settings on (the test layouts only confirm them).
+        #[arg(long)]
+        training_layouts: bool,
         /// Test episodes (layouts test:0..K), 1..=100000.
         #[arg(long, default_value_t = 20)]
         episodes: u32,
@@ -476,6 +480,7 @@ fn run(cli: Cli) -> Result<()> {
             loss,
             shadow,
             scenario,
+            training_layouts,
             episodes,
             seed,
             horizon,
@@ -519,6 +524,7 @@ fn run(cli: Cli) -> Result<()> {
                     .map(|h| check("--horizon", h, 1..=task::config::MAX_HORIZON_STEPS))
                     .transpose()?,
                 scenario: scenario.map(Into::into),
+                training_layouts,
             };
             let bar = lab::progress::bar(u64::from(setup.episodes), "test episodes");
             let report = lab::eval::evaluate(&config, &setup, policy.as_mut(), |k| {

@@ -191,3 +191,20 @@ fn bad_arguments_are_errors_not_panics() {
         assert!(stderr.contains(name), "possible values listed: {stderr}");
     }
 }
+
+#[test]
+fn training_layouts_are_a_separate_validation_set() {
+    let (test, _) = eval("random", &SHORT);
+    let mut args = SHORT.to_vec();
+    args.push("--training-layouts");
+    let (train, _) = eval("random", &args);
+    assert_eq!(test["layouts"], "test");
+    assert_eq!(train["layouts"], "train");
+    // other maps, so other totals (same walk seed, same detector seed)
+    assert_ne!(
+        (num(&test, "explored_mean"), num(&test, "collisions_mean")),
+        (num(&train, "explored_mean"), num(&train, "collisions_mean"))
+    );
+    let (again, _) = eval("random", &args);
+    assert_eq!(num(&again, "explored_mean"), num(&train, "explored_mean"));
+}

@@ -298,6 +298,7 @@ mod tests {
             seed: 3,
             horizon: Some(80),
             scenario: None,
+            training_layouts: false,
         };
         evaluate(&config, &setup, policy, |_| {})
             .unwrap()

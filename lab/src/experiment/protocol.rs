@@ -387,6 +387,7 @@ impl<'a> Lab<'a> {
                 } else {
                     Scenario::Random
                 }),
+                training_layouts: false,
             };
             let config = self.config_for(key.method, key.shadow);
             let report = crate::eval::evaluate(&config, &setup, policy.as_mut(), |_| {})
@@ -493,6 +494,7 @@ mod tests {
                     } else {
                         Scenario::Random
                     }),
+                    training_layouts: false,
                 };
                 let from_eval =
                     crate::eval::evaluate(&config, &setup, team.as_mut(), |_| {}).unwrap();

@@ -49,9 +49,10 @@ use crate::plot::{Chart, Series, line_chart};
 
 pub use hmaac::load_policies;
 
-/// Default episode budget of `lab train`: sized to finish in under 5 minutes for 6 UAVs at the
-/// default 200-step horizon (release, this 2-core machine; see the README's training section).
-pub const DEFAULT_EPISODES: u32 = 60;
+/// Default episode budget of `lab train` (60 000 team steps at the default 200-step horizon):
+/// within the 15 minutes the learner issue allows for 6 UAVs on a 2-core machine (measured
+/// times in the README's training section).
+pub const DEFAULT_EPISODES: u32 = 300;
 
 /// Episodes between two checkpoints.
 pub const CHECKPOINT_EVERY: u32 = 10;
