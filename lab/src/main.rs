@@ -607,6 +607,7 @@ fn run(cli: Cli) -> Result<()> {
                 agents,
                 task: config.task,
                 world: config.world,
+                config: config.clone(),
                 python: python.unwrap_or_else(lab::bench::default_python),
             };
             let report = lab::bench::run(only, &options)?;

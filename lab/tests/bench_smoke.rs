@@ -207,3 +207,27 @@ fn bad_arguments_are_errors_not_panics() {
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
 }
+
+#[test]
+fn train_bench_prints_both_learners_and_their_ratio() {
+    let config = std::env::temp_dir().join(format!("lab-bench-train-{}.toml", std::process::id()));
+    std::fs::write(
+        &config,
+        "[task.episode]\nhorizon_steps = 6\n[net]\nshare_uav_networks = true\n\
+         updates_per_step = 3.0\nactor_hidden = [8]\ncritic_hidden = [8]\nbatch_size = 4\n",
+    )
+    .expect("config");
+    let value = bench_json(
+        &["--only", "train", "--agents", "2"],
+        &["--config", config.to_str().expect("utf-8 path")],
+    );
+    let d = positive(&value, "train_agent_steps_per_s");
+    let p = positive(&value, "paper_train_agent_steps_per_s");
+    let ratio = positive(&value, "train_speedup_vs_paper");
+    assert!((ratio - d / p).abs() < 1e-9 * ratio.max(1.0), "{value}");
+    assert!(positive(&value, "train_agent_steps_per_s_min") <= d);
+    assert!(positive(&value, "train_agent_steps_per_s_max") >= d);
+    assert_eq!(value["train_agents"], 2, "{value}");
+    assert!(value.get("quad_vehicle_steps_per_s").is_none(), "{value}");
+    let _ = std::fs::remove_file(config);
+}

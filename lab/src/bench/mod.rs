@@ -36,6 +36,12 @@
 //!   `cp_grad_gradients_{sent,applied,dropped}`); and the same with 6 UAVs (`cp_n6_*`). Target:
 //!   p99 under 2 ms.
 //!
+//! - [`Bench::Train`] ([`train`]): `lab train --algo hmaac` in-process, `--agents` (default 6)
+//!   UAVs, p = 0.3, the config's horizon, with the config's `[net]` and, in the same run, the
+//!   paper's preset (`config/paper.toml`, the learner the issue's "today" was measured on); keys
+//!   `train_agent_steps_per_s` (median of 3 timed episodes after a first untimed one) with
+//!   `_min` / `_max`, `paper_train_agent_steps_per_s` likewise, and `train_speedup_vs_paper`.
+//!
 //! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
 //! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
 //! time of each timed part (a warm-up of a quarter of it comes first).
@@ -51,6 +57,7 @@ pub mod cp;
 pub mod policy;
 pub mod python;
 pub mod quad;
+pub mod train;
 pub mod world;
 
 use std::fmt::Write as _;
@@ -72,11 +79,19 @@ pub enum Bench {
     Policy,
     /// The groundstation's CP loop against 200 simulated UAVs over loopback UDP at 10 Hz.
     Cp,
+    /// HMAAC training throughput with the config's learner beside the paper's preset.
+    Train,
 }
 
 impl Bench {
     /// Every bench, in the order a plain `lab bench` runs them.
-    pub const ALL: [Bench; 4] = [Bench::Quad, Bench::World, Bench::Policy, Bench::Cp];
+    pub const ALL: [Bench; 5] = [
+        Bench::Quad,
+        Bench::World,
+        Bench::Policy,
+        Bench::Cp,
+        Bench::Train,
+    ];
 
     /// The name used in tables.
     pub fn name(self) -> &'static str {
@@ -85,6 +100,7 @@ impl Bench {
             Bench::World => "world",
             Bench::Policy => "policy",
             Bench::Cp => "cp",
+            Bench::Train => "train",
         }
     }
 }
@@ -102,6 +118,8 @@ pub struct Options {
     pub task: TaskConfig,
     /// The world the world bench runs.
     pub world: WorldConfig,
+    /// The whole lab config (the training bench's learner).
+    pub config: crate::config::Config,
     /// Interpreter for the Python baselines.
     pub python: PathBuf,
 }
@@ -204,6 +222,7 @@ pub fn run(only: Option<Bench>, options: &Options) -> Result<Report> {
             Bench::World => run_world(&mut report, options)?,
             Bench::Policy => run_policy(&mut report, options)?,
             Bench::Cp => run_cp(&mut report, options)?,
+            Bench::Train => run_train(&mut report, options)?,
         }
     }
     Ok(report)
@@ -436,6 +455,43 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
             ),
         );
     }
+    Ok(())
+}
+
+fn run_train(report: &mut Report, options: &Options) -> Result<()> {
+    let b = Bench::Train;
+    let m = train::measure(&options.config, options.agents, 3)?;
+    let f = &mut report.figures;
+    let (d, p) = (m.default.median(), m.paper.median());
+    let ((dlo, dhi), (plo, phi)) = (m.default.range(), m.paper.range());
+    f.insert("train_agent_steps_per_s".into(), d.into());
+    f.insert("train_agent_steps_per_s_min".into(), dlo.into());
+    f.insert("train_agent_steps_per_s_max".into(), dhi.into());
+    f.insert("paper_train_agent_steps_per_s".into(), p.into());
+    f.insert("paper_train_agent_steps_per_s_min".into(), plo.into());
+    f.insert("paper_train_agent_steps_per_s_max".into(), phi.into());
+    f.insert("train_speedup_vs_paper".into(), (d / p).into());
+    f.insert("train_agents".into(), m.agents.into());
+    report.row(
+        b,
+        "train_agent_steps_per_s",
+        format!("{d:.0}"),
+        format!(
+            "HMAAC, {} UAVs, {}-step episodes, p = 0.3, the config's [net]; median of 3 episodes \
+             (range {dlo:.0}..{dhi:.0})",
+            m.agents, m.horizon
+        ),
+    );
+    report.row(
+        b,
+        "paper_train_agent_steps_per_s",
+        format!("{p:.0}"),
+        format!(
+            "the same with config/paper.toml (one learner per UAV, 1 update per UAV per step); \
+             range {plo:.0}..{phi:.0}; ratio {:.2}",
+            d / p
+        ),
+    );
     Ok(())
 }
 
