@@ -56,6 +56,8 @@
 //!                                       # deploys its own copy); false = one learner per UAV (paper)
 //! n_step = 1                            # HMAAC training: steps per stored return (n-step TD
 //!                                       # target with gamma^n; 1 = the paper's one-step); 1..=16
+//! lr_decay_final = 1.0                  # HMAAC training: UAV learning rates fall linearly to this
+//!                                       # fraction at the last episode (1 = constant); 0..=1
 //! shaping_unexplored = 0.0              # training: potential-based shaping toward the nearest
 //!                                       # cell unexplored in the UAV's own map, reward units per
 //!                                       # cell (task::shaping); 0..=100, 0 = off (paper)
@@ -246,6 +248,10 @@ pub struct RawNetConfig {
     /// `gamma^n` (the last `n - 1` steps of an episode, which have no `n`-step successor, are not
     /// stored). Default `1` (the paper's one-step TD target, eqs. 6-7).
     pub n_step: usize,
+    /// HMAAC training: the UAV learners' actor and critic learning rates fall linearly over the
+    /// run, from `actor_lr` / `critic_lr` at the first episode to this fraction of them at the
+    /// last, `0..=1`. Default `1` (constant, the paper).
+    pub lr_decay_final: f64,
     /// Training: weight of the potential-based shaping toward the nearest cell unexplored in
     /// the UAV's own map (`task::shaping`), paper reward units per cell, `0..=100`. Default `0`
     /// (off, the paper's reward).
@@ -303,6 +309,7 @@ impl Default for RawNetConfig {
             share_uav_networks: false,
             updates_per_step: 1.0,
             n_step: 1,
+            lr_decay_final: 1.0,
             shaping_unexplored: 0.0,
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
@@ -370,6 +377,8 @@ pub struct NetConfig {
     pub updates_per_step: f32,
     /// Steps per stored return (HMAAC training).
     pub n_step: usize,
+    /// Final fraction of the UAV learners' learning rates (HMAAC training).
+    pub lr_decay_final: f32,
     /// Weight of the shaping toward the unexplored area (training).
     pub shaping_unexplored: f32,
     /// Entropy bonus of the Gumbel head's actor loss.
@@ -429,7 +438,7 @@ impl Default for NetConfig {
 
 impl NetConfig {
     /// This config with the training-only keys (`share_uav_networks`, `updates_per_step`,
-    /// `n_step`, `shaping_unexplored`, `entropy_bonus`) at their defaults: what a deployed process (onboard,
+    /// `n_step`, `lr_decay_final`, `shaping_unexplored`, `entropy_bonus`) at their defaults: what a deployed process (onboard,
     /// groundstation) needs to match a checkpoint, since those keys shape how a run learned, not
     /// the networks it wrote.
     pub fn deployed(&self) -> NetConfig {
@@ -438,6 +447,7 @@ impl NetConfig {
             share_uav_networks: defaults.share_uav_networks,
             updates_per_step: defaults.updates_per_step,
             n_step: defaults.n_step,
+            lr_decay_final: defaults.lr_decay_final,
             shaping_unexplored: defaults.shaping_unexplored,
             entropy_bonus: defaults.entropy_bonus,
             ..self.clone()
@@ -651,6 +661,7 @@ impl Validate for RawNetConfig {
             share_uav_networks: self.share_uav_networks,
             updates_per_step: rate("updates_per_step", self.updates_per_step, 0.01..=64.0)?,
             n_step: check_range("n_step", self.n_step, 1..=16)?,
+            lr_decay_final: rate("lr_decay_final", self.lr_decay_final, 0.0..=1.0)?,
             shaping_unexplored: rate("shaping_unexplored", self.shaping_unexplored, 0.0..=100.0)?,
             entropy_bonus: rate("entropy_bonus", self.entropy_bonus, 0.0..=10.0)?,
             reinforce_log_std_init: rate(
@@ -775,6 +786,7 @@ mod tests {
             ("updates_per_step = 65.0", "updates_per_step"),
             ("n_step = 0", "n_step"),
             ("n_step = 17", "n_step"),
+            ("lr_decay_final = 1.5", "lr_decay_final"),
             ("shaping_unexplored = -1.0", "shaping_unexplored"),
             ("entropy_bonus = 11.0", "entropy_bonus"),
         ] {

@@ -248,6 +248,7 @@ pub struct HmaacLearners {
     applied0: u64,
     dropped0: u64,
     updates_per_step: f32,
+    lr_decay_final: f32,
     head: policy::ActorHead,
     threads: usize,
 }
@@ -309,6 +310,7 @@ impl HmaacLearners {
             applied0: 0,
             dropped0: 0,
             updates_per_step: net.updates_per_step,
+            lr_decay_final: net.lr_decay_final,
             head: net.actor_head,
             threads: std::thread::available_parallelism().map_or(1, |p| p.get().min(2)),
         }
@@ -326,6 +328,14 @@ impl HmaacLearners {
 }
 
 impl Learners for HmaacLearners {
+    fn set_progress(&mut self, done: f32) {
+        // lr_decay_final: linear from 1 at the first episode to the final fraction at the last
+        let scale = 1.0 - (1.0 - self.lr_decay_final) * done.clamp(0.0, 1.0);
+        for s in &mut self.slots {
+            s.learner.set_lr_scale(scale);
+        }
+    }
+
     fn begin_episode(&mut self, episode: u64) {
         self.episode = episode;
         self.t = 0;
@@ -551,6 +561,36 @@ mod tests {
             assert_eq!(b.next_coord[row * 2], start + 3.0, "with the a_c held then");
             assert_eq!(b.coord[row * 2], start, "acted on a_c_t");
         }
+    }
+
+    #[test]
+    fn the_learning_rates_fall_linearly_to_the_final_fraction() {
+        let mut config = crate::config::Config::embedded().unwrap();
+        config.net.lr_decay_final = 0.1;
+        let spec = RunSpec {
+            config: &config,
+            agents: 2,
+            obs_dim: 5,
+            link: config.link,
+            period: std::time::Duration::from_secs(1),
+            shadow: false,
+            seed: 1,
+            first_episode: 0,
+        };
+        let mut learners = HmaacLearners::new(&spec);
+        let lr = |l: &HmaacLearners| {
+            let s = &l.slots[0].learner;
+            (s.actor_adam().config().lr, s.critic_adam().config().lr)
+        };
+        let (a0, c0) = (config.net.actor_adam.lr, config.net.critic_adam.lr);
+        learners.set_progress(0.0);
+        assert_eq!(lr(&learners), (a0, c0));
+        learners.set_progress(0.5);
+        let (a, c) = lr(&learners);
+        assert!((a - 0.55 * a0).abs() < 1e-9 && (c - 0.55 * c0).abs() < 1e-9);
+        learners.set_progress(1.0);
+        let (a, c) = lr(&learners);
+        assert!((a - 0.1 * a0).abs() < 1e-9 && (c - 0.1 * c0).abs() < 1e-9);
     }
 
     #[test]

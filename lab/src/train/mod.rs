@@ -228,6 +228,9 @@ pub struct RunSpec<'a> {
 pub trait Learners {
     /// Called before each episode's first step.
     fn begin_episode(&mut self, episode: u64);
+    /// Called before [`Self::begin_episode`] with the fraction of the run's episodes done
+    /// (episode / (episodes - 1), 0 at the first, 1 at the last): for learning-rate schedules.
+    fn set_progress(&mut self, _done: f32) {}
     /// Chooses every UAV's action (with exploration) for decision step `t` of the episode
     /// (`global_step` counts over the run) from the observations `obs`; writes `actions[i]`.
     fn act(
@@ -459,6 +462,7 @@ pub fn train(
                 noise_seed(episode),
             ))
             .with_context(|| format!("resetting the world for episode {ep}"))?;
+        learners.set_progress(ep as f32 / (request.episodes.max(2) - 1) as f32);
         learners.begin_episode(episode);
         let mut metrics = EpisodeMetrics::new(n, task.episode.horizon_steps);
         write_observations(&world, &builder, &mut obs);

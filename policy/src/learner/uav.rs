@@ -69,6 +69,8 @@ pub struct UavLearner {
     head: DdpgHead,
     /// The straight-through tape of [`Self::coord_gradient`].
     coord_tape: GumbelTape,
+    /// The configured learning rates (actor, critic), which [`Self::set_lr_scale`] scales.
+    base_lr: (f32, f32),
 }
 
 impl UavLearner {
@@ -124,6 +126,7 @@ impl UavLearner {
             target: Vec::new(),
             head: DdpgHead::new(config),
             coord_tape: GumbelTape::default(),
+            base_lr: (config.actor_adam.lr, config.critic_adam.lr),
         }
     }
 
@@ -215,6 +218,13 @@ impl UavLearner {
     /// Restarts the exploration noise (call at each episode start).
     pub fn reset_noise(&mut self) {
         self.noise.reset();
+    }
+
+    /// Sets the actor's and the critic's learning rates to `scale` times the configured ones
+    /// (a schedule over the run; `1` restores them).
+    pub fn set_lr_scale(&mut self, scale: f32) {
+        self.actor_adam.set_lr(self.base_lr.0 * scale);
+        self.critic_adam.set_lr(self.base_lr.1 * scale);
     }
 
     /// This learner's networks for [`crate::checkpoint::save`] under `names` (roles
