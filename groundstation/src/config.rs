@@ -223,11 +223,11 @@ mod tests {
         let mut embedded = Config::embedded().unwrap();
         // the CP serves any N, so it ships the set policy; the code default is the paper's flat one
         assert_eq!(embedded.net.high_level, policy::HighLevelVariant::Set);
-        // the lab's learner (config/lab.toml): 8 compass moves, sampled; the code default is tanh
+        // the lab's learner (config/lab.toml): 4 axis moves, sampled; the code default is tanh
         assert!(matches!(
             embedded.net.actor_head,
             policy::ActorHead::Gumbel {
-                actions: 8,
+                actions: 4,
                 hold: false,
                 sample: true,
                 ..

@@ -284,12 +284,12 @@ mod tests {
     #[test]
     fn embedded_config_equals_the_defaults_but_for_the_lab_head_and_collision() {
         let mut embedded = Config::embedded().unwrap();
-        // config/lab.toml's learner: 8 compass moves, sampled (the code default is tanh), and a
+        // config/lab.toml's learner: 4 axis moves, sampled (the code default is tanh), and a
         // collision weight of -10 (the code default is the paper's -100)
         assert!(matches!(
             embedded.net.actor_head,
             policy::ActorHead::Gumbel {
-                actions: 8,
+                actions: 4,
                 hold: false,
                 sample: true,
                 ..

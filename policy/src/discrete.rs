@@ -14,7 +14,8 @@
 //! With the default `n = 9` and the world-frame action these are hold and the eight compass
 //! moves N, NE, E, SE, S, SW, W, NW at the full speed of a unit action (`task.action
 //! .max_speed_m_s`; a diagonal is capped to that speed, not faster); `n = 8` without hold is the
-//! eight compass moves alone. In the body frame the axes are forward and right. The yaw rate
+//! eight compass moves alone, and `n = 4` without hold (`config/lab.toml`'s setting) the four
+//! axis moves N, E, S, W. In the body frame the axes are forward and right. The yaw rate
 //! is always 0.
 //!
 //! [`ActorHead::to_action`] turns an actor output into the continuous action: a tanh head's
@@ -91,6 +92,20 @@ impl ActorHead {
 mod tests {
     use super::*;
     use crate::gumbel::GumbelSoftmax;
+
+    #[test]
+    fn four_moves_without_hold_are_north_east_south_west() {
+        let moves: Vec<[f32; 3]> = (0..4).map(|j| move_action(j, 4, false)).collect();
+        assert_eq!(
+            moves,
+            vec![
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [-1.0, 0.0, 0.0],
+                [0.0, -1.0, 0.0]
+            ]
+        );
+    }
 
     #[test]
     fn nine_moves_are_hold_and_the_compass_at_full_speed() {
