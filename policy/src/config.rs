@@ -437,10 +437,21 @@ impl Default for NetConfig {
 }
 
 impl NetConfig {
-    /// This config with the training-only keys (`share_uav_networks`, `updates_per_step`,
-    /// `n_step`, `lr_decay_final`, `shaping_unexplored`, `entropy_bonus`) at their defaults: what a deployed process (onboard,
-    /// groundstation) needs to match a checkpoint, since those keys shape how a run learned, not
-    /// the networks it wrote.
+    /// The keys that only steer how a run trains, not the networks it writes; [`Self::deployed`]
+    /// resets them and the checkpoint hash leaves them out
+    /// ([`crate::checkpoint::run::config_hash`]). A new training-only key goes here.
+    pub const TRAINING_ONLY: [&'static str; 6] = [
+        "share_uav_networks",
+        "updates_per_step",
+        "n_step",
+        "lr_decay_final",
+        "shaping_unexplored",
+        "entropy_bonus",
+    ];
+
+    /// This config with the training-only keys ([`Self::TRAINING_ONLY`]) at their defaults: what
+    /// a deployed process (onboard, groundstation) needs to match a checkpoint, since those keys
+    /// shape how a run learned, not the networks it wrote.
     pub fn deployed(&self) -> NetConfig {
         let defaults = NetConfig::default();
         NetConfig {

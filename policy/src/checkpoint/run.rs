@@ -117,16 +117,35 @@ impl AgentNames {
 
 /// FNV-1a 64 over the network settings, the observation width and `extra` (the algorithm's own
 /// input sizes, e.g. `"maac"`), as 16 hex digits. Settings that only steer how a run trains
-/// (`share_uav_networks`, `updates_per_step`, `shaping_unexplored`, `entropy_bonus`) or how a frozen discrete head
-/// picks its move (`discrete_sample`) are left out: a checkpoint trained with any of them loads
-/// wherever the networks' shapes and meaning agree.
+/// ([`NetConfig::TRAINING_ONLY`]) or how a frozen discrete head picks its move
+/// (`discrete_sample`) are left out of the hashed text altogether, so a checkpoint trained with
+/// any of them loads wherever the networks' shapes and meaning agree, and adding a new
+/// training-only key does not change the hash of existing checkpoints.
 pub fn config_hash(net: &NetConfig, obs_dim: usize, extra: &str) -> String {
-    let mut net = net.deployed();
+    let mut net = net.clone();
     if let crate::config::ActorHead::Gumbel { sample, .. } = &mut net.actor_head {
         *sample = false;
     }
-    let text = format!("{net:?}/obs={obs_dim}/{extra}");
+    let text = format!(
+        "{}/obs={obs_dim}/{extra}",
+        without_fields(&format!("{net:?}"), &NetConfig::TRAINING_ONLY)
+    );
     format!("{:016x}", super::manifest::fnv1a64(text.as_bytes()))
+}
+
+/// `debug` (a struct's `{:?}` text) without the top-level `name: value, ` entries of `names`
+/// (scalar values: they hold no comma).
+fn without_fields(debug: &str, names: &[&str]) -> String {
+    let mut out = debug.to_owned();
+    for name in names {
+        let key = format!(", {name}: ");
+        if let Some(start) = out.find(&key) {
+            let rest = &out[start + key.len()..];
+            let len = rest.find([',', '}']).unwrap_or(rest.len());
+            out.replace_range(start..start + key.len() + len, "");
+        }
+    }
+    out
 }
 
 /// The metadata of a run checkpoint of `algorithm` for `agents` UAVs whose observations have
@@ -209,11 +228,19 @@ mod tests {
         let trained = NetConfig {
             share_uav_networks: true,
             updates_per_step: 0.5,
+            n_step: 3,
+            lr_decay_final: 0.1,
             shaping_unexplored: 1.0,
             entropy_bonus: 0.01,
             ..net.clone()
         };
         assert_eq!(base, config_hash(&trained, 151, ""));
+        // a key that shapes learning outside the list still counts
+        let other = NetConfig {
+            gamma: 0.9,
+            ..net.clone()
+        };
+        assert_ne!(base, config_hash(&other, 151, ""));
         let head = |sample| NetConfig {
             actor_head: crate::config::ActorHead::Gumbel {
                 actions: 8,
@@ -231,5 +258,23 @@ mod tests {
             config_hash(&head(false), 151, ""),
             config_hash(&head(true), 151, "")
         );
+    }
+
+    #[test]
+    fn the_hashed_text_holds_no_training_only_key() {
+        let text = without_fields(
+            &format!("{:?}", NetConfig::default()),
+            &NetConfig::TRAINING_ONLY,
+        );
+        for name in NetConfig::TRAINING_ONLY {
+            assert!(
+                format!("{:?}", NetConfig::default()).contains(&format!(", {name}: ")),
+                "{name} is not a NetConfig field"
+            );
+            assert!(!text.contains(name), "{name} left in {text}");
+        }
+        // the neighbours survive intact
+        assert!(text.contains("policy_delay: 1, "), "{text}");
+        assert!(text.contains("reinforce_log_std_init: "), "{text}");
     }
 }
