@@ -373,6 +373,14 @@ pub fn train(
     request: &TrainRequest,
     mut progress: impl FnMut(u32, u32, Option<&str>),
 ) -> Result<TrainSummary> {
+    if request.algo == Algo::Reinforce
+        && matches!(config.net.actor_head, policy::ActorHead::Gumbel { .. })
+    {
+        tracing::warn!(
+            "REINFORCE has no discrete variant: its Gaussian policy ignores net.actor_head = \
+             \"gumbel\" (HMAAC and MAAC use it)"
+        );
+    }
     let config = &*config_for(request.algo, config);
     let n = request.agents;
     if !(1..=msg::ids::MAX_VEHICLES).contains(&n) {
