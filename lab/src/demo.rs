@@ -33,10 +33,10 @@ use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
 /// HMAAC's training budget in the demo (episodes): a short run that shows the learner at work
 /// inside the demo's 10 minutes (`lab train`'s default budget, [`crate::train::DEFAULT_EPISODES`],
 /// is longer).
-pub const HMAAC_EPISODES: u32 = 60;
+pub const HMAAC_EPISODES: u32 = 150;
 /// MAAC's training budget in the demo (episodes), sized with HMAAC's to keep the whole demo
 /// within 10 minutes on a 2-core machine.
-pub const MAAC_EPISODES: u32 = 15;
+pub const MAAC_EPISODES: u32 = 60;
 /// REINFORCE's training budget in the demo (cheap: one update per episode).
 pub const REINFORCE_EPISODES: u32 = 60;
 /// Test episodes of each evaluation.

@@ -102,6 +102,49 @@ fn eval_json(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
     serde_json::from_str(&text).expect("JSON")
 }
 
+/// Trains `dirs.0` for one 5-step episode (practically untrained) and `dirs.1` for `episodes`
+/// 60-step episodes with `config` and `team` (`--agents`, `--loss`, ...), seed 5; then evaluates
+/// both on 4 test layouts of 60 steps at `loss`: (explored untrained, explored trained).
+fn untrained_and_trained_explored(
+    config: &str,
+    team: &[&str],
+    dirs: (&std::path::Path, &std::path::Path),
+    episodes: &str,
+    loss: &str,
+) -> (f64, f64) {
+    for (dir, episodes, horizon) in [(dirs.0, "1", "5"), (dirs.1, episodes, "60")] {
+        let mut args = vec!["train", "--config", config];
+        args.extend_from_slice(team);
+        let out = dir.to_str().expect("utf-8 path");
+        args.extend_from_slice(&["--seed", "5", "--episodes", episodes, "--horizon", horizon]);
+        args.extend_from_slice(&["--out", out]);
+        let run = lab(&args);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    let args = [
+        "--config",
+        config,
+        "--episodes",
+        "4",
+        "--horizon",
+        "60",
+        "--seed",
+        "9",
+        "--loss",
+        loss,
+    ];
+    let explored = |dir: &std::path::Path| {
+        eval_json(dir, &args)["explored_mean"]
+            .as_f64()
+            .expect("number")
+    };
+    (explored(dirs.0), explored(dirs.1))
+}
+
 #[test]
 fn maac_and_reinforce_train_evaluate_and_resume() {
     for algo in ["maac", "reinforce"] {
@@ -235,50 +278,13 @@ fn a_short_hmaac_run_explores_clearly_more_than_its_untrained_policy() {
     let config = untrained.with_extension("toml");
     std::fs::write(&config, "[net]\ncritic_lr = 5e-3\nmax_grad_norm = 1e6\n").expect("config");
     let config = config.to_str().expect("utf-8 path");
-    for (dir, episodes, horizon) in [(&untrained, "1", "5"), (&trained, "4", "60")] {
-        let run = lab(&[
-            "train",
-            "--config",
-            config,
-            "--algo",
-            "hmaac",
-            "--agents",
-            "3",
-            "--loss",
-            "0.3",
-            "--seed",
-            "5",
-            "--episodes",
-            episodes,
-            "--horizon",
-            horizon,
-            "--out",
-            dir.to_str().expect("utf-8 path"),
-        ]);
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-    }
-    let args = [
-        "--config",
+    let (before, after) = untrained_and_trained_explored(
         config,
-        "--episodes",
+        &["--algo", "hmaac", "--agents", "3", "--loss", "0.3"],
+        (&untrained, &trained),
         "4",
-        "--horizon",
-        "60",
-        "--seed",
-        "9",
-        "--loss",
         "0.3",
-    ];
-    let before = eval_json(&untrained, &args)["explored_mean"]
-        .as_f64()
-        .expect("number");
-    let after = eval_json(&trained, &args)["explored_mean"]
-        .as_f64()
-        .expect("number");
+    );
     assert!(
         after >= 2.0 * before + 10.0,
         "trained HMAAC explored {after} cells, untrained {before}"
@@ -307,48 +313,13 @@ fn ladder_one_uav_in_an_empty_area_learns_to_sweep_it() {
     )
     .expect("config");
     let config = config.to_str().expect("utf-8 path");
-    for (dir, episodes, horizon) in [(&untrained, "1", "5"), (&trained, "20", "60")] {
-        let run = lab(&[
-            "train",
-            "--config",
-            config,
-            "--agents",
-            "1",
-            "--loss",
-            "0",
-            "--seed",
-            "5",
-            "--episodes",
-            episodes,
-            "--horizon",
-            horizon,
-            "--out",
-            dir.to_str().expect("utf-8 path"),
-        ]);
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-    }
-    let args = [
-        "--config",
+    let (before, after) = untrained_and_trained_explored(
         config,
-        "--episodes",
-        "4",
-        "--horizon",
-        "60",
-        "--seed",
-        "9",
-        "--loss",
+        &["--agents", "1", "--loss", "0"],
+        (&untrained, &trained),
+        "20",
         "0",
-    ];
-    let before = eval_json(&untrained, &args)["explored_mean"]
-        .as_f64()
-        .expect("number");
-    let after = eval_json(&trained, &args)["explored_mean"]
-        .as_f64()
-        .expect("number");
+    );
     // measured: 10 cells untrained, 38 trained (of at most 60 in 60 steps)
     assert!(
         after >= 30.0 && after >= 2.0 * before + 10.0,

@@ -240,15 +240,10 @@ mod tests {
             && a.iter().all(|&x| x == 0.0 || x == 1.0)
     }
 
-    /// A one-step bandit: every move tried equally often, reward 1 for [`GOOD`], 0 otherwise,
-    /// every transition terminal. The critic learns `Q(o, a) = [a = GOOD]` and the actor's
-    /// argmax must move to it, through the straight-through Gumbel sample.
-    #[test]
-    fn the_uav_learner_with_the_gumbel_head_learns_the_paying_move() {
-        let config = discrete(0.0);
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut l = UavLearner::new(&config, OBS, 3, &mut rng);
-        assert_eq!(l.action_dim(), MOVES);
+    /// A UAV learner whose replay holds the bandit below (256 rows, every move equally often).
+    fn uav_bandit(config: &NetConfig, seed: u64) -> (UavLearner, ChaCha8Rng) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut l = UavLearner::new(config, OBS, 3, &mut rng);
         let coord = vec![0.0; config.coord_dim];
         for i in 0..256 {
             let o = rand_vec(&mut rng, OBS);
@@ -263,6 +258,18 @@ mod tests {
                 done: true,
             });
         }
+        (l, rng)
+    }
+
+    /// A one-step bandit: every move tried equally often, reward 1 for [`GOOD`], 0 otherwise,
+    /// every transition terminal. The critic learns `Q(o, a) = [a = GOOD]` and the actor's
+    /// argmax must move to it, through the straight-through Gumbel sample.
+    #[test]
+    fn the_uav_learner_with_the_gumbel_head_learns_the_paying_move() {
+        let config = discrete(0.0);
+        let (mut l, mut rng) = uav_bandit(&config, 3);
+        assert_eq!(l.action_dim(), MOVES);
+        let coord = vec![0.0; config.coord_dim];
         let probe: Vec<Vec<f32>> = (0..20).map(|_| rand_vec(&mut rng, OBS)).collect();
         for _ in 0..600 {
             assert!(l.update(&mut rng).is_some());
@@ -316,22 +323,8 @@ mod tests {
     fn the_entropy_bonus_keeps_the_policy_spread() {
         let entropy_after = |bonus: f32| {
             let config = discrete(bonus);
-            let mut rng = ChaCha8Rng::seed_from_u64(5);
-            let mut l = UavLearner::new(&config, OBS, 3, &mut rng);
+            let (mut l, mut rng) = uav_bandit(&config, 5);
             let coord = vec![0.0; config.coord_dim];
-            for i in 0..256 {
-                let o = rand_vec(&mut rng, OBS);
-                let j = i % MOVES;
-                l.store(&Transition {
-                    obs: &o,
-                    action: &one_hot(j),
-                    coord: &coord,
-                    reward: if j == GOOD { 100.0 } else { 0.0 },
-                    next_obs: &o,
-                    next_coord: &coord,
-                    done: true,
-                });
-            }
             for _ in 0..400 {
                 l.update(&mut rng);
             }
