@@ -80,7 +80,7 @@ impl HmaacTeam {
             global_step: 0,
             coord_dim,
             head: config.net.actor_head,
-            rng: rand::SeedableRng::seed_from_u64(msg::link::splitmix64(seed ^ 0xd15c)),
+            rng: frozen_head_rng(seed),
         }
     }
 }
@@ -169,6 +169,11 @@ impl TeamPolicy for HmaacTeam {
     }
 }
 
+/// The stream a sampling discrete head draws its moves from in a frozen team of run `seed`.
+fn frozen_head_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
+    rand::SeedableRng::seed_from_u64(msg::link::splitmix64(seed ^ 0xd15c))
+}
+
 /// Actors flown alone, each on its own observation (MAAC and REINFORCE at test time: MAAC's
 /// action exchange only feeds its critics, REINFORCE never talks).
 #[derive(Debug)]
@@ -199,7 +204,7 @@ impl ActorTeam {
             name: name.to_owned(),
             actors,
             head,
-            rng: rand::SeedableRng::seed_from_u64(msg::link::splitmix64(seed ^ 0xd15c)),
+            rng: frozen_head_rng(seed),
             builder,
             obs,
         }
