@@ -52,19 +52,25 @@ pub fn params() -> RuntimeParams {
 /// Whether the positions an [`East`] pilot saw already pass [`assert_flew_east`]'s distance
 /// with `decisions` decisions: a flight ends on this (or a deadline), not after a fixed number
 /// of wall-clock decisions, which a loaded machine turns into fewer simulated seconds.
+///
+/// The distance counts from the first decision's position, the last one before the pilot's
+/// first request: the area's geofence stops the flight about 20 m east of the start, and on a
+/// loaded machine the vehicle can be that far by the second decision already (seen in CI: the
+/// second decision at 116.8 m east, then held at the fence, 113.8 m, for the rest of the
+/// flight), so a distance from the second decision need never come.
 pub fn flown_east(seen: &[[f64; 3]], decisions: usize) -> bool {
-    seen.len() >= decisions.max(2) && seen[seen.len() - 1][1] - seen[1][1] > EAST_M + 0.5
+    seen.len() >= decisions.max(2) && seen[seen.len() - 1][1] - seen[0][1] > EAST_M + 0.5
 }
 
 /// Metres east [`assert_flew_east`] asks for.
 pub const EAST_M: f64 = 4.0;
 
-/// Asserts the eastward flight: OFFBOARD reached, at least 8 decisions, more than 4 m east, at
-/// the take-off height.
+/// Asserts the eastward flight: OFFBOARD reached, at least 8 decisions, more than 4 m east of
+/// the first decision's position (see [`flown_east`]), at the take-off height.
 pub fn assert_flew_east(summary: &onboard::runtime::RunSummary, seen: &[[f64; 3]]) {
     assert!(summary.reached_offboard, "{summary:?}");
     assert!(summary.decisions >= 8, "{summary:?}");
-    let (first, last) = (seen[1], seen[seen.len() - 1]);
+    let (first, last) = (seen[0], seen[seen.len() - 1]);
     assert!(
         last[1] - first[1] > EAST_M,
         "flew east: {first:?} -> {last:?}"
