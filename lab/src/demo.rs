@@ -237,6 +237,7 @@ fn ensure_trained(
         horizon: request.horizon,
         out: dir.to_path_buf(),
         resume,
+        validation: Some(crate::train::validate::Validation::default()),
     };
     let bar = bars.add(crate::progress::bar(u64::from(episodes), algo.name()));
     crate::train::train(config, &train, |done, _, line| {
@@ -312,7 +313,7 @@ pub fn run(
         seed: config.seed,
         horizon: request.horizon,
         scenario: None,
-        training_layouts: false,
+        layouts: crate::eval::LayoutSet::Test,
     };
     let mut reports = Vec::new();
     for (algo, _) in budgets {

@@ -11,7 +11,9 @@
 //! - the classical baselines ([`crate::baselines`]).
 //!
 //! Episode `k` uses layout `test:k` and detector noise seeded from `(seed, k)`, so two methods
-//! evaluated with the same seed meet the same layouts and the same detector noise.
+//! evaluated with the same seed meet the same layouts and the same detector noise. A
+//! [`LayoutSet`] other than the test set flies `train:k` or `validation:k` instead, with the same
+//! detector seeds: what settings and snapshots are chosen on, so the test layouts only confirm.
 
 use anyhow::{Context, Result};
 use msg::link::splitmix64;
@@ -39,6 +41,39 @@ pub trait TeamPolicy {
     }
 }
 
+/// Which layouts an evaluation flies (`--layouts`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum LayoutSet {
+    /// `test:0..K`, never seen in training nor in any choice: the reported numbers.
+    #[default]
+    Test,
+    /// `train:0..K`, the first training layouts.
+    Train,
+    /// `validation:0..K`, drawn like the training layouts and never trained on: where
+    /// `lab train` keeps its best snapshot and where settings are chosen.
+    Validation,
+}
+
+impl LayoutSet {
+    /// Its name in reports: `test`, `train` or `validation`.
+    pub fn name(self) -> &'static str {
+        match self {
+            LayoutSet::Test => "test",
+            LayoutSet::Train => "train",
+            LayoutSet::Validation => "validation",
+        }
+    }
+
+    /// Layout `k` of the set.
+    pub fn layout(self, k: u64) -> LayoutSeed {
+        match self {
+            LayoutSet::Test => LayoutSeed::Test(k),
+            LayoutSet::Train => LayoutSeed::Train(k),
+            LayoutSet::Validation => LayoutSeed::Validation(k),
+        }
+    }
+}
+
 /// What to evaluate on.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvalSetup {
@@ -56,8 +91,8 @@ pub struct EvalSetup {
     pub horizon: Option<u32>,
     /// Layout generator (default: the config's).
     pub scenario: Option<Scenario>,
-    /// Fly the training layouts `train:k` instead of `test:k` (validation).
-    pub training_layouts: bool,
+    /// The layouts flown (`test:k` unless told).
+    pub layouts: LayoutSet,
 }
 
 /// Every episode's totals of one evaluation.
@@ -146,7 +181,7 @@ impl EvalReport {
             "agents": self.setup.agents,
             "loss": self.setup.loss,
             "shadow": self.setup.shadow,
-            "layouts": if self.setup.training_layouts { "train" } else { "test" },
+            "layouts": self.setup.layouts.name(),
             "episodes": self.episodes.len(),
             "seed": self.setup.seed,
             "explored_mean": explored_mean,
@@ -171,12 +206,13 @@ impl EvalReport {
             .delivered_ratio
             .map_or_else(|| "no link".to_owned(), |d| format!("delivery {d:.2}"));
         format!(
-            "{}: {} UAVs, loss {}, {} test episodes: explored {e:.1} +- {es:.1}, collisions \
+            "{}: {} UAVs, loss {}, {} {} episodes: explored {e:.1} +- {es:.1}, collisions \
              {c:.1} +- {cs:.1}, victims {v:.1}, {d}",
             self.method,
             self.setup.agents,
             self.setup.loss,
-            self.episodes.len()
+            self.episodes.len(),
+            self.setup.layouts.name()
         )
     }
 }
@@ -186,18 +222,13 @@ pub fn episode_seed(seed: u64, k: u64) -> EpisodeSeed {
     EpisodeSeed::new(LayoutSeed::Test(k), splitmix64(seed ^ 0x7e57 ^ k))
 }
 
-/// Episode `k` of `setup`: test layout `k` ([`episode_seed`]), or training layout `k` with the
-/// same detector seed.
+/// Episode `k` of `setup`: layout `k` of its set, with test episode `k`'s detector seed
+/// ([`episode_seed`]).
 fn setup_episode_seed(setup: &EvalSetup, k: u64) -> EpisodeSeed {
-    let s = episode_seed(setup.seed, k);
-    if setup.training_layouts {
-        EpisodeSeed::new(LayoutSeed::Train(k), s.noise)
-    } else {
-        s
-    }
+    EpisodeSeed::new(setup.layouts.layout(k), episode_seed(setup.seed, k).noise)
 }
 
-/// Runs `policy` on `setup.episodes` test layouts.
+/// Runs `policy` on `setup.episodes` layouts of `setup.layouts`.
 pub fn evaluate(
     config: &Config,
     setup: &EvalSetup,

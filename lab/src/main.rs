@@ -117,9 +117,18 @@ enum Command {
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
-        /// Continue the run in --out from its checkpoint and metrics.csv, up to --episodes.
+        /// Continue the run in --out from its newest snapshot (--out/last) and metrics.csv, up
+        /// to --episodes.
         #[arg(long)]
         resume: bool,
+        /// Validate the current snapshot every K episodes (and after the last) on the
+        /// validation layouts and keep the best as the run's policy, --out/checkpoint.json
+        /// (the newest stays in --out/last); 0: no validation, the policy is the last snapshot.
+        #[arg(long, default_value_t = lab::train::validate::DEFAULT_EVERY)]
+        validate_every: u32,
+        /// Validation episodes (layouts validation:0..V), 1..=1000.
+        #[arg(long, default_value_t = lab::train::validate::DEFAULT_EPISODES)]
+        validate_episodes: u32,
     },
     /// Evaluate a frozen policy on the test layouts (never seen in training): a trained
     /// checkpoint (HMAAC flies over the lossy link, as deployed) or a classical baseline
@@ -149,11 +158,15 @@ enum Command {
         /// Layout generator (default: the config's world.layout.scenario).
         #[arg(long, value_enum)]
         scenario: Option<ScenarioArg>,
-        /// Fly the training layouts train:0..K instead of the test layouts: a validation run to
-        /// choose settings on (the test layouts only confirm them).
-        #[arg(long)]
+        /// Which layouts to fly: `test` (test:0..K, never trained on nor chosen on), `train`
+        /// (train:0..K) or `validation` (validation:0..K, drawn like the training layouts and
+        /// never trained on: choose settings there, the test layouts only confirm them).
+        #[arg(long, value_enum, default_value_t = lab::eval::LayoutSet::Test)]
+        layouts: lab::eval::LayoutSet,
+        /// The same as `--layouts train`.
+        #[arg(long, conflicts_with = "layouts")]
         training_layouts: bool,
-        /// Test episodes (layouts test:0..K), 1..=100000.
+        /// Episodes (layouts 0..K of the set), 1..=100000.
         #[arg(long, default_value_t = 20)]
         episodes: u32,
         /// Run seed (default: the config's seed).
@@ -445,10 +458,23 @@ fn run(cli: Cli) -> Result<()> {
             horizon,
             out,
             resume,
+            validate_every,
+            validate_episodes,
         } => {
+            let validation = (validate_every > 0)
+                .then(|| {
+                    check("--validate-episodes", validate_episodes, 1..=1000).map(|episodes| {
+                        lab::train::validate::Validation {
+                            every: validate_every,
+                            episodes,
+                        }
+                    })
+                })
+                .transpose()?;
             let request = lab::train::TrainRequest {
                 algo,
                 resume,
+                validation,
                 agents: check("--agents", agents, 1..=msg::ids::MAX_VEHICLES)?,
                 loss: check("--loss", loss, 0.0..=1.0)?,
                 shadow,
@@ -468,9 +494,19 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             bar.finish_and_clear();
             let (start, end) = summary.start_end(5);
+            let kept = summary.kept.map_or_else(
+                || "the policy is the last snapshot".to_owned(),
+                |k| {
+                    format!(
+                        "the policy is the snapshot of episode {} (validation reward {:.2}, \
+                         explored {:.1}, collisions {:.1})",
+                        k.episode, k.reward, k.explored, k.collisions
+                    )
+                },
+            );
             print_stdout(&format!(
                 "trained {}: {} UAVs, {} episodes in {:.1} s; mean reward per agent, first 5 \
-                 episodes {start:.2}, last 5 {end:.2}; wrote {}\n",
+                 episodes {start:.2}, last 5 {end:.2}; {kept}; wrote {}\n",
                 algo.name(),
                 request.agents,
                 summary.ran,
@@ -485,6 +521,7 @@ fn run(cli: Cli) -> Result<()> {
             loss,
             shadow,
             scenario,
+            layouts,
             training_layouts,
             episodes,
             seed,
@@ -529,9 +566,13 @@ fn run(cli: Cli) -> Result<()> {
                     .map(|h| check("--horizon", h, 1..=task::config::MAX_HORIZON_STEPS))
                     .transpose()?,
                 scenario: scenario.map(Into::into),
-                training_layouts,
+                layouts: if training_layouts {
+                    lab::eval::LayoutSet::Train
+                } else {
+                    layouts
+                },
             };
-            let bar = lab::progress::bar(u64::from(setup.episodes), "test episodes");
+            let bar = lab::progress::bar(u64::from(setup.episodes), "episodes");
             let report = lab::eval::evaluate(&config, &setup, policy.as_mut(), |k| {
                 bar.set_position(u64::from(k));
             })?;

@@ -193,7 +193,7 @@ fn bad_arguments_are_errors_not_panics() {
 }
 
 #[test]
-fn training_layouts_are_a_separate_validation_set() {
+fn training_and_validation_layouts_are_sets_apart_from_the_test_layouts() {
     let (test, _) = eval("random", &SHORT);
     let mut args = SHORT.to_vec();
     args.push("--training-layouts");
@@ -207,4 +207,11 @@ fn training_layouts_are_a_separate_validation_set() {
     );
     let (again, _) = eval("random", &args);
     assert_eq!(num(&again, "explored_mean"), num(&train, "explored_mean"));
+    let mut args = SHORT.to_vec();
+    args.extend(["--layouts", "validation"]);
+    let (validation, _) = eval("random", &args);
+    assert_eq!(validation["layouts"], "validation");
+    let explored = |r: &serde_json::Value| num(r, "explored_mean");
+    assert_ne!(explored(&validation), explored(&test));
+    assert_ne!(explored(&validation), explored(&train));
 }

@@ -34,6 +34,7 @@ const OPTIONS: &[(&str, &str, &[&str])] = &[
     ("net", "discrete_sample", &["true", "false"]),
     ("net", "gumbel_hard", &["true", "false"]),
     ("net", "share_uav_networks", &["true", "false"]),
+    ("net", "twin_critics", &["true", "false"]),
     (
         "task.observation",
         "channels",

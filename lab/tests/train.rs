@@ -330,3 +330,129 @@ fn ladder_one_uav_in_an_empty_area_learns_to_sweep_it() {
     }
     let _ = std::fs::remove_file(config);
 }
+
+/// `validation.csv` as `(episode, reward, explored, collisions, kept)` rows.
+fn validation_rows(dir: &std::path::Path) -> Vec<(u32, f64, f64, f64, bool)> {
+    let text = std::fs::read_to_string(dir.join("validation.csv")).expect("validation.csv");
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().expect(f[i]);
+            (
+                f[0].parse().expect(f[0]),
+                num(1),
+                num(2),
+                num(3),
+                f[5] == "1",
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_validated_run_keeps_its_best_snapshot_and_eval_flies_exactly_that_one() {
+    let out = temp_dir("validated");
+    let dir = out.to_str().expect("utf-8 path");
+    // small networks: what is checked here is the bookkeeping, not the learning
+    let config = temp_dir("validated.toml");
+    std::fs::write(
+        &config,
+        "[net]\nactor_hidden = [16]\ncritic_state_hidden = [16]\ncritic_action_hidden = [16]\n\
+         critic_hidden = [16]\nhigh_level_hidden = [16]\nbatch_size = 16\n",
+    )
+    .expect("write config");
+    let config = config.to_str().expect("utf-8 path");
+    let team = [
+        "--config",
+        config,
+        "--agents",
+        "2",
+        "--loss",
+        "0.3",
+        "--seed",
+        "3",
+        "--horizon",
+        "40",
+    ];
+    let mut args = vec!["train", "--episodes", "9", "--validate-every", "2"];
+    args.extend_from_slice(&["--validate-episodes", "3", "--out", dir]);
+    args.extend_from_slice(&team);
+    let run = lab(&args);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let rows = validation_rows(&out);
+    // every second episode and the last
+    let episodes: Vec<u32> = rows.iter().map(|r| r.0).collect();
+    assert_eq!(episodes, [2, 4, 6, 8, 9]);
+    // a row is kept exactly when it beats every earlier one
+    let mut best = f64::NEG_INFINITY;
+    for r in &rows {
+        assert_eq!(r.4, r.1 > best, "{rows:?}");
+        best = best.max(r.1);
+    }
+    let kept = rows.iter().rev().find(|r| r.4).expect("a kept snapshot");
+    assert!(
+        stdout.contains(&format!("snapshot of episode {}", kept.0)),
+        "{stdout}"
+    );
+    // the run's policy is the kept snapshot, `last/` the newest: `lab eval` on the
+    // validation layouts with the run's seed reproduces both rows
+    let eval_args = [
+        "--config",
+        config,
+        "--loss",
+        "0.3",
+        "--horizon",
+        "40",
+        "--seed",
+        "3",
+    ];
+    let mut on_validation = eval_args.to_vec();
+    on_validation.extend_from_slice(&["--layouts", "validation", "--episodes", "3"]);
+    let policy = eval_json(&out, &on_validation);
+    assert!((policy["explored_mean"].as_f64().unwrap() - kept.2).abs() < 0.01);
+    assert!((policy["collisions_mean"].as_f64().unwrap() - kept.3).abs() < 0.01);
+    let last_row = rows.last().unwrap();
+    let last = eval_json(&out.join("last"), &on_validation);
+    assert!((last["explored_mean"].as_f64().unwrap() - last_row.2).abs() < 0.01);
+
+    // --resume continues from last/ and keeps the earlier validations
+    let mut resume = vec!["train", "--episodes", "12", "--validate-every", "2"];
+    resume.extend_from_slice(&["--validate-episodes", "3", "--resume", "--out", dir]);
+    resume.extend_from_slice(&team);
+    let run = lab(&resume);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let episodes: Vec<u32> = validation_rows(&out).iter().map(|r| r.0).collect();
+    assert_eq!(episodes, [2, 4, 6, 8, 9, 10, 12]);
+
+    // without validation the policy is the last snapshot
+    let plain = temp_dir("unvalidated");
+    let mut args = vec!["train", "--episodes", "3", "--validate-every", "0", "--out"];
+    args.push(plain.to_str().expect("utf-8 path"));
+    args.extend_from_slice(&team);
+    let run = lab(&args);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(!plain.join("validation.csv").exists());
+    let mut on_test = eval_args.to_vec();
+    on_test.extend_from_slice(&["--episodes", "2"]);
+    assert_eq!(
+        eval_json(&plain, &on_test)["explored_mean"],
+        eval_json(&plain.join("last"), &on_test)["explored_mean"]
+    );
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&plain);
+    let _ = std::fs::remove_file(config);
+}

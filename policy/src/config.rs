@@ -58,6 +58,8 @@
 //!                                       # target with gamma^n; 1 = the paper's one-step); 1..=16
 //! lr_decay_final = 1.0                  # HMAAC training: UAV learning rates fall linearly to this
 //!                                       # fraction at the last episode (1 = constant); 0..=1
+//! twin_critics = false                  # HMAAC training: a second critic, the TD target from the
+//!                                       # smaller target Q (TD3's clipped double Q)
 //! shaping_unexplored = 0.0              # training: potential-based shaping toward the nearest
 //!                                       # cell unexplored in the UAV's own map, reward units per
 //!                                       # cell (task::shaping); 0..=100, 0 = off (paper)
@@ -252,6 +254,11 @@ pub struct RawNetConfig {
     /// run, from `actor_lr` / `critic_lr` at the first episode to this fraction of them at the
     /// last, `0..=1`. Default `1` (constant, the paper).
     pub lr_decay_final: f64,
+    /// HMAAC training: a second critic with its own target, trained on the same minibatches;
+    /// the TD target bootstraps from the smaller of the two target critics' values (TD3's
+    /// clipped double Q, against the overestimation that drives a lone critic's values up).
+    /// The actor ascends the first critic. Default `false` (the paper's one critic).
+    pub twin_critics: bool,
     /// Training: weight of the potential-based shaping toward the nearest cell unexplored in
     /// the UAV's own map (`task::shaping`), paper reward units per cell, `0..=100`. Default `0`
     /// (off, the paper's reward).
@@ -310,6 +317,7 @@ impl Default for RawNetConfig {
             updates_per_step: 1.0,
             n_step: 1,
             lr_decay_final: 1.0,
+            twin_critics: false,
             shaping_unexplored: 0.0,
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
@@ -379,6 +387,8 @@ pub struct NetConfig {
     pub n_step: usize,
     /// Final fraction of the UAV learners' learning rates (HMAAC training).
     pub lr_decay_final: f32,
+    /// A second critic and clipped double-Q targets (HMAAC training).
+    pub twin_critics: bool,
     /// Weight of the shaping toward the unexplored area (training).
     pub shaping_unexplored: f32,
     /// Entropy bonus of the Gumbel head's actor loss.
@@ -440,11 +450,12 @@ impl NetConfig {
     /// The keys that only steer how a run trains, not the networks it writes; [`Self::deployed`]
     /// resets them and the checkpoint hash leaves them out
     /// ([`crate::checkpoint::run::config_hash`]). A new training-only key goes here.
-    pub const TRAINING_ONLY: [&'static str; 6] = [
+    pub const TRAINING_ONLY: [&'static str; 7] = [
         "share_uav_networks",
         "updates_per_step",
         "n_step",
         "lr_decay_final",
+        "twin_critics",
         "shaping_unexplored",
         "entropy_bonus",
     ];
@@ -459,6 +470,7 @@ impl NetConfig {
             updates_per_step: defaults.updates_per_step,
             n_step: defaults.n_step,
             lr_decay_final: defaults.lr_decay_final,
+            twin_critics: defaults.twin_critics,
             shaping_unexplored: defaults.shaping_unexplored,
             entropy_bonus: defaults.entropy_bonus,
             ..self.clone()
@@ -673,6 +685,7 @@ impl Validate for RawNetConfig {
             updates_per_step: rate("updates_per_step", self.updates_per_step, 0.01..=64.0)?,
             n_step: check_range("n_step", self.n_step, 1..=16)?,
             lr_decay_final: rate("lr_decay_final", self.lr_decay_final, 0.0..=1.0)?,
+            twin_critics: self.twin_critics,
             shaping_unexplored: rate("shaping_unexplored", self.shaping_unexplored, 0.0..=100.0)?,
             entropy_bonus: rate("entropy_bonus", self.entropy_bonus, 0.0..=10.0)?,
             reinforce_log_std_init: rate(

@@ -264,7 +264,7 @@ mod tests {
             seed: 5,
             horizon: Some(150),
             scenario: None,
-            training_layouts: false,
+            layouts: crate::eval::LayoutSet::Test,
         };
         let mut sweep = BoustrophedonTeam::new(3);
         let b = evaluate(&config, &setup, &mut sweep, |_| {}).unwrap();

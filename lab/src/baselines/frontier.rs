@@ -298,7 +298,7 @@ mod tests {
             seed: 3,
             horizon: Some(80),
             scenario: None,
-            training_layouts: false,
+            layouts: crate::eval::LayoutSet::Test,
         };
         evaluate(&config, &setup, policy, |_| {})
             .unwrap()

@@ -90,6 +90,7 @@ fn measure_one(config: &Config, agents: usize, horizon: u32, reps: u32) -> Resul
         horizon: Some(horizon),
         out: out.clone(),
         resume: false,
+        validation: None,
     };
     let mut last = Instant::now();
     let mut times: Vec<Duration> = Vec::new();

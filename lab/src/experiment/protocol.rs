@@ -324,6 +324,7 @@ impl<'a> Lab<'a> {
             horizon: Some(self.plan.horizon),
             out: dir.clone(),
             resume: has_checkpoint && done > 0,
+            validation: Some(crate::train::validate::Validation::default()),
         };
         let config = self.config_for(method, shadow);
         let bar = self.bar.clone();
@@ -387,7 +388,7 @@ impl<'a> Lab<'a> {
                 } else {
                     Scenario::Random
                 }),
-                training_layouts: false,
+                layouts: crate::eval::LayoutSet::Test,
             };
             let config = self.config_for(key.method, key.shadow);
             let report = crate::eval::evaluate(&config, &setup, policy.as_mut(), |_| {})
@@ -494,7 +495,7 @@ mod tests {
                     } else {
                         Scenario::Random
                     }),
-                    training_layouts: false,
+                    layouts: crate::eval::LayoutSet::Test,
                 };
                 let from_eval =
                     crate::eval::evaluate(&config, &setup, team.as_mut(), |_| {}).unwrap();

@@ -184,6 +184,7 @@ pub fn resolve_checkpoint(
         horizon: None,
         out: out.clone(),
         resume: false,
+        validation: Some(crate::train::validate::Validation::default()),
     };
     crate::train::train(config, &train, |_, _, line| {
         if let Some(line) = line {

@@ -332,6 +332,7 @@ mod tests {
             horizon: Some(60),
             out: out.clone(),
             resume: false,
+            validation: None,
         };
         train(&config, &request, |_, _, _| {}).unwrap();
         let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();

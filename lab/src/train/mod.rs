@@ -14,12 +14,16 @@
 //! # Outputs in `--out`
 //!
 //! `metrics.csv` (one row per episode, [`METRICS_HEADER`]), `training.png` (mean reward per
-//! agent vs episode) and the checkpoint [`CHECKPOINT_FILE`] + weights, written atomically every
-//! [`CHECKPOINT_EVERY`] episodes and at the end.
+//! agent vs episode, with the validations), the newest snapshot `last/` [`CHECKPOINT_FILE`] +
+//! weights, written atomically every [`CHECKPOINT_EVERY`] episodes and at the end, and the run's
+//! policy [`CHECKPOINT_FILE`] + weights: the snapshot that flew best on the validation layouts
+//! ([`validate`]: `validation.csv` holds every validation), or the newest snapshot when
+//! validation is off (`--validate-every 0`).
 //!
 //! # Resume
 //!
-//! `--resume` reads the checkpoint (weights and Adam state) and `metrics.csv` in `--out` and
+//! `--resume` reads the newest snapshot (weights and Adam state; `last/`, or the top checkpoint
+//! of a directory written before `last/` existed), `metrics.csv` and `validation.csv` in `--out` and
 //! runs the episodes still missing up to `--episodes`. Replay buffers, exploration noise and RNG
 //! streams are not saved: the resumed learners start with empty buffers and streams derived
 //! from `(seed, first episode)`, so a resumed run is a faithful continuation but not bit-for-bit
@@ -28,6 +32,7 @@
 pub mod hmaac;
 pub mod maac;
 pub mod reinforce;
+pub mod validate;
 
 use std::fmt::Write as _;
 use std::fs;
@@ -107,6 +112,8 @@ pub struct TrainRequest {
     pub out: PathBuf,
     /// Continue the run in `out` from its checkpoint and metrics.
     pub resume: bool,
+    /// Keep the snapshot that flies best on the validation layouts (`None`: keep the last).
+    pub validation: Option<validate::Validation>,
 }
 
 /// One episode's row of `metrics.csv`.
@@ -176,6 +183,9 @@ pub struct TrainSummary {
     pub ran: u32,
     /// Wall time of this call.
     pub elapsed: Duration,
+    /// The validation of the snapshot kept as the run's policy (`None`: validation off, the
+    /// policy is the last snapshot).
+    pub kept: Option<validate::ValidationRow>,
 }
 
 impl TrainSummary {
@@ -403,11 +413,14 @@ pub fn train(
     let seed = request.seed;
     let meta = checkpoint_meta(request.algo, config, n);
     let ckpt = request.out.join(CHECKPOINT_FILE);
+    let last_dir = request.out.join(validate::LAST_DIR);
+    let last = last_dir.join(CHECKPOINT_FILE);
     let csv_path = request.out.join("metrics.csv");
 
     let mut rows = Vec::new();
+    let resume_from = if last.exists() { &last } else { &ckpt };
     if request.resume {
-        if !ckpt.exists() {
+        if !resume_from.exists() {
             bail!(
                 "--resume: {} has no checkpoint ({CHECKPOINT_FILE})",
                 request.out.display()
@@ -437,11 +450,14 @@ pub fn train(
     let mut learners = build(request.algo, &spec);
     if request.resume {
         learners
-            .load(&ckpt, &meta)
-            .with_context(|| format!("--resume from {}", ckpt.display()))?;
+            .load(resume_from, &meta)
+            .with_context(|| format!("--resume from {}", resume_from.display()))?;
     }
-    fs::create_dir_all(&request.out)
-        .with_context(|| format!("creating {}", request.out.display()))?;
+    fs::create_dir_all(&last_dir).with_context(|| format!("creating {}", last_dir.display()))?;
+    let mut validator = request
+        .validation
+        .map(|plan| validate::Validator::new(plan, &request.out, seed, request.resume, first))
+        .transpose()?;
     let mut csv = format!("{METRICS_HEADER}\n");
     for r in &rows {
         writeln!(csv, "{}", r.csv()).expect("writing to a String");
@@ -518,11 +534,26 @@ pub fn train(
         fs::write(&csv_path, &csv).with_context(|| format!("writing {}", csv_path.display()))?;
         rows.push(row);
         let done = ep + 1;
-        if done % CHECKPOINT_EVERY == 0 || done == request.episodes {
+        let validating = validator
+            .as_ref()
+            .is_some_and(|v| v.due(done, request.episodes));
+        if validating || done % CHECKPOINT_EVERY == 0 || done == request.episodes {
+            learners.save(&last, &meta)?;
+        }
+        let mut validated = None;
+        if let Some(v) = validator.as_mut().filter(|_| validating) {
+            let setup = (n, request.loss, request.shadow, request.horizon);
+            let row = v.validate(config, &last, &link, setup, done)?;
+            if row.kept {
+                learners.save(&ckpt, &meta)?;
+            }
+            validated = Some(row);
+        } else if validator.is_none() && (done % CHECKPOINT_EVERY == 0 || done == request.episodes)
+        {
             learners.save(&ckpt, &meta)?;
         }
         let line = (done % 10 == 0 || done == request.episodes).then(|| {
-            format!(
+            let mut line = format!(
                 "episode {done}/{}: mean reward per agent {:.2}, explored {}, victims {}, \
                  collisions {}, uplink delivery {:.2}, {:.1} s",
                 request.episodes,
@@ -532,7 +563,19 @@ pub fn train(
                 row.collisions,
                 row.delivery_ratio,
                 started.elapsed().as_secs_f64()
-            )
+            );
+            if let Some(v) = validated {
+                write!(
+                    line,
+                    "; validation: reward {:.2}, explored {:.1}, collisions {:.1}{}",
+                    v.reward,
+                    v.explored,
+                    v.collisions,
+                    if v.kept { " (kept)" } else { "" }
+                )
+                .expect("writing to a String");
+            }
+            line
         });
         progress(done, request.episodes, line.as_deref());
     }
@@ -551,6 +594,18 @@ pub fn train(
             .collect(),
         band: None,
     };
+    let mut all_series = vec![series];
+    if let Some(v) = &validator {
+        all_series.push(Series {
+            name: "validation (frozen snapshot, validation layouts)".to_owned(),
+            points: v
+                .rows()
+                .iter()
+                .map(|r| (f64::from(r.episode) - 1.0, r.reward))
+                .collect(),
+            band: None,
+        });
+    }
     let png = request.out.join("training.png");
     line_chart(
         &png,
@@ -559,13 +614,14 @@ pub fn train(
             x_label: "episode",
             y_label: "mean reward per agent",
         },
-        &[series],
+        &all_series,
     )
     .with_context(|| format!("drawing {}", png.display()))?;
     Ok(TrainSummary {
         rows,
         ran: request.episodes - first,
         elapsed: started.elapsed(),
+        kept: validator.as_ref().and_then(|v| v.best().copied()),
     })
 }
 

@@ -37,6 +37,11 @@ pub enum AgentNet {
     TargetCritic,
     /// REINFORCE's per-dimension log standard deviations ([`crate::LogStd`]).
     LogStd,
+    /// The second critic of a run trained with `twin_critics` (HMAAC training only: deployed
+    /// processes never ask for it).
+    TwinCritic,
+    /// The second critic's target.
+    TargetTwinCritic,
 }
 
 impl AgentNet {
@@ -51,13 +56,18 @@ impl AgentNet {
     /// The roles of the REINFORCE learner, in the order checkpoints store them.
     pub const REINFORCE: [AgentNet; 3] = [AgentNet::Actor, AgentNet::LogStd, AgentNet::Critic];
 
+    /// The extra roles of a learner with twin critics, after [`Self::ALL`].
+    pub const TWIN: [AgentNet; 2] = [AgentNet::TwinCritic, AgentNet::TargetTwinCritic];
+
     /// Every role there is.
-    const EVERY: [AgentNet; 5] = [
+    const EVERY: [AgentNet; 7] = [
         AgentNet::Actor,
         AgentNet::Critic,
         AgentNet::TargetActor,
         AgentNet::TargetCritic,
         AgentNet::LogStd,
+        AgentNet::TwinCritic,
+        AgentNet::TargetTwinCritic,
     ];
 
     /// Position in [`Self::EVERY`].
@@ -68,6 +78,8 @@ impl AgentNet {
             AgentNet::TargetActor => 2,
             AgentNet::TargetCritic => 3,
             AgentNet::LogStd => 4,
+            AgentNet::TwinCritic => 5,
+            AgentNet::TargetTwinCritic => 6,
         }
     }
 
@@ -79,6 +91,8 @@ impl AgentNet {
             AgentNet::TargetActor => "target_actor",
             AgentNet::TargetCritic => "target_critic",
             AgentNet::LogStd => "log_std",
+            AgentNet::TwinCritic => "twin_critic",
+            AgentNet::TargetTwinCritic => "target_twin_critic",
         }
     }
 }
@@ -92,7 +106,7 @@ pub fn agent_net_name(uav: usize, role: AgentNet) -> String {
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct AgentNames {
     uav: usize,
-    names: [String; 5],
+    names: [String; 7],
 }
 
 impl AgentNames {

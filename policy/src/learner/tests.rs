@@ -594,3 +594,107 @@ fn target_noise_is_clipped() {
         .is_on()
     );
 }
+
+#[test]
+fn twin_critics_bootstrap_from_the_smaller_target_value() {
+    use crate::actor::ActorTape;
+    use crate::critic::CriticTape;
+    // tau = 1: the targets are the online critics, whose values meet within a few updates
+    let config = NetConfig {
+        twin_critics: true,
+        tau: 1.0,
+        ..small_config()
+    };
+    let (mut l, mut rng) = filled_with(&config, 21, 32);
+    let (twin, twin_target) = l.twin_critic().expect("a twin");
+    assert_ne!(twin.params(), l.critic().params(), "drawn apart");
+    assert_eq!(
+        twin.params(),
+        twin_target.params(),
+        "its target starts as a copy"
+    );
+    // trained a little, so the two targets' values cross from row to row
+    for _ in 0..60 {
+        l.update(&mut rng);
+    }
+    let twin_before = l.twin_critic().unwrap().0.params().to_vec();
+    let (_, twin_target) = l.twin_critic().unwrap();
+    // the minibatch the next update draws, and the TD target it must regress on
+    let b = l.replay().sample(config.batch_size, &mut rng.clone());
+    let n = b.size;
+    let next_a = l
+        .target_actor()
+        .forward(&b.next_obs, &b.next_coord, n, &mut ActorTape::default())
+        .to_vec();
+    let q1 = l
+        .target_critic()
+        .forward(&b.next_obs, &next_a, n, &mut CriticTape::default())
+        .to_vec();
+    let q2 = twin_target
+        .forward(&b.next_obs, &next_a, n, &mut CriticTape::default())
+        .to_vec();
+    // each is the smaller one in some rows: the min is neither target alone
+    assert!(q1.iter().zip(&q2).any(|(a, b)| b < a), "{q1:?} {q2:?}");
+    assert!(q1.iter().zip(&q2).any(|(a, b)| a < b), "{q1:?} {q2:?}");
+    let q = l
+        .critic()
+        .forward(&b.obs, &b.action, n, &mut CriticTape::default())
+        .to_vec();
+    let gamma = config.gamma;
+    let want: f64 = (0..n)
+        .map(|i| {
+            let y = b.reward[i] + gamma * (1.0 - b.done[i]) * q1[i].min(q2[i]);
+            f64::from((q[i] - y) * (q[i] - y))
+        })
+        .sum::<f64>()
+        / n as f64;
+    let stats = l.update(&mut rng).expect("a batch is ready");
+    assert!(
+        (f64::from(stats.critic_loss) - want).abs() < 1e-6 * want.max(1e-3),
+        "{} vs {want}",
+        stats.critic_loss
+    );
+    // the twin stepped too, and its target followed (tau = 1)
+    let (twin_after, target_after) = l.twin_critic().unwrap();
+    assert_ne!(twin_after.params(), &twin_before[..]);
+    assert_eq!(target_after.params(), twin_after.params());
+}
+
+#[test]
+fn without_twin_critics_the_draws_are_unchanged_and_with_them_the_checkpoint_carries_the_twin() {
+    use crate::checkpoint::run::{AgentNames, AgentNet, agent_net_name, run_meta};
+    // the twin is drawn after everything else: a learner without it is the one it always was
+    let plain = filled_with(&small_config(), 22, 0).0;
+    let config = NetConfig {
+        twin_critics: true,
+        ..small_config()
+    };
+    let (mut twin, mut rng) = filled_with(&config, 22, 32);
+    assert_eq!(plain.actor(), twin.actor());
+    assert_eq!(plain.critic(), twin.critic());
+    assert!(plain.twin_critic().is_none());
+    for _ in 0..2 {
+        twin.update(&mut rng);
+    }
+    let names = AgentNames::new(0);
+    let entries = twin.checkpoint_entries(&names);
+    let listed: Vec<&str> = entries.iter().map(|e| e.name).collect();
+    let want: Vec<String> = AgentNet::ALL
+        .iter()
+        .chain(&AgentNet::TWIN)
+        .map(|&r| agent_net_name(0, r))
+        .collect();
+    assert_eq!(listed, want);
+    let meta = run_meta("hmaac", &config, 1, OBS, 1, "");
+    let dir = TestDir::new("twin");
+    let path = dir.0.join("ckpt.json");
+    crate::checkpoint::save(&path, &meta, &entries).unwrap();
+    let (mut fresh, _) = filled_with(&config, 23, 0);
+    crate::checkpoint::load(&path, &meta, &mut fresh.checkpoint_load_entries(&names)).unwrap();
+    assert_eq!(fresh.twin_critic(), twin.twin_critic());
+    assert_eq!(fresh.critic(), twin.critic());
+    // a one-critic learner (a deployed UAV) loads the same file and ignores the twin
+    let (mut one, _) = filled_with(&small_config(), 24, 0);
+    crate::checkpoint::load(&path, &meta, &mut one.checkpoint_load_entries(&names)).unwrap();
+    assert_eq!(one.actor(), twin.actor());
+}

@@ -4,7 +4,7 @@ use rand::Rng;
 
 use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
-use crate::checkpoint::run::AgentNames;
+use crate::checkpoint::run::{AgentNames, AgentNet};
 use crate::checkpoint::{LoadEntry, SaveEntry};
 use crate::config::NetConfig;
 use crate::coordination::coord_gradient;
@@ -28,6 +28,17 @@ pub struct UpdateStats {
     pub critic_grad_norm: f32,
     /// Actor gradient norm before clipping.
     pub actor_grad_norm: f32,
+}
+
+/// The second critic of [`NetConfig::twin_critics`]: its own target, optimiser and tapes.
+#[derive(Debug, Clone)]
+struct TwinCritic {
+    critic: Critic,
+    target: Critic,
+    adam: Adam,
+    grads: Gradients,
+    tape: CriticTape,
+    target_tape: CriticTape,
 }
 
 /// One UAV's learner: actor, critic, targets, optimisers, exploration noise and replay.
@@ -71,6 +82,8 @@ pub struct UavLearner {
     coord_tape: GumbelTape,
     /// The configured learning rates (actor, critic), which [`Self::set_lr_scale`] scales.
     base_lr: (f32, f32),
+    /// The second critic (`twin_critics`), `None` for the paper's one.
+    twin: Option<Box<TwinCritic>>,
 }
 
 impl UavLearner {
@@ -92,6 +105,18 @@ impl UavLearner {
         let mut target_critic = critic.clone();
         hard_update(&mut target_actor, &actor);
         hard_update(&mut target_critic, &critic);
+        // drawn after the first critic, so a learner without a twin draws what it always did
+        let twin = config.twin_critics.then(|| {
+            let critic = config.build_critic(obs_dim, action_dim, rng);
+            Box::new(TwinCritic {
+                target: critic.clone(),
+                adam: Adam::for_network(config.critic_adam, &critic),
+                grads: critic.zero_gradients(),
+                critic,
+                tape: CriticTape::default(),
+                target_tape: CriticTape::default(),
+            })
+        });
         let dims = TransitionDims {
             obs: obs_dim,
             action: action_dim,
@@ -127,6 +152,7 @@ impl UavLearner {
             head: DdpgHead::new(config),
             coord_tape: GumbelTape::default(),
             base_lr: (config.actor_adam.lr, config.critic_adam.lr),
+            twin,
         }
     }
 
@@ -225,13 +251,21 @@ impl UavLearner {
     pub fn set_lr_scale(&mut self, scale: f32) {
         self.actor_adam.set_lr(self.base_lr.0 * scale);
         self.critic_adam.set_lr(self.base_lr.1 * scale);
+        if let Some(t) = &mut self.twin {
+            t.adam.set_lr(self.base_lr.1 * scale);
+        }
+    }
+
+    /// The second critic and its target (`twin_critics`), `None` for the paper's one critic.
+    pub fn twin_critic(&self) -> Option<(&Critic, &Critic)> {
+        self.twin.as_ref().map(|t| (&t.critic, &t.target))
     }
 
     /// This learner's networks for [`crate::checkpoint::save`] under `names` (roles
     /// [`crate::checkpoint::run::AgentNet::ALL`]: actor and critic with their Adam state, the
-    /// targets without).
+    /// targets without; then, with twin critics, [`AgentNet::TWIN`]).
     pub fn checkpoint_entries<'a>(&'a self, names: &'a AgentNames) -> Vec<SaveEntry<'a>> {
-        super::entries::ddpg_save_entries(
+        let mut entries = super::entries::ddpg_save_entries(
             names,
             [
                 &self.actor,
@@ -240,13 +274,27 @@ impl UavLearner {
                 &self.target_critic,
             ],
             [&self.actor_adam, &self.critic_adam],
-        )
+        );
+        if let Some(t) = &self.twin {
+            let [critic, target] = AgentNet::TWIN.map(|r| names.get(r));
+            entries.push(SaveEntry {
+                name: critic,
+                network: &t.critic,
+                optimizer: Some(&t.adam),
+            });
+            entries.push(SaveEntry {
+                name: target,
+                network: &t.target,
+                optimizer: None,
+            });
+        }
+        entries
     }
 
     /// The same networks (and Adams) to fill with [`crate::checkpoint::load`]; replay and noise
     /// are not saved, so a resumed learner starts with an empty buffer.
     pub fn checkpoint_load_entries<'a>(&'a mut self, names: &'a AgentNames) -> Vec<LoadEntry<'a>> {
-        super::entries::ddpg_load_entries(
+        let mut entries = super::entries::ddpg_load_entries(
             names,
             [
                 &mut self.actor,
@@ -255,7 +303,21 @@ impl UavLearner {
                 &mut self.target_critic,
             ],
             [&mut self.actor_adam, &mut self.critic_adam],
-        )
+        );
+        if let Some(t) = &mut self.twin {
+            let [critic, target] = AgentNet::TWIN.map(|r| names.get(r));
+            entries.push(LoadEntry {
+                name: critic,
+                network: &mut t.critic,
+                optimizer: Some(&mut t.adam),
+            });
+            entries.push(LoadEntry {
+                name: target,
+                network: &mut t.target,
+                optimizer: None,
+            });
+        }
+        entries
     }
 
     /// `a = clamp(mu(o, a_c) + noise, -1, 1)`; the OU process advances only when `explore`.
@@ -336,7 +398,7 @@ impl UavLearner {
         }
         let (actor_q, actor_grad_norm) = self.actor_step();
         soft_update(&mut self.target_actor, &self.actor, self.tau);
-        soft_update(&mut self.target_critic, &self.critic, self.tau);
+        self.soft_update_critics();
         Some(UpdateStats {
             critic_loss,
             critic_grad_norm,
@@ -358,7 +420,7 @@ impl UavLearner {
             .sample_into(self.batch_size, rng, &mut self.batch);
         self.head.draw(self.batch.action.len(), rng);
         let (critic_loss, critic_grad_norm) = self.critic_step();
-        soft_update(&mut self.target_critic, &self.critic, self.tau);
+        self.soft_update_critics();
         Some(UpdateStats {
             critic_loss,
             critic_grad_norm,
@@ -367,7 +429,16 @@ impl UavLearner {
         })
     }
 
-    /// Critic step on `self.batch`; returns (loss before the step, gradient norm).
+    /// The soft target updates of the critic (and of the twin).
+    fn soft_update_critics(&mut self) {
+        soft_update(&mut self.target_critic, &self.critic, self.tau);
+        if let Some(t) = &mut self.twin {
+            soft_update(&mut t.target, &t.critic, self.tau);
+        }
+    }
+
+    /// Critic step on `self.batch` (and the twin's on the same rows and targets); returns the
+    /// first critic's (loss before the step, gradient norm).
     fn critic_step(&mut self) -> (f32, f32) {
         let b = &self.batch;
         let n = b.size;
@@ -384,35 +455,40 @@ impl UavLearner {
             &mut self.target_critic_tape,
         );
         self.target.clear();
-        self.target.extend(
-            b.reward
-                .iter()
-                .zip(&b.done)
-                .zip(next_q)
-                .map(|((&r, &d), &q)| r + self.gamma * (1.0 - d) * q),
-        );
-        let q = self
-            .critic
-            .forward(&b.obs, &b.action, n, &mut self.critic_tape);
-        let inv = 1.0 / n as f32;
-        let mut loss = 0.0f64;
-        self.d_q.clear();
-        for (&q, &y) in q.iter().zip(&self.target) {
-            let e = q - y;
-            loss += f64::from(e * e);
-            self.d_q.push(2.0 * e * inv);
+        self.target.extend_from_slice(next_q);
+        if let Some(t) = &mut self.twin {
+            // clipped double Q: bootstrap from the smaller of the two target values
+            let twin_q = t
+                .target
+                .forward(&b.next_obs, &self.next_action, n, &mut t.target_tape);
+            for (q, &q2) in self.target.iter_mut().zip(twin_q) {
+                *q = q.min(q2);
+            }
         }
-        self.critic_grads.zero();
-        self.critic.backward(
+        for ((y, &r), &d) in self.target.iter_mut().zip(&b.reward).zip(&b.done) {
+            *y = r + self.gamma * (1.0 - d) * *y;
+        }
+        let first = regress(
+            &mut self.critic,
+            &mut self.critic_adam,
+            &mut self.critic_grads,
             &mut self.critic_tape,
-            &self.d_q,
-            Some(&mut self.critic_grads),
-            CriticWrt::Params,
+            (&b.obs, &b.action, n),
+            &self.target,
+            &mut self.d_q,
         );
-        let step = self
-            .critic_adam
-            .step_network(&mut self.critic, &self.critic_grads);
-        ((loss * f64::from(inv)) as f32, step.grad_norm)
+        if let Some(t) = &mut self.twin {
+            regress(
+                &mut t.critic,
+                &mut t.adam,
+                &mut t.grads,
+                &mut t.tape,
+                (&b.obs, &b.action, n),
+                &self.target,
+                &mut self.d_q,
+            );
+        }
+        first
     }
 
     /// Actor step on `self.batch` (loss `-mean Q(o, mu(o, a_c)) + preact_l2 * mean(z^2)`, `z`
@@ -528,4 +604,30 @@ impl UavLearner {
             .sum();
         (s / n as f64) as f32
     }
+}
+
+/// One Adam step of `critic` toward the targets `y` on the rows `(obs, action, n)`, the loss
+/// `mean (Q - y)^2`; returns (that loss before the step, gradient norm). `d_q` is scratch.
+fn regress(
+    critic: &mut Critic,
+    adam: &mut Adam,
+    grads: &mut Gradients,
+    tape: &mut CriticTape,
+    (obs, action, n): (&[f32], &[f32], usize),
+    y: &[f32],
+    d_q: &mut Vec<f32>,
+) -> (f32, f32) {
+    let q = critic.forward(obs, action, n, tape);
+    let inv = 1.0 / n as f32;
+    let mut loss = 0.0f64;
+    d_q.clear();
+    for (&q, &y) in q.iter().zip(y) {
+        let e = q - y;
+        loss += f64::from(e * e);
+        d_q.push(2.0 * e * inv);
+    }
+    grads.zero();
+    critic.backward(tape, d_q, Some(grads), CriticWrt::Params);
+    let step = adam.step_network(critic, grads);
+    ((loss * f64::from(inv)) as f32, step.grad_norm)
 }

@@ -3,9 +3,9 @@
 //!
 //! Every random stream is a ChaCha8 generator whose 32-byte key is *written out*, not hashed:
 //! `[domain, set, index, noise]` as four little-endian `u64`s, with `domain` naming the stream
-//! (layout or detector) and `set` 1 for training and 2 for test layouts. Two different seeds
-//! therefore give two different keys, so the training and test layout streams are disjoint by
-//! construction, whatever the indices, and the detector stream never replays a layout stream.
+//! (layout or detector) and `set` 1 for training, 2 for test and 3 for validation layouts. Two
+//! different seeds therefore give two different keys, so the three layout streams are disjoint
+//! by construction, whatever the indices, and the detector stream never replays a layout stream.
 //!
 //! Draws are built from `next_u64` here (as `msg::link` does) rather than with `rand`'s
 //! distributions, so a `rand` upgrade cannot change a recorded layout.
@@ -21,29 +21,34 @@ const DOMAIN_LAYOUT: u64 = 0x4c41_594f_5554; // "LAYOUT"
 /// Domain word of the detector stream.
 const DOMAIN_DETECTOR: u64 = 0x4445_5445_4354; // "DETECT"
 
-/// Which layout: the `k`-th of the training set or of the test set. The two sets never share a
-/// layout stream (see the [module docs](self)).
+/// Which layout: the `k`-th of the training, test or validation set. No two sets share a layout
+/// stream (see the [module docs](self)). Training runs fly the training set, `lab eval` the
+/// test set; the validation set (drawn like the training layouts, never trained on) is where
+/// `lab train` chooses among its snapshots, so the test layouts stay unseen by every choice.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum LayoutSeed {
     /// Training layout `k`.
     Train(u64),
     /// Test (evaluation) layout `k`.
     Test(u64),
+    /// Validation layout `k`.
+    Validation(u64),
 }
 
 impl LayoutSeed {
-    /// The set word of the key: 1 for training, 2 for test.
+    /// The set word of the key: 1 for training, 2 for test, 3 for validation.
     fn set(self) -> u64 {
         match self {
             LayoutSeed::Train(_) => 1,
             LayoutSeed::Test(_) => 2,
+            LayoutSeed::Validation(_) => 3,
         }
     }
 
     /// The index inside its set.
     pub fn index(self) -> u64 {
         match self {
-            LayoutSeed::Train(k) | LayoutSeed::Test(k) => k,
+            LayoutSeed::Train(k) | LayoutSeed::Test(k) | LayoutSeed::Validation(k) => k,
         }
     }
 
@@ -68,13 +73,15 @@ impl fmt::Display for LayoutSeed {
         match self {
             LayoutSeed::Train(k) => write!(f, "train:{k}"),
             LayoutSeed::Test(k) => write!(f, "test:{k}"),
+            LayoutSeed::Validation(k) => write!(f, "validation:{k}"),
         }
     }
 }
 
-/// A layout seed that did not parse (`train:<u64>` or `test:<u64>` expected).
+/// A layout seed that did not parse (`train:<u64>`, `test:<u64>` or `validation:<u64>`
+/// expected).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("layout seed {0:?} is not train:<k> or test:<k>")]
+#[error("layout seed {0:?} is not train:<k>, test:<k> or validation:<k>")]
 pub struct ParseLayoutSeedError(pub String);
 
 impl FromStr for LayoutSeed {
@@ -87,6 +94,7 @@ impl FromStr for LayoutSeed {
         match set {
             "train" => Ok(LayoutSeed::Train(k)),
             "test" => Ok(LayoutSeed::Test(k)),
+            "validation" => Ok(LayoutSeed::Validation(k)),
             _ => Err(err()),
         }
     }
@@ -152,11 +160,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn train_and_test_streams_are_disjoint() {
+    fn train_test_and_validation_streams_are_disjoint() {
         let mut keys = HashSet::new();
         for k in (0..2_000).chain([u64::MAX - 1, u64::MAX]) {
             assert!(keys.insert(LayoutSeed::Train(k).key()));
             assert!(keys.insert(LayoutSeed::Test(k).key()));
+            assert!(keys.insert(LayoutSeed::Validation(k).key()));
         }
         assert_ne!(LayoutSeed::Train(0).key(), LayoutSeed::Test(0).key());
         // The streams themselves differ from the first draw.
@@ -172,7 +181,11 @@ mod tests {
 
     #[test]
     fn seeds_print_and_parse() {
-        for seed in [LayoutSeed::Train(3), LayoutSeed::Test(u64::MAX)] {
+        for seed in [
+            LayoutSeed::Train(3),
+            LayoutSeed::Test(u64::MAX),
+            LayoutSeed::Validation(7),
+        ] {
             assert_eq!(seed.to_string().parse::<LayoutSeed>(), Ok(seed));
         }
         assert!("val:3".parse::<LayoutSeed>().is_err());
