@@ -36,6 +36,10 @@
 //!                                       # the policy's softmax (seeded) instead of its argmax
 //! gumbel_temperature = 1.0              # 1e-3..=100
 //! gumbel_hard = true                    # straight-through one-hot samples
+//! discrete_actor_gradient = "straight_through"  # HMAAC training, gumbel head: the actor step's
+//!                                       # gradient: "straight_through" (Q at one Gumbel-softmax
+//!                                       # sample, the paper's) or "expected" (of sum_k pi_k Q(o, k)
+//!                                       # over every move: no sampling noise)
 //! actor_final_init = 3e-3               # U(-x, x) for the actor's and mu_h's last layer; 1e-6..=1
 //! critic_final_init = 3e-3              # U(-x, x) for the critic's last layer; 1e-6..=1
 //! actor_preact_l2 = 1e-3                # weight of mean(z^2) over the actor head's pre-activations
@@ -114,6 +118,20 @@ pub enum ActorHeadKind {
     Tanh,
     /// Discrete actions through Gumbel-softmax.
     Gumbel,
+}
+
+/// How the HMAAC actor step of a discrete head gets its gradient (`discrete_actor_gradient`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiscreteActorGradient {
+    /// The critic at one straight-through Gumbel-softmax sample of the logits, the soft
+    /// gradient back to them (the paper's Gumbel-softmax).
+    #[default]
+    StraightThrough,
+    /// The exact gradient of `sum_k pi_k(o, a_c) Q(o, e_k)`, the critic's value of every move
+    /// weighted by the policy's softmax: one critic pass over the `K` moves and no sampling
+    /// noise (the expected policy gradient of discrete actor-critics).
+    Expected,
 }
 
 /// The actor's output head, checked.
@@ -215,6 +233,11 @@ pub struct RawNetConfig {
     pub gumbel_temperature: f64,
     /// Straight-through (one-hot) Gumbel samples. Default `true`.
     pub gumbel_hard: bool,
+    /// HMAAC training with the Gumbel head: `"straight_through"` (the critic at one Gumbel
+    /// sample) or `"expected"` (the gradient of the policy-weighted value of every move; the
+    /// CP's `dQ/da_c` likewise). MAAC always uses the straight-through gradient. Default
+    /// `"straight_through"` (the paper).
+    pub discrete_actor_gradient: DiscreteActorGradient,
     /// `U(-x, x)` for the last layer of the actor and of mu_h, `1e-6..=1`. Default `3e-3` (DDPG).
     pub actor_final_init: f64,
     /// `U(-x, x)` for the critic's last layer, `1e-6..=1`. Default `3e-3` (DDPG).
@@ -305,6 +328,7 @@ impl Default for RawNetConfig {
             entropy_bonus: 0.0,
             gumbel_temperature: 1.0,
             gumbel_hard: true,
+            discrete_actor_gradient: DiscreteActorGradient::StraightThrough,
             actor_final_init: 3e-3,
             critic_final_init: 3e-3,
             actor_preact_l2: 1e-3,
@@ -389,6 +413,8 @@ pub struct NetConfig {
     pub lr_decay_final: f32,
     /// A second critic and clipped double-Q targets (HMAAC training).
     pub twin_critics: bool,
+    /// The discrete actor step's gradient (HMAAC training).
+    pub discrete_actor_gradient: DiscreteActorGradient,
     /// Weight of the shaping toward the unexplored area (training).
     pub shaping_unexplored: f32,
     /// Entropy bonus of the Gumbel head's actor loss.
@@ -450,8 +476,9 @@ impl NetConfig {
     /// The keys that only steer how a run trains, not the networks it writes; [`Self::deployed`]
     /// resets them and the checkpoint hash leaves them out
     /// ([`crate::checkpoint::run::config_hash`]). A new training-only key goes here.
-    pub const TRAINING_ONLY: [&'static str; 7] = [
+    pub const TRAINING_ONLY: [&'static str; 8] = [
         "share_uav_networks",
+        "discrete_actor_gradient",
         "updates_per_step",
         "n_step",
         "lr_decay_final",
@@ -471,6 +498,7 @@ impl NetConfig {
             n_step: defaults.n_step,
             lr_decay_final: defaults.lr_decay_final,
             twin_critics: defaults.twin_critics,
+            discrete_actor_gradient: defaults.discrete_actor_gradient,
             shaping_unexplored: defaults.shaping_unexplored,
             entropy_bonus: defaults.entropy_bonus,
             ..self.clone()
@@ -686,6 +714,7 @@ impl Validate for RawNetConfig {
             n_step: check_range("n_step", self.n_step, 1..=16)?,
             lr_decay_final: rate("lr_decay_final", self.lr_decay_final, 0.0..=1.0)?,
             twin_critics: self.twin_critics,
+            discrete_actor_gradient: self.discrete_actor_gradient,
             shaping_unexplored: rate("shaping_unexplored", self.shaping_unexplored, 0.0..=100.0)?,
             entropy_bonus: rate("entropy_bonus", self.entropy_bonus, 0.0..=10.0)?,
             reinforce_log_std_init: rate(

@@ -170,27 +170,42 @@ impl DdpgHead {
         };
         self.d_logits.resize(d_action.len(), 0.0);
         g.backward(&self.tape, d_action, &mut self.d_logits);
-        if self.entropy_bonus > 0.0 {
-            // dL/dl_j += alpha p_j (ln p_j + H) / n per row
-            let w = self.entropy_bonus * inv_batch;
-            self.probs.resize(k, 0.0);
-            for (row, d) in self
-                .logits
-                .chunks_exact(k)
-                .zip(self.d_logits.chunks_exact_mut(k))
-            {
-                crate::activation::softmax_rows(row, k, &mut self.probs);
-                let h: f32 = -self
-                    .probs
-                    .iter()
-                    .map(|&q| q * q.max(1e-12).ln())
-                    .sum::<f32>();
-                for (dj, &pj) in d.iter_mut().zip(&self.probs) {
-                    *dj += w * pj * (pj.max(1e-12).ln() + h);
-                }
-            }
-        }
+        add_entropy_bonus(
+            &self.logits,
+            &mut self.d_logits,
+            k,
+            self.entropy_bonus * inv_batch,
+            &mut self.probs,
+        );
         std::mem::swap(d_action, &mut self.d_logits);
+    }
+
+    /// The entropy bonus weight `alpha` (0: off).
+    pub(crate) fn entropy_bonus(&self) -> f32 {
+        self.entropy_bonus
+    }
+}
+
+/// Adds the gradient of `-w_total H(softmax(l))` summed over the rows of `logits` (rows of
+/// `k`) to `d_logits`, with `w` = alpha / n already applied: `dL/dl_j += w p_j (ln p_j + H)`.
+/// Nothing when `w` is 0. `probs` is scratch.
+pub(crate) fn add_entropy_bonus(
+    logits: &[f32],
+    d_logits: &mut [f32],
+    k: usize,
+    w: f32,
+    probs: &mut Vec<f32>,
+) {
+    if w == 0.0 {
+        return;
+    }
+    probs.resize(k, 0.0);
+    for (row, d) in logits.chunks_exact(k).zip(d_logits.chunks_exact_mut(k)) {
+        crate::activation::softmax_rows(row, k, probs);
+        let h: f32 = -probs.iter().map(|&q| q * q.max(1e-12).ln()).sum::<f32>();
+        for (dj, &pj) in d.iter_mut().zip(probs.iter()) {
+            *dj += w * pj * (pj.max(1e-12).ln() + h);
+        }
     }
 }
 
@@ -316,6 +331,78 @@ mod tests {
             assert_eq!(argmax(&greedy), GOOD, "{greedy:?}");
             assert!(is_one_hot(&l.act(&o, true, &mut rng)));
         }
+    }
+
+    /// The expected gradient (`discrete_actor_gradient = "expected"`) learns the same bandit,
+    /// with no sample in the actor step.
+    #[test]
+    fn the_expected_gradient_learns_the_paying_move() {
+        let config = NetConfig {
+            discrete_actor_gradient: crate::config::DiscreteActorGradient::Expected,
+            ..discrete(0.0)
+        };
+        let (mut l, mut rng) = uav_bandit(&config, 6);
+        let coord = vec![0.0; config.coord_dim];
+        let probe: Vec<Vec<f32>> = (0..20).map(|_| rand_vec(&mut rng, OBS)).collect();
+        for _ in 0..600 {
+            assert!(l.update(&mut rng).is_some());
+        }
+        for o in &probe {
+            let greedy = l.act(o, &coord, false, &mut rng);
+            assert_eq!(argmax(&greedy), GOOD, "{greedy:?}");
+        }
+    }
+
+    /// With the expected gradient the CP's `dQ/da_c` is the derivative of the policy-weighted
+    /// value `V(a_c) = sum_j pi_j(o, a_c) Q(o, e_j)`: central differences agree.
+    #[test]
+    fn the_expected_coordination_gradient_is_the_derivative_of_the_expected_value() {
+        use crate::actor::ActorTape;
+        use crate::critic::CriticTape;
+        let config = NetConfig {
+            discrete_actor_gradient: crate::config::DiscreteActorGradient::Expected,
+            ..discrete(0.0)
+        };
+        let (mut l, mut rng) = uav_bandit(&config, 7);
+        for _ in 0..50 {
+            l.update(&mut rng);
+        }
+        let o = rand_vec(&mut rng, OBS);
+        let c = rand_vec(&mut rng, config.coord_dim);
+        let value = |l: &UavLearner, c: &[f32]| -> f64 {
+            let logits = l
+                .actor()
+                .forward(&o, c, 1, &mut ActorTape::default())
+                .to_vec();
+            let mut p = vec![0.0; MOVES];
+            crate::activation::softmax_rows(&logits, MOVES, &mut p);
+            (0..MOVES)
+                .map(|j| {
+                    let q = l
+                        .critic()
+                        .forward(&o, &one_hot(j), 1, &mut CriticTape::default())[0];
+                    f64::from(p[j]) * f64::from(q)
+                })
+                .sum()
+        };
+        let g = l.coord_gradient(&o, &c);
+        assert_eq!(g.len(), config.coord_dim);
+        let h = 1e-2f32;
+        let mut largest = 0.0f64;
+        for i in 0..c.len() {
+            let (mut up, mut down) = (c.clone(), c.clone());
+            up[i] += h;
+            down[i] -= h;
+            let fd = (value(&l, &up) - value(&l, &down)) / f64::from(2.0 * h);
+            let tol = 0.05 * fd.abs().max(1e-4) + 1e-5;
+            assert!(
+                (f64::from(g[i]) - fd).abs() < tol,
+                "dV/da_c[{i}]: {} vs {fd}",
+                g[i]
+            );
+            largest = largest.max(fd.abs());
+        }
+        assert!(largest > 1e-4, "a_c moves the value: {largest}");
     }
 
     /// With the entropy bonus the policy stays more spread over the moves than without.

@@ -6,7 +6,7 @@ use crate::actor::{Actor, ActorTape};
 use crate::adam::Adam;
 use crate::checkpoint::run::{AgentNames, AgentNet};
 use crate::checkpoint::{LoadEntry, SaveEntry};
-use crate::config::NetConfig;
+use crate::config::{DiscreteActorGradient, NetConfig};
 use crate::coordination::coord_gradient;
 use crate::critic::{Critic, CriticTape, CriticWrt};
 use crate::gumbel::{GumbelSoftmax, GumbelTape};
@@ -84,6 +84,15 @@ pub struct UavLearner {
     base_lr: (f32, f32),
     /// The second critic (`twin_critics`), `None` for the paper's one.
     twin: Option<Box<TwinCritic>>,
+    /// A Gumbel head's actor step takes the expected gradient over every move
+    /// (`discrete_actor_gradient = "expected"`).
+    expected_gradient: bool,
+    /// Scratch of the expected gradient: every row's observation `K` times, the `K` one-hots,
+    /// the logits and their gradient.
+    every_move_obs: Vec<f32>,
+    every_move: Vec<f32>,
+    logits: Vec<f32>,
+    probs: Vec<f32>,
 }
 
 impl UavLearner {
@@ -153,6 +162,12 @@ impl UavLearner {
             coord_tape: GumbelTape::default(),
             base_lr: (config.actor_adam.lr, config.critic_adam.lr),
             twin,
+            expected_gradient: matches!(config.actor_head, crate::config::ActorHead::Gumbel { .. })
+                && config.discrete_actor_gradient == DiscreteActorGradient::Expected,
+            every_move_obs: Vec::new(),
+            every_move: Vec::new(),
+            logits: Vec::new(),
+            probs: Vec::new(),
         }
     }
 
@@ -491,9 +506,79 @@ impl UavLearner {
         first
     }
 
+    /// The critic's value of every one of the `k` moves for each of the `n` observations
+    /// `obs` (rows of `obs_dim`): `[n x k]`, row-major.
+    fn every_move_q(&mut self, obs: &[f32], n: usize, k: usize) -> &[f32] {
+        let d = obs.len() / n.max(1);
+        self.every_move_obs.clear();
+        self.every_move.clear();
+        for row in obs.chunks_exact(d) {
+            for j in 0..k {
+                self.every_move_obs.extend_from_slice(row);
+                self.every_move.extend((0..k).map(|m| f32::from(m == j)));
+            }
+        }
+        self.critic.forward(
+            &self.every_move_obs,
+            &self.every_move,
+            n * k,
+            &mut self.critic_tape,
+        )
+    }
+
+    /// `dL/dl` of `L = -(1/n) sum_rows sum_j p_j Q_j` (`p = softmax(l)`) into `self.d_action`:
+    /// `-(1/n) p_j (Q_j - V)`, `V = sum_j p_j Q_j`; returns the mean `V`. `self.logits` holds the
+    /// logits, `q` every move's value (`[n x k]`).
+    fn expected_logit_gradient(&mut self, q: &[f32], n: usize, k: usize) -> f32 {
+        let inv = 1.0 / n as f32;
+        self.d_action.clear();
+        self.probs.resize(k, 0.0);
+        let mut mean_v = 0.0f64;
+        for (l, qs) in self.logits.chunks_exact(k).zip(q.chunks_exact(k)) {
+            crate::activation::softmax_rows(l, k, &mut self.probs);
+            let v: f32 = self.probs.iter().zip(qs).map(|(&p, &q)| p * q).sum();
+            mean_v += f64::from(v);
+            self.d_action
+                .extend(self.probs.iter().zip(qs).map(|(&p, &q)| -inv * p * (q - v)));
+        }
+        (mean_v / n as f64) as f32
+    }
+
+    /// The expected-gradient actor step (`discrete_actor_gradient = "expected"`): loss
+    /// `-mean_rows sum_j pi_j Q(o, e_j) - alpha mean H(pi) + preact_l2 * mean(z^2)`.
+    fn expected_actor_step(&mut self) -> (f32, f32) {
+        let n = self.batch.size;
+        let k = self.actor.dims().action;
+        let logits =
+            self.actor
+                .forward(&self.batch.obs, &self.batch.coord, n, &mut self.actor_tape);
+        self.logits.clear();
+        self.logits.extend_from_slice(logits);
+        let obs = std::mem::take(&mut self.batch.obs);
+        let q = self.every_move_q(&obs, n, k).to_vec();
+        self.batch.obs = obs;
+        let mean_v = self.expected_logit_gradient(&q, n, k);
+        let w = self.head.entropy_bonus() / n as f32;
+        super::head::add_entropy_bonus(&self.logits, &mut self.d_action, k, w, &mut self.probs);
+        self.actor_grads.zero();
+        self.actor.backward_regularized(
+            &mut self.actor_tape,
+            &self.d_action,
+            &mut self.actor_grads,
+            self.preact_l2,
+        );
+        let step = self
+            .actor_adam
+            .step_network(&mut self.actor, &self.actor_grads);
+        (mean_v, step.grad_norm)
+    }
+
     /// Actor step on `self.batch` (loss `-mean Q(o, mu(o, a_c)) + preact_l2 * mean(z^2)`, `z`
     /// the head's pre-activations); returns (mean Q before the step, gradient norm).
     fn actor_step(&mut self) -> (f32, f32) {
+        if self.expected_gradient {
+            return self.expected_actor_step();
+        }
         let b = &self.batch;
         let n = b.size;
         let k = self.actor.dims().action;
@@ -527,6 +612,27 @@ impl UavLearner {
     /// A Gumbel head is taken through its noise-free straight-through sample: `Q` at the
     /// argmax one-hot, the gradient through the softmax of the logits.
     pub fn coord_gradient(&mut self, obs: &[f32], coord: &[f32]) -> Vec<f32> {
+        if self.expected_gradient {
+            // d/da_c of sum_j pi_j(o, a_c) Q(o, e_j), the quantity the actor ascends
+            let k = self.actor.dims().action;
+            let logits = self.actor.forward(obs, coord, 1, &mut self.actor_tape);
+            self.logits.clear();
+            self.logits.extend_from_slice(logits);
+            let q = self.every_move_q(obs, 1, k).to_vec();
+            self.expected_logit_gradient(&q, 1, k);
+            // ascend: the loss gradient's sign flipped
+            let d: Vec<f32> = self.d_action.iter().map(|g| -g).collect();
+            return self
+                .actor
+                .backward(
+                    &mut self.actor_tape,
+                    &d,
+                    None,
+                    crate::actor::ActorWrt::Coord,
+                )
+                .coord
+                .to_vec();
+        }
         let a = self.actor.forward(obs, coord, 1, &mut self.actor_tape);
         let Some(g) = self.head.gumbel() else {
             self.critic.forward(obs, a, 1, &mut self.critic_tape);
