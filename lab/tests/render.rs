@@ -89,7 +89,7 @@ fn a_bad_layout_is_a_clear_error() {
         assert!(!stderr.contains("panicked"), "{layout}: {stderr}");
         assert!(stderr.contains("--layout"), "{layout}: {stderr}");
         assert!(
-            stderr.contains("train:<k> or test:<k>"),
+            stderr.contains("train:<k>, test:<k> or validation:<k>"),
             "{layout}: {stderr}"
         );
     }
