@@ -62,7 +62,6 @@ pub struct Adam {
     m: Vec<f32>,
     v: Vec<f32>,
     step: u64,
-    scratch: Vec<f32>,
 }
 
 impl Adam {
@@ -73,7 +72,6 @@ impl Adam {
             m: vec![0.0; n_params],
             v: vec![0.0; n_params],
             step: 0,
-            scratch: Vec::new(),
         }
     }
 
@@ -153,14 +151,9 @@ impl Adam {
             Some(max) if grad_norm > max => Some(max / (grad_norm + 1e-6)),
             _ => None,
         };
-        let g: &[f32] = match scale {
-            Some(s) => {
-                self.scratch.clear();
-                self.scratch.extend(grads.iter().map(|g| g * s));
-                &self.scratch
-            }
-            None => grads,
-        };
+        // the clip scale is applied inside the one pass below (x * 1.0 is exact, so an
+        // unclipped step is unchanged)
+        let s = scale.unwrap_or(1.0);
         self.step += 1;
         let AdamConfig {
             lr,
@@ -174,7 +167,13 @@ impl Adam {
         let bc2 = 1.0 - f64::from(beta2).powi(t);
         let step_size = (f64::from(lr) / bc1) as f32;
         let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
-        for (((p, &g), m), v) in params.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v) {
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
+            let g = g * s;
             *m = beta1 * *m + (1.0 - beta1) * g;
             *v = beta2 * *v + (1.0 - beta2) * g * g;
             *p -= step_size * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
