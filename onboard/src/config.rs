@@ -284,8 +284,9 @@ mod tests {
     #[test]
     fn embedded_config_equals_the_defaults_but_for_the_lab_head_and_collision() {
         let mut embedded = Config::embedded().unwrap();
-        // config/lab.toml's learner: 4 axis moves, sampled (the code default is tanh), and a
-        // collision weight of -10 (the code default is the paper's -100)
+        // config/lab.toml's learner: 4 axis moves, sampled (the code default is tanh), its
+        // expected actor gradient, and a collision weight of -10 (the code default is the
+        // paper's -100)
         assert!(matches!(
             embedded.net.actor_head,
             policy::ActorHead::Gumbel {
@@ -296,8 +297,13 @@ mod tests {
             }
         ));
         assert_eq!(embedded.task.reward.collision, -10.0);
+        assert_eq!(
+            embedded.net.discrete_actor_gradient,
+            policy::config::DiscreteActorGradient::Expected
+        );
         let defaults = RawConfig::default().validate().unwrap();
         embedded.net.actor_head = defaults.net.actor_head;
+        embedded.net.discrete_actor_gradient = defaults.net.discrete_actor_gradient;
         embedded.task.reward = defaults.task.reward;
         assert_eq!(embedded, defaults);
     }
