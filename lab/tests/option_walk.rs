@@ -36,6 +36,11 @@ const OPTIONS: &[(&str, &str, &[&str])] = &[
     ("net", "share_uav_networks", &["true", "false"]),
     ("net", "twin_critics", &["true", "false"]),
     (
+        "net",
+        "discrete_actor_gradient",
+        &["\"straight_through\"", "\"expected\""],
+    ),
+    (
         "task.observation",
         "channels",
         &["\"full\"", "\"obstacles_only\"", "\"full_coarse\""],
