@@ -560,6 +560,13 @@ impl UavLearner {
         let mean_v = self.expected_logit_gradient(&q, n, k);
         let w = self.head.entropy_bonus() / n as f32;
         super::head::add_entropy_bonus(&self.logits, &mut self.d_action, k, w, &mut self.probs);
+        let grad_norm = self.apply_actor_gradient();
+        (mean_v, grad_norm)
+    }
+
+    /// Back-propagates `self.d_action` (the loss gradient at the actor's outputs) with the
+    /// pre-activation regulariser and takes the actor's Adam step; returns the gradient norm.
+    fn apply_actor_gradient(&mut self) -> f32 {
         self.actor_grads.zero();
         self.actor.backward_regularized(
             &mut self.actor_tape,
@@ -567,10 +574,9 @@ impl UavLearner {
             &mut self.actor_grads,
             self.preact_l2,
         );
-        let step = self
-            .actor_adam
-            .step_network(&mut self.actor, &self.actor_grads);
-        (mean_v, step.grad_norm)
+        self.actor_adam
+            .step_network(&mut self.actor, &self.actor_grads)
+            .grad_norm
     }
 
     /// Actor step on `self.batch` (loss `-mean Q(o, mu(o, a_c)) + preact_l2 * mean(z^2)`, `z`
@@ -594,17 +600,8 @@ impl UavLearner {
         self.d_action.clear();
         self.d_action.extend(dq_da.iter().map(|g| -g * inv));
         self.head.actor_backward(&mut self.d_action, k, inv);
-        self.actor_grads.zero();
-        self.actor.backward_regularized(
-            &mut self.actor_tape,
-            &self.d_action,
-            &mut self.actor_grads,
-            self.preact_l2,
-        );
-        let step = self
-            .actor_adam
-            .step_network(&mut self.actor, &self.actor_grads);
-        (mean_q as f32, step.grad_norm)
+        let grad_norm = self.apply_actor_gradient();
+        (mean_q as f32, grad_norm)
     }
 
     /// `g_i = dQ_i(o, mu_i(o, a_c))/da_c` for the current observation and held coordination
