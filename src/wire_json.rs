@@ -75,6 +75,15 @@ pub fn message(m: &MavMessage) -> Option<Value> {
                 "target_system": d.target_system, "target_component": d.target_component, "vehicle": d.vehicle,
             }),
         ),
+        MavMessage::HMAAC_TEAM_MAP(d) => (
+            "HMAAC_TEAM_MAP",
+            json!({
+                "step": d.step, "episode": d.episode, "area_rows": d.area_rows,
+                "area_cols": d.area_cols, "row_start": d.row_start,
+                "target_system": d.target_system, "target_component": d.target_component,
+                "rows": d.rows, "cells": d.cells.to_vec(),
+            }),
+        ),
         _ => return None,
     };
     Some(json!({ "type": name, "fields": fields }))

@@ -23,6 +23,7 @@ use msg::ids::VehicleId;
 use msg::onboard_to_ground::Observation;
 use policy::HighLevelVariant;
 use policy::learner::CpLearner;
+use task::team_context::TeamContext;
 
 use crate::checkpoint::{CheckpointSink, Snapshot};
 use crate::runtime::Coordinator;
@@ -45,6 +46,11 @@ pub struct HmaacCoordinator {
     rejected_gradients: u64,
     steps: u64,
     checkpoints: Option<(CheckpointSink, u64)>,
+    /// The team map (`coord_context = "team_map"`: the tail of every `a_c`; `share_team_map`:
+    /// broadcast after every decision step).
+    team: Option<TeamContext>,
+    context_tail: bool,
+    share_map: bool,
 }
 
 impl HmaacCoordinator {
@@ -60,7 +66,26 @@ impl HmaacCoordinator {
             rejected_gradients: 0,
             steps: 0,
             checkpoints: None,
+            team: None,
+            context_tail: false,
+            share_map: false,
         }
+    }
+
+    /// Keeps the team map of `team` from the observations it coordinates on; with
+    /// `context_tail` writes its directions into the tail of every `a_c` (`[net] coord_context
+    /// = "team_map"`; the learner then trains only the values before it), with `share_map`
+    /// hands it out as blocks ([`Coordinator::team_map_blocks`], `[net] share_team_map`).
+    pub fn with_team_context(
+        mut self,
+        team: TeamContext,
+        context_tail: bool,
+        share_map: bool,
+    ) -> Self {
+        self.team = Some(team);
+        self.context_tail = context_tail;
+        self.share_map = share_map;
+        self
     }
 
     /// Hands a snapshot of `mu_h` and its Adam to `sink` every `interval_steps` decision steps
@@ -134,10 +159,19 @@ impl Coordinator for HmaacCoordinator {
         }
         let mut rows = std::mem::take(&mut self.rows);
         rows.resize_with(slots.len(), Vec::new);
+        let mut team = self.team.take();
+        if let Some(team) = &mut team {
+            team.begin_episode(key.0);
+        }
         for (row, at) in rows.iter_mut().zip(&source) {
             match at {
                 Some(at) => {
-                    self.vector(observations[*at].1, row);
+                    let (vehicle, observation) = observations[*at];
+                    if self.vector(observation, row)
+                        && let Some(team) = &mut team
+                    {
+                        team.observe(vehicle.index(), row);
+                    }
                 }
                 None => {
                     row.clear();
@@ -171,7 +205,20 @@ impl Coordinator for HmaacCoordinator {
         for action in out.iter_mut().filter(|a| a.is_empty()) {
             action.resize(k, 0.0);
         }
+        if let (Some(team), true) = (&team, self.context_tail) {
+            for (action, (vehicle, _)) in out.iter_mut().zip(observations) {
+                team.write_tail(vehicle.index(), action);
+            }
+        }
+        self.team = team;
         out
+    }
+
+    fn team_map_blocks(&self, episode: u32, step: u32) -> Vec<msg::team_map::TeamMapBlock> {
+        match (&self.team, self.share_map) {
+            (Some(team), true) => team.blocks((step, episode)),
+            _ => Vec::new(),
+        }
     }
 
     fn accumulate_gradient(
@@ -233,6 +280,49 @@ mod tests {
             obs_dim,
             agents,
         )
+    }
+
+    #[test]
+    fn the_team_map_comes_from_the_observations_and_goes_out_as_blocks_and_in_the_tail() {
+        let raw: policy::RawNetConfig = toml::from_str(
+            "high_level = \"set\"\nset_encoder_hidden = [16]\nset_head_hidden = [16]\ncoord_dim = 12\ncoord_context = \"team_map\"\nshare_team_map = true",
+        )
+        .unwrap();
+        let net = raw.validate().unwrap();
+        let task: task::TaskConfig = task::RawTaskConfig::default().validate().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let obs_dim = obs(0, 0).vector_len();
+        let team = TeamContext::new(&task, 4).unwrap();
+        let mut c =
+            HmaacCoordinator::new(CpLearner::new(&net, obs_dim, 4, 8, &mut rng), obs_dim, 4)
+                .with_team_context(team, true, true);
+        // vehicle 1 at the centre of cell (10, 10), its own cell explored (channel 2, (3, 3))
+        let mut o = obs(1, 0);
+        o.scalars = vec![0.05, 0.05, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        o.grid.set(2, 3, 3, true);
+        let actions = c.coordinate(4, 0, &[(o.vehicle, &o)]);
+        assert_eq!(actions[0].len(), 12);
+        // the tail: directions from (10, 10); every cone holds unexplored cells
+        let mut tail = [0.0f32; 8];
+        let mut expected = TeamContext::new(&task, 4).unwrap();
+        expected.observe(1, &{
+            let mut v = vec![0.0; obs_dim];
+            o.write_vector(&mut v);
+            v
+        });
+        expected.write(1, &mut tail);
+        assert_eq!(&actions[0][4..], &tail);
+        let blocks = c.team_map_blocks(4, 0);
+        assert_eq!(blocks.len(), 1, "20 x 20 cells fit one block");
+        assert!(blocks[0].get(10, 10) && !blocks[0].get(10, 11));
+        assert_eq!(
+            (blocks[0].episode, blocks[0].target),
+            (4, Target::BROADCAST)
+        );
+        // a new episode forgets the map
+        let quiet = obs(1, 0);
+        c.coordinate(5, 0, &[(quiet.vehicle, &quiet)]);
+        assert!(!c.team_map_blocks(5, 0)[0].get(10, 10));
     }
 
     #[test]

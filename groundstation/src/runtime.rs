@@ -64,6 +64,12 @@ pub trait Coordinator: Send {
         step: u32,
         gradient: &[f32],
     ) -> bool;
+
+    /// The team's explored map as `HMAAC_TEAM_MAP` blocks to broadcast after the coordination
+    /// actions of step (`episode`, `step`) (`[net] share_team_map`); none by default.
+    fn team_map_blocks(&self, _episode: u32, _step: u32) -> Vec<msg::team_map::TeamMapBlock> {
+        Vec::new()
+    }
 }
 
 /// CP settings.
@@ -176,6 +182,8 @@ pub struct CpSummary {
     pub gradients: (u64, u64),
     /// MAAC peer-action blocks sent (all UAVs counted).
     pub peer_blocks_sent: u64,
+    /// Team-map blocks sent (`share_team_map`; all UAVs counted).
+    pub team_map_blocks_sent: u64,
     /// Frame-level counters of the socket.
     pub rx: RxStats,
     /// Per UAV: (vehicle, observations, delivery ratio).
@@ -445,6 +453,17 @@ async fn run_step(
             Err(err) => {
                 tracing::error!(vehicle = vehicle.index(), %err, "coordinator produced an invalid action")
             }
+        }
+    }
+    for block in coordinator.team_map_blocks(episode, step) {
+        match encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
+            Ok(bytes) => {
+                for (_, address) in &known {
+                    socket.send_to(&bytes, address).await?;
+                }
+                summary.team_map_blocks_sent += known.len() as u64;
+            }
+            Err(err) => tracing::error!(%err, "team map block invalid"),
         }
     }
     if summary.step_timings.len() == STEP_TIMING_HISTORY {

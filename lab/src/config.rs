@@ -87,12 +87,26 @@ impl Validate for RawConfig {
                 format!("0 ..< task.area.cell_m = {cell_m} (the starts are a cell apart)"),
             ));
         }
+        let net = self.net.validate().map_err(|e| e.within("net"))?;
+        // The CP's team map is read from the observations: they must carry it.
+        if let Err(e) = task::team_context::TeamContext::new(&task, 1) {
+            if net.coord_context == policy::config::CoordContext::TeamMap {
+                return Err(InvalidValue::new(
+                    "net.coord_context",
+                    "\"team_map\"",
+                    e.to_string(),
+                ));
+            }
+            if net.share_team_map {
+                return Err(InvalidValue::new("net.share_team_map", true, e.to_string()));
+            }
+        }
         Ok(Config {
             seed: self.seed,
             task,
             world,
             link: self.link.validate().map_err(|e| e.within("link"))?,
-            net: self.net.validate().map_err(|e| e.within("net"))?,
+            net,
         })
     }
 }
@@ -101,6 +115,17 @@ impl Config {
     /// The embedded default config.
     pub fn embedded() -> Result<Self, ConfigError> {
         Self::load(None)
+    }
+
+    /// The CP's team map for `agents` UAVs when `net.coord_context = "team_map"` or
+    /// `net.share_team_map` (`None` otherwise): the tail of every `a_c`, or the map it sends.
+    pub fn team_context(&self, agents: usize) -> Option<task::team_context::TeamContext> {
+        let wanted = self.net.coord_context == policy::config::CoordContext::TeamMap
+            || self.net.share_team_map;
+        wanted.then(|| {
+            task::team_context::TeamContext::new(&self.task, agents)
+                .expect("validated with the config: the observation carries the map")
+        })
     }
 
     /// A config file, or the embedded default when `path` is `None`.
@@ -180,6 +205,16 @@ mod tests {
                 "[task.area]\ncell_m = 1.0\n[world]\ncollision_radius_m = 1.5",
                 "world.collision_radius_m",
             ),
+            // the CP's team map is read from the observations' explored channel
+            (
+                "[task.observation]\nchannels = \"obstacles_only\"\n[net]\nshare_team_map = true",
+                "net.share_team_map",
+            ),
+            (
+                "[task.observation]\nframe = \"body\"\n[net]\ncoord_dim = 12\ncoord_context = \"team_map\"",
+                "net.coord_context",
+            ),
+            ("[net]\ncoord_context = \"team_map\"", "net.coord_context"),
         ] {
             assert_eq!(invalid_key(text), key, "{text}");
         }

@@ -12,6 +12,8 @@
 //!   metrics, checkpoints, `--resume`) and one [`train::Learners`] per algorithm.
 //! - [`eval`]: `lab eval`, a [`eval::TeamPolicy`] on the test layouts; [`trained`] flies
 //!   checkpoints as team policies (HMAAC over the radio, as deployed).
+//! - [`known`]: the UAVs' known explored maps of `[net] share_team_map` (own map merged with
+//!   the CP's team maps received), shared by training and the frozen HMAAC team.
 //! - [`baselines`]: classical team policies (random walk, boustrophedon, greedy frontier).
 //! - [`experiment`]: `lab experiment fig4..fig8|scaling|all`, the paper's Section IV figures
 //!   (train, freeze, test on unseen layouts, several seeds) plus a scaling study and a summary.
@@ -33,6 +35,7 @@ pub mod demo;
 pub mod episode;
 pub mod eval;
 pub mod experiment;
+pub mod known;
 pub mod link_check;
 pub mod plot;
 pub mod progress;

@@ -31,6 +31,8 @@ enum Packet {
         episode: u64,
         step: u32,
         coord: Vec<f32>,
+        /// The CP's team map (`share_team_map`).
+        map: Option<std::sync::Arc<Vec<msg::team_map::TeamMapBlock>>>,
     },
 }
 
@@ -40,6 +42,12 @@ pub struct HmaacTeam {
     actors: Vec<FrozenActor>,
     high: HighLevelPolicy,
     tape: HighLevelTape,
+    /// The CP's team map (`coord_context = "team_map"`): the tail of every `a_c`.
+    team: Option<task::team_context::TeamContext>,
+    /// Whether `a_c` carries the team-map directions.
+    context_tail: bool,
+    /// The UAVs' known maps (`share_team_map`).
+    known: Option<crate::known::KnownMaps>,
     builder: ObservationBuilder,
     radio: Radio<Packet>,
     obs: Vec<Vec<f32>>,
@@ -71,6 +79,12 @@ impl HmaacTeam {
             actors,
             high,
             tape: HighLevelTape::default(),
+            team: config.team_context(n),
+            context_tail: config.net.coord_context == policy::config::CoordContext::TeamMap,
+            known: config
+                .net
+                .share_team_map
+                .then(|| crate::known::KnownMaps::new(&config.task.area, n)),
             builder,
             radio: Radio::new(link, seed, n, config.task.episode.decision_period, shadow),
             obs: vec![vec![0.0; obs_dim]; n],
@@ -97,6 +111,12 @@ impl TeamPolicy for HmaacTeam {
     fn begin_episode(&mut self, episode: u64, _world: &World) {
         self.episode = episode;
         self.cp_obs.fill(0.0);
+        if let Some(team) = &mut self.team {
+            team.reset();
+        }
+        if let Some(known) = &mut self.known {
+            known.reset();
+        }
         for h in &mut self.held {
             *h = (None, vec![0.0; self.coord_dim]);
         }
@@ -107,11 +127,9 @@ impl TeamPolicy for HmaacTeam {
         let step = self.global_step;
         let episode = self.episode;
         let t = world.steps();
-        for (i, o) in self.obs.iter_mut().enumerate() {
-            let input = world.observation_input(i).expect("vehicle index in range");
-            self.builder
-                .write(&input, o)
-                .expect("buffer sized to the layout");
+        match &mut self.known {
+            Some(known) => known.write_observations(world, &self.builder, &mut self.obs),
+            None => crate::train::write_observations(world, &self.builder, &mut self.obs),
         }
         self.radio.update_shadow(world);
         for i in 0..n {
@@ -119,11 +137,14 @@ impl TeamPolicy for HmaacTeam {
             self.radio.send_up(step, i, Packet::Obs { episode, obs });
         }
         let obs_dim = self.obs[0].len();
-        let cp_obs = &mut self.cp_obs;
+        let (cp_obs, team) = (&mut self.cp_obs, &mut self.team);
         self.radio.cp_receive(step, |i, m| {
             if let Packet::Obs { episode: e, obs } = m
                 && e == episode
             {
+                if let Some(team) = team.as_mut() {
+                    team.observe(i, &obs);
+                }
                 cp_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
             }
         });
@@ -132,8 +153,17 @@ impl TeamPolicy for HmaacTeam {
             .forward(&self.cp_obs, 1, n, &mut self.tape)
             .to_vec();
         let k = self.coord_dim;
+        let map = match (&self.team, &self.known) {
+            (Some(team), Some(known)) => Some(std::sync::Arc::new(
+                known.blocks(team.explored(), (t, episode as u32)),
+            )),
+            _ => None,
+        };
         for i in 0..n {
-            let coord = coords[i * k..(i + 1) * k].to_vec();
+            let mut coord = coords[i * k..(i + 1) * k].to_vec();
+            if let (Some(team), true) = (&self.team, self.context_tail) {
+                team.write_tail(i, &mut coord);
+            }
             self.radio.send_down(
                 step,
                 i,
@@ -141,20 +171,26 @@ impl TeamPolicy for HmaacTeam {
                     episode,
                     step: t,
                     coord,
+                    map: map.clone(),
                 },
             );
         }
-        let held = &mut self.held;
+        let (held, known) = (&mut self.held, &mut self.known);
         self.radio.uav_receive(step, |i, m| {
             if let Packet::Coord {
                 episode: e,
                 step: s,
                 coord,
+                map,
             } = m
                 && e == episode
-                && held[i].0.is_none_or(|h| s > h)
             {
-                held[i] = (Some(s), coord);
+                if let (Some(known), Some(map)) = (known.as_mut(), map) {
+                    known.receive(i, &map);
+                }
+                if held[i].0.is_none_or(|h| s > h) {
+                    held[i] = (Some(s), coord);
+                }
             }
         });
         for (i, out) in actions.iter_mut().enumerate().take(n) {

@@ -14,7 +14,8 @@
     61004 HMAAC_EGO_GRID               sitl -> UAV    ego-centric grid sensor (depth-sensing stand-in)
     61005 HMAAC_STEP_RESULT            sitl -> UAV    reward terms, detections, collisions of one step
     61006 HMAAC_LINK_STATS             radio -> any   delivered/dropped counters per direction
-  61007-61099 are free for later messages of this dialect.
+    61007 HMAAC_TEAM_MAP               CP  -> UAV     a block of rows of the team's explored map
+  61008-61099 are free for later messages of this dialect.
 
   Conventions: `step` is the decision step inside an episode (0 = first action of the episode), `episode`
   counts episodes from 0. `vehicle` is the 0-based vehicle index i; its MAVLink system id is i + 1.
@@ -149,6 +150,18 @@
       <field type="uint8_t" name="target_system">Receiving system id (0 = anyone).</field>
       <field type="uint8_t" name="target_component">Receiving component id (0 = all).</field>
       <field type="uint8_t" name="vehicle">0-based vehicle index i, range 0..199.</field>
+    </message>
+    <message id="61007" name="HMAAC_TEAM_MAP">
+      <description>A block of rows of the team's explored map as the CP knows it from the observations that reached it (CP to UAV, with [net] share_team_map). Area cell (row, col) of the block, row_start &lt;= row &lt; row_start + rows, is bit n = (row - row_start) * area_cols + col, stored in byte n / 8 at bit n % 8 (least significant bit first); 1 = explored. Rows are north indices (row 0 is the southernmost), columns east indices. A map goes out as ceil(area_rows / rows) blocks of at most 1792 cells; a UAV merges every block of its episode into the explored channel of its observation.</description>
+      <field type="uint32_t" name="step">Decision step the map was sent at.</field>
+      <field type="uint32_t" name="episode">Episode counter (the UAVs' episode of the observations it was built from).</field>
+      <field type="uint16_t" name="area_rows">Rows of the whole area, range 1..1000.</field>
+      <field type="uint16_t" name="area_cols">Columns of the whole area, range 1..1000.</field>
+      <field type="uint16_t" name="row_start">First area row of this block, below area_rows.</field>
+      <field type="uint8_t" name="target_system">System id of the UAV (0 = every UAV).</field>
+      <field type="uint8_t" name="target_component">Component id of the UAV's companion computer (0 = all).</field>
+      <field type="uint8_t" name="rows">Rows in this block, range 1..255, with row_start + rows &lt;= area_rows and rows * area_cols &lt;= 1792.</field>
+      <field type="uint8_t[224]" name="cells">Packed explored bits of the block; bits past rows * area_cols are zero.</field>
     </message>
   </messages>
 </mavlink>

@@ -13,7 +13,8 @@
 //!   with `TryFrom` at this single boundary, where lengths, ranges and NaN are checked
 //!   ([`MsgError`]). The message types sit in files named by direction:
 //!   [`onboard_to_ground`], [`ground_to_onboard`], [`peer_actions`], [`sitl_to_onboard`],
-//!   [`link_stats`], with [`grid`] for the packed ego-grid bits and [`ids`] for who is who.
+//!   [`link_stats`], [`team_map`] (the CP's team map, in blocks of rows), with [`grid`] for the
+//!   packed ego-grid bits and [`ids`] for who is who.
 //! - [`link`]: the pure, seeded link model (Bernoulli and Gilbert-Elliott loss, latency, jitter,
 //!   duplication, reordering, shadow zones) that both the sitl radio and the in-process lab use.
 //! - [`config`]: TOML loading with `deny_unknown_fields`, defaults for missing keys only, and
@@ -41,6 +42,7 @@ pub mod signing;
 pub mod sitl_to_onboard;
 #[cfg(any(test, feature = "strategies"))]
 pub mod strategies;
+pub mod team_map;
 
 mod checks;
 mod error;

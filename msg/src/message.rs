@@ -3,7 +3,7 @@
 use crate::dialect::hmaac::{
     HMAAC_COORDINATION_DATA, HMAAC_COORDINATION_GRADIENT_DATA, HMAAC_EGO_GRID_DATA,
     HMAAC_LINK_STATS_DATA, HMAAC_OBSERVATION_DATA, HMAAC_PEER_ACTIONS_DATA, HMAAC_STEP_RESULT_DATA,
-    MavMessage,
+    HMAAC_TEAM_MAP_DATA, MavMessage,
 };
 use crate::error::MsgError;
 use crate::ground_to_onboard::CoordinationAction;
@@ -11,6 +11,7 @@ use crate::link_stats::LinkStatistics;
 use crate::onboard_to_ground::{CoordinationGradient, Observation};
 use crate::peer_actions::PeerActions;
 use crate::sitl_to_onboard::{EgoGrid, StepResult};
+use crate::team_map::TeamMapBlock;
 use mavlink_core::{Message, MessageData};
 
 /// One HMAAC message, validated.
@@ -30,10 +31,12 @@ pub enum HmaacMessage {
     StepResult(StepResult),
     /// radio to anyone: link counters.
     LinkStats(LinkStatistics),
+    /// CP to UAV: a block of the team's explored map.
+    TeamMap(TeamMapBlock),
 }
 
 /// `(id, name, largest payload)` of every HMAAC message, in id order.
-pub const HMAAC_MESSAGES: [(u32, &str, usize); 7] = [
+pub const HMAAC_MESSAGES: [(u32, &str, usize); 8] = [
     (
         HMAAC_OBSERVATION_DATA::ID,
         HMAAC_OBSERVATION_DATA::NAME,
@@ -69,6 +72,11 @@ pub const HMAAC_MESSAGES: [(u32, &str, usize); 7] = [
         HMAAC_LINK_STATS_DATA::NAME,
         HMAAC_LINK_STATS_DATA::ENCODED_LEN,
     ),
+    (
+        HMAAC_TEAM_MAP_DATA::ID,
+        HMAAC_TEAM_MAP_DATA::NAME,
+        HMAAC_TEAM_MAP_DATA::ENCODED_LEN,
+    ),
 ];
 
 /// First id of the block reserved for the HMAAC dialect.
@@ -92,6 +100,7 @@ impl HmaacMessage {
             Self::EgoGrid(_) => HMAAC_EGO_GRID_DATA::ID,
             Self::StepResult(_) => HMAAC_STEP_RESULT_DATA::ID,
             Self::LinkStats(_) => HMAAC_LINK_STATS_DATA::ID,
+            Self::TeamMap(_) => HMAAC_TEAM_MAP_DATA::ID,
         }
     }
 
@@ -105,6 +114,7 @@ impl HmaacMessage {
             Self::EgoGrid(m) => MavMessage::HMAAC_EGO_GRID(m.try_into()?),
             Self::StepResult(m) => MavMessage::HMAAC_STEP_RESULT(m.try_into()?),
             Self::LinkStats(m) => MavMessage::HMAAC_LINK_STATS(m.try_into()?),
+            Self::TeamMap(m) => MavMessage::HMAAC_TEAM_MAP(m.into()),
         })
     }
 }
@@ -121,6 +131,7 @@ impl TryFrom<&MavMessage> for HmaacMessage {
             MavMessage::HMAAC_EGO_GRID(d) => Self::EgoGrid(d.try_into()?),
             MavMessage::HMAAC_STEP_RESULT(d) => Self::StepResult(d.try_into()?),
             MavMessage::HMAAC_LINK_STATS(d) => Self::LinkStats(d.try_into()?),
+            MavMessage::HMAAC_TEAM_MAP(d) => Self::TeamMap(d.try_into()?),
             other => {
                 return Err(MsgError::NotHmaac {
                     message_id: other.message_id(),

@@ -13,6 +13,7 @@ use crate::message::HmaacMessage;
 use crate::onboard_to_ground::{CoordinationGradient, Observation};
 use crate::peer_actions::PeerActions;
 use crate::sitl_to_onboard::{EgoGrid, GridFrame, RewardTerms, StepResult};
+use crate::team_map::TeamMapBlock;
 
 /// Any vehicle index.
 pub fn vehicle() -> impl Strategy<Value = VehicleId> {
@@ -235,6 +236,33 @@ pub fn link_stats() -> impl Strategy<Value = LinkStatistics> {
     )
 }
 
+/// Any valid team-map block: an area up to 1000 x 1000, a block that fits, random cells.
+pub fn team_map() -> impl Strategy<Value = TeamMapBlock> {
+    (1u16..=1000, 1u16..=1000)
+        .prop_flat_map(|(rows, cols)| {
+            let per = u16::from(TeamMapBlock::rows_per_block(cols));
+            (Just((rows, cols)), 0..rows).prop_flat_map(move |((rows, cols), start)| {
+                let most = per.min(rows - start).max(1);
+                (
+                    Just((rows, cols, start)),
+                    1..=most,
+                    target(),
+                    any::<(u32, u32)>(),
+                    vec(any::<(u16, u16)>(), 0..64),
+                )
+            })
+        })
+        .prop_map(|((rows, cols, start), n, target, key, cells)| {
+            let n = u8::try_from(n).unwrap_or(u8::MAX);
+            let mut block = TeamMapBlock::new(target, key, (rows, cols), start, n)
+                .expect("the strategy draws shapes that fit");
+            for (r, c) in cells {
+                block.set(start + r % u16::from(n), c % cols);
+            }
+            block
+        })
+}
+
 /// Any valid HMAAC message, every kind equally likely.
 pub fn hmaac_message() -> impl Strategy<Value = HmaacMessage> {
     prop_oneof![
@@ -245,5 +273,6 @@ pub fn hmaac_message() -> impl Strategy<Value = HmaacMessage> {
         ego_grid().prop_map(HmaacMessage::EgoGrid),
         step_result().prop_map(HmaacMessage::StepResult),
         link_stats().prop_map(HmaacMessage::LinkStats),
+        team_map().prop_map(HmaacMessage::TeamMap),
     ]
 }

@@ -13,6 +13,8 @@ use msg::codec::{DecodeError, Decoder, Encoder, RxStats};
 use msg::ground_to_onboard::CoordinationAction;
 use msg::ids::{ONBOARD_COMPONENT_ID, VehicleId};
 use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
+use msg::team_map::TeamMapBlock;
+use task::{ExploredMap, GridSpec};
 use tokio::net::UdpSocket;
 
 /// Why the CP link failed.
@@ -44,6 +46,10 @@ pub struct CpLinkStats {
     pub coordination_ignored: u64,
     /// HMAAC messages whose content failed validation.
     pub invalid: u64,
+    /// Team-map blocks merged (`share_team_map`).
+    pub team_map_blocks: u64,
+    /// Team-map blocks for another vehicle or an older episode.
+    pub team_map_ignored: u64,
 }
 
 /// The link; see the module doc.
@@ -55,6 +61,8 @@ pub struct CpLink {
     encoder: Encoder,
     decoder: Decoder,
     held: Option<CoordinationAction>,
+    /// The team map of the newest episode a block arrived for: the union of its blocks.
+    team_map: Option<(u32, ExploredMap, GridSpec)>,
     stats: CpLinkStats,
     buf: Vec<u8>,
 }
@@ -95,6 +103,7 @@ impl CpLink {
             encoder,
             decoder,
             held: None,
+            team_map: None,
             stats: CpLinkStats::default(),
             buf: vec![0; 2048],
         })
@@ -124,6 +133,7 @@ impl CpLink {
         for item in self.decoder.decode_hmaac(&self.buf[..n]) {
             match item {
                 Ok((_, HmaacMessage::Coordination(action))) => self.offer(action),
+                Ok((_, HmaacMessage::TeamMap(block))) => self.offer_map(&block),
                 Ok((_, other)) => others.push(other),
                 Err(DecodeError::Content(_)) => self.stats.invalid += 1,
                 Err(DecodeError::Frame(_)) => {}
@@ -143,6 +153,44 @@ impl CpLink {
         } else {
             self.stats.coordination_ignored += 1;
         }
+    }
+
+    /// Merges a team-map block for this vehicle (or every vehicle) into the map of its episode;
+    /// a block of a newer episode starts a new map, one of an older episode is ignored.
+    fn offer_map(&mut self, block: &TeamMapBlock) {
+        let ours = block.target.system == 0
+            || VehicleId::from_system_id(block.target.system) == Some(self.vehicle);
+        let older = self
+            .team_map
+            .as_ref()
+            .is_some_and(|(e, _, _)| block.episode < *e);
+        if !ours || older {
+            self.stats.team_map_ignored += 1;
+            return;
+        }
+        let renew = self.team_map.as_ref().is_none_or(|(e, _, spec)| {
+            *e != block.episode
+                || (spec.rows(), spec.cols()) != (block.area_rows(), block.area_cols())
+        });
+        if renew {
+            // the block's shape was checked on receipt: 1..=1000 rows and columns
+            let Some(spec) = GridSpec::new(block.area_rows(), block.area_cols(), 1.0) else {
+                self.stats.team_map_ignored += 1;
+                return;
+            };
+            self.team_map = Some((block.episode, ExploredMap::new(&spec), spec));
+        }
+        if let Some((_, map, spec)) = &mut self.team_map
+            && task::team_context::merge_block(map, spec, block).is_ok()
+        {
+            self.stats.team_map_blocks += 1;
+        }
+    }
+
+    /// The team map received for the newest episode: `(episode, map)` (cells outside the
+    /// receiver's area cannot be in it: a pilot merges only a map of its own area).
+    pub fn team_map(&self) -> Option<(u32, &ExploredMap)> {
+        self.team_map.as_ref().map(|(e, m, _)| (*e, m))
     }
 
     /// The coordination action to act on: the newest one received (None before the first).
@@ -223,5 +271,48 @@ mod tests {
         assert_eq!(link.rx_stats().unsigned, 1);
         assert_eq!(link.stats().coordination_received, 2);
         assert_eq!(link.stats().coordination_ignored, 2);
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn merges_the_team_map_blocks_of_the_newest_episode() {
+        let cp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let me = VehicleId::new(1).unwrap();
+        let mut link = CpLink::connect(cp.local_addr().unwrap(), me, None, 0)
+            .await
+            .unwrap();
+        link.send(&action(me, 0)).await.unwrap();
+        let mut buf = [0u8; 512];
+        let (_, uav) = cp.recv_from(&mut buf).unwrap();
+        let mut enc = Encoder::new(240, 190);
+        let mut send = |target: Target, episode: u32, row: u16| {
+            // a 20 x 20 area in two blocks of 10 rows: this one holds `row`
+            let start = row / 10 * 10;
+            let mut b = TeamMapBlock::new(target, (0, episode), (20, 20), start, 10).unwrap();
+            assert!(b.set(row, 3));
+            cp.send_to(&enc.encode_hmaac(&HmaacMessage::TeamMap(b)).unwrap(), uav)
+                .unwrap();
+        };
+        assert!(link.team_map().is_none());
+        send(Target::BROADCAST, 2, 4);
+        link.recv().await.unwrap();
+        send(Target::onboard(me), 2, 15);
+        link.recv().await.unwrap();
+        let (episode, map) = link.team_map().unwrap();
+        assert_eq!((episode, map.count()), (2, 2));
+        assert!(map.is_explored(task::Cell::new(15, 3)));
+        // another vehicle's block and an older episode's are ignored
+        send(Target::onboard(VehicleId::new(7).unwrap()), 2, 5);
+        link.recv().await.unwrap();
+        send(Target::BROADCAST, 1, 6);
+        link.recv().await.unwrap();
+        assert_eq!(link.team_map().map(|(e, m)| (e, m.count())), Some((2, 2)));
+        // a newer episode starts over
+        send(Target::BROADCAST, 3, 0);
+        link.recv().await.unwrap();
+        assert_eq!(link.team_map().map(|(e, m)| (e, m.count())), Some((3, 1)));
+        assert_eq!(
+            (link.stats().team_map_blocks, link.stats().team_map_ignored),
+            (3, 2)
+        );
     }
 }

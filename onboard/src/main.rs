@@ -283,6 +283,11 @@ fn actor_pilot(
         config.cp_system_id,
     )
     .context("building the actor pilot")?;
+    let pilot = if config.net.share_team_map {
+        pilot.with_team_map()
+    } else {
+        pilot
+    };
     let learn = config.learning.critic || config.learning.actor;
     if !learn {
         tracing::info!(

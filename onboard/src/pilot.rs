@@ -67,6 +67,9 @@ pub struct ActorPilot {
     builder: ObservationBuilder,
     scaler: ActionScaler,
     own_map: ExploredMap,
+    /// `share_team_map`: the own map merged with the CP's team map of this episode, the
+    /// observation's explored channel (`None`: the own map).
+    known: Option<ExploredMap>,
     reading: EgoReading,
     footprint: u8,
     obs: Vec<f32>,
@@ -125,6 +128,7 @@ impl ActorPilot {
             builder,
             scaler: ActionScaler::new(&task.action),
             own_map: ExploredMap::new(&task.area),
+            known: None,
             reading,
             footprint: task.footprint_radius_cells,
             obs: vec![0.0; obs_len],
@@ -153,6 +157,13 @@ impl ActorPilot {
             prev: None,
             noise,
         });
+        self
+    }
+
+    /// Builds the observation's explored channel from the own map merged with the CP's team
+    /// map of the pilot's episode (`[net] share_team_map`, as the lab trains it).
+    pub fn with_team_map(mut self) -> Self {
+        self.known = Some(ExploredMap::new(&self.area));
         self
     }
 
@@ -205,12 +216,25 @@ impl Pilot for ActorPilot {
         {
             self.reading = reading;
         }
+        let explored = match &mut self.known {
+            Some(known) => {
+                known.clone_from(&self.own_map);
+                if let Some((episode, team)) = input.team_map
+                    && episode == self.episode
+                {
+                    // a map of another area merges nothing
+                    known.merge(team);
+                }
+                &*known
+            }
+            None => &self.own_map,
+        };
         let observation = ObservationInput {
             position_ne_m: [input.position_ned_m[0], input.position_ned_m[1]],
             velocity_ne_m_s: [input.velocity_ned_m_s[0], input.velocity_ned_m_s[1]],
             heading_rad: input.yaw_rad,
             reading: &self.reading,
-            own_map: &self.own_map,
+            own_map: explored,
         };
         // the buffer was sized from the same layout: writing cannot fall short
         let _ = self.builder.write(&observation, &mut self.obs);
@@ -342,7 +366,52 @@ mod tests {
             last_result: None,
             coordination,
             coordination_key: coordination.map(|_| (0, 3)),
+            team_map: None,
         }
+    }
+
+    #[test]
+    fn with_the_team_map_the_explored_channel_shows_the_cps_cells_of_this_episode() {
+        use task::observation::CHANNEL_EXPLORED;
+        let task = task();
+        let obs_len = ObservationBuilder::new(&task).layout().len();
+        let v = VehicleId::new(0).unwrap();
+        let explored_at = |pilot: &mut ActorPilot, team: Option<(u32, &ExploredMap)>| {
+            let decision = pilot.decide(&DecisionInput {
+                team_map: team,
+                ..input(None)
+            });
+            let mut o = vec![0.0; obs_len];
+            decision.upload.unwrap().write_vector(&mut o);
+            // grid row 2, column 3: one cell north of the reading's centre
+            let layout = ObservationBuilder::new(&task).layout().to_owned();
+            o[layout.grid_index(CHANNEL_EXPLORED, 2, 3).unwrap()]
+        };
+        // no ego grid has come: the grid is centred on cell (0, 0); the CP knows (1, 0) explored
+        let mut team = ExploredMap::new(&task.area);
+        team.mark(Cell { row: 1, col: 0 });
+        let mut plain =
+            ActorPilot::new(actor(obs_len, 8), ActorHead::Tanh, 8, &task, v, 240).unwrap();
+        assert_eq!(
+            explored_at(&mut plain, Some((0, &team))),
+            0.0,
+            "own map only"
+        );
+        let mut shared = ActorPilot::new(actor(obs_len, 8), ActorHead::Tanh, 8, &task, v, 240)
+            .unwrap()
+            .with_team_map();
+        assert_eq!(explored_at(&mut shared, Some((0, &team))), 1.0);
+        assert_eq!(
+            explored_at(&mut shared, Some((5, &team))),
+            0.0,
+            "another episode's map"
+        );
+        assert_eq!(explored_at(&mut shared, None), 0.0);
+        assert_eq!(
+            shared.own_map().count(),
+            1,
+            "the own map stays the UAV's own"
+        );
     }
 
     #[test]

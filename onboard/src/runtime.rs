@@ -58,6 +58,8 @@ pub struct DecisionInput<'a> {
     pub coordination: Option<&'a [f32]>,
     /// The CP step `(episode, step)` that produced [`Self::coordination`].
     pub coordination_key: Option<(u32, u32)>,
+    /// The CP's team map received for the newest episode, `(episode, map)` (`share_team_map`).
+    pub team_map: Option<(u32, &'a task::ExploredMap)>,
 }
 
 /// What the pilot decided for one step.
@@ -347,6 +349,7 @@ pub async fn run(
                         last_result: view.step_results.last(),
                         coordination: cp.as_ref().and_then(|c| c.coordination()).map(|a| a.action.as_slice()),
                         coordination_key: cp.as_ref().and_then(|c| c.coordination()).map(|a| (a.episode, a.step)),
+                        team_map: cp.as_ref().and_then(|c| c.team_map()),
                     };
                     let _step = tracing::debug_span!("step", vehicle = vehicle.index(), step = input.step).entered();
                     let decision = pilot.decide(&input);

@@ -167,17 +167,22 @@ impl Adam {
         let bc2 = 1.0 - f64::from(beta2).powi(t);
         let step_size = (f64::from(lr) / bc1) as f32;
         let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
-            let g = g * s;
-            *m = beta1 * *m + (1.0 - beta1) * g;
-            *v = beta2 * *v + (1.0 - beta2) * g * g;
-            *p -= step_size * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
-        }
+        // element-wise, so the SIMD level changes the speed, not the bits
+        crate::simd::adam_update(
+            crate::simd::SimdLevel::detect(),
+            params,
+            grads,
+            &mut self.m,
+            &mut self.v,
+            crate::simd::AdamStepConsts {
+                scale: s,
+                beta1,
+                beta2,
+                step_size,
+                inv_sqrt_bc2,
+                eps,
+            },
+        );
         AdamStep {
             grad_norm,
             clipped: scale.is_some(),

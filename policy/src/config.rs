@@ -12,6 +12,13 @@
 //! set_encoder_hidden = [256, 256]       # set mu_h encoder phi (last = embedding); 1..=8 layers of 1..=4096
 //! set_head_hidden = [256]               # set mu_h head rho hidden widths; 0..=8 layers of 1..=4096
 //! coord_dim = 8                         # k, coordination values per UAV; 1..=64
+//! coord_context = "none"                # "none" (a_c is mu_h's, the paper) or "team_map" (the
+//!                                       # last 8 of the k values are the CP's directions to the
+//!                                       # team's unexplored cells, task::team_context; k > 8)
+//! share_team_map = false                # HMAAC: the CP sends its team map (from the observations
+//!                                       # that reach it) down with every a_c, and a UAV's explored
+//!                                       # channel shows its own map merged with every team map it
+//!                                       # received this episode (false: its own map, the paper)
 //! actor_lr = 1e-3                       # paper; 1e-7..=1
 //! critic_lr = 1e-3                      # the paper's 5e-3 diverged here (see below); 1e-7..=1
 //! high_level_lr = 1e-3                  # 1e-7..=1
@@ -134,6 +141,32 @@ pub enum DiscreteActorGradient {
     Expected,
 }
 
+/// What the CP writes into the tail of each `a_c` besides `mu_h` (`coord_context`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CoordContext {
+    /// Every value of `a_c` is `mu_h`'s (the paper).
+    #[default]
+    None,
+    /// The last [`TEAM_MAP_CONTEXT_DIMS`] values are the CP's directions to the unexplored
+    /// cells of the team map it keeps from the observations that reach it
+    /// (`task::team_context`); `mu_h` gets no gradient for them.
+    TeamMap,
+}
+
+/// Values of `a_c` that `coord_context = "team_map"` fills (`task::team_context::CONTEXT_DIMS`).
+pub const TEAM_MAP_CONTEXT_DIMS: usize = 8;
+
+impl CoordContext {
+    /// The values of `a_c` the CP fills, at its end.
+    pub fn dims(self) -> usize {
+        match self {
+            CoordContext::None => 0,
+            CoordContext::TeamMap => TEAM_MAP_CONTEXT_DIMS,
+        }
+    }
+}
+
 /// The actor's output head, checked.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ActorHead {
@@ -184,6 +217,12 @@ pub struct RawNetConfig {
     pub set_head_hidden: Vec<usize>,
     /// Coordination values per UAV, `1..=64`. Default `8`.
     pub coord_dim: usize,
+    /// `"none"` or `"team_map"` (the last 8 values of `a_c` are the CP's team-map directions;
+    /// `coord_dim` must then exceed 8). Default `"none"` (the paper).
+    pub coord_context: CoordContext,
+    /// HMAAC: the CP's team map goes down with every `a_c` and the UAVs' explored channel shows
+    /// their own map merged with the team maps they received. Default `false` (the paper).
+    pub share_team_map: bool,
     /// Actor learning rate, `1e-7..=1`. Default `1e-3` (paper).
     pub actor_lr: f64,
     /// Critic learning rate, `1e-7..=1`. Default `1e-3`. The paper's `5e-3` diverged in our
@@ -307,6 +346,8 @@ impl Default for RawNetConfig {
             set_encoder_hidden: vec![256, 256],
             set_head_hidden: vec![256],
             coord_dim: 8,
+            coord_context: CoordContext::None,
+            share_team_map: false,
             actor_lr: 1e-3,
             critic_lr: 1e-3,
             high_level_lr: 1e-3,
@@ -371,6 +412,10 @@ pub struct NetConfig {
     pub set_head_hidden: Vec<usize>,
     /// `k`.
     pub coord_dim: usize,
+    /// The tail of `a_c` the CP fills itself.
+    pub coord_context: CoordContext,
+    /// The CP's team map goes down with `a_c`, into the UAVs' explored channel.
+    pub share_team_map: bool,
     /// Actor optimiser.
     pub actor_adam: AdamConfig,
     /// Critic optimiser.
@@ -657,6 +702,17 @@ impl Validate for RawNetConfig {
                 },
             },
         };
+        let coord_dim = check_range("coord_dim", self.coord_dim, 1..=MAX_COORD_DIM)?;
+        if coord_dim <= self.coord_context.dims() {
+            return Err(InvalidValue::new(
+                "coord_context",
+                format!("{:?} with coord_dim = {coord_dim}", self.coord_context),
+                format!(
+                    "\"none\", or \"team_map\" with coord_dim > {} (it fills the last {} values)",
+                    TEAM_MAP_CONTEXT_DIMS, TEAM_MAP_CONTEXT_DIMS
+                ),
+            ));
+        }
         Ok(NetConfig {
             actor_hidden: layers("actor_hidden", &self.actor_hidden, 1, MAX_LAYERS)?,
             critic_state_hidden: layers(
@@ -681,7 +737,9 @@ impl Validate for RawNetConfig {
                 MAX_LAYERS,
             )?,
             set_head_hidden: layers("set_head_hidden", &self.set_head_hidden, 0, MAX_LAYERS)?,
-            coord_dim: check_range("coord_dim", self.coord_dim, 1..=MAX_COORD_DIM)?,
+            coord_dim,
+            coord_context: self.coord_context,
+            share_team_map: self.share_team_map,
             actor_adam: adam("actor_lr", self.actor_lr)?,
             critic_adam: adam("critic_lr", self.critic_lr)?,
             high_level_adam: adam("high_level_lr", self.high_level_lr)?,
@@ -816,6 +874,11 @@ mod tests {
                 "critic_state_hidden",
             ),
             ("coord_dim = 0", "coord_dim"),
+            ("coord_context = \"team_map\"", "coord_context"),
+            (
+                "coord_context = \"team_map\"\ncoord_dim = 8",
+                "coord_context",
+            ),
             ("batch_size = 256\nreplay_capacity = 100", "batch_size"),
             ("ou_theta = 2.0", "ou_theta"),
             ("max_grad_norm = -1.0", "max_grad_norm"),

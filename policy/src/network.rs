@@ -169,10 +169,7 @@ impl Gradients {
 
 /// Euclidean norm of a slice, accumulated in `f64`.
 pub(crate) fn l2_norm(v: &[f32]) -> f32 {
-    v.iter()
-        .map(|&g| f64::from(g) * f64::from(g))
-        .sum::<f64>()
-        .sqrt() as f32
+    crate::simd::l2_norm(v)
 }
 
 /// Checks that a gradient buffer belongs to a network with `layout` (by length; cheap).

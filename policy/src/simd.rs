@@ -137,8 +137,112 @@ fn check_lengths(
     );
 }
 
+/// The constants of one Adam step ([`adam_update`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct AdamStepConsts {
+    /// Gradient scale (the clip; 1 when not clipped).
+    pub scale: f32,
+    /// First-moment decay.
+    pub beta1: f32,
+    /// Second-moment decay.
+    pub beta2: f32,
+    /// `lr / (1 - beta1^t)`.
+    pub step_size: f32,
+    /// `1 / sqrt(1 - beta2^t)`.
+    pub inv_sqrt_bc2: f32,
+    /// Denominator epsilon.
+    pub eps: f32,
+}
+
+/// The Adam update of every parameter, element-wise (no reduction, no multiply-add
+/// contraction: every level gives the same bits, only the register width differs).
+pub(crate) fn adam_update(
+    level: SimdLevel,
+    params: &mut [f32],
+    grads: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    k: AdamStepConsts,
+) {
+    match level.supported() {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx512 => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned Avx512 only if avx512f, avx2 and fma were detected.
+            unsafe {
+                x86::adam_avx512(params, grads, m, v, k)
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2Fma => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned Avx2Fma only if avx2 and fma were detected.
+            unsafe {
+                x86::adam_avx2(params, grads, m, v, k)
+            }
+        }
+        _ => adam_portable(params, grads, m, v, k),
+    }
+}
+
+#[inline(always)]
+fn adam_portable(
+    params: &mut [f32],
+    grads: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    k: AdamStepConsts,
+) {
+    for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m).zip(v) {
+        let g = g * k.scale;
+        *m = k.beta1 * *m + (1.0 - k.beta1) * g;
+        *v = k.beta2 * *v + (1.0 - k.beta2) * g * g;
+        *p -= k.step_size * *m / (v.sqrt() * k.inv_sqrt_bc2 + k.eps);
+    }
+}
+
+/// `sqrt(sum v_i^2)` in `f64`, over 8 independent lanes (a fixed order: reproducible) instead
+/// of one dependent chain of adds.
+pub(crate) fn l2_norm(v: &[f32]) -> f32 {
+    let mut acc = [0.0f64; 8];
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, &x) in acc.iter_mut().zip(c) {
+            *a += f64::from(x) * f64::from(x);
+        }
+    }
+    for (a, &x) in acc.iter_mut().zip(rest) {
+        *a += f64::from(x) * f64::from(x);
+    }
+    let [a0, a1, a2, a3, a4, a5, a6, a7] = acc;
+    (((a0 + a4) + (a2 + a6)) + ((a1 + a5) + (a3 + a7))).sqrt() as f32
+}
+
 #[cfg(target_arch = "x86_64")]
 mod x86 {
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn adam_avx2(
+        params: &mut [f32],
+        grads: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+        k: super::AdamStepConsts,
+    ) {
+        super::adam_portable(params, grads, m, v, k)
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn adam_avx512(
+        params: &mut [f32],
+        grads: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+        k: super::AdamStepConsts,
+    ) {
+        super::adam_portable(params, grads, m, v, k)
+    }
+
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn rows_avx2(
         x: &[f32],
@@ -349,6 +453,56 @@ mod tests {
             }
         }
         y
+    }
+
+    #[test]
+    fn every_level_takes_the_same_adam_step_to_the_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let n = 1000 + 13; // a tail past every register width
+        let grads = random_vec(&mut rng, n, 1.0);
+        let params0 = random_vec(&mut rng, n, 1.0);
+        let m0 = random_vec(&mut rng, n, 0.1);
+        let v0: Vec<f32> = random_vec(&mut rng, n, 0.1).iter().map(|x| x * x).collect();
+        let k = AdamStepConsts {
+            scale: 0.7,
+            beta1: 0.9,
+            beta2: 0.999,
+            step_size: 1e-3,
+            inv_sqrt_bc2: 3.1,
+            eps: 1e-8,
+        };
+        let run = |level| {
+            let (mut p, mut m, mut v) = (params0.clone(), m0.clone(), v0.clone());
+            adam_update(level, &mut p, &grads, &mut m, &mut v, k);
+            (p, m, v)
+        };
+        let portable = run(SimdLevel::Portable);
+        // the scalar formula, written out
+        let g = grads[5] * 0.7;
+        let m5 = 0.9 * m0[5] + (1.0 - 0.9) * g;
+        let v5 = 0.999 * v0[5] + (1.0 - 0.999) * g * g;
+        assert_eq!(
+            portable.0[5],
+            params0[5] - 1e-3 * m5 / (v5.sqrt() * 3.1 + 1e-8)
+        );
+        for level in [SimdLevel::Avx2Fma, SimdLevel::Avx512] {
+            assert_eq!(run(level), portable, "{level:?}");
+        }
+    }
+
+    #[test]
+    fn the_lane_parallel_norm_agrees_with_the_sequential_sum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        for n in [0, 1, 7, 8, 9, 1000, 4099] {
+            let v = random_vec(&mut rng, n, 2.0);
+            let seq = v.iter().map(|&x| f64::from(x).powi(2)).sum::<f64>().sqrt();
+            let ours = f64::from(l2_norm(&v));
+            assert!(
+                (ours - seq).abs() <= 1e-6 * seq.max(1.0),
+                "n = {n}: {ours} vs {seq}"
+            );
+        }
+        assert!(l2_norm(&[f32::NAN, 1.0]).is_nan());
     }
 
     #[test]

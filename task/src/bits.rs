@@ -79,6 +79,17 @@ impl BitGrid {
         self.words.fill(0);
     }
 
+    /// Sets every bit set in `other`; `false` (nothing changes) when the shapes differ.
+    pub fn or_assign(&mut self, other: &BitGrid) -> bool {
+        if (self.rows, self.cols) != (other.rows, other.cols) {
+            return false;
+        }
+        for (a, b) in self.words.iter_mut().zip(&other.words) {
+            *a |= b;
+        }
+        true
+    }
+
     /// Sets columns `c0..c1` of `row` (clipped to the plane), a word at a time.
     pub fn fill_range(&mut self, row: u32, c0: u32, c1: u32) {
         let c1 = c1.min(self.cols);
@@ -243,6 +254,13 @@ impl PaddedBits {
             width,
             self.outside,
         )
+    }
+
+    /// Sets every area cell set in `other`; `false` (nothing changes) when the areas or the
+    /// outside values differ.
+    pub fn or_assign(&mut self, other: &PaddedBits) -> bool {
+        (self.rows, self.cols, self.outside) == (other.rows, other.cols, other.outside)
+            && self.plane.or_assign(&other.plane)
     }
 
     /// Number of set area cells.

@@ -53,6 +53,17 @@ impl ExploredMap {
         self.count
     }
 
+    /// Marks every cell `other` has explored (a map of the same area); returns how many were
+    /// new to this one, 0 when the areas differ.
+    pub fn merge(&mut self, other: &ExploredMap) -> u32 {
+        if !self.bits.or_assign(&other.bits) {
+            return 0;
+        }
+        let before = self.count;
+        self.count = self.bits.count_inside();
+        self.count - before
+    }
+
     /// Forgets everything (a new episode).
     pub fn clear(&mut self) {
         self.bits.clear();
@@ -85,6 +96,14 @@ mod tests {
         assert_eq!(map.mark_footprint(Cell::new(0, 0), 1), 0);
         assert!(map.is_explored(Cell::new(1, 1)));
         assert!(!map.is_explored(Cell::new(2, 2)));
+        let mut other = ExploredMap::new(&spec);
+        other.mark(Cell::new(5, 5));
+        other.mark(Cell::new(0, 0));
+        assert_eq!(map.merge(&other), 1);
+        assert_eq!(map.count(), 5);
+        assert!(map.is_explored(Cell::new(5, 5)));
+        let elsewhere = ExploredMap::new(&GridSpec::new(4, 4, 5.0).unwrap());
+        assert_eq!(map.merge(&elsewhere), 0, "another area");
         map.clear();
         assert_eq!(map.count(), 0);
         assert!(!map.is_explored(Cell::new(0, 0)));

@@ -20,6 +20,8 @@
 //!   [`RewardWeights`].
 //! - [`shaping`]: potential-based shaping toward the nearest unexplored cell (a training
 //!   signal; the optimal policy of the paper's reward is unchanged).
+//! - [`team_context`]: [`team_context::TeamContext`], the CP's team explored map from the
+//!   observations that reach it, and the directions to its unexplored cells that `a_c` carries.
 //! - [`metrics`]: [`UavStep`] (one UAV's step, convertible to `HMAAC_STEP_RESULT`),
 //!   [`StepMetrics`], [`LinkCounts`], [`EpisodeMetrics`].
 //! - [`config`]: the `[task]` table, [`RawTaskConfig`] -> [`TaskConfig`].
@@ -40,6 +42,7 @@ pub mod observation;
 pub mod reward;
 pub mod sensor;
 pub mod shaping;
+pub mod team_context;
 
 pub use action::{ActionCounters, ActionScaler, ScaledAction, VelocitySetpoint};
 pub use config::{Frame, GridChannels, RawTaskConfig, TaskConfig};

@@ -65,8 +65,25 @@ def floats(rng, count, size, lo, hi):
     return [f32(rng.uniform(lo, hi)) for _ in range(count)] + [0.0] * (size - count)
 
 
+def team_map_fields(rng):
+    area_rows, area_cols = rng.randint(1, 1000), rng.choice([1, 7, 20, 64, 1000, rng.randint(1, 1000)])
+    row_start = rng.randrange(area_rows)
+    rows = rng.randint(1, min(255, area_rows - row_start, 1792 // area_cols))
+    cells = [0] * 224
+    for n in range(rows * area_cols):
+        if rng.random() < 0.3:
+            cells[n // 8] |= 1 << (n % 8)
+    return area_rows, area_cols, row_start, rows, cells
+
+
 def random_message(hmaac, rng):
-    kind = rng.randrange(7)
+    kind = rng.randrange(8)
+    if kind == 7:
+        area_rows, area_cols, row_start, rows, cells = team_map_fields(rng)
+        return hmaac.MAVLink_hmaac_team_map_message(
+            step=u32(rng), episode=u32(rng), area_rows=area_rows, area_cols=area_cols,
+            row_start=row_start, target_system=u8(rng), target_component=u8(rng), rows=rows,
+            cells=cells)
     if kind == 0:
         side, channels, bits = grid_fields(rng)
         count = rng.randint(0, 8)
@@ -188,7 +205,7 @@ def test_rust_frames_decode_in_pymavlink(hmaac, frames_bin, tmp_path):
         assert m.get_srcSystem() == 1 and m.get_srcComponent() == 191
         assert_fields_equal(want["type"], want["fields"], m.to_dict())
         kinds.add(want["type"])
-    assert len(kinds) == 7, f"every HMAAC message kind covered: {kinds}"
+    assert len(kinds) == 8, f"every HMAAC message kind covered: {kinds}"
 
 
 def test_signed_rust_frames_verify_in_pymavlink(hmaac, frames_bin, tmp_path, key_file):

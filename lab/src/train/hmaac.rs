@@ -57,6 +57,8 @@ enum Msg {
     Down {
         key: StepKey,
         coord: Vec<f32>,
+        /// The CP's team map (`share_team_map`), shared by the copies to every UAV.
+        map: Option<std::sync::Arc<Vec<msg::team_map::TeamMapBlock>>>,
     },
 }
 
@@ -238,6 +240,13 @@ pub struct HmaacLearners {
     /// N learners, or one when shared.
     slots: Vec<Slot>,
     cp: CpLearner,
+    /// The CP's team map (`coord_context = "team_map"`: the tail of every `a_c`;
+    /// `share_team_map`: sent down with it).
+    team: Option<task::team_context::TeamContext>,
+    /// Whether `a_c` carries the team-map directions.
+    context_tail: bool,
+    /// The UAVs' known maps (`share_team_map`).
+    known: Option<crate::known::KnownMaps>,
     radio: Radio<Msg>,
     cp_obs: Vec<Vec<f32>>,
     episode: u64,
@@ -300,6 +309,11 @@ impl HmaacLearners {
             agents,
             slots,
             cp,
+            team: spec.config.team_context(n),
+            context_tail: net.coord_context == policy::config::CoordContext::TeamMap,
+            known: net
+                .share_team_map
+                .then(|| crate::known::KnownMaps::new(&spec.config.task.area, n)),
             radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
             cp_obs: vec![vec![0.0; spec.obs_dim]; n],
             episode: 0,
@@ -353,6 +367,12 @@ impl Learners for HmaacLearners {
             s.updates = 0;
         }
         self.cp_obs.iter_mut().for_each(|o| o.fill(0.0));
+        if let Some(team) = &mut self.team {
+            team.reset();
+        }
+        if let Some(known) = &mut self.known {
+            known.reset();
+        }
         self.up0 = self.radio.uplink();
         self.applied0 = self.cp.applied();
         self.dropped0 = self.cp.dropped();
@@ -377,7 +397,7 @@ impl Learners for HmaacLearners {
             self.radio.send_up(global_step, i, m);
         }
         // 2. CP.
-        let (cp, cp_obs) = (&mut self.cp, &mut self.cp_obs);
+        let (cp, cp_obs, team) = (&mut self.cp, &mut self.cp_obs, &mut self.team);
         self.radio.cp_receive(global_step, |i, m| {
             if let Msg::Up {
                 episode: e,
@@ -389,6 +409,9 @@ impl Learners for HmaacLearners {
                     cp.accumulate_gradient(key, i, &g);
                 }
                 if e == episode {
+                    if let Some(team) = team.as_mut() {
+                        team.observe(i, &o);
+                    }
                     cp_obs[i] = o;
                 }
             }
@@ -396,15 +419,33 @@ impl Learners for HmaacLearners {
         // one Adam step on what arrived, then a_c: the deployed CP's rule too
         let key = (episode, self.t);
         let refs: Vec<&[f32]> = self.cp_obs.iter().map(Vec::as_slice).collect();
-        let coords = self.cp.decision_step(key, &refs);
+        let mut coords = self.cp.decision_step(key, &refs);
+        let mut map = None;
+        if let Some(team) = &self.team {
+            if self.context_tail {
+                for (i, c) in coords.iter_mut().enumerate() {
+                    team.write_tail(i, c);
+                }
+            }
+            if let Some(known) = &self.known {
+                let key = (self.t, episode as u32);
+                map = Some(std::sync::Arc::new(known.blocks(team.explored(), key)));
+            }
+        }
         // 3. Downlink.
         for (i, coord) in coords.into_iter().enumerate() {
+            let map = map.clone();
             self.radio
-                .send_down(global_step, i, Msg::Down { key, coord });
+                .send_down(global_step, i, Msg::Down { key, coord, map });
         }
-        let agents = &mut self.agents;
+        let (agents, known) = (&mut self.agents, &mut self.known);
         self.radio.uav_receive(global_step, |i, m| {
-            if let Msg::Down { key, coord } = m {
+            if let Msg::Down { key, coord, map } = m {
+                if key.0 == episode
+                    && let (Some(known), Some(map)) = (known.as_mut(), map)
+                {
+                    known.receive(i, &map);
+                }
                 agents[i].receive(episode, key, coord);
             }
         });
@@ -459,6 +500,10 @@ impl Learners for HmaacLearners {
             });
         }
         self.t += 1;
+    }
+
+    fn known_maps(&mut self) -> Option<&mut crate::known::KnownMaps> {
+        self.known.as_mut()
     }
 
     fn end_episode(&mut self) -> LearnStats {

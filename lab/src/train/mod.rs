@@ -255,6 +255,11 @@ pub trait Learners {
     fn learn(&mut self, rewards: &[f32], next_obs: &[Vec<f32>], last: bool);
     /// Ends the episode and reports its learning statistics.
     fn end_episode(&mut self) -> LearnStats;
+    /// The UAVs' known maps when their observations show more than their own map
+    /// (`[net] share_team_map`); `None`: the world's own maps.
+    fn known_maps(&mut self) -> Option<&mut crate::known::KnownMaps> {
+        None
+    }
     /// Writes the checkpoint atomically.
     fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()>;
     /// Loads weights and optimiser state from a checkpoint (nothing changes on error).
@@ -489,7 +494,7 @@ pub fn train(
         learners.set_progress(ep as f32 / (request.episodes.max(2) - 1) as f32);
         learners.begin_episode(episode);
         let mut metrics = EpisodeMetrics::new(n, task.episode.horizon_steps);
-        write_observations(&world, &builder, &mut obs);
+        observe(&mut *learners, &world, &builder, &mut obs);
         let shaping = config.net.shaping_unexplored;
         let gamma = config.net.gamma;
         let mut phi = vec![0.0f32; n];
@@ -513,7 +518,7 @@ pub fn train(
                     *r += task::shaping::shaping_term(shaping, gamma, b, a);
                 }
             }
-            write_observations(&world, &builder, &mut next);
+            observe(&mut *learners, &world, &builder, &mut next);
             learners.learn(&rewards, &next, world.is_done());
             std::mem::swap(&mut obs, &mut next);
             global_step += 1;
@@ -631,6 +636,20 @@ fn potentials(world: &World, out: &mut [f32]) {
     for (i, (p, v)) in out.iter_mut().zip(world.vehicles()).enumerate() {
         let own = world.own_map(i).expect("vehicle index in range");
         *p = task::shaping::potential(own, world.map(), spec.cell_unbounded(v.position_ne_m));
+    }
+}
+
+/// Every UAV's observation of the world's current state, with the learners' known maps if
+/// they keep them.
+fn observe<L: Learners + ?Sized>(
+    learners: &mut L,
+    world: &World,
+    builder: &ObservationBuilder,
+    out: &mut [Vec<f32>],
+) {
+    match learners.known_maps() {
+        Some(known) => known.write_observations(world, builder, out),
+        None => write_observations(world, builder, out),
     }
 }
 

@@ -134,16 +134,23 @@ impl AgentNames {
 /// ([`NetConfig::TRAINING_ONLY`]) or how a frozen discrete head picks its move
 /// (`discrete_sample`) are left out of the hashed text altogether, so a checkpoint trained with
 /// any of them loads wherever the networks' shapes and meaning agree, and adding a new
-/// training-only key does not change the hash of existing checkpoints.
+/// training-only key does not change the hash of existing checkpoints. `coord_context` and
+/// `share_team_map` are hashed only away from their defaults, for the same reason.
 pub fn config_hash(net: &NetConfig, obs_dim: usize, extra: &str) -> String {
     let mut net = net.clone();
     if let crate::config::ActorHead::Gumbel { sample, .. } = &mut net.actor_head {
         *sample = false;
     }
-    let text = format!(
-        "{}/obs={obs_dim}/{extra}",
-        without_fields(&format!("{net:?}"), &NetConfig::TRAINING_ONLY)
-    );
+    let mut text = without_fields(&format!("{net:?}"), &NetConfig::TRAINING_ONLY);
+    // keys that came after checkpoints without them: at their defaults they are not hashed,
+    // so those checkpoints still load
+    if net.coord_context == crate::config::CoordContext::None {
+        text = without_fields(&text, &["coord_context"]);
+    }
+    if !net.share_team_map {
+        text = without_fields(&text, &["share_team_map"]);
+    }
+    let text = format!("{text}/obs={obs_dim}/{extra}");
     format!("{:016x}", super::manifest::fnv1a64(text.as_bytes()))
 }
 
@@ -235,6 +242,31 @@ mod tests {
         other.coord_dim += 1;
         assert_ne!(base, config_hash(&other, 151, ""));
     }
+    const PINNED_DEFAULT_HASH: &str = "77c3ad7cdf37f7bb";
+
+    #[test]
+    fn keys_added_later_are_hashed_only_away_from_their_defaults() {
+        // pinned: the hash of checkpoints written before coord_context and share_team_map
+        let net = NetConfig::default();
+        assert_eq!(config_hash(&net, 155, ""), PINNED_DEFAULT_HASH);
+        let k16 = NetConfig {
+            coord_dim: 16,
+            ..net.clone()
+        };
+        let team = NetConfig {
+            coord_context: crate::config::CoordContext::TeamMap,
+            ..k16.clone()
+        };
+        let shared = NetConfig {
+            share_team_map: true,
+            ..k16.clone()
+        };
+        let base = config_hash(&k16, 155, "");
+        assert_ne!(base, config_hash(&team, 155, ""));
+        assert_ne!(base, config_hash(&shared, 155, ""));
+        assert_ne!(config_hash(&team, 155, ""), config_hash(&shared, 155, ""));
+    }
+
     #[test]
     fn training_only_settings_leave_the_hash_alone() {
         let net = NetConfig::default();

@@ -58,6 +58,9 @@ pub struct CpLearner {
     spare: Vec<Cached>,
     obs_dim: usize,
     coord_dim: usize,
+    /// The leading values of `a_c` that are `mu_h`'s (all but the `coord_context` tail, which
+    /// the CP fills from its team map and which gets no gradient).
+    learned_dim: usize,
     input: Vec<f32>,
     applied: u64,
     dropped: u64,
@@ -100,6 +103,7 @@ impl CpLearner {
             spare: Vec::new(),
             obs_dim,
             coord_dim: config.coord_dim,
+            learned_dim: config.coord_dim - config.coord_context.dims(),
             input: Vec::new(),
             applied: 0,
             dropped: 0,
@@ -228,7 +232,8 @@ impl CpLearner {
     }
 
     /// Records UAV `uav`'s `dQ/da_c` for step `key`: its row of that step's `dL/da_c` gets
-    /// `-dq_dac` (ascent on `Q_i`; summed with an earlier one of the same UAV and step). No
+    /// `-dq_dac` (ascent on `Q_i`; summed with an earlier one of the same UAV and step), but
+    /// for the `coord_context` tail, which the CP fills itself (no gradient to `mu_h` there). No
     /// backward pass here: [`Self::step`] runs one per step with pending rows. `false` (and
     /// counted as dropped) when `key` is no longer cached or `uav` was not part of that step.
     ///
@@ -250,7 +255,12 @@ impl CpLearner {
             return false;
         }
         let k = self.coord_dim;
-        for (d, g) in entry.d_coord[uav * k..(uav + 1) * k].iter_mut().zip(dq_dac) {
+        // the context tail is not mu_h's output: its gradient stops here
+        let learned = &dq_dac[..self.learned_dim];
+        for (d, g) in entry.d_coord[uav * k..uav * k + self.learned_dim]
+            .iter_mut()
+            .zip(learned)
+        {
             *d -= g;
         }
         entry.pending += 1;

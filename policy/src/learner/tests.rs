@@ -286,6 +286,34 @@ fn a_gradient_saying_more_ac0_is_better_raises_ac0() {
 }
 
 #[test]
+fn the_team_map_tail_of_a_c_gets_no_gradient() {
+    use crate::config::{CoordContext, TEAM_MAP_CONTEXT_DIMS};
+    let k = TEAM_MAP_CONTEXT_DIMS + 2;
+    let config = NetConfig {
+        coord_dim: k,
+        coord_context: CoordContext::TeamMap,
+        ..small_config()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut cp = CpLearner::new(&config, OBS, 2, 8, &mut rng);
+    let obs: Vec<Vec<f32>> = (0..2).map(|_| rand_vec(&mut rng, OBS)).collect();
+    let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+    let before = cp.policy().params().to_vec();
+    // a gradient only on the context tail: accepted, but mu_h does not move
+    let mut tail = vec![0.0; k];
+    tail[2..].fill(1.0);
+    cp.coordinate((0, 0), &refs);
+    assert!(cp.apply_gradient((0, 0), 0, &tail));
+    assert_eq!(cp.policy().params(), &before[..]);
+    // one on the learned head moves it
+    let mut head = vec![0.0; k];
+    head[0] = 1.0;
+    cp.coordinate((0, 1), &refs);
+    assert!(cp.apply_gradient((0, 1), 0, &head));
+    assert_ne!(cp.policy().params(), &before[..]);
+}
+
+#[test]
 fn accumulated_gradients_take_one_step_on_their_sum() {
     let (mut a, obs) = cp(HighLevelVariant::Flat, 3, 8);
     let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
