@@ -75,6 +75,9 @@ fn the_onboard_ships_the_networks_lab_trains() {
     assert_eq!(onboard.task.reward, lab.task.reward);
     let gs = groundstation::config::Config::embedded().unwrap();
     assert_eq!(gs.net.actor_head, lab.net.actor_head);
+    // the CP sends the team map the lab's UAVs learned to read
+    assert_eq!(gs.net.share_team_map, lab.net.share_team_map);
+    assert_eq!(gs.net.coord_context, lab.net.coord_context);
 }
 
 #[test]
@@ -88,6 +91,7 @@ fn the_paper_preset_is_the_code_defaults_and_differs_from_lab_toml_in_the_learne
     let lab = lab::config::Config::embedded().unwrap();
     assert_ne!(lab.net, paper.net);
     assert!(lab.net.share_uav_networks && !paper.net.share_uav_networks);
+    assert!(lab.net.share_team_map && !paper.net.share_team_map);
     // everything but the learner and the reward weights is the same
     assert_eq!(lab.world, paper.world);
     assert_eq!(lab.link, paper.link);

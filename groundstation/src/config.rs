@@ -233,9 +233,11 @@ mod tests {
                 ..
             }
         ));
+        assert!(embedded.net.share_team_map, "the lab's team map, broadcast");
         let defaults = RawConfig::default().validate().unwrap();
         embedded.net.high_level = defaults.net.high_level;
         embedded.net.actor_head = defaults.net.actor_head;
+        embedded.net.share_team_map = defaults.net.share_team_map;
         assert_eq!(embedded, defaults);
         assert_eq!(embedded.system_id, 240);
         assert_eq!(embedded.signing.key_file, None);

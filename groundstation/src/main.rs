@@ -136,6 +136,7 @@ fn run(cli: Cli) -> Result<()> {
     tracing::info!(
         steps = summary.steps,
         actions = summary.actions_sent,
+        team_map_blocks = summary.team_map_blocks_sent,
         gradients_applied = summary.gradients.0,
         gradients_late = summary.gradients.1,
         rx_frames = summary.rx.frames,

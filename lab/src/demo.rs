@@ -32,10 +32,9 @@ use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
 
 /// HMAAC's training budget in the demo (episodes): a short run that shows the learner at work
 /// inside the demo's 10 minutes (`lab train`'s default budget, [`crate::train::DEFAULT_EPISODES`],
-/// is longer). 120 since the learner trains twin critics: a 300-episode run took 1516 s with
-/// them against 1210 s without (each with a second training beside it), and 150 episodes
-/// without them fitted the demo's time.
-pub const HMAAC_EPISODES: u32 = 120;
+/// is longer). 60: an episode of the default learner costs about 4.3 s here (twin critics,
+/// the expected gradient), and with the team map its validations pass 340 cells by episode 20-30.
+pub const HMAAC_EPISODES: u32 = 60;
 /// MAAC's training budget in the demo (episodes), sized with HMAAC's to keep the whole demo
 /// within 10 minutes on a 2-core machine.
 pub const MAAC_EPISODES: u32 = 60;

@@ -282,7 +282,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_config_equals_the_defaults_but_for_the_lab_head_and_collision() {
+    fn embedded_config_equals_the_defaults_but_for_the_lab_head_team_map_and_collision() {
         let mut embedded = Config::embedded().unwrap();
         // config/lab.toml's learner: 4 axis moves, sampled (the code default is tanh), its
         // expected actor gradient, and a collision weight of -10 (the code default is the
@@ -301,9 +301,14 @@ mod tests {
             embedded.net.discrete_actor_gradient,
             policy::config::DiscreteActorGradient::Expected
         );
+        assert!(
+            embedded.net.share_team_map,
+            "the lab's team map in the explored channel"
+        );
         let defaults = RawConfig::default().validate().unwrap();
         embedded.net.actor_head = defaults.net.actor_head;
         embedded.net.discrete_actor_gradient = defaults.net.discrete_actor_gradient;
+        embedded.net.share_team_map = defaults.net.share_team_map;
         embedded.task.reward = defaults.task.reward;
         assert_eq!(embedded, defaults);
     }

@@ -202,6 +202,7 @@ fn run(cli: Cli) -> Result<()> {
         reached_offboard = summary.reached_offboard,
         observations_sent = summary.observations_sent,
         coordination_received = summary.coordination_received,
+        team_map_blocks = summary.team_map_blocks,
         gradients_sent = summary.gradients_sent,
         autopilot_frames = summary.autopilot_rx.frames,
         autopilot_rejected = summary.autopilot_rx.rejected(),

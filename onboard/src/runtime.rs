@@ -124,6 +124,8 @@ pub struct RunSummary {
     pub observations_sent: u64,
     /// Coordination actions accepted from the CP.
     pub coordination_received: u64,
+    /// Team-map blocks merged from the CP (`share_team_map`).
+    pub team_map_blocks: u64,
     /// Coordination gradients uploaded to the CP.
     pub gradients_sent: u64,
     /// Frame-level counters of the autopilot link (rejected frames by reason).
@@ -443,6 +445,7 @@ pub async fn run(
     summary.autopilot_rx = link.rx_stats();
     if let Some(cp) = &cp {
         summary.coordination_received = cp.stats().coordination_received;
+        summary.team_map_blocks = cp.stats().team_map_blocks;
         summary.observations_sent = cp.stats().sent;
         summary.cp_rx = *cp.rx_stats();
     }

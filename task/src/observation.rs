@@ -27,7 +27,10 @@
 //! `(side / 2, side / 2)`. Its channels `c`:
 //!
 //! - `"full"` (default, C = 3): 0 static obstacles and buildings, 1 other vehicles sensed within
-//!   `vehicle_range_cells`, 2 cells explored in *this UAV's own* map;
+//!   `vehicle_range_cells`, 2 cells explored in *this UAV's own* map (with `[net]
+//!   share_team_map`, the map the builder is given is the UAV's *known* map instead: its own
+//!   merged with the CP's team map of the episode, [`crate::team_context`]; the layout is the
+//!   same);
 //! - `"obstacles_only"` (the paper's grid, C = 1): 0 static obstacles and buildings.
 //!
 //! Cells outside the area read as obstacle 1 and explored 1 (nothing to find, do not go), and

@@ -25,6 +25,14 @@
 //!
 //! A UAV the CP has not heard from this episode gets zeros. These values are the tail of the
 //! UAV's `a_c` (`[net] coord_context = "team_map"`): the CP's learned `mu_h` fills the rest.
+//!
+//! # What it shares: the map itself
+//!
+//! With `[net] share_team_map` the CP broadcasts the map after every decision step as
+//! `HMAAC_TEAM_MAP` blocks of rows ([`TeamContext::blocks`], [`map_blocks`]); a UAV merges
+//! every block of its episode ([`merge_block`]) and its own map into its *known* map, which is
+//! the explored channel of its observation. The lab's in-process radio carries the same blocks
+//! as the deployed groundstation and onboard.
 
 use crate::config::{Frame, GridChannels, TaskConfig};
 use crate::explored::ExploredMap;

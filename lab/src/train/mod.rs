@@ -54,10 +54,10 @@ use crate::plot::{Chart, Series, line_chart};
 
 pub use hmaac::load_policies;
 
-/// Default episode budget of `lab train` (60 000 team steps at the default 200-step horizon):
-/// within the 15 minutes the learner issue allows for 6 UAVs on a 2-core machine (measured
-/// times in the README's training section).
-pub const DEFAULT_EPISODES: u32 = 300;
+/// Default episode budget of `lab train` (40 000 team steps at the default 200-step horizon):
+/// within the 15 minutes the learner issue allows for 6 UAVs on a 2-core machine (864.6 s
+/// measured alone with the default config; the README's training section).
+pub const DEFAULT_EPISODES: u32 = 200;
 
 /// Episodes between two checkpoints.
 pub const CHECKPOINT_EVERY: u32 = 10;
