@@ -6,10 +6,16 @@
 //! that the updates run within a few steps. The walk covers:
 //!
 //! - `[net]`: `actor_head` (tanh, gumbel), `high_level` (flat, set), `discrete_hold`,
-//!   `discrete_sample`, `gumbel_hard` and `share_uav_networks` (true, false each);
+//!   `discrete_sample`, `gumbel_hard`, `share_uav_networks`, `twin_critics` and
+//!   `share_team_map` (true, false each), `discrete_actor_gradient`, `coord_context` (none,
+//!   team_map: with `coord_dim = 12`, which it needs);
 //! - `[task.observation]`: `channels` (full, obstacles_only, full_coarse), `frame` (world, body);
 //! - `[task.action]`: `frame` (world, body);
 //! - `[world.layout]`: `scenario` (random, shadow_zones).
+//!
+//! Values that another key of the shipped config rules out bring the companion value they need
+//! ([`COMPANIONS`]): the team map is read from a world-frame explored channel, so the
+//! obstacle-only and body-frame observations turn `share_team_map` off.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -35,6 +41,8 @@ const OPTIONS: &[(&str, &str, &[&str])] = &[
     ("net", "gumbel_hard", &["true", "false"]),
     ("net", "share_uav_networks", &["true", "false"]),
     ("net", "twin_critics", &["true", "false"]),
+    ("net", "share_team_map", &["true", "false"]),
+    ("net", "coord_context", &["\"none\"", "\"team_map\""]),
     (
         "net",
         "discrete_actor_gradient",
@@ -51,6 +59,22 @@ const OPTIONS: &[(&str, &str, &[&str])] = &[
         "world.layout",
         "scenario",
         &["\"random\"", "\"shadow_zones\""],
+    ),
+];
+
+/// (table, key, value) -> the (table, key, value) it needs beside the shipped config.
+const COMPANIONS: &[((&str, &str, &str), (&str, &str, &str))] = &[
+    (
+        ("task.observation", "channels", "\"obstacles_only\""),
+        ("net", "share_team_map", "false"),
+    ),
+    (
+        ("task.observation", "frame", "\"body\""),
+        ("net", "share_team_map", "false"),
+    ),
+    (
+        ("net", "coord_context", "\"team_map\""),
+        ("net", "coord_dim", "12"),
     ),
 ];
 
@@ -84,6 +108,11 @@ fn write_config(path: &Path, table: &str, key: &str, value: &str) {
         set("net", k, v);
     }
     set(table, key, value);
+    for ((t, k, v), (ct, ck, cv)) in COMPANIONS {
+        if (*t, *k, *v) == (table, key, value) {
+            set(ct, ck, cv);
+        }
+    }
     std::fs::write(path, toml::to_string(&doc).expect("TOML")).expect("write config");
 }
 
