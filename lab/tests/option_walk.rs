@@ -62,8 +62,11 @@ const OPTIONS: &[(&str, &str, &[&str])] = &[
     ),
 ];
 
-/// (table, key, value) -> the (table, key, value) it needs beside the shipped config.
-const COMPANIONS: &[((&str, &str, &str), (&str, &str, &str))] = &[
+/// A (table, key, value) setting.
+type Setting = (&'static str, &'static str, &'static str);
+
+/// A setting -> the setting it needs beside the shipped config.
+const COMPANIONS: &[(Setting, Setting)] = &[
     (
         ("task.observation", "channels", "\"obstacles_only\""),
         ("net", "share_team_map", "false"),
