@@ -23,7 +23,7 @@ use msg::ids::VehicleId;
 use msg::onboard_to_ground::Observation;
 use policy::HighLevelVariant;
 use policy::learner::CpLearner;
-use task::team_context::TeamContext;
+use task::team_context::CpTeamMap;
 
 use crate::checkpoint::{CheckpointSink, Snapshot};
 use crate::runtime::Coordinator;
@@ -48,9 +48,7 @@ pub struct HmaacCoordinator {
     checkpoints: Option<(CheckpointSink, u64)>,
     /// The team map (`coord_context = "team_map"`: the tail of every `a_c`; `share_team_map`:
     /// broadcast after every decision step).
-    team: Option<TeamContext>,
-    context_tail: bool,
-    share_map: bool,
+    team: Option<CpTeamMap>,
 }
 
 impl HmaacCoordinator {
@@ -67,24 +65,14 @@ impl HmaacCoordinator {
             steps: 0,
             checkpoints: None,
             team: None,
-            context_tail: false,
-            share_map: false,
         }
     }
 
-    /// Keeps the team map of `team` from the observations it coordinates on; with
-    /// `context_tail` writes its directions into the tail of every `a_c` (`[net] coord_context
-    /// = "team_map"`; the learner then trains only the values before it), with `share_map`
-    /// hands it out as blocks ([`Coordinator::team_map_blocks`], `[net] share_team_map`).
-    pub fn with_team_context(
-        mut self,
-        team: TeamContext,
-        context_tail: bool,
-        share_map: bool,
-    ) -> Self {
+    /// Keeps the team map of `team` from the observations it coordinates on, completes every
+    /// `a_c` with it and hands out its blocks ([`Coordinator::team_map_blocks`]), as `team` was
+    /// built to (`[net] coord_context = "team_map"`, `share_team_map`).
+    pub fn with_team_map(mut self, team: CpTeamMap) -> Self {
         self.team = Some(team);
-        self.context_tail = context_tail;
-        self.share_map = share_map;
         self
     }
 
@@ -161,7 +149,7 @@ impl Coordinator for HmaacCoordinator {
         rows.resize_with(slots.len(), Vec::new);
         let mut team = self.team.take();
         if let Some(team) = &mut team {
-            team.begin_episode(key.0);
+            team.context_mut().begin_episode(key.0);
         }
         for (row, at) in rows.iter_mut().zip(&source) {
             match at {
@@ -170,7 +158,7 @@ impl Coordinator for HmaacCoordinator {
                     if self.vector(observation, row)
                         && let Some(team) = &mut team
                     {
-                        team.observe(vehicle.index(), row);
+                        team.context_mut().observe(vehicle.index(), row);
                     }
                 }
                 None => {
@@ -205,9 +193,9 @@ impl Coordinator for HmaacCoordinator {
         for action in out.iter_mut().filter(|a| a.is_empty()) {
             action.resize(k, 0.0);
         }
-        if let (Some(team), true) = (&team, self.context_tail) {
+        if let Some(team) = &team {
             for (action, (vehicle, _)) in out.iter_mut().zip(observations) {
-                team.write_tail(vehicle.index(), action);
+                team.complete(vehicle.index(), action);
             }
         }
         self.team = team;
@@ -215,10 +203,10 @@ impl Coordinator for HmaacCoordinator {
     }
 
     fn team_map_blocks(&self, episode: u32, step: u32) -> Vec<msg::team_map::TeamMapBlock> {
-        match (&self.team, self.share_map) {
-            (Some(team), true) => team.blocks((step, episode)),
-            _ => Vec::new(),
-        }
+        self.team
+            .as_ref()
+            .and_then(|team| team.shared_blocks((step, episode)))
+            .unwrap_or_default()
     }
 
     fn accumulate_gradient(
@@ -292,10 +280,10 @@ mod tests {
         let task: task::TaskConfig = task::RawTaskConfig::default().validate().unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let obs_dim = obs(0, 0).vector_len();
-        let team = TeamContext::new(&task, 4).unwrap();
+        let team = CpTeamMap::new(&task, 4, true, true).unwrap().unwrap();
         let mut c =
             HmaacCoordinator::new(CpLearner::new(&net, obs_dim, 4, 8, &mut rng), obs_dim, 4)
-                .with_team_context(team, true, true);
+                .with_team_map(team);
         // vehicle 1 at the centre of cell (10, 10), its own cell explored (channel 2, (3, 3))
         let mut o = obs(1, 0);
         o.scalars = vec![0.05, 0.05, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
@@ -304,7 +292,7 @@ mod tests {
         assert_eq!(actions[0].len(), 12);
         // the tail: directions from (10, 10); every cone holds unexplored cells
         let mut tail = [0.0f32; 8];
-        let mut expected = TeamContext::new(&task, 4).unwrap();
+        let mut expected = task::team_context::TeamContext::new(&task, 4).unwrap();
         expected.observe(1, &{
             let mut v = vec![0.0; obs_dim];
             o.write_vector(&mut v);

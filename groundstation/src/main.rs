@@ -87,11 +87,15 @@ fn run(cli: Cli) -> Result<()> {
     let origin = start_policy(&cli, &config, &mut learner, obs_dim)?;
     let mut coordinator =
         groundstation::hmaac::HmaacCoordinator::new(learner, obs_dim, config.max_vehicles);
-    let context_tail = config.net.coord_context == policy::config::CoordContext::TeamMap;
-    if context_tail || config.net.share_team_map {
-        let team = task::team_context::TeamContext::new(&config.task, config.max_vehicles)
-            .context("[net] coord_context = \"team_map\" or share_team_map = true")?;
-        coordinator = coordinator.with_team_context(team, context_tail, config.net.share_team_map);
+    let team = task::team_context::CpTeamMap::new(
+        &config.task,
+        config.max_vehicles,
+        config.net.coord_context == policy::config::CoordContext::TeamMap,
+        config.net.share_team_map,
+    )
+    .context("[net] coord_context = \"team_map\" or share_team_map = true")?;
+    if let Some(team) = team {
+        coordinator = coordinator.with_team_map(team);
     }
     let writer = match &config.checkpoint_dir {
         Some(dir) => {

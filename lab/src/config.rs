@@ -119,13 +119,14 @@ impl Config {
 
     /// The CP's team map for `agents` UAVs when `net.coord_context = "team_map"` or
     /// `net.share_team_map` (`None` otherwise): the tail of every `a_c`, or the map it sends.
-    pub fn team_context(&self, agents: usize) -> Option<task::team_context::TeamContext> {
-        let wanted = self.net.coord_context == policy::config::CoordContext::TeamMap
-            || self.net.share_team_map;
-        wanted.then(|| {
-            task::team_context::TeamContext::new(&self.task, agents)
-                .expect("validated with the config: the observation carries the map")
-        })
+    pub fn team_map(&self, agents: usize) -> Option<task::team_context::CpTeamMap> {
+        task::team_context::CpTeamMap::new(
+            &self.task,
+            agents,
+            self.net.coord_context == policy::config::CoordContext::TeamMap,
+            self.net.share_team_map,
+        )
+        .expect("validated with the config: the observation carries the map")
     }
 
     /// A config file, or the embedded default when `path` is `None`.

@@ -39,11 +39,6 @@ impl KnownMaps {
         }
     }
 
-    /// The CP's `team` map as the blocks it sends at `(step, episode)`.
-    pub fn blocks(&self, team: &ExploredMap, key: (u32, u32)) -> Vec<TeamMapBlock> {
-        task::team_context::map_blocks(team, &self.area, msg::ids::Target::BROADCAST, key)
-    }
-
     /// Merges every UAV's own map in, then writes every UAV's observation with its known map
     /// as the explored channel.
     pub fn write_observations(
@@ -96,7 +91,8 @@ mod tests {
             .cell_unbounded(world.vehicles()[0].position_ne_m);
         let mut team = ExploredMap::new(&task.area);
         team.mark(Cell::new(at.row + 1, at.col));
-        let blocks = known.blocks(&team, (0, 0));
+        let blocks =
+            task::team_context::map_blocks(&team, &task.area, msg::ids::Target::BROADCAST, (0, 0));
         known.receive(0, &blocks);
         known.write_observations(&world, &builder, &mut out);
         let index = builder.layout().grid_index(CHANNEL_EXPLORED, 2, 3).unwrap();

@@ -43,9 +43,7 @@ pub struct HmaacTeam {
     high: HighLevelPolicy,
     tape: HighLevelTape,
     /// The CP's team map (`coord_context = "team_map"`): the tail of every `a_c`.
-    team: Option<task::team_context::TeamContext>,
-    /// Whether `a_c` carries the team-map directions.
-    context_tail: bool,
+    team: Option<task::team_context::CpTeamMap>,
     /// The UAVs' known maps (`share_team_map`).
     known: Option<crate::known::KnownMaps>,
     builder: ObservationBuilder,
@@ -79,8 +77,7 @@ impl HmaacTeam {
             actors,
             high,
             tape: HighLevelTape::default(),
-            team: config.team_context(n),
-            context_tail: config.net.coord_context == policy::config::CoordContext::TeamMap,
+            team: config.team_map(n),
             known: config
                 .net
                 .share_team_map
@@ -112,7 +109,7 @@ impl TeamPolicy for HmaacTeam {
         self.episode = episode;
         self.cp_obs.fill(0.0);
         if let Some(team) = &mut self.team {
-            team.reset();
+            team.context_mut().reset();
         }
         if let Some(known) = &mut self.known {
             known.reset();
@@ -143,7 +140,7 @@ impl TeamPolicy for HmaacTeam {
                 && e == episode
             {
                 if let Some(team) = team.as_mut() {
-                    team.observe(i, &obs);
+                    team.context_mut().observe(i, &obs);
                 }
                 cp_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
             }
@@ -153,16 +150,15 @@ impl TeamPolicy for HmaacTeam {
             .forward(&self.cp_obs, 1, n, &mut self.tape)
             .to_vec();
         let k = self.coord_dim;
-        let map = match (&self.team, &self.known) {
-            (Some(team), Some(known)) => Some(std::sync::Arc::new(
-                known.blocks(team.explored(), (t, episode as u32)),
-            )),
-            _ => None,
-        };
+        let map = self
+            .team
+            .as_ref()
+            .and_then(|team| team.shared_blocks((t, episode as u32)))
+            .map(std::sync::Arc::new);
         for i in 0..n {
             let mut coord = coords[i * k..(i + 1) * k].to_vec();
-            if let (Some(team), true) = (&self.team, self.context_tail) {
-                team.write_tail(i, &mut coord);
+            if let Some(team) = &self.team {
+                team.complete(i, &mut coord);
             }
             self.radio.send_down(
                 step,

@@ -241,6 +241,57 @@ impl TeamContext {
     }
 }
 
+/// What a CP does with its [`TeamContext`], the one rule of the lab's CP and the
+/// groundstation: `tail` writes the directions into the end of every `a_c` (`[net]
+/// coord_context = "team_map"`), `share` broadcasts the map as blocks (`[net] share_team_map`).
+#[derive(Debug, Clone)]
+pub struct CpTeamMap {
+    context: TeamContext,
+    tail: bool,
+    share: bool,
+}
+
+impl CpTeamMap {
+    /// The CP's map for `agents` UAVs, or `None` when neither `tail` nor `share` wants one.
+    pub fn new(
+        task: &TaskConfig,
+        agents: usize,
+        tail: bool,
+        share: bool,
+    ) -> Result<Option<Self>, TeamContextError> {
+        if !(tail || share) {
+            return Ok(None);
+        }
+        Ok(Some(Self {
+            context: TeamContext::new(task, agents)?,
+            tail,
+            share,
+        }))
+    }
+
+    /// The map and the UAVs' last known cells.
+    pub fn context(&self) -> &TeamContext {
+        &self.context
+    }
+
+    /// The same, to [`TeamContext::observe`] into or reset.
+    pub fn context_mut(&mut self) -> &mut TeamContext {
+        &mut self.context
+    }
+
+    /// Completes UAV `agent`'s `a_c` from `mu_h`: the directions in its tail when `tail`.
+    pub fn complete(&self, agent: usize, a_c: &mut [f32]) {
+        if self.tail {
+            self.context.write_tail(agent, a_c);
+        }
+    }
+
+    /// The blocks to broadcast after step `(step, episode)` when `share` (else `None`).
+    pub fn shared_blocks(&self, key: (u32, u32)) -> Option<Vec<TeamMapBlock>> {
+        self.share.then(|| self.context.blocks(key))
+    }
+}
+
 /// A team-map block of another area than the receiver's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("team map of a {got_rows} x {got_cols} area; this area is {rows} x {cols}")]
@@ -447,6 +498,22 @@ mod tests {
             (0, 0),
         );
         assert!(merge_block(&mut ExploredMap::new(&spec), &spec, &blocks[0]).is_err());
+    }
+
+    #[test]
+    fn the_cp_map_does_only_what_it_was_built_for() {
+        let task = task("");
+        assert!(CpTeamMap::new(&task, 2, false, false).unwrap().is_none());
+        let obs = obs_at(&task, Cell::new(5, 5), &ExploredMap::new(&task.area));
+        for (tail, share) in [(true, false), (false, true), (true, true)] {
+            let mut cp = CpTeamMap::new(&task, 2, tail, share).unwrap().unwrap();
+            assert!(cp.context_mut().observe(0, &obs));
+            let mut a_c = [0.5f32; 10];
+            cp.complete(0, &mut a_c);
+            assert_eq!(a_c[2..] != [0.5; 8], tail, "tail {tail}");
+            assert_eq!(a_c[..2], [0.5; 2]);
+            assert_eq!(cp.shared_blocks((0, 0)).is_some(), share, "share {share}");
+        }
     }
 
     #[test]

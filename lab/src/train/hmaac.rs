@@ -242,9 +242,7 @@ pub struct HmaacLearners {
     cp: CpLearner,
     /// The CP's team map (`coord_context = "team_map"`: the tail of every `a_c`;
     /// `share_team_map`: sent down with it).
-    team: Option<task::team_context::TeamContext>,
-    /// Whether `a_c` carries the team-map directions.
-    context_tail: bool,
+    team: Option<task::team_context::CpTeamMap>,
     /// The UAVs' known maps (`share_team_map`).
     known: Option<crate::known::KnownMaps>,
     radio: Radio<Msg>,
@@ -309,8 +307,7 @@ impl HmaacLearners {
             agents,
             slots,
             cp,
-            team: spec.config.team_context(n),
-            context_tail: net.coord_context == policy::config::CoordContext::TeamMap,
+            team: spec.config.team_map(n),
             known: net
                 .share_team_map
                 .then(|| crate::known::KnownMaps::new(&spec.config.task.area, n)),
@@ -368,7 +365,7 @@ impl Learners for HmaacLearners {
         }
         self.cp_obs.iter_mut().for_each(|o| o.fill(0.0));
         if let Some(team) = &mut self.team {
-            team.reset();
+            team.context_mut().reset();
         }
         if let Some(known) = &mut self.known {
             known.reset();
@@ -410,7 +407,7 @@ impl Learners for HmaacLearners {
                 }
                 if e == episode {
                     if let Some(team) = team.as_mut() {
-                        team.observe(i, &o);
+                        team.context_mut().observe(i, &o);
                     }
                     cp_obs[i] = o;
                 }
@@ -422,15 +419,12 @@ impl Learners for HmaacLearners {
         let mut coords = self.cp.decision_step(key, &refs);
         let mut map = None;
         if let Some(team) = &self.team {
-            if self.context_tail {
-                for (i, c) in coords.iter_mut().enumerate() {
-                    team.write_tail(i, c);
-                }
+            for (i, c) in coords.iter_mut().enumerate() {
+                team.complete(i, c);
             }
-            if let Some(known) = &self.known {
-                let key = (self.t, episode as u32);
-                map = Some(std::sync::Arc::new(known.blocks(team.explored(), key)));
-            }
+            map = team
+                .shared_blocks((self.t, episode as u32))
+                .map(std::sync::Arc::new);
         }
         // 3. Downlink.
         for (i, coord) in coords.into_iter().enumerate() {
