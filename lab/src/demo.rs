@@ -4,11 +4,12 @@
 //!    learned baselines next to it on a second thread (MAAC with [`MAAC_EPISODES`], REINFORCE
 //!    with [`REINFORCE_EPISODES`]), all at the demo's p on training layouts, into `OUT/{algo}`
 //!    (a finished run found there is reused, an interrupted one resumed);
-//! 2. evaluates the three frozen learners and the random walk on the same unseen test layouts
-//!    with the same detector noise ([`crate::eval`]); HMAAC flies over the lossy link as
-//!    deployed;
-//! 3. flies the HMAAC checkpoint as the deployed processes in sitl over its lossy radio
-//!    ([`crate::swarm`], one episode on layout `test:0`);
+//! 2. evaluates the shipped model ([`crate::model`], `hmaac-model`: HMAAC trained with the
+//!    full default budget, when it fits N and the config and `--fresh` is not given), the three
+//!    frozen learners of step 1 and the random walk on the same unseen test layouts with the
+//!    same detector noise ([`crate::eval`]); HMAAC flies over the lossy link as deployed;
+//! 3. flies the shipped model (else the HMAAC run of step 1) as the deployed processes in sitl
+//!    over its lossy radio ([`crate::swarm`], one episode on layout `test:0`);
 //! 4. prints the comparison table and writes `OUT/comparison.csv`, `OUT/comparison.json`,
 //!    `OUT/explored.png` (explored cells vs step, test-layout means) and
 //!    `OUT/training.png` (the three learners' training curves), next to each run's own files
@@ -52,7 +53,7 @@ pub struct DemoRequest {
     pub loss: f64,
     /// Output directory.
     pub out: PathBuf,
-    /// Retrain even when finished runs are found in `out`.
+    /// Retrain even when finished runs are found in `out`, and leave the shipped model out.
     pub fresh: bool,
     /// HMAAC's training episodes.
     pub hmaac_episodes: u32,
@@ -102,9 +103,9 @@ impl Row {
         }
     }
 
-    fn from_swarm(r: &SwarmReport) -> Self {
+    fn from_swarm(method: &str, r: &SwarmReport) -> Self {
         Row {
-            method: "hmaac".to_owned(),
+            method: method.to_owned(),
             setting: "sitl + groundstation + onboard, test:0".to_owned(),
             explored: f64::from(r.episode.explored_cells),
             collisions: r.collisions() as f64,
@@ -316,7 +317,27 @@ pub fn run(
         scenario: None,
         layouts: crate::eval::LayoutSet::Test,
     };
+    let model = if request.fresh {
+        Err("--fresh".to_owned())
+    } else {
+        crate::model::shipped(config, request.vehicles)
+    };
     let mut reports = Vec::new();
+    match &model {
+        Ok(path) => {
+            progress(&format!(
+                "{}: evaluating the shipped model {} on {} test layouts",
+                crate::model::METHOD,
+                path.display(),
+                request.eval_episodes
+            ));
+            let mut team = crate::trained::load(path, config, &link, config.seed, false)?;
+            let mut report = evaluate(config, &setup, team.as_mut(), |_| {})?;
+            report.method = crate::model::METHOD.to_owned();
+            reports.push(report);
+        }
+        Err(why) => progress(&format!("not using the shipped model: {why}")),
+    }
     for (algo, _) in budgets {
         progress(&format!(
             "{}: evaluating on {} test layouts",
@@ -331,15 +352,21 @@ pub fn run(
     let mut walk = crate::baselines::RandomWalkTeam::new(request.vehicles, config.seed);
     reports.push(evaluate(config, &setup, &mut walk, |_| {})?);
 
+    let (method, checkpoint) = match model {
+        Ok(path) => (crate::model::METHOD, path),
+        Err(_) => (Algo::Hmaac.name(), request.out.join(Algo::Hmaac.name())),
+    };
     progress(&format!(
-        "hmaac: flying the deployed stack in sitl ({} onboard processes, groundstation, radio p = {})",
+        "{method}: flying the deployed stack in sitl ({} onboard processes, groundstation, radio p = {})",
         request.vehicles, request.loss
     ));
     let swarm = SwarmRequest {
         vehicles: request.vehicles,
         loss: request.loss,
         shadow: false,
-        checkpoint: Some(request.out.join(Algo::Hmaac.name())),
+        checkpoint: Some(checkpoint.clone()),
+        fresh: false,
+        frozen: false,
         runs: request.out.clone(),
         speed: request.speed,
         seed: None,
@@ -347,12 +374,11 @@ pub fn run(
         out: request.out.join("swarm"),
         bin_dir: request.bin_dir.clone(),
     };
-    let checkpoint = request.out.join(Algo::Hmaac.name());
     let flown = crate::swarm::run(config, config_text, &swarm, &checkpoint, interrupted)
         .context("flying HMAAC in sitl")?;
 
     let mut rows: Vec<Row> = reports.iter().map(Row::from_eval).collect();
-    rows.push(Row::from_swarm(&flown));
+    rows.push(Row::from_swarm(method, &flown));
     let report = DemoReport {
         vehicles: request.vehicles,
         loss: request.loss,

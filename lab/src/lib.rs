@@ -12,6 +12,8 @@
 //!   metrics, checkpoints, `--resume`) and one [`train::Learners`] per algorithm.
 //! - [`eval`]: `lab eval`, a [`eval::TeamPolicy`] on the test layouts; [`trained`] flies
 //!   checkpoints as team policies (HMAAC over the radio, as deployed).
+//! - [`export`]: `lab export`, the deployment export of an HMAAC run (what `models/` ships).
+//! - [`model`]: the shipped model `models/hmaac-n6` and when it fits a team and config.
 //! - [`known`]: the UAVs' known explored maps of `[net] share_team_map` (own map merged with
 //!   the CP's team maps received), shared by training and the frozen HMAAC team.
 //! - [`baselines`]: classical team policies (random walk, boustrophedon, greedy frontier).
@@ -35,8 +37,10 @@ pub mod demo;
 pub mod episode;
 pub mod eval;
 pub mod experiment;
+pub mod export;
 pub mod known;
 pub mod link_check;
+pub mod model;
 pub mod plot;
 pub mod progress;
 pub mod radio;

@@ -130,6 +130,18 @@ enum Command {
         #[arg(long, default_value_t = lab::train::validate::DEFAULT_EPISODES)]
         validate_episodes: u32,
     },
+    /// Write the deployment export of an HMAAC run: every UAV's actor, critic and targets and
+    /// the CP's mu_h without optimiser state or twin critics, the UAV networks once when the run
+    /// shared them (what models/ ships; it loads wherever the run does: lab eval, lab swarm,
+    /// onboard, groundstation).
+    Export {
+        /// A `lab train --algo hmaac` output directory (or its checkpoint.json).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Output directory (its checkpoint.json is replaced).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Evaluate a frozen policy on the test layouts (never seen in training): a trained
     /// checkpoint (HMAAC flies over the lossy link, as deployed) or a classical baseline
     /// (random walk, greedy frontier over the shared map, boustrophedon strips).
@@ -193,7 +205,8 @@ enum Command {
         /// Output directory (finished runs in it are reused).
         #[arg(long, default_value = "demo")]
         out: PathBuf,
-        /// Retrain from scratch even when finished runs are in --out.
+        /// Retrain from scratch even when finished runs are in --out, and evaluate and fly the
+        /// freshly trained HMAAC instead of the shipped model (models/hmaac-n6).
         #[arg(long)]
         fresh: bool,
         /// HMAAC's training episodes.
@@ -233,10 +246,20 @@ enum Command {
         /// Shadow zones: datagrams whose line of sight to the CP crosses a building are lost.
         #[arg(long)]
         shadow: bool,
-        /// A `lab train --algo hmaac` output directory for N UAVs (default: the newest one under
-        /// --runs, trained there first if there is none).
+        /// A `lab train --algo hmaac` output directory (or `lab export`) for N UAVs (default: the
+        /// shipped model models/hmaac-n6 when it flies N UAVs with this config, else the newest
+        /// run under --runs, trained there first if there is none).
         #[arg(long)]
         checkpoint: Option<PathBuf>,
+        /// Without --checkpoint: train a new checkpoint under --runs even when the shipped
+        /// model or a run there would do.
+        #[arg(long, conflicts_with = "checkpoint")]
+        fresh: bool,
+        /// Fly the checkpoint frozen, as `lab eval` does: the onboards do not fine-tune their
+        /// critics, so no gradients go up and the CP's mu_h stays as loaded (default: the
+        /// onboard's and groundstation's online learning, as deployed).
+        #[arg(long)]
+        frozen: bool,
         /// Where to look for (and train) a checkpoint without --checkpoint.
         #[arg(long, default_value = lab::swarm::DEFAULT_RUNS)]
         runs: PathBuf,
@@ -387,6 +410,8 @@ fn run(cli: Cli) -> Result<()> {
             loss,
             shadow,
             checkpoint,
+            fresh,
+            frozen,
             runs,
             speed,
             seed,
@@ -400,6 +425,8 @@ fn run(cli: Cli) -> Result<()> {
                 loss: check("--loss", loss, 0.0..=1.0)?,
                 shadow,
                 checkpoint,
+                fresh,
+                frozen,
                 runs,
                 speed: check("--speed", speed, 0.1..=1000.0)?,
                 seed,
@@ -425,6 +452,20 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::CheckConfig => print_stdout(&format!("{config:#?}\n"))?,
+        Command::Export { checkpoint, out } => {
+            let report = lab::export::export(&config, &checkpoint, &out)?;
+            print_stdout(&format!(
+                "{}: {} UAVs ({}), {:.2} MB\n",
+                report.manifest.display(),
+                report.agents,
+                match report.uavs {
+                    policy::checkpoint::run::ExportedUavs::Shared =>
+                        "one set of UAV networks for all",
+                    policy::checkpoint::run::ExportedUavs::PerUav => "each UAV's own networks",
+                },
+                report.bytes as f64 / 1e6
+            ))?;
+        }
         Command::Experiment(args) => {
             let request = lab::experiment::ExperimentRequest {
                 figure: args.figure,

@@ -1,6 +1,9 @@
 //! Loading this vehicle's networks from a run checkpoint (what `lab train` writes:
 //! `DIR/checkpoint.json` + weights, networks `agents.{i}.actor|critic|target_actor|target_critic`
-//! and `high_level`, see [`policy::checkpoint::run`]).
+//! and `high_level`, see [`policy::checkpoint::run`]), or from its deployment export (`lab
+//! export`: the same networks without Adam state, stored once as `agents.shared.*` when the
+//! UAVs share them; the vehicle then fine-tunes with a fresh Adam,
+//! [`CriticState::LoadedWithoutOptimizer`]).
 //!
 //! The manifest is read first, so a checkpoint of another algorithm, of fewer UAVs than this
 //! vehicle's index, of another observation layout, or of other network sizes is refused with
@@ -220,7 +223,9 @@ pub fn load<R: Rng + ?Sized>(
     }
     let obs_dim = ObservationBuilder::new(task).layout().len();
     let mut learner = UavLearner::new(net, obs_dim, task::action::ACTION_DIM, rng);
-    let names = AgentNet::ALL.map(|r| run::agent_net_name(i, r));
+    // Its own networks in a run checkpoint; the shared ones in a deployment export.
+    let names = AgentNet::ALL
+        .map(|r| run::agent_net_in(&manifest, i, r).unwrap_or_else(|| run::agent_net_name(i, r)));
     check_shapes(&path, &manifest, &names[0], learner.actor())?;
     let has_critic = names[1..].iter().all(|n| manifest.network(n).is_some());
     let critic = with_critic && has_critic;

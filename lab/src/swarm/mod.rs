@@ -1,9 +1,11 @@
 //! `lab swarm`: the deployed stack as processes on 127.0.0.1, one search episode, its results.
 //!
-//! 1. The checkpoint: `--checkpoint DIR`, else the newest HMAAC checkpoint for N UAVs under the
+//! 1. The checkpoint: `--checkpoint DIR`, else the shipped model ([`crate::model`]) when it
+//!    flies N UAVs with this config, else the newest HMAAC checkpoint for N UAVs under the
 //!    runs directory (`--runs`, default `runs/`: every `runs/*/checkpoint.json`, newest by
 //!    modification time), else one trained there first (`runs/swarm-hmaac{N}-loss{P}`, the
-//!    lab config's defaults, [`crate::train::DEFAULT_EPISODES`] episodes).
+//!    lab config's defaults, [`crate::train::DEFAULT_EPISODES`] episodes). `--fresh` skips
+//!    the shipped model and the runs found and trains.
 //! 2. The binaries `sitl`, `groundstation` and `onboard` next to the running `lab`.
 //! 3. Free ports: a sitl port offset under which every port sitl binds is free, and a free CP
 //!    port; the config of every child is generated ([`plan`]) into `OUT/configs/`.
@@ -59,8 +61,12 @@ pub struct SwarmRequest {
     pub loss: f64,
     /// Shadow zones.
     pub shadow: bool,
-    /// A run checkpoint, or `None` for the newest under `runs`.
+    /// A run checkpoint, or `None` for the shipped model or the newest under `runs`.
     pub checkpoint: Option<PathBuf>,
+    /// Without `checkpoint`: train a new one even when the shipped model or a run would do.
+    pub fresh: bool,
+    /// No onboard fine-tuning and so no online `mu_h` updates: the checkpoint flies as loaded.
+    pub frozen: bool,
     /// Runs directory searched without `checkpoint`.
     pub runs: PathBuf,
     /// sitl's speed factor.
@@ -144,8 +150,8 @@ pub fn newest_checkpoint(runs: &Path, vehicles: usize) -> Option<PathBuf> {
         .map(|(_, dir)| dir)
 }
 
-/// The checkpoint to fly: the request's, the newest under the runs directory, or a new one
-/// trained there (progress lines go to `progress`).
+/// The checkpoint to fly: the request's, the shipped model, the newest under the runs
+/// directory, or a new one trained there (progress lines go to `progress`).
 pub fn resolve_checkpoint(
     config: &Config,
     request: &SwarmRequest,
@@ -154,9 +160,18 @@ pub fn resolve_checkpoint(
     if let Some(dir) = &request.checkpoint {
         return Ok(dir.clone());
     }
-    if let Some(dir) = newest_checkpoint(&request.runs, request.vehicles) {
-        progress(&format!("using the newest checkpoint {}", dir.display()));
-        return Ok(dir);
+    if !request.fresh {
+        match crate::model::shipped(config, request.vehicles) {
+            Ok(manifest) => {
+                progress(&format!("flying the shipped model {}", manifest.display()));
+                return Ok(manifest);
+            }
+            Err(why) => progress(&format!("not flying the shipped model: {why}")),
+        }
+        if let Some(dir) = newest_checkpoint(&request.runs, request.vehicles) {
+            progress(&format!("using the newest checkpoint {}", dir.display()));
+            return Ok(dir);
+        }
     }
     let out = (1..)
         .map(|k| {
@@ -271,6 +286,7 @@ pub fn run(
             f64::from(area.rows()) * area.cell_m(),
             f64::from(area.cols()) * area.cell_m(),
         ],
+        frozen: request.frozen,
     };
     let out = &request.out;
     let (configs, logs) = (out.join("configs"), out.join("logs"));

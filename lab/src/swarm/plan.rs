@@ -11,7 +11,8 @@
 //!   step deadline of 40 % of a decision period in wall time (at most the shipped 200 ms), no
 //!   CP checkpoints, statistics only at shutdown.
 //! - `onboard-I.toml`: the autopilot link to sitl's vehicle I, the CP address = the radio's
-//!   relay port of vehicle I, the geofence = the lab's search area, the lab's `[task]` and `[net]`.
+//!   relay port of vehicle I, the geofence = the lab's search area, the lab's `[task]` and `[net]`
+//!   (and `[learning]` off when the run flies the checkpoint frozen).
 
 use anyhow::{Context, Result};
 use toml::{Table, Value};
@@ -63,6 +64,9 @@ pub struct Plan {
     pub coord_dim: usize,
     /// The search area, north and east extent, m.
     pub area_m: [f64; 2],
+    /// Fly the checkpoint frozen: no onboard fine-tuning (`[learning] critic = false`), so no
+    /// `dQ/da_c` uploads and the CP's `mu_h` stays as loaded (what `lab eval` flies).
+    pub frozen: bool,
 }
 
 /// The lab config's tables the children share, taken from its text (file or embedded).
@@ -181,6 +185,11 @@ impl Plan {
         // The search area's edge is a wall in the task (leaving it counts as a collision every
         // step, and the lab's motion model never leaves it): the fence is the area itself.
         safety.insert("margin_m".into(), 0.0.into());
+        if self.frozen {
+            let learning = sub(&mut root, "learning");
+            learning.insert("critic".into(), false.into());
+            learning.insert("actor".into(), false.into());
+        }
         root.insert("task".into(), Value::Table(shared.task.clone()));
         root.insert("net".into(), Value::Table(shared.net.clone()));
         render(root)
@@ -228,6 +237,7 @@ mod tests {
             cp_port: 40_001,
             coord_dim: 8,
             area_m: [100.0, 120.0],
+            frozen: false,
         }
     }
 
@@ -257,6 +267,23 @@ mod tests {
         let gs = p.groundstation_config(&s).unwrap();
         assert!(gs.contains("max_vehicles = 2"), "{gs}");
         assert!(gs.contains("step_deadline_ms = 20"), "{gs}");
+    }
+
+    #[test]
+    fn a_frozen_run_turns_the_onboards_learning_off() {
+        let s = shared();
+        let learning = |p: &Plan| {
+            let t: Table = p.onboard_config(&s, 0).unwrap().parse().unwrap();
+            t.get("learning").cloned()
+        };
+        assert_eq!(learning(&plan()), None, "the onboard's own defaults");
+        let frozen = Plan {
+            frozen: true,
+            ..plan()
+        };
+        let l = learning(&frozen).expect("a [learning] table");
+        assert_eq!(l.get("critic"), Some(&Value::Boolean(false)));
+        assert_eq!(l.get("actor"), Some(&Value::Boolean(false)));
     }
 
     #[test]

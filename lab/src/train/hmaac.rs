@@ -188,14 +188,9 @@ impl Slot {
 }
 
 /// Network names in the checkpoint ([`policy::checkpoint::run`]).
-fn names(agents: usize) -> Vec<[String; 4]> {
-    (0..agents)
-        .map(|i| AgentNet::ALL.map(|r| run::agent_net_name(i, r)))
-        .collect()
-}
-
-/// Loads the actors and `mu_h` of a `lab train` checkpoint into fresh networks (for `lab eval`
-/// and the tests): returns the actors in UAV order and the high-level policy.
+/// Loads the actors and `mu_h` of a `lab train` checkpoint or of its deployment export
+/// (`lab export`, whose UAVs may share one stored actor) into fresh networks (for `lab eval` and
+/// the tests): returns the actors in UAV order and the high-level policy.
 pub fn load_policies(
     path: &Path,
     config: &Config,
@@ -204,16 +199,33 @@ pub fn load_policies(
     let net = &config.net;
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut actors: Vec<policy::Actor> = (0..agents)
+    let manifest = checkpoint::read_manifest(path)
+        .with_context(|| format!("reading the checkpoint {}", path.display()))?;
+    // The stored actor of each UAV; UAVs of an export that share one are loaded once.
+    let mut stored: Vec<String> = Vec::new();
+    let mut of_uav = Vec::with_capacity(agents);
+    for i in 0..agents {
+        let name = run::agent_net_in(&manifest, i, AgentNet::Actor)
+            .unwrap_or_else(|| run::agent_net_name(i, AgentNet::Actor));
+        let k = match stored.iter().position(|n| *n == name) {
+            Some(k) => k,
+            None => {
+                stored.push(name);
+                stored.len() - 1
+            }
+        };
+        of_uav.push(k);
+    }
+    let mut loaded: Vec<policy::Actor> = stored
+        .iter()
         .map(|_| net.build_actor(obs_dim, net.coord_dim, ACTION_DIM, &mut rng))
         .collect();
     let mut high = net.build_high_level(obs_dim, agents, &mut rng);
-    let names = names(agents);
-    let mut entries: Vec<LoadEntry<'_>> = actors
+    let mut entries: Vec<LoadEntry<'_>> = loaded
         .iter_mut()
-        .zip(&names)
+        .zip(&stored)
         .map(|(a, n)| LoadEntry {
-            name: &n[0],
+            name: n,
             network: a as &mut dyn Network,
             optimizer: None,
         })
@@ -229,6 +241,7 @@ pub fn load_policies(
         &mut entries,
     )
     .with_context(|| format!("loading the checkpoint {}", path.display()))?;
+    let actors = of_uav.iter().map(|&k| loaded[k].clone()).collect();
     Ok((actors, high))
 }
 

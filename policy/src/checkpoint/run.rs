@@ -3,7 +3,10 @@
 //!
 //! Networks of UAV `i` are `agents.{i}.{role}` with the roles of [`AgentNet`] ([`AgentNames`]
 //! builds one UAV's names once, for the learners' `checkpoint_entries`); the CP's
-//! high-level policy is [`HIGH_LEVEL`].
+//! high-level policy is [`HIGH_LEVEL`]. A *deployment export* ([`save_hmaac_export`]: what a
+//! deployed team flies and fine-tunes, without optimiser state or twin critics) of a run whose UAVs
+//! share one network holds it once, as `agents.shared.{role}`; [`agent_net_in`] finds a UAV's
+//! network in either kind of file.
 //!
 //! | learner | roles saved (each with its Adam state unless marked) |
 //! |---|---|
@@ -14,9 +17,10 @@
 
 use std::path::Path;
 
-use super::{CheckpointError, CheckpointMeta, SaveEntry};
+use super::{CheckpointError, CheckpointMeta, Manifest, SaveEntry};
 use crate::config::NetConfig;
 use crate::learner::{CpLearner, UavLearner};
+use crate::network::Network;
 
 /// The network name of the CP's high-level policy `mu_h`.
 pub const HIGH_LEVEL: &str = "high_level";
@@ -100,6 +104,26 @@ impl AgentNet {
 /// `agents.{uav}.{role}`.
 pub fn agent_net_name(uav: usize, role: AgentNet) -> String {
     format!("agents.{uav}.{}", role.as_str())
+}
+
+/// The UAV slot of the networks a deployment export holds once for every UAV.
+pub const SHARED_UAV: &str = "shared";
+
+/// `agents.shared.{role}`: a network every UAV of a deployment export flies.
+pub fn shared_agent_net_name(role: AgentNet) -> String {
+    format!("agents.{SHARED_UAV}.{}", role.as_str())
+}
+
+/// The network of `manifest` that holds UAV `uav`'s `role`: its own `agents.{uav}.{role}`, else
+/// the `agents.shared.{role}` of an export whose UAVs share one network (a UAV index beyond
+/// the manifest's `agents` has neither). `None` when the file holds neither.
+pub fn agent_net_in(manifest: &Manifest, uav: usize, role: AgentNet) -> Option<String> {
+    if uav >= manifest.agents as usize {
+        return None;
+    }
+    [agent_net_name(uav, role), shared_agent_net_name(role)]
+        .into_iter()
+        .find(|name| manifest.network(name).is_some())
 }
 
 /// Every network name of one UAV, built once so checkpoint entries can borrow them.
@@ -209,6 +233,79 @@ pub fn save_hmaac(
         optimizer: Some(cp.adam()),
     });
     super::save(path, meta, &entries)
+}
+
+/// How a deployment export stored the UAVs' networks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ExportedUavs {
+    /// Every UAV's networks had the same parameters, to the bit: stored once, `agents.shared.*`.
+    Shared,
+    /// Stored per UAV, `agents.{i}.*`.
+    PerUav,
+}
+
+/// One UAV's networks for [`save_hmaac_export`], in [`AgentNet::ALL`] order: actor, critic,
+/// target actor, target critic.
+pub type UavNets<'a> = [&'a dyn Network; 4];
+
+/// Saves a deployment export of an HMAAC run atomically at `path`: every UAV's actor, critic and
+/// targets (what an onboard flies and fine-tunes) and the CP's `mu_h`, without optimiser state
+/// or twin critics (a deployed UAV that fine-tunes starts Adam afresh). UAVs whose networks are
+/// all the same to the bit (a run trained with `share_uav_networks`) are stored once, as
+/// `agents.shared.*`. `meta` is the run's: an export loads wherever the run checkpoint does.
+pub fn save_hmaac_export(
+    path: &Path,
+    meta: &CheckpointMeta,
+    uavs: &[UavNets<'_>],
+    high: &dyn Network,
+) -> Result<ExportedUavs, CheckpointError> {
+    let same = |a: &dyn Network, b: &dyn Network| {
+        a.layout() == b.layout()
+            && a.params()
+                .iter()
+                .zip(b.params())
+                .all(|(p, q)| p.to_bits() == q.to_bits())
+    };
+    let kind = match uavs.split_first() {
+        Some((first, rest))
+            if rest
+                .iter()
+                .all(|u| u.iter().zip(first).all(|(a, b)| same(*a, *b))) =>
+        {
+            ExportedUavs::Shared
+        }
+        _ => ExportedUavs::PerUav,
+    };
+    let stored = match kind {
+        ExportedUavs::Shared => &uavs[..1],
+        ExportedUavs::PerUav => uavs,
+    };
+    let names: Vec<[String; 4]> = (0..stored.len())
+        .map(|i| {
+            AgentNet::ALL.map(|role| match kind {
+                ExportedUavs::Shared => shared_agent_net_name(role),
+                ExportedUavs::PerUav => agent_net_name(i, role),
+            })
+        })
+        .collect();
+    let mut entries: Vec<SaveEntry<'_>> = names
+        .iter()
+        .zip(stored)
+        .flat_map(|(names, nets)| {
+            names.iter().zip(nets).map(|(name, network)| SaveEntry {
+                name,
+                network: *network,
+                optimizer: None,
+            })
+        })
+        .collect();
+    entries.push(SaveEntry {
+        name: HIGH_LEVEL,
+        network: high,
+        optimizer: None,
+    });
+    super::save(path, meta, &entries)?;
+    Ok(kind)
 }
 
 #[cfg(test)]
