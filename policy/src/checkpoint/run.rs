@@ -329,6 +329,43 @@ mod tests {
     }
 
     #[test]
+    fn a_uav_finds_its_own_network_before_the_shared_one_and_none_beyond_the_team() {
+        let net = |name: &str| super::super::ManifestNetwork {
+            name: name.to_owned(),
+            tensors: Vec::new(),
+            optimizer: None,
+        };
+        let mut m = Manifest {
+            format: super::super::FORMAT.to_owned(),
+            format_version: super::super::FORMAT_VERSION,
+            algorithm: "hmaac".to_owned(),
+            agents: 3,
+            obs_layout_version: 2,
+            config_hash: "0".repeat(16),
+            weights_file: "w.safetensors".to_owned(),
+            weights_bytes: 0,
+            weights_fnv1a64: "0".repeat(16),
+            networks: vec![net("agents.shared.actor"), net("agents.1.actor")],
+        };
+        assert_eq!(
+            agent_net_in(&m, 0, AgentNet::Actor).as_deref(),
+            Some("agents.shared.actor")
+        );
+        assert_eq!(
+            agent_net_in(&m, 1, AgentNet::Actor).as_deref(),
+            Some("agents.1.actor")
+        );
+        assert_eq!(agent_net_in(&m, 3, AgentNet::Actor), None, "UAV 3 of 3");
+        assert_eq!(agent_net_in(&m, 0, AgentNet::Critic), None);
+        m.networks.clear();
+        assert_eq!(agent_net_in(&m, 0, AgentNet::Actor), None);
+        assert_eq!(
+            shared_agent_net_name(AgentNet::TargetCritic),
+            "agents.shared.target_critic"
+        );
+    }
+
+    #[test]
     fn the_hash_changes_with_any_size() {
         let net = NetConfig::default();
         let base = config_hash(&net, 151, "");
