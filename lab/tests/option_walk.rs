@@ -11,7 +11,8 @@
 //!   team_map: with `coord_dim = 12`, which it needs);
 //! - `[task.observation]`: `channels` (full, obstacles_only, full_coarse), `frame` (world, body);
 //! - `[task.action]`: `frame` (world, body);
-//! - `[world.layout]`: `scenario` (random, shadow_zones).
+//! - `[world.layout]`: `scenario` (random, shadow_zones); `[world.kinematics]`:
+//!   `collision_response` (stop, fly_on).
 //!
 //! Values that another key of the shipped config rules out bring the companion value they need
 //! ([`COMPANIONS`]): the team map is read from a world-frame explored channel, so the
@@ -59,6 +60,11 @@ const OPTIONS: &[(&str, &str, &[&str])] = &[
         "world.layout",
         "scenario",
         &["\"random\"", "\"shadow_zones\""],
+    ),
+    (
+        "world.kinematics",
+        "collision_response",
+        &["\"stop\"", "\"fly_on\""],
     ),
 ];
 

@@ -28,6 +28,8 @@
 //! max_yaw_rate_rad_s = 1.0        # yaw-rate limit, rad/s, 0..=10
 //! max_accel_m_s2 = 3.0            # horizontal acceleration bound, m/s^2, 0.01..=1000
 //! substeps = 10                   # integration sub-steps per decision period, 1..=1000
+//! collision_response = "stop"     # "stop": a UAV that collided is put back and stopped;
+//!                                 # "fly_on": it flies on, as sitl's quadrotor does
 //! ```
 
 use msg::config::{InvalidValue, Validate, check_range};
@@ -51,6 +53,19 @@ pub enum Scenario {
     /// block in the middle of the area, the CP to one side; obstacles and victims random.
     /// `buildings`, `building_min_cells` and `building_max_cells` are not used.
     ShadowZones,
+}
+
+/// What the kinematic model does to a UAV that collided in a step ([`super::World::step`]);
+/// the collision is counted either way, and sitl's quadrotor physics always flies on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionResponse {
+    /// Put back where it started the step and stopped (velocity zero, heading kept).
+    #[default]
+    Stop,
+    /// Nothing: it flies on from where the step took it (through an obstacle cell, past a
+    /// teammate), as the deployed vehicles in sitl do.
+    FlyOn,
 }
 
 /// `[world.layout]` as written.
@@ -141,6 +156,8 @@ pub struct RawKinematicsConfig {
     pub max_accel_m_s2: f64,
     /// Integration sub-steps per decision period, `1..=1000`. Default `10` (0.1 s at 1 s).
     pub substeps: u32,
+    /// What a collision does to the UAV. Default `stop`.
+    pub collision_response: CollisionResponse,
 }
 
 impl Default for RawKinematicsConfig {
@@ -150,6 +167,7 @@ impl Default for RawKinematicsConfig {
             max_yaw_rate_rad_s: 1.0,
             max_accel_m_s2: 3.0,
             substeps: 10,
+            collision_response: CollisionResponse::Stop,
         }
     }
 }
@@ -219,6 +237,8 @@ pub struct KinematicLimits {
     pub max_accel_m_s2: f64,
     /// Sub-steps per decision period.
     pub substeps: u32,
+    /// What a collision does to the UAV.
+    pub collision_response: CollisionResponse,
 }
 
 /// The validated world. [`Default`] equals an empty `[world]` table.
@@ -311,6 +331,7 @@ impl Validate for RawWorldConfig {
                 max_accel_m_s2: check_range("max_accel_m_s2", k.max_accel_m_s2, 0.01..=1000.0)
                     .map_err(kin)?,
                 substeps: check_range("substeps", k.substeps, 1..=1000).map_err(kin)?,
+                collision_response: k.collision_response,
             },
         })
     }

@@ -18,8 +18,10 @@
 //! 4. **Reward.** [`task::reward::reward`] with the task's weights over those counts.
 //! 5. **Horizon.** The step count goes up; the episode is done at the horizon.
 //!
-//! Then, in [`World::step`] only, the **collision response**: a UAV that collided (either kind)
-//! is put back where it started the step and stopped (velocity zero, heading kept). So in the
+//! Then, in [`World::step`] only, the **collision response** (`[world.kinematics]
+//! collision_response`, [`CollisionResponse`]): with `stop` (the default) a UAV that collided
+//! (either kind) is put back where it started the step and stopped (velocity zero, heading
+//! kept); with `fly_on` nothing happens to it, as to sitl's quadrotors. With `stop`, in the
 //! kinematic model a UAV never rests inside an obstacle, every obstacle collision is a fresh
 //! attempt to enter one, and a pair that touched is apart again unless both started the step
 //! in contact. The footprint it explored and the victims it saw on the way are kept: the camera
@@ -48,7 +50,7 @@ use task::reward::reward;
 use task::sensor::EgoReading;
 
 use super::collisions::{enters_blocked_between, for_each_contact};
-use super::config::WorldConfig;
+use super::config::{CollisionResponse, WorldConfig};
 use super::layout::{Layout, LayoutError, generate};
 use super::motion::{KinematicModel, VehicleState, wrap_pi};
 use super::seeds::EpisodeSeed;
@@ -267,8 +269,9 @@ impl World {
             self.model.advance(v, sp);
         }
         self.score();
+        let stop = self.config.kinematics.collision_response == CollisionResponse::Stop;
         for (i, u) in self.outcome.uavs.iter().enumerate() {
-            if u.collisions() > 0 {
+            if stop && u.collisions() > 0 {
                 let v = &mut self.vehicles[i];
                 v.position_ne_m = self.evaluated_ne_m[i];
                 v.velocity_ne_m_s = [0.0; 2];

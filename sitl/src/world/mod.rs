@@ -62,7 +62,7 @@ pub mod victims;
 #[cfg(test)]
 mod tests;
 
-pub use config::{RawWorldConfig, Scenario, WorldConfig};
+pub use config::{CollisionResponse, RawWorldConfig, Scenario, WorldConfig};
 pub use episode::{StepOutcome, World, WorldError};
 pub use layout::{Building, Layout, LayoutError, generate, shadow_zone_buildings};
 pub use motion::{KinematicModel, VehicleState};

@@ -230,6 +230,7 @@ mod tests {
             max_yaw_rate_rad_s: 1.0,
             max_accel_m_s2: 3.0,
             substeps: 10,
+            collision_response: crate::world::CollisionResponse::Stop,
         }
     }
 

@@ -134,6 +134,30 @@ fn obstacle_collision_is_counted_and_the_uav_bounces_back() {
 }
 
 #[test]
+fn with_fly_on_a_colliding_uav_keeps_its_motion_and_collides_again_inside() {
+    let mut config = perfect();
+    config.kinematics.collision_response = super::CollisionResponse::FlyOn;
+    // Obstacles at (6, 5) and (7, 5), north of the UAV at (5, 5).
+    let mut w = World::with_layout(
+        &config,
+        &TaskConfig::default(),
+        layout(&[(5, 5)], &[(6, 5), (7, 5)], &[]),
+        0,
+    )
+    .unwrap();
+    w.step(&[go(5.0, 0.0)]).unwrap();
+    let out = w.step(&[go(5.0, 0.0)]).unwrap().clone();
+    assert_eq!(out.uavs[0].collisions_obstacle, 1, "into (6, 5)");
+    // Not put back: where the step took it, at the speed it had.
+    let v = w.vehicles()[0];
+    assert!(v.position_ne_m[0] > 30.0, "{:?}", v.position_ne_m);
+    assert!(v.velocity_ne_m_s[0] > 4.9, "{:?}", v.velocity_ne_m_s);
+    // Flying on inside the obstacles collides again, every step.
+    let out = w.step(&[go(5.0, 0.0)]).unwrap().clone();
+    assert_eq!(out.uavs[0].collisions_obstacle, 1);
+}
+
+#[test]
 fn clipping_an_obstacle_corner_between_free_cells_collides() {
     // Obstacle at (6, 6); the UAV moves diagonally from the centre of (5, 5) past the
     // obstacle's south-west corner.
