@@ -27,7 +27,9 @@
 //! [`load`] checks, in order: the manifest exists and parses, its format version, the
 //! observation layout version, algorithm, N and config hash against the caller's
 //! [`CheckpointMeta`], the weights file's size and checksum, then every requested network's tensor
-//! names and shapes against the network it is loaded into. Only when everything checks out are
+//! names and shapes against the network it is loaded into, and that every value read is finite.
+//! The manifest and the weights must be regular files (a FIFO or `/dev/zero` is refused before
+//! anything is read), the manifest at most [`MAX_MANIFEST_BYTES`]. Only when everything checks out are
 //! the networks and optimisers overwritten, so a failed load changes nothing. Every failure is a
 //! [`CheckpointError`]; nothing here panics on file contents.
 //!
@@ -149,6 +151,14 @@ pub enum CheckpointError {
         path: PathBuf,
         /// The network.
         network: String,
+    },
+    /// A tensor holds NaN or an infinity (a diverged run, or a file written by other means).
+    #[error("checkpoint {path}: tensor `{tensor}` holds a non-finite value (NaN or infinity)")]
+    NonFinite {
+        /// The weights file.
+        path: PathBuf,
+        /// The tensor's full name in the weights file.
+        tensor: String,
     },
     /// The caller's entries are unusable (bad or duplicate name, optimiser of the wrong size).
     #[error("checkpoint entry `{name}`: {reason}")]
@@ -462,7 +472,7 @@ fn sweep(dir: &Path, stem: &str, keep: &str) {
 /// Reads and parses the manifest at `path` (format and version checked), without the weights:
 /// for finding out what a checkpoint holds before building the networks to load it into.
 pub fn read_manifest(path: &Path) -> Result<Manifest, CheckpointError> {
-    let bytes = fs::read(path).map_err(|e| io_error(path, e))?;
+    let bytes = read_regular(path, MAX_MANIFEST_BYTES)?;
     let manifest: Manifest =
         serde_json::from_slice(&bytes).map_err(|e| corrupt(path, format!("manifest: {e}")))?;
     if manifest.format != FORMAT {
@@ -477,6 +487,14 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, CheckpointError> {
             found: manifest.format_version,
             supported: FORMAT_VERSION,
         });
+    }
+    if manifest.agents == 0 {
+        // Every writer saves at least one UAV; a team of none would reach the policies'
+        // constructors, which need one.
+        return Err(corrupt(
+            path,
+            "`agents` is 0: a checkpoint holds at least one UAV",
+        ));
     }
     Ok(manifest)
 }
@@ -543,7 +561,7 @@ pub fn load(
         ));
     }
     let weights_path = parent_dir(path).join(wf);
-    let bytes = fs::read(&weights_path).map_err(|e| io_error(&weights_path, e))?;
+    let bytes = read_regular(&weights_path, manifest.weights_bytes)?;
     if bytes.len() as u64 != manifest.weights_bytes {
         return Err(corrupt(
             &weights_path,
@@ -678,7 +696,37 @@ pub fn load(
     Ok(())
 }
 
-/// The bytes of tensor `name`, which must be `F32` with `shape`.
+/// The largest manifest [`read_manifest`] reads, bytes (a run of 200 UAVs writes about 1.5 MB).
+pub const MAX_MANIFEST_BYTES: u64 = 64 << 20;
+
+/// The bytes of the regular file at `path`, which may hold at most `cap` bytes: a FIFO, a
+/// device (`/dev/zero`) or a directory is refused before anything is read, and a file longer
+/// than `cap` is corrupt without being read whole.
+fn read_regular(path: &Path, cap: u64) -> Result<Vec<u8>, CheckpointError> {
+    use std::io::Read as _;
+    let meta = fs::metadata(path).map_err(|e| io_error(path, e))?;
+    if !meta.is_file() {
+        return Err(corrupt(path, "not a regular file"));
+    }
+    if meta.len() > cap {
+        return Err(corrupt(
+            path,
+            format!("{} bytes, more than the {cap} expected", meta.len()),
+        ));
+    }
+    let file = fs::File::open(path).map_err(|e| io_error(path, e))?;
+    let mut bytes = Vec::with_capacity(usize::try_from(meta.len()).unwrap_or(0));
+    // `take`: a file that grows between the check and the read is still bounded.
+    file.take(cap.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|e| io_error(path, e))?;
+    if bytes.len() as u64 > cap {
+        return Err(corrupt(path, format!("more than the {cap} bytes expected")));
+    }
+    Ok(bytes)
+}
+
+/// The bytes of tensor `name`, which must be `F32` with `shape` and hold finite values only.
 fn tensor_data<'b>(
     st: &SafeTensors<'b>,
     path: &Path,
@@ -698,7 +746,17 @@ fn tensor_data<'b>(
             ),
         ));
     }
-    Ok(view.data())
+    let data = view.data();
+    let finite = data
+        .chunks_exact(4)
+        .all(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]).is_finite());
+    if !finite {
+        return Err(CheckpointError::NonFinite {
+            path: path.to_path_buf(),
+            tensor: name.to_owned(),
+        });
+    }
+    Ok(data)
 }
 
 /// Little-endian `f32` bytes into `out` (lengths were checked against the shape).

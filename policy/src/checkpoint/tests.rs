@@ -255,6 +255,73 @@ fn missing_files_are_missing_errors() {
 }
 
 #[test]
+fn a_manifest_of_no_uavs_is_corrupt_before_anything_is_built() {
+    let dir = TestDir::new("no-uavs");
+    save_nets(&dir.manifest(), &nets(1, 8)).unwrap();
+    let text = fs::read_to_string(dir.manifest()).unwrap();
+    let zero = text.replacen(
+        &format!("\"agents\": {}", meta().agents),
+        "\"agents\": 0",
+        1,
+    );
+    assert_ne!(zero, text, "the manifest names its agents");
+    fs::write(dir.manifest(), zero).unwrap();
+    let err = read_manifest(&dir.manifest()).unwrap_err();
+    assert!(
+        matches!(err, CheckpointError::Corrupt { .. }) && err.to_string().contains("`agents` is 0"),
+        "{err}"
+    );
+}
+
+#[test]
+fn non_finite_weights_are_refused_naming_the_tensor_and_change_nothing() {
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let dir = TestDir::new("non-finite");
+        let mut saved = nets(1, 8);
+        saved.actor.params_mut()[3] = bad;
+        save_nets(&dir.manifest(), &saved).unwrap();
+        let fresh = nets(2, 8);
+        let mut n = nets(2, 8);
+        let err = load_nets(&dir.manifest(), &mut n, &meta()).unwrap_err();
+        match &err {
+            CheckpointError::NonFinite { tensor, .. } => {
+                assert!(tensor.starts_with("agents.0.actor."), "{tensor}");
+            }
+            other => panic!("{bad}: expected NonFinite, got {other}"),
+        }
+        assert!(err.to_string().contains("non-finite"), "{err}");
+        assert_same(&n, &fresh);
+    }
+}
+
+#[test]
+fn only_regular_files_of_bounded_size_are_read() {
+    let err = read_manifest(Path::new("/dev/zero")).unwrap_err();
+    assert!(err.to_string().contains("not a regular file"), "{err}");
+    let dir = TestDir::new("not-regular");
+    let err = read_manifest(&dir.0).unwrap_err();
+    assert!(err.to_string().contains("not a regular file"), "{err}");
+    // A FIFO with no writer would block a plain read forever.
+    let fifo = dir.0.join("fifo.json");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if made.is_ok_and(|s| s.success()) {
+        let err = read_manifest(&fifo).unwrap_err();
+        assert!(err.to_string().contains("not a regular file"), "{err}");
+    }
+    // A sparse manifest past the cap is refused from its size, not read.
+    let big = dir.0.join("big.json");
+    fs::File::create(&big)
+        .unwrap()
+        .set_len(MAX_MANIFEST_BYTES + 1)
+        .unwrap();
+    let err = read_manifest(&big).unwrap_err();
+    assert!(
+        matches!(err, CheckpointError::Corrupt { .. }) && err.to_string().contains("bytes"),
+        "{err}"
+    );
+}
+
+#[test]
 fn truncated_and_flipped_files_are_corrupt_errors_and_change_nothing() {
     let dir = TestDir::new("corrupt");
     save_nets(&dir.manifest(), &nets(1, 8)).unwrap();
