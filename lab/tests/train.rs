@@ -456,3 +456,82 @@ fn a_validated_run_keeps_its_best_snapshot_and_eval_flies_exactly_that_one() {
     let _ = std::fs::remove_dir_all(&plain);
     let _ = std::fs::remove_file(config);
 }
+
+/// A kill between a snapshot and the next: `metrics.csv` has rows the snapshot's training does
+/// not hold. `--resume` continues from the snapshot's own episode count (in its manifest) and
+/// trains those episodes again; a run killed before its first snapshot starts over.
+#[test]
+fn resume_continues_from_the_snapshots_episode_not_from_the_csv() {
+    let out = temp_dir("resume-kill");
+    let o = out.to_str().expect("utf-8 path");
+    let base = [
+        "train",
+        "--algo",
+        "reinforce",
+        "--agents",
+        "2",
+        "--loss",
+        "0.3",
+        "--horizon",
+        "10",
+        "--seed",
+        "3",
+        "--validate-every",
+        "0",
+        "--out",
+        o,
+    ];
+    let run_with = |extra: &[&str]| {
+        let mut args = base.to_vec();
+        args.extend_from_slice(extra);
+        let run = lab(&args);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        String::from_utf8_lossy(&run.stderr).into_owned()
+    };
+    let manifest_episodes = || {
+        let text = std::fs::read_to_string(out.join("last/checkpoint.json")).expect("manifest");
+        let v: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+        v["episodes"].as_u64()
+    };
+    run_with(&["--episodes", "10"]);
+    assert_eq!(manifest_episodes(), Some(10));
+    // Episodes 10 and 11 were written to metrics.csv, then the run was killed before the next
+    // snapshot: rows with a marker no real episode has (9999 cells).
+    let csv_path = out.join("metrics.csv");
+    let csv = std::fs::read_to_string(&csv_path).expect("metrics.csv");
+    let last = csv.lines().last().expect("a row").to_owned();
+    let mut fields: Vec<String> = last.split(',').map(str::to_owned).collect();
+    let mut text = csv.clone();
+    for ep in [10, 11] {
+        fields[0] = ep.to_string();
+        fields[2] = "9999".to_owned();
+        text.push_str(&fields.join(","));
+        text.push('\n');
+    }
+    std::fs::write(&csv_path, text).expect("write metrics.csv");
+    let stderr = run_with(&["--episodes", "13", "--resume"]);
+    assert!(
+        stderr.contains("episodes 11..12 are trained again"),
+        "{stderr}"
+    );
+    let csv = std::fs::read_to_string(&csv_path).expect("metrics.csv");
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 13);
+    assert!(
+        rows.iter().all(|r| r.split(',').nth(2) != Some("9999")),
+        "{csv}"
+    );
+    assert_eq!(manifest_episodes(), Some(13));
+    let _ = std::fs::remove_dir_all(&out);
+
+    // Killed before its first snapshot: --resume trains from the first episode.
+    std::fs::create_dir_all(&out).expect("out dir");
+    let stderr = run_with(&["--episodes", "2", "--resume"]);
+    assert!(stderr.contains("holds no checkpoint yet"), "{stderr}");
+    assert_eq!(manifest_episodes(), Some(2));
+    let _ = std::fs::remove_dir_all(&out);
+}

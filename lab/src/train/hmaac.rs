@@ -531,12 +531,12 @@ impl Learners for HmaacLearners {
         }
     }
 
-    fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
+    fn save(&self, path: &Path, meta: &CheckpointMeta, episodes: u32) -> Result<()> {
         // shared: every UAV gets its own copy of the one learner (what it deploys)
         let uavs: Vec<&UavLearner> = (0..self.agents.len())
             .map(|i| &self.slots[self.slot_of(i)].learner)
             .collect();
-        run::save_hmaac(path, meta, &uavs, &self.cp)
+        run::save_hmaac_after(path, meta, &uavs, &self.cp, u64::from(episodes))
             .with_context(|| format!("saving the checkpoint {}", path.display()))
     }
 

@@ -24,7 +24,12 @@
 //!
 //! `--resume` reads the newest snapshot (weights and Adam state; `last/`, or the top checkpoint
 //! of a directory written before `last/` existed), `metrics.csv` and `validation.csv` in `--out` and
-//! runs the episodes still missing up to `--episodes`. Replay buffers, exploration noise and RNG
+//! runs the episodes still missing up to `--episodes`. It continues from the snapshot's own
+//! episode count (recorded in its manifest, [`policy::Manifest::episodes`]): the rows of
+//! `metrics.csv` after it, trained between the last snapshot and a kill, are dropped and those
+//! episodes trained again, so a kill loses at most the [`CHECKPOINT_EVERY`] episodes since the
+//! last snapshot and never leaves rows without their training. A run killed before its first
+//! snapshot starts over. Replay buffers, exploration noise and RNG
 //! streams are not saved: the resumed learners start with empty buffers and streams derived
 //! from `(seed, first episode)`, so a resumed run is a faithful continuation but not bit-for-bit
 //! the uninterrupted one.
@@ -260,8 +265,8 @@ pub trait Learners {
     fn known_maps(&mut self) -> Option<&mut crate::known::KnownMaps> {
         None
     }
-    /// Writes the checkpoint atomically.
-    fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()>;
+    /// Writes the checkpoint atomically, recording that `episodes` episodes are behind it.
+    fn save(&self, path: &Path, meta: &CheckpointMeta, episodes: u32) -> Result<()>;
     /// Loads weights and optimiser state from a checkpoint (nothing changes on error).
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()>;
 }
@@ -293,6 +298,7 @@ agent_checkpoint!(
 pub(crate) fn save_team<'a, L: AgentCheckpoint + 'a>(
     path: &Path,
     meta: &CheckpointMeta,
+    episodes: u32,
     learners: impl Iterator<Item = &'a L>,
 ) -> Result<()> {
     let learners: Vec<&L> = learners.collect();
@@ -302,7 +308,7 @@ pub(crate) fn save_team<'a, L: AgentCheckpoint + 'a>(
         .zip(&names)
         .flat_map(|(l, n)| l.save_entries(n))
         .collect();
-    policy::checkpoint::save(path, meta, &entries)
+    policy::checkpoint::save_after(path, meta, &entries, u64::from(episodes))
         .with_context(|| format!("saving the checkpoint {}", path.display()))
 }
 
@@ -424,14 +430,47 @@ pub fn train(
 
     let mut rows = Vec::new();
     let resume_from = if last.exists() { &last } else { &ckpt };
-    if request.resume {
-        if !resume_from.exists() {
-            bail!(
-                "--resume: {} has no checkpoint ({CHECKPOINT_FILE})",
+    // A run killed before its first checkpoint has nothing to continue: it starts over.
+    let resuming = request.resume && resume_from.exists();
+    if request.resume && !resuming {
+        progress(
+            0,
+            request.episodes,
+            Some(&format!(
+                "--resume: {} holds no checkpoint yet; training from the first episode",
                 request.out.display()
+            )),
+        );
+    }
+    if resuming {
+        let manifest = policy::checkpoint::read_manifest(resume_from)
+            .with_context(|| format!("--resume from {}", resume_from.display()))?;
+        rows = read_rows(&csv_path)?;
+        // The checkpoint says how many episodes are behind it (`episodes`; a checkpoint
+        // written before it did is trusted to match metrics.csv); rows after it are the
+        // training a kill lost, and are trained again.
+        let behind = manifest.episodes.map_or(rows.len(), |e| e as usize);
+        if rows.len() < behind {
+            bail!(
+                "--resume: {} has {} rows, fewer than the {behind} episodes of its checkpoint {}",
+                csv_path.display(),
+                rows.len(),
+                resume_from.display()
             );
         }
-        rows = read_rows(&csv_path)?;
+        if rows.len() > behind {
+            progress(
+                behind as u32,
+                request.episodes,
+                Some(&format!(
+                    "--resume: the checkpoint holds {behind} episodes, metrics.csv {}: episodes {}..{} are trained again",
+                    rows.len(),
+                    behind + 1,
+                    rows.len()
+                )),
+            );
+            rows.truncate(behind);
+        }
         if rows.len() >= request.episodes as usize {
             bail!(
                 "--resume: {} already holds {} episodes (--episodes {})",
@@ -453,7 +492,7 @@ pub fn train(
         first_episode: first,
     };
     let mut learners = build(request.algo, &spec);
-    if request.resume {
+    if resuming {
         learners
             .load(resume_from, &meta)
             .with_context(|| format!("--resume from {}", resume_from.display()))?;
@@ -461,7 +500,7 @@ pub fn train(
     fs::create_dir_all(&last_dir).with_context(|| format!("creating {}", last_dir.display()))?;
     let mut validator = request
         .validation
-        .map(|plan| validate::Validator::new(plan, &request.out, seed, request.resume, first))
+        .map(|plan| validate::Validator::new(plan, &request.out, seed, resuming, first))
         .transpose()?;
     let mut csv = format!("{METRICS_HEADER}\n");
     for r in &rows {
@@ -543,19 +582,19 @@ pub fn train(
             .as_ref()
             .is_some_and(|v| v.due(done, request.episodes));
         if validating || done % CHECKPOINT_EVERY == 0 || done == request.episodes {
-            learners.save(&last, &meta)?;
+            learners.save(&last, &meta, done)?;
         }
         let mut validated = None;
         if let Some(v) = validator.as_mut().filter(|_| validating) {
             let setup = (n, request.loss, request.shadow, request.horizon);
             let row = v.validate(config, &last, &link, setup, done)?;
             if row.kept {
-                learners.save(&ckpt, &meta)?;
+                learners.save(&ckpt, &meta, done)?;
             }
             validated = Some(row);
         } else if validator.is_none() && (done % CHECKPOINT_EVERY == 0 || done == request.episodes)
         {
-            learners.save(&ckpt, &meta)?;
+            learners.save(&ckpt, &meta, done)?;
         }
         let line = (done % 10 == 0 || done == request.episodes).then(|| {
             let mut line = format!(

@@ -116,8 +116,8 @@ impl Learners for ReinforceLearners {
         }
     }
 
-    fn save(&self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        super::save_team(path, meta, self.agents.iter().map(|a| &a.learner))
+    fn save(&self, path: &Path, meta: &CheckpointMeta, episodes: u32) -> Result<()> {
+        super::save_team(path, meta, episodes, self.agents.iter().map(|a| &a.learner))
     }
 
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {

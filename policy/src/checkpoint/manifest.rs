@@ -77,6 +77,11 @@ pub struct Manifest {
     pub weights_fnv1a64: String,
     /// The saved networks.
     pub networks: Vec<ManifestNetwork>,
+    /// Training episodes behind the networks when they were saved (what `lab train --resume`
+    /// continues from); absent when the writer did not say ([`super::save`]) and in
+    /// checkpoints written before this field existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episodes: Option<u64>,
 }
 
 impl Manifest {

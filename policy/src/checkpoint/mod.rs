@@ -335,6 +335,26 @@ pub fn save(
     meta: &CheckpointMeta,
     entries: &[SaveEntry<'_>],
 ) -> Result<(), CheckpointError> {
+    save_inner(path, meta, entries, None)
+}
+
+/// [`save`], recording in the manifest ([`Manifest::episodes`]) that the networks have been
+/// trained for `episodes` episodes, in the same atomic commit.
+pub fn save_after(
+    path: &Path,
+    meta: &CheckpointMeta,
+    entries: &[SaveEntry<'_>],
+    episodes: u64,
+) -> Result<(), CheckpointError> {
+    save_inner(path, meta, entries, Some(episodes))
+}
+
+fn save_inner(
+    path: &Path,
+    meta: &CheckpointMeta,
+    entries: &[SaveEntry<'_>],
+    episodes: Option<u64>,
+) -> Result<(), CheckpointError> {
     check_unique(entries.iter().map(|e| e.name))?;
     let stem = stem(path)?;
     let mut tensors: Vec<(String, RawTensor)> = Vec::new();
@@ -430,6 +450,7 @@ pub fn save(
         weights_bytes: bytes.len() as u64,
         weights_fnv1a64: checksum,
         networks,
+        episodes,
     };
     let json = serde_json::to_vec_pretty(&manifest).map_err(|e| CheckpointError::InvalidEntry {
         name: path.display().to_string(),

@@ -221,6 +221,27 @@ pub fn save_hmaac(
     uavs: &[&UavLearner],
     cp: &CpLearner,
 ) -> Result<(), CheckpointError> {
+    save_hmaac_inner(path, meta, uavs, cp, None)
+}
+
+/// [`save_hmaac`], recording the `episodes` trained in the manifest ([`super::save_after`]).
+pub fn save_hmaac_after(
+    path: &Path,
+    meta: &CheckpointMeta,
+    uavs: &[&UavLearner],
+    cp: &CpLearner,
+    episodes: u64,
+) -> Result<(), CheckpointError> {
+    save_hmaac_inner(path, meta, uavs, cp, Some(episodes))
+}
+
+fn save_hmaac_inner(
+    path: &Path,
+    meta: &CheckpointMeta,
+    uavs: &[&UavLearner],
+    cp: &CpLearner,
+    episodes: Option<u64>,
+) -> Result<(), CheckpointError> {
     let names: Vec<AgentNames> = (0..uavs.len()).map(AgentNames::new).collect();
     let mut entries: Vec<SaveEntry<'_>> = uavs
         .iter()
@@ -232,7 +253,10 @@ pub fn save_hmaac(
         network: cp.policy(),
         optimizer: Some(cp.adam()),
     });
-    super::save(path, meta, &entries)
+    match episodes {
+        Some(n) => super::save_after(path, meta, &entries, n),
+        None => super::save(path, meta, &entries),
+    }
 }
 
 /// How a deployment export stored the UAVs' networks.
@@ -346,6 +370,7 @@ mod tests {
             weights_bytes: 0,
             weights_fnv1a64: "0".repeat(16),
             networks: vec![net("agents.shared.actor"), net("agents.1.actor")],
+            episodes: None,
         };
         assert_eq!(
             agent_net_in(&m, 0, AgentNet::Actor).as_deref(),
