@@ -191,11 +191,19 @@ impl DemoReport {
     }
 }
 
-/// Episodes already in a run directory's `metrics.csv` (0 without one).
+/// Episodes a run directory holds: the rows of its `metrics.csv` (0 without one), but no more
+/// than its newest snapshot says are behind it (a kill after a row and before the snapshot).
 fn episodes_done(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("metrics.csv"))
+    let rows = std::fs::read_to_string(dir.join("metrics.csv"))
         .map(|t| t.lines().count().saturating_sub(1))
-        .unwrap_or(0)
+        .unwrap_or(0);
+    let snapshot = policy::checkpoint::read_manifest(
+        &dir.join(crate::train::validate::LAST_DIR)
+            .join(CHECKPOINT_FILE),
+    )
+    .ok()
+    .and_then(|m| m.episodes);
+    snapshot.map_or(rows, |e| rows.min(usize::try_from(e).unwrap_or(usize::MAX)))
 }
 
 /// Trains `algo` into `dir` unless a finished run is there (resumes an interrupted one); its
