@@ -121,14 +121,7 @@ pub struct Loaded {
     pub adam_steps: Option<u64>,
 }
 
-/// The manifest of `path`: a directory holding [`run::RUN_MANIFEST`], or the manifest itself.
-pub fn manifest_path(path: &Path) -> PathBuf {
-    if path.is_dir() {
-        path.join(run::RUN_MANIFEST)
-    } else {
-        path.to_path_buf()
-    }
-}
+pub use policy::checkpoint::run::manifest_path;
 
 fn variant_name(v: HighLevelVariant) -> &'static str {
     match v {

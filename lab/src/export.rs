@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail, ensure};
 use policy::Network;
-use policy::checkpoint::run::{self, AgentNet, ExportedUavs, UavNets};
+use policy::checkpoint::run::{self, AgentNet, ExportedUavs, UavNets, manifest_path};
 use policy::checkpoint::{self, LoadEntry};
 use policy::learner::UavLearner;
 use rand::SeedableRng;
@@ -32,15 +32,6 @@ pub struct ExportReport {
     pub uavs: ExportedUavs,
     /// Bytes of the manifest and the weights file together.
     pub bytes: u64,
-}
-
-/// The manifest of a run directory or manifest path.
-pub fn manifest_path(path: &Path) -> PathBuf {
-    if path.is_dir() {
-        path.join(run::RUN_MANIFEST)
-    } else {
-        path.to_path_buf()
-    }
 }
 
 /// Exports the HMAAC run checkpoint at `from` (a `lab train` directory or its manifest) into the
@@ -65,34 +56,41 @@ pub fn export(config: &Config, from: &Path, to: &Path) -> Result<ExportReport> {
     let meta = checkpoint_meta(Algo::Hmaac, config, agents);
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let mut uavs: Vec<UavLearner> = (0..agents)
+    // Each UAV's stored networks; UAVs of an export (already shared) name the same ones, which
+    // are loaded once. One load reads and checks the weights file once.
+    let mut stored: Vec<[String; 4]> = Vec::new();
+    let mut of_uav = Vec::with_capacity(agents);
+    for i in 0..agents {
+        let names = AgentNet::ALL.map(|r| {
+            run::agent_net_in(&manifest, i, r).unwrap_or_else(|| run::agent_net_name(i, r))
+        });
+        let k = stored.iter().position(|n| *n == names).unwrap_or_else(|| {
+            stored.push(names);
+            stored.len() - 1
+        });
+        of_uav.push(k);
+    }
+    let mut loaded: Vec<UavLearner> = stored
+        .iter()
         .map(|_| UavLearner::new(&config.net, obs_dim, ACTION_DIM, &mut rng))
         .collect();
     let mut high = config.net.build_high_level(obs_dim, agents, &mut rng);
-    let names: Vec<[String; 4]> = (0..agents)
-        .map(|i| {
-            AgentNet::ALL.map(|r| {
-                run::agent_net_in(&manifest, i, r).unwrap_or_else(|| run::agent_net_name(i, r))
-            })
+    let mut entries: Vec<LoadEntry<'_>> = loaded
+        .iter_mut()
+        .zip(&stored)
+        .flat_map(|(learner, n)| {
+            let [a, c, ta, tc] = [&n[0], &n[1], &n[2], &n[3]].map(String::as_str);
+            learner.load_entries([a, c, ta, tc], false)
         })
         .collect();
-    // An export (already shared) loads its one set of networks into every UAV, one call each.
-    for (learner, n) in uavs.iter_mut().zip(&names) {
-        let [a, c, ta, tc] = [&n[0], &n[1], &n[2], &n[3]].map(String::as_str);
-        let mut entries = learner.load_entries([a, c, ta, tc], false);
-        checkpoint::load(&from, &meta, &mut entries)
-            .with_context(|| format!("loading the UAV networks of {}", from.display()))?;
-    }
-    checkpoint::load(
-        &from,
-        &meta,
-        &mut [LoadEntry {
-            name: run::HIGH_LEVEL,
-            network: &mut high,
-            optimizer: None,
-        }],
-    )
-    .with_context(|| format!("loading mu_h of {}", from.display()))?;
+    entries.push(LoadEntry {
+        name: run::HIGH_LEVEL,
+        network: &mut high,
+        optimizer: None,
+    });
+    checkpoint::load(&from, &meta, &mut entries)
+        .with_context(|| format!("loading {}", from.display()))?;
+    let uavs: Vec<&UavLearner> = of_uav.iter().map(|&k| &loaded[k]).collect();
 
     std::fs::create_dir_all(to).with_context(|| format!("creating {}", to.display()))?;
     let out = to.join(run::RUN_MANIFEST);

@@ -37,7 +37,7 @@ pub fn shipped(config: &Config, agents: usize) -> Result<PathBuf, String> {
 /// The manifest in `dir` when it is an HMAAC model for `agents` UAVs trained with `config`'s
 /// networks and observation layout; otherwise why not.
 pub fn compatible(dir: &Path, config: &Config, agents: usize) -> Result<PathBuf, String> {
-    let path = crate::export::manifest_path(dir);
+    let path = policy::checkpoint::run::manifest_path(dir);
     let manifest = policy::checkpoint::read_manifest(&path)
         .map_err(|e| format!("the shipped model is unreadable: {e}"))?;
     let want = checkpoint_meta(Algo::Hmaac, config, agents);

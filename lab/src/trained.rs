@@ -326,11 +326,7 @@ pub fn load(
     seed: u64,
     shadow: bool,
 ) -> Result<Box<dyn TeamPolicy>> {
-    let manifest_path = if path.is_dir() {
-        path.join(policy::checkpoint::run::RUN_MANIFEST)
-    } else {
-        path.to_path_buf()
-    };
+    let manifest_path = policy::checkpoint::run::manifest_path(path);
     let manifest = policy::checkpoint::read_manifest(&manifest_path)
         .with_context(|| format!("reading the checkpoint {}", manifest_path.display()))?;
     let agents = manifest.agents as usize;

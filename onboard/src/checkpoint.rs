@@ -131,14 +131,7 @@ pub struct VehiclePolicy {
     pub critic: CriticState,
 }
 
-/// The manifest of `path`: a directory holding [`run::RUN_MANIFEST`], or the manifest itself.
-pub fn manifest_path(path: &Path) -> PathBuf {
-    if path.is_dir() {
-        path.join(run::RUN_MANIFEST)
-    } else {
-        path.to_path_buf()
-    }
-}
+pub use policy::checkpoint::run::manifest_path;
 
 fn shape_text(shape: Option<&[usize]>) -> String {
     shape.map_or_else(|| "absent".to_owned(), |s| format!("{s:?}"))

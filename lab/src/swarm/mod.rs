@@ -125,11 +125,7 @@ pub fn binaries(dir: &Path) -> Result<Binaries> {
 
 /// The manifest of the checkpoint `path` (a directory or its `checkpoint.json`).
 pub fn manifest(path: &Path) -> Result<(PathBuf, policy::checkpoint::Manifest)> {
-    let file = if path.is_dir() {
-        path.join(crate::train::CHECKPOINT_FILE)
-    } else {
-        path.to_path_buf()
-    };
+    let file = policy::checkpoint::run::manifest_path(path);
     let m = policy::checkpoint::read_manifest(&file)
         .with_context(|| format!("reading the checkpoint {}", file.display()))?;
     Ok((file, m))

@@ -15,7 +15,7 @@
 //! [`config_hash`] over the network settings, the observation width and the algorithm's input
 //! sizes, so a checkpoint trained with other sizes is refused at load with a clear error.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::{CheckpointError, CheckpointMeta, Manifest, SaveEntry};
 use crate::config::NetConfig;
@@ -27,6 +27,15 @@ pub const HIGH_LEVEL: &str = "high_level";
 
 /// The manifest file name `lab train` writes inside its output directory.
 pub const RUN_MANIFEST: &str = "checkpoint.json";
+
+/// The manifest of `path`: a run directory holding [`RUN_MANIFEST`], or the manifest itself.
+pub fn manifest_path(path: &Path) -> PathBuf {
+    if path.is_dir() {
+        path.join(RUN_MANIFEST)
+    } else {
+        path.to_path_buf()
+    }
+}
 
 /// One UAV's networks in a run checkpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
