@@ -535,3 +535,70 @@ fn resume_continues_from_the_snapshots_episode_not_from_the_csv() {
     assert_eq!(manifest_episodes(), Some(2));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The shared learner's updates run on their own thread beside the team's next step
+/// (`lab::train::hmaac`'s pipeline); the order is fixed, so a run pinned to one core (the
+/// updates in place) writes the same checkpoint, to the byte, as a run on every core.
+#[test]
+fn a_shared_run_writes_the_same_checkpoint_on_one_core_as_on_all() {
+    let train = |name: &str, one_core: bool| {
+        let out = temp_dir(name);
+        let mut cmd = if one_core {
+            let mut c = Command::new("taskset");
+            c.args(["--cpu-list", "0"]).arg(env!("CARGO_BIN_EXE_lab"));
+            c
+        } else {
+            Command::new(env!("CARGO_BIN_EXE_lab"))
+        };
+        // 4 episodes of 60 steps of 3 UAVs: updates (batch 128) from the first episode on
+        let run = cmd
+            .args(["train", "--agents", "3", "--loss", "0.3", "--episodes", "4"])
+            .args([
+                "--horizon",
+                "60",
+                "--seed",
+                "9",
+                "--validate-every",
+                "100",
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .expect("run lab (taskset is util-linux's)");
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "lab train failed: {stderr}");
+        let csv = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics.csv");
+        let weights: Vec<PathBuf> = std::fs::read_dir(&out)
+            .expect("run dir")
+            .map(|e| e.expect("entry").path())
+            .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+            .collect();
+        assert_eq!(weights.len(), 1, "{weights:?}");
+        let bytes = std::fs::read(&weights[0]).expect("weights");
+        let _ = std::fs::remove_dir_all(&out);
+        (csv, bytes)
+    };
+    let (csv_all, all) = train("cores-all", false);
+    let (csv_one, one) = train("cores-one", true);
+    assert!(csv_all.lines().count() == 5, "{csv_all}");
+    let loss_col = csv_all
+        .lines()
+        .next()
+        .expect("header")
+        .split(',')
+        .position(|h| h == "mean_critic_loss")
+        .expect("loss column");
+    let last = csv_all.lines().last().expect("row");
+    let loss: f64 = last
+        .split(',')
+        .nth(loss_col)
+        .expect("loss")
+        .parse()
+        .expect("number");
+    assert!(loss.is_finite(), "the run updated: {last}");
+    assert_eq!(csv_all, csv_one, "metrics differ between one core and all");
+    assert!(
+        all == one,
+        "the checkpoints differ between one core and all"
+    );
+}

@@ -24,8 +24,12 @@
 //!    their rewards, bootstrapping from the newest's `o'` and `a_c'` with `gamma^n`.
 //! 5. Each UAV whose replay holds a batch runs one update (critic eqs. 6-7, actor eq. 2), then
 //!    computes `g_i = dQ_i/da_c` (eq. 5) at `(o_t, a_c)` for the CP step that produced the
-//!    `a_c` it holds; it goes up with the next observation. The UAV updates run on two threads
-//!    (each UAV has its own seeded RNG, so results do not depend on the schedule).
+//!    `a_c` it holds; it goes up with the next observation. Per-UAV learners update on two
+//!    threads (each UAV has its own seeded RNG, so results do not depend on the schedule). A
+//!    shared learner (`share_uav_networks`) updates on its own thread while the team computes
+//!    its gradients and flies the next step with an acting copy of the actor and critic taken
+//!    before those updates (one update round behind: the same bits on one core or two), and
+//!    the team's forward and gradient passes run as one batch of N rows.
 //!
 //! The driver ([`super::train`]) owns the world, the episode loop and the files.
 
@@ -124,6 +128,12 @@ impl Agent {
     /// stores the oldest with the discounted sum of their rewards, bootstrapping from the
     /// newest's `o'` and `a_c'` (the learner discounts that with `gamma^n`).
     fn close(&mut self, learner: &mut UavLearner) {
+        self.close_into(&mut |t| learner.store(t));
+    }
+
+    /// [`Self::close`] handing the transition to `store` (the shared learner's pipeline keeps
+    /// it until the learner is back from its thread).
+    fn close_into(&mut self, store: &mut dyn FnMut(&Transition<'_>)) {
         let Some(open) = self.open.take() else {
             return;
         };
@@ -140,7 +150,7 @@ impl Agent {
             .rev()
             .fold(0.0f32, |acc, c| c.open.reward + self.gamma * acc);
         let (first, last) = (&self.window[0], &self.window[self.window.len() - 1]);
-        learner.store(&Transition {
+        store(&Transition {
             obs: &first.open.obs,
             action: &first.open.action,
             coord: &first.open.coord,
@@ -185,6 +195,54 @@ impl Slot {
             }
         }
     }
+}
+
+/// A transition kept while the shared learner is away on its thread.
+#[derive(Debug)]
+struct Owned {
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    coord: Vec<f32>,
+    reward: f32,
+    next_obs: Vec<f32>,
+    next_coord: Vec<f32>,
+}
+
+impl Owned {
+    fn of(t: &Transition<'_>) -> Self {
+        Self {
+            obs: t.obs.to_vec(),
+            action: t.action.to_vec(),
+            coord: t.coord.to_vec(),
+            reward: t.reward,
+            next_obs: t.next_obs.to_vec(),
+            next_coord: t.next_coord.to_vec(),
+        }
+    }
+    fn as_transition(&self) -> Transition<'_> {
+        Transition {
+            obs: &self.obs,
+            action: &self.action,
+            coord: &self.coord,
+            reward: self.reward,
+            next_obs: &self.next_obs,
+            next_coord: &self.next_coord,
+            done: false,
+        }
+    }
+}
+
+/// The shared learner's pipeline: its updates of step `t` run on their own thread while the
+/// team computes its gradients and flies step `t + 1` with the acting copy (the actor and
+/// critic as they were before those updates). Every step the learner comes back (join), takes
+/// the transitions closed meanwhile, hands its new parameters to the acting copy, and goes
+/// off with the next step's updates; so the UAVs act one update round behind the learner,
+/// in the same order on any machine (one core runs the updates in place, to the same bits).
+#[derive(Debug)]
+struct Pipeline {
+    acting: UavLearner,
+    away: Option<std::thread::JoinHandle<Slot>>,
+    kept: Vec<Owned>,
 }
 
 /// Network names in the checkpoint ([`policy::checkpoint::run`]).
@@ -250,8 +308,11 @@ pub fn load_policies(
 #[derive(Debug)]
 pub struct HmaacLearners {
     agents: Vec<Agent>,
-    /// N learners, or one when shared.
+    /// N learners, or one when shared (empty while the shared one is on its thread: see
+    /// [`Self::home`]).
     slots: Vec<Slot>,
+    /// The shared learner's pipeline (`share_uav_networks` with more than one UAV).
+    pipeline: Option<Pipeline>,
     cp: CpLearner,
     /// The CP's team map (`coord_context = "team_map"`: the tail of every `a_c`;
     /// `share_team_map`: sent down with it).
@@ -264,6 +325,9 @@ pub struct HmaacLearners {
     t: u32,
     pending_actions: Vec<Vec<f32>>,
     pending_obs: Vec<Vec<f32>>,
+    /// Scratch of the shared learner's batched team passes: every UAV's row.
+    team_obs: Vec<f32>,
+    team_coord: Vec<f32>,
     up0: UplinkCounts,
     applied0: u64,
     dropped0: u64,
@@ -300,6 +364,20 @@ impl HmaacLearners {
                 updates: 0,
             })
             .collect();
+        let pipeline = (learners == 1 && n > 1).then(|| Pipeline {
+            // the copy's replay is never read: one batch of room
+            acting: UavLearner::new(
+                &NetConfig {
+                    replay_capacity: net.batch_size,
+                    ..learner_net.clone()
+                },
+                spec.obs_dim,
+                ACTION_DIM,
+                &mut seeded(seed, 1000),
+            ),
+            away: None,
+            kept: Vec::new(),
+        });
         let agents = (0..n)
             .map(|i| {
                 Agent::new(
@@ -319,6 +397,7 @@ impl HmaacLearners {
         Self {
             agents,
             slots,
+            pipeline,
             cp,
             team: spec.config.team_map(n),
             known: net
@@ -330,6 +409,8 @@ impl HmaacLearners {
             t: 0,
             pending_actions: vec![Vec::new(); n],
             pending_obs: vec![Vec::new(); n],
+            team_obs: Vec::with_capacity(n * spec.obs_dim),
+            team_coord: Vec::with_capacity(n * net.coord_dim),
             up0: UplinkCounts::default(),
             applied0: 0,
             dropped0: 0,
@@ -340,9 +421,20 @@ impl HmaacLearners {
         }
     }
 
-    /// Whether every UAV shares one learner.
-    fn shared(&self) -> bool {
-        self.slots.len() == 1 && self.agents.len() > 1
+    /// Brings the shared learner back from its thread and gives it the transitions closed
+    /// meanwhile; a no-op for per-UAV learners.
+    fn home(&mut self) {
+        let Some(p) = &mut self.pipeline else {
+            return;
+        };
+        if let Some(away) = p.away.take() {
+            let slot = away.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            self.slots.push(slot);
+        }
+        let learner = &mut self.slots[0].learner;
+        for t in p.kept.drain(..) {
+            learner.store(&t.as_transition());
+        }
     }
 
     /// The learner UAV `i` acts and learns with.
@@ -353,6 +445,7 @@ impl HmaacLearners {
 
 impl Learners for HmaacLearners {
     fn set_progress(&mut self, done: f32) {
+        self.home();
         // lr_decay_final: linear from 1 at the first episode to the final fraction at the last
         let scale = 1.0 - (1.0 - self.lr_decay_final) * done.clamp(0.0, 1.0);
         for s in &mut self.slots {
@@ -361,6 +454,7 @@ impl Learners for HmaacLearners {
     }
 
     fn begin_episode(&mut self, episode: u64) {
+        self.home();
         self.episode = episode;
         self.t = 0;
         for a in &mut self.agents {
@@ -456,16 +550,39 @@ impl Learners for HmaacLearners {
                 agents[i].receive(episode, key, coord);
             }
         });
-        // 4. Close the last transition with the a_c held now, act with noise.
-        let last = self.slots.len() - 1;
-        for (i, a) in self.agents.iter_mut().enumerate() {
-            let learner = &mut self.slots[i.min(last)].learner;
-            a.close(learner);
-            let act =
-                learner.act_with_noise(&obs[i], &a.held_coord, Some(&mut a.noise), &mut a.rng);
-            actions[i] = self.head.to_action(&act);
-            self.pending_actions[i] = act;
-            self.pending_obs[i].clone_from(&obs[i]);
+        // 4. Close the last transition with the a_c held now, act with noise (a shared learner
+        // runs the team's forward pass as one batch).
+        if let Some(p) = &mut self.pipeline {
+            let kept = &mut p.kept;
+            self.team_obs.clear();
+            self.team_coord.clear();
+            for (a, o) in self.agents.iter_mut().zip(obs) {
+                a.close_into(&mut |t| kept.push(Owned::of(t)));
+                self.team_obs.extend_from_slice(o);
+                self.team_coord.extend_from_slice(&a.held_coord);
+            }
+            let rows = self
+                .agents
+                .iter_mut()
+                .map(|a| (Some(&mut a.noise), &mut a.rng));
+            let acts = p.acting.act_rows(&self.team_obs, &self.team_coord, rows);
+            for (i, act) in acts.into_iter().enumerate() {
+                actions[i] = self.head.to_action(&act);
+                self.pending_actions[i] = act;
+            }
+        } else {
+            let last = self.slots.len() - 1;
+            for (i, a) in self.agents.iter_mut().enumerate() {
+                let learner = &mut self.slots[i.min(last)].learner;
+                a.close(learner);
+                let act =
+                    learner.act_with_noise(&obs[i], &a.held_coord, Some(&mut a.noise), &mut a.rng);
+                actions[i] = self.head.to_action(&act);
+                self.pending_actions[i] = act;
+            }
+        }
+        for (p, o) in self.pending_obs.iter_mut().zip(obs) {
+            p.clone_from(o);
         }
     }
 
@@ -483,11 +600,39 @@ impl Learners for HmaacLearners {
         // 5. Learn: each learner its updates (one per UAV on two threads, each with its own
         // RNG so the schedule does not matter; or the shared one), then every UAV's gradient.
         let ups = self.updates_per_step;
-        if self.shared() {
-            let slot = &mut self.slots[0];
-            slot.learn(ups);
-            for a in &mut self.agents {
-                a.compute_gradient(&mut slot.learner);
+        if self.pipeline.is_some() {
+            self.home();
+            let mut slot = self.slots.pop().expect("the shared learner is home");
+            let p = self.pipeline.as_mut().expect("checked");
+            p.acting.copy_policy_from(&slot.learner);
+            if slot.credit + ups >= 1.0 && self.threads > 1 {
+                p.away = Some(std::thread::spawn(move || {
+                    slot.learn(ups);
+                    slot
+                }));
+            } else {
+                slot.learn(ups);
+                self.slots.push(slot);
+            }
+            // every UAV's g_i in one batched pass, at the observation it acted on
+            self.team_obs.clear();
+            self.team_coord.clear();
+            let mut rows = Vec::with_capacity(self.agents.len());
+            for (i, a) in self.agents.iter_mut().enumerate() {
+                a.pending_grad = None;
+                if let (Some(_), Some(o)) = (a.held_key, &a.open) {
+                    self.team_obs.extend_from_slice(&o.obs);
+                    self.team_coord.extend_from_slice(&a.held_coord);
+                    rows.push(i);
+                }
+            }
+            let g = p
+                .acting
+                .coord_gradients(&self.team_obs, &self.team_coord, rows.len());
+            let k = self.team_coord.len() / rows.len().max(1);
+            for (&i, g) in rows.iter().zip(g.chunks_exact(k.max(1))) {
+                let a = &mut self.agents[i];
+                a.pending_grad = a.held_key.map(|key| (key, g.to_vec()));
             }
         } else {
             let chunk = self.agents.len().div_ceil(self.threads);
@@ -514,6 +659,7 @@ impl Learners for HmaacLearners {
     }
 
     fn end_episode(&mut self) -> LearnStats {
+        self.home();
         let last = self.slots.len() - 1;
         for (i, a) in self.agents.iter_mut().enumerate() {
             a.close(&mut self.slots[i.min(last)].learner);
@@ -532,6 +678,11 @@ impl Learners for HmaacLearners {
     }
 
     fn save(&self, path: &Path, meta: &CheckpointMeta, episodes: u32) -> Result<()> {
+        // the driver saves between episodes, when end_episode has brought the learner home
+        anyhow::ensure!(
+            self.pipeline.as_ref().is_none_or(|p| p.away.is_none()),
+            "the shared learner is still updating on its thread"
+        );
         // shared: every UAV gets its own copy of the one learner (what it deploys)
         let uavs: Vec<&UavLearner> = (0..self.agents.len())
             .map(|i| &self.slots[self.slot_of(i)].learner)
@@ -541,6 +692,7 @@ impl Learners for HmaacLearners {
     }
 
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
+        self.home();
         // shared: the one learner resumes from UAV 0's copy (all copies are equal)
         let names: Vec<AgentNames> = (0..self.slots.len()).map(AgentNames::new).collect();
         let (slots, cp) = (&mut self.slots, &mut self.cp);

@@ -405,6 +405,71 @@ mod tests {
         assert!(largest > 1e-4, "a_c moves the value: {largest}");
     }
 
+    /// The team's batched calls (`act_rows`, `coord_gradients`) give every UAV what its own
+    /// call gives: the same moves from the same streams, the same gradients to float rounding,
+    /// for the expected gradient (one batched pass) and the straight-through one (per row).
+    #[test]
+    fn batched_team_calls_match_one_call_per_uav() {
+        for gradient in [
+            crate::config::DiscreteActorGradient::Expected,
+            crate::config::DiscreteActorGradient::StraightThrough,
+        ] {
+            let config = NetConfig {
+                discrete_actor_gradient: gradient,
+                ..discrete(0.0)
+            };
+            let (mut l, mut rng) = uav_bandit(&config, 8);
+            for _ in 0..30 {
+                l.update(&mut rng);
+            }
+            let n = 5;
+            let obs: Vec<f32> = rand_vec(&mut rng, n * OBS);
+            let coord: Vec<f32> = rand_vec(&mut rng, n * config.coord_dim);
+            let rows = || {
+                obs.chunks_exact(OBS)
+                    .zip(coord.chunks_exact(config.coord_dim))
+            };
+            let batched = l.coord_gradients(&obs, &coord, n);
+            let single: Vec<f32> = rows().flat_map(|(o, c)| l.coord_gradient(o, c)).collect();
+            assert_eq!(batched.len(), n * config.coord_dim);
+            let scale = single.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+            assert!(scale > 0.0, "{gradient:?}: a_c moves the value");
+            for (b, s) in batched.iter().zip(&single) {
+                assert!(
+                    (b - s).abs() <= 1e-5 * scale.max(1.0),
+                    "{gradient:?}: {b} vs {s}"
+                );
+            }
+            // exploring from per-UAV streams, and greedily
+            let mut noises: Vec<_> = (0..n).map(|_| l.new_noise()).collect();
+            let mut rngs: Vec<_> = (0..n)
+                .map(|i| ChaCha8Rng::seed_from_u64(40 + i as u64))
+                .collect();
+            let explored = l.act_rows(
+                &obs,
+                &coord,
+                noises.iter_mut().map(Some).zip(rngs.iter_mut()),
+            );
+            let mut noises: Vec<_> = (0..n).map(|_| l.new_noise()).collect();
+            let mut rngs: Vec<_> = (0..n)
+                .map(|i| ChaCha8Rng::seed_from_u64(40 + i as u64))
+                .collect();
+            for (i, (o, c)) in rows().enumerate() {
+                let one = l.act_with_noise(o, c, Some(&mut noises[i]), &mut rngs[i]);
+                assert_eq!(argmax(&one), argmax(&explored[i]), "{gradient:?} UAV {i}");
+            }
+            let greedy = l.act_rows(&obs, &coord, rngs.iter_mut().map(|r| (None, r)));
+            let mut other = ChaCha8Rng::seed_from_u64(1);
+            for (i, (o, c)) in rows().enumerate() {
+                assert_eq!(
+                    greedy[i],
+                    l.act(o, c, false, &mut other),
+                    "{gradient:?} UAV {i}"
+                );
+            }
+        }
+    }
+
     /// With the entropy bonus the policy stays more spread over the moves than without.
     #[test]
     fn the_entropy_bonus_keeps_the_policy_spread() {

@@ -660,6 +660,80 @@ impl UavLearner {
             .to_vec()
     }
 
+    /// Copies `other`'s actor and critic parameters into this learner (its replay, targets and
+    /// optimisers are left alone): the acting copy of a learner whose updates run on another
+    /// thread ([`Self::act_rows`] and [`Self::coord_gradients`] read only these two).
+    ///
+    /// # Panics
+    /// If the two learners' networks differ in shape.
+    pub fn copy_policy_from(&mut self, other: &UavLearner) {
+        self.actor
+            .params_mut()
+            .copy_from_slice(other.actor.params());
+        self.critic
+            .params_mut()
+            .copy_from_slice(other.critic.params());
+    }
+
+    /// [`Self::act_with_noise`] for the `rows.len()` UAVs that share this learner, in one
+    /// forward pass: `obs` and `coord` hold one row per UAV, and row `i` is turned into its
+    /// action with the `i`-th item of `rows` (its noise process, `None` to act greedily, and its
+    /// RNG), so each UAV explores with its own streams as with one call per UAV.
+    pub fn act_rows<'r, R: Rng + ?Sized + 'r>(
+        &mut self,
+        obs: &[f32],
+        coord: &[f32],
+        rows: impl ExactSizeIterator<Item = (Option<&'r mut OuNoise>, &'r mut R)>,
+    ) -> Vec<Vec<f32>> {
+        let n = rows.len();
+        let k = self.actor.dims().action;
+        let out = self.actor.forward(obs, coord, n, &mut self.actor_tape);
+        out.chunks_exact(k)
+            .zip(rows)
+            .map(|(a, (noise, rng))| {
+                let mut a = a.to_vec();
+                self.head.act(&mut a, noise, rng);
+                a
+            })
+            .collect()
+    }
+
+    /// [`Self::coord_gradient`] of `n` rows (`obs [n x obs]`, `coord [n x k]`) at once:
+    /// `[n x k]`, row `i` the gradient of row `i` alone. The expected gradient of a Gumbel head
+    /// is one batched pass (each row's `Q` depends only on its own inputs); the other heads
+    /// take one pass per row.
+    pub fn coord_gradients(&mut self, obs: &[f32], coord: &[f32], n: usize) -> Vec<f32> {
+        if n == 0 {
+            return Vec::new();
+        }
+        let (no, nc) = (obs.len() / n, coord.len() / n);
+        if !self.expected_gradient {
+            return obs
+                .chunks_exact(no)
+                .zip(coord.chunks_exact(nc))
+                .flat_map(|(o, c)| self.coord_gradient(o, c))
+                .collect();
+        }
+        let k = self.actor.dims().action;
+        let logits = self.actor.forward(obs, coord, n, &mut self.actor_tape);
+        self.logits.clear();
+        self.logits.extend_from_slice(logits);
+        let q = self.every_move_q(obs, n, k).to_vec();
+        self.expected_logit_gradient(&q, n, k);
+        // ascend, and undo the mean over rows: each row is its own UAV's gradient
+        let scale = -(n as f32);
+        let d: Vec<f32> = self.d_action.iter().map(|g| g * scale).collect();
+        self.actor
+            .backward(
+                &mut self.actor_tape,
+                &d,
+                None,
+                crate::actor::ActorWrt::Coord,
+            )
+            .coord
+            .to_vec()
+    }
+
     /// The actor step of [`Self::update`] alone on `batch` (critic untouched); for tests.
     #[cfg(test)]
     pub(crate) fn actor_step_on(&mut self, batch: &Batch) {
