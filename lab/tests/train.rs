@@ -536,6 +536,23 @@ fn resume_continues_from_the_snapshots_episode_not_from_the_csv() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// A shared learner on small networks (everything else the embedded defaults).
+const SMALL_SHARED: &str = r#"
+[net]
+share_uav_networks = true
+updates_per_step = 1.5
+actor_head = "gumbel"
+discrete_actions = 4
+discrete_actor_gradient = "expected"
+twin_critics = true
+actor_hidden = [32, 32]
+critic_state_hidden = [16]
+critic_action_hidden = [16]
+critic_hidden = [32]
+high_level_hidden = [32]
+batch_size = 32
+"#;
+
 /// The shared learner's updates run on their own thread beside the team's next step
 /// (`lab::train::hmaac`'s pipeline); the order is fixed, so a run pinned to one core (the
 /// updates in place) writes the same checkpoint, to the byte, as a run on every core.
@@ -550,18 +567,19 @@ fn a_shared_run_writes_the_same_checkpoint_on_one_core_as_on_all() {
         } else {
             Command::new(env!("CARGO_BIN_EXE_lab"))
         };
-        // 4 episodes of 60 steps of 3 UAVs: updates (batch 128) from the first episode on
+        // small networks (a debug build), a shared learner with more than one update per
+        // step: 4 episodes of 60 steps of 3 UAVs, updates (batch 32) from the first episode on
+        let config = std::env::temp_dir().join(format!(
+            "lab-train-{name}-{}.toml",
+            std::process::id()
+        ));
+        std::fs::write(&config, SMALL_SHARED).expect("write config");
         let run = cmd
+            .arg("--config")
+            .arg(&config)
             .args(["train", "--agents", "3", "--loss", "0.3", "--episodes", "4"])
-            .args([
-                "--horizon",
-                "60",
-                "--seed",
-                "9",
-                "--validate-every",
-                "100",
-                "--out",
-            ])
+            .args(["--horizon", "60", "--seed", "9"])
+            .args(["--validate-every", "100", "--out"])
             .arg(&out)
             .output()
             .expect("run lab (taskset is util-linux's)");
@@ -576,6 +594,7 @@ fn a_shared_run_writes_the_same_checkpoint_on_one_core_as_on_all() {
         assert_eq!(weights.len(), 1, "{weights:?}");
         let bytes = std::fs::read(&weights[0]).expect("weights");
         let _ = std::fs::remove_dir_all(&out);
+        let _ = std::fs::remove_file(&config);
         (csv, bytes)
     };
     let (csv_all, all) = train("cores-all", false);
