@@ -569,10 +569,8 @@ fn a_shared_run_writes_the_same_checkpoint_on_one_core_as_on_all() {
         };
         // small networks (a debug build), a shared learner with more than one update per
         // step: 4 episodes of 60 steps of 3 UAVs, updates (batch 32) from the first episode on
-        let config = std::env::temp_dir().join(format!(
-            "lab-train-{name}-{}.toml",
-            std::process::id()
-        ));
+        let config =
+            std::env::temp_dir().join(format!("lab-train-{name}-{}.toml", std::process::id()));
         std::fs::write(&config, SMALL_SHARED).expect("write config");
         let run = cmd
             .arg("--config")

@@ -8,9 +8,10 @@
 //!   some input columns only (the set policy feeds its pooled columns once per batch instead
 //!   of once per row, [`crate::SetPolicy`])
 //!
-//! When every dimension of a product exceeds [`GEMM_THRESHOLD`], it goes to nalgebra's `gemm`,
-//! which hands it to `matrixmultiply` (packed, register-blocked, AVX-512/AVX2 chosen at run
-//! time). Smaller products (batch 1 to 5, or the 3-wide action and 1-wide value layers) use the
+//! When a product has more than [`SMALL_BATCH_ROWS`] rows and every dimension exceeds
+//! [`GEMM_THRESHOLD`], it goes to nalgebra's `gemm`, which hands it to `matrixmultiply` (packed,
+//! register-blocked, AVX-512/AVX2 chosen at run time). Smaller products (batch 1 to 32, or the
+//! 3-wide action and 1-wide value layers) use the
 //! hand-written loops here and in [`crate::simd`]. The threshold is nalgebra's own: below it,
 //! nalgebra falls back to its generic loops, which are slow and, for the strided views used here,
 //! read out of bounds (nalgebra 0.35 `axcpy_uninit` iterates over the raw strided slice length;
@@ -26,8 +27,14 @@ use crate::simd::{self, SimdLevel};
 /// (nalgebra 0.35 `blas_uninit::gemm_uninit`'s `SMALL_DIM`).
 pub const GEMM_THRESHOLD: usize = 5;
 
+/// Batches up to this many rows take the row kernels even where the other dimensions are
+/// large: below it the gemm's packing of the weight matrix on every call costs more than the
+/// product (the team's batched passes of 6 to 24 rows measured faster on the row kernels).
+pub const SMALL_BATCH_ROWS: usize = 32;
+
+/// `dims` = `[batch, inner, outer]`.
 fn use_gemm(dims: [usize; 3]) -> bool {
-    dims.iter().all(|&d| d > GEMM_THRESHOLD)
+    dims[0] > SMALL_BATCH_ROWS && dims.iter().all(|&d| d > GEMM_THRESHOLD)
 }
 
 /// `y = x W^T + b`; `x [batch x n_in]`, `w [n_out x n_in]`, `b [n_out]`, `y [batch x n_out]`.
@@ -181,7 +188,15 @@ mod tests {
     #[test]
     fn products_match_reference_on_both_routes() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
-        for &(batch, n_in, n_out) in &[(1, 9, 7), (8, 9, 7), (16, 40, 3), (7, 6, 6), (12, 30, 20)] {
+        for &(batch, n_in, n_out) in &[
+            (1, 9, 7),
+            (8, 9, 7),
+            (16, 40, 3),
+            (7, 6, 6),
+            (12, 30, 20),
+            (40, 9, 7),
+            (33, 30, 20),
+        ] {
             let x = random_vec(&mut rng, batch * n_in, 1.0);
             let w = random_vec(&mut rng, n_in * n_out, 0.5);
             let b = random_vec(&mut rng, n_out, 0.5);

@@ -186,15 +186,30 @@ struct Slot {
 impl Slot {
     /// `updates_per_step` worth of updates (critic eqs. 6-7, actor eq. 2).
     fn learn(&mut self, updates_per_step: f32) {
-        self.credit += updates_per_step;
-        while self.credit >= 1.0 {
-            self.credit -= 1.0;
+        let due = due_updates(&mut self.credit, updates_per_step);
+        self.run(due);
+    }
+
+    /// `n` updates.
+    fn run(&mut self, n: usize) {
+        for _ in 0..n {
             if let Some(s) = self.learner.update(&mut self.rng) {
                 self.loss_sum += f64::from(s.critic_loss);
                 self.updates += 1;
             }
         }
     }
+}
+
+/// Adds a step's `updates_per_step` to `credit` and takes out the whole updates now due.
+fn due_updates(credit: &mut f32, updates_per_step: f32) -> usize {
+    *credit += updates_per_step;
+    let mut due = 0;
+    while *credit >= 1.0 {
+        *credit -= 1.0;
+        due += 1;
+    }
+    due
 }
 
 /// A transition kept while the shared learner is away on its thread.
@@ -232,17 +247,20 @@ impl Owned {
     }
 }
 
-/// The shared learner's pipeline: its updates of step `t` run on their own thread while the
-/// team computes its gradients and flies step `t + 1` with the acting copy (the actor and
-/// critic as they were before those updates). Every step the learner comes back (join), takes
-/// the transitions closed meanwhile, hands its new parameters to the acting copy, and goes
-/// off with the next step's updates; so the UAVs act one update round behind the learner,
-/// in the same order on any machine (one core runs the updates in place, to the same bits).
+/// The shared learner's pipeline: the updates due at step `t` run on their own thread while
+/// the team computes its gradients and flies on with the acting copy (the actor and critic as
+/// they were before those updates). At the next step with updates due the learner comes back
+/// (join), takes the transitions closed meanwhile, hands its parameters to the acting copy and
+/// goes off with the new updates; so the UAVs act one update round behind the learner (with
+/// `updates_per_step = 0.25`, one update every fourth step, which has four steps to run), in
+/// the same order on any machine (one core runs the updates in place, to the same bits).
 #[derive(Debug)]
 struct Pipeline {
     acting: UavLearner,
     away: Option<std::thread::JoinHandle<Slot>>,
     kept: Vec<Owned>,
+    /// Fractional updates carried over.
+    credit: f32,
 }
 
 /// Network names in the checkpoint ([`policy::checkpoint::run`]).
@@ -377,6 +395,7 @@ impl HmaacLearners {
             ),
             away: None,
             kept: Vec::new(),
+            credit: 0.0,
         });
         let agents = (0..n)
             .map(|i| {
@@ -600,20 +619,24 @@ impl Learners for HmaacLearners {
         // 5. Learn: each learner its updates (one per UAV on two threads, each with its own
         // RNG so the schedule does not matter; or the shared one), then every UAV's gradient.
         let ups = self.updates_per_step;
-        if self.pipeline.is_some() {
-            self.home();
-            let mut slot = self.slots.pop().expect("the shared learner is home");
-            let p = self.pipeline.as_mut().expect("checked");
-            p.acting.copy_policy_from(&slot.learner);
-            if slot.credit + ups >= 1.0 && self.threads > 1 {
-                p.away = Some(std::thread::spawn(move || {
-                    slot.learn(ups);
-                    slot
-                }));
-            } else {
-                slot.learn(ups);
-                self.slots.push(slot);
+        if let Some(p) = self.pipeline.as_mut() {
+            let due = due_updates(&mut p.credit, ups);
+            if due > 0 {
+                self.home();
+                let mut slot = self.slots.pop().expect("the shared learner is home");
+                let p = self.pipeline.as_mut().expect("checked");
+                p.acting.copy_policy_from(&slot.learner);
+                if self.threads > 1 {
+                    p.away = Some(std::thread::spawn(move || {
+                        slot.run(due);
+                        slot
+                    }));
+                } else {
+                    slot.run(due);
+                    self.slots.push(slot);
+                }
             }
+            let p = self.pipeline.as_mut().expect("checked");
             // every UAV's g_i in one batched pass, at the observation it acted on
             self.team_obs.clear();
             self.team_coord.clear();
