@@ -32,10 +32,10 @@ use crate::swarm::results::SwarmReport;
 use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
 
 /// HMAAC's training budget in the demo (episodes): a short run that shows the learner at work
-/// inside the demo's 10 minutes (`lab train`'s default budget, [`crate::train::DEFAULT_EPISODES`],
-/// is longer). 60: an episode of the default learner costs about 4.3 s here (twin critics,
-/// the expected gradient), and with the team map its validations pass 340 cells by episode 20-30.
-pub const HMAAC_EPISODES: u32 = 60;
+/// inside the demo's 10 minutes (`lab train`'s default budget,
+/// [`crate::train::HMAAC_DEFAULT_EPISODES`], is longer). 200: an episode of the default learner
+/// (one update every fourth step, on its own thread) costs about 1 s here with its validations.
+pub const HMAAC_EPISODES: u32 = 200;
 /// MAAC's training budget in the demo (episodes), sized with HMAAC's to keep the whole demo
 /// within 10 minutes on a 2-core machine.
 pub const MAAC_EPISODES: u32 = 60;

@@ -105,9 +105,9 @@ enum Command {
         /// Shadow zones: messages whose line of sight to the CP crosses a building are lost.
         #[arg(long)]
         shadow: bool,
-        /// Episodes, 1..=1000000.
-        #[arg(long, default_value_t = lab::train::DEFAULT_EPISODES)]
-        episodes: u32,
+        /// Episodes, 1..=1000000 (default: 600 for hmaac, 200 for maac and reinforce).
+        #[arg(long)]
+        episodes: Option<u32>,
         /// Run seed (default: the config's seed).
         #[arg(long)]
         seed: Option<u64>,
@@ -519,7 +519,11 @@ fn run(cli: Cli) -> Result<()> {
                 agents: check("--agents", agents, 1..=msg::ids::MAX_VEHICLES)?,
                 loss: check("--loss", loss, 0.0..=1.0)?,
                 shadow,
-                episodes: check("--episodes", episodes, 1..=1_000_000)?,
+                episodes: check(
+                    "--episodes",
+                    episodes.unwrap_or(algo.default_episodes()),
+                    1..=1_000_000,
+                )?,
                 seed: seed.unwrap_or(config.seed),
                 horizon: horizon
                     .map(|h| check("--horizon", h, 1..=task::config::MAX_HORIZON_STEPS))

@@ -43,7 +43,7 @@ fn the_shipped_model_beats_the_random_walk_on_test_layouts() {
     assert_eq!(hmaac["layouts"], "test");
     let explored = |v: &Value| v["explored_mean"].as_f64().expect("explored_mean");
     let collisions = |v: &Value| v["collisions_mean"].as_f64().expect("collisions_mean");
-    // Measured when it was shipped: 347.3 against 304.0 cells, 8.0 against 78.3 collisions.
+    // Measured when it was shipped: 348.3 against 304.0 cells, 5.7 against 78.3 collisions.
     assert!(
         explored(&hmaac) > 1.05 * explored(&walk),
         "explored: model {hmaac} vs random walk {walk}"

@@ -1,6 +1,7 @@
 //! The training-throughput bench: `lab train --algo hmaac` in-process, 6 UAVs at the default
 //! 200-step horizon and p = 0.3, with the default config (`config/lab.toml`: one shared UAV
-//! learner, 3 updates per team step, the Gumbel head) and, in the same invocation, the paper's
+//! learner updating once every fourth team step on its own thread, the Gumbel head) and, in the
+//! same invocation, the paper's
 //! preset (`config/paper.toml`: one learner per UAV, one update per UAV per step, tanh), which is
 //! the learner the "today" figure (about 375 agent-steps/s) was measured on.
 //!

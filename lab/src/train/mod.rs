@@ -59,10 +59,25 @@ use crate::plot::{Chart, Series, line_chart};
 
 pub use hmaac::load_policies;
 
-/// Default episode budget of `lab train` (40 000 team steps at the default 200-step horizon):
-/// within the 15 minutes the learner issue allows for 6 UAVs on a 2-core machine (864.6 s
-/// measured alone with the default config; the README's training section).
+/// Default episode budget of `lab train --algo maac` and `--algo reinforce` (40 000 team steps
+/// at the default 200-step horizon).
 pub const DEFAULT_EPISODES: u32 = 200;
+
+/// Default episode budget of `lab train --algo hmaac` (120 000 team steps at the default
+/// horizon, 30 000 updates of the shared learner at `updates_per_step = 0.25`): within the 15
+/// minutes the learner issue allows for 6 UAVs on a 2-core machine (the README's training
+/// section).
+pub const HMAAC_DEFAULT_EPISODES: u32 = 600;
+
+impl Algo {
+    /// `lab train`'s episode budget for this learner when `--episodes` is not given.
+    pub fn default_episodes(self) -> u32 {
+        match self {
+            Algo::Hmaac => HMAAC_DEFAULT_EPISODES,
+            Algo::Maac | Algo::Reinforce => DEFAULT_EPISODES,
+        }
+    }
+}
 
 /// Episodes between two checkpoints.
 pub const CHECKPOINT_EVERY: u32 = 10;
