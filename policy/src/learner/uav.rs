@@ -610,25 +610,7 @@ impl UavLearner {
     /// argmax one-hot, the gradient through the softmax of the logits.
     pub fn coord_gradient(&mut self, obs: &[f32], coord: &[f32]) -> Vec<f32> {
         if self.expected_gradient {
-            // d/da_c of sum_j pi_j(o, a_c) Q(o, e_j), the quantity the actor ascends
-            let k = self.actor.dims().action;
-            let logits = self.actor.forward(obs, coord, 1, &mut self.actor_tape);
-            self.logits.clear();
-            self.logits.extend_from_slice(logits);
-            let q = self.every_move_q(obs, 1, k).to_vec();
-            self.expected_logit_gradient(&q, 1, k);
-            // ascend: the loss gradient's sign flipped
-            let d: Vec<f32> = self.d_action.iter().map(|g| -g).collect();
-            return self
-                .actor
-                .backward(
-                    &mut self.actor_tape,
-                    &d,
-                    None,
-                    crate::actor::ActorWrt::Coord,
-                )
-                .coord
-                .to_vec();
+            return self.expected_coord_gradients(obs, coord, 1);
         }
         let a = self.actor.forward(obs, coord, 1, &mut self.actor_tape);
         let Some(g) = self.head.gumbel() else {
@@ -714,13 +696,20 @@ impl UavLearner {
                 .flat_map(|(o, c)| self.coord_gradient(o, c))
                 .collect();
         }
+        self.expected_coord_gradients(obs, coord, n)
+    }
+
+    /// `d/da_c` of `sum_j pi_j(o, a_c) Q(o, e_j)` (the quantity the expected-gradient actor
+    /// ascends) for each of `n` rows, `[n x k]`.
+    fn expected_coord_gradients(&mut self, obs: &[f32], coord: &[f32], n: usize) -> Vec<f32> {
         let k = self.actor.dims().action;
         let logits = self.actor.forward(obs, coord, n, &mut self.actor_tape);
         self.logits.clear();
         self.logits.extend_from_slice(logits);
         let q = self.every_move_q(obs, n, k).to_vec();
         self.expected_logit_gradient(&q, n, k);
-        // ascend, and undo the mean over rows: each row is its own UAV's gradient
+        // ascend (the loss gradient's sign flipped), and undo the mean over rows: each row is
+        // its own UAV's gradient (for one row, exactly the negation)
         let scale = -(n as f32);
         let d: Vec<f32> = self.d_action.iter().map(|g| g * scale).collect();
         self.actor
