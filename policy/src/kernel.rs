@@ -10,7 +10,7 @@
 //!
 //! When a product has more than [`SMALL_BATCH_ROWS`] rows and every dimension exceeds
 //! [`GEMM_THRESHOLD`], it goes to nalgebra's `gemm`, which hands it to `matrixmultiply` (packed,
-//! register-blocked, AVX-512/AVX2 chosen at run time). Smaller products (batch 1 to 32, or the
+//! register-blocked, AVX-512/AVX2 chosen at run time). Smaller products (batch 1 to 24, or the
 //! 3-wide action and 1-wide value layers) use the
 //! hand-written loops here and in [`crate::simd`]. The threshold is nalgebra's own: below it,
 //! nalgebra falls back to its generic loops, which are slow and, for the strided views used here,
@@ -29,8 +29,9 @@ pub const GEMM_THRESHOLD: usize = 5;
 
 /// Batches up to this many rows take the row kernels even where the other dimensions are
 /// large: below it the gemm's packing of the weight matrix on every call costs more than the
-/// product (the team's batched passes of 6 to 24 rows measured faster on the row kernels).
-pub const SMALL_BATCH_ROWS: usize = 32;
+/// product (the team's batched passes of 6 UAVs, 6 and 24 rows, measured faster on the row
+/// kernels; minibatches of 32 and more stay on the gemm).
+pub const SMALL_BATCH_ROWS: usize = 24;
 
 /// `dims` = `[batch, inner, outer]`.
 fn use_gemm(dims: [usize; 3]) -> bool {
@@ -195,7 +196,7 @@ mod tests {
             (7, 6, 6),
             (12, 30, 20),
             (40, 9, 7),
-            (33, 30, 20),
+            (25, 30, 20),
         ] {
             let x = random_vec(&mut rng, batch * n_in, 1.0);
             let w = random_vec(&mut rng, n_in * n_out, 0.5);

@@ -88,10 +88,10 @@
 //! critic forward, critic forward/backward and Adam, actor forward, `dQ/da`, actor backward and
 //! Adam, two soft updates): 2.27 ms, so 13.6 ms for 6 agents on one core.
 //!
-//! Choice: a product of more than 32 rows whose every dimension exceeds [`GEMM_THRESHOLD`] (5)
+//! Choice: a product of more than 24 rows whose every dimension exceeds [`GEMM_THRESHOLD`] (5)
 //! goes to nalgebra's `gemm`, which calls `matrixmultiply` (packed, register-blocked,
 //! AVX-512/AVX2 chosen at run time): 6-9x faster than loops at minibatch 128. Smaller products
-//! (batch 1-32, where packing the weights on every call costs more than it saves; the 3-wide
+//! (batch 1-24, where packing the weights on every call costs more than it saves; the 3-wide
 //! action layer, the scalar value layer) use hand-written loops ([`simd`]), compiled for
 //! AVX2+FMA and AVX-512 as well as the baseline and chosen at run time; the only `unsafe` in the
 //! crate is that dispatch (calling a `#[target_feature]` function after `is_x86_feature_detected!`).
