@@ -21,29 +21,14 @@ use std::thread::JoinHandle;
 use msg::ids::VehicleId;
 use policy::FrozenActor;
 use policy::learner::UavLearner;
-use policy::replay::Transition;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// Gradients held for the runtime to upload at most (older ones are dropped and counted).
 const GRADIENT_QUEUE: usize = 4;
 
-/// One finished transition, owned.
-#[derive(Debug, Clone, PartialEq)]
-pub struct OwnedTransition {
-    /// `o`.
-    pub obs: Vec<f32>,
-    /// `a` as flown (before the safety layer), in `[-1, 1]^3`.
-    pub action: Vec<f32>,
-    /// `a_c` acted on.
-    pub coord: Vec<f32>,
-    /// `r`.
-    pub reward: f32,
-    /// `o'`.
-    pub next_obs: Vec<f32>,
-    /// `a_c'`, the coordination action held at the next step.
-    pub next_coord: Vec<f32>,
-}
+/// One finished transition, owned (its action as flown, before the safety layer).
+pub use policy::replay::OwnedTransition;
 
 /// A request for `dQ/da_c` at the current observation, for the CP step that produced `a_c`.
 #[derive(Debug, Clone, PartialEq)]
@@ -263,15 +248,7 @@ fn run(
         let mut newest: Option<GradientRequest> = None;
         for job in std::iter::once(first).chain(std::iter::from_fn(|| jobs.try_recv().ok())) {
             if let Some(t) = job.transition {
-                learner.store(&Transition {
-                    obs: &t.obs,
-                    action: &t.action,
-                    coord: &t.coord,
-                    reward: t.reward,
-                    next_obs: &t.next_obs,
-                    next_coord: &t.next_coord,
-                    done: false,
-                });
+                learner.store(&t.as_transition());
                 bump(&counters.transitions);
             }
             if let Some(g) = job.gradient

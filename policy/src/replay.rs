@@ -52,6 +52,51 @@ pub struct Transition<'a> {
     pub done: bool,
 }
 
+/// One non-terminal transition, owned: what waits to be stored while the learner is busy
+/// elsewhere (the onboard's learning thread, the lab's shared learner on its own thread).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OwnedTransition {
+    /// `o`.
+    pub obs: Vec<f32>,
+    /// `a` as flown, in `[-1, 1]^3` (or the one-hot of a discrete head).
+    pub action: Vec<f32>,
+    /// `a_c` acted on.
+    pub coord: Vec<f32>,
+    /// `r`.
+    pub reward: f32,
+    /// `o'`.
+    pub next_obs: Vec<f32>,
+    /// `a_c'`, the coordination action held at the next step.
+    pub next_coord: Vec<f32>,
+}
+
+impl OwnedTransition {
+    /// A copy of `t` (its `done` is dropped: the world has no terminal states).
+    pub fn of(t: &Transition<'_>) -> Self {
+        Self {
+            obs: t.obs.to_vec(),
+            action: t.action.to_vec(),
+            coord: t.coord.to_vec(),
+            reward: t.reward,
+            next_obs: t.next_obs.to_vec(),
+            next_coord: t.next_coord.to_vec(),
+        }
+    }
+
+    /// The transition to store, `done = false`.
+    pub fn as_transition(&self) -> Transition<'_> {
+        Transition {
+            obs: &self.obs,
+            action: &self.action,
+            coord: &self.coord,
+            reward: self.reward,
+            next_obs: &self.next_obs,
+            next_coord: &self.next_coord,
+            done: false,
+        }
+    }
+}
+
 /// A sampled minibatch, row-major, `size` rows per field.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Batch {

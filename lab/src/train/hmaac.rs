@@ -39,7 +39,7 @@ use anyhow::{Context, Result};
 use policy::checkpoint::run::{self, AgentNames, AgentNet};
 use policy::checkpoint::{self, CheckpointMeta, LoadEntry};
 use policy::learner::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey, UavLearner};
-use policy::replay::Transition;
+use policy::replay::{OwnedTransition, Transition};
 use policy::{NetConfig, Network, OuNoise};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -212,41 +212,6 @@ fn due_updates(credit: &mut f32, updates_per_step: f32) -> usize {
     due
 }
 
-/// A transition kept while the shared learner is away on its thread.
-#[derive(Debug)]
-struct Owned {
-    obs: Vec<f32>,
-    action: Vec<f32>,
-    coord: Vec<f32>,
-    reward: f32,
-    next_obs: Vec<f32>,
-    next_coord: Vec<f32>,
-}
-
-impl Owned {
-    fn of(t: &Transition<'_>) -> Self {
-        Self {
-            obs: t.obs.to_vec(),
-            action: t.action.to_vec(),
-            coord: t.coord.to_vec(),
-            reward: t.reward,
-            next_obs: t.next_obs.to_vec(),
-            next_coord: t.next_coord.to_vec(),
-        }
-    }
-    fn as_transition(&self) -> Transition<'_> {
-        Transition {
-            obs: &self.obs,
-            action: &self.action,
-            coord: &self.coord,
-            reward: self.reward,
-            next_obs: &self.next_obs,
-            next_coord: &self.next_coord,
-            done: false,
-        }
-    }
-}
-
 /// The shared learner's pipeline: the updates due at step `t` run on their own thread while
 /// the team computes its gradients and flies on with the acting copy (the actor and critic as
 /// they were before those updates). At the next step with updates due the learner comes back
@@ -258,7 +223,8 @@ impl Owned {
 struct Pipeline {
     acting: UavLearner,
     away: Option<std::thread::JoinHandle<Slot>>,
-    kept: Vec<Owned>,
+    /// Transitions closed while the learner is away.
+    kept: Vec<OwnedTransition>,
     /// Fractional updates carried over.
     credit: f32,
 }
@@ -576,7 +542,7 @@ impl Learners for HmaacLearners {
             self.team_obs.clear();
             self.team_coord.clear();
             for (a, o) in self.agents.iter_mut().zip(obs) {
-                a.close_into(&mut |t| kept.push(Owned::of(t)));
+                a.close_into(&mut |t| kept.push(OwnedTransition::of(t)));
                 self.team_obs.extend_from_slice(o);
                 self.team_coord.extend_from_slice(&a.held_coord);
             }
