@@ -60,7 +60,7 @@ pub fn run(
     while !world.is_done() {
         policy(world, &mut actions);
         for ((sp, a), v) in setpoints.iter_mut().zip(&actions).zip(world.vehicles()) {
-            let scaled = scaler.scale(*a, v.heading_rad);
+            let scaled = scaler.scale(*a, v.heading_rad, v.position_ne_m);
             counters.record(&scaled);
             *sp = scaled.setpoint;
         }
@@ -241,7 +241,7 @@ pub fn render_random_walk(config: &Config, request: &RenderRequest) -> Result<Re
     let seed = EpisodeSeed::new(request.layout, request.seed);
     let mut world = World::new(&world_config, &task, request.agents, seed)
         .with_context(|| format!("building the world of layout {}", request.layout))?;
-    let scaler = ActionScaler::new(&task.action);
+    let scaler = ActionScaler::with_moves(&task, task::Moves::Velocity);
     let mut walk = RandomWalk::new(request.agents);
     let mut rng = random_walk::rng(request.seed);
     let recording = run_random_walk(&mut world, &scaler, &mut walk, &mut rng)?;
@@ -288,7 +288,7 @@ mod tests {
     #[test]
     fn a_recording_has_every_position_and_the_worlds_totals() {
         let mut w = world(4, 30);
-        let scaler = ActionScaler::new(&w.task().action);
+        let scaler = ActionScaler::with_moves(w.task(), task::Moves::Velocity);
         let mut walk = RandomWalk::new(4);
         let rec = run_random_walk(&mut w, &scaler, &mut walk, &mut random_walk::rng(3)).unwrap();
         assert_eq!(rec.trajectories.len(), 4);
@@ -309,7 +309,7 @@ mod tests {
     fn the_same_seeds_give_the_same_recording() {
         let go = || {
             let mut w = world(6, 50);
-            let scaler = ActionScaler::new(&w.task().action);
+            let scaler = ActionScaler::with_moves(w.task(), task::Moves::Velocity);
             let mut walk = RandomWalk::new(6);
             run_random_walk(&mut w, &scaler, &mut walk, &mut random_walk::rng(9)).unwrap()
         };
@@ -329,7 +329,7 @@ mod tests {
     #[test]
     fn the_figure_shows_the_worlds_layout() {
         let mut w = world(3, 10);
-        let scaler = ActionScaler::new(&w.task().action);
+        let scaler = ActionScaler::with_moves(w.task(), task::Moves::Velocity);
         let rec = run(&mut w, &scaler, |_, a| a.fill([0.0, 1.0, 0.0])).unwrap();
         let fig = figure(&w, &rec, "t".into());
         let spec = *w.spec();

@@ -35,6 +35,11 @@ pub trait TeamPolicy {
     fn begin_episode(&mut self, episode: u64, world: &World);
     /// Writes one action in `[-1, 1]^3` per UAV for the world's current state.
     fn act(&mut self, world: &World, actions: &mut [[f32; ACTION_DIM]]);
+    /// What its actions mean: planners give velocities ([`task::Moves::Velocity`], the
+    /// default); a learned policy's actions mean what the task says.
+    fn moves(&self, _task: &task::TaskConfig) -> task::Moves {
+        task::Moves::Velocity
+    }
     /// Uplink totals so far, for a policy that talks to the CP.
     fn uplink(&self) -> Option<UplinkCounts> {
         None
@@ -243,7 +248,7 @@ pub fn evaluate(
     if let Some(s) = setup.scenario {
         world_config.layout.scenario = s;
     }
-    let scaler = ActionScaler::new(&task.action);
+    let scaler = ActionScaler::with_moves(&task, policy.moves(&task));
     let mut world = World::new(
         &world_config,
         &task,

@@ -97,6 +97,10 @@ impl HmaacTeam {
 }
 
 impl TeamPolicy for HmaacTeam {
+    fn moves(&self, task: &task::TaskConfig) -> task::Moves {
+        task.action.moves
+    }
+
     fn name(&self) -> String {
         "hmaac".to_owned()
     }
@@ -244,6 +248,10 @@ impl ActorTeam {
 }
 
 impl TeamPolicy for ActorTeam {
+    fn moves(&self, task: &task::TaskConfig) -> task::Moves {
+        task.action.moves
+    }
+
     fn name(&self) -> String {
         self.name.clone()
     }

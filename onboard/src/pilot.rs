@@ -126,7 +126,7 @@ impl ActorPilot {
             head,
             frozen_rng: ChaCha8Rng::seed_from_u64(0xd15c ^ vehicle.index() as u64),
             builder,
-            scaler: ActionScaler::new(&task.action),
+            scaler: ActionScaler::new(task),
             own_map: ExploredMap::new(&task.area),
             known: None,
             reading,
@@ -318,7 +318,8 @@ impl Pilot for ActorPilot {
                 });
             }
         }
-        let scaled = self.scaler.scale(action, input.yaw_rad).setpoint;
+        let position = [input.position_ned_m[0], input.position_ned_m[1]];
+        let scaled = self.scaler.scale(action, input.yaw_rad, position).setpoint;
         Decision {
             request: [scaled.v_north_m_s, scaled.v_east_m_s, scaled.yaw_rate_rad_s],
             upload: Some(upload),

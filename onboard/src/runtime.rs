@@ -372,19 +372,25 @@ pub async fn run(
                         );
                     }
                     drop(_step);
-                    if let (Some(cp), Some(obs)) = (cp.as_mut(), decision.upload) {
-                        cp.send(&HmaacMessage::Observation(obs)).await?;
-                    }
-                    send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
-                    let (_, why) = params.safety.apply([p[0], p[1]], decision.request);
+                    let (cmd, why) = params.safety.apply([p[0], p[1]], decision.request);
                     if why != Default::default() {
                         summary.interventions += 1;
                     }
+                    // The new velocity goes out at once, not at the next setpoint tick: with the
+                    // simulator ahead of the wall clock (its speed factor) a tick's wait would be
+                    // an actuation delay of up to SETPOINT_PERIOD x speed of simulated time.
+                    let hold = (params.safety.hold_point([p[0], p[1]]), view.yaw_rad.unwrap_or(0.0));
+                    link.send(&setpoint(vehicle, cmd, ([hold.0[0], hold.0[1], p[2]], hold.1), params.startup.takeoff_alt_m)).await?;
+                    summary.setpoints += 1;
                     current = Some(decision.request);
                     summary.decisions += 1;
                     last_decision = Some(Instant::now());
                     last_decision_boot_ms = view.time_boot_ms;
                     view.step_results.clear();
+                    if let (Some(cp), Some(obs)) = (cp.as_mut(), decision.upload) {
+                        cp.send(&HmaacMessage::Observation(obs)).await?;
+                    }
+                    send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
                 }
             }
             _ = ticker.tick() => {

@@ -10,8 +10,18 @@
 //!    disc of speeds, so a diagonal is no faster than a straight line).
 //! 4. `a[2]` times `max_yaw_rate_rad_s` is the yaw rate (positive turns clockwise seen from
 //!    above, NED yaw).
+//!
+//! With `[task.action] moves = "cells"` step 2 reads `(a0, a1)` (rotated the same way in the
+//! body frame) times `cell_m` as a point relative to the centre of the cell below the vehicle,
+//! and the velocity points at it with speed `min(max_speed_m_s, 2 d / T)`, `d` the distance to
+//! it and `T` the decision period: a discrete axis move aims at the centre of the neighbouring
+//! cell at full speed, hold (0) settles on the centre of the cell below. The policy then moves
+//! from cell to cell whatever the vehicle's velocity response, and a drift off the grid is
+//! steered back at the next step. Planners that compute velocities themselves (the baselines)
+//! use [`ActionScaler::with_moves`] with [`Moves::Velocity`].
 
-use crate::config::{ActionConfig, Frame};
+use crate::config::{ActionConfig, Frame, Moves, TaskConfig};
+use crate::grid::GridSpec;
 
 /// Dimension of the action.
 pub const ACTION_DIM: usize = 3;
@@ -73,26 +83,47 @@ impl ActionCounters {
     }
 }
 
-/// Scales actions with the configured limits and frame.
+/// Scales actions with the configured limits, frame and meaning.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActionScaler {
     config: ActionConfig,
+    area: GridSpec,
+    period_s: f64,
 }
 
 impl ActionScaler {
-    /// A scaler for `config`.
-    pub fn new(config: &ActionConfig) -> Self {
-        Self { config: *config }
+    /// A scaler for `task`'s action settings (what a learned policy's actions mean).
+    pub fn new(task: &TaskConfig) -> Self {
+        Self::with_moves(task, task.action.moves)
     }
 
-    /// The limits and frame.
+    /// A scaler for `task` whose actions mean `moves` (planners computing velocities use
+    /// [`Moves::Velocity`] whatever the task says).
+    pub fn with_moves(task: &TaskConfig, moves: Moves) -> Self {
+        Self {
+            config: ActionConfig {
+                moves,
+                ..task.action
+            },
+            area: task.area,
+            period_s: task.episode.decision_period.as_secs_f64(),
+        }
+    }
+
+    /// The limits, frame and meaning.
     pub fn config(&self) -> &ActionConfig {
         &self.config
     }
 
-    /// Scales `action` for a vehicle heading `heading_rad` (used only in the body frame; a
-    /// non-finite heading counts as 0).
-    pub fn scale(&self, action: [f32; ACTION_DIM], heading_rad: f64) -> ScaledAction {
+    /// Scales `action` for a vehicle at `position_ne_m` heading `heading_rad` (the heading is
+    /// used only in the body frame, the position only with [`Moves::Cells`]; a non-finite
+    /// heading counts as 0, a non-finite position holds).
+    pub fn scale(
+        &self,
+        action: [f32; ACTION_DIM],
+        heading_rad: f64,
+        position_ne_m: [f64; 2],
+    ) -> ScaledAction {
         let mut nan_components = 0;
         let mut clamped = false;
         let a = action.map(|x| {
@@ -104,19 +135,24 @@ impl ActionScaler {
                 f64::from(x.clamp(-1.0, 1.0))
             }
         });
-        let max_speed = self.config.max_speed_m_s;
-        let (mut v_north, mut v_east) = match self.config.frame {
-            Frame::World => (a[0] * max_speed, a[1] * max_speed),
+        let heading = if heading_rad.is_finite() {
+            heading_rad
+        } else {
+            0.0
+        };
+        // (a0, a1) times `scale` in NED.
+        let rotate = |scale: f64| match self.config.frame {
+            Frame::World => (a[0] * scale, a[1] * scale),
             Frame::Body => {
-                let heading = if heading_rad.is_finite() {
-                    heading_rad
-                } else {
-                    0.0
-                };
                 let (sin, cos) = heading.sin_cos();
-                let (forward, right) = (a[0] * max_speed, a[1] * max_speed);
+                let (forward, right) = (a[0] * scale, a[1] * scale);
                 (forward * cos - right * sin, forward * sin + right * cos)
             }
+        };
+        let max_speed = self.config.max_speed_m_s;
+        let (mut v_north, mut v_east) = match self.config.moves {
+            Moves::Velocity => rotate(max_speed),
+            Moves::Cells => self.towards_cell_point(rotate(self.area.cell_m()), position_ne_m),
         };
         let speed2 = v_north * v_north + v_east * v_east;
         if speed2 > max_speed * max_speed {
@@ -134,6 +170,21 @@ impl ActionScaler {
             clamped,
         }
     }
+
+    /// The velocity towards `offset` (m, NED) from the centre of the cell below `position`
+    /// (uncapped: [`Self::scale`] caps the speed).
+    fn towards_cell_point(&self, offset: (f64, f64), position: [f64; 2]) -> (f64, f64) {
+        if !position.iter().all(|x| x.is_finite()) {
+            return (0.0, 0.0);
+        }
+        let centre = self.area.cell_center(self.area.cell_unbounded(position));
+        let d = [
+            centre[0] + offset.0 - position[0],
+            centre[1] + offset.1 - position[1],
+        ];
+        let gain = 2.0 / self.period_s.max(1e-3);
+        (d[0] * gain, d[1] * gain)
+    }
 }
 
 #[cfg(test)]
@@ -142,12 +193,59 @@ mod tests {
 
     use super::*;
 
-    fn scaler(frame: Frame) -> ActionScaler {
-        ActionScaler::new(&ActionConfig {
+    fn task(frame: Frame, moves: Moves) -> TaskConfig {
+        let mut task = TaskConfig::default();
+        task.action = ActionConfig {
             frame,
             max_speed_m_s: 4.0,
             max_yaw_rate_rad_s: 0.5,
-        })
+            moves,
+        };
+        task
+    }
+
+    /// The velocity scaler; `scale` needs no position there.
+    struct Velocity(ActionScaler);
+
+    impl Velocity {
+        fn scale(&self, action: [f32; ACTION_DIM], heading_rad: f64) -> ScaledAction {
+            self.0.scale(action, heading_rad, [f64::NAN; 2])
+        }
+    }
+
+    fn scaler(frame: Frame) -> Velocity {
+        Velocity(ActionScaler::new(&task(frame, Moves::Velocity)))
+    }
+
+    #[test]
+    fn cell_moves_aim_at_the_neighbouring_centre_and_steer_back_onto_the_grid() {
+        // 5 m cells, 1 s steps, 4 m/s cap.
+        let s = ActionScaler::new(&task(Frame::World, Moves::Cells));
+        // From the centre of cell (2, 3) (north 12.5, east 17.5) an east move aims 5 m east:
+        // 2 x 5 m / 1 s, capped at 4 m/s, due east.
+        let v = s.scale([0.0, 1.0, 0.0], 0.0, [12.5, 17.5]).setpoint;
+        assert!(close(v.v_north_m_s, 0.0) && close(v.v_east_m_s, 4.0));
+        // Hold settles on the centre: 1 m north of it, 2 m/s south.
+        let v = s.scale([0.0, 0.0, 0.0], 0.0, [13.5, 17.5]).setpoint;
+        assert!(close(v.v_north_m_s, -2.0) && close(v.v_east_m_s, 0.0));
+        // A north move 1.5 m east of the centre also steers back west.
+        let v = s.scale([1.0, 0.0, 0.0], 0.0, [12.5, 19.0]).setpoint;
+        assert!(v.v_north_m_s > 3.8 && v.v_east_m_s < -1.0);
+        assert!(close(v.speed_m_s(), 4.0));
+        // Body frame: facing east, "forward" is east.
+        let b = ActionScaler::new(&task(Frame::Body, Moves::Cells));
+        let v = b.scale([1.0, 0.0, 0.0], FRAC_PI_2, [12.5, 17.5]).setpoint;
+        assert!(v.v_north_m_s.abs() < 1e-9 && close(v.v_east_m_s, 4.0));
+        // Without a finite position it holds; planners keep velocities whatever the task says.
+        assert_eq!(
+            s.scale([1.0, 0.0, 0.0], 0.0, [f64::NAN, 0.0])
+                .setpoint
+                .speed_m_s(),
+            0.0
+        );
+        let planner = ActionScaler::with_moves(&task(Frame::World, Moves::Cells), Moves::Velocity);
+        let v = planner.scale([0.25, 0.0, 0.0], 0.0, [12.5, 17.5]).setpoint;
+        assert_eq!((v.v_north_m_s, v.v_east_m_s), (1.0, 0.0));
     }
 
     fn close(a: f64, b: f64) -> bool {

@@ -64,6 +64,19 @@ pub enum Frame {
     Body,
 }
 
+/// What an action's horizontal part means ([`crate::action::ActionScaler`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Moves {
+    /// `(a0, a1) x max_speed_m_s` is the velocity setpoint.
+    #[default]
+    Velocity,
+    /// `(a0, a1) x cell_m` is a point relative to the centre of the cell below the vehicle; it
+    /// flies towards it at up to `max_speed_m_s`. A discrete axis move aims at the centre of the
+    /// neighbouring cell, so the vehicle keeps to the grid whatever its velocity response.
+    Cells,
+}
+
 /// Which channels the observation grid carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -162,6 +175,9 @@ pub struct RawActionConfig {
     pub max_speed_m_s: f64,
     /// Yaw rate of a unit action component, rad/s, `0..=10`. Default `1.0` (about 57 deg/s).
     pub max_yaw_rate_rad_s: f64,
+    /// `"velocity"`: the action is a velocity; `"cells"`: a point up to a cell from the centre
+    /// of the cell below, flown to at up to `max_speed_m_s`. Default `"velocity"`.
+    pub moves: Moves,
 }
 
 impl Default for RawActionConfig {
@@ -170,6 +186,7 @@ impl Default for RawActionConfig {
             frame: Frame::World,
             max_speed_m_s: 5.0,
             max_yaw_rate_rad_s: 1.0,
+            moves: Moves::Velocity,
         }
     }
 }
@@ -288,6 +305,8 @@ pub struct ActionConfig {
     pub max_speed_m_s: f64,
     /// rad/s per unit action.
     pub max_yaw_rate_rad_s: f64,
+    /// What the horizontal part means.
+    pub moves: Moves,
 }
 
 impl Default for ActionConfig {
@@ -296,6 +315,7 @@ impl Default for ActionConfig {
             frame: Frame::World,
             max_speed_m_s: 5.0,
             max_yaw_rate_rad_s: 1.0,
+            moves: Moves::Velocity,
         }
     }
 }
@@ -402,6 +422,7 @@ impl Validate for RawActionConfig {
                 self.max_yaw_rate_rad_s,
                 0.0..=MAX_YAW_RATE_LIMIT_RAD_S,
             )?,
+            moves: self.moves,
         })
     }
 }

@@ -45,7 +45,7 @@ pub mod shaping;
 pub mod team_context;
 
 pub use action::{ActionCounters, ActionScaler, ScaledAction, VelocitySetpoint};
-pub use config::{Frame, GridChannels, RawTaskConfig, TaskConfig};
+pub use config::{Frame, GridChannels, Moves, RawTaskConfig, TaskConfig};
 pub use explored::ExploredMap;
 pub use grid::{Cell, CellKind, GridMap, GridSpec};
 pub use metrics::{EpisodeMetrics, LinkCounts, StepMetrics, UavStep};

@@ -230,7 +230,7 @@ mod tests {
     }
 
     fn fly(world: &mut World, team: &mut dyn TeamPolicy) -> Vec<u32> {
-        let scaler = ActionScaler::new(&world.task().action);
+        let scaler = ActionScaler::with_moves(world.task(), task::Moves::Velocity);
         team.begin_episode(0, world);
         crate::episode::run(world, &scaler, |w, a| team.act(w, a))
             .unwrap()

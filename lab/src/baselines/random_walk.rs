@@ -207,7 +207,7 @@ mod tests {
 
     #[test]
     fn actions_are_unit_directions_in_range_at_full_speed() {
-        let scaler = ActionScaler::new(&TaskConfig::default().action);
+        let scaler = ActionScaler::new(&TaskConfig::default());
         let max = scaler.config().max_speed_m_s;
         for step in run(3, 6, 500) {
             for a in step {
@@ -215,7 +215,7 @@ mod tests {
                 assert_eq!(a[2], 0.0, "no yaw");
                 let norm = f64::from(a[0]).hypot(f64::from(a[1]));
                 assert!((norm - 1.0).abs() < 1e-6, "{a:?}");
-                let s = scaler.scale(a, 0.0);
+                let s = scaler.scale(a, 0.0, [0.0; 2]);
                 assert!(!s.clamped && s.nan_components == 0);
                 assert!((s.setpoint.speed_m_s() - max).abs() < 1e-5, "{s:?}");
             }

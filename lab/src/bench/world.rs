@@ -72,7 +72,7 @@ impl Env {
         let len = builder.layout().len();
         let mut env = Self {
             world,
-            scaler: ActionScaler::new(&task.action),
+            scaler: ActionScaler::new(&task),
             builder,
             walk: RandomWalk::new(agents),
             rng: random_walk::rng(BENCH_SEED),
@@ -99,7 +99,10 @@ impl Env {
             .zip(&self.actions)
             .zip(self.world.vehicles())
         {
-            *sp = self.scaler.scale(*a, v.heading_rad).setpoint;
+            *sp = self
+                .scaler
+                .scale(*a, v.heading_rad, v.position_ne_m)
+                .setpoint;
         }
     }
 

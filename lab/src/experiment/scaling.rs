@@ -83,7 +83,7 @@ pub fn observation_frame_bytes(config: &Config, agents: usize, horizon: u32) -> 
     )
     .context("building the frame-size world")?;
     let builder = ObservationBuilder::new(&task);
-    let scaler = ActionScaler::new(&task.action);
+    let scaler = ActionScaler::with_moves(&task, task::Moves::Velocity);
     let mut walk = crate::baselines::RandomWalk::new(agents);
     let mut rng = crate::baselines::random_walk::rng(config.seed);
     let mut encoder = Encoder::new(1, ONBOARD_COMPONENT_ID);

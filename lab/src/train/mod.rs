@@ -435,7 +435,7 @@ pub fn train(
     link.downlink.loss_probability = request.loss;
     let builder = ObservationBuilder::new(&task);
     let obs_dim = builder.layout().len();
-    let scaler = ActionScaler::new(&task.action);
+    let scaler = ActionScaler::new(&task);
     let seed = request.seed;
     let meta = checkpoint_meta(request.algo, config, n);
     let ckpt = request.out.join(CHECKPOINT_FILE);
@@ -558,7 +558,7 @@ pub fn train(
             }
             learners.act(global_step, &world, &obs, &mut actions);
             for ((sp, a), v) in setpoints.iter_mut().zip(&actions).zip(world.vehicles()) {
-                *sp = scaler.scale(*a, v.heading_rad).setpoint;
+                *sp = scaler.scale(*a, v.heading_rad, v.position_ne_m).setpoint;
             }
             let outcome = world.step(&setpoints).context("stepping the world")?;
             metrics.record_step(&outcome.team, &outcome.uavs);

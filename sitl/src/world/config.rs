@@ -27,6 +27,8 @@
 //! max_speed_m_s = 5.0             # horizontal speed limit, m/s, 0..=50
 //! max_yaw_rate_rad_s = 1.0        # yaw-rate limit, rad/s, 0..=10
 //! max_accel_m_s2 = 3.0            # horizontal acceleration bound, m/s^2, 0.01..=1000
+//! velocity_gain_per_s = 0.0       # 0: velocity moves at the bound; > 0: a first-order velocity
+//!                                 # loop of this gain under the bound (PX4's 1.8), 0..=100
 //! substeps = 10                   # integration sub-steps per decision period, 1..=1000
 //! collision_response = "stop"     # "stop": a UAV that collided is put back and stopped;
 //!                                 # "fly_on": it flies on, as sitl's quadrotor does
@@ -154,6 +156,11 @@ pub struct RawKinematicsConfig {
     /// Bound on the horizontal acceleration, m/s^2, `0.01..=1000`. Default `3.0` (PX4's
     /// `MPC_ACC_HOR`).
     pub max_accel_m_s2: f64,
+    /// Gain of a first-order velocity loop, (m/s^2)/(m/s), `0..=100`. Default `0`: velocity
+    /// moves at `max_accel_m_s2` straight to the setpoint. Above 0 the acceleration is this
+    /// gain times the velocity error, capped at `max_accel_m_s2` (PX4's velocity P loop:
+    /// `MPC_XY_VEL_P_ACC` 1.8 under the tilt limit's 9.8 m/s^2 is what sitl's quadrotor does).
+    pub velocity_gain_per_s: f64,
     /// Integration sub-steps per decision period, `1..=1000`. Default `10` (0.1 s at 1 s).
     pub substeps: u32,
     /// What a collision does to the UAV. Default `stop`.
@@ -166,6 +173,7 @@ impl Default for RawKinematicsConfig {
             max_speed_m_s: 5.0,
             max_yaw_rate_rad_s: 1.0,
             max_accel_m_s2: 3.0,
+            velocity_gain_per_s: 0.0,
             substeps: 10,
             collision_response: CollisionResponse::Stop,
         }
@@ -235,6 +243,8 @@ pub struct KinematicLimits {
     pub max_yaw_rate_rad_s: f64,
     /// Horizontal acceleration bound, m/s^2.
     pub max_accel_m_s2: f64,
+    /// First-order velocity gain, 1/s (0: the acceleration bound alone).
+    pub velocity_gain_per_s: f64,
     /// Sub-steps per decision period.
     pub substeps: u32,
     /// What a collision does to the UAV.
@@ -330,6 +340,12 @@ impl Validate for RawWorldConfig {
                 .map_err(kin)?,
                 max_accel_m_s2: check_range("max_accel_m_s2", k.max_accel_m_s2, 0.01..=1000.0)
                     .map_err(kin)?,
+                velocity_gain_per_s: check_range(
+                    "velocity_gain_per_s",
+                    k.velocity_gain_per_s,
+                    0.0..=100.0,
+                )
+                .map_err(kin)?,
                 substeps: check_range("substeps", k.substeps, 1..=1000).map_err(kin)?,
                 collision_response: k.collision_response,
             },

@@ -32,13 +32,13 @@
 //! let task = TaskConfig::default();
 //! let seed = EpisodeSeed::new(LayoutSeed::Train(0), 1);
 //! let mut world = World::new(&WorldConfig::default(), &task, 6, seed).unwrap();
-//! let scaler = ActionScaler::new(&task.action);
+//! let scaler = ActionScaler::new(&task);
 //! let builder = ObservationBuilder::new(&task);
 //! let mut obs = vec![0.0; 6 * builder.layout().len()];
 //! let mut setpoints = vec![task::VelocitySetpoint::HOLD; 6];
 //! while !world.is_done() {
 //!     for (sp, v) in setpoints.iter_mut().zip(world.vehicles()) {
-//!         *sp = scaler.scale([0.5, -0.2, 0.1], v.heading_rad).setpoint;
+//!         *sp = scaler.scale([0.5, -0.2, 0.1], v.heading_rad, v.position_ne_m).setpoint;
 //!     }
 //!     let outcome = world.step(&setpoints).unwrap();
 //!     let _rewards = outcome.uavs.iter().map(|u| u.reward());

@@ -6,13 +6,18 @@
 //! 1. The setpoint is sanitised once: a non-finite component counts as 0, the horizontal
 //!    velocity is capped at `max_speed_m_s` (norm), the yaw rate clamped to
 //!    `±max_yaw_rate_rad_s`.
-//! 2. Velocity tracks the setpoint under the acceleration bound: it moves on the straight line
-//!    towards `v_sp` at `max_accel_m_s2` until it gets there, then holds it. From any speed
-//!    within the limit it therefore stays within it.
+//! 2. Velocity tracks the setpoint under the acceleration bound `a = max_accel_m_s2`, on the
+//!    straight line towards `v_sp`. With `velocity_gain_per_s = 0` (the default) it moves at
+//!    `a` until it gets there, then holds it. With a gain `k > 0` it is a first-order velocity
+//!    loop under that bound, as PX4's velocity P controller is: the acceleration is
+//!    `k (v_sp - v)`, capped at `a` (so at `a` while `|v_sp - v| > a / k`, then the error
+//!    decays as `exp(-k t)`). Either way each component moves monotonically towards `v_sp`,
+//!    so from any speed within the limit it stays within it.
 //! 3. Position is integrated exactly within each sub-step (full acceleration: the trapezoid;
 //!    the sub-step in which `v_sp` is reached: acceleration for `tau = |v_sp - v| / a`, then
-//!    cruise). The sub-steps are thus not an approximation of the motion; they are how often
-//!    the geofence acts.
+//!    cruise; the exponential phase: `v_sp t - e (1 - exp(-k t)) / k` for the error `e`). The
+//!    sub-steps are thus not an approximation of the motion; they are how often the geofence
+//!    acts.
 //! 4. The area's edge is a geofence, checked at the end of each sub-step (once no edge can be
 //!    reached in the rest of the period, the rest is one exact step, which is the same motion): a position past it is
 //!    put back on it and the velocity component pointing out is zeroed (an instant stop, the
@@ -123,6 +128,7 @@ impl KinematicModel {
         let sp = self.sanitize(setpoint);
         let target = [sp.v_north_m_s, sp.v_east_m_s];
         let accel = self.limits.max_accel_m_s2.max(0.0);
+        let gain = self.limits.velocity_gain_per_s.max(0.0);
         let period = self.dt_s * f64::from(self.limits.substeps);
         let mut left = self.limits.substeps;
         while left > 0 {
@@ -155,12 +161,12 @@ impl KinematicModel {
                 low_ok && high_ok
             });
             if safe {
-                let (v_new, travel) = exact_step(v, goal, accel, rest);
+                let (v_new, travel) = exact_step(v, goal, accel, gain, rest);
                 state.velocity_ne_m_s = v_new;
                 state.position_ne_m = self.clamp([p[0] + travel[0], p[1] + travel[1]]);
                 break;
             }
-            let (mut v_new, travel) = exact_step(v, goal, accel, self.dt_s);
+            let (mut v_new, travel) = exact_step(v, goal, accel, gain, self.dt_s);
             for axis in 0..2 {
                 let q = p[axis] + travel[axis];
                 let extent = self.extent_m[axis];
@@ -194,13 +200,23 @@ impl KinematicModel {
 }
 
 /// Velocity and displacement after `dt` of tracking `target` from `v` at acceleration `accel`,
-/// exactly: full acceleration along `target - v` until it is reached, then cruise.
+/// exactly: with `gain == 0` full acceleration along `target - v` until it is reached, then
+/// cruise; with `gain > 0` the acceleration is `gain * (target - v)` capped at `accel`.
 #[inline]
-fn exact_step(v: [f64; 2], target: [f64; 2], accel: f64, dt: f64) -> ([f64; 2], [f64; 2]) {
+fn exact_step(
+    v: [f64; 2],
+    target: [f64; 2],
+    accel: f64,
+    gain: f64,
+    dt: f64,
+) -> ([f64; 2], [f64; 2]) {
     let dv = [target[0] - v[0], target[1] - v[1]];
     // Plain sqrt rather than hypot: speeds are far from overflow, and this is the hottest
     // function of a lab run.
     let norm2 = dv[0] * dv[0] + dv[1] * dv[1];
+    if gain > 0.0 {
+        return first_order_step(v, target, dv, norm2, accel, gain, dt);
+    }
     let max_dv = accel * dt;
     if norm2 <= max_dv * max_dv {
         // Reached after tau = |dv| / a, then held.
@@ -220,6 +236,44 @@ fn exact_step(v: [f64; 2], target: [f64; 2], accel: f64, dt: f64) -> ([f64; 2], 
     }
 }
 
+/// [`exact_step`] of the first-order loop: the error `e = target - v` (`dv`, `|dv|^2 = norm2`)
+/// shrinks at `accel` along itself while `|e| > accel / gain` (the trapezoid), then as
+/// `e exp(-gain t)`, whose displacement is `target t - e (1 - exp(-gain t)) / gain`.
+#[inline]
+fn first_order_step(
+    v: [f64; 2],
+    target: [f64; 2],
+    dv: [f64; 2],
+    norm2: f64,
+    accel: f64,
+    gain: f64,
+    dt: f64,
+) -> ([f64; 2], [f64; 2]) {
+    let knee = accel / gain;
+    let mut travel = [0.0; 2];
+    let mut left = dt;
+    let mut err = dv;
+    if norm2 > knee * knee {
+        let norm = norm2.sqrt();
+        // Time at the bound until the error is down to the knee.
+        let t1 = (norm - knee) / accel;
+        let t = t1.min(dt);
+        let k = (accel * t) / norm;
+        let v1 = [v[0] + dv[0] * k, v[1] + dv[1] * k];
+        travel = [0.5 * (v[0] + v1[0]) * t, 0.5 * (v[1] + v1[1]) * t];
+        if t1 >= dt {
+            return (v1, travel);
+        }
+        left = dt - t1;
+        err = [target[0] - v1[0], target[1] - v1[1]];
+    }
+    let decay = (-gain * left).exp();
+    let lag = (1.0 - decay) / gain;
+    let v_new = [target[0] - err[0] * decay, target[1] - err[1] * decay];
+    let moved = |axis: usize| travel[axis] + target[axis] * left - err[axis] * lag;
+    (v_new, [moved(0), moved(1)])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,9 +283,85 @@ mod tests {
             max_speed_m_s: 5.0,
             max_yaw_rate_rad_s: 1.0,
             max_accel_m_s2: 3.0,
+            velocity_gain_per_s: 0.0,
             substeps: 10,
             collision_response: crate::world::CollisionResponse::Stop,
         }
+    }
+
+    /// PX4's velocity loop as sitl's quadrotor flies it: gain 1.8 under the tilt's 9.8 m/s^2.
+    fn first_order() -> KinematicLimits {
+        KinematicLimits {
+            max_accel_m_s2: 9.8,
+            velocity_gain_per_s: 1.8,
+            ..limits()
+        }
+    }
+
+    #[test]
+    fn the_first_order_loop_matches_a_fine_integration_of_its_equation() {
+        // dv/dt = k (v_sp - v) capped at a, dp/dt = v, integrated by Euler at 1 us against the
+        // model's exact step, through both phases (a 10 m/s reversal starts above the knee).
+        let limits = first_order();
+        let m = KinematicModel::new(
+            limits,
+            Duration::from_secs(1),
+            &GridSpec::new(200, 200, 5.0).unwrap(),
+        );
+        let mut exact = VehicleState::at_rest([500.0, 500.0], 0.0);
+        let mut euler = exact;
+        for target in [
+            sp(5.0, 0.0, 0.0),
+            sp(-5.0, 0.0, 0.0),
+            sp(0.0, 5.0, 0.0),
+            sp(3.0, -4.0, 0.0),
+        ] {
+            m.advance(&mut exact, &target);
+            let goal = [target.v_north_m_s, target.v_east_m_s];
+            let h = 1e-6;
+            for _ in 0..1_000_000 {
+                let v = euler.velocity_ne_m_s;
+                let e = [goal[0] - v[0], goal[1] - v[1]];
+                let norm = e[0].hypot(e[1]);
+                let a = (limits.velocity_gain_per_s * norm).min(limits.max_accel_m_s2);
+                let k = if norm > 0.0 { a / norm } else { 0.0 };
+                for axis in 0..2 {
+                    euler.position_ne_m[axis] += v[axis] * h;
+                    euler.velocity_ne_m_s[axis] += e[axis] * k * h;
+                }
+            }
+            for axis in 0..2 {
+                assert!((exact.velocity_ne_m_s[axis] - euler.velocity_ne_m_s[axis]).abs() < 1e-4);
+                assert!((exact.position_ne_m[axis] - euler.position_ne_m[axis]).abs() < 1e-4);
+            }
+        }
+    }
+
+    #[test]
+    fn below_the_knee_the_velocity_error_decays_exponentially() {
+        let m = KinematicModel::new(first_order(), Duration::from_secs(1), &GridSpec::DEFAULT);
+        // Error 5 m/s < 9.8 / 1.8: the exponential phase only; after 1 s e^-1.8 of it is left.
+        let mut s = VehicleState::at_rest([50.0, 50.0], 0.0);
+        m.advance(&mut s, &sp(5.0, 0.0, 0.0));
+        let left = (-1.8f64).exp();
+        assert!((s.velocity_ne_m_s[0] - 5.0 * (1.0 - left)).abs() < 1e-12);
+        // Travel: 5 t - 5 (1 - e^-1.8) / 1.8.
+        let travel = 5.0 - 5.0 * (1.0 - left) / 1.8;
+        assert!((s.position_ne_m[0] - 50.0 - travel).abs() < 1e-12);
+        assert_eq!(s.velocity_ne_m_s[1], 0.0);
+        // Sub-steps do not change it either.
+        let coarse = KinematicModel::new(
+            KinematicLimits {
+                substeps: 1,
+                ..first_order()
+            },
+            Duration::from_secs(1),
+            &GridSpec::DEFAULT,
+        );
+        let mut c = VehicleState::at_rest([50.0, 50.0], 0.0);
+        coarse.advance(&mut c, &sp(5.0, 0.0, 0.0));
+        assert!((c.position_ne_m[0] - s.position_ne_m[0]).abs() < 1e-9);
+        assert!((c.velocity_ne_m_s[0] - s.velocity_ne_m_s[0]).abs() < 1e-9);
     }
 
     fn model() -> KinematicModel {

@@ -340,7 +340,7 @@ fn default_episode_is_200_steps() {
 fn run(seed: EpisodeSeed, steps: u32) -> (Vec<StepOutcome>, Vec<super::motion::VehicleState>) {
     let task = TaskConfig::default();
     let mut w = World::new(&WorldConfig::default(), &task, 6, seed).unwrap();
-    let scaler = ActionScaler::new(&task.action);
+    let scaler = ActionScaler::new(&task);
     let mut outcomes = Vec::new();
     for t in 0..steps {
         let setpoints: Vec<VelocitySetpoint> = (0..6)
@@ -348,7 +348,11 @@ fn run(seed: EpisodeSeed, steps: u32) -> (Vec<StepOutcome>, Vec<super::motion::V
                 let x = (t as f32 * 0.37 + i as f32 * 1.3).sin();
                 let y = (t as f32 * 0.23 + i as f32 * 0.7).cos();
                 scaler
-                    .scale([x, y, 0.5 * x * y], w.vehicles()[i].heading_rad)
+                    .scale(
+                        [x, y, 0.5 * x * y],
+                        w.vehicles()[i].heading_rad,
+                        w.vehicles()[i].position_ne_m,
+                    )
                     .setpoint
             })
             .collect();
@@ -441,7 +445,7 @@ fn observations_through_the_wire_equal_the_direct_ones() {
     let mut w = World::new(&WorldConfig::default(), &task, 3, seed).unwrap();
     let builder = ObservationBuilder::new(&task);
     let mut onboard_maps: Vec<ExploredMap> = (0..3).map(|_| ExploredMap::new(&task.area)).collect();
-    let scaler = ActionScaler::new(&task.action);
+    let scaler = ActionScaler::new(&task);
     for t in 0..60 {
         let setpoints: Vec<VelocitySetpoint> = (0..3)
             .map(|i| {
@@ -450,7 +454,13 @@ fn observations_through_the_wire_equal_the_direct_ones() {
                     (t as f32 * 0.2).cos(),
                     0.2,
                 ];
-                scaler.scale(a, w.vehicles()[i].heading_rad).setpoint
+                scaler
+                    .scale(
+                        a,
+                        w.vehicles()[i].heading_rad,
+                        w.vehicles()[i].position_ne_m,
+                    )
+                    .setpoint
             })
             .collect();
         let out = w.step(&setpoints).unwrap().clone();
