@@ -212,13 +212,20 @@ fn frozen_head_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 
 /// Actors flown alone, each on its own observation (MAAC and REINFORCE at test time: MAAC's
 /// action exchange only feeds its critics, REINFORCE never talks).
+///
+/// Each flies its policy as it was trained to act, as HMAAC's sampling head does: MAAC's head
+/// samples its move (`discrete_sample`), and REINFORCE draws `a = mu(o) + sigma z` from its
+/// Gaussian ([`Self::with_gaussian`]) rather than flying the mean, whose deterministic
+/// action pushed the UAVs into walls (35 cells explored against 240 collisions).
 #[derive(Debug)]
 pub struct ActorTeam {
     name: String,
     actors: Vec<FrozenActor>,
     /// The actors' head (MAAC may fly the discrete one; REINFORCE's mean is tanh).
     head: policy::ActorHead,
-    /// The seeded draws of a sampling discrete head.
+    /// Per UAV the standard deviations of a Gaussian policy's action (REINFORCE), else none.
+    sigma: Option<Vec<Vec<f32>>>,
+    /// The seeded draws of a sampling discrete head (and of a Gaussian policy).
     rng: rand_chacha::ChaCha8Rng,
     builder: ObservationBuilder,
     obs: Vec<f32>,
@@ -240,10 +247,18 @@ impl ActorTeam {
             name: name.to_owned(),
             actors,
             head,
+            sigma: None,
             rng: frozen_head_rng(seed),
             builder,
             obs,
         }
+    }
+
+    /// The team drawing each UAV's action from a Gaussian of standard deviations `sigma[i]`
+    /// around its actor's output (REINFORCE's policy).
+    pub fn with_gaussian(mut self, sigma: Vec<Vec<f32>>) -> Self {
+        self.sigma = Some(sigma);
+        self
     }
 }
 
@@ -270,6 +285,13 @@ impl TeamPolicy for ActorTeam {
                 .expect("buffer sized to the layout");
             let a = self.actors[i].act(&self.obs, &[]);
             *out = self.head.frozen_action(a, &mut self.rng);
+            if let Some(sigma) = self.sigma.as_ref().and_then(|s| s.get(i)) {
+                for (x, s) in out.iter_mut().zip(sigma) {
+                    *x = (f64::from(*x)
+                        + f64::from(*s) * policy::random::standard_normal(&mut self.rng))
+                        as f32;
+                }
+            }
             out.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
         }
     }
@@ -326,6 +348,40 @@ pub fn load_plain_actors(
     Ok(actors)
 }
 
+/// The standard deviations (`exp` of the effective `agents.{i}.log_std`) of a REINFORCE
+/// checkpoint's Gaussian policies.
+pub fn load_gaussian_sigmas(path: &Path, config: &Config, agents: usize) -> Result<Vec<Vec<f32>>> {
+    let algo = crate::train::Algo::Reinforce;
+    let config = &*crate::train::config_for(algo, config);
+    let mut stds: Vec<policy::LogStd> = (0..agents)
+        .map(|_| policy::LogStd::new(ACTION_DIM, config.net.reinforce_log_std_init))
+        .collect();
+    let names: Vec<String> = (0..agents)
+        .map(|i| {
+            policy::checkpoint::run::agent_net_name(i, policy::checkpoint::run::AgentNet::LogStd)
+        })
+        .collect();
+    let mut entries: Vec<policy::LoadEntry<'_>> = stds
+        .iter_mut()
+        .zip(&names)
+        .map(|(s, n)| policy::LoadEntry {
+            name: n,
+            network: s as &mut dyn policy::Network,
+            optimizer: None,
+        })
+        .collect();
+    policy::checkpoint::load(
+        path,
+        &crate::train::checkpoint_meta(algo, config, agents),
+        &mut entries,
+    )
+    .with_context(|| format!("loading the checkpoint {}", path.display()))?;
+    Ok(stds
+        .iter()
+        .map(|s| s.effective().map(f32::exp).collect())
+        .collect())
+}
+
 /// The team a `lab train` output directory (or its manifest) holds, flown over `link`.
 pub fn load(
     path: &Path,
@@ -358,13 +414,18 @@ pub fn load(
             };
             let actors = load_plain_actors(&manifest_path, config, algo, agents)?;
             let head = crate::train::config_for(algo, config).net.actor_head;
-            Ok(Box::new(ActorTeam::new(
+            let team = ActorTeam::new(
                 config,
                 name,
                 actors.iter().map(policy::Actor::freeze).collect(),
                 head,
                 seed,
-            )))
+            );
+            Ok(Box::new(if algo == crate::train::Algo::Reinforce {
+                team.with_gaussian(load_gaussian_sigmas(&manifest_path, config, agents)?)
+            } else {
+                team
+            }))
         }
         other => bail!(
             "{}: algorithm {other:?} cannot be evaluated by this build",
