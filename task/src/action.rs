@@ -194,14 +194,15 @@ mod tests {
     use super::*;
 
     fn task(frame: Frame, moves: Moves) -> TaskConfig {
-        let mut task = TaskConfig::default();
-        task.action = ActionConfig {
-            frame,
-            max_speed_m_s: 4.0,
-            max_yaw_rate_rad_s: 0.5,
-            moves,
-        };
-        task
+        TaskConfig {
+            action: ActionConfig {
+                frame,
+                max_speed_m_s: 4.0,
+                max_yaw_rate_rad_s: 0.5,
+                moves,
+            },
+            ..TaskConfig::default()
+        }
     }
 
     /// The velocity scaler; `scale` needs no position there.

@@ -72,7 +72,7 @@ impl Env {
         let len = builder.layout().len();
         let mut env = Self {
             world,
-            scaler: ActionScaler::new(&task),
+            scaler: ActionScaler::new(task),
             builder,
             walk: RandomWalk::new(agents),
             rng: random_walk::rng(BENCH_SEED),
