@@ -375,6 +375,7 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
         position_ne_m: [results.trajectories[i][k][0], results.trajectories[i][k][1]],
         velocity_ne_m_s: results.motion[i][k].velocity_ne_m_s,
         heading_rad: results.motion[i][k].heading_rad,
+        ..VehicleState::default()
     };
     let setpoint = |i: usize, k: u32| {
         let c = answering(i, k).and_then(|r| r.command).unwrap_or([0.0; 3]);

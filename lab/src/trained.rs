@@ -55,6 +55,8 @@ pub struct HmaacTeam {
     global_step: u64,
     coord_dim: usize,
     head: policy::ActorHead,
+    /// The temperature a sampling head draws its moves at (`discrete_sample_temperature`).
+    temperature: f32,
     /// The seeded draws of a sampling discrete head.
     rng: rand_chacha::ChaCha8Rng,
 }
@@ -91,6 +93,7 @@ impl HmaacTeam {
             global_step: 0,
             coord_dim,
             head: config.net.actor_head,
+            temperature: config.net.discrete_sample_temperature,
             rng: frozen_head_rng(seed),
         }
     }
@@ -195,7 +198,7 @@ impl TeamPolicy for HmaacTeam {
         });
         for (i, out) in actions.iter_mut().enumerate().take(n) {
             let a = self.actors[i].act(&self.obs[i], &self.held[i].1);
-            *out = self.head.frozen_action(a, &mut self.rng);
+            *out = self.head.frozen_action(a, self.temperature, &mut self.rng);
         }
         self.global_step += 1;
     }
@@ -223,6 +226,8 @@ pub struct ActorTeam {
     actors: Vec<FrozenActor>,
     /// The actors' head (MAAC may fly the discrete one; REINFORCE's mean is tanh).
     head: policy::ActorHead,
+    /// The temperature a sampling head draws its moves at (`discrete_sample_temperature`).
+    temperature: f32,
     /// Per UAV the standard deviations of a Gaussian policy's action (REINFORCE), else none.
     sigma: Option<Vec<Vec<f32>>>,
     /// The seeded draws of a sampling discrete head (and of a Gaussian policy).
@@ -247,6 +252,7 @@ impl ActorTeam {
             name: name.to_owned(),
             actors,
             head,
+            temperature: config.net.discrete_sample_temperature,
             sigma: None,
             rng: frozen_head_rng(seed),
             builder,
@@ -284,7 +290,7 @@ impl TeamPolicy for ActorTeam {
                 .write(&input, &mut self.obs)
                 .expect("buffer sized to the layout");
             let a = self.actors[i].act(&self.obs, &[]);
-            *out = self.head.frozen_action(a, &mut self.rng);
+            *out = self.head.frozen_action(a, self.temperature, &mut self.rng);
             if let Some(sigma) = self.sigma.as_ref().and_then(|s| s.get(i)) {
                 for (x, s) in out.iter_mut().zip(sigma) {
                     *x = (f64::from(*x)

@@ -283,7 +283,8 @@ fn actor_pilot(
         vehicle,
         config.cp_system_id,
     )
-    .context("building the actor pilot")?;
+    .context("building the actor pilot")?
+    .with_sample_temperature(config.net.discrete_sample_temperature);
     let pilot = if config.net.share_team_map {
         pilot.with_team_map()
     } else {

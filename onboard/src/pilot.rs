@@ -64,6 +64,8 @@ pub struct ActorPilot {
     head: ActorHead,
     /// The draws of a sampling Gumbel head (`discrete_sample`), seeded by the vehicle index.
     frozen_rng: ChaCha8Rng,
+    /// The temperature of those draws (`[net] discrete_sample_temperature`).
+    sample_temperature: f32,
     builder: ObservationBuilder,
     scaler: ActionScaler,
     own_map: ExploredMap,
@@ -125,6 +127,7 @@ impl ActorPilot {
             actor,
             head,
             frozen_rng: ChaCha8Rng::seed_from_u64(0xd15c ^ vehicle.index() as u64),
+            sample_temperature: 1.0,
             builder,
             scaler: ActionScaler::new(task),
             own_map: ExploredMap::new(&task.area),
@@ -164,6 +167,13 @@ impl ActorPilot {
     /// map of the pilot's episode (`[net] share_team_map`, as the lab trains it).
     pub fn with_team_map(mut self) -> Self {
         self.known = Some(ExploredMap::new(&self.area));
+        self
+    }
+
+    /// Draws a sampling Gumbel head's frozen moves from `softmax(logits / temperature)`
+    /// (`[net] discrete_sample_temperature`, as `lab eval` flies them; default 1).
+    pub fn with_sample_temperature(mut self, temperature: f32) -> Self {
+        self.sample_temperature = temperature;
         self
     }
 
@@ -255,14 +265,15 @@ impl Pilot for ActorPilot {
         if let ActorHead::Gumbel { sample, .. } = self.head {
             let mut logits = raw.to_vec();
             // exploring (actor learning) or a sampling head: a Gumbel-max draw of the move
+            // (exploring draws at the training temperature, 1; a frozen head at its own)
             let rng = match self.learning.as_mut().and_then(|l| l.noise.as_mut()) {
-                Some((_, rng)) => Some(rng),
-                None => sample.then_some(&mut self.frozen_rng),
+                Some((_, rng)) => Some((rng, 1.0)),
+                None => sample.then_some((&mut self.frozen_rng, self.sample_temperature)),
             };
-            if let Some(rng) = rng {
-                logits
-                    .iter_mut()
-                    .for_each(|l| *l += policy::random::gumbel(rng));
+            if let Some((rng, t)) = rng {
+                logits.iter_mut().for_each(|l| {
+                    *l = policy::discrete::scaled_logit(*l, t) + policy::random::gumbel(rng);
+                });
             }
             action = self.head.to_action(&logits);
             let best = policy::gumbel::argmax(&logits);

@@ -41,6 +41,7 @@
 //!                                       # loss (keeps the categorical policy from collapsing); 0..=10
 //! discrete_sample = false               # gumbel head, frozen (eval, deployed): sample the move from
 //!                                       # the policy's softmax (seeded) instead of its argmax
+//! discrete_sample_temperature = 1.0     # ... from softmax(logits / T); 0.01..=100 (not hashed)
 //! gumbel_temperature = 1.0              # 1e-3..=100
 //! gumbel_hard = true                    # straight-through one-hot samples
 //! discrete_actor_gradient = "straight_through"  # HMAAC training, gumbel head: the actor step's
@@ -265,6 +266,10 @@ pub struct RawNetConfig {
     /// A frozen Gumbel head (evaluation, deployed UAVs) samples its move from the policy's
     /// categorical distribution with a seeded RNG instead of taking the argmax. Default `false`.
     pub discrete_sample: bool,
+    /// The temperature `T` of that sampling: the move is drawn from `softmax(logits / T)`,
+    /// `0.01..=100`; below 1 the frozen policy takes its likelier moves more often. Only how a
+    /// frozen policy acts, so checkpoints do not record it. Default `1`.
+    pub discrete_sample_temperature: f64,
     /// Gumbel head: weight `alpha` of the entropy bonus `-alpha H(softmax(logits))` in the actor
     /// loss, `0..=10`. Default `0` (off).
     pub entropy_bonus: f64,
@@ -366,6 +371,7 @@ impl Default for RawNetConfig {
             discrete_actions: 9,
             discrete_hold: true,
             discrete_sample: false,
+            discrete_sample_temperature: 1.0,
             entropy_bonus: 0.0,
             gumbel_temperature: 1.0,
             gumbel_hard: true,
@@ -434,6 +440,8 @@ pub struct NetConfig {
     pub batch_size: usize,
     /// The actor's output head.
     pub actor_head: ActorHead,
+    /// The temperature a sampling frozen Gumbel head draws its moves at (`discrete_sample`).
+    pub discrete_sample_temperature: f32,
     /// Last-layer init of the actor and mu_h.
     pub actor_final_init: Init,
     /// Last-layer init of the critic.
@@ -749,6 +757,11 @@ impl Validate for RawNetConfig {
             replay_capacity,
             batch_size,
             actor_head,
+            discrete_sample_temperature: rate(
+                "discrete_sample_temperature",
+                self.discrete_sample_temperature,
+                0.01..=100.0,
+            )?,
             actor_final_init: Init::Uniform(rate(
                 "actor_final_init",
                 self.actor_final_init,

@@ -46,6 +46,16 @@ pub fn move_action(index: usize, actions: usize, hold: bool) -> [f32; 3] {
     [clean(c), clean(s), 0.0]
 }
 
+/// `l / T`, and `l` itself at `T = 1` (so the default keeps the bits it always had).
+#[inline]
+pub fn scaled_logit(l: f32, temperature: f32) -> f32 {
+    if temperature == 1.0 {
+        l
+    } else {
+        l / temperature
+    }
+}
+
 impl ActorHead {
     /// The continuous action (first three components) for the actor output `out`: a tanh
     /// head's first three values, or the move of a Gumbel head's largest entry. `out` shorter
@@ -64,9 +74,15 @@ impl ActorHead {
     }
 
     /// What a frozen actor flies for the output `out`: [`Self::to_action`], except that a
-    /// Gumbel head with `discrete_sample` draws its move from its categorical policy (the
-    /// Gumbel-max trick, `argmax(l + g)`, one draw per logit from `rng`).
-    pub fn frozen_action<R: rand::Rng + ?Sized>(&self, out: &[f32], rng: &mut R) -> [f32; 3] {
+    /// Gumbel head with `discrete_sample` draws its move from its categorical policy at
+    /// `temperature` (the Gumbel-max trick, `argmax(l / T + g)`, one draw per logit from `rng`;
+    /// at `T = 1` exactly `argmax(l + g)`).
+    pub fn frozen_action<R: rand::Rng + ?Sized>(
+        &self,
+        out: &[f32],
+        temperature: f32,
+        rng: &mut R,
+    ) -> [f32; 3] {
         match self {
             ActorHead::Gumbel {
                 actions,
@@ -76,7 +92,7 @@ impl ActorHead {
             } => {
                 let mut best = (0, f32::NEG_INFINITY);
                 for (j, &l) in out.iter().enumerate() {
-                    let v = l + crate::random::gumbel(rng);
+                    let v = scaled_logit(l, temperature) + crate::random::gumbel(rng);
                     if v > best.1 {
                         best = (j, v);
                     }
@@ -173,7 +189,7 @@ mod tests {
         let logits = [3.0f32.ln(), 0.0];
         let trials = 20_000;
         let north = (0..trials)
-            .filter(|_| g.frozen_action(&logits, &mut rng)[0] > 0.5)
+            .filter(|_| g.frozen_action(&logits, 1.0, &mut rng)[0] > 0.5)
             .count();
         let rate = north as f64 / f64::from(trials);
         assert!((rate - 0.75).abs() < 0.015, "rate {rate}");

@@ -175,6 +175,8 @@ pub fn config_hash(net: &NetConfig, obs_dim: usize, extra: &str) -> String {
         *sample = false;
     }
     let mut text = without_fields(&format!("{net:?}"), &NetConfig::TRAINING_ONLY);
+    // how a frozen head samples, like `sample` above: not part of what was trained
+    text = without_fields(&text, &["discrete_sample_temperature"]);
     // keys that came after checkpoints without them: at their defaults they are not hashed,
     // so those checkpoints still load
     if net.coord_context == crate::config::CoordContext::None {

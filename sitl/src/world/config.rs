@@ -29,6 +29,8 @@
 //! max_accel_m_s2 = 3.0            # horizontal acceleration bound, m/s^2, 0.01..=1000
 //! velocity_gain_per_s = 0.0       # 0: velocity moves at the bound; > 0: a first-order velocity
 //!                                 # loop of this gain under the bound (PX4's 1.8), 0..=100
+//! actuation_delay_s = 0.0         # a new setpoint takes effect this long into the period (the
+//!                                 # previous one until then; whole sub-steps), 0..=60
 //! substeps = 10                   # integration sub-steps per decision period, 1..=1000
 //! collision_response = "stop"     # "stop": a UAV that collided is put back and stopped;
 //!                                 # "fly_on": it flies on, as sitl's quadrotor does
@@ -161,6 +163,11 @@ pub struct RawKinematicsConfig {
     /// gain times the velocity error, capped at `max_accel_m_s2` (PX4's velocity P loop:
     /// `MPC_XY_VEL_P_ACC` 1.8 under the tilt limit's 9.8 m/s^2 is what sitl's quadrotor does).
     pub velocity_gain_per_s: f64,
+    /// How long into a decision period a new setpoint takes effect, s, `0..=60` (rounded to
+    /// whole sub-steps, at most the period); the vehicle tracks the previous one until then, as
+    /// a deployed vehicle does while the observation, the decision and the setpoint travel.
+    /// Default `0`.
+    pub actuation_delay_s: f64,
     /// Integration sub-steps per decision period, `1..=1000`. Default `10` (0.1 s at 1 s).
     pub substeps: u32,
     /// What a collision does to the UAV. Default `stop`.
@@ -174,6 +181,7 @@ impl Default for RawKinematicsConfig {
             max_yaw_rate_rad_s: 1.0,
             max_accel_m_s2: 3.0,
             velocity_gain_per_s: 0.0,
+            actuation_delay_s: 0.0,
             substeps: 10,
             collision_response: CollisionResponse::Stop,
         }
@@ -245,6 +253,8 @@ pub struct KinematicLimits {
     pub max_accel_m_s2: f64,
     /// First-order velocity gain, 1/s (0: the acceleration bound alone).
     pub velocity_gain_per_s: f64,
+    /// Delay before a new setpoint takes effect, s.
+    pub actuation_delay_s: f64,
     /// Sub-steps per decision period.
     pub substeps: u32,
     /// What a collision does to the UAV.
@@ -344,6 +354,12 @@ impl Validate for RawWorldConfig {
                     "velocity_gain_per_s",
                     k.velocity_gain_per_s,
                     0.0..=100.0,
+                )
+                .map_err(kin)?,
+                actuation_delay_s: check_range(
+                    "actuation_delay_s",
+                    k.actuation_delay_s,
+                    0.0..=60.0,
                 )
                 .map_err(kin)?,
                 substeps: check_range("substeps", k.substeps, 1..=1000).map_err(kin)?,

@@ -47,6 +47,9 @@ pub struct VehicleState {
     pub velocity_ne_m_s: [f64; 2],
     /// Heading, rad from north, clockwise positive, in `(-pi, pi]`.
     pub heading_rad: f64,
+    /// The horizontal setpoint the vehicle tracks until a new one takes effect (after
+    /// `actuation_delay_s`), `[v_north_m_s, v_east_m_s]`.
+    pub commanded_ne_m_s: [f64; 2],
 }
 
 impl VehicleState {
@@ -56,6 +59,7 @@ impl VehicleState {
             position_ne_m,
             velocity_ne_m_s: [0.0; 2],
             heading_rad: wrap_pi(heading_rad),
+            commanded_ne_m_s: [0.0; 2],
         }
     }
 
@@ -80,6 +84,8 @@ pub fn wrap_pi(x: f64) -> f64 {
 pub struct KinematicModel {
     limits: KinematicLimits,
     dt_s: f64,
+    /// Sub-steps at the start of a period that still track the previous setpoint.
+    delay_substeps: u32,
     extent_m: [f64; 2],
 }
 
@@ -87,9 +93,16 @@ impl KinematicModel {
     /// The model advancing `period` per call in `limits.substeps` sub-steps inside `spec`'s area.
     pub fn new(limits: KinematicLimits, period: Duration, spec: &GridSpec) -> Self {
         let substeps = limits.substeps.max(1);
+        let dt_s = period.as_secs_f64() / f64::from(substeps);
+        let delay = (limits.actuation_delay_s.max(0.0) / dt_s).round();
         Self {
             limits: KinematicLimits { substeps, ..limits },
-            dt_s: period.as_secs_f64() / f64::from(substeps),
+            dt_s,
+            delay_substeps: if delay.is_finite() {
+                (delay as u32).min(substeps)
+            } else {
+                0
+            },
             extent_m: [spec.north_extent_m(), spec.east_extent_m()],
         }
     }
@@ -123,14 +136,28 @@ impl KinematicModel {
         }
     }
 
-    /// Advances `state` by one decision period following `setpoint`.
+    /// Advances `state` by one decision period following `setpoint` (after the actuation
+    /// delay, which still tracks the previous one).
     pub fn advance(&self, state: &mut VehicleState, setpoint: &VelocitySetpoint) {
         let sp = self.sanitize(setpoint);
         let target = [sp.v_north_m_s, sp.v_east_m_s];
+        let period = self.dt_s * f64::from(self.limits.substeps);
+        let delayed = self.delay_substeps;
+        if delayed > 0 {
+            self.track(state, state.commanded_ne_m_s, delayed);
+        }
+        self.track(state, target, self.limits.substeps - delayed);
+        state.commanded_ne_m_s = target;
+        // The yaw rate is constant over the period: one exact update.
+        state.heading_rad = wrap_pi(state.heading_rad + sp.yaw_rate_rad_s * period);
+    }
+
+    /// `substeps` sub-steps tracking the horizontal velocity `target` (steps 2-4 of the module
+    /// docs).
+    fn track(&self, state: &mut VehicleState, target: [f64; 2], substeps: u32) {
         let accel = self.limits.max_accel_m_s2.max(0.0);
         let gain = self.limits.velocity_gain_per_s.max(0.0);
-        let period = self.dt_s * f64::from(self.limits.substeps);
-        let mut left = self.limits.substeps;
+        let mut left = substeps;
         while left > 0 {
             let v = state.velocity_ne_m_s;
             let p = state.position_ne_m;
@@ -183,8 +210,6 @@ impl KinematicModel {
             state.velocity_ne_m_s = v_new;
             left -= 1;
         }
-        // The yaw rate is constant over the period: one exact update.
-        state.heading_rad = wrap_pi(state.heading_rad + sp.yaw_rate_rad_s * period);
     }
 }
 
@@ -284,6 +309,7 @@ mod tests {
             max_yaw_rate_rad_s: 1.0,
             max_accel_m_s2: 3.0,
             velocity_gain_per_s: 0.0,
+            actuation_delay_s: 0.0,
             substeps: 10,
             collision_response: crate::world::CollisionResponse::Stop,
         }
@@ -335,6 +361,41 @@ mod tests {
                 assert!((exact.position_ne_m[axis] - euler.position_ne_m[axis]).abs() < 1e-4);
             }
         }
+    }
+
+    #[test]
+    fn a_delayed_setpoint_takes_effect_after_the_delay() {
+        // 0.3 s of delay at 10 sub-steps of 0.1 s: each period tracks the previous setpoint for
+        // 0.3 s, then the new one for 0.7 s, which is an undelayed 0.3 s period followed by a
+        // 0.7 s one (the integration is exact, so the sub-step lengths do not matter).
+        let limits = KinematicLimits {
+            actuation_delay_s: 0.3,
+            ..first_order()
+        };
+        let area = GridSpec::DEFAULT;
+        let m = KinematicModel::new(limits, Duration::from_secs(1), &area);
+        let early = KinematicModel::new(first_order(), Duration::from_secs_f64(0.3), &area);
+        let late = KinematicModel::new(first_order(), Duration::from_secs_f64(0.7), &area);
+        let mut s = VehicleState::at_rest([50.0, 50.0], 0.0);
+        let mut want = s;
+        let mut previous = sp(0.0, 0.0, 0.0);
+        for target in [sp(0.0, 5.0, 0.0), sp(5.0, 0.0, 0.0), sp(-3.0, -4.0, 0.0)] {
+            m.advance(&mut s, &target);
+            early.advance(&mut want, &previous);
+            late.advance(&mut want, &target);
+            previous = target;
+            for axis in 0..2 {
+                assert!((s.velocity_ne_m_s[axis] - want.velocity_ne_m_s[axis]).abs() < 1e-9);
+                assert!((s.position_ne_m[axis] - want.position_ne_m[axis]).abs() < 1e-9);
+            }
+            assert_eq!(s.commanded_ne_m_s, [target.v_north_m_s, target.v_east_m_s]);
+        }
+        // The first period of a vehicle at rest waits: 0.3 s without moving.
+        let mut rest = VehicleState::at_rest([50.0, 50.0], 0.0);
+        m.advance(&mut rest, &sp(0.0, 5.0, 0.0));
+        let mut short = VehicleState::at_rest([50.0, 50.0], 0.0);
+        late.advance(&mut short, &sp(0.0, 5.0, 0.0));
+        assert!((rest.position_ne_m[1] - short.position_ne_m[1]).abs() < 1e-9);
     }
 
     #[test]
