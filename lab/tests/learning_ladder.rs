@@ -8,10 +8,10 @@
 //! |---|---|---|
 //! | 1 | 1 UAV, empty area, 100 steps, 30 episodes | explores >= 1.5x the random walk and the untrained learner (64.6 against 38.8 and 31.2) |
 //! | 2 | 1 UAV, 10 % obstacles, 100 steps, 40 episodes | collides <= 0.4x the untrained learner and the random walk, and still explores >= 1.25x the untrained learner (1.2 against 4.2 and 12.6 collisions; 30.6 against 20.4 cells) |
+//! | 3 | 3 UAVs, 14 x 14 area, 5 % obstacles, 100 steps, 250 episodes | explores >= 1.15x the random walk and collides <= 0.5x as often (139.4 against 103.0 cells, 3.8 against 17.2 collisions; seeds 7 and 8: 107.0 and 115.4 cells, 5.8 and 4.6 collisions) |
 //!
-//! Not a rung yet: 3 UAVs on a 14 x 14 area beat the random walk (98.0 against 103.0 cells
-//! after 80 episodes with these networks), and 1 UAV among 20 % obstacles stops colliding by
-//! stopping to move (7.8 cells); both are in docs/learner-log.md.
+//! Not a rung yet: 1 UAV among 20 % obstacles stops colliding by stopping to move (7.8 cells;
+//! docs/learner-log.md).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -58,15 +58,27 @@ struct Rung {
 
 impl Rung {
     fn new(name: &str, obstacles: f64) -> Self {
+        Self::with_config(name, BASE.replace("OBSTACLES", &format!("{obstacles:.2}")))
+    }
+
+    /// A rung on a `side x side` area (the CP 10 m east of it, level with its middle).
+    fn square(name: &str, obstacles: f64, side: u16) -> Self {
+        let extent = 5.0 * f64::from(side);
+        let text = BASE
+            .replace("OBSTACLES", &format!("{obstacles:.2}"))
+            .replace("rows = 10", &format!("rows = {side}"))
+            .replace("cols = 10", &format!("cols = {side}"))
+            .replace("north_m = 25.0", &format!("north_m = {:.1}", extent / 2.0))
+            .replace("east_m = 60.0", &format!("east_m = {:.1}", extent + 10.0));
+        Self::with_config(name, text)
+    }
+
+    fn with_config(name: &str, text: String) -> Self {
         let dir = std::env::temp_dir().join(format!("lab-ladder-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("temp dir");
         let config = dir.join("lab.toml");
-        std::fs::write(
-            &config,
-            BASE.replace("OBSTACLES", &format!("{obstacles:.2}")),
-        )
-        .expect("write config");
+        std::fs::write(&config, text).expect("write config");
         Self { dir, config }
     }
 
@@ -87,13 +99,19 @@ impl Rung {
 
     /// `lab train` of one UAV for `episodes` (seed 5, no validation) into `DIR/name`.
     fn train(&self, name: &str, episodes: u32) -> PathBuf {
+        self.train_team(name, 1, episodes)
+    }
+
+    /// [`Self::train`] for `agents` UAVs.
+    fn train_team(&self, name: &str, agents: usize, episodes: u32) -> PathBuf {
         let out = self.dir.join(name);
         let episodes = episodes.to_string();
+        let agents = agents.to_string();
         let path = out.to_str().expect("utf-8 path");
         self.lab(&[
             "train",
             "--agents",
-            "1",
+            &agents,
             "--loss",
             "0.3",
             "--episodes",
@@ -125,7 +143,12 @@ impl Rung {
     }
 
     fn random_walk(&self) -> (f64, f64) {
-        self.eval(&["--baseline", "random", "--agents", "1"])
+        self.random_walk_of(1)
+    }
+
+    fn random_walk_of(&self, agents: usize) -> (f64, f64) {
+        let agents = agents.to_string();
+        self.eval(&["--baseline", "random", "--agents", &agents])
     }
 }
 
@@ -159,4 +182,14 @@ fn rung_2_one_uav_among_obstacles_learns_to_stop_colliding_and_keeps_moving() {
         "collisions: {what}"
     );
     assert!(trained.0 >= 1.25 * untrained.0, "explored: {what}");
+}
+
+#[test]
+fn rung_3_three_uavs_beat_the_random_walk() {
+    let rung = Rung::square("team", 0.05, 14);
+    let trained = rung.checkpoint(&rung.train_team("trained", 3, 250));
+    let walk = rung.random_walk_of(3);
+    let what = format!("trained {trained:?}, random walk {walk:?}");
+    assert!(trained.0 >= 1.15 * walk.0, "explored: {what}");
+    assert!(trained.1 <= 0.5 * walk.1, "collisions: {what}");
 }
