@@ -331,17 +331,35 @@ pub fn load_plain_actors(
             _ => net.build_actor(obs_dim, 0, ACTION_DIM, &mut rng),
         })
         .collect();
+    load_agent_nets(
+        path,
+        config,
+        algo,
+        policy::checkpoint::run::AgentNet::Actor,
+        &mut actors,
+    )?;
+    Ok(actors)
+}
+
+/// Fills `nets[i]` with `agents.{i}.{role}` of the `algo` checkpoint at `path` (no optimiser
+/// state), checking the checkpoint against `config`.
+fn load_agent_nets<N: policy::Network>(
+    path: &Path,
+    config: &Config,
+    algo: crate::train::Algo,
+    role: policy::checkpoint::run::AgentNet,
+    nets: &mut [N],
+) -> Result<()> {
+    let agents = nets.len();
     let names: Vec<String> = (0..agents)
-        .map(|i| {
-            policy::checkpoint::run::agent_net_name(i, policy::checkpoint::run::AgentNet::Actor)
-        })
+        .map(|i| policy::checkpoint::run::agent_net_name(i, role))
         .collect();
-    let mut entries: Vec<policy::LoadEntry<'_>> = actors
+    let mut entries: Vec<policy::LoadEntry<'_>> = nets
         .iter_mut()
         .zip(&names)
-        .map(|(a, n)| policy::LoadEntry {
-            name: n,
-            network: a as &mut dyn policy::Network,
+        .map(|(net, name)| policy::LoadEntry {
+            name,
+            network: net as &mut dyn policy::Network,
             optimizer: None,
         })
         .collect();
@@ -350,38 +368,26 @@ pub fn load_plain_actors(
         &crate::train::checkpoint_meta(algo, config, agents),
         &mut entries,
     )
-    .with_context(|| format!("loading the checkpoint {}", path.display()))?;
-    Ok(actors)
+    .with_context(|| format!("loading the checkpoint {}", path.display()))
 }
 
 /// The standard deviations (`exp` of the effective `agents.{i}.log_std`) of a REINFORCE
 /// checkpoint's Gaussian policies.
 pub fn load_gaussian_sigmas(path: &Path, config: &Config, agents: usize) -> Result<Vec<Vec<f32>>> {
     let algo = crate::train::Algo::Reinforce;
-    let config = &*crate::train::config_for(algo, config);
+    let init = crate::train::config_for(algo, config)
+        .net
+        .reinforce_log_std_init;
     let mut stds: Vec<policy::LogStd> = (0..agents)
-        .map(|_| policy::LogStd::new(ACTION_DIM, config.net.reinforce_log_std_init))
+        .map(|_| policy::LogStd::new(ACTION_DIM, init))
         .collect();
-    let names: Vec<String> = (0..agents)
-        .map(|i| {
-            policy::checkpoint::run::agent_net_name(i, policy::checkpoint::run::AgentNet::LogStd)
-        })
-        .collect();
-    let mut entries: Vec<policy::LoadEntry<'_>> = stds
-        .iter_mut()
-        .zip(&names)
-        .map(|(s, n)| policy::LoadEntry {
-            name: n,
-            network: s as &mut dyn policy::Network,
-            optimizer: None,
-        })
-        .collect();
-    policy::checkpoint::load(
+    load_agent_nets(
         path,
-        &crate::train::checkpoint_meta(algo, config, agents),
-        &mut entries,
-    )
-    .with_context(|| format!("loading the checkpoint {}", path.display()))?;
+        config,
+        algo,
+        policy::checkpoint::run::AgentNet::LogStd,
+        &mut stds,
+    )?;
     Ok(stds
         .iter()
         .map(|s| s.effective().map(f32::exp).collect())

@@ -244,6 +244,19 @@ fn setpoint(
     })
 }
 
+/// [`setpoint`] for `cmd` of a vehicle at `position` (local NED) heading `yaw_rad`: a hold is
+/// flown at the fence's hold point for that position, at the current height and heading.
+fn setpoint_at(
+    params: &RuntimeParams,
+    cmd: Command,
+    position: [f64; 3],
+    yaw_rad: Option<f64>,
+) -> MavMessage {
+    let [hold_n, hold_e] = params.safety.hold_point([position[0], position[1]]);
+    let hold = ([hold_n, hold_e, position[2]], yaw_rad.unwrap_or(0.0));
+    setpoint(params.vehicle, cmd, hold, params.startup.takeoff_alt_m)
+}
+
 fn heartbeat() -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         custom_mode: 0,
@@ -379,8 +392,7 @@ pub async fn run(
                     // The new velocity goes out at once, not at the next setpoint tick: with the
                     // simulator ahead of the wall clock (its speed factor) a tick's wait would be
                     // an actuation delay of up to SETPOINT_PERIOD x speed of simulated time.
-                    let hold = (params.safety.hold_point([p[0], p[1]]), view.yaw_rad.unwrap_or(0.0));
-                    link.send(&setpoint(vehicle, cmd, ([hold.0[0], hold.0[1], p[2]], hold.1), params.startup.takeoff_alt_m)).await?;
+                    link.send(&setpoint_at(&params, cmd, p, view.yaw_rad)).await?;
                     summary.setpoints += 1;
                     current = Some(decision.request);
                     summary.decisions += 1;
@@ -422,9 +434,7 @@ pub async fn run(
                         Some(request) if startup.phase() == Phase::Ready && !stalled => params.safety.apply([p[0], p[1]], request).0,
                         _ => Command::Hold,
                     };
-                    let [hold_n, hold_e] = params.safety.hold_point([p[0], p[1]]);
-                    let hold = ([hold_n, hold_e, p[2]], view.yaw_rad.unwrap_or(0.0));
-                    link.send(&setpoint(vehicle, cmd, hold, params.startup.takeoff_alt_m)).await?;
+                    link.send(&setpoint_at(&params, cmd, p, view.yaw_rad)).await?;
                     summary.setpoints += 1;
                 }
             }
