@@ -108,3 +108,77 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
     );
     std::fs::remove_file(&tlog_path).unwrap();
 }
+
+/// `[flight] setpoints = "trajectory"`: the request (2 m/s east) is flown as the lab world's
+/// motion, streamed as position, velocity and acceleration at the autopilot's position rate;
+/// once past the ramp the vehicle covers the commanded 2 m per decision period.
+#[test]
+fn onboard_flies_its_requests_as_trajectories_at_the_commanded_speed() {
+    let sitl = hmaac::ports::target_dir("debug").join("sitl");
+    assert!(
+        sitl.exists(),
+        "{} missing: `cargo build --bins`",
+        sitl.display()
+    );
+    let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
+    let _sitl = common::Guard(
+        Command::new(&sitl)
+            .args(["--speed", "4", "--port-offset", &offset.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("sitl starts"),
+    );
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let params = onboard::runtime::RuntimeParams {
+        trajectory: Some(
+            msg::config::Validate::validate(onboard::tracking::RawTrajectoryConfig::default())
+                .unwrap(),
+        ),
+        ..common::params()
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let (watched, recorder) = (seen.clone(), seen.clone());
+    let summary = runtime
+        .block_on(async move {
+            let url = AutopilotUrl::UdpOut(([127, 0, 0, 1], 14580 + offset).into());
+            let link = AutopilotLink::connect(&url, 1, None).await.unwrap();
+            let done = async move {
+                let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
+                while watched.lock().unwrap().len() < 12 && tokio::time::Instant::now() < deadline {
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                }
+            };
+            run(link, None, params, Box::new(common::East(recorder)), done).await
+        })
+        .expect("the runtime ran");
+    let params = common::params();
+    let seen = seen.lock().unwrap();
+    common::assert_flew_east(&summary, &seen);
+    // Decisions 3..=8 are past the 3 m/s^2 ramp (2/3 s) and short of the fence (the default
+    // area's east edge, 100 m, plus the 15 m margin; the start is at 97.5 m east).
+    let (a, b) = (seen[3], seen[8]);
+    let per_decision = (b[1] - a[1]) / 5.0;
+    assert!(
+        (per_decision - 2.0).abs() < 0.3,
+        "{per_decision} m east per decision: {seen:?}"
+    );
+    assert!((b[0] - a[0]).abs() < 0.5, "no drift north: {a:?} -> {b:?}");
+    // The reference brakes before the fence, so the vehicle never crosses it.
+    let east_fence = params.safety.fence[3];
+    assert!(
+        seen.iter().all(|p| p[1] < east_fence),
+        "inside the fence at {east_fence} m: {seen:?}"
+    );
+    assert!(
+        seen[seen.len() - 1][1] > east_fence - 3.0,
+        "up to it: {seen:?}"
+    );
+    assert!(
+        summary.setpoints > 5 * u64::from(summary.decisions),
+        "streamed at the position rate: {summary:?}"
+    );
+}

@@ -123,6 +123,12 @@ pub struct RawFlight {
     pub decision_period_s: f64,
     /// `"land"` or `"hold"`: what to command on Ctrl-C / SIGTERM (default `"land"`).
     pub on_shutdown: String,
+    /// `"velocity"` (the request as a velocity setpoint) or `"trajectory"` (the lab world's
+    /// motion from the request as a position, velocity and acceleration setpoint,
+    /// [`crate::tracking`]); default `"trajectory"`.
+    pub setpoints: String,
+    /// `[flight.trajectory]`: the reference's motion law.
+    pub trajectory: crate::tracking::RawTrajectoryConfig,
 }
 
 impl Default for RawFlight {
@@ -131,6 +137,8 @@ impl Default for RawFlight {
             takeoff_alt_m: 10.0,
             decision_period_s: 1.0,
             on_shutdown: "land".to_owned(),
+            setpoints: "trajectory".to_owned(),
+            trajectory: crate::tracking::RawTrajectoryConfig::default(),
         }
     }
 }
@@ -144,6 +152,9 @@ pub struct Flight {
     pub decision_period: std::time::Duration,
     /// Shutdown command.
     pub on_shutdown: crate::runtime::OnShutdown,
+    /// The reference trajectory's law (`setpoints = "trajectory"`), or `None` for velocity
+    /// setpoints.
+    pub trajectory: Option<crate::tracking::TrajectoryParams>,
 }
 
 impl Validate for RawFlight {
@@ -161,7 +172,19 @@ impl Validate for RawFlight {
                 ));
             }
         };
+        let trajectory = match self.setpoints.as_str() {
+            "trajectory" => Some(self.trajectory.validate()?),
+            "velocity" => None,
+            other => {
+                return Err(InvalidValue::new(
+                    "setpoints",
+                    format!("{other:?}"),
+                    "\"velocity\" or \"trajectory\"",
+                ));
+            }
+        };
         Ok(Flight {
+            trajectory,
             takeoff_alt_m: check_range("takeoff_alt_m", self.takeoff_alt_m, 1.0..=100.0)?,
             decision_period: std::time::Duration::from_secs_f64(check_range(
                 "decision_period_s",

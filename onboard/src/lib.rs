@@ -21,6 +21,8 @@
 //! - [`runtime`]: the event loop: start-up, a [`runtime::Pilot`] per decision step, safe
 //!   setpoints, failsafes, land on shutdown.
 //! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
+//! - [`tracking`]: the reference trajectory (the lab world's motion from each velocity
+//!   request) sent as position, velocity and acceleration setpoints (pure).
 //! - [`tlog`]: `.tlog` recording of the autopilot link (pymavlink / MAVProxy format).
 //! - [`vehicle_view`]: the autopilot's state as its MAVLink stream shows it (pure).
 //! - [`startup`]: heartbeat, position, setpoint stream, arm, take-off, OFFBOARD (pure state machine).
@@ -40,4 +42,5 @@ pub mod runtime;
 pub mod safety;
 pub mod startup;
 pub mod tlog;
+pub mod tracking;
 pub mod vehicle_view;

@@ -164,6 +164,7 @@ fn run(cli: Cli) -> Result<()> {
         },
         decision_period: config.flight.decision_period,
         on_shutdown: config.flight.on_shutdown,
+        trajectory: config.flight.trajectory,
     };
     let with_cp = kind == PilotKind::Actor;
     let runtime = tokio::runtime::Builder::new_current_thread()

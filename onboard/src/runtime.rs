@@ -30,6 +30,7 @@ use crate::autopilot_link::{AutopilotLink, LinkError};
 use crate::cp_link::{CpLink, CpLinkError};
 use crate::safety::{Command, SafetyLimits};
 use crate::startup::{Phase, Request, Startup, StartupParams};
+use crate::tracking::{Reference, TrajectoryParams, TrajectoryPoint};
 use crate::vehicle_view::VehicleView;
 
 /// Setpoint stream period (20 Hz, ten times PX4's minimum).
@@ -105,6 +106,9 @@ pub struct RuntimeParams {
     pub decision_period: Duration,
     /// What to command on shutdown.
     pub on_shutdown: OnShutdown,
+    /// Fly each request as the lab world's trajectory from it ([`crate::tracking`]), or `None`:
+    /// as a velocity setpoint.
+    pub trajectory: Option<TrajectoryParams>,
 }
 
 /// What a run did.
@@ -196,6 +200,37 @@ fn request_message(vehicle: VehicleId, request: Request) -> MavMessage {
 const VELOCITY_AT_ALTITUDE: u16 = 1 | 2 | 32 | 64 | 128 | 256 | 1024;
 /// Position and yaw (hold).
 const POSITION_AND_YAW: u16 = 8 | 16 | 32 | 64 | 128 | 256 | 2048;
+/// Position, velocity and acceleration north/east with a yaw rate, at a fixed altitude (a
+/// trajectory point).
+const TRAJECTORY_AT_ALTITUDE: u16 = 32 | 256 | 1024;
+
+/// The trajectory setpoint for `point` with yaw rate `yaw_rate_rad_s` at `altitude_m`.
+fn trajectory_setpoint(
+    vehicle: VehicleId,
+    point: &TrajectoryPoint,
+    yaw_rate_rad_s: f64,
+    altitude_m: f64,
+) -> MavMessage {
+    let [n, e] = point.position_ne_m;
+    let [vn, ve] = point.velocity_ne_m_s;
+    let [an, ae] = point.acceleration_ne_m_s2;
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: 0,
+        x: n as f32,
+        y: e as f32,
+        z: -altitude_m as f32,
+        vx: vn as f32,
+        vy: ve as f32,
+        afx: an as f32,
+        afy: ae as f32,
+        yaw_rate: yaw_rate_rad_s as f32,
+        type_mask: PositionTargetTypemask::from_bits_retain(TRAJECTORY_AT_ALTITUDE),
+        target_system: vehicle.system_id(),
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    })
+}
 
 fn setpoint(
     vehicle: VehicleId,
@@ -244,17 +279,49 @@ fn setpoint(
     })
 }
 
-/// [`setpoint`] for `cmd` of a vehicle at `position` (local NED) heading `yaw_rad`: a hold is
-/// flown at the fence's hold point for that position, at the current height and heading.
+/// The setpoint for `cmd` of the vehicle as `view` shows it (`None` before its position is
+/// known): with a reference a velocity is flown as the reference's next trajectory point (a
+/// hold clears the reference); otherwise as [`setpoint`]; a hold is flown at the fence's hold
+/// point for the vehicle's position, at the current height and heading.
 fn setpoint_at(
     params: &RuntimeParams,
+    reference: Option<&mut Reference>,
     cmd: Command,
-    position: [f64; 3],
-    yaw_rad: Option<f64>,
-) -> MavMessage {
+    view: &VehicleView,
+) -> Option<MavMessage> {
+    let (position, at) = view.position_ned_m?;
+    let [n, e, _] = position;
+    let [vn, ve, _] = view.velocity_ned_m_s;
+    match (cmd, reference) {
+        (
+            Command::Velocity {
+                north_m_s,
+                east_m_s,
+                yaw_rate_rad_s,
+            },
+            Some(reference),
+        ) => {
+            reference.set_target([north_m_s, east_m_s]);
+            let point = reference.advance(at, [n, e], [vn, ve]);
+            return Some(trajectory_setpoint(
+                params.vehicle,
+                &point,
+                yaw_rate_rad_s,
+                params.startup.takeoff_alt_m,
+            ));
+        }
+        (Command::Hold, Some(reference)) => reference.clear(),
+        _ => {}
+    }
+    let yaw_rad = view.yaw_rad;
     let [hold_n, hold_e] = params.safety.hold_point([position[0], position[1]]);
     let hold = ([hold_n, hold_e, position[2]], yaw_rad.unwrap_or(0.0));
-    setpoint(params.vehicle, cmd, hold, params.startup.takeoff_alt_m)
+    Some(setpoint(
+        params.vehicle,
+        cmd,
+        hold,
+        params.startup.takeoff_alt_m,
+    ))
 }
 
 fn heartbeat() -> MavMessage {
@@ -316,6 +383,9 @@ pub async fn run(
     let mut last_decision_boot_ms = 0u32;
     let mut uploads = Vec::new();
     let mut sim_paced = false;
+    let mut reference = params
+        .trajectory
+        .map(|t| Reference::new(t, params.safety.fence, params.safety.brake_accel_m_s2));
     tokio::pin!(shutdown);
     tracing::info!(vehicle = vehicle.index(), cp = cp.is_some(), "runtime up");
 
@@ -343,10 +413,25 @@ pub async fn run(
                     }
                 }
                 let before = view.step_results.len();
+                let measured_before = view.position_ned_m.map(|(_, at)| at);
                 for m in &messages {
                     view.update(m);
                 }
                 let new_result = view.step_results.len() > before;
+                // A trajectory is streamed at the autopilot's position rate (its clock, not the
+                // setpoint timer's: with the simulator ahead of the wall clock the timer's 20 Hz
+                // would be a few points per simulated second).
+                let measured = view.position_ned_m.map(|(_, at)| at);
+                if reference.is_some() && measured != measured_before && startup.phase() == Phase::Ready {
+                    let stalled = last_decision.is_none_or(|t| Instant::now() - t > params.decision_period * 3);
+                    if let (Some(request), Some((p, _)), false) = (current, view.position_ned_m, stalled) {
+                        let cmd = params.safety.apply([p[0], p[1]], request).0;
+                        if let Some(m) = setpoint_at(&params, reference.as_mut(), cmd, &view) {
+                            link.send(&m).await?;
+                            summary.setpoints += 1;
+                        }
+                    }
+                }
                 // once a simulator reports steps, they alone pace the decisions (a timer-paced
                 // decision racing the step result would split one world step in two)
                 sim_paced |= new_result;
@@ -392,8 +477,10 @@ pub async fn run(
                     // The new velocity goes out at once, not at the next setpoint tick: with the
                     // simulator ahead of the wall clock (its speed factor) a tick's wait would be
                     // an actuation delay of up to SETPOINT_PERIOD x speed of simulated time.
-                    link.send(&setpoint_at(&params, cmd, p, view.yaw_rad)).await?;
-                    summary.setpoints += 1;
+                    if let Some(m) = setpoint_at(&params, reference.as_mut(), cmd, &view) {
+                        link.send(&m).await?;
+                        summary.setpoints += 1;
+                    }
                     current = Some(decision.request);
                     summary.decisions += 1;
                     last_decision = Some(Instant::now());
@@ -434,8 +521,10 @@ pub async fn run(
                         Some(request) if startup.phase() == Phase::Ready && !stalled => params.safety.apply([p[0], p[1]], request).0,
                         _ => Command::Hold,
                     };
-                    link.send(&setpoint_at(&params, cmd, p, view.yaw_rad)).await?;
-                    summary.setpoints += 1;
+                    if let Some(m) = setpoint_at(&params, reference.as_mut(), cmd, &view) {
+                        link.send(&m).await?;
+                        summary.setpoints += 1;
+                    }
                 }
             }
         }

@@ -117,6 +117,7 @@ fn bind_all(config: &Config, sim: &Sim) -> Result<Sockets, SitlError> {
     let mut links = Vec::with_capacity(n);
     let mut radio = Vec::with_capacity(n);
     let mut recv = Vec::with_capacity(n * 4);
+    let mut relays = Vec::with_capacity(n);
     for (index, vehicle) in sim.vehicles().iter().enumerate() {
         let mut pair = Vec::with_capacity(2);
         for kind in LinkKind::ALL {
@@ -148,17 +149,23 @@ fn bind_all(config: &Config, sim: &Sim) -> Result<Sockets, SitlError> {
                 index,
                 "radio",
             )?;
-            let cp_side = bind(
-                SocketAddr::new(config.bind_address, 0),
-                index,
-                "radio to CP",
-            )?;
-            let cp_side_port = cp_side.local_addr()?.port();
-            radio.push([uav_side.try_clone()?, cp_side.try_clone()?]);
-            recv.push((index, Source::RadioUav, uav_side));
-            recv.push((index, Source::RadioCp, cp_side));
-            tracing::info!(vehicle = index, relay = relay_port, cp_side = cp_side_port, cp = %config.radio.cp_address, "radio up");
+            relays.push((relay_port, uav_side));
         }
+    }
+    // The CP-side sockets take ephemeral ports, so only once every fixed port is bound: bound
+    // in between, one could take a later vehicle's link port (seen: vehicle 2's CP side on
+    // vehicle 3's API port).
+    for (index, (relay_port, uav_side)) in relays.into_iter().enumerate() {
+        let cp_side = bind(
+            SocketAddr::new(config.bind_address, 0),
+            index,
+            "radio to CP",
+        )?;
+        let cp_side_port = cp_side.local_addr()?.port();
+        radio.push([uav_side.try_clone()?, cp_side.try_clone()?]);
+        recv.push((index, Source::RadioUav, uav_side));
+        recv.push((index, Source::RadioCp, cp_side));
+        tracing::info!(vehicle = index, relay = relay_port, cp_side = cp_side_port, cp = %config.radio.cp_address, "radio up");
     }
     let send = Senders {
         links,

@@ -16,6 +16,8 @@
 //!   from position, heading, reading and own map.
 //! - [`action`]: [`ActionScaler`], `a in [-1, 1]^3` -> [`VelocitySetpoint`] (world or body frame,
 //!   clamped, NaN counted).
+//! - [`velocity`]: the velocity law under an acceleration bound ([`velocity::exact_step`]),
+//!   shared by the lab's kinematic world and the onboard's reference trajectory.
 //! - [`reward`]: the paper's reward, [`reward::reward`] over [`RewardCounts`] with
 //!   [`RewardWeights`].
 //! - [`shaping`]: potential-based shaping toward the nearest unexplored cell (a training
@@ -43,6 +45,7 @@ pub mod reward;
 pub mod sensor;
 pub mod shaping;
 pub mod team_context;
+pub mod velocity;
 
 pub use action::{ActionCounters, ActionScaler, ScaledAction, VelocitySetpoint};
 pub use config::{Frame, GridChannels, Moves, RawTaskConfig, TaskConfig};

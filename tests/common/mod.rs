@@ -46,6 +46,7 @@ pub fn params() -> RuntimeParams {
         },
         decision_period: Duration::from_secs(1),
         on_shutdown: OnShutdown::Land,
+        trajectory: None,
     }
 }
 

@@ -283,6 +283,10 @@ pub fn run(
             f64::from(area.cols()) * area.cell_m(),
         ],
         frozen: request.frozen,
+        velocity_law: (
+            config.world.kinematics.max_accel_m_s2,
+            config.world.kinematics.velocity_gain_per_s,
+        ),
     };
     let out = &request.out;
     let (configs, logs) = (out.join("configs"), out.join("logs"));

@@ -67,6 +67,10 @@ pub struct Plan {
     /// Fly the checkpoint frozen: no onboard fine-tuning (`[learning] critic = false`), so no
     /// `dQ/da_c` uploads and the CP's `mu_h` stays as loaded (what `lab eval` flies).
     pub frozen: bool,
+    /// The lab world's velocity law, `(max_accel_m_s2, velocity_gain_per_s)` of
+    /// `[world.kinematics]`: the onboard's reference trajectory flies the same
+    /// (`[flight.trajectory]`).
+    pub velocity_law: (f64, f64),
 }
 
 /// The lab config's tables the children share, taken from its text (file or embedded).
@@ -185,6 +189,13 @@ impl Plan {
         // The search area's edge is a wall in the task (leaving it counts as a collision every
         // step, and the lab's motion model never leaves it): the fence is the area itself.
         safety.insert("margin_m".into(), 0.0.into());
+        // Each request is flown as the lab world would move the vehicle (onboard::tracking).
+        let flight = sub(&mut root, "flight");
+        flight.insert("setpoints".into(), "trajectory".into());
+        let mut law = Table::new();
+        law.insert("max_accel_m_s2".into(), self.velocity_law.0.into());
+        law.insert("velocity_gain_per_s".into(), self.velocity_law.1.into());
+        flight.insert("trajectory".into(), Value::Table(law));
         if self.frozen {
             let learning = sub(&mut root, "learning");
             learning.insert("critic".into(), false.into());
@@ -238,6 +249,7 @@ mod tests {
             coord_dim: 8,
             area_m: [100.0, 120.0],
             frozen: false,
+            velocity_law: (3.0, 1.5),
         }
     }
 
@@ -264,6 +276,12 @@ mod tests {
         let onboard = p.onboard_config(&s, 1).unwrap();
         assert!(onboard.contains("udpout:127.0.0.1:15811"), "{onboard}");
         assert!(onboard.contains("127.0.0.1:15931"), "{onboard}");
+        let table: Table = onboard.parse().unwrap();
+        let flight = table["flight"].as_table().unwrap();
+        assert_eq!(flight["setpoints"].as_str(), Some("trajectory"));
+        let law = flight["trajectory"].as_table().unwrap();
+        assert_eq!(law["max_accel_m_s2"].as_float(), Some(3.0));
+        assert_eq!(law["velocity_gain_per_s"].as_float(), Some(1.5));
         let gs = p.groundstation_config(&s).unwrap();
         assert!(gs.contains("max_vehicles = 2"), "{gs}");
         assert!(gs.contains("step_deadline_ms = 20"), "{gs}");

@@ -7,7 +7,8 @@
 //! v_sp   = Kp_pos (p_sp - p) + v_ff                 xy limited to MPC_XY_VEL_MAX (position part first),
 //!                                                   z to [-MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN]
 //! e_v    = v_sp - v
-//! a_sp   = Kp_vel e_v + I - Kd_vel a                a = d/dt v, low-passed at MPC_VELD_LP
+//! a_sp   = a_ff + Kp_vel e_v + I - Kd_vel a         a = d/dt v, low-passed at MPC_VELD_LP;
+//!                                                   a_ff the setpoint's xy feed-forward (or 0)
 //! body_z = normalize(-a_sp.x, -a_sp.y, g)           tilt limited to MPC_TILTMAX_AIR; the vertical
 //!                                                   acceleration does not change the tilt
 //! T      = (a_sp.z h / g - h) / body_z.z            h = hover thrust; T <= -thr_min (up is -z)
@@ -186,8 +187,11 @@ impl PositionControl {
 
         // Velocity PID -> acceleration -> thrust vector.
         let mut vel_err = vel_sp - vel;
-        let acc_sp =
-            vel_err.component_mul(&self.vel_p) + self.vel_int - vel_dot.component_mul(&self.vel_d);
+        let acc_ff = sp
+            .acceleration_xy_ned_m_s2
+            .map_or(Vector3::zeros(), |a| Vector3::new(a.x, a.y, 0.0));
+        let acc_sp = acc_ff + vel_err.component_mul(&self.vel_p) + self.vel_int
+            - vel_dot.component_mul(&self.vel_d);
         let mut thr_sp = self.acceleration_to_thrust(&acc_sp, thr_min);
 
         // Vertical anti-windup: stop integrating into a thrust limit.

@@ -12,6 +12,10 @@
 //! - neither: velocity setpoint zero (brake and hold still, drifting with disturbances). PX4
 //!   rejects such a setpoint and fails safe; here the caller's mode logic owns that decision.
 //!
+//! A horizontal acceleration, if set, is added to the velocity loop's output as feed-forward
+//! (PX4's `_acc_sp` from the trajectory setpoint), so a trajectory given as position, velocity
+//! and acceleration is tracked without the lag of the loops.
+//!
 //! x and y always come as a pair (PX4 requires it), which the types enforce.
 //! Yaw: a set `yaw` is held (with `yaw_rate` as feed-forward); `yaw_rate` alone is tracked by
 //! integrating a heading from it; neither leaves yaw uncontrolled (rate damped to zero).
@@ -30,6 +34,8 @@ pub struct Setpoint {
     pub velocity_xy_ned_m_s: Option<Vector2<f64>>,
     /// Down velocity, m/s (feed-forward when the position is set too).
     pub velocity_z_ned_m_s: Option<f64>,
+    /// North, east acceleration feed-forward, m/s^2.
+    pub acceleration_xy_ned_m_s2: Option<Vector2<f64>>,
     /// Heading, rad.
     pub yaw_rad: Option<f64>,
     /// Yaw rate about NED down, rad/s (feed-forward to the attitude loop).
@@ -90,6 +96,7 @@ impl Setpoint {
             position_z_ned_m: scalar(self.position_z_ned_m),
             velocity_xy_ned_m_s: pair(self.velocity_xy_ned_m_s),
             velocity_z_ned_m_s: scalar(self.velocity_z_ned_m_s),
+            acceleration_xy_ned_m_s2: pair(self.acceleration_xy_ned_m_s2),
             yaw_rad: scalar(self.yaw_rad),
             yaw_rate_rad_s: scalar(self.yaw_rate_rad_s),
         }

@@ -273,11 +273,24 @@ fn hostile_setpoints_and_states_never_produce_nan() {
                     position_z_ned_m: Some(f64::INFINITY),
                     velocity_xy_ned_m_s: Some(Vector2::new(f64::NEG_INFINITY, 1.0)),
                     velocity_z_ned_m_s: Some(f64::NAN),
+                    acceleration_xy_ned_m_s2: Some(Vector2::new(f64::NAN, 1e300)),
                     yaw_rad: Some(f64::NAN),
                     yaw_rate_rad_s: Some(f64::INFINITY),
                 },
                 hover,
                 here,
+            ),
+            (
+                "the largest acceleration a message carries",
+                Setpoint {
+                    acceleration_xy_ned_m_s2: Some(Vector2::new(
+                        f64::from(f32::MAX),
+                        -f64::from(f32::MAX),
+                    )),
+                    ..Setpoint::position(hover.position_ned_m)
+                },
+                hover,
+                None,
             ),
             ("empty", Setpoint::default(), hover, here),
             (
@@ -421,4 +434,42 @@ fn control_config_uses_px4_names_and_defaults() {
             "{text}: {err}"
         );
     }
+}
+
+/// Max horizontal distance to a reference that ramps east from hover to 5 m/s at 3 m/s^2 and
+/// cruises (the lab world's motion, `task::velocity`), the setpoint refreshed every 20 ms with
+/// the reference's position and velocity, and its acceleration when `feed_forward`.
+fn worst_distance_to_a_ramp(feed_forward: bool) -> f64 {
+    let start = Vector3::new(0.0, 0.0, -10.0);
+    let mut sim = Sim::hovering_at(start);
+    let (mut p, mut v) = ([0.0_f64; 2], [0.0_f64; 2]);
+    let target = [0.0, 5.0];
+    let mut worst = 0.0_f64;
+    for _ in 0..250 {
+        let a = task::velocity::acceleration(v, target, 3.0, 0.0);
+        let sp = Setpoint {
+            position_xy_ned_m: Some(Vector2::new(p[0], p[1])),
+            position_z_ned_m: Some(-10.0),
+            velocity_xy_ned_m_s: Some(Vector2::new(v[0], v[1])),
+            acceleration_xy_ned_m_s2: feed_forward.then(|| Vector2::new(a[0], a[1])),
+            ..Setpoint::default()
+        };
+        sim.run(0.02, &sp, |_, _, _| {});
+        let (v1, d) = task::velocity::exact_step(v, target, 3.0, 0.0, 0.02);
+        (p, v) = ([p[0] + d[0], p[1] + d[1]], v1);
+        let at = sim.state.position_ned_m.xy();
+        worst = worst.max((at - Vector2::new(p[0], p[1])).norm());
+    }
+    worst
+}
+
+#[test]
+fn an_acceleration_feed_forward_tracks_a_ramping_trajectory_closely() {
+    let with = worst_distance_to_a_ramp(true);
+    let without = worst_distance_to_a_ramp(false);
+    eprintln!(
+        "ramp to 5 m/s at 3 m/s^2: worst distance {with:.3} m with the feed-forward, {without:.3} m without"
+    );
+    assert!(with < 0.5 * without, "{with} against {without}");
+    assert!(with < 1.0, "{with}");
 }

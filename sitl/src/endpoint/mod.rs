@@ -274,6 +274,7 @@ impl VehicleEndpoint {
                         type_mask: t.type_mask.bits(),
                         position: [t.x, t.y, t.z],
                         velocity: [t.vx, t.vy, t.vz],
+                        acceleration: [t.afx, t.afy, t.afz],
                         yaw: t.yaw,
                         yaw_rate: t.yaw_rate,
                     }

@@ -5,7 +5,9 @@
 //! positions as in `LOCAL_NED`; `BODY_OFFSET_NED` both relative and rotated. Other frames are
 //! not accepted. An axis pair the mask leaves unset holds where the vehicle is when the setpoint
 //! arrives (PX4 would refuse such a setpoint and fail safe; holding is the gentler reading).
-//! Acceleration and force fields are ignored. A used field that is not finite rejects the message.
+//! A horizontal acceleration (`afx`, `afy` both used, the force bit clear) is the controller's
+//! feed-forward, in the velocities' frame; `afz` and force setpoints are ignored. A used field
+//! that is not finite rejects the message.
 
 use nalgebra::{Rotation2, Vector2};
 
@@ -26,6 +28,14 @@ pub mod mask {
     pub const VY: u16 = 16;
     /// Ignore vz.
     pub const VZ: u16 = 32;
+    /// Ignore afx.
+    pub const AFX: u16 = 64;
+    /// Ignore afy.
+    pub const AFY: u16 = 128;
+    /// Ignore afz.
+    pub const AFZ: u16 = 256;
+    /// Set: `afx, afy, afz` are a force, not an acceleration (not supported: ignored).
+    pub const FORCE: u16 = 512;
     /// Ignore yaw.
     pub const YAW: u16 = 1024;
     /// Ignore yaw rate.
@@ -69,6 +79,8 @@ pub struct OffboardTarget {
     pub position: [f32; 3],
     /// vx, vy, vz, m/s.
     pub velocity: [f32; 3],
+    /// afx, afy, afz, m/s^2.
+    pub acceleration: [f32; 3],
     /// rad.
     pub yaw: f32,
     /// rad/s.
@@ -120,6 +132,12 @@ impl OffboardTarget {
         if used(m, mask::VZ) {
             sp.velocity_z_ned_m_s = Some(check(self.velocity[2])?);
         }
+        if used(m, mask::AFX) && used(m, mask::AFY) && used(m, mask::FORCE) {
+            sp.acceleration_xy_ned_m_s2 = Some(turn(Vector2::new(
+                check(self.acceleration[0])?,
+                check(self.acceleration[1])?,
+            )));
+        }
         if used(m, mask::YAW) {
             sp.yaw_rad = Some(check(self.yaw)?);
         } else if used(m, mask::YAW_RATE) {
@@ -149,6 +167,7 @@ mod tests {
             type_mask,
             position: [1.0, 2.0, -3.0],
             velocity: [1.0, 0.0, -0.5],
+            acceleration: [0.5, -0.25, 9.0],
             yaw: 0.5,
             yaw_rate: 0.2,
         }
@@ -163,6 +182,7 @@ mod tests {
         assert_eq!(sp.velocity_xy_ned_m_s, Some(Vector2::new(1.0, 0.0)));
         assert_eq!(sp.velocity_z_ned_m_s, Some(-0.5));
         assert_eq!(sp.position_xy_ned_m, None);
+        assert_eq!(sp.acceleration_xy_ned_m_s2, None, "the mask ignores it");
         assert_eq!(sp.yaw_rad, None);
         let xy_only = VELOCITY_ONLY | mask::VZ;
         let sp = target(TargetFrame::LocalNed, xy_only)
@@ -194,6 +214,32 @@ mod tests {
         assert_eq!(sp.position_xy_ned_m, Some(Vector2::new(11.0, 2.0)));
         assert_eq!(sp.position_z_ned_m, Some(-8.0));
         assert_eq!(sp.yaw_rad, Some(0.5_f32 as f64));
+    }
+
+    #[test]
+    fn an_acceleration_is_a_feed_forward_unless_it_is_a_force() {
+        let state = State::in_air(Vector3::zeros(), std::f64::consts::FRAC_PI_2, 600.0);
+        let trajectory = mask::YAW | mask::YAW_RATE | mask::AFZ;
+        let sp = target(TargetFrame::LocalNed, trajectory)
+            .to_setpoint(&state)
+            .unwrap();
+        assert_eq!(sp.acceleration_xy_ned_m_s2, Some(Vector2::new(0.5, -0.25)));
+        assert_eq!(sp.velocity_xy_ned_m_s, Some(Vector2::new(1.0, 0.0)));
+        let sp = target(TargetFrame::BodyNed, trajectory)
+            .to_setpoint(&state)
+            .unwrap();
+        let a = sp.acceleration_xy_ned_m_s2.unwrap();
+        assert!(
+            (a.x - 0.25).abs() < 1e-6 && (a.y - 0.5).abs() < 1e-6,
+            "forward while facing east is east: {a}"
+        );
+        let sp = target(TargetFrame::LocalNed, trajectory | mask::FORCE)
+            .to_setpoint(&state)
+            .unwrap();
+        assert_eq!(sp.acceleration_xy_ned_m_s2, None);
+        let mut t = target(TargetFrame::LocalNed, trajectory);
+        t.acceleration[1] = f32::NAN;
+        assert!(t.to_setpoint(&state).is_none());
     }
 
     #[test]

@@ -35,6 +35,7 @@ use std::time::Duration;
 
 use task::action::VelocitySetpoint;
 use task::grid::GridSpec;
+use task::velocity::exact_step;
 
 use super::config::KinematicLimits;
 
@@ -222,81 +223,6 @@ impl KinematicModel {
             p[1].clamp(0.0, self.extent_m[1]),
         ]
     }
-}
-
-/// Velocity and displacement after `dt` of tracking `target` from `v` at acceleration `accel`,
-/// exactly: with `gain == 0` full acceleration along `target - v` until it is reached, then
-/// cruise; with `gain > 0` the acceleration is `gain * (target - v)` capped at `accel`.
-#[inline]
-fn exact_step(
-    v: [f64; 2],
-    target: [f64; 2],
-    accel: f64,
-    gain: f64,
-    dt: f64,
-) -> ([f64; 2], [f64; 2]) {
-    let dv = [target[0] - v[0], target[1] - v[1]];
-    // Plain sqrt rather than hypot: speeds are far from overflow, and this is the hottest
-    // function of a lab run.
-    let norm2 = dv[0] * dv[0] + dv[1] * dv[1];
-    if gain > 0.0 {
-        return first_order_step(v, target, dv, norm2, accel, gain, dt);
-    }
-    let max_dv = accel * dt;
-    if norm2 <= max_dv * max_dv {
-        // Reached after tau = |dv| / a, then held.
-        let tau = if norm2 > 0.0 {
-            norm2.sqrt() / accel
-        } else {
-            0.0
-        };
-        let travel = |axis: usize| 0.5 * (v[axis] + target[axis]) * tau + target[axis] * (dt - tau);
-        (target, [travel(0), travel(1)])
-    } else {
-        // Full acceleration throughout: the trapezoid is exact.
-        let k = max_dv / norm2.sqrt();
-        let v_new = [v[0] + dv[0] * k, v[1] + dv[1] * k];
-        let travel = |axis: usize| 0.5 * (v[axis] + v_new[axis]) * dt;
-        (v_new, [travel(0), travel(1)])
-    }
-}
-
-/// [`exact_step`] of the first-order loop: the error `e = target - v` (`dv`, `|dv|^2 = norm2`)
-/// shrinks at `accel` along itself while `|e| > accel / gain` (the trapezoid), then as
-/// `e exp(-gain t)`, whose displacement is `target t - e (1 - exp(-gain t)) / gain`.
-#[inline]
-fn first_order_step(
-    v: [f64; 2],
-    target: [f64; 2],
-    dv: [f64; 2],
-    norm2: f64,
-    accel: f64,
-    gain: f64,
-    dt: f64,
-) -> ([f64; 2], [f64; 2]) {
-    let knee = accel / gain;
-    let mut travel = [0.0; 2];
-    let mut left = dt;
-    let mut err = dv;
-    if norm2 > knee * knee {
-        let norm = norm2.sqrt();
-        // Time at the bound until the error is down to the knee.
-        let t1 = (norm - knee) / accel;
-        let t = t1.min(dt);
-        let k = (accel * t) / norm;
-        let v1 = [v[0] + dv[0] * k, v[1] + dv[1] * k];
-        travel = [0.5 * (v[0] + v1[0]) * t, 0.5 * (v[1] + v1[1]) * t];
-        if t1 >= dt {
-            return (v1, travel);
-        }
-        left = dt - t1;
-        err = [target[0] - v1[0], target[1] - v1[1]];
-    }
-    let decay = (-gain * left).exp();
-    let lag = (1.0 - decay) / gain;
-    let v_new = [target[0] - err[0] * decay, target[1] - err[1] * decay];
-    let moved = |axis: usize| travel[axis] + target[axis] * left - err[axis] * lag;
-    (v_new, [moved(0), moved(1)])
 }
 
 #[cfg(test)]
