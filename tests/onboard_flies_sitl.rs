@@ -5,7 +5,6 @@
 mod common;
 
 use std::net::UdpSocket;
-use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -17,21 +16,7 @@ use onboard::runtime::run;
 
 #[test]
 fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
-    let sitl = hmaac::ports::target_dir("debug").join("sitl");
-    assert!(
-        sitl.exists(),
-        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
-        sitl.display()
-    );
-    let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
-    let _sitl = common::Guard(
-        Command::new(&sitl)
-            .args(["--speed", "4", "--port-offset", &offset.to_string()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("sitl starts"),
-    );
+    let (_sitl, offset) = common::start_sitl();
     // A ground station that only listens on the GCS link, to watch the landing.
     let gcs = UdpSocket::bind(("127.0.0.1", 14550 + offset)).unwrap();
     gcs.set_read_timeout(Some(Duration::from_millis(100)))
@@ -114,21 +99,7 @@ fn onboard_takes_off_flies_its_pilot_and_lands_on_shutdown() {
 /// once past the ramp the vehicle covers the commanded 2 m per decision period.
 #[test]
 fn onboard_flies_its_requests_as_trajectories_at_the_commanded_speed() {
-    let sitl = hmaac::ports::target_dir("debug").join("sitl");
-    assert!(
-        sitl.exists(),
-        "{} missing: `cargo build --bins`",
-        sitl.display()
-    );
-    let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
-    let _sitl = common::Guard(
-        Command::new(&sitl)
-            .args(["--speed", "4", "--port-offset", &offset.to_string()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("sitl starts"),
-    );
+    let (_sitl, offset) = common::start_sitl();
     let seen = Arc::new(Mutex::new(Vec::new()));
     let params = onboard::runtime::RuntimeParams {
         trajectory: Some(

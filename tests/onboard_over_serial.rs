@@ -13,7 +13,6 @@
 mod common;
 
 use std::net::UdpSocket as StdUdpSocket;
-use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -142,21 +141,7 @@ fn onboard_keeps_flying_through_garbage_on_the_serial_line_and_counts_it() {
 /// that seed is interleaved into the bytes toward the onboard.
 fn fly_over_serial(hostile: Option<u64>) -> Flight {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let sitl = hmaac::ports::target_dir("debug").join("sitl");
-    assert!(
-        sitl.exists(),
-        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
-        sitl.display()
-    );
-    let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
-    let _sitl = common::Guard(
-        Command::new(&sitl)
-            .args(["--speed", "4", "--port-offset", &offset.to_string()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("sitl starts"),
-    );
+    let (_sitl, offset) = common::start_sitl();
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

@@ -378,6 +378,7 @@ pub fn run(
         runs: request.out.clone(),
         speed: request.speed,
         seed: None,
+        layouts: crate::eval::LayoutSet::Test,
         horizon: request.horizon,
         out: request.out.join("swarm"),
         bin_dir: request.bin_dir.clone(),

@@ -266,10 +266,14 @@ enum Command {
         /// Simulated seconds per wall-clock second (sitl's speed factor), 0.1..=1000.
         #[arg(long, default_value_t = lab::swarm::DEFAULT_SPEED)]
         speed: f64,
-        /// Seed: the layout test:S and the detector and radio seeds (default: layout test:0,
-        /// the config's seed).
+        /// Seed: the layout S of --layouts (test:S) and the detector and radio seeds (default:
+        /// layout 0, the config's seed).
         #[arg(long)]
         seed: Option<u64>,
+        /// Which layout set --seed picks from: `test` (never trained on nor chosen on: the
+        /// reported numbers), `train` or `validation` (where deployment settings are chosen).
+        #[arg(long, value_enum, default_value_t = lab::eval::LayoutSet::Test)]
+        layouts: lab::eval::LayoutSet,
         /// Decision steps of the episode (default: the config's task.episode.horizon_steps).
         #[arg(long)]
         horizon: Option<u32>,
@@ -415,12 +419,14 @@ fn run(cli: Cli) -> Result<()> {
             runs,
             speed,
             seed,
+            layouts,
             horizon,
             json,
             out,
         } => {
             let config_text = config_text(cli.config.as_deref())?;
             let request = lab::swarm::SwarmRequest {
+                layouts,
                 vehicles: check("--vehicles", vehicles, 1..=msg::ids::MAX_VEHICLES)?,
                 loss: check("--loss", loss, 0.0..=1.0)?,
                 shadow,

@@ -1,5 +1,5 @@
-//! Pieces the onboard-against-sitl tests share: a child process killed on drop, the scripted
-//! eastward pilot, and the runtime parameters of a 5 m take-off.
+//! Pieces the onboard-against-sitl tests share: a child process killed on drop, sitl started on
+//! free ports, the scripted eastward pilot, and the runtime parameters of a 5 m take-off.
 
 #![allow(dead_code)]
 
@@ -20,6 +20,26 @@ impl Drop for Guard {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
+}
+
+/// The debug `sitl` binary at `--speed 4` on a free port offset: the guard and the offset.
+pub fn start_sitl() -> (Guard, u16) {
+    let sitl = hmaac::ports::target_dir("debug").join("sitl");
+    assert!(
+        sitl.exists(),
+        "{} missing: build the binaries first (`cargo build --bins`; scripts/test does)",
+        sitl.display()
+    );
+    let offset = hmaac::ports::free_offset(&[14580, 18570, 14540, 14550]).expect("free ports");
+    let guard = Guard(
+        std::process::Command::new(&sitl)
+            .args(["--speed", "4", "--port-offset", &offset.to_string()])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("sitl starts"),
+    );
+    (guard, offset)
 }
 
 /// Flies east at 2 m/s and records the position it saw at each decision.

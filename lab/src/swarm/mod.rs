@@ -32,7 +32,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use sitl::world::{EpisodeSeed, LayoutSeed, World};
+use sitl::world::{EpisodeSeed, World};
 
 use crate::config::Config;
 use plan::{Plan, SharedTables};
@@ -71,9 +71,12 @@ pub struct SwarmRequest {
     pub runs: PathBuf,
     /// sitl's speed factor.
     pub speed: f64,
-    /// Seed: the layout `test:S`, detector and radio seeds. `None`: layout `test:0`, the
-    /// config's seed.
+    /// Seed: the layout `S` of [`Self::layouts`], detector and radio seeds. `None`: layout 0,
+    /// the config's seed.
     pub seed: Option<u64>,
+    /// The layout set the seed picks from (`test` for reported numbers; `train` or
+    /// `validation` to choose deployment settings on).
+    pub layouts: crate::eval::LayoutSet,
     /// Decision steps (default: the config's horizon).
     pub horizon: Option<u32>,
     /// Output directory.
@@ -264,7 +267,7 @@ pub fn run(
     let shared = SharedTables::parse(config_text)?;
     let area = config.task.area;
     let seed = request.seed.unwrap_or(config.seed);
-    let layout = LayoutSeed::Test(request.seed.unwrap_or(0));
+    let layout = request.layouts.layout(request.seed.unwrap_or(0));
     let horizon = request.horizon.unwrap_or(config.task.episode.horizon_steps);
     let plan = Plan {
         vehicles: request.vehicles,
