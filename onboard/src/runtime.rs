@@ -324,6 +324,38 @@ fn setpoint_at(
     ))
 }
 
+/// The pilot has not decided for three decision periods (the vehicle is then told to hold).
+fn pilot_stalled(last_decision: Option<Instant>, params: &RuntimeParams) -> bool {
+    last_decision.is_none_or(|t| Instant::now() - t > params.decision_period * 3)
+}
+
+/// What to stream between decisions: the last request within the safety limits at the latest
+/// position while `flying` (OFFBOARD reached, the pilot deciding), else a hold.
+fn streamed_command(
+    params: &RuntimeParams,
+    current: Option<[f64; 3]>,
+    flying: bool,
+    view: &VehicleView,
+) -> Command {
+    match (current, view.position_ned_m) {
+        (Some(request), Some((p, _))) if flying => params.safety.apply([p[0], p[1]], request).0,
+        _ => Command::Hold,
+    }
+}
+
+/// Sends a setpoint (none before the position is known) and counts it.
+async fn send_setpoint(
+    link: &mut AutopilotLink,
+    summary: &mut RunSummary,
+    setpoint: Option<MavMessage>,
+) -> Result<(), RuntimeError> {
+    if let Some(m) = setpoint {
+        link.send(&m).await?;
+        summary.setpoints += 1;
+    }
+    Ok(())
+}
+
 fn heartbeat() -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         custom_mode: 0,
@@ -422,15 +454,10 @@ pub async fn run(
                 // setpoint timer's: with the simulator ahead of the wall clock the timer's 20 Hz
                 // would be a few points per simulated second).
                 let measured = view.position_ned_m.map(|(_, at)| at);
-                if reference.is_some() && measured != measured_before && startup.phase() == Phase::Ready {
-                    let stalled = last_decision.is_none_or(|t| Instant::now() - t > params.decision_period * 3);
-                    if let (Some(request), Some((p, _)), false) = (current, view.position_ned_m, stalled) {
-                        let cmd = params.safety.apply([p[0], p[1]], request).0;
-                        if let Some(m) = setpoint_at(&params, reference.as_mut(), cmd, &view) {
-                            link.send(&m).await?;
-                            summary.setpoints += 1;
-                        }
-                    }
+                let flying = startup.phase() == Phase::Ready && current.is_some() && !pilot_stalled(last_decision, &params);
+                if reference.is_some() && measured != measured_before && flying {
+                    let cmd = streamed_command(&params, current, flying, &view);
+                    send_setpoint(&mut link, &mut summary, setpoint_at(&params, reference.as_mut(), cmd, &view)).await?;
                 }
                 // once a simulator reports steps, they alone pace the decisions (a timer-paced
                 // decision racing the step result would split one world step in two)
@@ -477,10 +504,7 @@ pub async fn run(
                     // The new velocity goes out at once, not at the next setpoint tick: with the
                     // simulator ahead of the wall clock (its speed factor) a tick's wait would be
                     // an actuation delay of up to SETPOINT_PERIOD x speed of simulated time.
-                    if let Some(m) = setpoint_at(&params, reference.as_mut(), cmd, &view) {
-                        link.send(&m).await?;
-                        summary.setpoints += 1;
-                    }
+                    send_setpoint(&mut link, &mut summary, setpoint_at(&params, reference.as_mut(), cmd, &view)).await?;
                     current = Some(decision.request);
                     summary.decisions += 1;
                     last_decision = Some(Instant::now());
@@ -515,17 +539,9 @@ pub async fn run(
                     return Err(RuntimeError::Startup(why));
                 }
                 summary.reached_offboard |= startup.phase() == Phase::Ready;
-                let stalled = last_decision.is_none_or(|t| now - t > params.decision_period * 3);
-                if let Some((p, _)) = view.position_ned_m {
-                    let cmd = match current {
-                        Some(request) if startup.phase() == Phase::Ready && !stalled => params.safety.apply([p[0], p[1]], request).0,
-                        _ => Command::Hold,
-                    };
-                    if let Some(m) = setpoint_at(&params, reference.as_mut(), cmd, &view) {
-                        link.send(&m).await?;
-                        summary.setpoints += 1;
-                    }
-                }
+                let flying = startup.phase() == Phase::Ready && !pilot_stalled(last_decision, &params);
+                let cmd = streamed_command(&params, current, flying, &view);
+                send_setpoint(&mut link, &mut summary, setpoint_at(&params, reference.as_mut(), cmd, &view)).await?;
             }
         }
     }
