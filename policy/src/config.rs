@@ -75,6 +75,9 @@
 //! shaping_unexplored = 0.0              # training: potential-based shaping toward the nearest
 //!                                       # cell unexplored in the UAV's own map, reward units per
 //!                                       # cell (task::shaping); 0..=100, 0 = off (paper)
+//! shaping_map = "own"                   # training: the map that shaping's "unexplored" reads:
+//!                                       # "own" (the UAV's own map) or "team" (the team's, which
+//!                                       # the paper's reward pays for)
 //! updates_per_step = 1.0                # HMAAC training: learner updates per decision step (per
 //!                                       # UAV when not shared, per team step when shared); fractions
 //!                                       # accumulate (0.25 = one update every 4 steps); 0.01..=64
@@ -140,6 +143,18 @@ pub enum DiscreteActorGradient {
     /// weighted by the policy's softmax: one critic pass over the `K` moves and no sampling
     /// noise (the expected policy gradient of discrete actor-critics).
     Expected,
+}
+
+/// Which explored map the shaping's nearest unexplored cell is looked up in (`shaping_map`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapingMap {
+    /// The UAV's own map: a cell a teammate explored still pulls.
+    #[default]
+    Own,
+    /// The team's map, the one the paper's +1 per cell is paid from: only cells nobody has
+    /// explored pull.
+    Team,
 }
 
 /// What the CP writes into the tail of each `a_c` besides `mu_h` (`coord_context`).
@@ -330,6 +345,8 @@ pub struct RawNetConfig {
     /// the UAV's own map (`task::shaping`), paper reward units per cell, `0..=100`. Default `0`
     /// (off, the paper's reward).
     pub shaping_unexplored: f64,
+    /// Training: the map the shaping reads, `"own"` or `"team"`. Default `"own"`.
+    pub shaping_map: ShapingMap,
     /// REINFORCE: initial log standard deviation of every action dimension, `-5..=1` (the range
     /// the learned values are clamped to). Default `-0.5` (`sigma = 0.61`).
     pub reinforce_log_std_init: f64,
@@ -390,6 +407,7 @@ impl Default for RawNetConfig {
             lr_decay_final: 1.0,
             twin_critics: false,
             shaping_unexplored: 0.0,
+            shaping_map: ShapingMap::Own,
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
             reinforce_epochs: 1,
@@ -470,6 +488,8 @@ pub struct NetConfig {
     pub discrete_actor_gradient: DiscreteActorGradient,
     /// Weight of the shaping toward the unexplored area (training).
     pub shaping_unexplored: f32,
+    /// The map the shaping reads (training).
+    pub shaping_map: ShapingMap,
     /// Entropy bonus of the Gumbel head's actor loss.
     pub entropy_bonus: f32,
     /// REINFORCE: initial log standard deviation of the Gaussian policy.
@@ -529,7 +549,7 @@ impl NetConfig {
     /// The keys that only steer how a run trains, not the networks it writes; [`Self::deployed`]
     /// resets them and the checkpoint hash leaves them out
     /// ([`crate::checkpoint::run::config_hash`]). A new training-only key goes here.
-    pub const TRAINING_ONLY: [&'static str; 8] = [
+    pub const TRAINING_ONLY: [&'static str; 9] = [
         "share_uav_networks",
         "discrete_actor_gradient",
         "updates_per_step",
@@ -537,6 +557,7 @@ impl NetConfig {
         "lr_decay_final",
         "twin_critics",
         "shaping_unexplored",
+        "shaping_map",
         "entropy_bonus",
     ];
 
@@ -553,6 +574,7 @@ impl NetConfig {
             twin_critics: defaults.twin_critics,
             discrete_actor_gradient: defaults.discrete_actor_gradient,
             shaping_unexplored: defaults.shaping_unexplored,
+            shaping_map: defaults.shaping_map,
             entropy_bonus: defaults.entropy_bonus,
             ..self.clone()
         }
@@ -787,6 +809,7 @@ impl Validate for RawNetConfig {
             twin_critics: self.twin_critics,
             discrete_actor_gradient: self.discrete_actor_gradient,
             shaping_unexplored: rate("shaping_unexplored", self.shaping_unexplored, 0.0..=100.0)?,
+            shaping_map: self.shaping_map,
             entropy_bonus: rate("entropy_bonus", self.entropy_bonus, 0.0..=10.0)?,
             reinforce_log_std_init: rate(
                 "reinforce_log_std_init",

@@ -2,10 +2,11 @@
 //! training signal only: it leaves the optimal policy of the paper's reward unchanged.
 //!
 //! The potential of UAV `i` is `phi_i = -d_i`, with `d_i` the Chebyshev distance in cells from
-//! the UAV's cell to the nearest area cell that is neither explored in its own map nor blocked
+//! the UAV's cell to the nearest area cell that is neither explored in a map (the UAV's own or
+//! the team's, the caller's choice: `[net] shaping_map`) nor blocked
 //! (capped at [`MAX_DISTANCE_CELLS`]; 0 when there is no such cell left: nothing to pull
 //! toward). The shaped reward of a step is `r + w (gamma phi(s') - phi(s))`, `w` the weight in
-//! reward units per cell (`[task.reward] shaping_unexplored`, 0 = off). Moving one cell toward
+//! reward units per cell (`[net] shaping_unexplored`, 0 = off). Moving one cell toward
 //! the nearest unexplored cell earns about `+w`, moving away about `-w`, so the signal is dense
 //! where the paper's +1 per new cell is silent: far from any unexplored cell.
 //!

@@ -48,6 +48,7 @@ use anyhow::{Context, Result, bail};
 use msg::link::{LinkConfig, splitmix64};
 use policy::checkpoint::run::AgentNames;
 use policy::checkpoint::{CheckpointMeta, LoadEntry, SaveEntry};
+use policy::config::ShapingMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sitl::world::{EpisodeSeed, LayoutSeed, World};
@@ -554,7 +555,7 @@ pub fn train(
         let mut phi = vec![0.0f32; n];
         while !world.is_done() {
             if shaping > 0.0 {
-                potentials(&world, &mut phi);
+                potentials(&world, config.net.shaping_map, &mut phi);
             }
             learners.act(global_step, &world, &obs, &mut actions);
             for ((sp, a), v) in setpoints.iter_mut().zip(&actions).zip(world.vehicles()) {
@@ -567,7 +568,7 @@ pub fn train(
             }
             if shaping > 0.0 {
                 let before = phi.clone();
-                potentials(&world, &mut phi);
+                potentials(&world, config.net.shaping_map, &mut phi);
                 for ((r, &b), &a) in rewards.iter_mut().zip(&before).zip(&phi) {
                     *r += task::shaping::shaping_term(shaping, gamma, b, a);
                 }
@@ -684,12 +685,16 @@ pub fn train(
     })
 }
 
-/// Every UAV's shaping potential ([`task::shaping::potential`]) in the world's current state.
-fn potentials(world: &World, out: &mut [f32]) {
+/// Every UAV's shaping potential ([`task::shaping::potential`]) in the world's current state,
+/// over its own map or the team's (`[net] shaping_map`).
+fn potentials(world: &World, map: ShapingMap, out: &mut [f32]) {
     let spec = world.spec();
     for (i, (p, v)) in out.iter_mut().zip(world.vehicles()).enumerate() {
-        let own = world.own_map(i).expect("vehicle index in range");
-        *p = task::shaping::potential(own, world.map(), spec.cell_unbounded(v.position_ne_m));
+        let explored = match map {
+            ShapingMap::Own => world.own_map(i).expect("vehicle index in range"),
+            ShapingMap::Team => world.team_map(),
+        };
+        *p = task::shaping::potential(explored, world.map(), spec.cell_unbounded(v.position_ne_m));
     }
 }
 
@@ -741,5 +746,49 @@ mod tests {
         assert_eq!(EpisodeRow::parse(&row.csv()), Some(row));
         assert_eq!(EpisodeRow::parse("1,2,3"), None);
         assert_eq!(EpisodeRow::parse("x,1,2,3,4,5,6,7,8"), None);
+    }
+
+    #[test]
+    fn the_team_shaping_map_pulls_only_toward_cells_nobody_explored() {
+        use sitl::world::RawWorldConfig;
+        use task::grid::Cell;
+        let mut raw = RawWorldConfig::default();
+        raw.layout.obstacle_density = 0.0;
+        raw.layout.buildings = 0;
+        let config = msg::config::Validate::validate(raw).unwrap();
+        let task = task::TaskConfig::default();
+        let seed = EpisodeSeed::new(LayoutSeed::Test(0), 1);
+        let mut world = World::new(&config, &task, 2, seed).unwrap();
+        let spec = *world.spec();
+        let at = |r, c| spec.cell_center(Cell::new(r, c));
+        // UAV 0 walks the ring around (10, 10) while UAV 1 waits at (2, 2); then UAV 1 steps
+        // into the ring's centre: its own map knows none of the ring, the team's all of it.
+        let ring = [
+            (9, 9),
+            (9, 10),
+            (9, 11),
+            (10, 11),
+            (11, 11),
+            (11, 10),
+            (11, 9),
+            (10, 9),
+        ];
+        for (r, c) in ring {
+            world.set_vehicle_pose(0, at(r, c), 0.0).unwrap();
+            world.set_vehicle_pose(1, at(2, 2), 0.0).unwrap();
+            world.evaluate_step().unwrap();
+        }
+        world.set_vehicle_pose(0, at(10, 11), 0.0).unwrap();
+        world.set_vehicle_pose(1, at(10, 10), 0.0).unwrap();
+        world.evaluate_step().unwrap();
+        let (mut own, mut team) = ([0.0f32; 2], [0.0f32; 2]);
+        potentials(&world, ShapingMap::Own, &mut own);
+        potentials(&world, ShapingMap::Team, &mut team);
+        assert_eq!(own[1], -1.0, "its own map: the ring is unexplored");
+        assert_eq!(
+            team[1], -2.0,
+            "the team's: the nearest unexplored cell is past the ring"
+        );
+        assert!(team.iter().zip(&own).all(|(t, o)| t <= o));
     }
 }
