@@ -29,9 +29,9 @@
 //! `r`): it is stored even when `A_{t+1}` is missing, with zeros in its place. A horizon cut-off
 //! is not terminal and needs `A_{t+1}` like any other step.
 //!
-//! The replay reuses [`ReplayBuffer`] with [`TransitionDims`] `{obs, action: A, coord: A N}`:
-//! `coord` holds `A_t` and `next_coord` holds `A_{t+1}` (own block zero: unused, the target
-//! actor fills it).
+//! The replay reuses [`crate::ReplayBuffer`] with [`crate::TransitionDims`]
+//! `{obs, action: A, coord: A N}`: `coord` holds `A_t` and `next_coord` holds `A_{t+1}` (own
+//! block zero: unused, the target actor fills it).
 //!
 //! # Updates
 //!
@@ -39,23 +39,16 @@
 //! `Q_i(o_i, A_t with block i = mu_i(o_i))`, back-propagating only the own block of
 //! `dQ_i/dA` (the others' stored actions are constants). Then soft target updates.
 
-use std::ops::Range;
-
 use rand::Rng;
 
-use crate::actor::{Actor, ActorTape};
-use crate::adam::Adam;
 use crate::checkpoint::run::AgentNames;
 use crate::checkpoint::{LoadEntry, SaveEntry};
 use crate::config::NetConfig;
-use crate::critic::{Critic, CriticTape, CriticWrt};
-use crate::network::{Gradients, Network};
-use crate::noise::OuNoise;
-use crate::replay::{Batch, ReplayBuffer, Transition, TransitionDims};
-use crate::target::{hard_update, soft_update};
+use crate::replay::{Batch, Transition};
 
 use super::UpdateStats;
-use super::head::DdpgHead;
+use super::critic_action::CriticAction;
+use super::ddpg::DdpgCore;
 
 /// One MAAC step of UAV `i` to learn from (borrowed).
 #[derive(Debug, Clone, Copy)]
@@ -109,66 +102,19 @@ pub fn complete_joint<'a>(actions: &'a [f32], valid: &[bool], own: usize) -> Opt
         .then_some(actions)
 }
 
-/// `out = team` (`[B x width]`) with the columns `own` of every row replaced by the matching
-/// row of `own_actions` (`[B x own.len()]`).
-fn with_own_block(
-    out: &mut Vec<f32>,
-    team: &[f32],
-    own_actions: &[f32],
-    width: usize,
-    own: Range<usize>,
-) {
-    out.clear();
-    out.extend_from_slice(team);
-    for (row, a) in out
-        .chunks_exact_mut(width)
-        .zip(own_actions.chunks_exact(own.len()))
-    {
-        row[own.clone()].copy_from_slice(a);
-    }
-}
-
 /// One UAV's MAAC learner: actor, critic over the team action, targets, optimisers, noise and
-/// replay (see the module docs for the transition and the target).
+/// replay (the DDPG core it shares with [`super::UavLearner`]; see the module docs for the
+/// transition and the target).
 #[derive(Debug, Clone)]
 pub struct MaacLearner {
+    core: DdpgCore,
     uav: usize,
     agents: usize,
-    action_dim: usize,
-    actor: Actor,
-    critic: Critic,
-    target_actor: Actor,
-    target_critic: Critic,
-    actor_adam: Adam,
-    critic_adam: Adam,
-    actor_grads: Gradients,
-    critic_grads: Gradients,
-    noise: OuNoise,
-    replay: ReplayBuffer,
-    batch: Batch,
-    gamma: f32,
-    policy_delay: usize,
-    /// Critic updates so far (the policy delay counts them).
-    critic_updates: u64,
-    /// The actor's output head (tanh or Gumbel-softmax) with its minibatch draws (own actions).
-    head: DdpgHead,
-    /// The target actor's (smoothed or sampled) next own actions of the minibatch.
-    next_own: Vec<f32>,
-    preact_l2: f32,
-    reward_scale: f32,
-    tau: f32,
-    batch_size: usize,
     stored: u64,
     skipped: u64,
-    actor_tape: ActorTape,
-    critic_tape: CriticTape,
-    target_actor_tape: ActorTape,
-    target_critic_tape: CriticTape,
+    /// The team actions of the transition being stored.
     joint: Vec<f32>,
     next_joint: Vec<f32>,
-    d_q: Vec<f32>,
-    d_action: Vec<f32>,
-    target: Vec<f32>,
 }
 
 impl MaacLearner {
@@ -190,55 +136,15 @@ impl MaacLearner {
         rng: &mut R,
     ) -> Self {
         assert!(uav < agents, "UAV {uav} is not in a team of {agents}");
-        let actor = config.build_actor(obs_dim, 0, action_dim, rng);
-        // what the actor emits: the continuous action, or the Gumbel head's one-hot
-        let action_dim = config.actor_head.output_dim(action_dim);
-        let joint = agents * action_dim;
-        let critic = config.build_critic(obs_dim, joint, rng);
-        let mut target_actor = actor.clone();
-        let mut target_critic = critic.clone();
-        hard_update(&mut target_actor, &actor);
-        hard_update(&mut target_critic, &critic);
-        let dims = TransitionDims {
-            obs: obs_dim,
-            action: action_dim,
-            coord: joint,
-        };
+        let team = CriticAction::Team { uav, agents };
         Self {
+            core: DdpgCore::new(config, obs_dim, action_dim, team, rng),
             uav,
             agents,
-            action_dim,
-            actor_adam: Adam::for_network(config.actor_adam, &actor),
-            critic_adam: Adam::for_network(config.critic_adam, &critic),
-            actor_grads: actor.zero_gradients(),
-            critic_grads: critic.zero_gradients(),
-            noise: OuNoise::new(action_dim, config.ou),
-            replay: ReplayBuffer::new(dims, config.replay_capacity),
-            batch: Batch::default(),
-            gamma: config.gamma,
-            policy_delay: config.policy_delay,
-            critic_updates: 0,
-            head: DdpgHead::new(config),
-            next_own: Vec::new(),
-            preact_l2: config.actor_preact_l2,
-            reward_scale: config.reward_scale,
-            tau: config.tau,
-            batch_size: config.batch_size,
             stored: 0,
             skipped: 0,
-            actor,
-            critic,
-            target_actor,
-            target_critic,
-            actor_tape: ActorTape::default(),
-            critic_tape: CriticTape::default(),
-            target_actor_tape: ActorTape::default(),
-            target_critic_tape: CriticTape::default(),
             joint: Vec::new(),
             next_joint: Vec::new(),
-            d_q: Vec::new(),
-            d_action: Vec::new(),
-            target: Vec::new(),
         }
     }
 
@@ -250,47 +156,9 @@ impl MaacLearner {
     pub fn agents(&self) -> usize {
         self.agents
     }
-    /// Width of one UAV's action as stored and relayed: the continuous action, or the Gumbel
-    /// head's one-hot.
-    pub fn action_dim(&self) -> usize {
-        self.action_dim
-    }
-    /// The online actor `mu_i(o_i)`.
-    pub fn actor(&self) -> &Actor {
-        &self.actor
-    }
-    /// The online critic `Q_i(o_i, a_1..a_N)`.
-    pub fn critic(&self) -> &Critic {
-        &self.critic
-    }
-    /// The target actor.
-    pub fn target_actor(&self) -> &Actor {
-        &self.target_actor
-    }
-    /// The target critic.
-    pub fn target_critic(&self) -> &Critic {
-        &self.target_critic
-    }
-    /// The actor's optimiser.
-    pub fn actor_adam(&self) -> &Adam {
-        &self.actor_adam
-    }
-    /// The critic's optimiser.
-    pub fn critic_adam(&self) -> &Adam {
-        &self.critic_adam
-    }
-    /// The local replay (team actions in its `coord` fields, see the module docs).
-    pub fn replay(&self) -> &ReplayBuffer {
-        &self.replay
-    }
-    /// Minibatch size of [`Self::update`].
-    pub fn batch_size(&self) -> usize {
-        self.batch_size
-    }
-    /// Whether the buffer holds at least one minibatch.
-    pub fn ready(&self) -> bool {
-        self.replay.len() >= self.batch_size
-    }
+
+    super::accessors::ddpg_accessors!();
+
     /// Transitions stored so far.
     pub fn stored(&self) -> u64 {
         self.stored
@@ -300,39 +168,16 @@ impl MaacLearner {
         self.skipped
     }
 
-    /// Restarts the exploration noise (call at each episode start).
-    pub fn reset_noise(&mut self) {
-        self.noise.reset();
-    }
-
     /// This learner's networks for [`crate::checkpoint::save`] under `names` (the roles of
     /// [`crate::checkpoint::run::AgentNet::ALL`], as [`super::UavLearner`]).
     pub fn checkpoint_entries<'a>(&'a self, names: &'a AgentNames) -> Vec<SaveEntry<'a>> {
-        super::entries::ddpg_save_entries(
-            names,
-            [
-                &self.actor,
-                &self.critic,
-                &self.target_actor,
-                &self.target_critic,
-            ],
-            [&self.actor_adam, &self.critic_adam],
-        )
+        self.core.save_entries(names)
     }
 
     /// The same networks (and Adams) to fill with [`crate::checkpoint::load`]; replay, noise
     /// and counters are not saved.
     pub fn checkpoint_load_entries<'a>(&'a mut self, names: &'a AgentNames) -> Vec<LoadEntry<'a>> {
-        super::entries::ddpg_load_entries(
-            names,
-            [
-                &mut self.actor,
-                &mut self.critic,
-                &mut self.target_actor,
-                &mut self.target_critic,
-            ],
-            [&mut self.actor_adam, &mut self.critic_adam],
-        )
+        self.core.checkpoint_load_entries(names)
     }
 
     /// `a = clamp(mu(o) + noise, -1, 1)` (or, with probability `explore_epsilon`, a uniform
@@ -340,13 +185,7 @@ impl MaacLearner {
     /// `explore`. A Gumbel head returns a one-hot: a Gumbel sample when exploring (or a uniform
     /// move with probability `explore_epsilon`), the argmax when not.
     pub fn act<R: Rng + ?Sized>(&mut self, obs: &[f32], explore: bool, rng: &mut R) -> Vec<f32> {
-        let mut a = self
-            .actor
-            .forward(obs, &[], 1, &mut self.actor_tape)
-            .to_vec();
-        self.head
-            .act(&mut a, explore.then_some(&mut self.noise), rng);
-        a
+        self.core.act(obs, &[], explore, rng)
     }
 
     /// Stores `t` if it is complete (its team action and, unless `done`, its next team action
@@ -355,8 +194,9 @@ impl MaacLearner {
     /// # Panics
     /// If a length does not match (observations, `[A]` own action, `[N x A]` team actions).
     pub fn store(&mut self, t: &MaacTransition<'_>) -> bool {
-        let width = self.agents * self.action_dim;
-        let own = self.own_block();
+        let action_dim = self.action_dim();
+        let team = self.critic_action();
+        let (width, own) = (team.width(action_dim), team.own_block(action_dim));
         let (joint, next) = match (t.joint, t.next_joint) {
             (Some(joint), Some(next)) => (joint, Some(next)),
             (Some(joint), None) if t.done => (joint, None),
@@ -368,15 +208,13 @@ impl MaacLearner {
         assert_eq!(
             joint.len(),
             width,
-            "MAAC team action must be [{} x {}]",
+            "MAAC team action must be [{} x {action_dim}]",
             self.agents,
-            self.action_dim
         );
         assert_eq!(
             t.action.len(),
-            self.action_dim,
-            "MAAC own action must be {} wide",
-            self.action_dim
+            action_dim,
+            "MAAC own action must be {action_dim} wide",
         );
         self.joint.clear();
         self.joint.extend_from_slice(joint);
@@ -387,20 +225,19 @@ impl MaacLearner {
                 assert_eq!(
                     next.len(),
                     width,
-                    "MAAC next team action must be [{} x {}]",
+                    "MAAC next team action must be [{} x {action_dim}]",
                     self.agents,
-                    self.action_dim
                 );
                 self.next_joint.extend_from_slice(next);
             }
             None => self.next_joint.resize(width, 0.0),
         }
         self.next_joint[own].fill(0.0);
-        self.replay.push(&Transition {
+        self.core.store(&Transition {
             obs: t.obs,
             action: t.action,
             coord: &self.joint,
-            reward: t.reward * self.reward_scale,
+            reward: t.reward,
             next_obs: t.next_obs,
             next_coord: &self.next_joint,
             done: t.done,
@@ -424,191 +261,42 @@ impl MaacLearner {
     /// One critic step, one actor step and the soft target updates on a minibatch drawn with
     /// `rng`; `None` (and no draw) while the buffer holds less than a batch.
     pub fn update<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<UpdateStats> {
-        if !self.ready() {
-            return None;
-        }
-        self.replay
-            .sample_into(self.batch_size, rng, &mut self.batch);
-        let len = self.batch.size * self.action_dim;
-        self.head.draw(len, rng);
-        let (critic_loss, critic_grad_norm) = self.critic_step();
-        self.critic_updates += 1;
-        if !self.critic_updates.is_multiple_of(self.policy_delay as u64) {
-            // TD3's delay: the actor and both targets wait for the next policy update.
-            return Some(UpdateStats {
-                critic_loss,
-                actor_q: 0.0,
-                critic_grad_norm,
-                actor_grad_norm: 0.0,
-            });
-        }
-        let actor_q = self.actor_gradient();
-        let actor_grad_norm = self
-            .actor_adam
-            .step_network(&mut self.actor, &self.actor_grads)
-            .grad_norm;
-        soft_update(&mut self.target_actor, &self.actor, self.tau);
-        soft_update(&mut self.target_critic, &self.critic, self.tau);
-        Some(UpdateStats {
-            critic_loss,
-            actor_q,
-            critic_grad_norm,
-            actor_grad_norm,
-        })
+        self.core.update(rng, None, DdpgCore::actor_step)
     }
 
-    /// The columns of this UAV's block in a team action row.
-    fn own_block(&self) -> Range<usize> {
-        self.uav * self.action_dim..(self.uav + 1) * self.action_dim
-    }
-
-    /// `y = r + gamma (1 - done) Q'(o', A')` for `batch` into `self.target`; the own next
-    /// action with the minibatch's draws, or (`greedy`) without any.
-    fn td_targets(&mut self, batch: &Batch, greedy: bool) {
-        let n = batch.size;
-        let k = self.action_dim;
-        let own = self.own_block();
-        let width = self.agents * k;
-        let next_own =
-            self.target_actor
-                .forward(&batch.next_obs, &[], n, &mut self.target_actor_tape);
-        if greedy {
-            self.next_own = self.head.greedy_actions(next_own, k);
-        } else {
-            self.head.target_actions(next_own, k, &mut self.next_own);
+    /// The critic's action input: the team's action with this UAV's block.
+    fn critic_action(&self) -> CriticAction {
+        CriticAction::Team {
+            uav: self.uav,
+            agents: self.agents,
         }
-        with_own_block(
-            &mut self.joint,
-            &batch.next_coord,
-            &self.next_own,
-            width,
-            own,
-        );
-        let next_q = self.target_critic.forward(
-            &batch.next_obs,
-            &self.joint,
-            n,
-            &mut self.target_critic_tape,
-        );
-        self.target.clear();
-        self.target.extend(
-            batch
-                .reward
-                .iter()
-                .zip(&batch.done)
-                .zip(next_q)
-                .map(|((&r, &d), &q)| r + self.gamma * (1.0 - d) * q),
-        );
-    }
-
-    /// Critic step on `self.batch`; returns (loss before the step, gradient norm).
-    fn critic_step(&mut self) -> (f32, f32) {
-        let batch = std::mem::take(&mut self.batch);
-        self.td_targets(&batch, false);
-        let n = batch.size;
-        let q = self
-            .critic
-            .forward(&batch.obs, &batch.coord, n, &mut self.critic_tape);
-        let inv = 1.0 / n as f32;
-        let mut loss = 0.0f64;
-        self.d_q.clear();
-        for (&q, &y) in q.iter().zip(&self.target) {
-            let e = q - y;
-            loss += f64::from(e * e);
-            self.d_q.push(2.0 * e * inv);
-        }
-        self.batch = batch;
-        self.critic_grads.zero();
-        self.critic.backward(
-            &mut self.critic_tape,
-            &self.d_q,
-            Some(&mut self.critic_grads),
-            CriticWrt::Params,
-        );
-        let step = self
-            .critic_adam
-            .step_network(&mut self.critic, &self.critic_grads);
-        ((loss * f64::from(inv)) as f32, step.grad_norm)
-    }
-
-    /// Fills `self.actor_grads` with `d/dtheta` of `-mean Q(o, A with block i = mu(o))` over
-    /// `self.batch` (only the own block of `dQ/dA` flows into the actor); returns the mean Q.
-    fn actor_gradient(&mut self) -> f32 {
-        let b = &self.batch;
-        let n = b.size;
-        let own = self.own_block();
-        let k = self.action_dim;
-        let width = self.agents * k;
-        let a = self.actor.forward(&b.obs, &[], n, &mut self.actor_tape);
-        // the Gumbel head: Q at a straight-through sample of the logits
-        let a = self.head.actor_actions(a, k);
-        with_own_block(&mut self.joint, &b.coord, a, width, own.clone());
-        let q = self
-            .critic
-            .forward(&b.obs, &self.joint, n, &mut self.critic_tape);
-        let mean_q = q.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
-        let dq = self.critic.action_gradient(&mut self.critic_tape);
-        let inv = 1.0 / n as f32;
-        self.d_action.clear();
-        for row in dq.chunks_exact(width) {
-            self.d_action
-                .extend(row[own.clone()].iter().map(|g| -g * inv));
-        }
-        self.head.actor_backward(&mut self.d_action, k, inv);
-        self.actor_grads.zero();
-        self.actor.backward_regularized(
-            &mut self.actor_tape,
-            &self.d_action,
-            &mut self.actor_grads,
-            self.preact_l2,
-        );
-        mean_q as f32
     }
 
     /// The actor gradient of [`Self::update`] on `batch` without stepping; for tests.
     #[cfg(test)]
-    pub(crate) fn actor_gradient_on(&mut self, batch: &Batch) -> Gradients {
-        self.batch.clone_from(batch);
-        self.actor_gradient();
-        self.actor_grads.clone()
+    pub(crate) fn actor_gradient_on(&mut self, batch: &Batch) -> crate::network::Gradients {
+        self.core.batch.clone_from(batch);
+        self.core.actor_gradient();
+        self.core.actor_grads().clone()
     }
 
     /// The actor step of [`Self::update`] alone on `batch` (critic untouched); for tests.
     #[cfg(test)]
     pub(crate) fn actor_step_on(&mut self, batch: &Batch) {
-        self.batch.clone_from(batch);
-        self.actor_gradient();
-        self.actor_adam
-            .step_network(&mut self.actor, &self.actor_grads);
+        self.core.batch.clone_from(batch);
+        self.core.actor_step();
     }
 
     /// Mean `Q(o, A with block i = mu(o))` over `batch` rows of `obs` and stored team actions
     /// `joint` (no parameter change); for tests and logs.
     pub fn mean_q(&mut self, obs: &[f32], joint: &[f32], batch: usize) -> f32 {
-        let own = self.own_block();
-        let width = self.agents * self.action_dim;
-        let a = self.actor.forward(obs, &[], batch, &mut self.actor_tape);
-        let a = self.head.greedy_actions(a, self.action_dim);
-        with_own_block(&mut self.joint, joint, &a, width, own);
-        let q = self
-            .critic
-            .forward(obs, &self.joint, batch, &mut self.critic_tape);
-        (q.iter().map(|&v| f64::from(v)).sum::<f64>() / batch as f64) as f32
+        self.core.mean_q(obs, joint, batch)
     }
 
     /// Mean squared TD error on `batch` (a sample of [`Self::replay`]) without stepping or
     /// drawing (the own next action without smoothing noise, a Gumbel head's argmax); for tests
     /// and logs.
     pub fn td_loss(&mut self, batch: &Batch) -> f32 {
-        self.td_targets(batch, true);
-        let q = self
-            .critic
-            .forward(&batch.obs, &batch.coord, batch.size, &mut self.critic_tape);
-        let s: f64 = q
-            .iter()
-            .zip(&self.target)
-            .map(|(&q, &y)| f64::from((q - y) * (q - y)))
-            .sum();
-        (s / batch.size as f64) as f32
+        self.core.td_loss(batch)
     }
 }

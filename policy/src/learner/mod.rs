@@ -32,25 +32,41 @@
 //! [`crate::checkpoint::load`] with `checkpoint_entries` / `checkpoint_load_entries`, named by
 //! [`crate::checkpoint::run::AgentNames`] (roles and names in [`crate::checkpoint::run`]).
 //!
-//! Files: `uav.rs`, `cp.rs`, `maac.rs`, `reinforce.rs` hold one learner each; `peers.rs` MAAC's
-//! memory of the team's actions; `entries.rs` the
-//! checkpoint entries the two DDPG-style learners share; `head.rs` their actor head (tanh or
-//! Gumbel-softmax: exploring, TD-target and actor-step actions); tests sit in `tests.rs` (HMAAC),
+//! The two DDPG-style learners, [`UavLearner`] and [`MaacLearner`], share one DDPG core
+//! (networks, targets, Adams, noise, replay, actor head and the pieces of an update) and
+//! differ in the critic's action input: the own action (HMAAC) or the team's action with its
+//! own block (MAAC). Beside the core, HMAAC keeps an optional second critic, a Gumbel head's
+//! expected gradient and the coordination gradients; MAAC the team actions it stores and the
+//! count of the steps it skips.
+//!
+//! Files: `uav.rs`, `cp.rs`, `maac.rs`, `reinforce.rs` hold one learner each; `ddpg.rs` the
+//! DDPG core the two DDPG-style learners share ([`UpdateStats`] of their updates),
+//! `critic_action.rs` the critic action input in which they differ, `entries.rs` the core's
+//! checkpoint entries, `accessors.rs` the public accessors both give of it, `head.rs` their
+//! actor head (tanh or Gumbel-softmax: exploring, TD-target and actor-step actions);
+//! `twin.rs` HMAAC's second critic (`twin_critics`), `expected.rs` its expected discrete actor
+//! gradient; `peers.rs` MAAC's memory of the team's actions; tests sit in `tests.rs` (HMAAC),
 //! `maac_tests.rs` and `reinforce_tests.rs`.
 
+mod accessors;
 mod cp;
+mod critic_action;
+mod ddpg;
 mod entries;
+mod expected;
 mod head;
 mod maac;
 mod peers;
 mod reinforce;
+mod twin;
 mod uav;
 
 pub use cp::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey};
+pub use ddpg::UpdateStats;
 pub use maac::{MaacLearner, MaacStep, MaacTransition, complete_joint};
 pub use peers::PeerActions;
 pub use reinforce::{ReinforceLearner, ReinforceStats};
-pub use uav::{UavLearner, UpdateStats};
+pub use uav::UavLearner;
 
 #[cfg(test)]
 mod maac_tests;
