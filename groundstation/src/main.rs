@@ -121,7 +121,9 @@ fn run(cli: Cli) -> Result<()> {
         let socket = tokio::net::UdpSocket::bind(config.bind)
             .await
             .with_context(|| format!("binding {}", config.bind))?;
-        tracing::info!(bind = %config.bind, obs_dim, policy = origin, "Coordination Point up (learning online)");
+        // the bound address, not the configured one: with port 0 the kernel chose it
+        let bound = socket.local_addr().context("reading the CP socket's address")?;
+        tracing::info!(bind = %bound, obs_dim, policy = origin, "Coordination Point up (learning online)");
         groundstation::runtime::run(socket, params, key, config.signing.link_id, Box::new(coordinator), shutdown_signal())
             .await
             .map_err(anyhow::Error::from)

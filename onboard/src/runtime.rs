@@ -43,7 +43,9 @@ const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
 /// What the pilot sees at a decision step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DecisionInput<'a> {
-    /// Decision step (count of decisions so far).
+    /// Decision step: with a simulator, the world step that just ended (its step result's
+    /// `step`), so that every UAV's observation of one world step carries the same key however
+    /// late each onboard began to decide; without one, the count of decisions so far.
     pub step: u32,
     /// Local NED position, m.
     pub position_ned_m: [f64; 3],
@@ -324,6 +326,15 @@ fn setpoint_at(
     ))
 }
 
+/// The key of a decision's observation ([`DecisionInput::step`]): the simulator's step that just
+/// ended when it reported one, else the count of decisions so far. An onboard that began deciding
+/// a step after the others (its startup finished a step later) would otherwise label every
+/// observation one step behind theirs, and the CP would pair its observation of step `t + 1`
+/// with theirs of step `t`.
+fn decision_step(last_result: Option<&StepResult>, decisions: u32) -> u32 {
+    last_result.map_or(decisions, |r| r.step)
+}
+
 /// The pilot has not decided for three decision periods (the vehicle is then told to hold).
 fn pilot_stalled(last_decision: Option<Instant>, params: &RuntimeParams) -> bool {
     last_decision.is_none_or(|t| Instant::now() - t > params.decision_period * 3)
@@ -468,7 +479,7 @@ pub async fn run(
                 if startup.phase() == Phase::Ready && (new_result || period_over) {
                     let Some(((p, _), yaw)) = view.position_ned_m.zip(view.yaw_rad) else { continue };
                     let input = DecisionInput {
-                        step: summary.decisions,
+                        step: decision_step(view.step_results.last(), summary.decisions),
                         position_ned_m: p,
                         velocity_ned_m_s: view.velocity_ned_m_s,
                         yaw_rad: yaw,
@@ -571,4 +582,41 @@ pub async fn run(
         summary.cp_rx = *cp.rx_stats();
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use msg::ids::{Target, VehicleId};
+    use msg::sitl_to_onboard::StepResult;
+
+    use super::decision_step;
+
+    fn result(step: u32) -> StepResult {
+        let vehicle = VehicleId::new(0).unwrap();
+        StepResult {
+            target: Target::onboard(vehicle),
+            step,
+            episode: 0,
+            vehicle,
+            reward: 0.0,
+            terms: Default::default(),
+            cell: (0, 0),
+            cells_new: 0,
+            victims_detected: 0,
+            victims_new: 0,
+            collisions_uav: 0,
+            collisions_obstacle: 0,
+            done: false,
+        }
+    }
+
+    #[test]
+    fn a_late_starter_keys_its_observations_by_the_world_step_not_its_decision_count() {
+        // two onboards see world step 37 end; one has decided 37 times, the other (its startup
+        // finished a step later) 36 times: both upload the observation of step 37
+        assert_eq!(decision_step(Some(&result(37)), 37), 37);
+        assert_eq!(decision_step(Some(&result(37)), 36), 37);
+        // without a simulator the count of decisions is all there is
+        assert_eq!(decision_step(None, 5), 5);
+    }
 }

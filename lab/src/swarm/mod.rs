@@ -7,11 +7,14 @@
 //!    lab config's defaults, [`crate::train::HMAAC_DEFAULT_EPISODES`] episodes). `--fresh` skips
 //!    the shipped model and the runs found and trains.
 //! 2. The binaries `sitl`, `groundstation` and `onboard` next to the running `lab`.
-//! 3. Free ports: a sitl port offset under which every port sitl binds is free, and a free CP
-//!    port; the config of every child is generated ([`plan`]) into `OUT/configs/`.
-//! 4. `sitl` (N vehicles, radio with loss P and shadow zones if asked, `--wait-for-offboard` so
-//!    the episode starts once every vehicle flies OFFBOARD, `--results OUT/sitl-episode.json`),
-//!    then `groundstation` (its `mu_h` from the checkpoint's `high_level`), then N `onboard
+//! 3. Ports: a sitl port offset under which every port sitl binds is free; the CP binds port 0
+//!    and its startup line names the port the kernel gave it (a port probed free here and bound
+//!    later could be taken in between, by one of sitl's ephemeral sockets for one). The config
+//!    of every child is generated ([`plan`]) into `OUT/configs/`, sitl's and the onboards' once
+//!    the CP's port is known.
+//! 4. `groundstation` (its `mu_h` from the checkpoint's `high_level`), then `sitl` (N vehicles,
+//!    radio with loss P and shadow zones if asked, `--wait-for-offboard` so the episode starts
+//!    once every vehicle flies OFFBOARD, `--results OUT/sitl-episode.json`), then N `onboard
 //!    --pilot actor --checkpoint DIR --vehicle I`, each logging to `OUT/logs/NAME.log`.
 //! 5. The episode runs to the task horizon; sitl writes its results; every child is stopped
 //!    (onboards first, they land; then the CP, which writes `OUT/cp-stats.json`, and sitl):
@@ -225,11 +228,6 @@ fn free_offset(vehicles: usize) -> Result<u16> {
         .context("no free port offset for sitl")
 }
 
-fn free_udp_port() -> Result<u16> {
-    let socket = std::net::UdpSocket::bind("127.0.0.1:0").context("probing a free UDP port")?;
-    Ok(socket.local_addr()?.port())
-}
-
 fn write(path: &Path, text: &str) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }
@@ -269,7 +267,7 @@ pub fn run(
     let seed = request.seed.unwrap_or(config.seed);
     let layout = request.layouts.layout(request.seed.unwrap_or(0));
     let horizon = request.horizon.unwrap_or(config.task.episode.horizon_steps);
-    let plan = Plan {
+    let mut plan = Plan {
         vehicles: request.vehicles,
         loss: request.loss,
         shadow: request.shadow,
@@ -279,7 +277,8 @@ pub fn run(
         horizon,
         decision_period_s: config.task.episode.decision_period.as_secs_f64(),
         port_offset: free_offset(request.vehicles)?,
-        cp_port: free_udp_port()?,
+        // the CP binds port 0; `fly` reads the port it got before writing the others' configs
+        cp_port: 0,
         coord_dim: config.net.coord_dim,
         area_m: [
             f64::from(area.rows()) * area.cell_m(),
@@ -305,19 +304,16 @@ pub fn run(
         }
     }
     let sitl_toml = configs.join("sitl.toml");
-    write(&sitl_toml, &plan.sitl_config(&shared)?)?;
     let gs_toml = configs.join("groundstation.toml");
     write(&gs_toml, &plan.groundstation_config(&shared)?)?;
     let onboard_tomls: Vec<PathBuf> = (0..request.vehicles)
-        .map(|i| {
-            let path = configs.join(format!("onboard-{i}.toml"));
-            write(&path, &plan.onboard_config(&shared, i)?)?;
-            Ok(path)
-        })
-        .collect::<Result<_>>()?;
+        .map(|i| configs.join(format!("onboard-{i}.toml")))
+        .collect();
 
+    // the children log at `info` unless the user asked for more (or less) with RUST_LOG
+    let log_filter = std::env::var("RUST_LOG").unwrap_or_else(|_| "info".to_owned());
     let env = vec![
-        ("RUST_LOG".to_owned(), "info".to_owned()),
+        ("RUST_LOG".to_owned(), log_filter),
         ("NO_COLOR".to_owned(), "1".to_owned()),
     ];
     let spec = |name: &str, program: &Path, args: Vec<OsString>| ChildSpec {
@@ -331,7 +327,8 @@ pub fn run(
     let mut sup = Supervisor::new();
     let outcome = fly(
         &mut sup,
-        &plan,
+        &mut plan,
+        &shared,
         &bins,
         checkpoint,
         &FlyFiles {
@@ -346,7 +343,7 @@ pub fn run(
     );
     // onboards first (they land while sitl still flies them), then the CP and sitl
     let onboards: Vec<usize> = (2..2 + request.vehicles).collect();
-    let children = sup.stop_all(&[onboards, vec![1], vec![0]], GRACE);
+    let children = sup.stop_all(&[onboards, vec![CP_CHILD], vec![SITL_CHILD]], GRACE);
     let wall_s = started.elapsed().as_secs_f64();
     for c in &children {
         tracing::debug!(name = %c.name, pid = c.pid, exit = %c.exit, "child stopped");
@@ -397,17 +394,55 @@ struct FlyFiles<'a> {
     stats: &'a Path,
 }
 
-/// Starts the children (indices: sitl 0, groundstation 1, onboard I at 2 + I) and waits for the
-/// episode's results. The caller stops the children whatever this returns.
+/// The groundstation's child index.
+const CP_CHILD: usize = 0;
+/// sitl's child index (onboard I is 2 + I).
+const SITL_CHILD: usize = 1;
+
+/// The port in the groundstation's startup line (`... bind=127.0.0.1:PORT ...`).
+fn bound_port(line: &str) -> Option<u16> {
+    let addr = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("bind="))?;
+    addr.parse::<std::net::SocketAddr>().ok().map(|a| a.port())
+}
+
+/// Starts the children (indices: groundstation [`CP_CHILD`], sitl [`SITL_CHILD`], onboard I at
+/// 2 + I), writing sitl's and the onboards' configs once the CP's port is known, and waits for
+/// the episode's results. The caller stops the children whatever this returns.
+#[allow(clippy::too_many_arguments)]
 fn fly(
     sup: &mut Supervisor,
-    plan: &Plan,
+    plan: &mut Plan,
+    shared: &SharedTables,
     bins: &Binaries,
     checkpoint: &Path,
     files: &FlyFiles<'_>,
     spec: &dyn Fn(&str, &Path, Vec<OsString>) -> ChildSpec,
     interrupted: &AtomicBool,
 ) -> Result<sitl::results::EpisodeResults> {
+    const UP: &str = "Coordination Point up";
+    let gs = sup.spawn(spec(
+        "groundstation",
+        &bins.groundstation,
+        args([
+            &"--config",
+            &files.gs_toml,
+            &"--checkpoint",
+            &checkpoint,
+            &"--stats-out",
+            &files.stats,
+        ]),
+    ))?;
+    debug_assert_eq!(gs, CP_CHILD);
+    sup.wait_for_line(gs, UP, STARTUP, interrupted)?;
+    let line = sup.line_with(gs, UP).unwrap_or_default();
+    plan.cp_port = bound_port(&line)
+        .with_context(|| format!("the groundstation's startup line names no bound port: {line}"))?;
+    write(files.sitl_toml, &plan.sitl_config(shared)?)?;
+    for (i, toml) in files.onboard_tomls.iter().enumerate() {
+        write(toml, &plan.onboard_config(shared, i)?)?;
+    }
     let sitl = sup.spawn(spec(
         "sitl",
         &bins.sitl,
@@ -425,20 +460,8 @@ fn fly(
             &"--wait-for-offboard",
         ]),
     ))?;
+    debug_assert_eq!(sitl, SITL_CHILD);
     sup.wait_for_line(sitl, "sitl running", STARTUP, interrupted)?;
-    let gs = sup.spawn(spec(
-        "groundstation",
-        &bins.groundstation,
-        args([
-            &"--config",
-            &files.gs_toml,
-            &"--checkpoint",
-            &checkpoint,
-            &"--stats-out",
-            &files.stats,
-        ]),
-    ))?;
-    sup.wait_for_line(gs, "Coordination Point up", STARTUP, interrupted)?;
     for (i, toml) in files.onboard_tomls.iter().enumerate() {
         sup.spawn(spec(
             &format!("onboard-{i}"),
@@ -490,5 +513,19 @@ fn fly(
             );
         }
         std::thread::sleep(supervisor::POLL);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bound_port;
+
+    #[test]
+    fn the_cp_port_is_read_off_its_startup_line() {
+        let line = "2026-12-23T21:56:07.297025Z  INFO groundstation: Coordination Point up \
+                    (learning online) bind=127.0.0.1:41686 obs_dim=155 policy=\"from checkpoint\"";
+        assert_eq!(bound_port(line), Some(41686));
+        assert_eq!(bound_port("Coordination Point up bind=nonsense"), None);
+        assert_eq!(bound_port("Coordination Point up"), None);
     }
 }

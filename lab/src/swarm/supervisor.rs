@@ -287,6 +287,13 @@ impl Supervisor {
         })
     }
 
+    /// The first line of child `index`'s kept stderr that contains `needle`.
+    pub fn line_with(&self, index: usize, needle: &str) -> Option<String> {
+        let c = self.children.get(index)?;
+        let tail = c.tail.lock().unwrap_or_else(PoisonError::into_inner);
+        tail.iter().find(|l| l.contains(needle)).cloned()
+    }
+
     /// The first child found to have exited since the last call: `(index, status)`.
     pub fn poll_exit(&mut self) -> Result<Option<(usize, ExitStatus)>> {
         for (i, c) in self.children.iter_mut().enumerate() {
