@@ -27,6 +27,10 @@
 //!   baselines [`MaacLearner`] (critic over the team action received over the lossy link,
 //!   lost entries filled by [`PeerActions`]; an isolated UAV skips the step) and [`ReinforceLearner`] (Gaussian policy, Monte-Carlo returns,
 //!   value baseline).
+//! - [`step_protocol`]: the HMAAC step's rules every process shares: [`StepKey`], the newest
+//!   value per sender ([`step_protocol::Newest`]: the newest `a_c` a UAV holds), the transition
+//!   waiting for `a_c'` ([`step_protocol::PendingTransition`]) and the CP's latest observation
+//!   of each UAV ([`step_protocol::ObservationTable`]).
 //! - [`config`]: [`RawNetConfig`] -> [`NetConfig`] (sizes, rates, noise, replay, heads) and the
 //!   `build_*` constructors.
 //! - [`checkpoint`]: [`checkpoint::save`] / [`checkpoint::load`] of weights and Adam state;
@@ -120,6 +124,7 @@ pub mod noise;
 pub mod random;
 pub mod replay;
 pub mod simd;
+pub mod step_protocol;
 pub mod target;
 
 #[cfg(test)]

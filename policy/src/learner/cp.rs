@@ -9,9 +9,7 @@ use crate::checkpoint::LoadEntry;
 use crate::config::NetConfig;
 use crate::high_level::{HighLevelPolicy, HighLevelTape};
 use crate::network::{Gradients, Network};
-
-/// Identifies one CP decision step: `(episode, step)`.
-pub type StepKey = (u64, u32);
+use crate::step_protocol::StepKey;
 
 /// Steps whose forward tapes the CP keeps by default (`cache_window_steps`).
 pub const DEFAULT_CACHE_WINDOW_STEPS: usize = 8;

@@ -10,7 +10,7 @@
 //!   updates; [`UavLearner::coord_gradient`] is the UAV half of eq. 5, the `dQ_i/da_c` a
 //!   connected UAV uploads.
 //! - [`CpLearner`]: the CP's high-level policy `mu_h` with its Adam and a bounded window of
-//!   forward tapes keyed by [`StepKey`]; [`CpLearner::accumulate_gradient`] records an uploaded
+//!   forward tapes keyed by [`StepKey`] (the step protocol's key, [`crate::step_protocol`]); [`CpLearner::accumulate_gradient`] records an uploaded
 //!   `dQ_i/da_c` for a step still cached (refuses, counts as dropped, a late one) and
 //!   [`CpLearner::step`] is the CP half of eq. 5 (gradient ascent on `Q_i` through `mu_h`): one
 //!   backward pass per step with every arrived UAV's row, one Adam step.
@@ -61,7 +61,8 @@ mod reinforce;
 mod twin;
 mod uav;
 
-pub use cp::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey};
+pub use crate::step_protocol::StepKey;
+pub use cp::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS};
 pub use ddpg::UpdateStats;
 pub use maac::{MaacLearner, MaacStep, MaacTransition, complete_joint};
 pub use peers::PeerActions;
