@@ -1,11 +1,14 @@
-//! The CP's table of UAVs: where each one talks from, its latest observation and how old it is,
-//! and its link statistics. Pure: time comes in as an argument.
+//! The CP's table of UAVs: where each one talks from, its latest observation (the step
+//! protocol's [`ObservationTable`]: the newest by `(episode, step)`, a vehicle that restarted its
+//! step counter followed) and how old it is, and its link statistics. Pure: time comes in as an
+//! argument.
 
 use std::net::SocketAddr;
 use std::time::Duration;
 
 use msg::ids::VehicleId;
 use msg::onboard_to_ground::Observation;
+use policy::step_protocol::{ObservationTable, Offer};
 
 /// What the CP knows of one UAV.
 #[derive(Debug, Clone, PartialEq)]
@@ -13,9 +16,7 @@ pub struct UavEntry {
     /// Where its datagrams come from (replies go there); updated by every datagram, since a
     /// restarted onboard or a NAT changes it.
     pub address: SocketAddr,
-    /// Its latest observation (kept, and reused, while it is silent).
-    pub observation: Observation,
-    /// When that observation arrived.
+    /// When its latest observation ([`Fleet::observation`]) arrived.
     pub observed_at: Duration,
     /// Observations received.
     pub observations: u64,
@@ -25,9 +26,7 @@ pub struct UavEntry {
     pub gradients: u64,
     /// Gradients dropped because their step had left the cache.
     pub gradients_late: u64,
-    /// Highest step seen in its observations (per episode).
-    pub last_step: (u32, u32),
-    /// Steps skipped between observations (lost uploads).
+    /// Steps skipped between observations of one episode (lost uploads).
     pub missed_steps: u64,
     /// Its latest low-level actions with the (episode, step) each was taken at, newest last,
     /// at most [`ACTION_HISTORY`] (MAAC only).
@@ -124,10 +123,11 @@ impl UavEntry {
     }
 }
 
-/// The table, indexed by vehicle.
-#[derive(Debug, Clone, Default)]
+/// The table, indexed by vehicle: an entry for every UAV heard, and its latest observation.
+#[derive(Debug, Clone)]
 pub struct Fleet {
     entries: Vec<Option<UavEntry>>,
+    observations: ObservationTable<Observation>,
 }
 
 impl Fleet {
@@ -135,46 +135,53 @@ impl Fleet {
     pub fn new(max_vehicles: usize) -> Self {
         Self {
             entries: vec![None; max_vehicles],
+            observations: ObservationTable::new(max_vehicles),
         }
     }
 
     /// Records an observation from `address`; `false` if the vehicle is beyond the table or the
-    /// observation is older than the one held (reordered or duplicated delivery).
+    /// observation is not the newest ([`policy::step_protocol::Newest::offer`]: an older or
+    /// duplicated delivery; a vehicle whose steps went back a few times in a row restarted, and
+    /// is followed).
     pub fn observe(
         &mut self,
         address: SocketAddr,
         observation: Observation,
         now: Duration,
     ) -> bool {
-        let Some(slot) = self.entries.get_mut(observation.vehicle.index()) else {
+        let i = observation.vehicle.index();
+        let (episode, step) = (observation.episode, observation.step);
+        let last = self.last_step(observation.vehicle);
+        let Some(slot) = self.entries.get_mut(i) else {
             return false;
         };
-        let key = (observation.episode, observation.step);
+        let offer = self
+            .observations
+            .offer(i, (u64::from(episode), step), observation);
+        if let Some(entry) = slot {
+            entry.address = address;
+        }
+        let Some(offer) = offer.filter(|o| o.taken()) else {
+            return false;
+        };
         match slot {
             Some(entry) => {
-                entry.address = address;
-                if key <= entry.last_step {
-                    return false;
+                if let (Offer::Newer, Some((e, s))) = (offer, last)
+                    && e == episode
+                {
+                    entry.missed_steps += u64::from(step.saturating_sub(s.saturating_add(1)));
                 }
-                if observation.episode == entry.last_step.0 {
-                    entry.missed_steps +=
-                        u64::from(observation.step.saturating_sub(entry.last_step.1 + 1));
-                }
-                entry.last_step = key;
                 entry.observations += 1;
-                entry.observation = observation;
                 entry.observed_at = now;
             }
             None => {
                 *slot = Some(UavEntry {
                     address,
-                    observation,
                     observed_at: now,
                     observations: 1,
                     actions_sent: 0,
                     gradients: 0,
                     gradients_late: 0,
-                    last_step: key,
                     missed_steps: 0,
                     actions: Vec::new(),
                     observation_lag_ms: Latency::default(),
@@ -184,6 +191,23 @@ impl Fleet {
             }
         }
         true
+    }
+
+    /// The latest observation of `vehicle` (kept, and reused, while it is silent).
+    pub fn observation(&self, vehicle: VehicleId) -> Option<&Observation> {
+        self.observations.get(vehicle.index()).map(|(_, o)| o)
+    }
+
+    /// The `(episode, step)` of that observation.
+    pub fn last_step(&self, vehicle: VehicleId) -> Option<(u32, u32)> {
+        self.observation(vehicle).map(|o| (o.episode, o.step))
+    }
+
+    /// Every UAV heard so far with its latest observation, in vehicle order.
+    pub fn observations(&self) -> impl Iterator<Item = (VehicleId, &Observation)> {
+        self.observations
+            .iter()
+            .filter_map(|(i, _, o)| Some((VehicleId::new(i)?, o)))
     }
 
     /// The entry of `vehicle`.
@@ -253,6 +277,29 @@ mod tests {
             "beyond max_vehicles"
         );
         assert_eq!(fleet.known().count(), 2);
+        assert_eq!(
+            fleet
+                .observations()
+                .map(|(v, o)| (v.index(), o.step))
+                .collect::<Vec<_>>(),
+            vec![(2, 0), (3, 4)]
+        );
+    }
+
+    #[test]
+    fn a_vehicle_that_restarts_its_step_counter_is_followed() {
+        let a: SocketAddr = "127.0.0.1:5000".parse().unwrap();
+        let v = VehicleId::new(1).unwrap();
+        let mut fleet = Fleet::new(4);
+        assert!(fleet.observe(a, obs(1, 500), Duration::ZERO));
+        // its onboard started again: steps from 0 in the same episode
+        assert!(!fleet.observe(a, obs(1, 0), Duration::ZERO));
+        assert!(!fleet.observe(a, obs(1, 1), Duration::ZERO));
+        assert!(fleet.observe(a, obs(1, 2), Duration::ZERO), "restarted");
+        assert_eq!(fleet.last_step(v), Some((0, 2)));
+        assert!(fleet.observe(a, obs(1, 4), Duration::ZERO));
+        let e = fleet.get(v).unwrap();
+        assert_eq!((e.observations, e.missed_steps), (3, 1), "step 3 missed");
     }
 
     #[test]

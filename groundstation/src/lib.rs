@@ -9,7 +9,8 @@
 //! - [`checkpoint`]: `mu_h` from a `lab train` run checkpoint, periodic atomic checkpoints of
 //!   the CP learner (weights + Adam) on a writer thread, and resuming from them.
 //! - [`config`]: `config/groundstation.toml`, loaded and validated once into [`config::Config`].
-//! - [`fleet`]: the per-UAV table (address, latest observation and its age, counters; pure).
+//! - [`fleet`]: the per-UAV table (address, latest observation by the step protocol's rule,
+//!   `policy::step_protocol`, and its age, counters; pure).
 //! - [`hmaac`]: the HMAAC high-level policy (`policy::learner::CpLearner`) as the runtime's
 //!   coordinator, with every network input checked first.
 //! - [`runtime`]: the event loop on one UDP socket: observations in, a decision step when all

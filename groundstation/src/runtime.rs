@@ -325,7 +325,7 @@ pub async fn run(
                 // every UAV heard so far has reported the pending step: no need to wait
                 if let Some(p) = &pending {
                     let complete = !p.expected.is_empty()
-                        && p.expected.iter().all(|v| fleet.get(*v).is_some_and(|e| e.last_step >= p.key));
+                        && p.expected.iter().all(|v| fleet.last_step(*v).is_some_and(|k| k >= p.key));
                     if complete {
                         let key = p.key;
                         pending = None;
@@ -413,8 +413,7 @@ async fn run_step(
     tracing::debug!(episode, step, uavs = fleet.known().count(), "decision step");
     // the policy reads the fleet's observations in place (no copies); the borrow ends before
     // the per-UAV counters are updated below
-    let views: Vec<(VehicleId, &Observation)> =
-        fleet.known().map(|(v, e)| (v, &e.observation)).collect();
+    let views: Vec<(VehicleId, &Observation)> = fleet.observations().collect();
     let actions = coordinator.coordinate(episode, step, &views);
     drop(views);
     let known: Vec<(VehicleId, SocketAddr)> = fleet.known().map(|(v, e)| (v, e.address)).collect();

@@ -1,10 +1,11 @@
 //! Trained policies flown frozen, as [`TeamPolicy`]s for `lab eval` and the experiments.
 //!
 //! - [`HmaacTeam`]: every UAV sends its observation up the lossy [`Radio`] each step; the CP
-//!   keeps the latest observation of each UAV (stale for silent ones) and computes
-//!   `a_c = mu_h(o_1..o_N)`; each UAV acts with `mu_i(o_i, a_c)` on the last `a_c` it received
-//!   (zeros before the first). Exactly what the deployed onboard and groundstation do, without
-//!   learning and without exploration noise.
+//!   keeps the latest observation of each UAV (stale for silent ones, zeros before the first of
+//!   the episode) and computes `a_c = mu_h(o_1..o_N)`; each UAV acts with `mu_i(o_i, a_c)` on
+//!   the newest `a_c` it received (zeros before the first of the episode). The rules are the
+//!   step protocol's ([`policy::step_protocol`]), as in the deployed onboard and groundstation;
+//!   no learning and no exploration noise.
 //!
 //! [`load`] reads a `lab train` output directory and builds the right one for its algorithm.
 
@@ -12,6 +13,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use msg::link::LinkConfig;
+use policy::step_protocol::{Newest, ObservationTable, Offer};
 use policy::{FrozenActor, HighLevelPolicy, HighLevelTape};
 use sitl::world::World;
 use task::ObservationBuilder;
@@ -24,12 +26,11 @@ use crate::radio::{Radio, UplinkCounts};
 #[derive(Debug, Clone)]
 enum Packet {
     Obs {
-        episode: u64,
+        key: policy::StepKey,
         obs: Vec<f32>,
     },
     Coord {
-        episode: u64,
-        step: u32,
+        key: policy::StepKey,
         coord: Vec<f32>,
         /// The CP's team map (`share_team_map`).
         map: Option<std::sync::Arc<Vec<msg::team_map::TeamMapBlock>>>,
@@ -49,8 +50,14 @@ pub struct HmaacTeam {
     builder: ObservationBuilder,
     radio: Radio<Packet>,
     obs: Vec<Vec<f32>>,
-    cp_obs: Vec<f32>,
-    held: Vec<(Option<u32>, Vec<f32>)>,
+    /// The CP's latest observation of every UAV.
+    cp_obs: ObservationTable<Vec<f32>>,
+    /// Its input to `mu_h`: every UAV's row (zeros for one not heard in this episode).
+    cp_input: Vec<f32>,
+    /// Every UAV's newest `a_c`.
+    held: Vec<Newest<Vec<f32>>>,
+    /// `a_c` before the first of the episode.
+    zeros: Vec<f32>,
     episode: u64,
     global_step: u64,
     coord_dim: usize,
@@ -87,8 +94,10 @@ impl HmaacTeam {
             builder,
             radio: Radio::new(link, seed, n, config.task.episode.decision_period, shadow),
             obs: vec![vec![0.0; obs_dim]; n],
-            cp_obs: vec![0.0; n * obs_dim],
-            held: vec![(None, vec![0.0; coord_dim]); n],
+            cp_obs: ObservationTable::new(n),
+            cp_input: vec![0.0; n * obs_dim],
+            held: (0..n).map(|_| Newest::new()).collect(),
+            zeros: vec![0.0; coord_dim],
             episode: 0,
             global_step: 0,
             coord_dim,
@@ -114,16 +123,14 @@ impl TeamPolicy for HmaacTeam {
 
     fn begin_episode(&mut self, episode: u64, _world: &World) {
         self.episode = episode;
-        self.cp_obs.fill(0.0);
+        self.cp_obs.clear();
         if let Some(team) = &mut self.team {
             team.context_mut().reset();
         }
         if let Some(known) = &mut self.known {
             known.reset();
         }
-        for h in &mut self.held {
-            *h = (None, vec![0.0; self.coord_dim]);
-        }
+        self.held.iter_mut().for_each(Newest::clear);
     }
 
     fn act(&mut self, world: &World, actions: &mut [[f32; ACTION_DIM]]) {
@@ -131,6 +138,7 @@ impl TeamPolicy for HmaacTeam {
         let step = self.global_step;
         let episode = self.episode;
         let t = world.steps();
+        let key = (episode, t);
         match &mut self.known {
             Some(known) => known.write_observations(world, &self.builder, &mut self.obs),
             None => crate::train::write_observations(world, &self.builder, &mut self.obs),
@@ -138,23 +146,27 @@ impl TeamPolicy for HmaacTeam {
         self.radio.update_shadow(world);
         for i in 0..n {
             let obs = self.obs[i].clone();
-            self.radio.send_up(step, i, Packet::Obs { episode, obs });
+            self.radio.send_up(step, i, Packet::Obs { key, obs });
         }
         let obs_dim = self.obs[0].len();
         let (cp_obs, team) = (&mut self.cp_obs, &mut self.team);
         self.radio.cp_receive(step, |i, m| {
-            if let Packet::Obs { episode: e, obs } = m
-                && e == episode
+            if let Packet::Obs { key, obs } = m
+                && cp_obs.offer(i, key, obs).is_some_and(Offer::taken)
+                && let (Some(team), Some(o)) = (team.as_mut(), cp_obs.in_episode(i, episode))
             {
-                if let Some(team) = team.as_mut() {
-                    team.context_mut().observe(i, &obs);
-                }
-                cp_obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&obs);
+                team.context_mut().observe(i, o);
             }
         });
+        for (i, row) in self.cp_input.chunks_exact_mut(obs_dim).enumerate() {
+            match self.cp_obs.in_episode(i, episode) {
+                Some(o) => row.copy_from_slice(o),
+                None => row.fill(0.0),
+            }
+        }
         let coords = self
             .high
-            .forward(&self.cp_obs, 1, n, &mut self.tape)
+            .forward(&self.cp_input, 1, n, &mut self.tape)
             .to_vec();
         let k = self.coord_dim;
         let map = self
@@ -171,8 +183,7 @@ impl TeamPolicy for HmaacTeam {
                 step,
                 i,
                 Packet::Coord {
-                    episode,
-                    step: t,
+                    key,
                     coord,
                     map: map.clone(),
                 },
@@ -180,24 +191,18 @@ impl TeamPolicy for HmaacTeam {
         }
         let (held, known) = (&mut self.held, &mut self.known);
         self.radio.uav_receive(step, |i, m| {
-            if let Packet::Coord {
-                episode: e,
-                step: s,
-                coord,
-                map,
-            } = m
-                && e == episode
-            {
-                if let (Some(known), Some(map)) = (known.as_mut(), map) {
+            if let Packet::Coord { key, coord, map } = m {
+                if key.0 == episode
+                    && let (Some(known), Some(map)) = (known.as_mut(), map)
+                {
                     known.receive(i, &map);
                 }
-                if held[i].0.is_none_or(|h| s > h) {
-                    held[i] = (Some(s), coord);
-                }
+                held[i].offer(key, coord);
             }
         });
         for (i, out) in actions.iter_mut().enumerate().take(n) {
-            let a = self.actors[i].act(&self.obs[i], &self.held[i].1);
+            let coord = self.held[i].in_episode_or(episode, &self.zeros);
+            let a = self.actors[i].act(&self.obs[i], coord);
             *out = self.head.frozen_action(a, self.temperature, &mut self.rng);
         }
         self.global_step += 1;

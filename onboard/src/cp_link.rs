@@ -1,6 +1,6 @@
 //! The UAV side of the link to the Coordination Point: uploads observations (and, for HMAAC
-//! learning, coordination gradients), and keeps the last coordination action it received, which
-//! the UAV acts on whenever the CP is silent. MAVLink 2 over UDP, signed when a key is
+//! learning, coordination gradients), and keeps the newest coordination action it received
+//! (the step protocol's [`Newest`]), which the UAV acts on whenever the CP is silent. MAVLink 2 over UDP, signed when a key is
 //! configured; unsigned, forged and replayed frames are rejected and counted by the decoder.
 //!
 //! In simulation the CP address is the sitl radio's relay port for this vehicle, which loses,
@@ -14,6 +14,7 @@ use msg::ground_to_onboard::CoordinationAction;
 use msg::ids::{ONBOARD_COMPONENT_ID, VehicleId};
 use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
 use msg::team_map::TeamMapBlock;
+use policy::step_protocol::Newest;
 use task::{ExploredMap, GridSpec};
 use tokio::net::UdpSocket;
 
@@ -42,7 +43,7 @@ pub struct CpLinkStats {
     pub bytes_sent: u64,
     /// Coordination actions accepted.
     pub coordination_received: u64,
-    /// Coordination actions for another vehicle or older than the one held.
+    /// Coordination actions for another vehicle, older than the one held or a copy of it.
     pub coordination_ignored: u64,
     /// HMAAC messages whose content failed validation.
     pub invalid: u64,
@@ -60,7 +61,7 @@ pub struct CpLink {
     socket: UdpSocket,
     encoder: Encoder,
     decoder: Decoder,
-    held: Option<CoordinationAction>,
+    held: Newest<CoordinationAction>,
     /// The team map of the newest episode a block arrived for: the union of its blocks.
     team_map: Option<(u32, ExploredMap, GridSpec)>,
     stats: CpLinkStats,
@@ -102,7 +103,7 @@ impl CpLink {
             socket,
             encoder,
             decoder,
-            held: None,
+            held: Newest::new(),
             team_map: None,
             stats: CpLinkStats::default(),
             buf: vec![0; 2048],
@@ -142,13 +143,10 @@ impl CpLink {
         Ok(others)
     }
 
+    /// Keeps `action` if it is for this vehicle and the newest ([`Newest::offer`]).
     fn offer(&mut self, action: CoordinationAction) {
-        let newer = self
-            .held
-            .as_ref()
-            .is_none_or(|h| (action.episode, action.step) >= (h.episode, h.step));
-        if action.vehicle() == Some(self.vehicle) && newer {
-            self.held = Some(action);
+        let key = (u64::from(action.episode), action.step);
+        if action.vehicle() == Some(self.vehicle) && self.held.offer(key, action).taken() {
             self.stats.coordination_received += 1;
         } else {
             self.stats.coordination_ignored += 1;
@@ -193,9 +191,10 @@ impl CpLink {
         self.team_map.as_ref().map(|(e, m, _)| (*e, m))
     }
 
-    /// The coordination action to act on: the newest one received (None before the first).
+    /// The newest coordination action received (None before the first); the pilot acts on it
+    /// within its episode.
     pub fn coordination(&self) -> Option<&CoordinationAction> {
-        self.held.as_ref()
+        self.held.get().map(|(_, action)| action)
     }
 
     /// The local address the link sends from and receives on.
@@ -243,7 +242,7 @@ mod tests {
 
         let mut cp_enc =
             Encoder::signed(240, 190, Signer::new(key, 0, Box::new(SystemSigningClock)));
-        for step in [3, 1, 4] {
+        for step in [3, 1, 4, 4] {
             cp.send_to(&cp_enc.encode_hmaac(&action(me, step)).unwrap(), uav)
                 .unwrap();
             link.recv().await.unwrap();
@@ -270,7 +269,18 @@ mod tests {
         assert_eq!(link.coordination().map(|a| a.step), Some(4));
         assert_eq!(link.rx_stats().unsigned, 1);
         assert_eq!(link.stats().coordination_received, 2);
-        assert_eq!(link.stats().coordination_ignored, 2);
+        assert_eq!(
+            link.stats().coordination_ignored,
+            3,
+            "step 1, the copy of 4 and vehicle 5's"
+        );
+        // steps that go back several times in a row (a restarted count) are followed
+        for step in [0, 1, 2] {
+            cp.send_to(&cp_enc.encode_hmaac(&action(me, step)).unwrap(), uav)
+                .unwrap();
+            link.recv().await.unwrap();
+        }
+        assert_eq!(link.coordination().map(|a| a.step), Some(2));
     }
 
     #[tokio::test(flavor = "current_thread")]

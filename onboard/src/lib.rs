@@ -5,7 +5,8 @@
 //! # Layout
 //!
 //! - [`cp_link`]: the UDP link to the Coordination Point (observations and gradients up, the
-//!   last coordination action held; signed when a key is configured).
+//!   newest coordination action held by the step protocol's rule, `policy::step_protocol`;
+//!   signed when a key is configured).
 //! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
 //! - [`autopilot_link`]: the MAVLink UDP link to the autopilot (codec, `.tlog` recording).
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
@@ -13,8 +14,8 @@
 //!   checkpoint, every mismatch a clear error before any weights are read.
 //! - [`learning`]: the learner thread (critic fine-tuning, optional actor, `dQ/da_c` for the
 //!   CP) behind bounded, never-blocking channels.
-//! - [`pilot`]: the frozen HMAAC actor as a [`runtime::Pilot`] (task observation builder, last
-//!   coordination action held, task action scaling; transitions and gradient requests to the
+//! - [`pilot`]: the frozen HMAAC actor as a [`runtime::Pilot`] (task observation builder, the
+//!   newest coordination action of its episode, task action scaling; transitions and gradient requests to the
 //!   learner, gradients out through [`runtime::Pilot::poll_uploads`]).
 //! - [`record`]: `--record-observations FILE`, every decision's inputs, command and
 //!   observation as JSON lines (the lab/sitl parity test reads them).

@@ -3,12 +3,14 @@
 //! 1. updates this UAV's own explored map from the simulator's step result (the camera
 //!    footprint around the reported cell) and its ego reading from the ego grid;
 //! 2. builds `o_i` with `task::ObservationBuilder` (the same builder the lab trains with);
-//! 3. runs the actor on `o_i` and the last coordination action held (zeros before the first);
+//! 3. runs the actor on `o_i` and the newest coordination action held for its episode (zeros
+//!    before the first of the episode: the step protocol, [`policy::step_protocol`]);
 //! 4. scales the action with `task::ActionScaler` (world or body frame, per the task config)
 //!    into a velocity request, and returns the observation for upload to the CP.
 //!
 //! With learning attached ([`ActorPilot::with_learning`]) it also completes the previous
-//! step's transition `<o, a, a_c, r, o', a_c'>` and hands it, with a request for `dQ/da_c` at
+//! step's transition `<o, a, a_c, r, o', a_c'>` (the step protocol's [`Acted`], completed with
+//! the `a_c'` acted on now) and hands it, with a request for `dQ/da_c` at
 //! the current step, to the learner thread ([`crate::learning`]); `r` is the simulator's
 //! HMAAC_STEP_RESULT reward when one arrived, else the task's reward computed from this UAV's
 //! own explored map (cells new to *its own* map; no victims or collisions known locally).
@@ -21,6 +23,7 @@
 use msg::HmaacMessage;
 use msg::ids::{Target, VehicleId};
 use msg::onboard_to_ground::{CoordinationGradient, Observation};
+use policy::step_protocol::{self, Acted};
 use policy::{ActorHead, FrozenActor, OuConfig, OuNoise};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -91,7 +94,7 @@ pub struct ActorPilot {
 struct Learning {
     link: LearnerLink,
     /// `(o, a, a_c)` of the previous step, waiting for `r`, `o'` and `a_c'`.
-    prev: Option<(Vec<f32>, Vec<f32>, Vec<f32>)>,
+    prev: Option<Acted>,
     /// OU exploration noise and its RNG (actor learning only).
     noise: Option<(OuNoise, ChaCha8Rng)>,
 }
@@ -257,7 +260,13 @@ impl Pilot for ActorPilot {
                 vehicle: self.vehicle,
             },
         );
-        let held = input.coordination.filter(|c| c.len() == self.zeros.len());
+        // the newest a_c of the episode flown (one of the last episode counts as none)
+        let key = input
+            .coordination_key
+            .map(|(episode, step)| (u64::from(episode), step));
+        let held = step_protocol::in_episode(key.zip(input.coordination), u64::from(self.episode))
+            .map(|(_, c)| c)
+            .filter(|c| c.len() == self.zeros.len());
         let coord = held.unwrap_or(&self.zeros);
         let raw = self.actor.act(&self.obs, coord);
         // `stored`: what the critic takes (the action, or the Gumbel head's one-hot move)
@@ -302,17 +311,10 @@ impl Pilot for ActorPilot {
                 )
                 .total(),
             };
-            let transition = l
+            let transition: Option<OwnedTransition> = l
                 .prev
                 .take()
-                .map(|(obs, action, prev_coord)| OwnedTransition {
-                    obs,
-                    action,
-                    coord: prev_coord,
-                    reward: r,
-                    next_obs: self.obs.clone(),
-                    next_coord: coord.to_vec(),
-                });
+                .map(|acted| acted.stepped(r, self.obs.clone()).complete(coord));
             let gradient = held
                 .zip(input.coordination_key)
                 .map(|(c, (episode, step))| GradientRequest {
@@ -321,7 +323,11 @@ impl Pilot for ActorPilot {
                     obs: self.obs.clone(),
                     coord: c.to_vec(),
                 });
-            l.prev = Some((self.obs.clone(), stored, coord.to_vec()));
+            l.prev = Some(Acted {
+                obs: self.obs.clone(),
+                action: stored,
+                coord: coord.to_vec(),
+            });
             if transition.is_some() || gradient.is_some() {
                 l.link.offer(StepJob {
                     transition,
@@ -366,6 +372,14 @@ mod tests {
         let net = policy::RawNetConfig::default().validate().unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         net.build_actor(obs, coord, 3, &mut rng).freeze()
+    }
+
+    /// A pilot for vehicle 0 flying a fresh tanh actor on the default task.
+    fn tanh_pilot() -> ActorPilot {
+        let task = task();
+        let obs_len = ObservationBuilder::new(&task).layout().len();
+        let v = VehicleId::new(0).unwrap();
+        ActorPilot::new(actor(obs_len, 8), ActorHead::Tanh, 8, &task, v, 240).unwrap()
     }
 
     fn input<'a>(coordination: Option<&'a [f32]>) -> DecisionInput<'a> {
@@ -470,11 +484,7 @@ mod tests {
 
     #[test]
     fn the_first_step_result_drops_cells_marked_before_the_episode() {
-        let task = task();
-        let obs_len = ObservationBuilder::new(&task).layout().len();
-        let v = VehicleId::new(0).unwrap();
-        let mut pilot =
-            ActorPilot::new(actor(obs_len, 8), ActorHead::Tanh, 8, &task, v, 240).unwrap();
+        let mut pilot = tanh_pilot();
         // before the world starts: timer-paced, marked at the position (cell (10, 19))
         pilot.decide(&input(None));
         assert_eq!(pilot.own_map().count(), 1);
@@ -490,6 +500,27 @@ mod tests {
         i.last_result = Some(&second);
         pilot.decide(&i);
         assert_eq!(pilot.own_map().count(), 2);
+    }
+
+    #[test]
+    fn it_flies_on_zeros_until_the_first_coordination_action_of_its_episode() {
+        let mut pilot = tanh_pilot();
+        let a_c = [0.5f32; 8];
+        let mut episode_1 = result(1, (10, 19));
+        episode_1.episode = 1;
+        let decide = |pilot: &mut ActorPilot, key: Option<(u32, u32)>| {
+            let mut i = input(key.map(|_| &a_c[..]));
+            i.coordination_key = key;
+            i.last_result = Some(&episode_1);
+            pilot.decide(&i).request
+        };
+        let zeros = decide(&mut pilot, None);
+        assert_eq!(
+            decide(&mut pilot, Some((0, 40))),
+            zeros,
+            "the last episode's a_c"
+        );
+        assert_ne!(decide(&mut pilot, Some((1, 0))), zeros, "this episode's");
     }
 
     #[test]

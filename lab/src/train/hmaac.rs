@@ -3,22 +3,25 @@
 //!
 //! Each decision step `t` of an episode (simulated time `t * period`):
 //!
-//! 1. **Uplink** (sent at `t`): every UAV sends its observation `o_t` through its own
+//! 1. **Uplink** (sent at `t`): every UAV sends its observation `o_t`, keyed `(episode, t)`,
+//!    through its own
 //!    [`msg::link::Link`] (the config's link model, `--loss` overriding the loss probability of
 //!    both directions; with `--shadow` a UAV whose line of sight to the CP crosses a building
 //!    is blocked), together with the coordination gradient `g_i` it computed at the previous
 //!    step (one message per direction per UAV per step).
 //! 2. **CP** (at `t + 0.4 period`): drains what arrived, keeps the latest observation of every
-//!    UAV (stale for silent UAVs, zeros before the first one of the episode), applies every
+//!    UAV (stale for silent UAVs, zeros before the first one of the episode: the step
+//!    protocol's [`ObservationTable`], [`policy::step_protocol`]), applies every
 //!    arrived gradient to the step it belongs to if that step is still cached (recorded by
 //!    [`policy::CpLearner::accumulate_gradient`], late ones dropped and counted), then runs
 //!    [`policy::CpLearner::decision_step`]: one backward pass per step with arrivals, one Adam
 //!    step on the sum, and `a_c = mu_h(o_1..o_N)` for step `(episode, t)`. The groundstation's
 //!    coordinator runs the same call, so the lab and the deployed CP learn by one rule.
-//! 3. **Downlink** (sent at `t + 0.4 period`, read at `t + 0.8 period`): `a_c,i` to each UAV;
-//!    a UAV that receives nothing keeps the last `a_c` it held (zeros before the first).
+//! 3. **Downlink** (sent at `t + 0.4 period`, read at `t + 0.8 period`): `a_c,i` to each UAV,
+//!    which keeps the newest it received ([`Newest`]; zeros before the first of the episode).
 //! 4. Each UAV acts with OU exploration noise on the `a_c` it holds, the world steps, and the
-//!    previous step's transition is completed with `a_c'` = the `a_c` held now and stored
+//!    previous step's transition ([`PendingTransition`]) is completed with `a_c'` = the `a_c`
+//!    held now and stored
 //!    (`done` is always false: the world has no terminal states, the horizon only cuts). With
 //!    `n_step = n > 1` the last `n` completed steps make one transition: the discounted sum of
 //!    their rewards, bootstrapping from the newest's `o'` and `a_c'` with `gamma^n`.
@@ -40,6 +43,7 @@ use policy::checkpoint::run::{self, AgentNames, AgentNet};
 use policy::checkpoint::{self, CheckpointMeta, LoadEntry};
 use policy::learner::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS, StepKey, UavLearner};
 use policy::replay::{OwnedTransition, Transition};
+use policy::step_protocol::{Acted, Newest, ObservationTable, Offer, PendingTransition};
 use policy::{NetConfig, Network, OuNoise};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -54,7 +58,7 @@ use crate::radio::{Radio, UplinkCounts};
 #[derive(Debug, Clone)]
 enum Msg {
     Up {
-        episode: u64,
+        key: StepKey,
         obs: Vec<f32>,
         grad: Option<(StepKey, Vec<f32>)>,
     },
@@ -66,34 +70,22 @@ enum Msg {
     },
 }
 
-/// `(o, a, a_c, r, o')` of the last step, waiting for `a_c'`.
-#[derive(Debug)]
-struct Open {
-    obs: Vec<f32>,
-    action: Vec<f32>,
-    coord: Vec<f32>,
-    reward: f32,
-    next_obs: Vec<f32>,
-}
-
-/// A one-step transition completed with its `a_c'`, waiting in the n-step window.
-#[derive(Debug)]
-struct Closed {
-    open: Open,
-    next_coord: Vec<f32>,
-}
-
 /// One UAV's side of the run (its learner is [`HmaacLearners::slots`]`[slot_of(i)]`).
 #[derive(Debug)]
 struct Agent {
     noise: OuNoise,
     rng: ChaCha8Rng,
-    held_key: Option<StepKey>,
-    held_coord: Vec<f32>,
+    /// The episode flown: the held `a_c` counts only in it.
+    episode: u64,
+    /// The newest `a_c` received ([`Newest`], the step protocol's rule).
+    held: Newest<Vec<f32>>,
+    /// `a_c` before the first of the episode.
+    zeros: Vec<f32>,
     pending_grad: Option<(StepKey, Vec<f32>)>,
-    open: Option<Open>,
-    /// The last closed steps, oldest first: `n_step` of them make one stored transition.
-    window: std::collections::VecDeque<Closed>,
+    /// The last step's transition, waiting for `a_c'`.
+    pending: PendingTransition,
+    /// The last completed steps, oldest first: `n_step` of them make one stored transition.
+    window: std::collections::VecDeque<OwnedTransition>,
     /// `n_step` and the discount its returns sum with.
     n_step: usize,
     gamma: f32,
@@ -104,24 +96,31 @@ impl Agent {
         Self {
             noise: learner.new_noise(),
             rng,
-            held_key: None,
-            held_coord: vec![0.0; net.coord_dim],
+            episode: 0,
+            held: Newest::new(),
+            zeros: vec![0.0; net.coord_dim],
             pending_grad: None,
-            open: None,
+            pending: PendingTransition::default(),
             window: std::collections::VecDeque::with_capacity(net.n_step),
             n_step: net.n_step,
             gamma: net.gamma,
         }
     }
 
-    /// Step 3 on the UAV: a received `a_c` replaces the held one only if it belongs to this
-    /// episode and is newer (a reordered older copy is ignored); with nothing received the
-    /// UAV keeps the last `a_c` it held.
-    fn receive(&mut self, episode: u64, key: StepKey, coord: Vec<f32>) {
-        if key.0 == episode && self.held_key.is_none_or(|h| key > h) {
-            self.held_key = Some(key);
-            self.held_coord = coord;
-        }
+    /// Step 3 on the UAV: a received `a_c` replaces the held one if it is newer (the step
+    /// protocol's [`Newest`]); with nothing received the UAV keeps the last `a_c` it held.
+    fn receive(&mut self, key: StepKey, coord: Vec<f32>) {
+        self.held.offer(key, coord);
+    }
+
+    /// The `a_c` the UAV acts on: the newest of its episode, zeros before the first.
+    fn coord(&self) -> &[f32] {
+        self.held.in_episode_or(self.episode, &self.zeros)
+    }
+
+    /// The step whose `a_c` the UAV acts on (none before the first of its episode).
+    fn held_key(&self) -> Option<StepKey> {
+        self.held.in_episode(self.episode).map(|(key, _)| key)
     }
 
     /// Completes the open transition with the `a_c'` held now; once `n_step` steps are closed,
@@ -134,13 +133,11 @@ impl Agent {
     /// [`Self::close`] handing the transition to `store` (the shared learner's pipeline keeps
     /// it until the learner is back from its thread).
     fn close_into(&mut self, store: &mut dyn FnMut(&Transition<'_>)) {
-        let Some(open) = self.open.take() else {
+        let coord = self.held.in_episode_or(self.episode, &self.zeros);
+        let Some(closed) = self.pending.complete(coord) else {
             return;
         };
-        self.window.push_back(Closed {
-            open,
-            next_coord: self.held_coord.clone(),
-        });
+        self.window.push_back(closed);
         if self.window.len() < self.n_step {
             return;
         }
@@ -148,14 +145,14 @@ impl Agent {
             .window
             .iter()
             .rev()
-            .fold(0.0f32, |acc, c| c.open.reward + self.gamma * acc);
+            .fold(0.0f32, |acc, c| c.reward + self.gamma * acc);
         let (first, last) = (&self.window[0], &self.window[self.window.len() - 1]);
         store(&Transition {
-            obs: &first.open.obs,
-            action: &first.open.action,
-            coord: &first.open.coord,
+            obs: &first.obs,
+            action: &first.action,
+            coord: &first.coord,
             reward,
-            next_obs: &last.open.next_obs,
+            next_obs: &last.next_obs,
             next_coord: &last.next_coord,
             done: false,
         });
@@ -165,8 +162,8 @@ impl Agent {
     /// The coordination gradient at the observation acted on, for the CP step that produced
     /// the held `a_c` (uploaded with the next observation).
     fn compute_gradient(&mut self, learner: &mut UavLearner) {
-        self.pending_grad = match (self.held_key, &self.open) {
-            (Some(key), Some(o)) => Some((key, learner.coord_gradient(&o.obs, &self.held_coord))),
+        self.pending_grad = match (self.held_key(), self.pending.open()) {
+            (Some(key), Some(o)) => Some((key, learner.coord_gradient(&o.acted.obs, self.coord()))),
             _ => None,
         };
     }
@@ -304,7 +301,10 @@ pub struct HmaacLearners {
     /// The UAVs' known maps (`share_team_map`).
     known: Option<crate::known::KnownMaps>,
     radio: Radio<Msg>,
-    cp_obs: Vec<Vec<f32>>,
+    /// The CP's latest observation of every UAV ([`ObservationTable`]).
+    cp_obs: ObservationTable<Vec<f32>>,
+    /// The CP's row for a UAV not heard in this episode.
+    cp_zeros: Vec<f32>,
     episode: u64,
     t: u32,
     pending_actions: Vec<Vec<f32>>,
@@ -389,7 +389,8 @@ impl HmaacLearners {
                 .share_team_map
                 .then(|| crate::known::KnownMaps::new(&spec.config.task.area, n)),
             radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
-            cp_obs: vec![vec![0.0; spec.obs_dim]; n],
+            cp_obs: ObservationTable::new(n),
+            cp_zeros: vec![0.0; spec.obs_dim],
             episode: 0,
             t: 0,
             pending_actions: vec![Vec::new(); n],
@@ -444,10 +445,10 @@ impl Learners for HmaacLearners {
         self.t = 0;
         for a in &mut self.agents {
             a.noise.reset();
-            a.held_key = None;
-            a.held_coord.fill(0.0);
+            a.episode = episode;
+            a.held.clear();
             a.pending_grad = None;
-            a.open = None;
+            a.pending.cut();
             // an episode's last n - 1 steps have no n-step successor: dropped
             a.window.clear();
         }
@@ -455,7 +456,7 @@ impl Learners for HmaacLearners {
             s.loss_sum = 0.0;
             s.updates = 0;
         }
-        self.cp_obs.iter_mut().for_each(|o| o.fill(0.0));
+        self.cp_obs.clear();
         if let Some(team) = &mut self.team {
             team.context_mut().reset();
         }
@@ -475,11 +476,12 @@ impl Learners for HmaacLearners {
         actions: &mut [[f32; ACTION_DIM]],
     ) {
         let episode = self.episode;
+        let key = (episode, self.t);
         self.radio.update_shadow(world);
         // 1. Uplink.
         for (i, a) in self.agents.iter_mut().enumerate() {
             let m = Msg::Up {
-                episode,
+                key,
                 obs: obs[i].clone(),
                 grad: a.pending_grad.take(),
             };
@@ -488,26 +490,22 @@ impl Learners for HmaacLearners {
         // 2. CP.
         let (cp, cp_obs, team) = (&mut self.cp, &mut self.cp_obs, &mut self.team);
         self.radio.cp_receive(global_step, |i, m| {
-            if let Msg::Up {
-                episode: e,
-                obs: o,
-                grad,
-            } = m
-            {
+            if let Msg::Up { key, obs, grad } = m {
                 if let Some((key, g)) = grad {
                     cp.accumulate_gradient(key, i, &g);
                 }
-                if e == episode {
-                    if let Some(team) = team.as_mut() {
-                        team.context_mut().observe(i, &o);
-                    }
-                    cp_obs[i] = o;
+                // the latest observation of this episode: the step protocol's table
+                if cp_obs.offer(i, key, obs).is_some_and(Offer::taken)
+                    && let (Some(team), Some(o)) = (team.as_mut(), cp_obs.in_episode(i, episode))
+                {
+                    team.context_mut().observe(i, o);
                 }
             }
         });
         // one Adam step on what arrived, then a_c: the deployed CP's rule too
-        let key = (episode, self.t);
-        let refs: Vec<&[f32]> = self.cp_obs.iter().map(Vec::as_slice).collect();
+        let refs: Vec<&[f32]> = (0..self.agents.len())
+            .map(|i| self.cp_obs.in_episode_or(i, episode, &self.cp_zeros))
+            .collect();
         let mut coords = self.cp.decision_step(key, &refs);
         let mut map = None;
         if let Some(team) = &self.team {
@@ -532,7 +530,7 @@ impl Learners for HmaacLearners {
                 {
                     known.receive(i, &map);
                 }
-                agents[i].receive(episode, key, coord);
+                agents[i].receive(key, coord);
             }
         });
         // 4. Close the last transition with the a_c held now, act with noise (a shared learner
@@ -544,7 +542,7 @@ impl Learners for HmaacLearners {
             for (a, o) in self.agents.iter_mut().zip(obs) {
                 a.close_into(&mut |t| kept.push(OwnedTransition::of(t)));
                 self.team_obs.extend_from_slice(o);
-                self.team_coord.extend_from_slice(&a.held_coord);
+                self.team_coord.extend_from_slice(a.coord());
             }
             let rows = self
                 .agents
@@ -560,8 +558,8 @@ impl Learners for HmaacLearners {
             for (i, a) in self.agents.iter_mut().enumerate() {
                 let learner = &mut self.slots[i.min(last)].learner;
                 a.close(learner);
-                let act =
-                    learner.act_with_noise(&obs[i], &a.held_coord, Some(&mut a.noise), &mut a.rng);
+                let coord = a.held.in_episode_or(a.episode, &a.zeros);
+                let act = learner.act_with_noise(&obs[i], coord, Some(&mut a.noise), &mut a.rng);
                 actions[i] = self.head.to_action(&act);
                 self.pending_actions[i] = act;
             }
@@ -574,13 +572,13 @@ impl Learners for HmaacLearners {
     fn learn(&mut self, rewards: &[f32], next_obs: &[Vec<f32>], _last: bool) {
         // 4 (end). Open the transition of this step; it closes when a_c' is known.
         for (i, a) in self.agents.iter_mut().enumerate() {
-            a.open = Some(Open {
+            let acted = Acted {
                 obs: std::mem::take(&mut self.pending_obs[i]),
                 action: std::mem::take(&mut self.pending_actions[i]),
-                coord: a.held_coord.clone(),
-                reward: rewards[i],
-                next_obs: next_obs[i].clone(),
-            });
+                coord: a.coord().to_vec(),
+            };
+            a.pending
+                .wait(acted.stepped(rewards[i], next_obs[i].clone()));
         }
         // 5. Learn: each learner its updates (one per UAV on two threads, each with its own
         // RNG so the schedule does not matter; or the shared one), then every UAV's gradient.
@@ -609,9 +607,9 @@ impl Learners for HmaacLearners {
             let mut rows = Vec::with_capacity(self.agents.len());
             for (i, a) in self.agents.iter_mut().enumerate() {
                 a.pending_grad = None;
-                if let (Some(_), Some(o)) = (a.held_key, &a.open) {
-                    self.team_obs.extend_from_slice(&o.obs);
-                    self.team_coord.extend_from_slice(&a.held_coord);
+                if let (Some(_), Some(o)) = (a.held_key(), a.pending.open()) {
+                    self.team_obs.extend_from_slice(&o.acted.obs);
+                    self.team_coord.extend_from_slice(a.coord());
                     rows.push(i);
                 }
             }
@@ -621,7 +619,7 @@ impl Learners for HmaacLearners {
             let k = self.team_coord.len() / rows.len().max(1);
             for (&i, g) in rows.iter().zip(g.chunks_exact(k.max(1))) {
                 let a = &mut self.agents[i];
-                a.pending_grad = a.held_key.map(|key| (key, g.to_vec()));
+                a.pending_grad = a.held_key().map(|key| (key, g.to_vec()));
             }
         } else {
             let chunk = self.agents.len().div_ceil(self.threads);
@@ -731,15 +729,15 @@ mod tests {
         let (mut a, mut learner) = agent_with(&config);
         let gamma = config.gamma;
         for t in 0..4u8 {
+            let step = u32::from(t);
             let t = f32::from(t);
-            a.open = Some(Open {
+            let acted = Acted {
                 obs: vec![t; 5],
                 action: vec![0.0; 3],
                 coord: vec![t, t],
-                reward: t + 1.0,
-                next_obs: vec![t + 1.0; 5],
-            });
-            a.held_coord = vec![t + 1.0, t + 1.0];
+            };
+            a.pending.wait(acted.stepped(t + 1.0, vec![t + 1.0; 5]));
+            a.receive((0, step), vec![t + 1.0, t + 1.0]);
             a.close(&mut learner);
         }
         // steps 0..3 make two 3-step transitions: from step 0 (to o_3) and from step 1 (to o_4)
@@ -789,40 +787,36 @@ mod tests {
     #[test]
     fn a_uav_keeps_the_last_coordination_action_it_received() {
         let (mut a, _) = agent();
-        a.receive(3, (3, 4), vec![0.5, -0.5]);
-        assert_eq!(
-            (a.held_key, a.held_coord.clone()),
-            (Some((3, 4)), vec![0.5, -0.5])
-        );
-        // An older (reordered) copy and one from another episode are ignored.
-        a.receive(3, (3, 2), vec![9.0, 9.0]);
-        a.receive(3, (2, 9), vec![8.0, 8.0]);
-        assert_eq!(
-            (a.held_key, a.held_coord.clone()),
-            (Some((3, 4)), vec![0.5, -0.5])
-        );
-        a.receive(3, (3, 5), vec![0.1, 0.2]);
-        assert_eq!(a.held_coord, vec![0.1, 0.2]);
+        a.episode = 3;
+        a.receive((3, 4), vec![0.5, -0.5]);
+        assert_eq!((a.held_key(), a.coord()), (Some((3, 4)), &[0.5, -0.5][..]));
+        // An older (reordered) copy and one from an earlier episode are ignored.
+        a.receive((3, 2), vec![9.0, 9.0]);
+        a.receive((2, 9), vec![8.0, 8.0]);
+        assert_eq!((a.held_key(), a.coord()), (Some((3, 4)), &[0.5, -0.5][..]));
+        a.receive((3, 5), vec![0.1, 0.2]);
+        assert_eq!(a.coord(), &[0.1, 0.2]);
+        // One of another episode is held, but not acted on in this one.
+        a.receive((4, 0), vec![7.0, 7.0]);
+        assert_eq!((a.held_key(), a.coord()), (None, &[0.0, 0.0][..]));
     }
 
     #[test]
     fn a_stored_transition_carries_the_next_held_coordination_action_and_no_terminal() {
         let (mut a, mut learner) = agent();
-        a.held_key = Some((0, 0));
-        a.held_coord = vec![0.25, 0.75];
-        a.open = Some(Open {
+        a.receive((0, 0), vec![0.25, 0.75]);
+        let acted = Acted {
             obs: vec![1.0; 5],
             action: vec![0.0; 3],
             coord: vec![0.25, 0.75],
-            reward: 2.0,
-            next_obs: vec![2.0; 5],
-        });
+        };
+        a.pending.wait(acted.stepped(2.0, vec![2.0; 5]));
         a.compute_gradient(&mut learner);
         let (key, g) = a.pending_grad.clone().expect("a gradient for the held a_c");
         assert_eq!((key, g.len()), ((0, 0), 2));
-        a.receive(0, (0, 1), vec![-1.0, 1.0]);
+        a.receive((0, 1), vec![-1.0, 1.0]);
         a.close(&mut learner);
-        assert!(a.open.is_none());
+        assert!(a.pending.open().is_none());
         let b = learner.replay().sample(1, &mut super::super::seeded(0, 2));
         assert_eq!(b.coord, vec![0.25, 0.75]);
         assert_eq!(b.next_coord, vec![-1.0, 1.0]);
