@@ -358,7 +358,7 @@ impl Pilot for ActorPilot {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use msg::config::Validate;
     use msg::sitl_to_onboard::StepResult;
@@ -464,7 +464,8 @@ mod tests {
         assert_eq!(a, b);
     }
 
-    fn result(step: u32, cell: (i16, i16)) -> StepResult {
+    /// A step result of vehicle 0 in episode 0 (reward 1, one new cell).
+    pub(crate) fn result(step: u32, cell: (i16, i16)) -> StepResult {
         StepResult {
             target: Target::onboard(VehicleId::new(0).unwrap()),
             step,

@@ -586,36 +586,15 @@ pub async fn run(
 
 #[cfg(test)]
 mod tests {
-    use msg::ids::{Target, VehicleId};
-    use msg::sitl_to_onboard::StepResult;
-
     use super::decision_step;
-
-    fn result(step: u32) -> StepResult {
-        let vehicle = VehicleId::new(0).unwrap();
-        StepResult {
-            target: Target::onboard(vehicle),
-            step,
-            episode: 0,
-            vehicle,
-            reward: 0.0,
-            terms: Default::default(),
-            cell: (0, 0),
-            cells_new: 0,
-            victims_detected: 0,
-            victims_new: 0,
-            collisions_uav: 0,
-            collisions_obstacle: 0,
-            done: false,
-        }
-    }
+    use crate::pilot::tests::result;
 
     #[test]
     fn a_late_starter_keys_its_observations_by_the_world_step_not_its_decision_count() {
         // two onboards see world step 37 end; one has decided 37 times, the other (its startup
         // finished a step later) 36 times: both upload the observation of step 37
-        assert_eq!(decision_step(Some(&result(37)), 37), 37);
-        assert_eq!(decision_step(Some(&result(37)), 36), 37);
+        assert_eq!(decision_step(Some(&result(37, (0, 0))), 37), 37);
+        assert_eq!(decision_step(Some(&result(37, (0, 0))), 36), 37);
         // without a simulator the count of decisions is all there is
         assert_eq!(decision_step(None, 5), 5);
     }
