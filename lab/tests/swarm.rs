@@ -132,7 +132,10 @@ fn one_episode_prints_the_results_as_json_and_leaves_no_child() {
     siblings_built();
     let dir = temp("json");
     let ckpt = tiny_checkpoint(&dir, 2);
-    let out = swarm(&dir, &ckpt, 2, "0.3", &["--json"]).output().unwrap();
+    let out = swarm(&dir, &ckpt, 2, "0.3", &["--json"])
+        .env("LAB_CHILD_LOG", "onboard=debug")
+        .output()
+        .unwrap();
     let v = json_of(&out);
     for key in [
         "explored",
@@ -170,6 +173,26 @@ fn one_episode_prints_the_results_as_json_and_leaves_no_child() {
         cp_log.contains("started the high-level policy from the checkpoint"),
         "{cp_log}"
     );
+    // every onboard's first decision paced by the world is taken on sitl's step 0 (the start,
+    // nothing scored yet), and each later one on the world step that just ended
+    for i in 0..2 {
+        let log = std::fs::read_to_string(dir.join(format!("out/logs/onboard-{i}.log"))).unwrap();
+        let paced: Vec<&str> = log
+            .lines()
+            .filter(|l| l.contains("decision step=") && l.contains("reward="))
+            .collect();
+        assert!(!paced.is_empty(), "onboard {i}: {log}");
+        assert!(
+            paced[0].contains("decision step=0 ") && paced[0].contains("reward=0.0"),
+            "onboard {i}'s first paced decision: {}",
+            paced[0]
+        );
+        let last = paced.last().unwrap();
+        assert!(
+            last.contains("decision step=10 "),
+            "onboard {i}'s last: {last}"
+        );
+    }
     // the generated configs load in their processes' loaders
     let configs = dir.join("out/configs");
     groundstation::config::Config::load(Some(&configs.join("groundstation.toml"))).unwrap();

@@ -124,7 +124,7 @@ impl RewardTerms {
 pub struct StepResult {
     /// The UAV's companion computer.
     pub target: Target,
-    /// Step that just ended.
+    /// Step that just ended (0: the episode starts, nothing scored yet).
     pub step: u32,
     /// Episode counter.
     pub episode: u32,

@@ -213,11 +213,17 @@ impl Pilot for ActorPilot {
                         }
                     }
                 }
-                let cell = Cell {
-                    row: i32::from(result.cell.0),
-                    col: i32::from(result.cell.1),
-                };
-                self.own_map.mark_footprint(cell, self.footprint)
+                if result.step == 0 {
+                    // the episode's start (sitl's step 0): nothing explored yet, as in the lab's
+                    // world before its first step
+                    0
+                } else {
+                    let cell = Cell {
+                        row: i32::from(result.cell.0),
+                        col: i32::from(result.cell.1),
+                    };
+                    self.own_map.mark_footprint(cell, self.footprint)
+                }
             }
             None => self
                 .area

@@ -476,7 +476,11 @@ pub async fn run(
                 let period_over = !sim_paced
                     && view.step_results.is_empty()
                     && view.time_boot_ms.saturating_sub(last_decision_boot_ms) as u128 >= params.decision_period.as_millis();
-                if startup.phase() == Phase::Ready && (new_result || period_over) {
+                // a result no decision has taken yet (they are cleared at each decision): the
+                // one just in, or one that came before this onboard was ready, such as sitl's
+                // step 0 at the world's start
+                let undecided_result = !view.step_results.is_empty();
+                if startup.phase() == Phase::Ready && (undecided_result || period_over) {
                     let Some(((p, _), yaw)) = view.position_ned_m.zip(view.yaw_rad) else { continue };
                     let input = DecisionInput {
                         step: decision_step(view.step_results.last(), summary.decisions),

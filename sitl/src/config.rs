@@ -111,7 +111,8 @@ pub struct Config {
     pub bind_address: std::net::IpAddr,
     /// Layout and detector seeds of the world.
     pub episode_seed: EpisodeSeed,
-    /// The world waits until every vehicle is in OFFBOARD before its first step.
+    /// The world waits until every vehicle is in OFFBOARD before its first step, and tells
+    /// every vehicle its start (ego grid and a step-0 result) when it begins.
     pub wait_for_offboard: bool,
     /// Where each finished episode's results go (JSON, see [`crate::results`]). Set by
     /// `sitl --results FILE` only; no config key.

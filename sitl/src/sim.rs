@@ -4,7 +4,10 @@
 //! true poses, sent to each vehicle's API link as HMAAC_EGO_GRID (the depth-sensing stand-in)
 //! and HMAAC_STEP_RESULT (detector, collisions, reward terms). The world is the same
 //! `sitl::world::World` the lab runs, driven here by [`World::set_vehicle_pose`] and
-//! [`World::evaluate_step`] instead of its kinematic model.
+//! [`World::evaluate_step`] instead of its kinematic model. A world that waits for OFFBOARD
+//! (`wait_for_offboard`) also sends, when it starts, each vehicle's reading of its start and a
+//! step result of step 0 (nothing scored yet), so the first decision is taken on the world's
+//! start as the lab's first observation is.
 //! Sans-I/O: datagrams in, datagrams out, time advanced by [`Sim::step`].
 
 use std::collections::HashSet;
@@ -303,6 +306,10 @@ impl Sim {
                 self.world_started = true;
                 tracing::info!(t = ?self.now, "every vehicle is in OFFBOARD: the world starts");
                 self.begin_recording();
+                // step 0: the start, as the lab's first observation sees it (the readings at the
+                // start cells), so the first decision is taken on it and paced like the others
+                let start = self.world.last_outcome().clone();
+                self.send_step(&start, out);
             }
         }
     }
@@ -350,6 +357,13 @@ impl Sim {
             }
         };
         self.record_step(&outcome);
+        self.send_step(&outcome, out);
+    }
+
+    /// Tells every vehicle the world's state after `outcome`'s step: its ego grid (first: the
+    /// onboard decides as soon as the step result arrives, one datagram each, and that decision
+    /// must see this step's reading, as the lab's observation does), then its step result.
+    fn send_step(&mut self, outcome: &crate::world::StepOutcome, out: &mut Vec<Emit>) {
         let time_boot_ms = (self.now.as_millis() % (u128::from(u32::MAX) + 1)) as u32;
         for (i, uav) in outcome.uavs.iter().enumerate() {
             let Some(id) = VehicleId::new(i) else { break };
@@ -371,9 +385,6 @@ impl Sim {
                     vehicle: id,
                 })
             });
-            // The ego grid goes first: the onboard decides as soon as the step result arrives
-            // (one datagram each), and that decision must see this step's reading, as the lab's
-            // observation does.
             let messages = [
                 match grid {
                     Some(Ok(g)) => Some(msg::HmaacMessage::EgoGrid(g)),

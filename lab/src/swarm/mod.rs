@@ -310,8 +310,12 @@ pub fn run(
         .map(|i| configs.join(format!("onboard-{i}.toml")))
         .collect();
 
-    // the children log at `info` unless the user asked for more (or less) with RUST_LOG
-    let log_filter = std::env::var("RUST_LOG").unwrap_or_else(|_| "info".to_owned());
+    // the children log at `info` (lab waits for their startup lines), plus the directives of
+    // LAB_CHILD_LOG (e.g. `groundstation=debug`); RUST_LOG stays lab's own
+    let log_filter = match std::env::var(CHILD_LOG_ENV) {
+        Ok(extra) if !extra.trim().is_empty() => format!("info,{extra}"),
+        _ => "info".to_owned(),
+    };
     let env = vec![
         ("RUST_LOG".to_owned(), log_filter),
         ("NO_COLOR".to_owned(), "1".to_owned()),
@@ -393,6 +397,9 @@ struct FlyFiles<'a> {
     results: &'a Path,
     stats: &'a Path,
 }
+
+/// Extra tracing directives for every child (`info` always comes first).
+pub const CHILD_LOG_ENV: &str = "LAB_CHILD_LOG";
 
 /// The groundstation's child index.
 const CP_CHILD: usize = 0;
