@@ -278,13 +278,7 @@ impl Supervisor {
 
     /// Whether a line of child `index`'s kept stderr contains `needle`.
     pub fn has_line(&self, index: usize, needle: &str) -> bool {
-        self.children.get(index).is_some_and(|c| {
-            c.tail
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .iter()
-                .any(|l| l.contains(needle))
-        })
+        self.line_with(index, needle).is_some()
     }
 
     /// The first line of child `index`'s kept stderr that contains `needle`.
