@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Trains the shipped model from scratch and writes it to models/hmaac-n6 (models/README.md):
-# the default HMAAC run for six UAVs at p = 0.3 (config/lab.toml, 600 episodes, seed 12), its
+# the default HMAAC run for six UAVs at p = 0.3 (config/lab.toml, 2400 episodes, seed 12), its
 # deployment export, its training curves, and its evaluation next to the random walk's on the
-# 10 unseen test layouts. About 10 minutes on a 2-core machine (the learner's updates take the
+# 10 unseen test layouts. About 6 minutes on a 2-core machine (the learner's updates take the
 # second core).
 #
 #   bash models/train.sh [RUN_DIR]     # RUN_DIR: the full run checkpoint (default target/model-run)

@@ -33,9 +33,10 @@ use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
 
 /// HMAAC's training budget in the demo (episodes): a short run that shows the learner at work
 /// inside the demo's 10 minutes (`lab train`'s default budget,
-/// [`crate::train::HMAAC_DEFAULT_EPISODES`], is longer). 200: an episode of the default learner
-/// (one update every fourth step, on its own thread) costs about 1 s here with its validations.
-pub const HMAAC_EPISODES: u32 = 200;
+/// [`crate::train::HMAAC_DEFAULT_EPISODES`], is longer). 800: the 10 000 updates the demo's
+/// 200 episodes had at the previous default's one update every fourth step; at one every 16th
+/// an episode costs about 0.15 s here, its validations about as much again.
+pub const HMAAC_EPISODES: u32 = 800;
 /// MAAC's training budget in the demo (episodes), sized with HMAAC's to keep the whole demo
 /// within 10 minutes on a 2-core machine.
 pub const MAAC_EPISODES: u32 = 60;
@@ -247,7 +248,7 @@ fn ensure_trained(
         horizon: request.horizon,
         out: dir.to_path_buf(),
         resume,
-        validation: Some(crate::train::validate::Validation::default()),
+        validation: Some(crate::train::validate::Validation::for_run(episodes)),
     };
     let bar = bars.add(crate::progress::bar(u64::from(episodes), algo.name()));
     crate::train::train(config, &train, |done, _, line| {

@@ -105,7 +105,7 @@ enum Command {
         /// Shadow zones: messages whose line of sight to the CP crosses a building are lost.
         #[arg(long)]
         shadow: bool,
-        /// Episodes, 1..=1000000 (default: 600 for hmaac, 200 for maac and reinforce).
+        /// Episodes, 1..=1000000 (default: 2400 for hmaac, 200 for maac and reinforce).
         #[arg(long)]
         episodes: Option<u32>,
         /// Run seed (default: the config's seed).
@@ -124,8 +124,9 @@ enum Command {
         /// Validate the current snapshot every K episodes (and after the last) on the
         /// validation layouts and keep the best as the run's policy, --out/checkpoint.json
         /// (the newest stays in --out/last); 0: no validation, the policy is the last snapshot.
-        #[arg(long, default_value_t = lab::train::validate::DEFAULT_EVERY)]
-        validate_every: u32,
+        /// Default: every 10 episodes, or every episodes/60 (rounded up) when that is more.
+        #[arg(long)]
+        validate_every: Option<u32>,
         /// Validation episodes (layouts validation:0..V), 1..=1000.
         #[arg(long, default_value_t = lab::train::validate::DEFAULT_EPISODES)]
         validate_episodes: u32,
@@ -508,6 +509,9 @@ fn run(cli: Cli) -> Result<()> {
             validate_every,
             validate_episodes,
         } => {
+            let episodes_total = episodes.unwrap_or_else(|| algo.default_episodes());
+            let validate_every = validate_every
+                .unwrap_or_else(|| lab::train::validate::Validation::for_run(episodes_total).every);
             let validation = (validate_every > 0)
                 .then(|| {
                     check("--validate-episodes", validate_episodes, 1..=1000).map(|episodes| {

@@ -81,6 +81,9 @@
 //! updates_per_step = 1.0                # HMAAC training: learner updates per decision step (per
 //!                                       # UAV when not shared, per team step when shared); fractions
 //!                                       # accumulate (0.25 = one update every 4 steps); 0.01..=64
+//! high_level_update_every = 1          # HMAAC training: the CP takes one Adam step on mu_h every
+//!                                       # this many decision steps, on the gradients accepted
+//!                                       # since the last (1 = every step, Algorithm 1); 1..=64
 //! reinforce_log_std_init = -0.5         # REINFORCE: initial log std of the Gaussian policy; -5..=1
 //! reinforce_value_lr = 1e-3             # REINFORCE: value baseline learning rate; 1e-7..=1
 //! reinforce_epochs = 1                  # REINFORCE: gradient steps per finished episode; 1..=64
@@ -327,6 +330,13 @@ pub struct RawNetConfig {
     /// HMAAC training: learner updates per decision step, `0.01..=64` (per UAV when not shared,
     /// per team step when shared); fractions accumulate. Default `1` (the paper's Algorithm 1).
     pub updates_per_step: f64,
+    /// HMAAC training: the CP's Adam step on `mu_h` comes every this many decision steps, on
+    /// the sum of the gradients accepted since the last one, `1..=64` (the backward passes still
+    /// run as the gradients arrive; only the optimiser step is spaced out). Default `1` (every
+    /// step, the paper's Algorithm 1). Not part of the checkpoint hash (it shapes how `mu_h`
+    /// learns, not its shape): a groundstation follows its own `[net]` (`lab swarm` passes it
+    /// the lab's).
+    pub high_level_update_every: usize,
     /// HMAAC training: steps per stored return, `1..=16`: a transition carries
     /// `r_t + gamma r_{t+1} + .. + gamma^(n-1) r_{t+n-1}` and bootstraps from step `t + n` with
     /// `gamma^n` (the last `n - 1` steps of an episode, which have no `n`-step successor, are not
@@ -403,6 +413,7 @@ impl Default for RawNetConfig {
             policy_delay: 1,
             share_uav_networks: false,
             updates_per_step: 1.0,
+            high_level_update_every: 1,
             n_step: 1,
             lr_decay_final: 1.0,
             twin_critics: false,
@@ -478,6 +489,8 @@ pub struct NetConfig {
     pub share_uav_networks: bool,
     /// Learner updates per decision step (HMAAC training).
     pub updates_per_step: f32,
+    /// Decision steps per Adam step of the CP's `mu_h` (HMAAC training).
+    pub high_level_update_every: usize,
     /// Steps per stored return (HMAAC training).
     pub n_step: usize,
     /// Final fraction of the UAV learners' learning rates (HMAAC training).
@@ -549,10 +562,11 @@ impl NetConfig {
     /// The keys that only steer how a run trains, not the networks it writes; [`Self::deployed`]
     /// resets them and the checkpoint hash leaves them out
     /// ([`crate::checkpoint::run::config_hash`]). A new training-only key goes here.
-    pub const TRAINING_ONLY: [&'static str; 9] = [
+    pub const TRAINING_ONLY: [&'static str; 10] = [
         "share_uav_networks",
         "discrete_actor_gradient",
         "updates_per_step",
+        "high_level_update_every",
         "n_step",
         "lr_decay_final",
         "twin_critics",
@@ -569,6 +583,7 @@ impl NetConfig {
         NetConfig {
             share_uav_networks: defaults.share_uav_networks,
             updates_per_step: defaults.updates_per_step,
+            high_level_update_every: defaults.high_level_update_every,
             n_step: defaults.n_step,
             lr_decay_final: defaults.lr_decay_final,
             twin_critics: defaults.twin_critics,
@@ -804,6 +819,11 @@ impl Validate for RawNetConfig {
             policy_delay: check_range("policy_delay", self.policy_delay, 1..=16)?,
             share_uav_networks: self.share_uav_networks,
             updates_per_step: rate("updates_per_step", self.updates_per_step, 0.01..=64.0)?,
+            high_level_update_every: check_range(
+                "high_level_update_every",
+                self.high_level_update_every,
+                1..=64,
+            )?,
             n_step: check_range("n_step", self.n_step, 1..=16)?,
             lr_decay_final: rate("lr_decay_final", self.lr_decay_final, 0.0..=1.0)?,
             twin_critics: self.twin_critics,
@@ -936,6 +956,8 @@ mod tests {
             ("policy_delay = 17", "policy_delay"),
             ("updates_per_step = 0.0", "updates_per_step"),
             ("updates_per_step = 65.0", "updates_per_step"),
+            ("high_level_update_every = 0", "high_level_update_every"),
+            ("high_level_update_every = 65", "high_level_update_every"),
             ("n_step = 0", "n_step"),
             ("n_step = 17", "n_step"),
             ("lr_decay_final = 1.5", "lr_decay_final"),

@@ -1,6 +1,7 @@
 //! The training-throughput bench: `lab train --algo hmaac` in-process, 6 UAVs at the default
 //! 200-step horizon and p = 0.3, with the default config (`config/lab.toml`: one shared UAV
-//! learner updating once every fourth team step on its own thread, the Gumbel head) and, in the
+//! learner updating once every 16th team step on its own thread, the CP's Adam step every
+//! fourth, the Gumbel head) and, in the
 //! same invocation, the paper's
 //! preset (`config/paper.toml`: one learner per UAV, one update per UAV per step, tanh), which is
 //! the learner the "today" figure (about 375 agent-steps/s) was measured on.
@@ -8,7 +9,9 @@
 //! Each config trains `1 + reps` episodes into a temporary directory; the first episode fills
 //! the replay (no or few updates) and is not timed; every later episode is one repetition,
 //! timed from the end of the previous one. The figure is agent-steps per second (UAVs x steps
-//! of an episode over its wall time, updates and the CP included).
+//! of an episode over its wall time, updates and the CP included). The last repetition also
+//! writes the run's checkpoint (as `lab train` does every 10 episodes), so it is the slowest;
+//! the median is a plain episode's.
 
 use std::time::{Duration, Instant};
 

@@ -324,7 +324,7 @@ impl<'a> Lab<'a> {
             horizon: Some(self.plan.horizon),
             out: dir.clone(),
             resume: has_checkpoint && done > 0,
-            validation: Some(crate::train::validate::Validation::default()),
+            validation: Some(crate::train::validate::Validation::for_run(episodes)),
         };
         let config = self.config_for(method, shadow);
         let bar = self.bar.clone();

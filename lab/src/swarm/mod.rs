@@ -201,7 +201,9 @@ pub fn resolve_checkpoint(
         horizon: None,
         out: out.clone(),
         resume: false,
-        validation: Some(crate::train::validate::Validation::default()),
+        validation: Some(crate::train::validate::Validation::for_run(
+            crate::train::HMAAC_DEFAULT_EPISODES,
+        )),
     };
     crate::train::train(config, &train, |_, _, line| {
         if let Some(line) = line {

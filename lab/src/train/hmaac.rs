@@ -214,7 +214,7 @@ fn due_updates(credit: &mut f32, updates_per_step: f32) -> usize {
 /// they were before those updates). At the next step with updates due the learner comes back
 /// (join), takes the transitions closed meanwhile, hands its parameters to the acting copy and
 /// goes off with the new updates; so the UAVs act one update round behind the learner (with
-/// `updates_per_step = 0.25`, one update every fourth step, which has four steps to run), in
+/// `updates_per_step = 0.0625`, one update every 16th step, which has 16 steps to run), in
 /// the same order on any machine (one core runs the updates in place, to the same bits).
 #[derive(Debug)]
 struct Pipeline {

@@ -64,11 +64,11 @@ pub use hmaac::load_policies;
 /// at the default 200-step horizon).
 pub const DEFAULT_EPISODES: u32 = 200;
 
-/// Default episode budget of `lab train --algo hmaac` (120 000 team steps at the default
-/// horizon, 30 000 updates of the shared learner at `updates_per_step = 0.25`): within the 15
+/// Default episode budget of `lab train --algo hmaac` (480 000 team steps at the default
+/// horizon, 30 000 updates of the shared learner at `updates_per_step = 0.0625`): within the 15
 /// minutes the learner issue allows for 6 UAVs on a 2-core machine (the README's training
 /// section).
-pub const HMAAC_DEFAULT_EPISODES: u32 = 600;
+pub const HMAAC_DEFAULT_EPISODES: u32 = 2400;
 
 impl Algo {
     /// `lab train`'s episode budget for this learner when `--episodes` is not given.

@@ -22,8 +22,14 @@ use msg::link::LinkConfig;
 use crate::config::Config;
 use crate::eval::{EvalSetup, LayoutSet, evaluate};
 
-/// Default episodes between two validations.
+/// Default episodes between two validations (at least; longer runs space them out to
+/// [`MAX_DEFAULT_VALIDATIONS`], [`Validation::for_run`]).
 pub const DEFAULT_EVERY: u32 = 10;
+
+/// Validations of a run at the default spacing, at most: a validation costs about as much as
+/// 20 training episodes' worth of frozen flying plus a checkpoint round trip, so a long run
+/// validates less often rather than more times.
+pub const MAX_DEFAULT_VALIDATIONS: u32 = 60;
 
 /// Default validation episodes (layouts `validation:0..K`).
 pub const DEFAULT_EPISODES: u32 = 20;
@@ -51,6 +57,18 @@ impl Default for Validation {
     fn default() -> Self {
         Self {
             every: DEFAULT_EVERY,
+            episodes: DEFAULT_EPISODES,
+        }
+    }
+}
+
+impl Validation {
+    /// The default plan for a run of `episodes`: every [`DEFAULT_EVERY`] episodes, or every
+    /// `ceil(episodes / MAX_DEFAULT_VALIDATIONS)` when that is more (600 episodes: every 10;
+    /// 2400: every 40), on [`DEFAULT_EPISODES`] layouts.
+    pub fn for_run(episodes: u32) -> Self {
+        Self {
+            every: DEFAULT_EVERY.max(episodes.div_ceil(MAX_DEFAULT_VALIDATIONS)),
             episodes: DEFAULT_EPISODES,
         }
     }
@@ -247,5 +265,14 @@ mod tests {
         let v = Validator::new(plan, &dir, 1, false, 0).unwrap();
         let due: Vec<u32> = (1..=25).filter(|&d| v.due(d, 25)).collect();
         assert_eq!(due, [10, 20, 25]);
+    }
+
+    #[test]
+    fn a_long_run_validates_at_most_sixty_times_by_default() {
+        assert_eq!(Validation::for_run(200).every, 10);
+        assert_eq!(Validation::for_run(600).every, 10);
+        assert_eq!(Validation::for_run(601).every, 11);
+        assert_eq!(Validation::for_run(2400).every, 40);
+        assert_eq!(Validation::for_run(2400).episodes, DEFAULT_EPISODES);
     }
 }

@@ -60,6 +60,10 @@ pub struct CpLearner {
     /// the CP fills from its team map and which gets no gradient).
     learned_dim: usize,
     input: Vec<f32>,
+    /// Decision steps per Adam step ([`NetConfig::high_level_update_every`]).
+    update_every: u64,
+    /// Decision steps taken ([`Self::decision_step`]).
+    decisions: u64,
     applied: u64,
     dropped: u64,
     pending: u64,
@@ -103,6 +107,8 @@ impl CpLearner {
             coord_dim: config.coord_dim,
             learned_dim: config.coord_dim - config.coord_context.dims(),
             input: Vec::new(),
+            update_every: config.high_level_update_every.max(1) as u64,
+            decisions: 0,
             applied: 0,
             dropped: 0,
             pending: 0,
@@ -149,13 +155,19 @@ impl CpLearner {
     }
 
     /// The CP's decision step, the one rule of the lab and the deployed CP: [`Self::step`] (one
-    /// Adam step on the gradients accepted since the last decision step, if any), then
-    /// [`Self::coordinate`] for `key`.
+    /// Adam step on the gradients accepted since the last one, if any) at every
+    /// `high_level_update_every`-th decision step (every step by default), then
+    /// [`Self::coordinate`] for `key`. Between Adam steps accepted gradients wait in their
+    /// steps' rows (or, for steps that left the window, already back-propagated), so none is
+    /// lost and each enters exactly one Adam step.
     ///
     /// # Panics
     /// As [`Self::coordinate`].
     pub fn decision_step(&mut self, key: StepKey, observations: &[&[f32]]) -> Vec<Vec<f32>> {
-        self.step();
+        self.decisions += 1;
+        if self.decisions.is_multiple_of(self.update_every) {
+            self.step();
+        }
         self.coordinate(key, observations)
     }
 

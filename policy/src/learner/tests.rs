@@ -726,3 +726,55 @@ fn without_twin_critics_the_draws_are_unchanged_and_with_them_the_checkpoint_car
     crate::checkpoint::load(&path, &meta, &mut one.checkpoint_load_entries(&names)).unwrap();
     assert_eq!(one.actor(), twin.actor());
 }
+
+#[test]
+fn a_cp_that_updates_every_third_step_sums_the_gradients_of_the_three() {
+    // the same CP twice: one steps itself every third decision step
+    // (`high_level_update_every = 3`), the other is stepped by hand at those decision steps;
+    // gradients arrive for the previous step at every decision step, some for a step that has
+    // left the window (back-propagated as it leaves) before the Adam step that takes them
+    let build = |every: usize| {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let config = NetConfig {
+            high_level_update_every: every,
+            ..small_config()
+        };
+        CpLearner::new(&config, OBS, 3, 2, &mut rng)
+    };
+    let (mut spaced, mut by_hand) = (build(3), build(1));
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for t in 1..=10u32 {
+        if t >= 2 {
+            for uav in 0..3 {
+                let g = rand_vec(&mut rng, K);
+                assert!(spaced.accumulate_gradient((0, t - 1), uav, &g));
+                assert!(by_hand.accumulate_gradient((0, t - 1), uav, &g));
+            }
+        }
+        let obs: Vec<Vec<f32>> = (0..3).map(|_| rand_vec(&mut rng, OBS)).collect();
+        let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+        let ours = spaced.decision_step((0, t), &refs);
+        if t % 3 == 0 {
+            by_hand.step();
+        }
+        let theirs = by_hand.coordinate((0, t), &refs);
+        assert_eq!(bits(&ours.concat()), bits(&theirs.concat()), "t {t}");
+        assert_eq!(spaced.pending(), by_hand.pending(), "t {t}");
+        assert_eq!(
+            spaced.adam().step_count(),
+            u64::from(t / 3),
+            "one Adam step per three decision steps, t {t}"
+        );
+    }
+    assert_eq!(
+        bits(spaced.policy().params()),
+        bits(by_hand.policy().params())
+    );
+    assert_eq!(
+        spaced.pending(),
+        3,
+        "step 9's gradients wait for the 12th decision step"
+    );
+    assert_eq!(spaced.dropped(), 0);
+}
