@@ -13,9 +13,13 @@ use policy::step_protocol::{ObservationTable, Offer};
 /// What the CP knows of one UAV.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UavEntry {
-    /// Where its datagrams come from (replies go there); updated by every datagram, since a
-    /// restarted onboard or a NAT changes it.
+    /// Where its datagrams come from (replies go there): latched by its first observation;
+    /// another address takes over only after this one has been silent for [`ADDRESS_HOLD`] (a
+    /// restarted onboard or a NAT's new mapping), so a stranger cannot redirect a vehicle's
+    /// replies or speak for it while it flies ([`Fleet::accepts_from`]).
     pub address: SocketAddr,
+    /// When the latest observation from [`Self::address`] arrived, taken or not.
+    pub heard_at: Duration,
     /// When its latest observation ([`Fleet::observation`]) arrived.
     pub observed_at: Duration,
     /// Observations received.
@@ -41,6 +45,9 @@ pub struct UavEntry {
     /// [`SENT_HISTORY`].
     pub sent_at: Vec<((u32, u32), Duration)>,
 }
+
+/// How long a vehicle's latched address must be silent before another address may speak for it.
+pub const ADDRESS_HOLD: Duration = Duration::from_secs(5);
 
 /// Coordination actions whose send time is kept per UAV for the gradient round trip.
 pub const SENT_HISTORY: usize = 16;
@@ -139,7 +146,23 @@ impl Fleet {
         }
     }
 
-    /// Records an observation from `address`; `false` if the vehicle is beyond the table or the
+    /// Whether a datagram of `vehicle` from `address` at `now` is the vehicle's: it is unknown
+    /// yet, `address` is its latched one, or that one has been silent for [`ADDRESS_HOLD`].
+    pub fn accepts_from(&self, vehicle: VehicleId, address: SocketAddr, now: Duration) -> bool {
+        match self.get(vehicle) {
+            None => true,
+            Some(e) => e.address == address || now.saturating_sub(e.heard_at) >= ADDRESS_HOLD,
+        }
+    }
+
+    /// Whether `address` is `vehicle`'s latched address (gradients and actions are taken only
+    /// from a vehicle that observed from there).
+    pub fn is_latched(&self, vehicle: VehicleId, address: SocketAddr) -> bool {
+        self.get(vehicle).is_some_and(|e| e.address == address)
+    }
+
+    /// Records an observation from `address` (checked with [`Self::accepts_from`] first); `false`
+    /// if the vehicle is beyond the table or the
     /// observation is not the newest ([`policy::step_protocol::Newest::offer`]: an older or
     /// duplicated delivery; a vehicle whose steps went back a few times in a row restarted, and
     /// is followed).
@@ -160,6 +183,7 @@ impl Fleet {
             .offer(i, (u64::from(episode), step), observation);
         if let Some(entry) = slot {
             entry.address = address;
+            entry.heard_at = now;
         }
         let Some(offer) = offer.filter(|o| o.taken()) else {
             return false;
@@ -177,6 +201,7 @@ impl Fleet {
             None => {
                 *slot = Some(UavEntry {
                     address,
+                    heard_at: now,
                     observed_at: now,
                     observations: 1,
                     actions_sent: 0,

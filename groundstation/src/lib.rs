@@ -13,9 +13,13 @@
 //!   `policy::step_protocol`, and its age, counters; pure).
 //! - [`hmaac`]: the HMAAC high-level policy (`policy::learner::CpLearner`) as the runtime's
 //!   coordinator, with every network input checked first.
-//! - [`runtime`]: the event loop on one UDP socket: observations in, a decision step when all
-//!   UAVs reported or the deadline passed, coordination actions out, gradients recorded by the
+//! - [`runtime`]: the event loop on one UDP socket: observations in (each vehicle's only from its
+//!   latched address, [`fleet::Fleet::accepts_from`]), a decision step when all UAVs reported or
+//!   the deadline passed, coordination actions out, gradients recorded by the
 //!   [`runtime::Coordinator`] (the high-level policy) for its next decision step.
+//! - [`step_gate`]: which observation keys may start and key a decision step (a bounded window
+//!   past the last step, the team followed when most of it moved on, the key most vehicles
+//!   report; pure).
 //!
 //! `main.rs` is the binary: `--checkpoint DIR` starts `mu_h` from a run checkpoint, `[checkpoint]
 //! dir` is resumed from unless `--fresh`, `--stats-out FILE` exports the per-UAV statistics.
@@ -25,3 +29,4 @@ pub mod config;
 pub mod fleet;
 pub mod hmaac;
 pub mod runtime;
+pub mod step_gate;

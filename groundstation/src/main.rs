@@ -124,6 +124,12 @@ fn run(cli: Cli) -> Result<()> {
         // the bound address, not the configured one: with port 0 the kernel chose it
         let bound = socket.local_addr().context("reading the CP socket's address")?;
         tracing::info!(bind = %bound, obs_dim, policy = origin, "Coordination Point up (learning online)");
+        if key.is_none() && !bound.ip().is_loopback() {
+            tracing::warn!(
+                bind = %bound,
+                "MAVLink signing is off and the CP listens beyond loopback: anyone who can reach                  this port can speak for a vehicle not heard from yet (set [signing] key_file)"
+            );
+        }
         groundstation::runtime::run(socket, params, key, config.signing.link_id, Box::new(coordinator), shutdown_signal())
             .await
             .map_err(anyhow::Error::from)
@@ -149,6 +155,9 @@ fn run(cli: Cli) -> Result<()> {
         rx_rejected = summary.rx.rejected(),
         rx_signing_rejected = summary.rx.signing_rejected(),
         rx_garbage_bytes = summary.rx.garbage_bytes,
+        foreign = summary.foreign,
+        too_far_ahead = summary.too_far_ahead,
+        team_restarts = summary.team_restarts,
         "Coordination Point stopped"
     );
     if let Some(path) = &cli.stats_out {

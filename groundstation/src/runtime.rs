@@ -41,6 +41,7 @@ use tokio::net::UdpSocket;
 use tokio::time::Instant;
 
 use crate::fleet::Fleet;
+use crate::step_gate::{Key, StepGate, Window, window};
 
 /// The high-level policy behind the CP.
 pub trait Coordinator: Send {
@@ -184,6 +185,14 @@ pub struct CpSummary {
     pub peer_blocks_sent: u64,
     /// Team-map blocks sent (`share_team_map`; all UAVs counted).
     pub team_map_blocks_sent: u64,
+    /// Datagrams for a vehicle from an address other than its latched one, dropped
+    /// ([`Fleet::accepts_from`]).
+    pub foreign: u64,
+    /// Observations keyed implausibly far past the last step, dropped
+    /// ([`crate::step_gate`]).
+    pub too_far_ahead: u64,
+    /// Times the CP followed the team to new step keys (restarted counters, a long silence).
+    pub team_restarts: u64,
     /// Frame-level counters of the socket.
     pub rx: RxStats,
     /// Per UAV: (vehicle, observations, delivery ratio).
@@ -222,13 +231,21 @@ pub enum CpError {
 }
 
 struct Pending {
-    key: (u32, u32),
     started: Instant,
     deadline: Instant,
     /// UAVs that had reported before this step began: the step runs early once all of them
     /// reported it. The first step (nobody known yet) always waits for the deadline, since the CP
     /// cannot know how many UAVs are out there.
     expected: Vec<VehicleId>,
+}
+
+/// The key of the step to run now ([`crate::step_gate::team_key`] over every vehicle's latest
+/// observation).
+fn team_key(fleet: &Fleet, gate: &StepGate) -> Option<Key> {
+    crate::step_gate::team_key(
+        fleet.known().filter_map(|(v, _)| fleet.last_step(v)),
+        gate.done(),
+    )
 }
 
 /// Runs the CP on `socket` until `shutdown` completes.
@@ -257,8 +274,7 @@ pub async fn run(
     let start = Instant::now();
     let mut fleet = Fleet::new(params.max_vehicles);
     let mut pending: Option<Pending> = None;
-    let mut done_key: (u32, u32) = (0, 0);
-    let mut any_done = false;
+    let mut gate = StepGate::new(params.max_vehicles);
     let mut summary = CpSummary::default();
     let mut relay_actions = false;
     let mut buf = vec![0u8; 4096];
@@ -268,11 +284,13 @@ pub async fn run(
         tokio::select! {
             () = &mut shutdown => break,
             () = async { if let Some(d) = deadline { tokio::time::sleep_until(d).await } else { std::future::pending().await } } => {
-                if let Some(p) = pending.take() {
+                if pending.take().is_some()
+                    && let Some(key) = team_key(&fleet, &gate)
+                {
                     summary.deadline_steps += 1;
                     let trigger = (Instant::now(), true);
-                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), p.key, relay_actions, Instant::now() - start, trigger, &mut summary).await?;
-                    (done_key, any_done) = (p.key, true);
+                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, Instant::now() - start, trigger, &mut summary).await?;
+                    gate.ran(key);
                     log_stats(&fleet, &params, &summary);
                 }
             }
@@ -285,22 +303,37 @@ pub async fn run(
                         Ok((_, HmaacMessage::Observation(obs))) => {
                             let key = (obs.episode, obs.step);
                             let vehicle = obs.vehicle;
-                            let expected: Vec<VehicleId> =
-                                fleet.known().map(|(v, _)| v).filter(|v| *v != vehicle).collect();
-                            if !fleet.observe(from, obs, now) || (any_done && key <= done_key) {
+                            if !fleet.accepts_from(vehicle, from, now) {
+                                summary.foreign += 1;
                                 continue;
                             }
-                            if pending.as_ref().is_none_or(|p| key > p.key) {
-                                let at = Instant::now();
-                                pending = Some(Pending { key, started: at, deadline: at + params.step_deadline, expected });
-                            }
-                            if let (Some(p), Some(entry)) = (&pending, fleet.get_mut(vehicle))
-                                && p.key == key
+                            let known = fleet.known().count() + usize::from(fleet.get(vehicle).is_none());
+                            if gate.peek(key) == Window::TooFar
+                                && gate.offer(vehicle.index(), key, known) == Window::TooFar
                             {
-                                entry.observation_lag_ms.record(Instant::now() - p.started);
+                                summary.too_far_ahead += 1;
+                                continue;
+                            }
+                            let expected: Vec<VehicleId> =
+                                fleet.known().map(|(v, _)| v).filter(|v| *v != vehicle).collect();
+                            if !fleet.observe(from, obs, now)
+                                || gate.offer(vehicle.index(), key, known) != Window::Fresh
+                            {
+                                continue;
+                            }
+                            let pending = pending.get_or_insert_with(|| {
+                                let at = Instant::now();
+                                Pending { started: at, deadline: at + params.step_deadline, expected }
+                            });
+                            if let Some(entry) = fleet.get_mut(vehicle) {
+                                entry.observation_lag_ms.record(Instant::now() - pending.started);
                             }
                         }
                         Ok((_, HmaacMessage::CoordinationGradient(g))) => {
+                            if !fleet.is_latched(g.vehicle, from) {
+                                summary.foreign += 1;
+                                continue;
+                            }
                             // recorded only; applied in the next decision step (see the module doc)
                             let accepted = coordinator.accumulate_gradient(g.vehicle, g.episode, g.step, &g.gradient);
                             if let Some(entry) = fleet.get_mut(g.vehicle) {
@@ -311,6 +344,10 @@ pub async fn run(
                         }
                         Ok((_, HmaacMessage::PeerActions(p))) => {
                             // a UAV's own action: one entry, its own index
+                            if !fleet.is_latched(p.first_vehicle, from) {
+                                summary.foreign += 1;
+                                continue;
+                            }
                             if let (1, Some(Some(action))) = (p.actions.len(), p.actions.first())
                                 && let Some(entry) = fleet.get_mut(p.first_vehicle)
                             {
@@ -325,12 +362,13 @@ pub async fn run(
                 // every UAV heard so far has reported the pending step: no need to wait
                 if let Some(p) = &pending {
                     let complete = !p.expected.is_empty()
-                        && p.expected.iter().all(|v| fleet.last_step(*v).is_some_and(|k| k >= p.key));
-                    if complete {
-                        let key = p.key;
+                        && p.expected.iter().all(|v| {
+                            fleet.last_step(*v).is_some_and(|k| window(gate.done(), k) == Window::Fresh)
+                        });
+                    if complete && let Some(key) = team_key(&fleet, &gate) {
                         pending = None;
                         run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, Instant::now() - start, (arrived, false), &mut summary).await?;
-                        (done_key, any_done) = (key, true);
+                        gate.ran(key);
                         log_stats(&fleet, &params, &summary);
                     }
                 }
@@ -338,6 +376,7 @@ pub async fn run(
         }
     }
     summary.rx = *decoder.stats();
+    summary.team_restarts = gate.resets();
     summary.uavs = fleet
         .known()
         .map(|(v, e)| (v, e.observations, e.delivery_ratio()))
@@ -739,6 +778,118 @@ mod tests {
         );
         assert!(summary.rx.garbage_bytes > 0 || summary.rx.rejected() > 0);
         assert_eq!(summary.steps, 1);
+    }
+
+    fn observation_at(vehicle: usize, episode: u32, step: u32) -> HmaacMessage {
+        let HmaacMessage::Observation(mut o) = observation(vehicle, step) else {
+            unreachable!()
+        };
+        o.episode = episode;
+        HmaacMessage::Observation(o)
+    }
+
+    /// Every UAV reports each of `keys` in turn; returns the keys of the coordination actions
+    /// UAV 0 received (each step read until 250 ms pass without one).
+    async fn fly(
+        cp: SocketAddr,
+        uavs: &[UdpSocket],
+        enc: &mut [Encoder],
+        keys: &[(u32, u32)],
+    ) -> Vec<(u32, u32)> {
+        let mut dec = Decoder::new();
+        let mut buf = [0u8; 512];
+        let mut got = Vec::new();
+        for &(episode, step) in keys {
+            for (i, s) in uavs.iter().enumerate() {
+                let bytes = enc[i]
+                    .encode_hmaac(&observation_at(i, episode, step))
+                    .unwrap();
+                s.send_to(&bytes, cp).await.unwrap();
+            }
+            while let Ok(Ok(n)) =
+                tokio::time::timeout(Duration::from_millis(250), uavs[0].recv(&mut buf)).await
+            {
+                for (_, m) in dec.decode_hmaac(&buf[..n]).into_iter().flatten() {
+                    if let HmaacMessage::Coordination(a) = m {
+                        got.push((a.episode, a.step));
+                    }
+                }
+                if got.last() == Some(&(episode, step)) {
+                    break;
+                }
+            }
+        }
+        got
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_stranger_cannot_stop_the_cp_speak_for_a_vehicle_or_forge_its_gradients() {
+        // issue 16, finding 1: one unsigned observation with episode = step = u32::MAX froze
+        // the CP's steps for the whole team
+        let (cp, stop_tx, server) = start_cp(50, None, 4).await;
+        let uavs = futures_bind(3).await;
+        let mut enc: Vec<Encoder> = (0..3).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        let before: Vec<(u32, u32)> = (0..4).map(|s| (0, s)).collect();
+        assert_eq!(fly(cp, &uavs, &mut enc, &before).await, before);
+        let stranger = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let mut forger = Encoder::new(9, 191);
+        for message in [
+            observation_at(1, u32::MAX, u32::MAX),
+            observation_at(1, 0, 4),
+            observation_at(5, u32::MAX, u32::MAX),
+            observation_at(5, 0, 1000),
+            HmaacMessage::CoordinationGradient(msg::onboard_to_ground::CoordinationGradient {
+                target: Target::cp(240),
+                step: 3,
+                episode: 0,
+                vehicle: VehicleId::new(0).unwrap(),
+                gradient: vec![1.0; 4],
+            }),
+        ] {
+            let bytes = forger.encode_hmaac(&message).unwrap();
+            stranger.send_to(&bytes, cp).await.unwrap();
+        }
+        let after: Vec<(u32, u32)> = (4..9).map(|s| (0, s)).collect();
+        assert_eq!(
+            fly(cp, &uavs, &mut enc, &after).await,
+            after,
+            "the team keeps its steps"
+        );
+        stop_tx.send(()).unwrap();
+        let summary = server.await.unwrap().unwrap();
+        assert_eq!(summary.steps, 9);
+        assert_eq!(
+            summary.foreign, 3,
+            "vehicle 1's two observations and vehicle 0's gradient from the stranger"
+        );
+        assert_eq!(summary.too_far_ahead, 2, "the unknown vehicle 5's keys");
+        assert_eq!(
+            summary.gradients,
+            (0, 0),
+            "no gradient reached the coordinator"
+        );
+        assert_eq!(summary.uavs.len(), 3, "vehicle 5 never joined");
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_team_that_restarts_its_step_counter_is_followed() {
+        // issue 16, finding 1: UAVs that restarted at step 1 got 1 reply in 4 s
+        let (cp, stop_tx, server) = start_cp(50, None, 4).await;
+        let uavs = futures_bind(3).await;
+        let mut enc: Vec<Encoder> = (0..3).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        let first: Vec<(u32, u32)> = (0..12).map(|s| (0, s)).collect();
+        assert_eq!(fly(cp, &uavs, &mut enc, &first).await, first);
+        let again: Vec<(u32, u32)> = (1..9).map(|s| (0, s)).collect();
+        let got = fly(cp, &uavs, &mut enc, &again).await;
+        assert_eq!(
+            got,
+            [(0, 4), (0, 5), (0, 6), (0, 7), (0, 8)],
+            "followed after every UAV's step went back twice"
+        );
+        stop_tx.send(()).unwrap();
+        let summary = server.await.unwrap().unwrap();
+        assert_eq!(summary.team_restarts, 1);
+        assert_eq!(summary.steps, 12 + 5);
     }
 
     /// A CP on a free loopback port with the scripted coordinator; stop it with the sender.
