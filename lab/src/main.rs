@@ -159,7 +159,8 @@ enum Command {
         /// --shadow apply to it; `random` and `boustrophedon` send nothing).
         #[arg(long, value_enum)]
         baseline: Option<lab::baselines::Baseline>,
-        /// Number of UAVs (a checkpoint fixes it: must match if given; baselines default to 6).
+        /// Number of UAVs (baselines default to 6; a checkpoint flies its own N, another only when
+        /// it is an HMAAC export with one shared actor and the set mu_h).
         #[arg(long)]
         agents: Option<usize>,
         /// Loss probability of both link directions (0..=1; default: the config's).
@@ -595,7 +596,9 @@ fn run(cli: Cli) -> Result<()> {
                 .map(|n| check("--agents", n, 1..=msg::ids::MAX_VEHICLES))
                 .transpose()?;
             let mut policy: Box<dyn lab::eval::TeamPolicy> = match (&checkpoint, baseline) {
-                (Some(dir), _) => lab::trained::load(dir, &config, &link, seed, shadow)?,
+                (Some(dir), _) => {
+                    lab::trained::load_team(dir, &config, &link, seed, shadow, agents)?
+                }
                 (None, Some(baseline)) => baseline.team(
                     agents.unwrap_or(6),
                     &link,

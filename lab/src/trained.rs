@@ -407,13 +407,38 @@ pub fn load(
     seed: u64,
     shadow: bool,
 ) -> Result<Box<dyn TeamPolicy>> {
+    load_team(path, config, link, seed, shadow, None)
+}
+
+/// [`load`] with `team` UAVs instead of the checkpoint's own N (`None`: its N): an error unless
+/// the checkpoint serves any N (HMAAC with one shared actor and the `set` `mu_h`,
+/// [`crate::train::load_policies_for`]).
+pub fn load_team(
+    path: &Path,
+    config: &Config,
+    link: &LinkConfig,
+    seed: u64,
+    shadow: bool,
+    team: Option<usize>,
+) -> Result<Box<dyn TeamPolicy>> {
     let manifest_path = policy::checkpoint::run::manifest_path(path);
     let manifest = policy::checkpoint::read_manifest(&manifest_path)
         .with_context(|| format!("reading the checkpoint {}", manifest_path.display()))?;
     let agents = manifest.agents as usize;
+    if let Some(n) = team
+        && n != agents
+        && manifest.algorithm != "hmaac"
+    {
+        bail!("--agents {n}: the checkpoint was trained for {agents} UAVs");
+    }
     match manifest.algorithm.as_str() {
         "hmaac" => {
-            let (actors, high) = crate::train::load_policies(&manifest_path, config, agents)?;
+            let (actors, high) = crate::train::load_policies_for(
+                &manifest_path,
+                config,
+                agents,
+                team.unwrap_or(agents),
+            )?;
             Ok(Box::new(HmaacTeam::new(
                 config,
                 actors.iter().map(policy::Actor::freeze).collect(),

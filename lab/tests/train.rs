@@ -619,3 +619,94 @@ fn a_shared_run_writes_the_same_checkpoint_on_one_core_as_on_all() {
         "the checkpoints differ between one core and all"
     );
 }
+
+/// One model for any team size (the learner issue's item 7): the deployment export of a shared
+/// run with the `set` mu_h flies any N in `lab eval`; a flat mu_h, or a run checkpoint whose
+/// UAVs each have their own stored actor, is refused with a clear error.
+#[test]
+fn a_shared_set_export_flies_any_team_size_and_the_others_refuse() {
+    let out = temp_dir("any-n");
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).expect("temp dir");
+    let write = |name: &str, text: &str| {
+        let path = out.join(name);
+        std::fs::write(&path, text).expect("write config");
+        path
+    };
+    let set = write(
+        "set.toml",
+        &SMALL_SHARED.replace("[net]", "[net]\nhigh_level = \"set\""),
+    );
+    let flat = write("flat.toml", SMALL_SHARED);
+    let path = |p: &std::path::Path| p.to_str().expect("utf-8 path").to_owned();
+    let train_and_export = |config: &std::path::Path, name: &str| {
+        let (run, export) = (out.join(name), out.join(format!("{name}-export")));
+        for args in [
+            vec!["train", "--agents", "3", "--loss", "0.3", "--episodes", "1"],
+            vec!["export"],
+        ] {
+            let mut full = vec!["--config".to_owned(), path(config)];
+            full.extend(args.iter().map(|a| (*a).to_owned()));
+            if args[0] == "train" {
+                full.extend(
+                    ["--horizon", "20", "--seed", "3", "--validate-every", "0"].map(String::from),
+                );
+                full.extend(["--out".to_owned(), path(&run)]);
+            } else {
+                full.extend([
+                    "--checkpoint".to_owned(),
+                    path(&run),
+                    "--out".to_owned(),
+                    path(&export),
+                ]);
+            }
+            let refs: Vec<&str> = full.iter().map(String::as_str).collect();
+            let done = lab(&refs);
+            assert!(
+                done.status.success(),
+                "lab {args:?}: {}",
+                String::from_utf8_lossy(&done.stderr)
+            );
+        }
+        (run, export)
+    };
+    let eval = |config: &std::path::Path, dir: &std::path::Path, agents: &str| {
+        lab(&[
+            "--config",
+            &path(config),
+            "eval",
+            "--checkpoint",
+            &path(dir),
+            "--agents",
+            agents,
+            "--episodes",
+            "1",
+            "--horizon",
+            "20",
+            "--json",
+        ])
+    };
+    let (set_run, set_export) = train_and_export(&set, "set");
+    for n in ["1", "3", "5"] {
+        let flown = eval(&set, &set_export, n);
+        assert!(
+            flown.status.success(),
+            "N = {n}: {}",
+            String::from_utf8_lossy(&flown.stderr)
+        );
+        let report: serde_json::Value =
+            serde_json::from_slice(&flown.stdout).expect("one JSON object");
+        assert_eq!(report["agents"].as_u64(), n.parse().ok(), "{report}");
+    }
+    let refused = eval(&set, &set_run, "5");
+    assert!(
+        !refused.status.success(),
+        "the run checkpoint stores one actor per UAV"
+    );
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("trained for 3 UAVs"));
+    let (_, flat_export) = train_and_export(&flat, "flat");
+    let refused = eval(&flat, &flat_export, "5");
+    assert!(!refused.status.success(), "a flat mu_h is for its own N");
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("set mu_h"));
+    let _ = std::fs::remove_dir_all(&out);
+}

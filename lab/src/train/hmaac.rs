@@ -235,11 +235,37 @@ pub fn load_policies(
     config: &Config,
     agents: usize,
 ) -> Result<(Vec<policy::Actor>, policy::HighLevelPolicy)> {
+    load_policies_for(path, config, agents, agents)
+}
+
+/// [`load_policies`] for a team of `team` UAVs from a checkpoint trained with `agents`: the
+/// same when they agree; otherwise the checkpoint must hold one actor every UAV shares (a
+/// deployment export of a `share_uav_networks` run) and the `set` `mu_h`, which serve any N,
+/// and every one of the `team` UAVs flies a copy of that actor.
+pub fn load_policies_for(
+    path: &Path,
+    config: &Config,
+    agents: usize,
+    team: usize,
+) -> Result<(Vec<policy::Actor>, policy::HighLevelPolicy)> {
     let net = &config.net;
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let manifest = checkpoint::read_manifest(path)
         .with_context(|| format!("reading the checkpoint {}", path.display()))?;
+    if team != agents {
+        let shared = run::shared_agent_net_name(AgentNet::Actor);
+        if net.high_level != policy::high_level::HighLevelVariant::Set
+            || manifest.network(&shared).is_none()
+        {
+            anyhow::bail!(
+                "{}: trained for {agents} UAVs; only a checkpoint with one shared actor (a `lab \
+                 export` of a share_uav_networks run) and the set mu_h ([net] high_level = \
+                 \"set\") flies another team size",
+                path.display()
+            );
+        }
+    }
     // The stored actor of each UAV; UAVs of an export that share one are loaded once.
     let mut stored: Vec<String> = Vec::new();
     let mut of_uav = Vec::with_capacity(agents);
@@ -259,7 +285,7 @@ pub fn load_policies(
         .iter()
         .map(|_| net.build_actor(obs_dim, net.coord_dim, ACTION_DIM, &mut rng))
         .collect();
-    let mut high = net.build_high_level(obs_dim, agents, &mut rng);
+    let mut high = net.build_high_level(obs_dim, team, &mut rng);
     let mut entries: Vec<LoadEntry<'_>> = loaded
         .iter_mut()
         .zip(&stored)
@@ -280,7 +306,11 @@ pub fn load_policies(
         &mut entries,
     )
     .with_context(|| format!("loading the checkpoint {}", path.display()))?;
-    let actors = of_uav.iter().map(|&k| loaded[k].clone()).collect();
+    let actors = if team == agents {
+        of_uav.iter().map(|&k| loaded[k].clone()).collect()
+    } else {
+        vec![loaded[0].clone(); team]
+    };
     Ok((actors, high))
 }
 

@@ -58,7 +58,7 @@ use task::{ActionScaler, EpisodeMetrics, ObservationBuilder};
 use crate::config::Config;
 use crate::plot::{Chart, Series, line_chart};
 
-pub use hmaac::load_policies;
+pub use hmaac::{load_policies, load_policies_for};
 
 /// Default episode budget of `lab train --algo maac` and `--algo reinforce` (40 000 team steps
 /// at the default 200-step horizon).
