@@ -135,7 +135,7 @@ impl Validate for RawConfig {
     type Valid = Config;
 
     fn validate(self) -> Result<Config, InvalidValue> {
-        Ok(Config {
+        let config = Config {
             vehicles: check_range("vehicles", self.vehicles, 1..=msg::ids::MAX_VEHICLES)?,
             speed_factor: check_range("speed_factor", self.speed_factor, 0.1..=1000.0)?,
             port_offset: check_range("port_offset", self.port_offset, 0..=MAX_PORT_OFFSET)?,
@@ -168,11 +168,34 @@ impl Validate for RawConfig {
             radio: self.radio.validate().map_err(|e| e.within("radio"))?,
             dynamics: self.dynamics.validate().map_err(|e| e.within("dynamics"))?,
             control: self.control.validate().map_err(|e| e.within("control"))?,
-        })
+        };
+        config.check_ports()?;
+        Ok(config)
     }
 }
 
 impl Config {
+    /// The check across keys that the command line can change too (`--vehicles`,
+    /// `--port-offset`): with the radio on, the last vehicle's relay port,
+    /// `radio.relay_port + port_offset + vehicles - 1`, must fit in 16 bits (it wrapped to a
+    /// low port before). Run after every override.
+    pub fn check_ports(&self) -> Result<(), InvalidValue> {
+        let last = u32::from(self.radio.relay_port)
+            + u32::from(self.port_offset)
+            + self.vehicles.saturating_sub(1) as u32;
+        if self.radio.enabled && last > u32::from(u16::MAX) {
+            return Err(InvalidValue::new(
+                "radio.relay_port",
+                format!(
+                    "{} (+ port_offset {} + {} vehicles: last relay port {last})",
+                    self.radio.relay_port, self.port_offset, self.vehicles
+                ),
+                "a first relay port that leaves every vehicle's port at most 65535",
+            ));
+        }
+        Ok(())
+    }
+
     /// The embedded default config.
     pub fn embedded() -> Result<Self, ConfigError> {
         Self::load(None)
@@ -213,6 +236,23 @@ mod tests {
         let defaults = RawConfig::default().validate().unwrap();
         embedded.radio.link = defaults.radio.link;
         assert_eq!(embedded, defaults);
+    }
+
+    #[test]
+    fn relay_ports_past_65535_are_an_error_naming_the_key() {
+        let text = "port_offset = 5600\n[radio]\nenabled = true\nrelay_port = 60000";
+        let err = msg::config::load_str::<RawConfig>(text, "sitl.toml").unwrap_err();
+        assert!(err.to_string().contains("radio.relay_port"), "{err}");
+        assert!(err.to_string().contains("65600"), "{err}");
+        // the same ports with the radio off bind nothing past 65535
+        let off = "port_offset = 5600\n[radio]\nrelay_port = 60000";
+        let mut config = msg::config::load_str::<RawConfig>(off, "sitl.toml").unwrap();
+        config.radio.enabled = true;
+        config.port_offset = 0;
+        config.vehicles = 200;
+        assert!(config.check_ports().is_ok(), "60000 + 199");
+        config.port_offset = 5337;
+        assert!(config.check_ports().is_err(), "60000 + 5337 + 199 = 65536");
     }
 
     #[test]

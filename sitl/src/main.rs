@@ -80,6 +80,13 @@ fn run(cli: Cli) -> Result<()> {
     if cli.wait_for_offboard {
         config.wait_for_offboard = true;
     }
+    let source = cli.config.as_deref().map_or_else(
+        || "the embedded sitl config".to_owned(),
+        |p| p.display().to_string(),
+    );
+    config
+        .check_ports()
+        .map_err(|e| anyhow::anyhow!("{source} with the command line's overrides: {e}"))?;
     if cli.check_config {
         // a closed pipe (`| head`) is not an error
         let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
