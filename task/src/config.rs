@@ -139,9 +139,15 @@ pub struct RawObservationConfig {
     /// columns left to right, rotated by the heading). Default `"world"`.
     pub frame: Frame,
     /// Other vehicles are sensed when their cell is within this Chebyshev distance (cells) of
-    /// the UAV's cell; `0..=` half the sensor side (3 for a 7-cell world grid). Default `3`.
-    pub vehicle_range_cells: u8,
+    /// the UAV's cell; `0..=` half the sensor side (3 for a 7-cell world grid). Default `3`, or
+    /// half the sensor side when that is less (a smaller `grid_side` does not make the default
+    /// an error).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vehicle_range_cells: Option<u8>,
 }
+
+/// The default of `vehicle_range_cells` where the sensor reaches that far.
+pub const DEFAULT_VEHICLE_RANGE_CELLS: u8 = 3;
 
 impl Default for RawObservationConfig {
     fn default() -> Self {
@@ -149,7 +155,7 @@ impl Default for RawObservationConfig {
             grid_side: 7,
             channels: GridChannels::Full,
             frame: Frame::World,
-            vehicle_range_cells: 3,
+            vehicle_range_cells: None,
         }
     }
 }
@@ -383,11 +389,11 @@ impl Validate for RawObservationConfig {
                 ),
             ));
         }
-        let config = ObservationConfig {
+        let mut config = ObservationConfig {
             grid_side: side,
             channels: self.channels,
             frame: self.frame,
-            vehicle_range_cells: self.vehicle_range_cells,
+            vehicle_range_cells: 0,
         };
         let reading = config.reading_side();
         if PackedGrid::new(reading, READING_CHANNELS).is_none() {
@@ -397,11 +403,10 @@ impl Validate for RawObservationConfig {
                 "odd, 1 ..= 11 with frame = \"body\" (its sensor reading must fit one ego grid)",
             ));
         }
-        check_range(
-            "vehicle_range_cells",
-            self.vehicle_range_cells,
-            0..=reading / 2,
-        )?;
+        config.vehicle_range_cells = match self.vehicle_range_cells {
+            Some(range) => check_range("vehicle_range_cells", range, 0..=reading / 2)?,
+            None => DEFAULT_VEHICLE_RANGE_CELLS.min(reading / 2),
+        };
         Ok(config)
     }
 }
@@ -520,6 +525,16 @@ mod tests {
         assert_eq!(config.action.frame, Frame::Body);
         assert_eq!(config.action.max_speed_m_s, 3.0);
         assert_eq!(config.footprint_radius_cells, 1);
+    }
+
+    #[test]
+    fn a_small_grid_takes_the_vehicle_range_it_can_sense() {
+        let load = |text: &str| msg::config::load_str::<RawTaskConfig>(text, "task.toml");
+        let small = load("[observation]\ngrid_side = 5").expect("the default range fits");
+        assert_eq!(small.observation.vehicle_range_cells, 2);
+        assert_eq!(load("").unwrap().observation.vehicle_range_cells, 3);
+        let err = load("[observation]\ngrid_side = 5\nvehicle_range_cells = 3").unwrap_err();
+        assert!(err.to_string().contains("observation.vehicle_range_cells"), "{err}");
     }
 
     #[test]
