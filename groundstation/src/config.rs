@@ -157,7 +157,7 @@ impl Validate for RawConfig {
                 "201..=254 except 245 (MAVSDK's ground station)",
             ));
         }
-        Ok(Config {
+        let config = Config {
             system_id,
             max_vehicles: check_range(
                 "max_vehicles",
@@ -198,7 +198,16 @@ impl Validate for RawConfig {
                 self.stats.log_interval_steps,
                 0..=1_000_000,
             )?,
-        })
+        };
+        // across tables: the width the UAVs upload and the CP's policy output must agree
+        if config.coordination_dim != config.net.coord_dim {
+            return Err(InvalidValue::new(
+                "coordination_dim",
+                config.coordination_dim,
+                format!("the [net] coord_dim of this file ({})", config.net.coord_dim),
+            ));
+        }
+        Ok(config)
     }
 }
 
@@ -262,6 +271,7 @@ mod tests {
             ("system_id = 245", "system_id"),
             ("system_id = 100", "system_id"),
             ("coordination_dim = 17", "coordination_dim"),
+            ("coordination_dim = 4", "coordination_dim"),
             ("[network]\nbind = \"nowhere\"", "network.bind"),
             (
                 "[checkpoint]\ninterval_steps = 0",

@@ -4,7 +4,7 @@ use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Parser;
 
 #[derive(Debug, Parser)]
@@ -63,13 +63,6 @@ fn run(cli: Cli) -> Result<()> {
         // a closed pipe (`| head`) is not an error
         let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
         return Ok(());
-    }
-    if config.coordination_dim != config.net.coord_dim {
-        bail!(
-            "coordination_dim = {} but [net] coord_dim = {}: they must agree",
-            config.coordination_dim,
-            config.net.coord_dim
-        );
     }
     let key = config
         .signing
