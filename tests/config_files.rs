@@ -4,6 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+mod common;
+
 fn config_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("config")
 }
@@ -96,4 +98,57 @@ fn the_paper_preset_is_the_code_defaults_and_differs_from_lab_toml_in_the_learne
     assert_eq!(lab.world, paper.world);
     assert_eq!(lab.link, paper.link);
     assert_eq!(lab.task.observation, paper.task.observation);
+}
+
+/// `--check-config` refuses what the start would (the hostile-probe issue's finding 8), once,
+/// naming the file and the key: sitl's world that its buildings do not fit, a relay port past
+/// 65535 from the command line's offset, the groundstation's `coordination_dim` against its
+/// `[net] coord_dim`.
+#[test]
+fn check_config_refuses_what_the_start_would_naming_file_and_key() {
+    let dir = std::env::temp_dir().join(format!("config-check-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let cases: [(&str, &str, &[&str], &str); 3] = [
+        (
+            "sitl",
+            "[task.area]\nrows = 4\ncols = 4\n[world.layout]\nbuildings = 50\n",
+            &[],
+            "found no free spot",
+        ),
+        (
+            "sitl",
+            "[radio]\nenabled = true\nrelay_port = 60000\n",
+            &["--port-offset", "5600"],
+            "radio.relay_port",
+        ),
+        (
+            "groundstation",
+            "coordination_dim = 4\n",
+            &[],
+            "coordination_dim",
+        ),
+    ];
+    for (k, (binary, text, args, needle)) in cases.into_iter().enumerate() {
+        let file = dir.join(format!("case{k}.toml"));
+        std::fs::write(&file, text).expect("write config");
+        let out = std::process::Command::new(common::binary(binary))
+            .arg("--config")
+            .arg(&file)
+            .args(args)
+            .arg("--check-config")
+            .output()
+            .expect("run the binary");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{binary} {text:?}: exit 0");
+        assert!(
+            stderr.contains(&*file.to_string_lossy()),
+            "{binary}: the file is named: {stderr}"
+        );
+        assert_eq!(
+            stderr.matches(needle).count(),
+            1,
+            "{binary}: once: {stderr}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -88,6 +88,14 @@ fn run(cli: Cli) -> Result<()> {
         .check_ports()
         .map_err(|e| anyhow::anyhow!("{source} with the command line's overrides: {e}"))?;
     if cli.check_config {
+        // what the start builds from the config alone: the world of its layout
+        sitl::world::World::new(
+            &config.world,
+            &config.task,
+            config.vehicles,
+            config.episode_seed,
+        )
+        .with_context(|| format!("{source}: building its world"))?;
         // a closed pipe (`| head`) is not an error
         let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
         return Ok(());

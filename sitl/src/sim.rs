@@ -54,10 +54,10 @@ pub enum Emit {
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// The controller could not be built for these dynamics.
-    #[error("building the controller: {0}")]
+    #[error("building the controller")]
     Mixer(#[from] MixerError),
     /// The world could not be built (layout, vehicle count, config).
-    #[error("building the world: {0}")]
+    #[error("building the world")]
     World(#[from] WorldError),
 }
 
