@@ -204,7 +204,10 @@ impl Validate for RawConfig {
             return Err(InvalidValue::new(
                 "coordination_dim",
                 config.coordination_dim,
-                format!("the [net] coord_dim of this file ({})", config.net.coord_dim),
+                format!(
+                    "the [net] coord_dim of this file ({})",
+                    config.net.coord_dim
+                ),
             ));
         }
         Ok(config)

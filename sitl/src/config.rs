@@ -31,7 +31,8 @@ pub struct RawConfig {
     /// Added to every PX4 SITL port so several sitl processes (or tests) run side by side,
     /// 0..=40000 (default 0).
     pub port_offset: u16,
-    /// IP address every vehicle link binds (default `0.0.0.0`, like PX4 SITL).
+    /// IP address every vehicle link and the radio bind (default `127.0.0.1`: this machine only;
+    /// `0.0.0.0` for other hosts, as PX4 SITL binds).
     pub bind_address: String,
     /// The map searched: `test:K` or `train:K` (disjoint seed sets, see `sitl::world::seeds`).
     /// Default `test:0`.
@@ -62,7 +63,7 @@ impl Default for RawConfig {
             vehicles: 1,
             speed_factor: 1.0,
             port_offset: 0,
-            bind_address: "0.0.0.0".to_owned(),
+            bind_address: "127.0.0.1".to_owned(),
             layout_seed: "test:0".to_owned(),
             noise_seed: 1,
             wait_for_offboard: false,

@@ -534,7 +534,10 @@ mod tests {
         assert_eq!(small.observation.vehicle_range_cells, 2);
         assert_eq!(load("").unwrap().observation.vehicle_range_cells, 3);
         let err = load("[observation]\ngrid_side = 5\nvehicle_range_cells = 3").unwrap_err();
-        assert!(err.to_string().contains("observation.vehicle_range_cells"), "{err}");
+        assert!(
+            err.to_string().contains("observation.vehicle_range_cells"),
+            "{err}"
+        );
     }
 
     #[test]
