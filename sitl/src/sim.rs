@@ -107,7 +107,14 @@ impl Sim {
             let [north, east] = world.layout().start_position(index).unwrap_or([0.0, 0.0]);
             vehicles.push(Vehicle::new(id, &quad, &config.control, north, east, 0.0)?);
             let remotes = LinkKind::ALL.map(|kind| kind.ports(id, config.port_offset).1);
-            endpoints.push(VehicleEndpoint::new(id.system_id(), config.home, remotes));
+            let peer_timeout =
+                crate::endpoint::links::PEER_TIMEOUT_WALL.mul_f64(config.speed_factor);
+            endpoints.push(VehicleEndpoint::new(
+                id.system_id(),
+                config.home,
+                remotes,
+                peer_timeout,
+            ));
         }
         let radio = config
             .radio

@@ -103,6 +103,9 @@ pub struct EndpointStats {
     pub rejected: u64,
     /// Messages for another system, ignored.
     pub not_for_us: u64,
+    /// Datagrams from a sender the link does not serve (its peer table full of live peers),
+    /// ignored.
+    pub unserved: u64,
 }
 
 /// The MAVLink endpoint of one vehicle; see the module doc.
@@ -118,10 +121,10 @@ pub struct VehicleEndpoint {
 impl VehicleEndpoint {
     /// The endpoint of vehicle `system_id` whose local origin is `home`; `remote_ports` are the
     /// default remotes of the API and GCS links.
-    pub fn new(system_id: u8, home: Home, remote_ports: [u16; 2]) -> Self {
+    pub fn new(system_id: u8, home: Home, remote_ports: [u16; 2], peer_timeout: Duration) -> Self {
         let link = |kind: LinkKind, remote: u16| Link {
             kind,
-            peers: Peers::new(remote),
+            peers: Peers::new(remote, peer_timeout),
             streams: StreamTable::new(kind),
             encoder: Encoder::new(system_id, AUTOPILOT_COMPONENT),
             decoder: Decoder::new().accept_mavlink1(true),
@@ -170,6 +173,7 @@ impl VehicleEndpoint {
         }
         let home = self.home;
         for link in &mut self.links {
+            link.peers.expire(now);
             self.due.clear();
             link.streams.due(now, &mut self.due);
             for &id in &self.due {
@@ -200,8 +204,10 @@ impl VehicleEndpoint {
         if frames
             .iter()
             .any(|f| matches!(f, Ok(_) | Err(FrameError::Parse { .. })))
+            && !link.peers.heard(from, now)
         {
-            link.peers.heard(from, now);
+            self.stats.unserved += 1;
+            return;
         }
         for item in frames {
             match item {

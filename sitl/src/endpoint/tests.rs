@@ -29,7 +29,7 @@ fn setup() -> (VehicleEndpoint, Vehicle, Encoder) {
         alt_amsl_m: 400.0,
     };
     (
-        VehicleEndpoint::new(1, home, [14540, 14550]),
+        VehicleEndpoint::new(1, home, [14540, 14550], Duration::from_secs(3600)),
         vehicle,
         Encoder::new(245, 190),
     )
