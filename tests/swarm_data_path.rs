@@ -109,6 +109,7 @@ fn observations_reach_the_cp_and_coordination_reaches_the_uavs_through_a_lossy_r
             max_vehicles: 200,
             step_deadline: Duration::from_millis(60),
             stats_log_interval_steps: 0,
+            replay_state_file: None,
         };
         let mut stop = stop_rx.clone();
         let cp = tokio::spawn(groundstation::runtime::run(

@@ -105,6 +105,7 @@ fn run(cli: Cli) -> Result<()> {
         max_vehicles: config.max_vehicles,
         step_deadline: config.step_deadline,
         stats_log_interval_steps: config.stats_log_interval_steps,
+        replay_state_file: config.signing.replay_state_file.clone(),
     };
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -74,7 +74,7 @@ pub trait Coordinator: Send {
 }
 
 /// CP settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct CpParams {
     /// The CP's MAVLink system id.
     pub system_id: u8,
@@ -84,7 +84,14 @@ pub struct CpParams {
     pub step_deadline: Duration,
     /// Decision steps between two logs of the per-UAV statistics (0: only at shutdown).
     pub stats_log_interval_steps: u64,
+    /// With a signing key: where the verifier's replay state is restored from at start and
+    /// saved to (at most once a second while frames are accepted, and at shutdown), so frames
+    /// captured before a restart are refused after it.
+    pub replay_state_file: Option<std::path::PathBuf>,
 }
+
+/// Wall time between two saves of the replay state while signed frames arrive.
+pub const REPLAY_STATE_SAVE_INTERVAL: Duration = Duration::from_secs(1);
 
 /// One UAV's link statistics as the CP measured them (logged, and exported on shutdown).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -228,6 +235,62 @@ pub enum CpError {
     /// Socket trouble.
     #[error("CP socket: {0}")]
     Io(#[from] std::io::Error),
+    /// The saved replay state could not be read.
+    #[error(transparent)]
+    ReplayState(#[from] msg::signing::SigningError),
+}
+
+/// Saves the verifier's replay state off the event loop (a blocking-pool task), one save at a
+/// time and only when frames were accepted since the last; a failed save is logged and the CP
+/// keeps serving.
+struct ReplaySaver {
+    path: Option<std::path::PathBuf>,
+    /// Accepted-frame count of the last state handed to a save.
+    saved: u64,
+    at: Instant,
+    in_flight: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl ReplaySaver {
+    fn new(path: Option<std::path::PathBuf>) -> Self {
+        Self {
+            path,
+            saved: 0,
+            at: Instant::now(),
+            in_flight: None,
+        }
+    }
+
+    /// Starts a save when one is due (`force`: now, after waiting for the one in flight).
+    async fn save(&mut self, decoder: &Decoder, force: bool) {
+        let (Some(path), Some(verifier)) = (&self.path, decoder.verifier()) else {
+            return;
+        };
+        let busy = self.in_flight.as_ref().is_some_and(|h| !h.is_finished());
+        if verifier.accepted() == self.saved
+            || (!force && (busy || self.at.elapsed() < REPLAY_STATE_SAVE_INTERVAL))
+        {
+            return;
+        }
+        if let Some(previous) = self.in_flight.take() {
+            let _ = previous.await;
+        }
+        let (state, path) = (verifier.replay_state(), path.clone());
+        self.saved = verifier.accepted();
+        self.at = Instant::now();
+        self.in_flight = Some(tokio::task::spawn_blocking(move || {
+            if let Err(err) = state.save(&path) {
+                tracing::warn!(%err, "replay state not saved");
+            }
+        }));
+    }
+
+    /// Waits for the save in flight.
+    async fn finish(&mut self) {
+        if let Some(last) = self.in_flight.take() {
+            let _ = last.await;
+        }
+    }
 }
 
 struct Pending {
@@ -258,14 +321,23 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> Result<CpSummary, CpError> {
     let (mut encoder, mut decoder) = match key {
-        Some(key) => (
-            Encoder::signed(
-                params.system_id,
-                CP_COMPONENT_ID,
-                Signer::new(key.clone(), link_id, Box::new(SystemSigningClock)),
-            ),
-            Decoder::new().with_verifier(Verifier::new(key, Box::new(SystemSigningClock))),
-        ),
+        Some(key) => {
+            let mut verifier = Verifier::new(key.clone(), Box::new(SystemSigningClock));
+            if let Some(path) = &params.replay_state_file
+                && let Some(state) = msg::signing::ReplayState::load(path)?
+            {
+                tracing::info!(path = %path.display(), streams = state.len(), "signing replay state restored");
+                verifier.restore(&state);
+            }
+            (
+                Encoder::signed(
+                    params.system_id,
+                    CP_COMPONENT_ID,
+                    Signer::new(key, link_id, Box::new(SystemSigningClock)),
+                ),
+                Decoder::new().with_verifier(verifier),
+            )
+        }
         None => (
             Encoder::new(params.system_id, CP_COMPONENT_ID),
             Decoder::new(),
@@ -278,6 +350,7 @@ pub async fn run(
     let mut summary = CpSummary::default();
     let mut relay_actions = false;
     let mut buf = vec![0u8; 4096];
+    let mut replay = ReplaySaver::new(params.replay_state_file.clone());
     tokio::pin!(shutdown);
     loop {
         let deadline = pending.as_ref().map(|p| p.deadline);
@@ -298,6 +371,7 @@ pub async fn run(
                 let (n, from) = received?;
                 let arrived = Instant::now();
                 let now = arrived - start;
+                replay.save(&decoder, false).await;
                 for item in decoder.decode_hmaac(&buf[..n]) {
                     match item {
                         Ok((_, HmaacMessage::Observation(obs))) => {
@@ -375,6 +449,8 @@ pub async fn run(
             }
         }
     }
+    replay.save(&decoder, true).await;
+    replay.finish().await;
     summary.rx = *decoder.stats();
     summary.team_restarts = gate.resets();
     summary.uavs = fleet
@@ -892,11 +968,77 @@ mod tests {
         assert_eq!(summary.steps, 12 + 5);
     }
 
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_restarted_signed_cp_refuses_frames_captured_before_the_restart() {
+        // issue 16, finding 3: signed frames captured before a restart were accepted after it
+        let key = SigningKey::from_passphrase("swarm key");
+        let dir = std::env::temp_dir().join(format!("cp-replay-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let state = dir.join("cp.replay");
+        let uav = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let signer = Signer::new(key.clone(), 3, Box::new(SystemSigningClock));
+        let mut enc = Encoder::signed(1, 191, signer);
+        let captured = enc.encode_hmaac(&observation(0, 0)).unwrap();
+        let mut buf = [0u8; 512];
+        // the first CP serves the frame and saves its replay state when it stops
+        let (cp, stop_tx, server) =
+            start_cp_with(40, Some(key.clone()), 4, Some(state.clone())).await;
+        uav.send_to(&captured, cp).await.unwrap();
+        assert!(answered(&uav, &mut buf).await, "served before the restart");
+        stop_tx.send(()).unwrap();
+        assert_eq!(server.await.unwrap().unwrap().steps, 1);
+        assert!(state.exists(), "saved at shutdown");
+        // the restarted CP restores it: the captured frame is a replay, a new one is served
+        let (cp, stop_tx, server) = start_cp_with(40, Some(key), 4, Some(state.clone())).await;
+        uav.send_to(&captured, cp).await.unwrap();
+        assert!(
+            !answered(&uav, &mut buf).await,
+            "the replayed frame got an answer"
+        );
+        uav.send_to(&enc.encode_hmaac(&observation(0, 1)).unwrap(), cp)
+            .await
+            .unwrap();
+        assert!(
+            answered(&uav, &mut buf).await,
+            "the UAV's next frame is served"
+        );
+        stop_tx.send(()).unwrap();
+        let summary = server.await.unwrap().unwrap();
+        assert_eq!(
+            (summary.rx.replayed, summary.steps),
+            (1, 1),
+            "{:?}",
+            summary.rx
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Whether a datagram arrives on `uav` within 400 ms.
+    async fn answered(uav: &UdpSocket, buf: &mut [u8]) -> bool {
+        tokio::time::timeout(Duration::from_millis(400), uav.recv(buf))
+            .await
+            .is_ok()
+    }
+
     /// A CP on a free loopback port with the scripted coordinator; stop it with the sender.
     async fn start_cp(
         deadline_ms: u64,
         key: Option<SigningKey>,
         k: usize,
+    ) -> (
+        SocketAddr,
+        tokio::sync::oneshot::Sender<()>,
+        tokio::task::JoinHandle<Result<CpSummary, CpError>>,
+    ) {
+        start_cp_with(deadline_ms, key, k, None).await
+    }
+
+    /// [`start_cp`] keeping its replay state in `replay`.
+    async fn start_cp_with(
+        deadline_ms: u64,
+        key: Option<SigningKey>,
+        k: usize,
+        replay: Option<std::path::PathBuf>,
     ) -> (
         SocketAddr,
         tokio::sync::oneshot::Sender<()>,
@@ -909,6 +1051,7 @@ mod tests {
             max_vehicles: 200,
             step_deadline: Duration::from_millis(deadline_ms),
             stats_log_interval_steps: 0,
+            replay_state_file: replay,
         };
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
         let server = tokio::spawn(run(

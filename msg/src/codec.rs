@@ -328,6 +328,11 @@ impl Decoder {
         &self.stats
     }
 
+    /// The signature verifier, when frames must be signed.
+    pub fn verifier(&self) -> Option<&Verifier> {
+        self.verifier.as_ref()
+    }
+
     /// Iterates over the frames in `bytes` (a complete datagram or buffer): each item is an accepted
     /// [`Frame`] or the reason one candidate was rejected. Statistics update as it goes.
     pub fn decode<'a>(&'a mut self, bytes: &'a [u8]) -> Frames<'a> {

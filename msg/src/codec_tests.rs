@@ -512,3 +512,56 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn replay_state_saved_and_restored_refuses_frames_captured_before_a_restart() {
+    // issue 16, finding 3: signed frames captured ~10 s before a restart were accepted after it
+    let msg = sample_coordination().to_mav().unwrap();
+    let earlier = SigningTimestamp(NOW.0 - 10 * 100_000);
+    let captured = Encoder::signed(
+        3,
+        191,
+        Signer::new(key(), 0, Box::new(FixedSigningClock(earlier))),
+    )
+    .encode(&msg);
+    let mut before = Decoder::new().with_verifier(verifier());
+    assert!(decode_all(&mut before, &captured)[0].is_ok());
+    let state = before.verifier().unwrap().replay_state();
+    assert_eq!(state.len(), 1);
+    let dir = std::env::temp_dir().join(format!("replay-state-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("cp.replay");
+    assert_eq!(
+        crate::signing::ReplayState::load(&path).unwrap(),
+        None,
+        "a first start"
+    );
+    state.save(&path).unwrap();
+    let loaded = crate::signing::ReplayState::load(&path).unwrap().unwrap();
+    assert_eq!(loaded, state);
+    // a restart without the state takes the captured frame (within the new-stream minute) ...
+    let mut forgetful = Decoder::new().with_verifier(verifier());
+    assert!(decode_all(&mut forgetful, &captured)[0].is_ok());
+    // ... one with it refuses it, and still takes the peer's next frame
+    let mut restored_verifier = verifier();
+    restored_verifier.restore(&loaded);
+    let mut restarted = Decoder::new().with_verifier(restored_verifier);
+    assert!(matches!(
+        decode_all(&mut restarted, &captured)[0],
+        Err(FrameError::Replayed { .. })
+    ));
+    let next = Encoder::signed(3, 191, signer(0)).encode(&msg);
+    assert!(decode_all(&mut restarted, &next)[0].is_ok());
+    // corrupt and non-regular state files are errors naming the path
+    std::fs::write(&path, "newest 5\nstream 1 2\n").unwrap();
+    let err = crate::signing::ReplayState::load(&path).unwrap_err();
+    assert!(
+        err.to_string().contains("cp.replay") && err.to_string().contains("line 2"),
+        "{err}"
+    );
+    assert!(
+        crate::signing::ReplayState::load(&dir).is_err(),
+        "a directory"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -10,6 +10,9 @@
 //! Replay protection follows the MAVLink rules: per stream `(link_id, system, component)` a
 //! timestamp must grow; a stream the verifier has not seen is refused when its first timestamp is
 //! more than one minute older than the newest time the verifier knows (its clock or any frame).
+//! The spec asks a receiver to keep that state across restarts: [`ReplayState`] is it, saved
+//! atomically to a small text file and restored into a new [`Verifier`], so frames captured
+//! before a restart are still refused after it.
 //!
 //! Keys come from a file named in config (never from a committed config): either exactly 32 raw
 //! bytes, or 64 hexadecimal characters (surrounding whitespace ignored). MAVProxy's convention of
@@ -39,6 +42,10 @@ pub struct RawSigningConfig {
     pub key_file: String,
     /// Link id written into outgoing signatures, 0..=255 (default 0).
     pub link_id: u8,
+    /// Where the verifier's replay state (the last timestamp of every peer's signing stream) is
+    /// kept across restarts ([`ReplayState`]). Empty (the default): the key file's path with
+    /// `.replay` appended. Ignored when the link is not signed.
+    pub replay_state_file: String,
 }
 
 /// Validated `[signing]` table.
@@ -48,6 +55,8 @@ pub struct SigningConfig {
     pub key_file: Option<PathBuf>,
     /// Link id of outgoing signatures.
     pub link_id: u8,
+    /// The replay-state file, when the link is signed.
+    pub replay_state_file: Option<PathBuf>,
 }
 
 impl crate::config::Validate for RawSigningConfig {
@@ -58,9 +67,20 @@ impl crate::config::Validate for RawSigningConfig {
             "" => None,
             path => Some(PathBuf::from(path)),
         };
+        let replay_state_file = key_file
+            .as_ref()
+            .map(|key| match self.replay_state_file.trim() {
+                "" => {
+                    let mut path = key.as_os_str().to_owned();
+                    path.push(".replay");
+                    PathBuf::from(path)
+                }
+                path => PathBuf::from(path),
+            });
         Ok(SigningConfig {
             key_file,
             link_id: self.link_id,
+            replay_state_file,
         })
     }
 }
@@ -91,6 +111,114 @@ pub enum SigningError {
         /// What was found instead.
         found: String,
     },
+    /// The replay-state file could not be read, parsed or written.
+    #[error("signing replay state {path}: {reason}")]
+    State {
+        /// The state file.
+        path: String,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// A [`Verifier`]'s replay state: the newest time it knew and the last timestamp of every
+/// stream `(link_id, system, component)`. As text: a line `newest T`, then one line
+/// `stream LINK SYSTEM COMPONENT T` per stream (T in the signing clock's 10 us units).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct ReplayState {
+    newest: u64,
+    streams: Vec<((u8, u32, u8), u64)>,
+}
+
+/// Largest replay-state file read (a stream line is under 40 bytes; 255 links x 256 systems x
+/// 256 components would not fit, a real team does).
+const MAX_STATE_BYTES: u64 = 4 << 20;
+
+impl ReplayState {
+    /// Streams recorded.
+    pub fn len(&self) -> usize {
+        self.streams.len()
+    }
+    /// Whether no stream is recorded.
+    pub fn is_empty(&self) -> bool {
+        self.streams.is_empty()
+    }
+
+    /// The text form (see the type's doc).
+    pub fn to_text(&self) -> String {
+        let mut out = format!("newest {}\n", self.newest);
+        for ((link, system, component), ts) in &self.streams {
+            out.push_str(&format!("stream {link} {system} {component} {ts}\n"));
+        }
+        out
+    }
+
+    /// Parses [`Self::to_text`]'s form; the error says which line is wrong.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut state = Self::default();
+        for (k, line) in text.lines().enumerate() {
+            let fields: Vec<&str> = line.split_whitespace().collect();
+            let bad = || {
+                format!(
+                    "line {}: {line:?} is not `newest T` or `stream L S C T`",
+                    k + 1
+                )
+            };
+            let number = |s: &str| s.parse::<u64>().map_err(|_| bad());
+            match fields.as_slice() {
+                [] => {}
+                ["newest", t] => state.newest = number(t)? & TIMESTAMP_MASK,
+                ["stream", link, system, component, t] => {
+                    let link = u8::try_from(number(link)?).map_err(|_| bad())?;
+                    let system = u32::try_from(number(system)?).map_err(|_| bad())?;
+                    let component = u8::try_from(number(component)?).map_err(|_| bad())?;
+                    state
+                        .streams
+                        .push(((link, system, component), number(t)? & TIMESTAMP_MASK));
+                }
+                _ => return Err(bad()),
+            }
+        }
+        Ok(state)
+    }
+
+    /// The state saved at `path`: `None` when there is no file yet (a first start); an error
+    /// naming the path when it is not a regular file, too large, or does not parse.
+    pub fn load(path: &Path) -> Result<Option<Self>, SigningError> {
+        let err = |reason: String| SigningError::State {
+            path: path.display().to_string(),
+            reason,
+        };
+        let meta = match std::fs::metadata(path) {
+            Ok(m) => m,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(err(e.to_string())),
+        };
+        if !meta.is_file() {
+            return Err(err("not a regular file".to_owned()));
+        }
+        if meta.len() > MAX_STATE_BYTES {
+            return Err(err(format!(
+                "{} bytes, more than {MAX_STATE_BYTES}",
+                meta.len()
+            )));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        Self::parse(&text).map(Some).map_err(err)
+    }
+
+    /// Writes the state to `path` atomically (a temporary file beside it, then a rename).
+    pub fn save(&self, path: &Path) -> Result<(), SigningError> {
+        let err = |e: std::io::Error| SigningError::State {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        };
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let tmp = PathBuf::from(tmp);
+        std::fs::write(&tmp, self.to_text()).map_err(err)?;
+        std::fs::rename(&tmp, path).map_err(err)
+    }
 }
 
 /// A 32-byte MAVLink 2 secret key. `Debug` never prints it.
@@ -253,6 +381,7 @@ pub struct Verifier {
     key: SigningKey,
     streams: HashMap<(u8, u32, u8), u64>,
     newest: u64,
+    accepted: u64,
     clock: Box<dyn SigningClock>,
 }
 
@@ -263,8 +392,36 @@ impl Verifier {
             key,
             streams: HashMap::new(),
             newest: 0,
+            accepted: 0,
             clock,
         }
+    }
+
+    /// The replay state now (to persist; [`Self::restore`] takes it back).
+    pub fn replay_state(&self) -> ReplayState {
+        let mut streams: Vec<((u8, u32, u8), u64)> =
+            self.streams.iter().map(|(k, t)| (*k, *t)).collect();
+        streams.sort_unstable();
+        ReplayState {
+            newest: self.newest,
+            streams,
+        }
+    }
+
+    /// Takes back a saved replay state: every stream's last timestamp (the later of the saved
+    /// and any seen since) and the newest time, so frames older than the save stay refused.
+    pub fn restore(&mut self, state: &ReplayState) {
+        self.newest = self.newest.max(state.newest);
+        for (stream, ts) in &state.streams {
+            let last = self.streams.entry(*stream).or_insert(*ts);
+            *last = (*last).max(*ts);
+        }
+    }
+
+    /// Valid frames judged so far (their count changes the replay state; for saving only when
+    /// something changed).
+    pub fn accepted(&self) -> u64 {
+        self.accepted
     }
 
     /// Judges one MAVLink 2 frame; the replay state advances only for valid frames.
@@ -289,6 +446,7 @@ impl Verifier {
         }
         self.streams.insert(stream, ts);
         self.newest = self.newest.max(ts);
+        self.accepted += 1;
         Verdict::Valid
     }
 }

@@ -182,6 +182,7 @@ impl Cp {
             max_vehicles: config.max_vehicles,
             step_deadline: config.step_deadline,
             stats_log_interval_steps: config.stats_log_interval_steps,
+            replay_state_file: None,
         };
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (stop, stop_rx) = tokio::sync::oneshot::channel::<()>();
