@@ -639,8 +639,7 @@ mod tests {
     #[tokio::test(flavor = "current_thread")]
     async fn serves_several_uavs_on_one_socket_and_waits_at_most_the_deadline() {
         let (cp, stop_tx, server) = start_cp(150, None, 8).await;
-        let uavs: Vec<UdpSocket> = futures_bind(3).await;
-        let mut enc: Vec<Encoder> = (0..3).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        let (uavs, mut enc) = team(3).await;
         let mut dec = Decoder::new();
         let mut buf = [0u8; 512];
         // step 0: all three report -> immediate step
@@ -903,8 +902,7 @@ mod tests {
         // issue 16, finding 1: one unsigned observation with episode = step = u32::MAX froze
         // the CP's steps for the whole team
         let (cp, stop_tx, server) = start_cp(50, None, 4).await;
-        let uavs = futures_bind(3).await;
-        let mut enc: Vec<Encoder> = (0..3).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        let (uavs, mut enc) = team(3).await;
         let before: Vec<(u32, u32)> = (0..4).map(|s| (0, s)).collect();
         assert_eq!(fly(cp, &uavs, &mut enc, &before).await, before);
         let stranger = UdpSocket::bind("127.0.0.1:0").await.unwrap();
@@ -951,8 +949,7 @@ mod tests {
     async fn a_team_that_restarts_its_step_counter_is_followed() {
         // issue 16, finding 1: UAVs that restarted at step 1 got 1 reply in 4 s
         let (cp, stop_tx, server) = start_cp(50, None, 4).await;
-        let uavs = futures_bind(3).await;
-        let mut enc: Vec<Encoder> = (0..3).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        let (uavs, mut enc) = team(3).await;
         let first: Vec<(u32, u32)> = (0..12).map(|s| (0, s)).collect();
         assert_eq!(fly(cp, &uavs, &mut enc, &first).await, first);
         let again: Vec<(u32, u32)> = (1..9).map(|s| (0, s)).collect();
@@ -1011,6 +1008,12 @@ mod tests {
             summary.rx
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// `n` UAV sockets on free loopback ports and their unsigned encoders (system ids 1..=n).
+    async fn team(n: usize) -> (Vec<UdpSocket>, Vec<Encoder>) {
+        let encoders = (0..n).map(|i| Encoder::new(i as u8 + 1, 191)).collect();
+        (futures_bind(n).await, encoders)
     }
 
     /// Whether a datagram arrives on `uav` within 400 ms.
