@@ -60,6 +60,8 @@
 //!    [`ONE_STEP_BOUND_M`] (1.2 m), open loop over [`OPEN_LOOP_STEPS`] steps <=
 //!    [`OPEN_LOOP_BOUND_M`] (2.5 m), margin for a loaded machine (later setpoints).
 //!
+//! The onboards wait for the simulator (`[flight] wait_for_simulator`): none decides before the
+//! held world's step 0, so each world step has exactly one upload per vehicle (asserted).
 //! Every decision is also checked to use the ego grid of the step it answers (`ego_step ==
 //! step`); that check caught the one-step-stale grid described in the README's "Parity"
 //! paragraph (sitl sent the step result before the ego grid). Set `PARITY_KEEP=1` to keep the
@@ -181,7 +183,7 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
             &config,
             format!(
                 "[autopilot]\nurl = \"udpout:127.0.0.1:{}\"\n[cp]\naddress = \"127.0.0.1:{}\"\n\
-                 [flight]\ntakeoff_alt_m = 4.0\n[learning]\ncritic = false\n{NET}",
+                 [flight]\ntakeoff_alt_m = 4.0\nwait_for_simulator = true\n[learning]\ncritic = false\n{NET}",
                 14580 + i as u16 + offset,
                 14700 + i as u16 + offset,
             ),
@@ -229,6 +231,17 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
     let len = builder.layout().len();
     let spec = task.area;
     let records: Vec<Vec<Record>> = record_paths.iter().map(|p| read_records(p)).collect();
+    for (i, recs) in records.iter().enumerate() {
+        let early: Vec<u32> = recs
+            .iter()
+            .filter(|r| r.step.is_none())
+            .map(|r| r.decision)
+            .collect();
+        assert!(
+            early.is_empty(),
+            "vehicle {i} decided before the world's first step: {early:?}"
+        );
+    }
     let answering = |i: usize, k: u32| {
         records[i]
             .iter()
@@ -353,10 +366,20 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
     let mut checked_uploads = 0;
     for (i, recs) in records.iter().enumerate() {
         for r in recs.iter().filter(|r| r.episode == Some(0)) {
-            let up = uploaded
+            let keyed: Vec<&Observation> = uploaded
                 .iter()
-                .find(|o| o.vehicle.index() == i && o.step == r.decision)
-                .unwrap_or_else(|| panic!("vehicle {i} decision {} not uploaded", r.decision));
+                .filter(|o| o.vehicle.index() == i && o.episode == 0 && o.step == r.decision)
+                .collect();
+            // one upload per world step: a timer-paced decision before the held world started
+            // would have been keyed like step 0 (`[flight] wait_for_simulator`)
+            assert_eq!(
+                keyed.len(),
+                1,
+                "vehicle {i}: uploads keyed step {}: {}",
+                r.decision,
+                keyed.len()
+            );
+            let up = keyed[0];
             let mut v = vec![0.0; up.vector_len()];
             up.write_vector(&mut v);
             assert_eq!(

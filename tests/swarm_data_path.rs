@@ -145,6 +145,7 @@ fn observations_reach_the_cp_and_coordination_reaches_the_uavs_through_a_lossy_r
                 decision_period: Duration::from_secs(1),
                 on_shutdown: OnShutdown::Land,
                 trajectory: None,
+                wait_for_simulator: false,
             };
             let mut stop = stop_rx.clone();
             uavs.push(tokio::spawn(onboard::runtime::run(

@@ -129,6 +129,11 @@ pub struct RawFlight {
     pub setpoints: String,
     /// `[flight.trajectory]`: the reference's motion law.
     pub trajectory: crate::tracking::RawTrajectoryConfig,
+    /// `true`: no decision until the simulator's first step result (the vehicle holds in
+    /// OFFBOARD), for a simulator that holds its world until every vehicle flies OFFBOARD
+    /// (`sitl --wait-for-offboard`); `false` (default): decisions on the `decision_period_s`
+    /// timer until a step result arrives.
+    pub wait_for_simulator: bool,
 }
 
 impl Default for RawFlight {
@@ -139,6 +144,7 @@ impl Default for RawFlight {
             on_shutdown: "land".to_owned(),
             setpoints: "trajectory".to_owned(),
             trajectory: crate::tracking::RawTrajectoryConfig::default(),
+            wait_for_simulator: false,
         }
     }
 }
@@ -155,6 +161,8 @@ pub struct Flight {
     /// The reference trajectory's law (`setpoints = "trajectory"`), or `None` for velocity
     /// setpoints.
     pub trajectory: Option<crate::tracking::TrajectoryParams>,
+    /// No timer-paced decision: the simulator's step results alone pace them.
+    pub wait_for_simulator: bool,
 }
 
 impl Validate for RawFlight {
@@ -192,6 +200,7 @@ impl Validate for RawFlight {
                 0.05..=60.0,
             )?),
             on_shutdown,
+            wait_for_simulator: self.wait_for_simulator,
         })
     }
 }

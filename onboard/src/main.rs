@@ -165,6 +165,7 @@ fn run(cli: Cli) -> Result<()> {
         decision_period: config.flight.decision_period,
         on_shutdown: config.flight.on_shutdown,
         trajectory: config.flight.trajectory,
+        wait_for_simulator: config.flight.wait_for_simulator,
     };
     let with_cp = kind == PilotKind::Actor;
     let runtime = tokio::runtime::Builder::new_current_thread()

@@ -5,7 +5,10 @@
 //! Timing: setpoints stream at [`SETPOINT_PERIOD`] (tokio's clock, so tests can pause it). A
 //! decision step begins when the simulator's HMAAC_STEP_RESULT for the previous step arrives;
 //! next to a real autopilot (no simulator: no step result ever arrived) every
-//! `decision_period` of autopilot time.
+//! `decision_period` of autopilot time ([`decision_due`]). Once any simulator message (step
+//! result or ego grid) has arrived, the timer paces no more decisions; with
+//! `wait_for_simulator` it never does, so an onboard in OFFBOARD before a held world starts
+//! takes no decision whose count-keyed upload would collide with the world's step 0.
 //!
 //! Failsafes: while the autopilot is silent for [`LINK_TIMEOUT`] no setpoint is sent, so PX4's
 //! own offboard-loss failsafe takes over; when it speaks again the start-up sequence resumes
@@ -111,6 +114,8 @@ pub struct RuntimeParams {
     /// Fly each request as the lab world's trajectory from it ([`crate::tracking`]), or `None`:
     /// as a velocity setpoint.
     pub trajectory: Option<TrajectoryParams>,
+    /// Only the simulator's step results pace decisions (`[flight] wait_for_simulator`).
+    pub wait_for_simulator: bool,
 }
 
 /// What a run did.
@@ -331,6 +336,22 @@ fn setpoint_at(
 /// a step after the others (its startup finished a step later) would otherwise label every
 /// observation one step behind theirs, and the CP would pair its observation of step `t + 1`
 /// with theirs of step `t`.
+/// Whether a decision is due: a step result no decision has taken yet, or, while no simulator
+/// has shown itself (`simulator_seen`: a step result or an ego grid arrived) and the timer may
+/// pace (`!wait_for_simulator`), `decision_period` of autopilot time since the last decision.
+fn decision_due(
+    undecided_result: bool,
+    simulator_seen: bool,
+    wait_for_simulator: bool,
+    since_last_decision_ms: u32,
+    decision_period: Duration,
+) -> bool {
+    undecided_result
+        || (!simulator_seen
+            && !wait_for_simulator
+            && u128::from(since_last_decision_ms) >= decision_period.as_millis())
+}
+
 fn decision_step(last_result: Option<&StepResult>, decisions: u32) -> u32 {
     last_result.map_or(decisions, |r| r.step)
 }
@@ -470,17 +491,20 @@ pub async fn run(
                     let cmd = streamed_command(&params, current, flying, &view);
                     send_setpoint(&mut link, &mut summary, setpoint_at(&params, reference.as_mut(), cmd, &view)).await?;
                 }
-                // once a simulator reports steps, they alone pace the decisions (a timer-paced
-                // decision racing the step result would split one world step in two)
-                sim_paced |= new_result;
-                let period_over = !sim_paced
-                    && view.step_results.is_empty()
-                    && view.time_boot_ms.saturating_sub(last_decision_boot_ms) as u128 >= params.decision_period.as_millis();
+                // once a simulator shows itself, its step results alone pace the decisions (a
+                // timer-paced decision racing the step result would split one world step in two)
+                sim_paced |= new_result || view.ego_grid.is_some();
                 // a result no decision has taken yet (they are cleared at each decision): the
                 // one just in, or one that came before this onboard was ready, such as sitl's
                 // step 0 at the world's start
-                let undecided_result = !view.step_results.is_empty();
-                if startup.phase() == Phase::Ready && (undecided_result || period_over) {
+                let due = decision_due(
+                    !view.step_results.is_empty(),
+                    sim_paced,
+                    params.wait_for_simulator,
+                    view.time_boot_ms.saturating_sub(last_decision_boot_ms),
+                    params.decision_period,
+                );
+                if startup.phase() == Phase::Ready && due {
                     let Some(((p, _), yaw)) = view.position_ned_m.zip(view.yaw_rad) else { continue };
                     let input = DecisionInput {
                         step: decision_step(view.step_results.last(), summary.decisions),
@@ -590,7 +614,22 @@ pub async fn run(
 
 #[cfg(test)]
 mod tests {
-    use super::decision_step;
+    use super::{decision_due, decision_step};
+    use std::time::Duration;
+
+    #[test]
+    fn the_timer_paces_decisions_only_until_a_simulator_shows_itself_and_never_when_told_to_wait() {
+        let period = Duration::from_secs(1);
+        // next to a real autopilot: every period of autopilot time
+        assert!(!decision_due(false, false, false, 999, period));
+        assert!(decision_due(false, false, false, 1000, period));
+        // an ego grid or step result arrived: the timer is done, results alone decide
+        assert!(!decision_due(false, true, false, 5000, period));
+        assert!(decision_due(true, true, false, 0, period));
+        // waiting for a held world: nothing before its first step result, then its results
+        assert!(!decision_due(false, false, true, 60_000, period));
+        assert!(decision_due(true, false, true, 0, period));
+    }
     use crate::pilot::tests::result;
 
     #[test]

@@ -67,6 +67,7 @@ pub fn params() -> RuntimeParams {
         decision_period: Duration::from_secs(1),
         on_shutdown: OnShutdown::Land,
         trajectory: None,
+        wait_for_simulator: false,
     }
 }
 

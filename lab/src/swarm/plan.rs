@@ -192,6 +192,9 @@ impl Plan {
         // Each request is flown as the lab world would move the vehicle (onboard::tracking).
         let flight = sub(&mut root, "flight");
         flight.insert("setpoints".into(), "trajectory".into());
+        // sitl holds the world until every vehicle flies OFFBOARD: an early vehicle takes no
+        // timer-paced decision (its upload would be keyed like the world's step 0)
+        flight.insert("wait_for_simulator".into(), true.into());
         let mut law = Table::new();
         law.insert("max_accel_m_s2".into(), self.velocity_law.0.into());
         law.insert("velocity_gain_per_s".into(), self.velocity_law.1.into());
@@ -279,6 +282,7 @@ mod tests {
         let table: Table = onboard.parse().unwrap();
         let flight = table["flight"].as_table().unwrap();
         assert_eq!(flight["setpoints"].as_str(), Some("trajectory"));
+        assert_eq!(flight["wait_for_simulator"].as_bool(), Some(true));
         let law = flight["trajectory"].as_table().unwrap();
         assert_eq!(law["max_accel_m_s2"].as_float(), Some(3.0));
         assert_eq!(law["velocity_gain_per_s"].as_float(), Some(1.5));
