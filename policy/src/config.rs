@@ -63,23 +63,25 @@
 //! target_noise_clip = 0.5               # that noise is clipped to +-this; 0..=1
 //! policy_delay = 1                      # DDPG learners: actor and target updates every this many
 //!                                       # critic updates (TD3's delay); 1..=16
-//! share_uav_networks = false            # HMAAC training: one actor, critic and replay for all
-//!                                       # UAVs, fed by every UAV's transitions (each UAV still
-//!                                       # deploys its own copy); false = one learner per UAV (paper)
+//! share_uav_networks = false            # HMAAC and MAAC training: one actor, critic and replay
+//!                                       # for all UAVs, fed by every UAV's transitions (each UAV
+//!                                       # still flies its own copy); false = one learner per UAV
+//!                                       # (paper)
 //! n_step = 1                            # HMAAC training: steps per stored return (n-step TD
 //!                                       # target with gamma^n; 1 = the paper's one-step); 1..=16
 //! lr_decay_final = 1.0                  # HMAAC training: UAV learning rates fall linearly to this
 //!                                       # fraction at the last episode (1 = constant); 0..=1
-//! twin_critics = false                  # HMAAC training: a second critic, the TD target from the
-//!                                       # smaller target Q (TD3's clipped double Q)
+//! twin_critics = false                  # HMAAC and MAAC training: a second critic, the TD target
+//!                                       # from the smaller target Q (TD3's clipped double Q)
 //! shaping_unexplored = 0.0              # training: potential-based shaping toward the nearest
 //!                                       # cell unexplored in the UAV's own map, reward units per
 //!                                       # cell (task::shaping); 0..=100, 0 = off (paper)
 //! shaping_map = "own"                   # training: the map that shaping's "unexplored" reads:
 //!                                       # "own" (the UAV's own map) or "team" (the team's, which
 //!                                       # the paper's reward pays for)
-//! updates_per_step = 1.0                # HMAAC training: learner updates per decision step (per
-//!                                       # UAV when not shared, per team step when shared); fractions
+//! updates_per_step = 1.0                # HMAAC and MAAC training: learner updates per decision
+//!                                       # step (per UAV when not shared, per team step when shared;
+//!                                       # MAAC's own learners per step they store); fractions
 //!                                       # accumulate (0.25 = one update every 4 steps); 0.01..=64
 //! high_level_update_every = 1          # HMAAC training: the CP takes one Adam step on mu_h every
 //!                                       # this many decision steps, on the gradients accepted
@@ -323,12 +325,15 @@ pub struct RawNetConfig {
     /// HMAAC and MAAC: the actor and the targets are updated every `policy_delay`-th critic
     /// update, `1..=16` (TD3's delayed policy update). Default `1` (every update).
     pub policy_delay: usize,
-    /// HMAAC training: one actor, critic and replay shared by every UAV (fed by all UAVs'
-    /// transitions; each UAV still deploys and fine-tunes its own copy). Default `false` (the
-    /// paper: one learner per UAV).
+    /// HMAAC and MAAC training: one actor, critic and replay shared by every UAV (fed by all
+    /// UAVs' transitions; each UAV still flies its own copy, and HMAAC's fine-tunes it). MAAC's
+    /// shared critic reads the team action with the storing UAV's block first
+    /// ([`crate::learner::own_block_first`]). Default `false` (the paper: one learner per UAV).
     pub share_uav_networks: bool,
-    /// HMAAC training: learner updates per decision step, `0.01..=64` (per UAV when not shared,
-    /// per team step when shared); fractions accumulate. Default `1` (the paper's Algorithm 1).
+    /// HMAAC and MAAC training: learner updates per decision step, `0.01..=64` (per UAV when
+    /// not shared, per team step when shared; a MAAC UAV's own learner per step it stores, so
+    /// a step skipped for a missing team action has none, as the paper's isolated UAV); fractions
+    /// accumulate. Default `1` (the paper's Algorithm 1).
     pub updates_per_step: f64,
     /// HMAAC training: the CP's Adam step on `mu_h` comes every this many decision steps, on
     /// the sum of the gradients accepted since the last one, `1..=64` (the backward passes still
@@ -346,7 +351,7 @@ pub struct RawNetConfig {
     /// run, from `actor_lr` / `critic_lr` at the first episode to this fraction of them at the
     /// last, `0..=1`. Default `1` (constant, the paper).
     pub lr_decay_final: f64,
-    /// HMAAC training: a second critic with its own target, trained on the same minibatches;
+    /// HMAAC and MAAC training: a second critic with its own target, trained on the same minibatches;
     /// the TD target bootstraps from the smaller of the two target critics' values (TD3's
     /// clipped double Q, against the overestimation that drives a lone critic's values up).
     /// The actor ascends the first critic. Default `false` (the paper's one critic).
@@ -495,7 +500,7 @@ pub struct NetConfig {
     pub n_step: usize,
     /// Final fraction of the UAV learners' learning rates (HMAAC training).
     pub lr_decay_final: f32,
-    /// A second critic and clipped double-Q targets (HMAAC training).
+    /// A second critic and clipped double-Q targets (HMAAC and MAAC training).
     pub twin_critics: bool,
     /// The discrete actor step's gradient (HMAAC training).
     pub discrete_actor_gradient: DiscreteActorGradient,

@@ -51,7 +51,7 @@ use sitl::world::World;
 use task::ObservationBuilder;
 use task::action::ACTION_DIM;
 
-use super::{LearnStats, Learners, RunSpec, seeded};
+use super::{LearnStats, Learners, RunSpec, due_updates, seeded};
 use crate::config::Config;
 use crate::radio::{Radio, UplinkCounts};
 
@@ -196,17 +196,6 @@ impl Slot {
             }
         }
     }
-}
-
-/// Adds a step's `updates_per_step` to `credit` and takes out the whole updates now due.
-fn due_updates(credit: &mut f32, updates_per_step: f32) -> usize {
-    *credit += updates_per_step;
-    let mut due = 0;
-    while *credit >= 1.0 {
-        *credit -= 1.0;
-        due += 1;
-    }
-    due
 }
 
 /// The shared learner's pipeline: the updates due at step `t` run on their own thread while

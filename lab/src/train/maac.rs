@@ -14,8 +14,9 @@ use std::collections::VecDeque;
 use std::path::Path;
 
 use anyhow::Result;
+use policy::OuNoise;
 use policy::checkpoint::CheckpointMeta;
-use policy::learner::{MaacLearner, MaacStep, MaacTransition, PeerActions};
+use policy::learner::{MaacLearner, MaacTransition, PeerActions, own_block_first};
 use rand_chacha::ChaCha8Rng;
 use sitl::world::World;
 use task::action::ACTION_DIM;
@@ -50,18 +51,48 @@ struct Pending {
     next_obs: Vec<f32>,
 }
 
+/// One learner with its update stream and its share of the update budget: UAV `i`'s own (the
+/// paper), or the one every UAV feeds (`share_uav_networks`).
+#[derive(Debug)]
+struct Slot {
+    learner: MaacLearner,
+    /// Its updates' draws (and, for a UAV's own learner, the UAV's acting draws too).
+    rng: ChaCha8Rng,
+    /// Fractional updates carried over ([`policy::NetConfig::updates_per_step`] below 1).
+    credit: f32,
+    loss_sum: f64,
+    updates: u64,
+}
+
+impl Slot {
+    /// `n` updates.
+    fn run(&mut self, n: usize) {
+        for _ in 0..n {
+            if let Some(s) = self.learner.update(&mut self.rng) {
+                self.loss_sum += f64::from(s.critic_loss);
+                self.updates += 1;
+            }
+        }
+    }
+}
+
+/// One UAV's side of the exchange: what it received, what waits for the team's actions.
 #[derive(Debug)]
 struct Agent {
-    learner: MaacLearner,
-    rng: ChaCha8Rng,
+    /// The UAV's index in the team.
+    uav: usize,
+    /// Width of one UAV's action block.
+    width: usize,
+    /// With a shared learner, the UAV's own exploration noise and acting draws.
+    own: Option<(OuNoise, ChaCha8Rng)>,
     /// The team's latest actions received.
     peers: PeerActions,
     /// Team actions received this episode, by step (`None`: not every teammate heard from yet).
     blocks: VecDeque<(u32, Option<Vec<f32>>)>,
     pending: VecDeque<Pending>,
     last_action: Option<Vec<f32>>,
-    loss_sum: f64,
-    updates: u64,
+    /// The team actions of the transition being handed over, own block first (shared).
+    rotated: (Vec<f32>, Vec<f32>),
 }
 
 impl Agent {
@@ -72,15 +103,29 @@ impl Agent {
             .and_then(|(_, b)| b.as_deref())
     }
 
-    /// Learns from every pending step `s <= upto` (skipping those without both blocks).
-    fn learn_upto(&mut self, upto: Option<u32>) {
+    /// Hands every pending step `s <= upto` to `slot` (a step without both blocks is skipped,
+    /// counted by the learner). A UAV's own learner (`per_stored` = `Some(updates_per_step)`)
+    /// then takes its updates due for each stored step; a shared learner gets the team action
+    /// rotated so that this UAV's block comes first ([`own_block_first`]) and takes its updates
+    /// per team step ([`MaacLearners::learn`]).
+    fn hand_over(&mut self, slot: &mut Slot, upto: Option<u32>, per_stored: Option<f32>) {
+        let (uav, width) = (self.uav, self.width);
         while let Some(p) = self.pending.front() {
             if upto.is_none_or(|u| p.step > u) {
                 break;
             }
             let p = self.pending.pop_front().expect("front exists");
-            let joint = self.block(p.step).map(<[f32]>::to_vec);
-            let next = self.block(p.step + 1).map(<[f32]>::to_vec);
+            let mut joint = self.block(p.step).map(<[f32]>::to_vec);
+            let mut next = self.block(p.step + 1).map(<[f32]>::to_vec);
+            if per_stored.is_none() {
+                let (j, n) = &mut self.rotated;
+                for (block, out) in [(&mut joint, j), (&mut next, n)] {
+                    if let Some(b) = block {
+                        own_block_first(b, uav, width, out);
+                        b.clone_from(out);
+                    }
+                }
+            }
             let t = MaacTransition {
                 obs: &p.obs,
                 action: &p.action,
@@ -90,9 +135,11 @@ impl Agent {
                 next_joint: next.as_deref(),
                 done: false,
             };
-            if let MaacStep::Updated(s) = self.learner.step(&t, &mut self.rng) {
-                self.loss_sum += f64::from(s.critic_loss);
-                self.updates += 1;
+            if slot.learner.store(&t)
+                && let Some(ups) = per_stored
+            {
+                let due = super::due_updates(&mut slot.credit, ups);
+                slot.run(due);
             }
         }
         if let Some(u) = upto {
@@ -101,10 +148,21 @@ impl Agent {
     }
 }
 
-/// MAAC's team: one [`MaacLearner`] per UAV and the relay over the radio.
+/// MAAC's team: one [`MaacLearner`] per UAV (the paper) or one shared by all
+/// (`share_uav_networks`: built for UAV 0, fed every UAV's rows with its own block first), and
+/// the relay over the radio.
+///
+/// Updates: a UAV's own learner takes `updates_per_step` updates per transition it stores (the
+/// paper's one per step at 1; a skipped step has none); the shared learner `updates_per_step`
+/// per team step, as HMAAC's. Per-UAV learners update on two threads (each has its own seeded
+/// RNG, so results do not depend on the schedule).
 #[derive(Debug)]
 pub struct MaacLearners {
     agents: Vec<Agent>,
+    /// N learners, or one when shared.
+    slots: Vec<Slot>,
+    shared: bool,
+    updates_per_step: f32,
     radio: Radio<Msg>,
     /// The CP's block of the team's actions for the step being relayed.
     relay: Vec<f32>,
@@ -125,30 +183,50 @@ impl MaacLearners {
     /// Fresh learners for `spec`.
     pub fn new(spec: &RunSpec<'_>) -> Self {
         let n = spec.agents;
+        let net = &spec.config.net;
         let (seed, first) = (spec.seed, u64::from(spec.first_episode));
-        let head = spec.config.net.actor_head;
+        let head = net.actor_head;
         let width = head.output_dim(ACTION_DIM);
-        let agents = (0..n)
-            .map(|i| Agent {
+        let shared = net.share_uav_networks && n > 1;
+        let episode_stream = |stream: u64| seeded(seed ^ first.wrapping_mul(0x9e37_79b9), stream);
+        let slots: Vec<Slot> = (0..if shared { 1 } else { n })
+            .map(|i| Slot {
                 learner: MaacLearner::new(
-                    &spec.config.net,
+                    net,
                     spec.obs_dim,
                     ACTION_DIM,
                     n,
                     i,
                     &mut seeded(seed, 1000 + i as u64),
                 ),
-                rng: seeded(seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
-                peers: PeerActions::new(n, width, i),
-                blocks: VecDeque::new(),
-                pending: VecDeque::new(),
-                last_action: None,
+                rng: episode_stream(2000 + i as u64),
+                credit: 0.0,
                 loss_sum: 0.0,
                 updates: 0,
             })
             .collect();
+        let agents = (0..n)
+            .map(|i| Agent {
+                uav: i,
+                width,
+                own: shared.then(|| {
+                    (
+                        slots[0].learner.new_noise(),
+                        episode_stream(3000 + i as u64),
+                    )
+                }),
+                peers: PeerActions::new(n, width, i),
+                blocks: VecDeque::new(),
+                pending: VecDeque::new(),
+                last_action: None,
+                rotated: (Vec::new(), Vec::new()),
+            })
+            .collect();
         Self {
             agents,
+            slots,
+            shared,
+            updates_per_step: net.updates_per_step,
             radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
             relay: vec![0.0; n * width],
             relay_valid: vec![false; n],
@@ -165,7 +243,34 @@ impl MaacLearners {
 
     /// Transitions skipped so far for a missing team action, over every UAV.
     pub fn skipped(&self) -> u64 {
-        self.agents.iter().map(|a| a.learner.skipped()).sum()
+        self.slots.iter().map(|s| s.learner.skipped()).sum()
+    }
+
+    /// Hands the steps up to `upto` of every UAV to its learner (and a UAV's own learner takes
+    /// its updates for them).
+    fn hand_over(&mut self, upto: Option<u32>) {
+        if self.shared {
+            let slot = &mut self.slots[0];
+            for a in &mut self.agents {
+                a.hand_over(slot, upto, None);
+            }
+            return;
+        }
+        let ups = Some(self.updates_per_step);
+        let chunk = self.agents.len().div_ceil(self.threads);
+        std::thread::scope(|s| {
+            for (agents, slots) in self
+                .agents
+                .chunks_mut(chunk)
+                .zip(self.slots.chunks_mut(chunk))
+            {
+                s.spawn(move || {
+                    for (a, slot) in agents.iter_mut().zip(slots) {
+                        a.hand_over(slot, upto, ups);
+                    }
+                });
+            }
+        });
     }
 }
 
@@ -173,14 +278,19 @@ impl Learners for MaacLearners {
     fn begin_episode(&mut self, episode: u64) {
         self.episode = episode;
         self.t = 0;
+        for s in &mut self.slots {
+            s.learner.reset_noise();
+            s.loss_sum = 0.0;
+            s.updates = 0;
+        }
         for a in &mut self.agents {
-            a.learner.reset_noise();
+            if let Some((noise, _)) = &mut a.own {
+                noise.reset();
+            }
             a.peers.reset();
             a.blocks.clear();
             a.pending.clear();
             a.last_action = None;
-            a.loss_sum = 0.0;
-            a.updates = 0;
         }
         self.up0 = self.radio.uplink();
         self.skipped0 = self.skipped();
@@ -250,7 +360,17 @@ impl Learners for MaacLearners {
             });
         }
         for (i, a) in self.agents.iter_mut().enumerate() {
-            let act = a.learner.act(&obs[i], true, &mut a.rng);
+            let act = match &mut a.own {
+                Some((noise, rng)) => {
+                    self.slots[0]
+                        .learner
+                        .act_with_noise(&obs[i], Some(noise), rng)
+                }
+                None => {
+                    let slot = &mut self.slots[i];
+                    slot.learner.act(&obs[i], true, &mut slot.rng)
+                }
+            };
             actions[i] = self.head.to_action(&act);
             a.last_action = Some(act);
             self.pending_obs[i].clone_from(&obs[i]);
@@ -269,27 +389,24 @@ impl Learners for MaacLearners {
             });
         }
         // Step s = t - 2 has had both of its blocks' chances (relayed at t - 1 and t).
-        let upto = t.checked_sub(2);
-        let chunk = self.agents.len().div_ceil(self.threads);
-        std::thread::scope(|s| {
-            for part in self.agents.chunks_mut(chunk) {
-                s.spawn(move || part.iter_mut().for_each(|a| a.learn_upto(upto)));
-            }
-        });
+        self.hand_over(t.checked_sub(2));
+        if self.shared {
+            let slot = &mut self.slots[0];
+            let due = super::due_updates(&mut slot.credit, self.updates_per_step);
+            slot.run(due);
+        }
         self.t += 1;
     }
 
     fn end_episode(&mut self) -> LearnStats {
         // The last steps never get their next team action: skipped (and counted).
-        for a in &mut self.agents {
-            a.learn_upto(None);
-        }
-        let updates: u64 = self.agents.iter().map(|a| a.updates).sum();
+        self.hand_over(None);
+        let updates: u64 = self.slots.iter().map(|s| s.updates).sum();
         LearnStats {
             critic_loss: if updates == 0 {
                 f64::NAN
             } else {
-                self.agents.iter().map(|a| a.loss_sum).sum::<f64>() / updates as f64
+                self.slots.iter().map(|s| s.loss_sum).sum::<f64>() / updates as f64
             },
             delivery_ratio: self.radio.uplink().ratio_since(&self.up0),
             grads_applied: 0,
@@ -298,11 +415,15 @@ impl Learners for MaacLearners {
     }
 
     fn save(&self, path: &Path, meta: &CheckpointMeta, episodes: u32) -> Result<()> {
-        super::save_team(path, meta, episodes, self.agents.iter().map(|a| &a.learner))
+        // shared: every UAV gets its own copy of the one learner (what it flies)
+        let n = self.agents.len();
+        let learners = (0..n).map(|i| &self.slots[if self.shared { 0 } else { i }].learner);
+        super::save_team(path, meta, episodes, learners)
     }
 
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        super::load_team(path, meta, self.agents.iter_mut().map(|a| &mut a.learner))
+        // shared: the one learner resumes from UAV 0's copy (all copies are equal)
+        super::load_team(path, meta, self.slots.iter_mut().map(|s| &mut s.learner))
     }
 }
 
@@ -343,5 +464,17 @@ mod tests {
         );
         assert!((0.45..0.75).contains(&last.delivery_ratio), "{csv}");
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn a_shared_maac_learner_learns_from_every_uav_and_each_uav_flies_a_copy() {
+        let (shared, csv) = crate::train::tests::three_uav_actors(Algo::Maac, true);
+        let last = csv.lines().last().and_then(EpisodeRow::parse).unwrap();
+        assert!(last.critic_loss.is_finite(), "no shared update: {csv}");
+        assert_eq!(shared[0], shared[1], "one learner, one actor for all");
+        assert_eq!(shared[1], shared[2]);
+        let (own, _) = crate::train::tests::three_uav_actors(Algo::Maac, false);
+        assert_ne!(own[0], own[1], "the paper's learners are the UAVs' own");
+        assert_ne!(own[0], shared[0]);
     }
 }

@@ -345,6 +345,17 @@ pub(crate) fn load_team<'a, L: AgentCheckpoint + 'a>(
         .with_context(|| format!("loading the checkpoint {}", path.display()))
 }
 
+/// Adds a step's `updates_per_step` to `credit` and takes out the whole updates now due.
+pub(crate) fn due_updates(credit: &mut f32, updates_per_step: f32) -> usize {
+    *credit += updates_per_step;
+    let mut due = 0;
+    while *credit >= 1.0 {
+        *credit -= 1.0;
+        due += 1;
+    }
+    due
+}
+
 /// A seeded stream of the run.
 pub(crate) fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(splitmix64(seed ^ splitmix64(stream)))
@@ -727,8 +738,74 @@ pub(crate) fn write_observations(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+    use crate::config::Config;
+
+    /// Trains 3 UAVs of `algo` (small networks) for 2 short episodes with `share` and returns every UAV's stored actor
+    /// and the run's metrics.
+    pub(crate) fn three_uav_actors(algo: Algo, share: bool) -> (Vec<policy::Actor>, String) {
+        let mut config = Config::embedded().unwrap();
+        config.net.actor_hidden = vec![8];
+        config.net.critic_state_hidden = vec![8];
+        config.net.critic_action_hidden = vec![8];
+        config.net.critic_hidden = vec![8];
+        config.net.batch_size = 16;
+        config.net.share_uav_networks = share;
+        config.net.updates_per_step = 0.5;
+        config.net.twin_critics = true;
+        let out = std::env::temp_dir().join(format!(
+            "hmaac-{}-shared-{share}-{}",
+            algo.name(),
+            std::process::id()
+        ));
+        let request = TrainRequest {
+            algo,
+            agents: 3,
+            loss: 0.0,
+            shadow: false,
+            episodes: 2,
+            seed: 8,
+            horizon: Some(40),
+            out: out.clone(),
+            resume: false,
+            validation: None,
+        };
+        train(&config, &request, |_, _, _| {}).unwrap();
+        let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+        let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
+        let flown = config_for(algo, &config);
+        let width = flown.net.actor_head.output_dim(task::action::ACTION_DIM);
+        let mut rng = seeded(0, 0);
+        let mut actors: Vec<policy::Actor> = (0..3)
+            .map(|_| flown.net.build_actor(obs_dim, 0, width, &mut rng))
+            .collect::<Vec<_>>();
+        let names: Vec<String> = (0..3).map(|i| format!("agents.{i}.actor")).collect();
+        let mut entries: Vec<policy::checkpoint::LoadEntry<'_>> = actors
+            .iter_mut()
+            .zip(&names)
+            .map(|(a, name)| policy::checkpoint::LoadEntry {
+                name,
+                network: a,
+                optimizer: None,
+            })
+            .collect();
+        let meta = checkpoint_meta(algo, &config, 3);
+        policy::checkpoint::load(&out.join(CHECKPOINT_FILE), &meta, &mut entries).unwrap();
+        std::fs::remove_dir_all(&out).unwrap();
+        (actors, csv)
+    }
+
+    #[test]
+    fn a_shared_reinforce_policy_learns_from_every_uav_and_each_uav_flies_a_copy() {
+        let (shared, csv) = three_uav_actors(Algo::Reinforce, true);
+        let last = csv.lines().last().and_then(EpisodeRow::parse).unwrap();
+        assert!(last.critic_loss.is_finite(), "no shared step: {csv}");
+        assert_eq!(shared[0], shared[1], "one policy for all");
+        assert_eq!(shared[1], shared[2]);
+        let (own, _) = three_uav_actors(Algo::Reinforce, false);
+        assert_ne!(own[0], own[1], "the paper's policies are the UAVs' own");
+    }
 
     #[test]
     fn a_metrics_row_round_trips_through_csv() {

@@ -1,6 +1,7 @@
 //! `lab train --algo reinforce`: the decentralised REINFORCE baseline ([`ReinforceLearner`]):
 //! each UAV samples from its Gaussian policy, records the episode, and takes its Monte-Carlo
-//! policy-gradient step (with its value baseline) when the episode ends. No communication: the
+//! policy-gradient step (with its value baseline) when the episode ends; with
+//! `share_uav_networks` the UAVs sample from one policy that learns from all their episodes. No communication: the
 //! UAVs never use the radio, so the link's loss cannot touch them.
 
 use std::path::Path;
@@ -16,16 +17,23 @@ use super::{LearnStats, Learners, RunSpec, seeded};
 
 #[derive(Debug)]
 struct Agent {
-    learner: ReinforceLearner,
     rng: ChaCha8Rng,
     obs: Vec<f32>,
     raw_action: Vec<f32>,
+    /// With a shared learner, this UAV's episode `(o_t, a_t, r_t)` until it is handed over.
+    steps: Vec<(Vec<f32>, Vec<f32>, f32)>,
 }
 
-/// REINFORCE's team: one independent [`ReinforceLearner`] per UAV.
+/// REINFORCE's team: one independent [`ReinforceLearner`] per UAV (the paper), or one shared
+/// by all (`share_uav_networks`): every UAV samples from it with its own draws and, when the
+/// episode ends, its episode goes in as one trajectory of the batch the one policy step learns
+/// from ([`ReinforceLearner::end_trajectory`]; advantages normalised over the team's steps).
 #[derive(Debug)]
 pub struct ReinforceLearners {
     agents: Vec<Agent>,
+    /// N learners, or one when shared.
+    learners: Vec<ReinforceLearner>,
+    shared: bool,
     threads: usize,
 }
 
@@ -33,21 +41,29 @@ impl ReinforceLearners {
     /// Fresh learners for `spec`.
     pub fn new(spec: &RunSpec<'_>) -> Self {
         let first = u64::from(spec.first_episode);
-        let agents = (0..spec.agents)
-            .map(|i| Agent {
-                learner: ReinforceLearner::new(
+        let shared = spec.config.net.share_uav_networks && spec.agents > 1;
+        let learners = (0..if shared { 1 } else { spec.agents })
+            .map(|i| {
+                ReinforceLearner::new(
                     &spec.config.net,
                     spec.obs_dim,
                     ACTION_DIM,
                     &mut seeded(spec.seed, 1000 + i as u64),
-                ),
+                )
+            })
+            .collect();
+        let agents = (0..spec.agents)
+            .map(|i| Agent {
                 rng: seeded(spec.seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
                 obs: Vec::new(),
                 raw_action: Vec::new(),
+                steps: Vec::new(),
             })
             .collect();
         Self {
             agents,
+            learners,
+            shared,
             threads: std::thread::available_parallelism().map_or(1, |p| p.get().min(2)),
         }
     }
@@ -55,8 +71,11 @@ impl ReinforceLearners {
 
 impl Learners for ReinforceLearners {
     fn begin_episode(&mut self, _episode: u64) {
+        for l in &mut self.learners {
+            l.discard_episode();
+        }
         for a in &mut self.agents {
-            a.learner.discard_episode();
+            a.steps.clear();
         }
     }
 
@@ -70,7 +89,8 @@ impl Learners for ReinforceLearners {
         for (i, a) in self.agents.iter_mut().enumerate() {
             // The raw sample is what the policy's log-probability is of; the world gets it
             // clamped to the action space.
-            a.raw_action = a.learner.act(&obs[i], true, &mut a.rng);
+            let learner = &mut self.learners[if self.shared { 0 } else { i }];
+            a.raw_action = learner.act(&obs[i], true, &mut a.rng);
             for (out, &x) in actions[i].iter_mut().zip(&a.raw_action) {
                 *out = x.clamp(-1.0, 1.0);
             }
@@ -79,31 +99,50 @@ impl Learners for ReinforceLearners {
     }
 
     fn learn(&mut self, rewards: &[f32], _next_obs: &[Vec<f32>], _last: bool) {
-        for (a, &r) in self.agents.iter_mut().zip(rewards) {
-            a.learner.record(&a.obs, &a.raw_action, r);
+        for (i, (a, &r)) in self.agents.iter_mut().zip(rewards).enumerate() {
+            if self.shared {
+                a.steps.push((a.obs.clone(), a.raw_action.clone(), r));
+            } else {
+                self.learners[i].record(&a.obs, &a.raw_action, r);
+            }
         }
     }
 
     fn end_episode(&mut self) -> LearnStats {
-        let chunk = self.agents.len().div_ceil(self.threads);
-        let losses: Vec<f64> = std::thread::scope(|s| {
-            let handles: Vec<_> = self
-                .agents
-                .chunks_mut(chunk)
-                .map(|part| {
-                    s.spawn(move || {
-                        part.iter_mut()
-                            .filter_map(|a| a.learner.finish_episode())
-                            .map(|st| f64::from(st.value_loss))
-                            .collect::<Vec<f64>>()
-                    })
-                })
-                .collect();
-            handles
+        let losses: Vec<f64> = if self.shared {
+            let learner = &mut self.learners[0];
+            for a in &mut self.agents {
+                for (o, act, r) in a.steps.drain(..) {
+                    learner.record(&o, &act, r);
+                }
+                learner.end_trajectory();
+            }
+            learner
+                .finish_episode()
+                .map(|st| f64::from(st.value_loss))
                 .into_iter()
-                .flat_map(|h| h.join().expect("a learner thread panicked"))
                 .collect()
-        });
+        } else {
+            let chunk = self.learners.len().div_ceil(self.threads);
+            std::thread::scope(|s| {
+                let handles: Vec<_> = self
+                    .learners
+                    .chunks_mut(chunk)
+                    .map(|part| {
+                        s.spawn(move || {
+                            part.iter_mut()
+                                .filter_map(ReinforceLearner::finish_episode)
+                                .map(|st| f64::from(st.value_loss))
+                                .collect::<Vec<f64>>()
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| h.join().expect("a learner thread panicked"))
+                    .collect()
+            })
+        };
         LearnStats {
             critic_loss: if losses.is_empty() {
                 f64::NAN
@@ -117,10 +156,14 @@ impl Learners for ReinforceLearners {
     }
 
     fn save(&self, path: &Path, meta: &CheckpointMeta, episodes: u32) -> Result<()> {
-        super::save_team(path, meta, episodes, self.agents.iter().map(|a| &a.learner))
+        // shared: every UAV gets its own copy of the one learner (what it flies)
+        let n = self.agents.len();
+        let learners = (0..n).map(|i| &self.learners[if self.shared { 0 } else { i }]);
+        super::save_team(path, meta, episodes, learners)
     }
 
     fn load(&mut self, path: &Path, meta: &CheckpointMeta) -> Result<()> {
-        super::load_team(path, meta, self.agents.iter_mut().map(|a| &mut a.learner))
+        // shared: the one learner resumes from UAV 0's copy (all copies are equal)
+        super::load_team(path, meta, self.learners.iter_mut())
     }
 }

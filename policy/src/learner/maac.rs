@@ -37,7 +37,17 @@
 //!
 //! Critic: the mean squared TD error (eq. 6 with the target above). Actor: ascend
 //! `Q_i(o_i, A_t with block i = mu_i(o_i))`, back-propagating only the own block of
-//! `dQ_i/dA` (the others' stored actions are constants). Then soft target updates.
+//! `dQ_i/dA` (the others' stored actions are constants). Then soft target updates. With
+//! `twin_critics` a second critic regresses on the same rows and the target takes the smaller
+//! of the two target values (TD3's clipped double Q, as HMAAC's [`super::UavLearner`]).
+//!
+//! # One learner for identical UAVs
+//!
+//! The critic's input is positional: block `j` is UAV `j`'s action. A learner built for UAV 0
+//! learns for every UAV of the team when each UAV `i` hands it the team action rotated so that
+//! its own block comes first ([`own_block_first`]: blocks `i, i+1, .., N-1, 0, .., i-1`): then
+//! block 0 is always "mine" and block `k` "the teammate `k` places on", whichever UAV stored
+//! the row (`lab train --algo maac` with `share_uav_networks`).
 
 use rand::Rng;
 
@@ -49,6 +59,8 @@ use crate::replay::{Batch, Transition};
 use super::UpdateStats;
 use super::critic_action::CriticAction;
 use super::ddpg::DdpgCore;
+use super::twin::TwinCritic;
+use crate::noise::OuNoise;
 
 /// One MAAC step of UAV `i` to learn from (borrowed).
 #[derive(Debug, Clone, Copy)]
@@ -102,12 +114,37 @@ pub fn complete_joint<'a>(actions: &'a [f32], valid: &[bool], own: usize) -> Opt
         .then_some(actions)
 }
 
+/// Writes the team action `team` (`N` blocks of `width`, UAV order) into `out` rotated so that
+/// UAV `own`'s block comes first: blocks `own, own + 1, .., N - 1, 0, .., own - 1` (see the
+/// module docs: how one learner built for UAV 0 learns from every UAV's rows).
+///
+/// # Panics
+/// If `width` is 0, `team` is not a whole number of blocks or `own` is not one of them.
+pub fn own_block_first(team: &[f32], own: usize, width: usize, out: &mut Vec<f32>) {
+    assert!(
+        width > 0 && team.len().is_multiple_of(width),
+        "a team action of {} values is not made of {width}-wide blocks",
+        team.len()
+    );
+    let at = own * width;
+    assert!(
+        at < team.len(),
+        "UAV {own} is not in a team of {}",
+        team.len() / width
+    );
+    out.clear();
+    out.extend_from_slice(&team[at..]);
+    out.extend_from_slice(&team[..at]);
+}
+
 /// One UAV's MAAC learner: actor, critic over the team action, targets, optimisers, noise and
 /// replay (the DDPG core it shares with [`super::UavLearner`]; see the module docs for the
 /// transition and the target).
 #[derive(Debug, Clone)]
 pub struct MaacLearner {
     core: DdpgCore,
+    /// The second critic (`twin_critics`), `None` for the paper's one critic.
+    twin: Option<Box<TwinCritic>>,
     uav: usize,
     agents: usize,
     stored: u64,
@@ -137,8 +174,19 @@ impl MaacLearner {
     ) -> Self {
         assert!(uav < agents, "UAV {uav} is not in a team of {agents}");
         let team = CriticAction::Team { uav, agents };
+        let core = DdpgCore::new(config, obs_dim, action_dim, team, rng);
+        // drawn after the first critic, so a learner without a twin draws what it always did
+        let twin = config.twin_critics.then(|| {
+            Box::new(TwinCritic::new(
+                config,
+                obs_dim,
+                team.width(core.action_dim()),
+                rng,
+            ))
+        });
         Self {
-            core: DdpgCore::new(config, obs_dim, action_dim, team, rng),
+            core,
+            twin,
             uav,
             agents,
             stored: 0,
@@ -169,15 +217,29 @@ impl MaacLearner {
     }
 
     /// This learner's networks for [`crate::checkpoint::save`] under `names` (the roles of
-    /// [`crate::checkpoint::run::AgentNet::ALL`], as [`super::UavLearner`]).
+    /// [`crate::checkpoint::run::AgentNet::ALL`], then with twin critics
+    /// [`crate::checkpoint::run::AgentNet::TWIN`], as [`super::UavLearner`]).
     pub fn checkpoint_entries<'a>(&'a self, names: &'a AgentNames) -> Vec<SaveEntry<'a>> {
-        self.core.save_entries(names)
+        let mut entries = self.core.save_entries(names);
+        if let Some(t) = &self.twin {
+            entries.extend(t.save_entries(names));
+        }
+        entries
     }
 
     /// The same networks (and Adams) to fill with [`crate::checkpoint::load`]; replay, noise
     /// and counters are not saved.
     pub fn checkpoint_load_entries<'a>(&'a mut self, names: &'a AgentNames) -> Vec<LoadEntry<'a>> {
-        self.core.checkpoint_load_entries(names)
+        let mut entries = self.core.checkpoint_load_entries(names);
+        if let Some(t) = &mut self.twin {
+            entries.extend(t.load_entries(names));
+        }
+        entries
+    }
+
+    /// The second critic and its target (`twin_critics`), `None` for the paper's one critic.
+    pub fn twin_critic(&self) -> Option<(&crate::critic::Critic, &crate::critic::Critic)> {
+        self.twin.as_ref().map(|t| t.networks())
     }
 
     /// `a = clamp(mu(o) + noise, -1, 1)` (or, with probability `explore_epsilon`, a uniform
@@ -186,6 +248,22 @@ impl MaacLearner {
     /// move with probability `explore_epsilon`), the argmax when not.
     pub fn act<R: Rng + ?Sized>(&mut self, obs: &[f32], explore: bool, rng: &mut R) -> Vec<f32> {
         self.core.act(obs, &[], explore, rng)
+    }
+
+    /// [`Self::act`] with the caller's noise process (exploring when given): for a learner
+    /// shared by several UAVs, each of which keeps its own OU state.
+    pub fn act_with_noise<R: Rng + ?Sized>(
+        &mut self,
+        obs: &[f32],
+        noise: Option<&mut OuNoise>,
+        rng: &mut R,
+    ) -> Vec<f32> {
+        self.core.act_with_noise(obs, &[], noise, rng)
+    }
+
+    /// A fresh noise process of this learner's kind (one per UAV when the learner is shared).
+    pub fn new_noise(&self) -> OuNoise {
+        self.core.new_noise()
     }
 
     /// Stores `t` if it is complete (its team action and, unless `done`, its next team action
@@ -261,7 +339,8 @@ impl MaacLearner {
     /// One critic step, one actor step and the soft target updates on a minibatch drawn with
     /// `rng`; `None` (and no draw) while the buffer holds less than a batch.
     pub fn update<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<UpdateStats> {
-        self.core.update(rng, None, DdpgCore::actor_step)
+        self.core
+            .update(rng, self.twin.as_deref_mut(), DdpgCore::actor_step)
     }
 
     /// The critic's action input: the team's action with this UAV's block.

@@ -391,3 +391,52 @@ fn checkpoint_entries_round_trip() {
     .unwrap();
     assert_eq!(&actor, trained.actor());
 }
+
+#[test]
+fn own_block_first_rotates_the_team_so_every_uav_reads_its_own_block_at_zero() {
+    let team: Vec<f32> = (0..TEAM).map(|v| v as f32).collect();
+    let mut out = Vec::new();
+    own_block_first(&team, 0, ACT, &mut out);
+    assert_eq!(out, team, "UAV 0's view is the team as it is");
+    own_block_first(&team, 1, ACT, &mut out);
+    assert_eq!(out, [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 0.0, 1.0, 2.0]);
+    own_block_first(&team, 2, ACT, &mut out);
+    assert_eq!(out, [6.0, 7.0, 8.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+}
+
+#[test]
+#[should_panic(expected = "not in a team")]
+fn own_block_first_refuses_a_uav_outside_the_team() {
+    own_block_first(&[0.0; TEAM], N, ACT, &mut Vec::new());
+}
+
+#[test]
+fn a_twin_critic_regresses_beside_the_first_and_round_trips_through_the_checkpoint() {
+    let config = NetConfig {
+        twin_critics: true,
+        ..small_config()
+    };
+    let (mut trained, mut rng) = learner(12, &config);
+    fill(&mut trained, &mut rng, 32);
+    let (twin0, _) = trained.twin_critic().expect("twin_critics builds one");
+    let (twin0, critic0) = (twin0.clone(), trained.critic().clone());
+    assert_ne!(&twin0, &critic0, "the twin is drawn on its own");
+    for _ in 0..3 {
+        trained.update(&mut rng);
+    }
+    let (twin, _) = trained.twin_critic().unwrap();
+    assert_ne!(twin, &twin0, "the twin stepped");
+    assert_ne!(trained.critic(), &critic0, "the critic stepped");
+    let meta = run_meta("maac", &config, 1, OBS, N, "maac");
+    let dir = TestDir::new("maac-twin");
+    let path = dir.0.join("ckpt.json");
+    let names = AgentNames::new(ME);
+    checkpoint::save(&path, &meta, &trained.checkpoint_entries(&names)).unwrap();
+    let (mut fresh, _) = learner(13, &config);
+    checkpoint::load(&path, &meta, &mut fresh.checkpoint_load_entries(&names)).unwrap();
+    assert_eq!(fresh.twin_critic(), trained.twin_critic());
+    // without twin_critics nothing changes: the paper's learner draws what it always drew
+    let (plain, _) = learner(12, &small_config());
+    assert!(plain.twin_critic().is_none());
+    assert_eq!(plain.critic(), &critic0);
+}

@@ -64,7 +64,7 @@ mod uav;
 pub use crate::step_protocol::StepKey;
 pub use cp::{CpLearner, DEFAULT_CACHE_WINDOW_STEPS};
 pub use ddpg::UpdateStats;
-pub use maac::{MaacLearner, MaacStep, MaacTransition, complete_joint};
+pub use maac::{MaacLearner, MaacStep, MaacTransition, complete_joint, own_block_first};
 pub use peers::PeerActions;
 pub use reinforce::{ReinforceLearner, ReinforceStats};
 pub use uav::UavLearner;

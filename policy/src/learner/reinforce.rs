@@ -15,7 +15,8 @@
 //! # Update (once per episode)
 //!
 //! For an episode of `T` steps, Monte-Carlo returns `G_t = sum_{k >= t} gamma^(k - t) r_k`
-//! (to the end of what was recorded: a horizon cut-off is not bootstrapped), advantages
+//! (to the end of what was recorded: a horizon cut-off is not bootstrapped; a batch of several
+//! trajectories, [`ReinforceLearner::end_trajectory`], sums each to its own end), advantages
 //! `A_t = G_t - V(o_t)` against a learned value baseline `V` (an [`Mlp`]
 //! `[obs, critic_state_hidden.., critic_hidden.., 1]`, trained by MSE on `G_t` with
 //! `reinforce_value_lr`), normalised to zero mean and unit standard deviation when `T >= 2`
@@ -92,9 +93,13 @@ pub struct ReinforceLearner {
     obs: Vec<f32>,
     actions: Vec<f32>,
     rewards: Vec<f32>,
+    /// Where each closed trajectory of the batch ends (steps; the open one runs to the end).
+    ends: Vec<usize>,
     actor_tape: ActorTape,
     value_tape: MlpTape,
     returns: Vec<f32>,
+    /// One trajectory's returns.
+    segment: Vec<f32>,
     advantages: Vec<f32>,
     weights: Vec<f32>,
     sigma_log: Vec<f32>,
@@ -156,9 +161,11 @@ impl ReinforceLearner {
             obs: Vec::new(),
             actions: Vec::new(),
             rewards: Vec::new(),
+            ends: Vec::new(),
             actor_tape: ActorTape::default(),
             value_tape: MlpTape::default(),
             returns: Vec::new(),
+            segment: Vec::new(),
             advantages: Vec::new(),
             weights: Vec::new(),
             sigma_log: Vec::new(),
@@ -281,11 +288,22 @@ impl ReinforceLearner {
         self.rewards.push(reward * self.reward_scale);
     }
 
+    /// Closes the trajectory recorded since the last one: the next [`Self::record`] starts
+    /// another, whose returns do not reach back into this one. A learner shared by identical
+    /// UAVs records each UAV's episode as one trajectory and learns from them together (one
+    /// [`Self::finish_episode`], the advantages normalised over all).
+    pub fn end_trajectory(&mut self) {
+        if self.ends.last().copied().unwrap_or(0) < self.rewards.len() {
+            self.ends.push(self.rewards.len());
+        }
+    }
+
     /// Forgets the current episode without learning from it.
     pub fn discard_episode(&mut self) {
         self.obs.clear();
         self.actions.clear();
         self.rewards.clear();
+        self.ends.clear();
     }
 
     /// Learns from the recorded episode (`reinforce_epochs` policy and value steps, see the
@@ -295,7 +313,14 @@ impl ReinforceLearner {
         if t == 0 {
             return None;
         }
-        discounted_returns(&self.rewards, self.gamma, &mut self.returns);
+        self.end_trajectory();
+        self.returns.clear();
+        let mut from = 0;
+        for &end in &self.ends {
+            discounted_returns(&self.rewards[from..end], self.gamma, &mut self.segment);
+            self.returns.extend_from_slice(&self.segment);
+            from = end;
+        }
         let v = self.value.forward(&self.obs, t, &mut self.value_tape);
         self.advantages.clear();
         self.advantages
@@ -414,6 +439,12 @@ impl ReinforceLearner {
         self.advantages.extend_from_slice(advantages);
         let loss = self.policy_gradient();
         (loss, self.mean_grads.clone(), self.log_std_grads.clone())
+    }
+
+    /// The returns of the last [`Self::finish_episode`] (scaled rewards); for tests.
+    #[cfg(test)]
+    pub(crate) fn last_returns(&self) -> &[f32] {
+        &self.returns
     }
 
     /// The recorded episode `(obs, actions)`; for tests.

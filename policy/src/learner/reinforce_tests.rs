@@ -300,3 +300,32 @@ fn checkpoint_entries_round_trip() {
     .unwrap();
     assert_eq!(&actor, trained.mean());
 }
+
+#[test]
+fn a_batch_of_trajectories_sums_each_return_to_its_own_end() {
+    let config = NetConfig {
+        gamma: 0.5,
+        reward_scale: 1.0,
+        ..small_config()
+    };
+    let (mut l, mut rng) = learner(4, &config);
+    for steps in [3, 2] {
+        for _ in 0..steps {
+            let o = rand_vec(&mut rng, OBS);
+            let a = l.act(&o, true, &mut rng);
+            l.record(&o, &a, 1.0);
+        }
+        l.end_trajectory();
+    }
+    l.end_trajectory(); // closing an empty trajectory adds none
+    assert_eq!(l.finish_episode().unwrap().steps, 5);
+    assert_eq!(l.last_returns(), [1.75, 1.5, 1.0, 1.5, 1.0]);
+    // one trajectory, as a UAV's own learner records it: discounted to the episode's end
+    for _ in 0..3 {
+        let o = rand_vec(&mut rng, OBS);
+        let a = l.act(&o, true, &mut rng);
+        l.record(&o, &a, 1.0);
+    }
+    l.finish_episode().unwrap();
+    assert_eq!(l.last_returns(), [1.75, 1.5, 1.0]);
+}
