@@ -167,6 +167,10 @@ impl DdpgCore {
     pub(super) fn action_dim(&self) -> usize {
         self.actor.dims().action
     }
+    /// The critic's action input.
+    pub(super) fn critic_action(&self) -> CriticAction {
+        self.critic_action
+    }
     /// The local replay.
     pub(super) fn replay(&self) -> &ReplayBuffer {
         &self.replay

@@ -1,11 +1,13 @@
-//! [`ExpectedGradient`]: HMAAC's actor step for a Gumbel head with
-//! `discrete_actor_gradient = "expected"`, and the coordination gradient that goes with it.
+//! [`ExpectedGradient`]: the DDPG learners' actor step for a Gumbel head with
+//! `discrete_actor_gradient = "expected"` (HMAAC's and MAAC's; MAAC's critic values each move
+//! beside the team's stored actions), and HMAAC's coordination gradient that goes with it.
 //!
 //! The actor ascends the policy-weighted value of every move, `V(o, a_c) = sum_j pi_j(o, a_c)
 //! Q(o, e_j)` with `pi = softmax(mu(o, a_c))` and `e_j` the one-hot of move `j`: one critic pass
 //! over the `K` moves of every row and no sampling noise. Its loss gradient at the logits is
 //! `-(1/n) p_j (Q_j - V)`; the CP's `dQ_i/da_c` is `dV/da_c`.
 
+use super::critic_action::CriticAction;
 use super::ddpg::DdpgCore;
 
 /// The scratch of the expected gradient: every row's observation `K` times, the `K` one-hots,
@@ -25,14 +27,17 @@ impl ExpectedGradient {
     pub(super) fn actor_step(&mut self, core: &mut DdpgCore) -> (f32, f32) {
         let n = core.batch.size;
         let k = core.action_dim();
-        let logits =
-            core.actor
-                .forward(&core.batch.obs, &core.batch.coord, n, &mut core.actor_tape);
+        let actor_coord = core.critic_action().actor_input(&core.batch.coord);
+        let logits = core
+            .actor
+            .forward(&core.batch.obs, actor_coord, n, &mut core.actor_tape);
         self.logits.clear();
         self.logits.extend_from_slice(logits);
         let obs = std::mem::take(&mut core.batch.obs);
-        let q = self.every_move_q(core, &obs, n, k).to_vec();
+        let coord = std::mem::take(&mut core.batch.coord);
+        let q = self.every_move_q(core, &obs, &coord, n, k).to_vec();
         core.batch.obs = obs;
+        core.batch.coord = coord;
         let mean_v = self.logit_gradient(&q, n, k, &mut core.d_action);
         let w = core.head.entropy_bonus() / n as f32;
         super::head::add_entropy_bonus(&self.logits, &mut core.d_action, k, w, &mut self.probs);
@@ -52,7 +57,7 @@ impl ExpectedGradient {
         let logits = core.actor.forward(obs, coord, n, &mut core.actor_tape);
         self.logits.clear();
         self.logits.extend_from_slice(logits);
-        let q = self.every_move_q(core, obs, n, k).to_vec();
+        let q = self.every_move_q(core, obs, &[], n, k).to_vec();
         self.logit_gradient(&q, n, k, &mut core.d_action);
         // ascend (the loss gradient's sign flipped), and undo the mean over rows: each row is
         // its own UAV's gradient (for one row, exactly the negation)
@@ -70,21 +75,38 @@ impl ExpectedGradient {
     }
 
     /// The critic's value of every one of the `k` moves for each of the `n` observations
-    /// `obs` (rows of `obs_dim`): `[n x k]`, row-major.
+    /// `obs` (rows of `obs_dim`): `[n x k]`, row-major. A critic over the team's action (MAAC)
+    /// takes each row's stored team action `team` (`[n x width]`) with the own block set to the
+    /// move; HMAAC's critic takes the move alone (`team` is not read).
     fn every_move_q<'c>(
         &mut self,
         core: &'c mut DdpgCore,
         obs: &[f32],
+        team: &[f32],
         n: usize,
         k: usize,
     ) -> &'c [f32] {
         let d = obs.len() / n.max(1);
+        let critic_action = core.critic_action();
+        let (width, own) = (critic_action.width(k), critic_action.own_block(k));
         self.every_move_obs.clear();
         self.every_move.clear();
-        for row in obs.chunks_exact(d) {
+        for (r, row) in obs.chunks_exact(d).enumerate() {
             for j in 0..k {
                 self.every_move_obs.extend_from_slice(row);
-                self.every_move.extend((0..k).map(|m| f32::from(m == j)));
+                let at = self.every_move.len();
+                match critic_action {
+                    CriticAction::Own => self.every_move.resize(at + k, 0.0),
+                    CriticAction::Team { .. } => self
+                        .every_move
+                        .extend_from_slice(&team[r * width..(r + 1) * width]),
+                }
+                for (m, x) in self.every_move[at + own.start..at + own.end]
+                    .iter_mut()
+                    .enumerate()
+                {
+                    *x = f32::from(m == j);
+                }
             }
         }
         core.critic.forward(

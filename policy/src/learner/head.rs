@@ -300,10 +300,23 @@ mod tests {
     /// The same bandit for MAAC: the team's other blocks are random one-hots that do not matter.
     #[test]
     fn the_maac_learner_with_the_gumbel_head_learns_the_paying_move() {
-        let config = discrete(0.0);
+        maac_bandit(&discrete(0.0), 4);
+    }
+
+    /// MAAC with the expected gradient: each move valued beside the team's stored actions.
+    #[test]
+    fn the_maac_learner_with_the_expected_gradient_learns_the_paying_move() {
+        let config = NetConfig {
+            discrete_actor_gradient: crate::config::DiscreteActorGradient::Expected,
+            ..discrete(0.0)
+        };
+        maac_bandit(&config, 5);
+    }
+
+    fn maac_bandit(config: &NetConfig, seed: u64) {
         let (agents, me) = (3, 1);
-        let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let mut l = MaacLearner::new(&config, OBS, 3, agents, me, &mut rng);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut l = MaacLearner::new(config, OBS, 3, agents, me, &mut rng);
         assert_eq!(l.action_dim(), MOVES);
         for i in 0..256 {
             let o = rand_vec(&mut rng, OBS);

@@ -39,7 +39,10 @@
 //! `Q_i(o_i, A_t with block i = mu_i(o_i))`, back-propagating only the own block of
 //! `dQ_i/dA` (the others' stored actions are constants). Then soft target updates. With
 //! `twin_critics` a second critic regresses on the same rows and the target takes the smaller
-//! of the two target values (TD3's clipped double Q, as HMAAC's [`super::UavLearner`]).
+//! of the two target values (TD3's clipped double Q, as HMAAC's [`super::UavLearner`]); with a
+//! Gumbel head and `discrete_actor_gradient = "expected"` the actor ascends
+//! `sum_j pi_j Q_i(o_i, A_t with block i = e_j)` over its moves `j` (HMAAC's expected gradient,
+//! the others' stored actions held).
 //!
 //! # One learner for identical UAVs
 //!
@@ -59,7 +62,9 @@ use crate::replay::{Batch, Transition};
 use super::UpdateStats;
 use super::critic_action::CriticAction;
 use super::ddpg::DdpgCore;
+use super::expected::ExpectedGradient;
 use super::twin::TwinCritic;
+use crate::config::{ActorHead, DiscreteActorGradient};
 use crate::noise::OuNoise;
 
 /// One MAAC step of UAV `i` to learn from (borrowed).
@@ -145,6 +150,9 @@ pub struct MaacLearner {
     core: DdpgCore,
     /// The second critic (`twin_critics`), `None` for the paper's one critic.
     twin: Option<Box<TwinCritic>>,
+    /// The expected actor gradient (a Gumbel head with `discrete_actor_gradient =
+    /// "expected"`), `None` for the straight-through sample.
+    expected: Option<ExpectedGradient>,
     uav: usize,
     agents: usize,
     stored: u64,
@@ -184,9 +192,13 @@ impl MaacLearner {
                 rng,
             ))
         });
+        let expected = (matches!(config.actor_head, ActorHead::Gumbel { .. })
+            && config.discrete_actor_gradient == DiscreteActorGradient::Expected)
+            .then(ExpectedGradient::default);
         Self {
             core,
             twin,
+            expected,
             uav,
             agents,
             stored: 0,
@@ -339,8 +351,12 @@ impl MaacLearner {
     /// One critic step, one actor step and the soft target updates on a minibatch drawn with
     /// `rng`; `None` (and no draw) while the buffer holds less than a batch.
     pub fn update<R: Rng + ?Sized>(&mut self, rng: &mut R) -> Option<UpdateStats> {
+        let expected = &mut self.expected;
         self.core
-            .update(rng, self.twin.as_deref_mut(), DdpgCore::actor_step)
+            .update(rng, self.twin.as_deref_mut(), |core| match expected {
+                Some(e) => e.actor_step(core),
+                None => core.actor_step(),
+            })
     }
 
     /// The critic's action input: the team's action with this UAV's block.
