@@ -221,15 +221,16 @@ fn frozen_head_rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 /// Actors flown alone, each on its own observation (MAAC and REINFORCE at test time: MAAC's
 /// action exchange only feeds its critics, REINFORCE never talks).
 ///
-/// Each flies its policy as it was trained to act, as HMAAC's sampling head does: MAAC's head
-/// samples its move (`discrete_sample`), and REINFORCE draws `a = mu(o) + sigma z` from its
-/// Gaussian ([`Self::with_gaussian`]) rather than flying the mean, whose deterministic
-/// action pushed the UAVs into walls (35 cells explored against 240 collisions).
+/// Each flies its policy as it was trained to act, as HMAAC's sampling head does: a discrete
+/// head samples its move (`discrete_sample`: MAAC's, and REINFORCE's categorical policy), and
+/// REINFORCE's Gaussian policy draws `a = mu(o) + sigma z` ([`Self::with_gaussian`]) rather than
+/// flying the mean, whose deterministic action pushed the UAVs into walls (35 cells explored
+/// against 240 collisions).
 #[derive(Debug)]
 pub struct ActorTeam {
     name: String,
     actors: Vec<FrozenActor>,
-    /// The actors' head (MAAC may fly the discrete one; REINFORCE's mean is tanh).
+    /// The actors' head (tanh, or the discrete moves).
     head: policy::ActorHead,
     /// The temperature a sampling head draws its moves at (`discrete_sample_temperature`).
     temperature: f32,
@@ -315,26 +316,13 @@ pub fn load_plain_actors(
     algo: crate::train::Algo,
     agents: usize,
 ) -> Result<Vec<policy::Actor>> {
-    let config = &*crate::train::config_for(algo, config);
     let net = &config.net;
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    // REINFORCE's Gaussian mean is a tanh actor, its categorical policy a logits one: the
+    // actors of the head, as MAAC's
     let mut actors: Vec<policy::Actor> = (0..agents)
-        .map(|_| match algo {
-            // REINFORCE's mean network ignores the actor head (always tanh).
-            crate::train::Algo::Reinforce => policy::Actor::new(
-                policy::ActorDims {
-                    obs: obs_dim,
-                    coord: 0,
-                    action: ACTION_DIM,
-                },
-                &net.actor_hidden,
-                policy::Activation::Tanh,
-                net.actor_final_init,
-                &mut rng,
-            ),
-            _ => net.build_actor(obs_dim, 0, ACTION_DIM, &mut rng),
-        })
+        .map(|_| net.build_actor(obs_dim, 0, ACTION_DIM, &mut rng))
         .collect();
     load_agent_nets(
         path,
@@ -380,9 +368,7 @@ fn load_agent_nets<N: policy::Network>(
 /// checkpoint's Gaussian policies.
 pub fn load_gaussian_sigmas(path: &Path, config: &Config, agents: usize) -> Result<Vec<Vec<f32>>> {
     let algo = crate::train::Algo::Reinforce;
-    let init = crate::train::config_for(algo, config)
-        .net
-        .reinforce_log_std_init;
+    let init = config.net.reinforce_log_std_init;
     let mut stds: Vec<policy::LogStd> = (0..agents)
         .map(|_| policy::LogStd::new(ACTION_DIM, init))
         .collect();
@@ -455,7 +441,7 @@ pub fn load_team(
                 crate::train::Algo::Reinforce
             };
             let actors = load_plain_actors(&manifest_path, config, algo, agents)?;
-            let head = crate::train::config_for(algo, config).net.actor_head;
+            let head = config.net.actor_head;
             let team = ActorTeam::new(
                 config,
                 name,
@@ -463,7 +449,8 @@ pub fn load_team(
                 head,
                 seed,
             );
-            Ok(Box::new(if algo == crate::train::Algo::Reinforce {
+            let gaussian = algo == crate::train::Algo::Reinforce && head == policy::ActorHead::Tanh;
+            Ok(Box::new(if gaussian {
                 team.with_gaussian(load_gaussian_sigmas(&manifest_path, config, agents)?)
             } else {
                 team

@@ -361,23 +361,8 @@ pub(crate) fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(splitmix64(seed ^ splitmix64(stream)))
 }
 
-/// The config `algo` trains and flies with: HMAAC and MAAC take `[net]` as written; REINFORCE
-/// keeps its Gaussian policy (a tanh mean) whatever `actor_head` says, because its categorical
-/// variant is not built.
-pub fn config_for(algo: Algo, config: &Config) -> std::borrow::Cow<'_, Config> {
-    match (algo, config.net.actor_head) {
-        (Algo::Reinforce, policy::ActorHead::Gumbel { .. }) => {
-            let mut c = config.clone();
-            c.net.actor_head = policy::ActorHead::Tanh;
-            std::borrow::Cow::Owned(c)
-        }
-        _ => std::borrow::Cow::Borrowed(config),
-    }
-}
-
 /// The checkpoint metadata of `algo` for `agents` UAVs with the config's networks.
 pub fn checkpoint_meta(algo: Algo, config: &Config, agents: usize) -> CheckpointMeta {
-    let config = &*config_for(algo, config);
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();
     policy::checkpoint::run::run_meta(
         algo.name(),
@@ -421,15 +406,6 @@ pub fn train(
     request: &TrainRequest,
     mut progress: impl FnMut(u32, u32, Option<&str>),
 ) -> Result<TrainSummary> {
-    if request.algo == Algo::Reinforce
-        && matches!(config.net.actor_head, policy::ActorHead::Gumbel { .. })
-    {
-        tracing::warn!(
-            "REINFORCE has no discrete variant: its Gaussian policy ignores net.actor_head = \
-             \"gumbel\" (HMAAC and MAAC use it)"
-        );
-    }
-    let config = &*config_for(request.algo, config);
     let n = request.agents;
     if !(1..=msg::ids::MAX_VEHICLES).contains(&n) {
         bail!("--agents must be in 1..={}", msg::ids::MAX_VEHICLES);
@@ -774,11 +750,10 @@ pub(crate) mod tests {
         train(&config, &request, |_, _, _| {}).unwrap();
         let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
         let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
-        let flown = config_for(algo, &config);
-        let width = flown.net.actor_head.output_dim(task::action::ACTION_DIM);
+        let width = config.net.actor_head.output_dim(task::action::ACTION_DIM);
         let mut rng = seeded(0, 0);
         let mut actors: Vec<policy::Actor> = (0..3)
-            .map(|_| flown.net.build_actor(obs_dim, 0, width, &mut rng))
+            .map(|_| config.net.build_actor(obs_dim, 0, width, &mut rng))
             .collect::<Vec<_>>();
         let names: Vec<String> = (0..3).map(|i| format!("agents.{i}.actor")).collect();
         let mut entries: Vec<policy::checkpoint::LoadEntry<'_>> = actors

@@ -1,7 +1,9 @@
 //! `lab train --algo reinforce`: the decentralised REINFORCE baseline ([`ReinforceLearner`]):
 //! each UAV samples from its Gaussian policy, records the episode, and takes its Monte-Carlo
 //! policy-gradient step (with its value baseline) when the episode ends; with
-//! `share_uav_networks` the UAVs sample from one policy that learns from all their episodes. No communication: the
+//! `share_uav_networks` the UAVs sample from one policy that learns from all their episodes.
+//! With the config's Gumbel head the policy is categorical over the same moves HMAAC and MAAC
+//! fly (`policy::learner::reinforce`), else the paper's Gaussian. No communication: the
 //! UAVs never use the radio, so the link's loss cannot touch them.
 
 use std::path::Path;
@@ -34,6 +36,9 @@ pub struct ReinforceLearners {
     /// N learners, or one when shared.
     learners: Vec<ReinforceLearner>,
     shared: bool,
+    /// What a recorded action means as a setpoint (the Gaussian's sample, or the categorical
+    /// policy's one-hot move).
+    head: policy::ActorHead,
     threads: usize,
 }
 
@@ -64,6 +69,7 @@ impl ReinforceLearners {
             agents,
             learners,
             shared,
+            head: spec.config.net.actor_head,
             threads: std::thread::available_parallelism().map_or(1, |p| p.get().min(2)),
         }
     }
@@ -87,13 +93,12 @@ impl Learners for ReinforceLearners {
         actions: &mut [[f32; ACTION_DIM]],
     ) {
         for (i, a) in self.agents.iter_mut().enumerate() {
-            // The raw sample is what the policy's log-probability is of; the world gets it
-            // clamped to the action space.
+            // The raw sample (or one-hot move) is what the policy's log-probability is of; the
+            // world gets its setpoint clamped to the action space.
             let learner = &mut self.learners[if self.shared { 0 } else { i }];
             a.raw_action = learner.act(&obs[i], true, &mut a.rng);
-            for (out, &x) in actions[i].iter_mut().zip(&a.raw_action) {
-                *out = x.clamp(-1.0, 1.0);
-            }
+            actions[i] = self.head.to_action(&a.raw_action);
+            actions[i].iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
             a.obs.clone_from(&obs[i]);
         }
     }

@@ -32,6 +32,15 @@
 //! which are clamped back into their range after the step) and a value step on
 //! `L_V = (1/T) sum_t (V(o_t) - G_t)^2`. The advantages are computed once, before the first step.
 //!
+//! # The categorical policy
+//!
+//! With the config's Gumbel head (`actor_head = "gumbel"`, the discrete moves HMAAC and MAAC
+//! fly) the policy is categorical instead: `pi(j | o) = softmax(l(o))_j` over the head's `K`
+//! moves, `l` an [`Actor`] with linear outputs. [`ReinforceLearner::act`] returns the one-hot of
+//! a move drawn from it (or of its argmax when not exploring), which is what is recorded; the
+//! update is the same with `log pi(a_t | o_t) = l_j - logsumexp(l)` and no standard deviations
+//! (nothing is stored under `log_std`).
+//!
 //! # Checkpoint names
 //!
 //! Roles [`AgentNet::REINFORCE`]: `agents.{i}.actor` the mean network (the same tensors as an
@@ -47,7 +56,7 @@ use crate::actor::{Actor, ActorDims, ActorTape, ActorWrt};
 use crate::adam::Adam;
 use crate::checkpoint::run::{AgentNames, AgentNet};
 use crate::checkpoint::{LoadEntry, SaveEntry};
-use crate::config::NetConfig;
+use crate::config::{ActorHead, NetConfig};
 use crate::gaussian::{LogStd, weighted_log_prob_backward};
 use crate::mlp::{Mlp, MlpTape};
 use crate::network::{Gradients, Network};
@@ -68,7 +77,8 @@ pub struct ReinforceStats {
     pub policy_grad_norm: f32,
     /// Norm of the first value gradient.
     pub value_grad_norm: f32,
-    /// Mean `sigma` over the action dimensions after the update.
+    /// Mean `sigma` over the action dimensions after the update (NaN for the categorical
+    /// policy, which has none).
     pub mean_std: f32,
 }
 
@@ -76,6 +86,9 @@ pub struct ReinforceStats {
 /// current episode (see the module docs).
 #[derive(Debug, Clone)]
 pub struct ReinforceLearner {
+    /// `Some(K)`: the categorical policy over `K` moves (the config's Gumbel head); `None`:
+    /// the Gaussian.
+    moves: Option<usize>,
     mean: Actor,
     log_std: LogStd,
     value: Mlp,
@@ -119,15 +132,24 @@ impl ReinforceLearner {
         action_dim: usize,
         rng: &mut R,
     ) -> Self {
+        let moves = match config.actor_head {
+            ActorHead::Gumbel { .. } => Some(config.actor_head.output_dim(action_dim)),
+            ActorHead::Tanh => None,
+        };
         let dims = ActorDims {
             obs: obs_dim,
             coord: 0,
-            action: action_dim,
+            action: moves.unwrap_or(action_dim),
+        };
+        let output = if moves.is_some() {
+            Activation::Identity
+        } else {
+            Activation::Tanh
         };
         let mean = Actor::new(
             dims,
             &config.actor_hidden,
-            Activation::Tanh,
+            output,
             config.actor_final_init,
             rng,
         );
@@ -150,6 +172,7 @@ impl ReinforceLearner {
             mean_grads: mean.zero_gradients(),
             log_std_grads: log_std.zero_gradients(),
             value_grads: value.zero_gradients(),
+            moves,
             mean,
             log_std,
             value,
@@ -157,7 +180,7 @@ impl ReinforceLearner {
             reward_scale: config.reward_scale,
             epochs: config.reinforce_epochs,
             obs_dim,
-            action_dim,
+            action_dim: moves.unwrap_or(action_dim),
             obs: Vec::new(),
             actions: Vec::new(),
             rewards: Vec::new(),
@@ -174,7 +197,13 @@ impl ReinforceLearner {
         }
     }
 
-    /// The Gaussian mean network `mu(o)`.
+    /// `Some(K)` for the categorical policy over `K` moves (the config's Gumbel head), `None`
+    /// for the Gaussian.
+    pub fn categorical(&self) -> Option<usize> {
+        self.moves
+    }
+
+    /// The Gaussian mean network `mu(o)` (the categorical policy's logits).
     pub fn mean(&self) -> &Actor {
         &self.mean
     }
@@ -207,55 +236,72 @@ impl ReinforceLearner {
     /// [`AgentNet::REINFORCE`], each with its Adam state).
     pub fn checkpoint_entries<'a>(&'a self, names: &'a AgentNames) -> Vec<SaveEntry<'a>> {
         let [mean, log_std, value] = AgentNet::REINFORCE.map(|r| names.get(r));
-        vec![
-            SaveEntry {
-                name: mean,
-                network: &self.mean,
-                optimizer: Some(&self.mean_adam),
-            },
-            SaveEntry {
+        let mut entries = vec![SaveEntry {
+            name: mean,
+            network: &self.mean,
+            optimizer: Some(&self.mean_adam),
+        }];
+        if self.moves.is_none() {
+            entries.push(SaveEntry {
                 name: log_std,
                 network: &self.log_std,
                 optimizer: Some(&self.log_std_adam),
-            },
-            SaveEntry {
-                name: value,
-                network: &self.value,
-                optimizer: Some(&self.value_adam),
-            },
-        ]
+            });
+        }
+        entries.push(SaveEntry {
+            name: value,
+            network: &self.value,
+            optimizer: Some(&self.value_adam),
+        });
+        entries
     }
 
     /// The same networks and Adams to fill with [`crate::checkpoint::load`] (the current
     /// episode is not saved).
     pub fn checkpoint_load_entries<'a>(&'a mut self, names: &'a AgentNames) -> Vec<LoadEntry<'a>> {
         let [mean, log_std, value] = AgentNet::REINFORCE.map(|r| names.get(r));
-        vec![
-            LoadEntry {
-                name: mean,
-                network: &mut self.mean,
-                optimizer: Some(&mut self.mean_adam),
-            },
-            LoadEntry {
+        let mut entries = vec![LoadEntry {
+            name: mean,
+            network: &mut self.mean,
+            optimizer: Some(&mut self.mean_adam),
+        }];
+        if self.moves.is_none() {
+            entries.push(LoadEntry {
                 name: log_std,
                 network: &mut self.log_std,
                 optimizer: Some(&mut self.log_std_adam),
-            },
-            LoadEntry {
-                name: value,
-                network: &mut self.value,
-                optimizer: Some(&mut self.value_adam),
-            },
-        ]
+            });
+        }
+        entries.push(LoadEntry {
+            name: value,
+            network: &mut self.value,
+            optimizer: Some(&mut self.value_adam),
+        });
+        entries
     }
 
     /// A raw sample `mu(o) + sigma z` when `explore` (`A` standard normals from `rng`), else
     /// the mean `mu(o)` (no draw). Clamp to `[-1, 1]` for the world; record the raw sample.
+    /// The categorical policy returns the one-hot of its move: a draw from `softmax(l(o))`
+    /// when `explore` (one Gumbel per move from `rng`), else the argmax; record the one-hot.
     pub fn act<R: Rng + ?Sized>(&mut self, obs: &[f32], explore: bool, rng: &mut R) -> Vec<f32> {
         let mut a = self
             .mean
             .forward(obs, &[], 1, &mut self.actor_tape)
             .to_vec();
+        if self.moves.is_some() {
+            // the Gumbel-max trick: argmax(l + g) is a draw from softmax(l)
+            if explore {
+                for x in &mut a {
+                    *x += random::gumbel(rng);
+                }
+            }
+            let j = crate::gumbel::argmax(&a);
+            a.iter_mut()
+                .enumerate()
+                .for_each(|(m, x)| *x = f32::from(m == j));
+            return a;
+        }
         if explore {
             for (x, s) in a.iter_mut().zip(self.log_std.effective()) {
                 *x = (f64::from(*x) + f64::from(s).exp() * random::standard_normal(rng)) as f32;
@@ -333,11 +379,16 @@ impl ReinforceLearner {
                 .mean_adam
                 .step_network(&mut self.mean, &self.mean_grads)
                 .grad_norm;
-            let norm_std = self
-                .log_std_adam
-                .step_network(&mut self.log_std, &self.log_std_grads)
-                .grad_norm;
-            self.log_std.project();
+            let norm_std = if self.moves.is_none() {
+                let norm = self
+                    .log_std_adam
+                    .step_network(&mut self.log_std, &self.log_std_grads)
+                    .grad_norm;
+                self.log_std.project();
+                norm
+            } else {
+                0.0
+            };
             let (value_loss, value_norm) = self.value_step();
             first.get_or_insert((
                 policy_loss,
@@ -349,12 +400,15 @@ impl ReinforceLearner {
         let (policy_loss, policy_grad_norm, value_loss, value_grad_norm) =
             first.expect("reinforce_epochs is at least 1");
         let episode_return = self.rewards.iter().map(|&r| f64::from(r)).sum::<f64>() as f32;
-        let mean_std = self
-            .log_std
-            .effective()
-            .map(|s| f64::from(s).exp())
-            .sum::<f64>()
-            / self.action_dim as f64;
+        let mean_std = if self.moves.is_none() {
+            self.log_std
+                .effective()
+                .map(|s| f64::from(s).exp())
+                .sum::<f64>()
+                / self.action_dim as f64
+        } else {
+            f64::NAN
+        };
         self.discard_episode();
         Some(ReinforceStats {
             steps: t,
@@ -380,14 +434,18 @@ impl ReinforceLearner {
         self.sigma_log.extend(self.log_std.effective());
         let mean = self.mean.forward(&self.obs, &[], t, &mut self.actor_tape);
         self.log_std_grads.zero();
-        let loss = weighted_log_prob_backward(
-            mean,
-            &self.sigma_log,
-            &self.actions,
-            &self.weights,
-            &mut self.d_mean,
-            self.log_std_grads.as_mut_slice(),
-        );
+        let loss = if self.moves.is_some() {
+            categorical_log_prob_backward(mean, &self.actions, &self.weights, &mut self.d_mean)
+        } else {
+            weighted_log_prob_backward(
+                mean,
+                &self.sigma_log,
+                &self.actions,
+                &self.weights,
+                &mut self.d_mean,
+                self.log_std_grads.as_mut_slice(),
+            )
+        };
         for (d, g) in self.log_std_grads.as_mut_slice().iter_mut().enumerate() {
             if !self.log_std.passes_gradient(d) {
                 *g = 0.0;
@@ -452,6 +510,39 @@ impl ReinforceLearner {
     pub(crate) fn episode(&self) -> (&[f32], &[f32]) {
         (&self.obs, &self.actions)
     }
+}
+
+/// `L = sum_t w_t log pi(a_t)` for the categorical policy `pi = softmax(l_t)` (rows of
+/// `logits`, `k` wide) at the one-hot moves `actions`, and `dL/dl` into `d_logits`:
+/// `w_t (e_{a_t} - pi_t)` (log-sum-exp in `f64`, so a confident policy's small probabilities
+/// stay finite).
+pub(crate) fn categorical_log_prob_backward(
+    logits: &[f32],
+    actions: &[f32],
+    weights: &[f32],
+    d_logits: &mut Vec<f32>,
+) -> f64 {
+    let k = logits.len() / weights.len().max(1);
+    d_logits.clear();
+    let mut loss = 0.0f64;
+    for ((l, a), &w) in logits
+        .chunks_exact(k)
+        .zip(actions.chunks_exact(k))
+        .zip(weights)
+    {
+        let max = l
+            .iter()
+            .fold(f64::NEG_INFINITY, |m, &x| m.max(f64::from(x)));
+        let sum: f64 = l.iter().map(|&x| (f64::from(x) - max).exp()).sum();
+        let lse = max + sum.ln();
+        let j = crate::gumbel::argmax(a);
+        loss += f64::from(w) * (f64::from(l[j]) - lse);
+        d_logits.extend(l.iter().enumerate().map(|(m, &x)| {
+            let p = (f64::from(x) - lse).exp();
+            (f64::from(w) * (f64::from(u8::from(m == j)) - p)) as f32
+        }));
+    }
+    loss
 }
 
 /// `out[t] = sum_{k >= t} gamma^(k - t) rewards[k]` (accumulated in `f64`).

@@ -329,3 +329,74 @@ fn a_batch_of_trajectories_sums_each_return_to_its_own_end() {
     l.finish_episode().unwrap();
     assert_eq!(l.last_returns(), [1.75, 1.5, 1.0]);
 }
+
+#[test]
+fn the_categorical_log_prob_gradient_matches_finite_differences() {
+    use super::reinforce::categorical_log_prob_backward;
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let k = 4;
+    let logits: Vec<f32> = rand_vec(&mut rng, 3 * k).iter().map(|x| 4.0 * x).collect();
+    let actions: Vec<f32> = [2, 0, 3]
+        .iter()
+        .flat_map(|&j| (0..k).map(move |m| f32::from(m == j)))
+        .collect();
+    let weights = [0.7, -1.3, 0.4];
+    let mut d = Vec::new();
+    let loss = categorical_log_prob_backward(&logits, &actions, &weights, &mut d);
+    assert!(loss.is_finite());
+    let eps = 1e-3f32;
+    for i in 0..logits.len() {
+        let (mut up, mut down) = (logits.clone(), logits.clone());
+        up[i] += eps;
+        down[i] -= eps;
+        let mut scratch = Vec::new();
+        let fd = (categorical_log_prob_backward(&up, &actions, &weights, &mut scratch)
+            - categorical_log_prob_backward(&down, &actions, &weights, &mut scratch))
+            / f64::from(2.0 * eps);
+        assert!(
+            (fd - f64::from(d[i])).abs() < 1e-3,
+            "logit {i}: finite differences {fd}, backward {}",
+            d[i]
+        );
+    }
+}
+
+/// With the Gumbel head the policy is categorical: it acts in one-hots and a one-step bandit
+/// paying only move 2 turns its greedy move to 2.
+#[test]
+fn the_categorical_policy_learns_the_paying_move() {
+    let config = NetConfig {
+        actor_head: crate::config::ActorHead::Gumbel {
+            actions: 4,
+            hold: false,
+            sample: false,
+            softmax: crate::GumbelSoftmax {
+                temperature: 1.0,
+                hard: true,
+            },
+        },
+        actor_hidden: vec![16],
+        ..small_config()
+    };
+    let (mut l, mut rng) = learner(8, &config);
+    assert_eq!(l.categorical(), Some(4));
+    let probe: Vec<Vec<f32>> = (0..10).map(|_| rand_vec(&mut rng, OBS)).collect();
+    for _ in 0..300 {
+        for _ in 0..16 {
+            let o = rand_vec(&mut rng, OBS);
+            let a = l.act(&o, true, &mut rng);
+            assert_eq!(a.iter().filter(|&&x| x == 1.0).count(), 1, "{a:?}");
+            let r = if a[2] == 1.0 { 1.0 } else { 0.0 };
+            l.record(&o, &a, r);
+            l.end_trajectory();
+        }
+        l.finish_episode().unwrap();
+    }
+    for o in &probe {
+        let greedy = l.act(o, false, &mut rng);
+        assert_eq!(greedy, [0.0, 0.0, 1.0, 0.0], "{o:?}");
+    }
+    // nothing is stored under log_std
+    let names = AgentNames::new(0);
+    assert_eq!(l.checkpoint_entries(&names).len(), 2);
+}
