@@ -33,15 +33,15 @@ use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
 
 /// HMAAC's training budget in the demo (episodes): a short run that shows the learner at work
 /// inside the demo's 10 minutes (`lab train`'s default budget,
-/// [`crate::train::HMAAC_DEFAULT_EPISODES`], is longer). 800: the 10 000 updates the demo's
+/// [`crate::train::DEFAULT_EPISODES`], is longer). 800: the 10 000 updates the demo's
 /// 200 episodes had at the previous default's one update every fourth step; at one every 16th
 /// an episode costs about 0.15 s here, its validations about as much again.
 pub const HMAAC_EPISODES: u32 = 800;
-/// MAAC's training budget in the demo (episodes), sized with HMAAC's to keep the whole demo
-/// within 10 minutes on a 2-core machine.
-pub const MAAC_EPISODES: u32 = 60;
-/// REINFORCE's training budget in the demo (cheap: one update per episode).
-pub const REINFORCE_EPISODES: u32 = 60;
+/// MAAC's training budget in the demo (episodes): HMAAC's (the same shared learner and
+/// update-to-data ratio), on the second thread beside it.
+pub const MAAC_EPISODES: u32 = HMAAC_EPISODES;
+/// REINFORCE's training budget in the demo: HMAAC's (one policy step per episode, cheap).
+pub const REINFORCE_EPISODES: u32 = HMAAC_EPISODES;
 /// Test episodes of each evaluation.
 pub const EVAL_EPISODES: u32 = 10;
 

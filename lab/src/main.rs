@@ -306,7 +306,8 @@ struct ExperimentArgs {
     /// Seeds (default 1 with --quick, else 2).
     #[arg(long)]
     seeds: Option<u32>,
-    /// Training episodes per run (default 2 with --quick, else 40).
+    /// Training episodes per run, every learner (default 2 with --quick, else `lab train`'s
+    /// default, 2400).
     #[arg(long)]
     episodes: Option<u32>,
     /// Decision steps per episode, training and test (default 30 with --quick, else the config's).
@@ -321,6 +322,10 @@ struct ExperimentArgs {
     /// Team sizes of the scaling study (default 3,6 with --quick, else 6,12,25).
     #[arg(long, value_delimiter = ',')]
     scaling_agents: Option<Vec<usize>>,
+    /// Train the scaling study's learners at each of its team sizes (the paper's protocol)
+    /// instead of once, at N = 6 (3 with --quick), flying that one shared actor at every N.
+    #[arg(long)]
+    scaling_train_each: bool,
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
@@ -484,6 +489,7 @@ fn run(cli: Cli) -> Result<()> {
                 test_episodes: args.test_episodes,
                 agents: args.agents,
                 scaling_agents: args.scaling_agents,
+                scaling_train_each: args.scaling_train_each,
                 out: args.out,
             };
             let done = lab::experiment::run(&config, &request)?;

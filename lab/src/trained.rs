@@ -309,6 +309,11 @@ impl TeamPolicy for ActorTeam {
     }
 }
 
+/// Whether every UAV holds the same values (the copies a shared learner saves, one per UAV).
+pub(crate) fn all_equal<T: PartialEq>(per_uav: &[T]) -> bool {
+    per_uav.windows(2).all(|w| w[0] == w[1])
+}
+
 /// The actors (`agents.{i}.actor`, no coordination input) of a MAAC or REINFORCE checkpoint.
 pub fn load_plain_actors(
     path: &Path,
@@ -397,8 +402,9 @@ pub fn load(
 }
 
 /// [`load`] with `team` UAVs instead of the checkpoint's own N (`None`: its N): an error unless
-/// the checkpoint serves any N (HMAAC with one shared actor and the `set` `mu_h`,
-/// [`crate::train::load_policies_for`]).
+/// the checkpoint serves any N: one actor every UAV shares (a `share_uav_networks` run, whose
+/// per-UAV copies are equal, or its `lab export`), and for HMAAC the `set` `mu_h`
+/// ([`crate::train::load_policies_for`]). Every UAV of the team flies a copy.
 pub fn load_team(
     path: &Path,
     config: &Config,
@@ -411,12 +417,6 @@ pub fn load_team(
     let manifest = policy::checkpoint::read_manifest(&manifest_path)
         .with_context(|| format!("reading the checkpoint {}", manifest_path.display()))?;
     let agents = manifest.agents as usize;
-    if let Some(n) = team
-        && n != agents
-        && manifest.algorithm != "hmaac"
-    {
-        bail!("--agents {n}: the checkpoint was trained for {agents} UAVs");
-    }
     match manifest.algorithm.as_str() {
         "hmaac" => {
             let (actors, high) = crate::train::load_policies_for(
@@ -440,20 +440,32 @@ pub fn load_team(
             } else {
                 crate::train::Algo::Reinforce
             };
+            let n = team.unwrap_or(agents);
             let actors = load_plain_actors(&manifest_path, config, algo, agents)?;
             let head = config.net.actor_head;
+            let gaussian = algo == crate::train::Algo::Reinforce && head == policy::ActorHead::Tanh;
+            let sigmas = if gaussian {
+                Some(load_gaussian_sigmas(&manifest_path, config, agents)?)
+            } else {
+                None
+            };
+            if n != agents && !(all_equal(&actors) && sigmas.as_deref().is_none_or(all_equal)) {
+                bail!(
+                    "--agents {n}: {} was trained for {agents} UAVs with one learner each; only a \
+                     shared learner's actor (share_uav_networks) flies another team size",
+                    manifest_path.display()
+                );
+            }
             let team = ActorTeam::new(
                 config,
                 name,
-                actors.iter().map(policy::Actor::freeze).collect(),
+                (0..n).map(|i| actors[i % agents].freeze()).collect(),
                 head,
                 seed,
             );
-            let gaussian = algo == crate::train::Algo::Reinforce && head == policy::ActorHead::Tanh;
-            Ok(Box::new(if gaussian {
-                team.with_gaussian(load_gaussian_sigmas(&manifest_path, config, agents)?)
-            } else {
-                team
+            Ok(Box::new(match sigmas {
+                Some(s) => team.with_gaussian((0..n).map(|i| s[i % agents].clone()).collect()),
+                None => team,
             }))
         }
         other => bail!(

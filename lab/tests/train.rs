@@ -624,7 +624,7 @@ fn a_shared_run_writes_the_same_checkpoint_on_one_core_as_on_all() {
 /// run with the `set` mu_h flies any N in `lab eval`; a flat mu_h, or a run checkpoint whose
 /// UAVs each have their own stored actor, is refused with a clear error.
 #[test]
-fn a_shared_set_export_flies_any_team_size_and_the_others_refuse() {
+fn a_shared_set_run_and_its_export_fly_any_team_size_and_the_others_refuse() {
     let out = temp_dir("any-n");
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).expect("temp dir");
@@ -698,11 +698,24 @@ fn a_shared_set_export_flies_any_team_size_and_the_others_refuse() {
             serde_json::from_slice(&flown.stdout).expect("one JSON object");
         assert_eq!(report["agents"].as_u64(), n.parse().ok(), "{report}");
     }
-    let refused = eval(&set, &set_run, "5");
+    // the run checkpoint stores a copy per UAV of the one shared actor: it flies any N too
+    let flown = eval(&set, &set_run, "5");
     assert!(
-        !refused.status.success(),
-        "the run checkpoint stores one actor per UAV"
+        flown.status.success(),
+        "{}",
+        String::from_utf8_lossy(&flown.stderr)
     );
+    // one learner per UAV: the actors differ, no team size but its own
+    let own = write(
+        "own.toml",
+        &SMALL_SHARED.replace(
+            "[net]\nshare_uav_networks = true",
+            "[net]\nhigh_level = \"set\"\nshare_uav_networks = false",
+        ),
+    );
+    let (own_run, _) = train_and_export(&own, "own");
+    let refused = eval(&own, &own_run, "5");
+    assert!(!refused.status.success(), "one actor per UAV");
     assert!(String::from_utf8_lossy(&refused.stderr).contains("trained for 3 UAVs"));
     let (_, flat_export) = train_and_export(&flat, "flat");
     let refused = eval(&flat, &flat_export, "5");

@@ -89,6 +89,10 @@
 //! reinforce_log_std_init = -0.5         # REINFORCE: initial log std of the Gaussian policy; -5..=1
 //! reinforce_value_lr = 1e-3             # REINFORCE: value baseline learning rate; 1e-7..=1
 //! reinforce_epochs = 1                  # REINFORCE: gradient steps per finished episode; 1..=64
+//! reinforce_policy_lr = 1e-3            # REINFORCE: the policy's learning rate (the shared Adam
+//!                                       # keys otherwise); 1e-7..=1
+//! reinforce_entropy_bonus = 0.0         # REINFORCE's categorical policy: weight of its mean
+//!                                       # entropy in the loss (keeps it from collapsing); 0..=10
 //! ```
 //!
 //! MAAC uses the same keys as HMAAC (its critic's action branch is `3 N` wide). REINFORCE uses
@@ -369,6 +373,13 @@ pub struct RawNetConfig {
     pub reinforce_value_lr: f64,
     /// REINFORCE: gradient steps (policy and value) per finished episode, `1..=64`. Default `1`.
     pub reinforce_epochs: usize,
+    /// REINFORCE: learning rate of the policy (the mean and log standard deviations, or the
+    /// categorical logits), `1e-7..=1`; the other Adam keys are the actor's. Default `1e-3`
+    /// (`actor_lr`'s default, what REINFORCE used before the key existed). Training-only.
+    pub reinforce_policy_lr: f64,
+    /// REINFORCE's categorical policy: weight `alpha` of `-alpha mean H(pi)` in its loss,
+    /// `0..=10`. Default `0`. Training-only.
+    pub reinforce_entropy_bonus: f64,
 }
 
 impl Default for RawNetConfig {
@@ -427,6 +438,8 @@ impl Default for RawNetConfig {
             reinforce_log_std_init: -0.5,
             reinforce_value_lr: 1e-3,
             reinforce_epochs: 1,
+            reinforce_policy_lr: 1e-3,
+            reinforce_entropy_bonus: 0.0,
         }
     }
 }
@@ -510,6 +523,11 @@ pub struct NetConfig {
     pub shaping_map: ShapingMap,
     /// Entropy bonus of the Gumbel head's actor loss.
     pub entropy_bonus: f32,
+    /// REINFORCE: the policy's learning rate (its Adam is the actor's with this rate). Kept
+    /// before the last field, so that the hash's text of a config without it is unchanged.
+    pub reinforce_policy_lr: f32,
+    /// REINFORCE's categorical policy: entropy bonus weight.
+    pub reinforce_entropy_bonus: f32,
     /// REINFORCE: initial log standard deviation of the Gaussian policy.
     pub reinforce_log_std_init: f32,
     /// REINFORCE: the value baseline's optimiser (`reinforce_value_lr`, the shared Adam keys).
@@ -567,7 +585,7 @@ impl NetConfig {
     /// The keys that only steer how a run trains, not the networks it writes; [`Self::deployed`]
     /// resets them and the checkpoint hash leaves them out
     /// ([`crate::checkpoint::run::config_hash`]). A new training-only key goes here.
-    pub const TRAINING_ONLY: [&'static str; 10] = [
+    pub const TRAINING_ONLY: [&'static str; 12] = [
         "share_uav_networks",
         "discrete_actor_gradient",
         "updates_per_step",
@@ -578,6 +596,8 @@ impl NetConfig {
         "shaping_unexplored",
         "shaping_map",
         "entropy_bonus",
+        "reinforce_policy_lr",
+        "reinforce_entropy_bonus",
     ];
 
     /// This config with the training-only keys ([`Self::TRAINING_ONLY`]) at their defaults: what
@@ -596,6 +616,8 @@ impl NetConfig {
             shaping_unexplored: defaults.shaping_unexplored,
             shaping_map: defaults.shaping_map,
             entropy_bonus: defaults.entropy_bonus,
+            reinforce_policy_lr: defaults.reinforce_policy_lr,
+            reinforce_entropy_bonus: defaults.reinforce_entropy_bonus,
             ..self.clone()
         }
     }
@@ -846,6 +868,12 @@ impl Validate for RawNetConfig {
                 "reinforce_epochs",
                 self.reinforce_epochs,
                 1..=MAX_REINFORCE_EPOCHS,
+            )?,
+            reinforce_policy_lr: adam("reinforce_policy_lr", self.reinforce_policy_lr)?.lr,
+            reinforce_entropy_bonus: rate(
+                "reinforce_entropy_bonus",
+                self.reinforce_entropy_bonus,
+                0.0..=10.0,
             )?,
         })
     }

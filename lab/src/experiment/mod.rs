@@ -78,6 +78,8 @@ pub struct ExperimentRequest {
     pub agents: Option<Vec<usize>>,
     /// Team sizes of the scaling study (overrides the plan's).
     pub scaling_agents: Option<Vec<usize>>,
+    /// Train the scaling study's learners at each of its team sizes instead of once.
+    pub scaling_train_each: bool,
     /// Output directory.
     pub out: PathBuf,
 }
@@ -127,6 +129,9 @@ pub fn plan(config: &Config, request: &ExperimentRequest) -> Result<Plan> {
         }
         plan.horizon = h;
     }
+    if request.scaling_train_each {
+        plan.scaling_train_agents = None;
+    }
     if let Some(t) = request.test_episodes {
         if !(1..=100_000).contains(&t) {
             bail!("--test-episodes must be in 1..=100000");
@@ -171,7 +176,7 @@ pub type TrainKey = (Method, usize, bool, u64);
 pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<EvalKey>) {
     let mut trains = BTreeSet::new();
     let mut evals = BTreeSet::new();
-    let mut eval = |method: Method, agents: usize, loss: f64, shadow: bool| {
+    let mut eval = |method: Method, agents: usize, trained_agents: usize, loss: f64, shadow| {
         for &seed in &plan.seeds {
             evals.insert(EvalKey {
                 method,
@@ -179,6 +184,7 @@ pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<Ev
                 loss_permille: permille(loss),
                 shadow,
                 seed,
+                trained_agents,
             });
         }
     };
@@ -188,7 +194,7 @@ pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<Ev
             Figure::Fig5 => {
                 for m in FIGURE_METHODS {
                     for p in TEST_LOSSES {
-                        eval(m, plan.fig5_agents, p, false);
+                        eval(m, plan.fig5_agents, plan.fig5_agents, p, false);
                     }
                 }
             }
@@ -196,7 +202,7 @@ pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<Ev
                 for m in FIGURE_METHODS {
                     for p in TEST_LOSSES {
                         for &n in &plan.agents {
-                            eval(m, n, p, false);
+                            eval(m, n, n, p, false);
                         }
                     }
                 }
@@ -204,14 +210,14 @@ pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<Ev
             Figure::Fig8 => {
                 for m in FIGURE_METHODS {
                     for &n in &plan.agents {
-                        eval(m, n, 0.0, true);
+                        eval(m, n, n, 0.0, true);
                     }
                 }
             }
             Figure::Scaling => {
                 for m in scaling::SCALING_METHODS {
                     for &n in &plan.scaling_agents {
-                        eval(m, n, SCALING_LOSS, false);
+                        eval(m, n, plan.scaling_trained(m, n), SCALING_LOSS, false);
                     }
                 }
             }
@@ -228,7 +234,7 @@ pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<Ev
     }
     for k in &evals {
         if k.method.algo().is_some() {
-            trains.insert((k.method, k.agents, k.shadow, k.seed));
+            trains.insert((k.method, k.trained_agents, k.shadow, k.seed));
         }
     }
     (trains, evals)
@@ -247,7 +253,7 @@ pub fn run(config: &Config, request: &ExperimentRequest) -> Result<ExperimentSum
         &bar,
         &format!(
             "experiment {:?}: {} trainings ({} episodes of {} steps), {} evaluations ({} test \
-             episodes), seeds {:?}, agents {:?}, into {}",
+             episodes), seeds {:?}, agents {:?}, scaling {:?} ({}), into {}",
             request.figure,
             trains.len(),
             plan.train_episodes,
@@ -256,6 +262,11 @@ pub fn run(config: &Config, request: &ExperimentRequest) -> Result<ExperimentSum
             plan.test_episodes,
             plan.seeds,
             plan.agents,
+            plan.scaling_agents,
+            plan.scaling_train_agents.map_or_else(
+                || "learners trained at each N".to_owned(),
+                |n| format!("learners trained at N = {n}")
+            ),
             out.display()
         ),
     );
@@ -326,6 +337,7 @@ mod tests {
             test_episodes: None,
             agents: None,
             scaling_agents: None,
+            scaling_train_each: false,
             out: PathBuf::from("unused"),
         }
     }
@@ -337,13 +349,25 @@ mod tests {
         assert_eq!(plan.agents, [3, 6, 9]);
         assert_eq!(plan.scaling_agents, [6, 12, 25]);
         assert_eq!(plan.seeds, [1, 2]);
-        assert_eq!(plan.train_episodes, 40);
+        assert_eq!(plan.train_episodes, crate::train::DEFAULT_EPISODES);
         assert_eq!(plan.horizon, config.task.episode.horizon_steps);
+        assert_eq!(plan.scaling_train_agents, Some(6));
         let (trains, evals) = jobs(&plan, &Figure::All.expand());
-        // 3 learners x {3, 6, 9} x {Bernoulli, shadow} x 2 seeds, plus the set mu_h at
-        // {6, 12, 25} and MAAC at {12, 25} for the scaling study, each with 2 seeds.
-        assert_eq!(trains.len(), 46);
+        // 3 learners x {3, 6, 9} x {Bernoulli, shadow} x 2 seeds, plus the set mu_h at N = 6
+        // for the scaling study (MAAC's N = 6 run is Fig. 6's), each with 2 seeds.
+        assert_eq!(trains.len(), 38);
         assert_eq!(evals.len(), 162);
+        // trained at each N (the paper's protocol): the set mu_h at {6, 12, 25} and MAAC at
+        // {12, 25} too
+        let each = super::plan(
+            &config,
+            &ExperimentRequest {
+                scaling_train_each: true,
+                ..request(false)
+            },
+        )
+        .unwrap();
+        assert_eq!(jobs(&each, &Figure::All.expand()).0.len(), 46);
     }
 
     #[test]

@@ -143,6 +143,9 @@ pub struct EvalKey {
     pub shadow: bool,
     /// Seed (training and evaluation).
     pub seed: u64,
+    /// The team size a learner was trained with (`agents` but in the scaling study, whose
+    /// learners train at [`Plan::scaling_train_agents`] and fly at every N).
+    pub trained_agents: usize,
 }
 
 impl EvalKey {
@@ -152,9 +155,9 @@ impl EvalKey {
     }
 }
 
-/// Training episodes per run of the full-size protocol (fewer than `lab train`'s default, so
-/// that the whole protocol runs in a few hours on two cores).
-pub const FULL_TRAIN_EPISODES: u32 = 40;
+/// Training episodes per run of the full-size protocol: `lab train`'s default, the same for
+/// every learner.
+pub const FULL_TRAIN_EPISODES: u32 = crate::train::DEFAULT_EPISODES;
 
 /// Seeds of the full-size protocol.
 pub const FULL_SEEDS: u32 = 2;
@@ -170,6 +173,10 @@ pub struct Plan {
     pub fig5_agents: usize,
     /// Team sizes of the scaling study.
     pub scaling_agents: Vec<usize>,
+    /// The team size the scaling study's learners train with, each flying its one shared
+    /// actor (and HMAAC its `set` `mu_h`) at every N of [`Self::scaling_agents`]; `None`: a
+    /// learner trained at each N (the paper's protocol, `--scaling-train-each`).
+    pub scaling_train_agents: Option<usize>,
     /// Seeds.
     pub seeds: Vec<u64>,
     /// Training episodes per run.
@@ -181,18 +188,30 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// The full-size protocol: what the README's results section shows, a few hours on a 2-core
-    /// machine. Larger protocols (N = 12, three seeds, scaling to N = 50) are the flags away.
+    /// The full-size protocol: what the README's results section shows, about 3 hours on a
+    /// 2-core machine (every learner at `lab train`'s default budget; the scaling study's
+    /// learners trained at N = 6 and flown at 6, 12 and 25). Larger protocols (N = 12, three
+    /// seeds, a learner trained at each N of the scaling study) are the flags away.
     pub fn full(config: &Config, seeds: u32) -> Self {
         Self {
             agents: vec![3, 6, 9],
             fig4_agents: vec![3, 6, 9],
             fig5_agents: 6,
             scaling_agents: vec![6, 12, 25],
+            scaling_train_agents: Some(6),
             seeds: (1..=u64::from(seeds.max(1))).collect(),
             train_episodes: FULL_TRAIN_EPISODES,
             horizon: config.task.episode.horizon_steps,
             test_episodes: 10,
+        }
+    }
+
+    /// The team size `method` trains with for the scaling study's point at `agents` UAVs (see
+    /// [`Self::scaling_train_agents`]; a baseline has no training: `agents`).
+    pub fn scaling_trained(&self, method: Method, agents: usize) -> usize {
+        match (method.algo(), self.scaling_train_agents) {
+            (Some(_), Some(n)) => n,
+            _ => agents,
         }
     }
 
@@ -203,6 +222,7 @@ impl Plan {
             fig4_agents: vec![2, 3],
             fig5_agents: 3,
             scaling_agents: vec![3, 6],
+            scaling_train_agents: Some(3),
             seeds: (1..=u64::from(seeds.max(1))).collect(),
             train_episodes: 2,
             horizon: 30,
@@ -356,10 +376,17 @@ impl<'a> Lab<'a> {
                 Baseline::Frontier.team(key.agents, &link, key.seed, period, key.shadow)
             }
             learner => {
-                let dir = self.ensure_trained(learner, key.agents, key.shadow, key.seed)?;
+                let dir = self.ensure_trained(learner, key.trained_agents, key.shadow, key.seed)?;
                 let config = self.config_for(learner, key.shadow);
-                crate::trained::load(&dir, &config, &link, key.seed, key.shadow)
-                    .with_context(|| format!("loading {}", dir.display()))?
+                crate::trained::load_team(
+                    &dir,
+                    &config,
+                    &link,
+                    key.seed,
+                    key.shadow,
+                    Some(key.agents),
+                )
+                .with_context(|| format!("loading {}", dir.display()))?
             }
         })
     }
@@ -416,6 +443,19 @@ impl<'a> Lab<'a> {
         loss: f64,
         shadow: bool,
     ) -> Result<Vec<EvalReport>> {
+        self.over_seeds_trained_at(method, agents, agents, loss, shadow)
+    }
+
+    /// [`Self::over_seeds`] for a learner trained with `trained_agents` UAVs and flown with
+    /// `agents` (the scaling study).
+    pub fn over_seeds_trained_at(
+        &mut self,
+        method: Method,
+        agents: usize,
+        trained_agents: usize,
+        loss: f64,
+        shadow: bool,
+    ) -> Result<Vec<EvalReport>> {
         let seeds = self.plan.seeds.clone();
         seeds
             .into_iter()
@@ -426,6 +466,7 @@ impl<'a> Lab<'a> {
                     loss_permille: permille(loss),
                     shadow,
                     seed,
+                    trained_agents,
                 })
                 .cloned()
             })
@@ -476,6 +517,7 @@ mod tests {
                     loss_permille: permille(loss),
                     shadow,
                     seed: 4,
+                    trained_agents: 3,
                 };
                 let from_experiment = lab.evaluate(key).unwrap().clone();
                 let mut link = config.link;

@@ -199,7 +199,8 @@ pub fn scaling(lab: &mut Lab<'_>, config: &Config, out: &Path) -> Result<()> {
     for method in SCALING_METHODS {
         let (mut e, mut b) = (Vec::new(), Vec::new());
         for &n in &plan.scaling_agents {
-            let reports = lab.over_seeds(method, n, SCALING_LOSS, false)?;
+            let trained = plan.scaling_trained(method, n);
+            let reports = lab.over_seeds_trained_at(method, n, trained, SCALING_LOSS, false)?;
             let (em, es) = over(&reports, |r| r.explored().0);
             let (cm, cs) = over(&reports, |r| r.collisions_uav().0);
             let t = traffic(config, method, n, plan.horizon)?;

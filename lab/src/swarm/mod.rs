@@ -4,7 +4,7 @@
 //!    flies N UAVs with this config, else the newest HMAAC checkpoint for N UAVs under the
 //!    runs directory (`--runs`, default `runs/`: every `runs/*/checkpoint.json`, newest by
 //!    modification time), else one trained there first (`runs/swarm-hmaac{N}-loss{P}`, the
-//!    lab config's defaults, [`crate::train::HMAAC_DEFAULT_EPISODES`] episodes). `--fresh` skips
+//!    lab config's defaults, [`crate::train::DEFAULT_EPISODES`] episodes). `--fresh` skips
 //!    the shipped model and the runs found and trains.
 //! 2. The binaries `sitl`, `groundstation` and `onboard` next to the running `lab`.
 //! 3. Ports: a sitl port offset under which every port sitl binds is free; the CP binds port 0
@@ -189,20 +189,20 @@ pub fn resolve_checkpoint(
         request.vehicles,
         request.runs.display(),
         out.display(),
-        crate::train::HMAAC_DEFAULT_EPISODES
+        crate::train::DEFAULT_EPISODES
     ));
     let train = crate::train::TrainRequest {
         algo: crate::train::Algo::Hmaac,
         agents: request.vehicles,
         loss: request.loss,
         shadow: request.shadow,
-        episodes: crate::train::HMAAC_DEFAULT_EPISODES,
+        episodes: crate::train::DEFAULT_EPISODES,
         seed: config.seed,
         horizon: None,
         out: out.clone(),
         resume: false,
         validation: Some(crate::train::validate::Validation::for_run(
-            crate::train::HMAAC_DEFAULT_EPISODES,
+            crate::train::DEFAULT_EPISODES,
         )),
     };
     crate::train::train(config, &train, |_, _, line| {

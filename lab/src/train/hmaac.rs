@@ -229,8 +229,8 @@ pub fn load_policies(
 
 /// [`load_policies`] for a team of `team` UAVs from a checkpoint trained with `agents`: the
 /// same when they agree; otherwise the checkpoint must hold one actor every UAV shares (a
-/// deployment export of a `share_uav_networks` run) and the `set` `mu_h`, which serve any N,
-/// and every one of the `team` UAVs flies a copy of that actor.
+/// `share_uav_networks` run, whose per-UAV copies are equal, or its deployment export) and the
+/// `set` `mu_h`, which serve any N, and every one of the `team` UAVs flies a copy of that actor.
 pub fn load_policies_for(
     path: &Path,
     config: &Config,
@@ -242,18 +242,16 @@ pub fn load_policies_for(
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let manifest = checkpoint::read_manifest(path)
         .with_context(|| format!("reading the checkpoint {}", path.display()))?;
-    if team != agents {
-        let shared = run::shared_agent_net_name(AgentNet::Actor);
-        if net.high_level != policy::high_level::HighLevelVariant::Set
-            || manifest.network(&shared).is_none()
-        {
-            anyhow::bail!(
-                "{}: trained for {agents} UAVs; only a checkpoint with one shared actor (a `lab \
-                 export` of a share_uav_networks run) and the set mu_h ([net] high_level = \
-                 \"set\") flies another team size",
-                path.display()
-            );
-        }
+    let refuse = || {
+        anyhow::anyhow!(
+            "{}: trained for {agents} UAVs; only a checkpoint with one shared actor (a \
+             share_uav_networks run or its `lab export`) and the set mu_h ([net] high_level = \
+             \"set\") flies another team size",
+            path.display()
+        )
+    };
+    if team != agents && net.high_level != policy::high_level::HighLevelVariant::Set {
+        return Err(refuse());
     }
     // The stored actor of each UAV; UAVs of an export that share one are loaded once.
     let mut stored: Vec<String> = Vec::new();
@@ -297,8 +295,10 @@ pub fn load_policies_for(
     .with_context(|| format!("loading the checkpoint {}", path.display()))?;
     let actors = if team == agents {
         of_uav.iter().map(|&k| loaded[k].clone()).collect()
-    } else {
+    } else if crate::trained::all_equal(&loaded) {
         vec![loaded[0].clone(); team]
+    } else {
+        return Err(refuse());
     };
     Ok((actors, high))
 }

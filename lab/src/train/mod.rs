@@ -60,23 +60,17 @@ use crate::plot::{Chart, Series, line_chart};
 
 pub use hmaac::{load_policies, load_policies_for};
 
-/// Default episode budget of `lab train --algo maac` and `--algo reinforce` (40 000 team steps
-/// at the default 200-step horizon).
-pub const DEFAULT_EPISODES: u32 = 200;
-
-/// Default episode budget of `lab train --algo hmaac` (480 000 team steps at the default
-/// horizon, 30 000 updates of the shared learner at `updates_per_step = 0.0625`): within the 15
-/// minutes the learner issue allows for 6 UAVs on a 2-core machine (the README's training
-/// section).
-pub const HMAAC_DEFAULT_EPISODES: u32 = 2400;
+/// Default episode budget of `lab train`, the same for every learner (480 000 team steps at
+/// the default horizon; HMAAC's and MAAC's shared learner takes 30 000 updates at
+/// `updates_per_step = 0.0625`, REINFORCE's one policy step per episode): within the 15 minutes
+/// the learner issue allows for 6 UAVs on a 2-core machine (the README's training section).
+pub const DEFAULT_EPISODES: u32 = 2400;
 
 impl Algo {
-    /// `lab train`'s episode budget for this learner when `--episodes` is not given.
+    /// `lab train`'s episode budget for this learner when `--episodes` is not given: the same
+    /// for every learner, so the baselines get HMAAC's data.
     pub fn default_episodes(self) -> u32 {
-        match self {
-            Algo::Hmaac => HMAAC_DEFAULT_EPISODES,
-            Algo::Maac | Algo::Reinforce => DEFAULT_EPISODES,
-        }
+        DEFAULT_EPISODES
     }
 }
 

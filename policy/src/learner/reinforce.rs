@@ -28,7 +28,7 @@
 //! L_pi = -(1/T) sum_t A_t log pi(a_t | o_t)
 //! ```
 //!
-//! (Adam with `actor_lr` on the mean network and, separately, on the log standard deviations,
+//! (Adam with `reinforce_policy_lr` on the mean network and, separately, on the log standard deviations,
 //! which are clamped back into their range after the step) and a value step on
 //! `L_V = (1/T) sum_t (V(o_t) - G_t)^2`. The advantages are computed once, before the first step.
 //!
@@ -39,7 +39,9 @@
 //! moves, `l` an [`Actor`] with linear outputs. [`ReinforceLearner::act`] returns the one-hot of
 //! a move drawn from it (or of its argmax when not exploring), which is what is recorded; the
 //! update is the same with `log pi(a_t | o_t) = l_j - logsumexp(l)` and no standard deviations
-//! (nothing is stored under `log_std`).
+//! (nothing is stored under `log_std`), plus `-alpha (1/T) sum_t H(pi(. | o_t))` in `L_pi` with
+//! `alpha = reinforce_entropy_bonus` (0 by default). The policy's Adam is the actor's with
+//! `reinforce_policy_lr`.
 //!
 //! # Checkpoint names
 //!
@@ -89,6 +91,10 @@ pub struct ReinforceLearner {
     /// `Some(K)`: the categorical policy over `K` moves (the config's Gumbel head); `None`:
     /// the Gaussian.
     moves: Option<usize>,
+    /// The categorical policy's entropy bonus weight (`reinforce_entropy_bonus`).
+    entropy_bonus: f32,
+    /// Scratch of the entropy bonus.
+    probs: Vec<f32>,
     mean: Actor,
     log_std: LogStd,
     value: Mlp,
@@ -165,14 +171,20 @@ impl ReinforceLearner {
             rng,
         );
         let log_std = LogStd::new(action_dim, config.reinforce_log_std_init);
+        let policy_adam = crate::adam::AdamConfig {
+            lr: config.reinforce_policy_lr,
+            ..config.actor_adam
+        };
         Self {
-            mean_adam: Adam::for_network(config.actor_adam, &mean),
-            log_std_adam: Adam::for_network(config.actor_adam, &log_std),
+            mean_adam: Adam::for_network(policy_adam, &mean),
+            log_std_adam: Adam::for_network(policy_adam, &log_std),
             value_adam: Adam::for_network(config.reinforce_value_adam, &value),
             mean_grads: mean.zero_gradients(),
             log_std_grads: log_std.zero_gradients(),
             value_grads: value.zero_gradients(),
             moves,
+            entropy_bonus: config.reinforce_entropy_bonus,
+            probs: Vec::new(),
             mean,
             log_std,
             value,
@@ -434,8 +446,17 @@ impl ReinforceLearner {
         self.sigma_log.extend(self.log_std.effective());
         let mean = self.mean.forward(&self.obs, &[], t, &mut self.actor_tape);
         self.log_std_grads.zero();
-        let loss = if self.moves.is_some() {
-            categorical_log_prob_backward(mean, &self.actions, &self.weights, &mut self.d_mean)
+        let loss = if let Some(k) = self.moves {
+            let loss =
+                categorical_log_prob_backward(mean, &self.actions, &self.weights, &mut self.d_mean);
+            super::head::add_entropy_bonus(
+                mean,
+                &mut self.d_mean,
+                k,
+                self.entropy_bonus * inv,
+                &mut self.probs,
+            );
+            loss
         } else {
             weighted_log_prob_backward(
                 mean,
