@@ -238,15 +238,61 @@ fn eval_refuses_corrupt_and_mismatched_checkpoints_with_a_clear_error() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
+    let at_three = |dir: &str, config: Option<&str>| {
+        let mut args = Vec::new();
+        if let Some(c) = config {
+            args.extend(["--config", c]);
+        }
+        args.extend([
+            "eval",
+            "--checkpoint",
+            dir,
+            "--agents",
+            "3",
+            "--episodes",
+            "1",
+        ]);
+        lab(&args)
+    };
+    // the default shares one policy: its run flies any team size
+    let run = at_three(o, None);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    // one policy per UAV: only its own team size
+    let own_dir = out.join("own");
+    let own_config = out.join("own.toml");
+    std::fs::create_dir_all(&out).expect("dir");
+    std::fs::write(&own_config, "[net]\nshare_uav_networks = false\n").expect("config");
+    let (od, oc) = (
+        own_dir.to_str().expect("utf-8 path"),
+        own_config.to_str().expect("utf-8 path"),
+    );
     let run = lab(&[
-        "eval",
-        "--checkpoint",
-        o,
+        "--config",
+        oc,
+        "train",
+        "--algo",
+        "reinforce",
         "--agents",
-        "3",
+        "2",
+        "--loss",
+        "0",
         "--episodes",
         "1",
+        "--horizon",
+        "5",
+        "--out",
+        od,
     ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let run = at_three(od, Some(oc));
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("trained for 2 UAVs"));
     // Truncate the weights file the manifest names.
