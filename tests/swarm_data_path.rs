@@ -130,7 +130,9 @@ fn observations_reach_the_cp_and_coordination_reaches_the_uavs_through_a_lossy_r
                 .await
                 .unwrap();
             let relay = ([127, 0, 0, 1], 14700 + i as u16 + offset).into();
-            let cp_link = CpLink::connect(relay, vehicle, None, 0).await.unwrap();
+            let cp_link = CpLink::connect(relay, vehicle, None, 0, None)
+                .await
+                .unwrap();
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(i as u64);
             let actor = net.build_actor(obs_len, 8, 3, &mut rng).freeze();
             let pilot =

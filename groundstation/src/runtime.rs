@@ -240,14 +240,11 @@ pub enum CpError {
     ReplayState(#[from] msg::signing::SigningError),
 }
 
-/// Saves the verifier's replay state off the event loop (a blocking-pool task), one save at a
-/// time and only when frames were accepted since the last; a failed save is logged and the CP
-/// keeps serving.
+/// Saves the verifier's replay state off the event loop (a blocking-pool task) when its
+/// [`msg::signing::ReplaySaveSchedule`] says so; a failed save is logged and the CP keeps serving.
 struct ReplaySaver {
     path: Option<std::path::PathBuf>,
-    /// Accepted-frame count of the last state handed to a save.
-    saved: u64,
-    at: Instant,
+    schedule: msg::signing::ReplaySaveSchedule,
     in_flight: Option<tokio::task::JoinHandle<()>>,
 }
 
@@ -255,8 +252,10 @@ impl ReplaySaver {
     fn new(path: Option<std::path::PathBuf>) -> Self {
         Self {
             path,
-            saved: 0,
-            at: Instant::now(),
+            schedule: msg::signing::ReplaySaveSchedule::new(
+                REPLAY_STATE_SAVE_INTERVAL,
+                std::time::Instant::now(),
+            ),
             in_flight: None,
         }
     }
@@ -267,17 +266,14 @@ impl ReplaySaver {
             return;
         };
         let busy = self.in_flight.as_ref().is_some_and(|h| !h.is_finished());
-        if verifier.accepted() == self.saved
-            || (!force && (busy || self.at.elapsed() < REPLAY_STATE_SAVE_INTERVAL))
-        {
+        let now = std::time::Instant::now();
+        if !self.schedule.due(verifier.accepted(), now, busy, force) {
             return;
         }
         if let Some(previous) = self.in_flight.take() {
             let _ = previous.await;
         }
         let (state, path) = (verifier.replay_state(), path.clone());
-        self.saved = verifier.accepted();
-        self.at = Instant::now();
         self.in_flight = Some(tokio::task::spawn_blocking(move || {
             if let Err(err) = state.save(&path) {
                 tracing::warn!(%err, "replay state not saved");

@@ -44,7 +44,8 @@ pub struct RawSigningConfig {
     pub link_id: u8,
     /// Where the verifier's replay state (the last timestamp of every peer's signing stream) is
     /// kept across restarts ([`ReplayState`]). Empty (the default): the key file's path with
-    /// `.replay` appended. Ignored when the link is not signed.
+    /// `.replay` appended (an onboard: `.vehicle{I}.replay`, [`SigningConfig::replay_state_file_of`]).
+    /// Ignored when the link is not signed.
     pub replay_state_file: String,
 }
 
@@ -70,11 +71,7 @@ impl crate::config::Validate for RawSigningConfig {
         let replay_state_file = key_file
             .as_ref()
             .map(|key| match self.replay_state_file.trim() {
-                "" => {
-                    let mut path = key.as_os_str().to_owned();
-                    path.push(".replay");
-                    PathBuf::from(path)
-                }
+                "" => with_suffix(key, ".replay"),
                 path => PathBuf::from(path),
             });
         Ok(SigningConfig {
@@ -85,7 +82,26 @@ impl crate::config::Validate for RawSigningConfig {
     }
 }
 
+/// `path` with `suffix` appended to its last component.
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let mut p = path.as_os_str().to_owned();
+    p.push(suffix);
+    PathBuf::from(p)
+}
+
 impl SigningConfig {
+    /// The replay-state file of one of several processes that share the key (the onboards of
+    /// a team, tagged `vehicle{I}`), when the link is signed: the configured file, or instead of
+    /// the default the key file's path with `.{tag}.replay` appended, so that no two of them
+    /// write one file.
+    pub fn replay_state_file_of(&self, tag: &str) -> Option<PathBuf> {
+        let key = self.key_file.as_deref()?;
+        match &self.replay_state_file {
+            Some(p) if *p != with_suffix(key, ".replay") => Some(p.clone()),
+            _ => Some(with_suffix(key, &format!(".{tag}.replay"))),
+        }
+    }
+
     /// Loads the key, if one is configured.
     pub fn load_key(&self) -> Result<Option<SigningKey>, SigningError> {
         self.key_file.as_deref().map(SigningKey::load).transpose()
@@ -218,6 +234,43 @@ impl ReplayState {
         let tmp = PathBuf::from(tmp);
         std::fs::write(&tmp, self.to_text()).map_err(err)?;
         std::fs::rename(&tmp, path).map_err(err)
+    }
+}
+
+/// When a process saves its [`Verifier`]'s replay state: at most once per `interval` while
+/// frames are accepted, never while a save is in flight, and at shutdown (`force`), only when
+/// frames were accepted since the last save. Sans-IO: the caller passes the time and does the
+/// writing (off its event loop), as the groundstation and the onboard do.
+#[derive(Debug, Clone)]
+pub struct ReplaySaveSchedule {
+    interval: std::time::Duration,
+    /// Accepted-frame count of the last state handed to a save.
+    saved: u64,
+    at: std::time::Instant,
+}
+
+impl ReplaySaveSchedule {
+    /// A schedule saving at most once per `interval`, counted from `now`.
+    pub fn new(interval: std::time::Duration, now: std::time::Instant) -> Self {
+        Self {
+            interval,
+            saved: 0,
+            at: now,
+        }
+    }
+
+    /// Whether to save now, a verifier having accepted `accepted` frames in all (`busy`: the
+    /// previous save still runs; `force`: shutdown, save whatever is new). A `true` counts as
+    /// the save being started.
+    pub fn due(&mut self, accepted: u64, now: std::time::Instant, busy: bool, force: bool) -> bool {
+        if accepted == self.saved
+            || (!force && (busy || now.duration_since(self.at) < self.interval))
+        {
+            return false;
+        }
+        self.saved = accepted;
+        self.at = now;
+        true
     }
 }
 
@@ -454,6 +507,52 @@ impl Verifier {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn processes_sharing_a_key_keep_their_own_replay_state_unless_one_is_configured() {
+        use crate::config::Validate;
+        let raw = |state: &str| RawSigningConfig {
+            key_file: "keys/team.key".into(),
+            link_id: 0,
+            replay_state_file: state.into(),
+        };
+        let default = raw("").validate().unwrap();
+        assert_eq!(
+            default.replay_state_file,
+            Some(PathBuf::from("keys/team.key.replay"))
+        );
+        assert_eq!(
+            default.replay_state_file_of("vehicle3"),
+            Some(PathBuf::from("keys/team.key.vehicle3.replay"))
+        );
+        let chosen = raw("/var/lib/uav.replay").validate().unwrap();
+        assert_eq!(
+            chosen.replay_state_file_of("vehicle3"),
+            Some(PathBuf::from("/var/lib/uav.replay"))
+        );
+        assert_eq!(
+            SigningConfig::default().replay_state_file_of("vehicle3"),
+            None
+        );
+    }
+
+    #[test]
+    fn replay_state_saves_are_spaced_skipped_while_busy_and_forced_at_shutdown() {
+        let (t0, sec) = (std::time::Instant::now(), std::time::Duration::from_secs(1));
+        let mut s = ReplaySaveSchedule::new(sec, t0);
+        assert!(
+            !s.due(0, t0 + 5 * sec, false, true),
+            "nothing accepted: nothing to save"
+        );
+        assert!(!s.due(3, t0 + sec / 2, false, false), "within the interval");
+        assert!(s.due(3, t0 + sec, false, false));
+        assert!(!s.due(3, t0 + 3 * sec, false, false), "nothing new since");
+        assert!(!s.due(4, t0 + 3 * sec, true, false), "a save in flight");
+        assert!(
+            s.due(4, t0 + 3 * sec + sec / 10, false, true),
+            "shutdown saves at once"
+        );
+    }
 
     #[test]
     fn key_files_raw_and_hex() {

@@ -275,18 +275,7 @@ impl Validate for RawConfig {
             autopilot,
             cp_address: msg::config::socket_addr("cp.address", &self.cp.address)?,
             cp_system_id: check_range("cp.system_id", self.cp.system_id, 201..=254)?,
-            signing: {
-                // the onboard's verifier does not keep its replay state across restarts yet:
-                // refuse the key rather than ignore it
-                if !self.signing.replay_state_file.trim().is_empty() {
-                    return Err(InvalidValue::new(
-                        "signing.replay_state_file",
-                        &self.signing.replay_state_file,
-                        "empty: the onboard does not keep a replay state yet (the groundstation does)",
-                    ));
-                }
-                self.signing.validate().map_err(|e| e.within("signing"))?
-            },
+            signing: self.signing.validate().map_err(|e| e.within("signing"))?,
             safety: self.safety.validate().map_err(|e| e.within("safety"))?,
             flight: self.flight.validate().map_err(|e| e.within("flight"))?,
             checkpoint: match self.policy.checkpoint.trim() {

@@ -5,6 +5,12 @@
 //!
 //! In simulation the CP address is the sitl radio's relay port for this vehicle, which loses,
 //! delays and duplicates datagrams per the link model; nothing here changes.
+//!
+//! With a key and a replay-state file (`[signing] replay_state_file`, by default the key file's
+//! path with `.vehicle{I}.replay`) the verifier's replay state is restored at connect and saved
+//! off the event loop (a blocking-pool task) at most once a second while frames are accepted
+//! ([`msg::signing::ReplaySaveSchedule`]) and at [`CpLink::close`]: frames captured before a
+//! restart are replays after it, as the MAVLink 2 signing spec asks.
 
 use std::net::SocketAddr;
 
@@ -32,6 +38,20 @@ pub enum CpLinkError {
     /// A message we built did not pass the dialect's checks (a bug upstream, reported).
     #[error("CP link: {0}")]
     Invalid(#[from] msg::MsgError),
+    /// The saved replay state could not be read.
+    #[error("CP link: {0}")]
+    ReplayState(#[from] msg::signing::SigningError),
+}
+
+/// Wall time between two saves of the replay state while signed frames arrive.
+pub const REPLAY_STATE_SAVE_INTERVAL: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// The verifier's replay state on disk and the save in flight.
+#[derive(Debug)]
+struct ReplayFile {
+    path: std::path::PathBuf,
+    schedule: msg::signing::ReplaySaveSchedule,
+    in_flight: Option<tokio::task::JoinHandle<()>>,
 }
 
 /// Counters of the CP link.
@@ -66,16 +86,19 @@ pub struct CpLink {
     team_map: Option<(u32, ExploredMap, GridSpec)>,
     stats: CpLinkStats,
     buf: Vec<u8>,
+    replay: Option<ReplayFile>,
 }
 
 impl CpLink {
     /// Opens the link of `vehicle` to the CP at `cp`; with a key, every frame is signed and every
-    /// incoming frame must be.
+    /// incoming frame must be, and the replay state lives in `replay_state_file` if given (see
+    /// the module docs; an unreadable file is an error, a missing one a fresh start).
     pub async fn connect(
         cp: SocketAddr,
         vehicle: VehicleId,
         key: Option<SigningKey>,
         link_id: u8,
+        replay_state_file: Option<std::path::PathBuf>,
     ) -> Result<Self, CpLinkError> {
         let local: SocketAddr = if cp.is_ipv4() {
             ([0, 0, 0, 0], 0).into()
@@ -86,15 +109,33 @@ impl CpLink {
             .await
             .map_err(|error| CpLinkError::Io { cp, error })?;
         let system = vehicle.system_id();
+        let mut replay = None;
         let (encoder, decoder) = match key {
-            Some(key) => (
-                Encoder::signed(
-                    system,
-                    ONBOARD_COMPONENT_ID,
-                    Signer::new(key.clone(), link_id, Box::new(SystemSigningClock)),
-                ),
-                Decoder::new().with_verifier(Verifier::new(key, Box::new(SystemSigningClock))),
-            ),
+            Some(key) => {
+                let mut verifier = Verifier::new(key.clone(), Box::new(SystemSigningClock));
+                if let Some(path) = replay_state_file {
+                    if let Some(state) = msg::signing::ReplayState::load(&path)? {
+                        tracing::info!(vehicle = vehicle.index(), path = %path.display(), streams = state.len(), "signing replay state restored");
+                        verifier.restore(&state);
+                    }
+                    replay = Some(ReplayFile {
+                        path,
+                        schedule: msg::signing::ReplaySaveSchedule::new(
+                            REPLAY_STATE_SAVE_INTERVAL,
+                            std::time::Instant::now(),
+                        ),
+                        in_flight: None,
+                    });
+                }
+                (
+                    Encoder::signed(
+                        system,
+                        ONBOARD_COMPONENT_ID,
+                        Signer::new(key, link_id, Box::new(SystemSigningClock)),
+                    ),
+                    Decoder::new().with_verifier(verifier),
+                )
+            }
             None => (Encoder::new(system, ONBOARD_COMPONENT_ID), Decoder::new()),
         };
         Ok(Self {
@@ -107,7 +148,42 @@ impl CpLink {
             team_map: None,
             stats: CpLinkStats::default(),
             buf: vec![0; 2048],
+            replay,
         })
+    }
+
+    /// Hands the replay state to a blocking-pool save when one is due; `force` (at close) waits
+    /// for the save in flight first. Without `force` it never waits, so [`Self::recv`] stays
+    /// cancel-safe.
+    async fn save_replay(&mut self, force: bool) {
+        let (Some(file), Some(verifier)) = (self.replay.as_mut(), self.decoder.verifier()) else {
+            return;
+        };
+        let busy = file.in_flight.as_ref().is_some_and(|h| !h.is_finished());
+        if !file
+            .schedule
+            .due(verifier.accepted(), std::time::Instant::now(), busy, force)
+        {
+            return;
+        }
+        if let Some(previous) = file.in_flight.take() {
+            let _ = previous.await;
+        }
+        let (state, path) = (verifier.replay_state(), file.path.clone());
+        file.in_flight = Some(tokio::task::spawn_blocking(move || {
+            if let Err(err) = state.save(&path) {
+                tracing::warn!(%err, "replay state not saved");
+            }
+        }));
+    }
+
+    /// Saves the replay state (if any frames were accepted since the last save) and waits for
+    /// it: call before the process exits.
+    pub async fn close(&mut self) {
+        self.save_replay(true).await;
+        if let Some(last) = self.replay.as_mut().and_then(|f| f.in_flight.take()) {
+            let _ = last.await;
+        }
     }
 
     /// Sends one HMAAC message to the CP.
@@ -140,6 +216,7 @@ impl CpLink {
                 Err(DecodeError::Frame(_)) => {}
             }
         }
+        self.save_replay(false).await;
         Ok(others)
     }
 
@@ -232,7 +309,7 @@ mod tests {
         let cp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let me = VehicleId::new(2).unwrap();
         let key = SigningKey::from_passphrase("cp");
-        let mut link = CpLink::connect(cp.local_addr().unwrap(), me, Some(key.clone()), 1)
+        let mut link = CpLink::connect(cp.local_addr().unwrap(), me, Some(key.clone()), 1, None)
             .await
             .unwrap();
         link.send(&action(me, 0)).await.unwrap();
@@ -283,11 +360,74 @@ mod tests {
         assert_eq!(link.coordination().map(|a| a.step), Some(2));
     }
 
+    /// Issue 16, finding 3 (onboard side): a CP frame captured before a restart is a replay
+    /// after it, because the link keeps its verifier's replay state in a file.
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_restarted_link_refuses_the_cp_frames_captured_before_the_restart() {
+        let dir = std::env::temp_dir().join(format!("onboard-replay-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let state = dir.join("uav.replay");
+        let cp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let me = VehicleId::new(0).unwrap();
+        let key = SigningKey::from_passphrase("cp");
+        let mut cp_enc = Encoder::signed(
+            240,
+            190,
+            Signer::new(key.clone(), 0, Box::new(SystemSigningClock)),
+        );
+        let captured = cp_enc.encode_hmaac(&action(me, 7)).unwrap().to_vec();
+        let open = || {
+            CpLink::connect(
+                cp.local_addr().unwrap(),
+                me,
+                Some(key.clone()),
+                1,
+                Some(state.clone()),
+            )
+        };
+        let mut buf = [0u8; 512];
+        let mut first = open().await.unwrap();
+        first.send(&action(me, 0)).await.unwrap();
+        let (_, uav) = cp.recv_from(&mut buf).unwrap();
+        cp.send_to(&captured, uav).unwrap();
+        first.recv().await.unwrap();
+        assert_eq!(first.coordination().map(|a| a.step), Some(7));
+        first.close().await;
+        drop(first);
+        assert!(state.exists(), "the state was saved at close");
+
+        let mut second = open().await.unwrap();
+        second.send(&action(me, 0)).await.unwrap();
+        let (_, uav) = cp.recv_from(&mut buf).unwrap();
+        cp.send_to(&captured, uav).unwrap();
+        second.recv().await.unwrap();
+        assert_eq!(
+            second.rx_stats().replayed,
+            1,
+            "the captured frame is a replay"
+        );
+        assert!(second.coordination().is_none());
+        cp.send_to(&cp_enc.encode_hmaac(&action(me, 8)).unwrap(), uav)
+            .unwrap();
+        second.recv().await.unwrap();
+        assert_eq!(
+            second.coordination().map(|a| a.step),
+            Some(8),
+            "a new frame is served"
+        );
+        // a corrupt state file is an error naming it, not a fresh start
+        std::fs::write(&state, "newest x\n").unwrap();
+        let err = open().await.unwrap_err().to_string();
+        assert!(err.contains("uav.replay"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[tokio::test(flavor = "current_thread")]
     async fn merges_the_team_map_blocks_of_the_newest_episode() {
         let cp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let me = VehicleId::new(1).unwrap();
-        let mut link = CpLink::connect(cp.local_addr().unwrap(), me, None, 0)
+        let mut link = CpLink::connect(cp.local_addr().unwrap(), me, None, 0, None)
             .await
             .unwrap();
         link.send(&action(me, 0)).await.unwrap();

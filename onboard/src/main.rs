@@ -183,6 +183,9 @@ fn run(cli: Cli) -> Result<()> {
                 vehicle,
                 key,
                 config.signing.link_id,
+                config
+                    .signing
+                    .replay_state_file_of(&format!("vehicle{}", vehicle.index())),
             )
             .await
             .with_context(|| format!("opening the CP link to {}", config.cp_address))?;

@@ -603,6 +603,9 @@ pub async fn run(
     }
     link.flush()?;
     summary.autopilot_rx = link.rx_stats();
+    if let Some(cp) = cp.as_mut() {
+        cp.close().await;
+    }
     if let Some(cp) = &cp {
         summary.coordination_received = cp.stats().coordination_received;
         summary.team_map_blocks = cp.stats().team_map_blocks;
