@@ -64,8 +64,18 @@ pub const STREAM_IDS: [u32; 10] = [
     ids::BATTERY_STATUS,
 ];
 
-/// Fastest interval a stream may be set to (1 kHz, the physics rate).
-const MIN_INTERVAL: Duration = Duration::from_millis(1);
+/// Fastest interval a stream may be set to (200 Hz, twice PX4's fastest default stream).
+const MIN_INTERVAL: Duration = Duration::from_millis(5);
+
+/// Messages per simulated second one link's streams may send together. PX4 scales its streams
+/// down to a link's data rate; here a request that would take the link past this budget gets
+/// what is left of it (at least [`MIN_RATE_HZ`]). The defaults use 252 (API) and 209 (GCS), so
+/// a client may roughly double them; a stranger setting every stream to 1 us gets 600 datagrams a
+/// second per link instead of 10 000.
+pub const LINK_BUDGET_HZ: f64 = 600.0;
+
+/// The slowest rate the budget cuts a requested stream to.
+const MIN_RATE_HZ: f64 = 1.0;
 
 #[derive(Debug, Clone, Copy)]
 struct Stream {
@@ -116,10 +126,10 @@ impl StreamTable {
     /// interval. `false` for a message this vehicle does not stream (PX4 answers FAILED).
     pub fn set_interval(&mut self, id: u32, interval_us: f32, now: Duration) -> bool {
         let kind = self.kind;
-        let Some(s) = self.streams.iter_mut().find(|s| s.id == id) else {
+        if !self.streams.iter().any(|s| s.id == id) {
             return false;
-        };
-        s.interval = if interval_us < -0.5 {
+        }
+        let wanted = if interval_us < -0.5 {
             None
         } else if interval_us < 0.5 {
             interval_of_rate(default_rate_hz(kind, id))
@@ -128,8 +138,30 @@ impl StreamTable {
         } else {
             return false;
         };
-        s.next_due = now;
+        // what the link's other streams already send, and what the budget leaves this one
+        let others: f64 = self
+            .streams
+            .iter()
+            .filter(|s| s.id != id)
+            .filter_map(|s| s.interval)
+            .map(|d| 1.0 / d.as_secs_f64())
+            .sum();
+        let left = (LINK_BUDGET_HZ - others).max(MIN_RATE_HZ);
+        let interval = wanted.map(|d| d.max(Duration::from_secs_f64(1.0 / left)));
+        if let Some(s) = self.streams.iter_mut().find(|s| s.id == id) {
+            s.interval = interval;
+            s.next_due = now;
+        }
         true
+    }
+
+    /// Messages per simulated second all streams of the link send.
+    pub fn total_rate_hz(&self) -> f64 {
+        self.streams
+            .iter()
+            .filter_map(|s| s.interval)
+            .map(|d| 1.0 / d.as_secs_f64())
+            .sum()
     }
 
     /// The interval for MESSAGE_INTERVAL: µs, -1 when stopped, `None` if not a stream.
@@ -151,6 +183,50 @@ mod tests {
             table.due(Duration::from_millis(ms), &mut out);
         }
         out.iter().filter(|&&x| x == id).count()
+    }
+
+    /// Issue 16, finding 2: 160 SET_MESSAGE_INTERVAL(1 us) commands made sitl send about
+    /// 119 000 datagrams/s; now no stream runs past 200 Hz and a link's streams together stay
+    /// within its budget, while the defaults and a client's moderate requests are untouched.
+    #[test]
+    fn requested_rates_are_clamped_per_stream_and_within_the_links_budget() {
+        for kind in [LinkKind::Api, LinkKind::Gcs] {
+            let mut t = StreamTable::new(kind);
+            assert!(t.total_rate_hz() < 260.0, "PX4's defaults: {}", t.total_rate_hz());
+            // a client asking LOCAL_POSITION_NED at 100 Hz gets it
+            assert!(t.set_interval(ids::LOCAL_POSITION_NED, 10_000.0, Duration::ZERO));
+            assert_eq!(t.interval_us(ids::LOCAL_POSITION_NED), Some(10_000));
+            // a flood of 1 us requests on every stream, twice over
+            for _ in 0..2 {
+                for id in STREAM_IDS {
+                    assert!(t.set_interval(id, 1.0, Duration::ZERO));
+                }
+            }
+            for id in STREAM_IDS {
+                let us = t.interval_us(id).unwrap();
+                assert!(us >= 5_000, "{kind:?} stream {id} at {us} us");
+            }
+            let sent = count(&mut t, ids::ATTITUDE, 1) as f64;
+            assert!(sent <= 200.0, "{sent}");
+            let mut all = Vec::new();
+            for ms in 0..1000 {
+                t.due(Duration::from_millis(ms), &mut all);
+            }
+            assert!(
+                all.len() as f64 <= LINK_BUDGET_HZ + 10.0 * MIN_RATE_HZ,
+                "{kind:?}: {} messages in a simulated second",
+                all.len()
+            );
+            // restoring the defaults brings the link back to PX4's rates
+            for id in STREAM_IDS {
+                assert!(t.set_interval(id, 0.0, Duration::ZERO));
+            }
+            assert_eq!(
+                t.total_rate_hz(),
+                StreamTable::new(kind).total_rate_hz(),
+                "{kind:?}"
+            );
+        }
     }
 
     #[test]
