@@ -63,7 +63,7 @@
 //! The onboards wait for the simulator (`[flight] wait_for_simulator`): none decides before the
 //! held world's step 0, so each world step has exactly one upload per vehicle (asserted).
 //! Every decision is also checked to use the ego grid of the step it answers (`ego_step ==
-//! step`); that check caught the one-step-stale grid described in the README's "Parity"
+//! step`); that check caught the one-step-stale grid described in docs/sitl.md's "Parity"
 //! paragraph (sitl sent the step result before the ego grid). Set `PARITY_KEEP=1` to keep the
 //! run's files (configs, sitl results, onboard records) in the temp directory.
 

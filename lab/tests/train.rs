@@ -318,7 +318,7 @@ fn a_short_hmaac_run_explores_clearly_more_than_its_untrained_policy() {
     // Untrained: one 5-step episode never fills a minibatch, so the networks stay as built
     // (the actor's outputs are near 0: the UAVs barely move). The run uses the paper's critic
     // rate without clipping, which learns to move within a few episodes; the defaults (critic
-    // 1e-3, clip 1) are slower to start and steadier later (README), too slow for a debug test.
+    // 1e-3, clip 1) are slower to start and steadier later (docs/learning.md), too slow for a debug test.
     let untrained = temp_dir("untrained");
     let trained = temp_dir("trained");
     let config = untrained.with_extension("toml");

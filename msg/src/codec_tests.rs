@@ -454,7 +454,7 @@ fn several_frames_in_one_datagram() {
 
 #[test]
 fn wire_sizes_of_the_main_messages() {
-    // The figures quoted in the README: bytes on the wire per observation upload and coordination action.
+    // The figures quoted in docs/sitl.md: bytes on the wire per observation upload and coordination action.
     let obs = HmaacMessage::Observation(crate::onboard_to_ground::Observation {
         target: crate::ids::Target::cp(240),
         step: 1,

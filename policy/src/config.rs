@@ -252,7 +252,7 @@ pub struct RawNetConfig {
     pub actor_lr: f64,
     /// Critic learning rate, `1e-7..=1`. Default `1e-3`. The paper's `5e-3` diverged in our
     /// runs: with it (and no clipping) the HMAAC critic loss grew 15x over 80 episodes of 3 UAVs
-    /// and the collisions with it; `1e-3` with `max_grad_norm = 1` kept it flat (README,
+    /// and the collisions with it; `1e-3` with `max_grad_norm = 1` kept it flat (docs/learning.md,
     /// "Training and evaluation").
     pub critic_lr: f64,
     /// High-level policy learning rate, `1e-7..=1`. Default `1e-3` (the actor's).

@@ -261,7 +261,7 @@ mod tests {
         let h6 = hmaac_traffic(&config, 6, 20).unwrap();
         let h50 = hmaac_traffic(&config, 50, 20).unwrap();
         assert_eq!(h6.down, h50.down);
-        // The README's dialect table: observation 78 B typical, gradient 88 B, coordination 87 B.
+        // The dialect table of docs/sitl.md: observation 78 B typical, gradient 88 B, coordination 87 B.
         assert!((60.0..=123.0 + 88.0).contains(&h6.up), "{h6:?}");
         assert!(h6.down > 12.0 && h6.down <= 87.0, "{h6:?}");
         assert_eq!(
