@@ -19,11 +19,11 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::thread::JoinHandle;
 
-use policy::checkpoint::run;
+use policy::checkpoint::run::{self, OpenedRun};
 use policy::checkpoint::{self, CheckpointError, CheckpointMeta, SaveEntry};
 use policy::high_level::{HighLevelPolicy, HighLevelVariant};
 use policy::learner::CpLearner;
-use policy::{Adam, NetConfig, Network};
+use policy::{Adam, NetConfig};
 
 /// The algorithm of the checkpoints the CP reads and writes.
 pub const ALGORITHM: &str = "hmaac";
@@ -31,29 +31,11 @@ pub const ALGORITHM: &str = "hmaac";
 /// Why `mu_h` cannot start from a checkpoint.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
-    /// Missing, unreadable, truncated or corrupt files (and the policy crate's checks).
+    /// Missing, unreadable, truncated or corrupt files, another algorithm, observation layout,
+    /// network sizes or settings (the run checkpoint reader's checks,
+    /// [`policy::checkpoint::run::OpenedRun`]).
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
-    /// Trained by another learner.
-    #[error("checkpoint {path} was trained by `{found}`; the CP runs `{ALGORITHM}`")]
-    Algorithm {
-        /// The manifest.
-        path: PathBuf,
-        /// Its algorithm.
-        found: String,
-    },
-    /// Trained on another observation layout.
-    #[error(
-        "checkpoint {path} was trained on observation layout version {found}; the UAVs upload version {expected}"
-    )]
-    Layout {
-        /// The manifest.
-        path: PathBuf,
-        /// In the file.
-        found: u32,
-        /// Ours.
-        expected: u32,
-    },
     /// A flat policy for another N.
     #[error(
         "checkpoint {path} holds a flat high-level policy for {found} UAVs, but this CP's flat policy \
@@ -79,34 +61,6 @@ pub enum LoadError {
         expected: &'static str,
         /// The checkpoint's.
         found: &'static str,
-    },
-    /// A tensor's shape differs.
-    #[error(
-        "checkpoint {path}: `high_level` tensor `{tensor}` is {found} in the file but {expected} with this \
-         config's [net] and [task]: set [net] to the sizes the checkpoint was trained with"
-    )]
-    Shape {
-        /// The manifest.
-        path: PathBuf,
-        /// The tensor.
-        tensor: String,
-        /// Built from the config (or `absent`).
-        expected: String,
-        /// In the file (or `absent`).
-        found: String,
-    },
-    /// Same sizes, other settings.
-    #[error(
-        "checkpoint {path} was trained with other [net] settings than this config's (config hash {found}, \
-         this config {expected}): every [net] key must match the training run's"
-    )]
-    ConfigHash {
-        /// The manifest.
-        path: PathBuf,
-        /// Ours.
-        expected: String,
-        /// In the file.
-        found: String,
     },
 }
 
@@ -152,34 +106,23 @@ pub fn load_high_level(
     obs_dim: usize,
     max_vehicles: usize,
 ) -> Result<Loaded, LoadError> {
-    let path = manifest_path(path);
-    let manifest = checkpoint::read_manifest(&path)?;
-    if manifest.algorithm != ALGORITHM {
-        return Err(LoadError::Algorithm {
-            path,
-            found: manifest.algorithm,
-        });
-    }
-    let layout = u32::from(task::observation::LAYOUT_VERSION);
-    if manifest.obs_layout_version != layout {
-        return Err(LoadError::Layout {
-            path,
-            found: manifest.obs_layout_version,
-            expected: layout,
-        });
-    }
-    let agents = manifest.agents as usize;
+    let ckpt = OpenedRun::open(
+        path,
+        ALGORITHM,
+        u32::from(task::observation::LAYOUT_VERSION),
+    )?;
+    let agents = ckpt.agents() as usize;
     let ours = meta(net, obs_dim, agents);
-    if manifest.config_hash != ours.config_hash {
+    if ckpt.manifest.config_hash != ours.config_hash {
         // the usual mistake: the other variant (lab trains `flat`, the shipped CP runs `set`)
         let mut other = net.clone();
         other.high_level = match net.high_level {
             HighLevelVariant::Flat => HighLevelVariant::Set,
             HighLevelVariant::Set => HighLevelVariant::Flat,
         };
-        if meta(&other, obs_dim, agents).config_hash == manifest.config_hash {
+        if meta(&other, obs_dim, agents).config_hash == ckpt.manifest.config_hash {
             return Err(LoadError::Variant {
-                path,
+                path: ckpt.path,
                 expected: variant_name(net.high_level),
                 found: variant_name(other.high_level),
             });
@@ -187,55 +130,15 @@ pub fn load_high_level(
     }
     if net.high_level == HighLevelVariant::Flat && agents != max_vehicles {
         return Err(LoadError::Agents {
-            path,
             expected: max_vehicles,
-            found: manifest.agents,
+            found: ckpt.agents(),
+            path: ckpt.path,
         });
     }
-    let saved =
-        manifest
-            .network(run::HIGH_LEVEL)
-            .ok_or_else(|| CheckpointError::MissingNetwork {
-                path: path.clone(),
-                network: run::HIGH_LEVEL.to_owned(),
-            })?;
-    let shape = |s: Option<&[usize]>| s.map_or_else(|| "absent".to_owned(), |s| format!("{s:?}"));
-    let layout_of = learner.policy().layout();
-    for (spec, _) in layout_of.iter() {
-        let found = saved
-            .tensors
-            .iter()
-            .find(|t| t.name == spec.name)
-            .map(|t| t.shape.as_slice());
-        if found != Some(spec.shape.as_slice()) {
-            return Err(LoadError::Shape {
-                path,
-                tensor: spec.name.clone(),
-                expected: shape(Some(&spec.shape)),
-                found: shape(found),
-            });
-        }
-    }
-    if let Some(extra) = saved
-        .tensors
-        .iter()
-        .find(|t| layout_of.range(&t.name).is_none())
-    {
-        return Err(LoadError::Shape {
-            path,
-            tensor: extra.name.clone(),
-            expected: shape(None),
-            found: shape(Some(&extra.shape)),
-        });
-    }
-    if manifest.config_hash != ours.config_hash {
-        return Err(LoadError::ConfigHash {
-            path,
-            expected: ours.config_hash,
-            found: manifest.config_hash,
-        });
-    }
-    let with_adam = saved.optimizer.is_some();
+    ckpt.check_network(run::HIGH_LEVEL, learner.policy())?;
+    ckpt.check_config_hash(&ours)?;
+    let with_adam = ckpt.has_optimizer(run::HIGH_LEVEL);
+    let path = ckpt.path;
     checkpoint::load(
         &path,
         &ours,
@@ -243,7 +146,7 @@ pub fn load_high_level(
     )?;
     Ok(Loaded {
         manifest_path: path,
-        agents: manifest.agents,
+        agents: ckpt.manifest.agents,
         adam_steps: with_adam.then(|| learner.adam().step_count()),
     })
 }
@@ -469,11 +372,26 @@ mod tests {
         let mut wide = flat.clone();
         wide.high_level_hidden = vec![32];
         let err = load_high_level(&dir, &mut learner(&wide, 2, 1), &wide, 151, 2).unwrap_err();
-        assert!(matches!(err, LoadError::Shape { .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                LoadError::Checkpoint(CheckpointError::ShapeMismatch { .. })
+            ),
+            "{err}"
+        );
         let mut rate = flat.clone();
         rate.gamma = 0.5;
         let err = load_high_level(&dir, &mut learner(&rate, 2, 1), &rate, 151, 2).unwrap_err();
-        assert!(matches!(err, LoadError::ConfigHash { .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                LoadError::Checkpoint(CheckpointError::Mismatch {
+                    field: "config_hash",
+                    ..
+                })
+            ),
+            "{err}"
+        );
         // truncated weights: a clear error, the learner untouched
         let manifest = checkpoint::read_manifest(&dir.join(run::RUN_MANIFEST)).unwrap();
         let weights = dir.join(&manifest.weights_file);

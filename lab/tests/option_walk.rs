@@ -16,7 +16,8 @@
 //!
 //! Values that another key of the shipped config rules out bring the companion value they need
 //! ([`COMPANIONS`]): the team map is read from a world-frame explored channel, so the
-//! obstacle-only and body-frame observations turn `share_team_map` off.
+//! obstacle-only and body-frame observations turn `share_team_map` off; per-UAV learners take
+//! one update per step.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -84,6 +85,13 @@ const COMPANIONS: &[(Setting, Setting)] = &[
     (
         ("net", "coord_context", "\"team_map\""),
         ("net", "coord_dim", "12"),
+    ),
+    // one learner per UAV takes the paper's one update per step: at the shared learner's
+    // 0.0625, a MAAC UAV (whose credit grows per step it stores) would not reach one update
+    // in this walk's 24 steps
+    (
+        ("net", "share_uav_networks", "false"),
+        ("net", "updates_per_step", "1.0"),
     ),
 ];
 

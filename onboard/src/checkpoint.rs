@@ -18,10 +18,10 @@
 use std::path::{Path, PathBuf};
 
 use msg::ids::VehicleId;
-use policy::checkpoint::run::{self, AgentNet};
-use policy::checkpoint::{self, CheckpointError, Manifest};
+use policy::NetConfig;
+use policy::checkpoint::run::{self, AgentNet, OpenedRun};
+use policy::checkpoint::{self, CheckpointError};
 use policy::learner::UavLearner;
-use policy::{NetConfig, Network};
 use rand::Rng;
 use task::{ObservationBuilder, TaskConfig};
 
@@ -31,19 +31,11 @@ pub const ALGORITHM: &str = "hmaac";
 /// Why a checkpoint cannot be flown by this vehicle.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
-    /// Missing, unreadable, truncated or corrupt files (and the checks of the policy crate).
+    /// Missing, unreadable, truncated or corrupt files, another algorithm, observation layout,
+    /// network sizes or settings (the run checkpoint reader's checks,
+    /// [`policy::checkpoint::run::OpenedRun`]).
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
-    /// Trained by another learner.
-    #[error(
-        "checkpoint {path} was trained by `{found}`; the onboard flies `{ALGORITHM}` checkpoints"
-    )]
-    Algorithm {
-        /// The manifest.
-        path: PathBuf,
-        /// Its algorithm.
-        found: String,
-    },
     /// This vehicle has no networks in it.
     #[error(
         "checkpoint {path} holds {agents} UAVs (vehicles 0..{agents}); vehicle {vehicle} is not one of them"
@@ -55,49 +47,6 @@ pub enum LoadError {
         vehicle: usize,
         /// UAVs in the checkpoint.
         agents: u32,
-    },
-    /// Trained on another observation layout.
-    #[error(
-        "checkpoint {path} was trained on observation layout version {found}; this onboard builds version {expected}"
-    )]
-    Layout {
-        /// The manifest.
-        path: PathBuf,
-        /// The version in the file.
-        found: u32,
-        /// `task::observation::LAYOUT_VERSION`.
-        expected: u32,
-    },
-    /// A network's sizes differ from what `[net]` and `[task]` build.
-    #[error(
-        "checkpoint {path}: `{network}` tensor `{tensor}` is {found} in the file but {expected} with this \
-         config's [net] and [task]: set [net] to the sizes the checkpoint was trained with \
-         (`lab train` uses the defaults)"
-    )]
-    Shape {
-        /// The manifest.
-        path: PathBuf,
-        /// The network.
-        network: String,
-        /// The tensor.
-        tensor: String,
-        /// Shape built from the config, or `absent`.
-        expected: String,
-        /// Shape in the file, or `absent`.
-        found: String,
-    },
-    /// Same sizes, other settings (rates, discount, noise, replay, head, initialisation).
-    #[error(
-        "checkpoint {path} was trained with other [net] settings than this config's (config hash {found}, \
-         this config {expected}): every [net] key must match the training run's (`lab train` uses the defaults)"
-    )]
-    ConfigHash {
-        /// The manifest.
-        path: PathBuf,
-        /// Hash of this config.
-        expected: String,
-        /// Hash in the file.
-        found: String,
     },
 }
 
@@ -133,52 +82,6 @@ pub struct VehiclePolicy {
 
 pub use policy::checkpoint::run::manifest_path;
 
-fn shape_text(shape: Option<&[usize]>) -> String {
-    shape.map_or_else(|| "absent".to_owned(), |s| format!("{s:?}"))
-}
-
-/// Compares the manifest's tensors of `name` with `network`'s layout.
-fn check_shapes(
-    path: &Path,
-    manifest: &Manifest,
-    name: &str,
-    network: &dyn Network,
-) -> Result<(), LoadError> {
-    let mismatch =
-        |tensor: &str, expected: Option<&[usize]>, found: Option<&[usize]>| LoadError::Shape {
-            path: path.to_path_buf(),
-            network: name.to_owned(),
-            tensor: tensor.to_owned(),
-            expected: shape_text(expected),
-            found: shape_text(found),
-        };
-    let Some(saved) = manifest.network(name) else {
-        return Err(CheckpointError::MissingNetwork {
-            path: path.to_path_buf(),
-            network: name.to_owned(),
-        }
-        .into());
-    };
-    for (spec, _) in network.layout().iter() {
-        let found = saved
-            .tensors
-            .iter()
-            .find(|t| t.name == spec.name)
-            .map(|t| t.shape.as_slice());
-        if found != Some(spec.shape.as_slice()) {
-            return Err(mismatch(&spec.name, Some(&spec.shape), found));
-        }
-    }
-    if let Some(extra) = saved
-        .tensors
-        .iter()
-        .find(|t| network.layout().range(&t.name).is_none())
-    {
-        return Err(mismatch(&extra.name, None, Some(&extra.shape)));
-    }
-    Ok(())
-}
-
 /// Loads vehicle `vehicle`'s actor from the run checkpoint at `path` (directory or manifest)
 /// into a fresh [`UavLearner`] built from `net` and `task`; with `with_critic`, also its critic,
 /// targets and Adam state when the checkpoint holds them. See the module docs for the checks.
@@ -190,62 +93,33 @@ pub fn load<R: Rng + ?Sized>(
     with_critic: bool,
     rng: &mut R,
 ) -> Result<VehiclePolicy, LoadError> {
-    let path = manifest_path(path);
-    let manifest = checkpoint::read_manifest(&path)?;
-    if manifest.algorithm != ALGORITHM {
-        return Err(LoadError::Algorithm {
-            path,
-            found: manifest.algorithm,
-        });
-    }
-    let i = vehicle.index();
-    if i >= manifest.agents as usize {
-        return Err(LoadError::Vehicle {
-            path,
-            vehicle: i,
-            agents: manifest.agents,
-        });
-    }
     let layout = u32::from(task::observation::LAYOUT_VERSION);
-    if manifest.obs_layout_version != layout {
-        return Err(LoadError::Layout {
-            path,
-            found: manifest.obs_layout_version,
-            expected: layout,
+    let ckpt = OpenedRun::open(path, ALGORITHM, layout)?;
+    let i = vehicle.index();
+    if i >= ckpt.agents() as usize {
+        return Err(LoadError::Vehicle {
+            agents: ckpt.agents(),
+            path: ckpt.path,
+            vehicle: i,
         });
     }
     let obs_dim = ObservationBuilder::new(task).layout().len();
     let mut learner = UavLearner::new(net, obs_dim, task::action::ACTION_DIM, rng);
     // Its own networks in a run checkpoint; the shared ones in a deployment export.
-    let names = AgentNet::ALL
-        .map(|r| run::agent_net_in(&manifest, i, r).unwrap_or_else(|| run::agent_net_name(i, r)));
-    check_shapes(&path, &manifest, &names[0], learner.actor())?;
-    let has_critic = names[1..].iter().all(|n| manifest.network(n).is_some());
-    let critic = with_critic && has_critic;
+    let names = AgentNet::ALL.map(|r| {
+        run::agent_net_in(&ckpt.manifest, i, r).unwrap_or_else(|| run::agent_net_name(i, r))
+    });
+    ckpt.check_network(&names[0], learner.actor())?;
+    let critic = with_critic && names[1..].iter().all(|n| ckpt.has(n));
     if critic {
-        check_shapes(&path, &manifest, &names[1], learner.critic())?;
-        check_shapes(&path, &manifest, &names[2], learner.target_actor())?;
-        check_shapes(&path, &manifest, &names[3], learner.target_critic())?;
+        ckpt.check_network(&names[1], learner.critic())?;
+        ckpt.check_network(&names[2], learner.target_actor())?;
+        ckpt.check_network(&names[3], learner.target_critic())?;
     }
-    let meta = run::run_meta(
-        ALGORITHM,
-        net,
-        layout,
-        obs_dim,
-        manifest.agents as usize,
-        "",
-    );
-    if meta.config_hash != manifest.config_hash {
-        return Err(LoadError::ConfigHash {
-            path,
-            expected: meta.config_hash,
-            found: manifest.config_hash,
-        });
-    }
-    let optimizers = critic
-        && names[..2]
-            .iter()
-            .all(|n| manifest.network(n).is_some_and(|m| m.optimizer.is_some()));
+    let meta = run::run_meta(ALGORITHM, net, layout, obs_dim, ckpt.agents() as usize, "");
+    ckpt.check_config_hash(&meta)?;
+    let optimizers = critic && names[..2].iter().all(|n| ckpt.has_optimizer(n));
+    let path = ckpt.path;
     let [n0, n1, n2, n3] = [&names[0], &names[1], &names[2], &names[3]].map(String::as_str);
     if critic {
         let mut entries = learner.load_entries([n0, n1, n2, n3], optimizers);
@@ -264,7 +138,7 @@ pub fn load<R: Rng + ?Sized>(
     };
     Ok(VehiclePolicy {
         manifest_path: path,
-        agents: manifest.agents,
+        agents: ckpt.manifest.agents,
         learner,
         critic: state,
     })
@@ -354,13 +228,28 @@ mod tests {
         let mut wider = net.clone();
         wider.actor_hidden = vec![32];
         let err = try_load(&dir, 0, &wider).unwrap_err();
-        assert!(matches!(err, LoadError::Shape { .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                LoadError::Checkpoint(CheckpointError::ShapeMismatch { .. })
+            ),
+            "{err}"
+        );
         assert!(err.to_string().contains("agents.0.actor"), "{err}");
 
         let mut other_rate = net.clone();
         other_rate.gamma = 0.5;
         let err = try_load(&dir, 0, &other_rate).unwrap_err();
-        assert!(matches!(err, LoadError::ConfigHash { .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                LoadError::Checkpoint(CheckpointError::Mismatch {
+                    field: "config_hash",
+                    ..
+                })
+            ),
+            "{err}"
+        );
 
         // a truncated weights file
         let manifest = checkpoint::read_manifest(&dir.join(run::RUN_MANIFEST)).unwrap();
@@ -378,7 +267,16 @@ mod tests {
         // another algorithm, and no checkpoint at all
         write(&dir, &net, 2, "maac");
         let err = try_load(&dir, 0, &net).unwrap_err();
-        assert!(matches!(err, LoadError::Algorithm { .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                LoadError::Checkpoint(CheckpointError::Mismatch {
+                    field: "algorithm",
+                    ..
+                })
+            ),
+            "{err}"
+        );
         let err = try_load(&dir.join("nothing"), 0, &net).unwrap_err();
         assert!(err.to_string().contains("does not exist"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();

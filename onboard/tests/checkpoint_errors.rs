@@ -108,8 +108,9 @@ fn a_checkpoint_it_cannot_fly_is_a_clear_error_at_start_up() {
     let (ok, stderr) = onboard(&default_net, 0, Some(&ckpt));
     assert!(!ok);
     assert!(
-        stderr
-            .contains("`agents.0.actor` tensor `0.weight` is [16, 163] in the file but [256, 163]"),
+        stderr.contains(
+            "`agents.0.actor` tensor `0.weight` is [16, 163] in the file, expected [256, 163]"
+        ),
         "{stderr}"
     );
 
@@ -117,7 +118,10 @@ fn a_checkpoint_it_cannot_fly_is_a_clear_error_at_start_up() {
     let maac = dir.join("maac");
     write_checkpoint(&maac, NET, "maac");
     let (ok, stderr) = onboard(&config, 0, Some(&maac));
-    assert!(!ok && stderr.contains("trained by `maac`"), "{stderr}");
+    assert!(
+        !ok && stderr.contains("algorithm is maac, expected hmaac"),
+        "{stderr}"
+    );
 
     // truncated weights, then a corrupt manifest
     let manifest = checkpoint::read_manifest(&ckpt.join(run::RUN_MANIFEST)).unwrap();

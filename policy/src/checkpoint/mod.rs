@@ -109,7 +109,10 @@ pub enum CheckpointError {
         found: u32,
     },
     /// Algorithm, number of UAVs or config hash differ from the caller's.
-    #[error("checkpoint {path}: {field} is {found}, expected {expected}")]
+    #[error(
+        "checkpoint {path}: {field} is {found}, expected {expected}{}",
+        mismatch_hint(field)
+    )]
     Mismatch {
         /// The manifest.
         path: PathBuf,
@@ -130,7 +133,8 @@ pub enum CheckpointError {
     },
     /// A tensor's shape differs (or it exists on only one side).
     #[error(
-        "checkpoint {path}: network `{network}` tensor `{tensor}` is {found} in the file, expected {expected}"
+        "checkpoint {path}: network `{network}` tensor `{tensor}` is {found} in the file, expected {expected} \
+         (the sizes this config's [net] and [task] build: set them to the training run's)"
     )]
     ShapeMismatch {
         /// The manifest.
@@ -548,6 +552,18 @@ fn check_meta(path: &Path, m: &Manifest, expected: &CheckpointMeta) -> Result<()
         }
     }
     Ok(())
+}
+
+/// What a [`CheckpointError::Mismatch`] of `field` asks the user to do.
+fn mismatch_hint(field: &str) -> &'static str {
+    match field {
+        "config_hash" => {
+            " (trained with other [net] or [task] settings than this config's: every key that \
+             shapes the networks must match the training run's)"
+        }
+        "algorithm" => " (a checkpoint of another learner)",
+        _ => "",
+    }
 }
 
 fn shape_text(shape: Option<&[usize]>) -> String {

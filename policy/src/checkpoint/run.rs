@@ -37,6 +37,116 @@ pub fn manifest_path(path: &Path) -> PathBuf {
     }
 }
 
+/// A run checkpoint opened by a process that flies part of it (an onboard its UAV's networks,
+/// the groundstation its `mu_h`): the one reader of the manifest with the checks every such
+/// process makes before it loads, so that they agree on them and on their messages.
+#[derive(Debug, Clone)]
+pub struct OpenedRun {
+    /// The manifest file read.
+    pub path: PathBuf,
+    /// Its contents.
+    pub manifest: Manifest,
+}
+
+impl OpenedRun {
+    /// Reads the manifest of `path` (a run directory or the manifest, [`manifest_path`]) and
+    /// checks that `algorithm` wrote it on observation layout `layout_version`.
+    pub fn open(
+        path: &Path,
+        algorithm: &str,
+        layout_version: u32,
+    ) -> Result<Self, CheckpointError> {
+        let path = manifest_path(path);
+        let manifest = super::read_manifest(&path)?;
+        if manifest.algorithm != algorithm {
+            return Err(CheckpointError::Mismatch {
+                path,
+                field: "algorithm",
+                expected: algorithm.to_owned(),
+                found: manifest.algorithm,
+            });
+        }
+        if manifest.obs_layout_version != layout_version {
+            return Err(CheckpointError::LayoutVersion {
+                path,
+                expected: layout_version,
+                found: manifest.obs_layout_version,
+            });
+        }
+        Ok(Self { path, manifest })
+    }
+
+    /// UAVs the run trained.
+    pub fn agents(&self) -> u32 {
+        self.manifest.agents
+    }
+
+    /// Whether the checkpoint holds a network `name`.
+    pub fn has(&self, name: &str) -> bool {
+        self.manifest.network(name).is_some()
+    }
+
+    /// Whether `name` is stored with its optimiser state.
+    pub fn has_optimizer(&self, name: &str) -> bool {
+        self.manifest
+            .network(name)
+            .is_some_and(|n| n.optimizer.is_some())
+    }
+
+    /// Checks that the stored network `name` has exactly `network`'s tensors and shapes (the
+    /// first difference is the error: a tensor missing on either side counts as `absent`).
+    pub fn check_network(&self, name: &str, network: &dyn Network) -> Result<(), CheckpointError> {
+        let Some(saved) = self.manifest.network(name) else {
+            return Err(CheckpointError::MissingNetwork {
+                path: self.path.clone(),
+                network: name.to_owned(),
+            });
+        };
+        let mismatch = |tensor: &str, expected: Option<&[usize]>, found: Option<&[usize]>| {
+            CheckpointError::ShapeMismatch {
+                path: self.path.clone(),
+                network: name.to_owned(),
+                tensor: tensor.to_owned(),
+                expected: super::shape_text(expected),
+                found: super::shape_text(found),
+            }
+        };
+        let layout = network.layout();
+        for (spec, _) in layout.iter() {
+            let found = saved
+                .tensors
+                .iter()
+                .find(|t| t.name == spec.name)
+                .map(|t| t.shape.as_slice());
+            if found != Some(spec.shape.as_slice()) {
+                return Err(mismatch(&spec.name, Some(&spec.shape), found));
+            }
+        }
+        match saved
+            .tensors
+            .iter()
+            .find(|t| layout.range(&t.name).is_none())
+        {
+            Some(extra) => Err(mismatch(&extra.name, None, Some(&extra.shape))),
+            None => Ok(()),
+        }
+    }
+
+    /// Checks the run's config hash against `expected`'s (the settings that shape the
+    /// networks, [`config_hash`]).
+    pub fn check_config_hash(&self, expected: &CheckpointMeta) -> Result<(), CheckpointError> {
+        if self.manifest.config_hash == expected.config_hash {
+            return Ok(());
+        }
+        Err(CheckpointError::Mismatch {
+            path: self.path.clone(),
+            field: "config_hash",
+            expected: expected.config_hash.clone(),
+            found: self.manifest.config_hash.clone(),
+        })
+    }
+}
+
 /// One UAV's networks in a run checkpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum AgentNet {

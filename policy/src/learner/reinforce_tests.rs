@@ -173,7 +173,7 @@ fn finishing_learns_once_and_starts_a_new_episode() {
 #[test]
 fn the_log_std_stays_in_its_range() {
     let config = NetConfig {
-        actor_adam: crate::AdamConfig::with_lr(0.5),
+        reinforce_policy_lr: 0.5,
         reinforce_log_std_init: LOG_STD_MAX,
         ..small_config()
     };
@@ -203,7 +203,7 @@ fn reinforce_improves_on_a_bandit() {
         critic_state_hidden: vec![8],
         critic_hidden: vec![8],
         gamma: 0.0,
-        actor_adam: crate::AdamConfig::with_lr(1e-2),
+        reinforce_policy_lr: 1e-2,
         reinforce_value_adam: crate::AdamConfig::with_lr(1e-2),
         ..small_config()
     };

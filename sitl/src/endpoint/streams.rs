@@ -192,7 +192,11 @@ mod tests {
     fn requested_rates_are_clamped_per_stream_and_within_the_links_budget() {
         for kind in [LinkKind::Api, LinkKind::Gcs] {
             let mut t = StreamTable::new(kind);
-            assert!(t.total_rate_hz() < 260.0, "PX4's defaults: {}", t.total_rate_hz());
+            assert!(
+                t.total_rate_hz() < 260.0,
+                "PX4's defaults: {}",
+                t.total_rate_hz()
+            );
             // a client asking LOCAL_POSITION_NED at 100 Hz gets it
             assert!(t.set_interval(ids::LOCAL_POSITION_NED, 10_000.0, Duration::ZERO));
             assert_eq!(t.interval_us(ids::LOCAL_POSITION_NED), Some(10_000));
