@@ -169,34 +169,8 @@ impl Agent {
     }
 }
 
-/// One learner with its update stream and its share of the update budget.
-#[derive(Debug)]
-struct Slot {
-    learner: UavLearner,
-    rng: ChaCha8Rng,
-    /// Fractional updates carried over ([`NetConfig::updates_per_step`] below 1).
-    credit: f32,
-    loss_sum: f64,
-    updates: u64,
-}
-
-impl Slot {
-    /// `updates_per_step` worth of updates (critic eqs. 6-7, actor eq. 2).
-    fn learn(&mut self, updates_per_step: f32) {
-        let due = due_updates(&mut self.credit, updates_per_step);
-        self.run(due);
-    }
-
-    /// `n` updates.
-    fn run(&mut self, n: usize) {
-        for _ in 0..n {
-            if let Some(s) = self.learner.update(&mut self.rng) {
-                self.loss_sum += f64::from(s.critic_loss);
-                self.updates += 1;
-            }
-        }
-    }
-}
+/// HMAAC's learner slot: a UAV's own [`UavLearner`] or the shared one.
+type Slot = super::Slot<UavLearner>;
 
 /// The shared learner's pipeline: the updates due at step `t` run on their own thread while
 /// the team computes its gradients and flies on with the acting copy (the actor and critic as
@@ -354,17 +328,14 @@ impl HmaacLearners {
             ..net.clone()
         };
         let slots: Vec<Slot> = (0..learners)
-            .map(|i| Slot {
-                learner: UavLearner::new(
+            .map(|i| {
+                let learner = UavLearner::new(
                     &learner_net,
                     spec.obs_dim,
                     ACTION_DIM,
                     &mut seeded(seed, 1000 + i as u64),
-                ),
-                rng: seeded(stream, 3000 + i as u64),
-                credit: 0.0,
-                loss_sum: 0.0,
-                updates: 0,
+                );
+                Slot::new(learner, seeded(stream, 3000 + i as u64))
             })
             .collect();
         let pipeline = (learners == 1 && n > 1).then(|| Pipeline {

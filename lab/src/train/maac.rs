@@ -51,30 +51,9 @@ struct Pending {
     next_obs: Vec<f32>,
 }
 
-/// One learner with its update stream and its share of the update budget: UAV `i`'s own (the
-/// paper), or the one every UAV feeds (`share_uav_networks`).
-#[derive(Debug)]
-struct Slot {
-    learner: MaacLearner,
-    /// Its updates' draws (and, for a UAV's own learner, the UAV's acting draws too).
-    rng: ChaCha8Rng,
-    /// Fractional updates carried over ([`policy::NetConfig::updates_per_step`] below 1).
-    credit: f32,
-    loss_sum: f64,
-    updates: u64,
-}
-
-impl Slot {
-    /// `n` updates.
-    fn run(&mut self, n: usize) {
-        for _ in 0..n {
-            if let Some(s) = self.learner.update(&mut self.rng) {
-                self.loss_sum += f64::from(s.critic_loss);
-                self.updates += 1;
-            }
-        }
-    }
-}
+/// MAAC's learner slot: UAV `i`'s own [`MaacLearner`] (the paper) or the one every UAV feeds
+/// (`share_uav_networks`); its RNG also draws a UAV's own learner's actions.
+type Slot = super::Slot<MaacLearner>;
 
 /// One UAV's side of the exchange: what it received, what waits for the team's actions.
 #[derive(Debug)]
@@ -190,19 +169,16 @@ impl MaacLearners {
         let shared = net.share_uav_networks && n > 1;
         let episode_stream = |stream: u64| seeded(seed ^ first.wrapping_mul(0x9e37_79b9), stream);
         let slots: Vec<Slot> = (0..if shared { 1 } else { n })
-            .map(|i| Slot {
-                learner: MaacLearner::new(
+            .map(|i| {
+                let learner = MaacLearner::new(
                     net,
                     spec.obs_dim,
                     ACTION_DIM,
                     n,
                     i,
                     &mut seeded(seed, 1000 + i as u64),
-                ),
-                rng: episode_stream(2000 + i as u64),
-                credit: 0.0,
-                loss_sum: 0.0,
-                updates: 0,
+                );
+                Slot::new(learner, episode_stream(2000 + i as u64))
             })
             .collect();
         let agents = (0..n)

@@ -339,6 +339,65 @@ pub(crate) fn load_team<'a, L: AgentCheckpoint + 'a>(
         .with_context(|| format!("loading the checkpoint {}", path.display()))
 }
 
+/// A DDPG-style learner [`Slot`] updates: HMAAC's UAV learner and MAAC's.
+pub(crate) trait Updates {
+    /// One minibatch update, or `None` while the replay holds less than a batch.
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Option<policy::UpdateStats>;
+}
+
+impl Updates for policy::UavLearner {
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Option<policy::UpdateStats> {
+        policy::UavLearner::update(self, rng)
+    }
+}
+
+impl Updates for policy::MaacLearner {
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Option<policy::UpdateStats> {
+        policy::MaacLearner::update(self, rng)
+    }
+}
+
+/// One learner with its update stream and its share of the update budget.
+#[derive(Debug)]
+pub(crate) struct Slot<L> {
+    pub(crate) learner: L,
+    /// Its updates' draws.
+    pub(crate) rng: ChaCha8Rng,
+    /// Fractional updates carried over ([`policy::NetConfig::updates_per_step`] below 1).
+    pub(crate) credit: f32,
+    pub(crate) loss_sum: f64,
+    pub(crate) updates: u64,
+}
+
+impl<L: Updates> Slot<L> {
+    /// A slot of `learner` drawing from `rng`, nothing run yet.
+    pub(crate) fn new(learner: L, rng: ChaCha8Rng) -> Self {
+        Self {
+            learner,
+            rng,
+            credit: 0.0,
+            loss_sum: 0.0,
+            updates: 0,
+        }
+    }
+
+    /// `updates_per_step` worth of updates.
+    pub(crate) fn learn(&mut self, updates_per_step: f32) {
+        let due = due_updates(&mut self.credit, updates_per_step);
+        self.run(due);
+    }
+
+    /// `n` updates.
+    pub(crate) fn run(&mut self, n: usize) {
+        for _ in 0..n {
+            if let Some(s) = self.learner.update(&mut self.rng) {
+                self.loss_sum += f64::from(s.critic_loss);
+                self.updates += 1;
+            }
+        }
+    }
+}
+
 /// Adds a step's `updates_per_step` to `credit` and takes out the whole updates now due.
 pub(crate) fn due_updates(credit: &mut f32, updates_per_step: f32) -> usize {
     *credit += updates_per_step;

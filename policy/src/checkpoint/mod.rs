@@ -566,6 +566,51 @@ fn mismatch_hint(field: &str) -> &'static str {
     }
 }
 
+/// The stored network `name` of `manifest` (read from `path`), checked to have exactly
+/// `network`'s tensors and shapes (the first difference is the error: a tensor missing on
+/// either side counts as `absent`).
+fn check_network<'m>(
+    path: &Path,
+    manifest: &'m Manifest,
+    name: &str,
+    network: &dyn Network,
+) -> Result<&'m ManifestNetwork, CheckpointError> {
+    let saved = manifest
+        .network(name)
+        .ok_or_else(|| CheckpointError::MissingNetwork {
+            path: path.to_path_buf(),
+            network: name.to_owned(),
+        })?;
+    let mismatch = |tensor: &str, want: Option<&[usize]>, found: Option<&[usize]>| {
+        CheckpointError::ShapeMismatch {
+            path: path.to_path_buf(),
+            network: name.to_owned(),
+            tensor: tensor.to_owned(),
+            expected: shape_text(want),
+            found: shape_text(found),
+        }
+    };
+    let layout = network.layout();
+    for (spec, _) in layout.iter() {
+        let found = saved
+            .tensors
+            .iter()
+            .find(|t| t.name == spec.name)
+            .map(|t| t.shape.as_slice());
+        if found != Some(spec.shape.as_slice()) {
+            return Err(mismatch(&spec.name, Some(&spec.shape), found));
+        }
+    }
+    match saved
+        .tensors
+        .iter()
+        .find(|t| layout.range(&t.name).is_none())
+    {
+        Some(extra) => Err(mismatch(&extra.name, None, Some(&extra.shape))),
+        None => Ok(saved),
+    }
+}
+
 fn shape_text(shape: Option<&[usize]>) -> String {
     shape.map_or_else(|| "absent".to_owned(), |s| format!("{s:?}"))
 }
@@ -632,39 +677,8 @@ pub fn load(
 
     let mut plans = Vec::with_capacity(entries.len());
     for e in entries.iter() {
-        let saved = manifest
-            .network(e.name)
-            .ok_or_else(|| CheckpointError::MissingNetwork {
-                path: path.to_path_buf(),
-                network: e.name.to_owned(),
-            })?;
+        let saved = check_network(path, &manifest, e.name, e.network)?;
         let layout = e.network.layout();
-        let mismatch = |tensor: &str, want: Option<&[usize]>, found: Option<&[usize]>| {
-            CheckpointError::ShapeMismatch {
-                path: path.to_path_buf(),
-                network: e.name.to_owned(),
-                tensor: tensor.to_owned(),
-                expected: shape_text(want),
-                found: shape_text(found),
-            }
-        };
-        for (spec, _) in layout.iter() {
-            let found = saved
-                .tensors
-                .iter()
-                .find(|t| t.name == spec.name)
-                .map(|t| t.shape.as_slice());
-            if found != Some(spec.shape.as_slice()) {
-                return Err(mismatch(&spec.name, Some(&spec.shape), found));
-            }
-        }
-        if let Some(extra) = saved
-            .tensors
-            .iter()
-            .find(|t| layout.range(&t.name).is_none())
-        {
-            return Err(mismatch(&extra.name, None, Some(&extra.shape)));
-        }
         let mut params = Vec::new();
         for (spec, range) in layout.iter() {
             params.push((

@@ -96,40 +96,7 @@ impl OpenedRun {
     /// Checks that the stored network `name` has exactly `network`'s tensors and shapes (the
     /// first difference is the error: a tensor missing on either side counts as `absent`).
     pub fn check_network(&self, name: &str, network: &dyn Network) -> Result<(), CheckpointError> {
-        let Some(saved) = self.manifest.network(name) else {
-            return Err(CheckpointError::MissingNetwork {
-                path: self.path.clone(),
-                network: name.to_owned(),
-            });
-        };
-        let mismatch = |tensor: &str, expected: Option<&[usize]>, found: Option<&[usize]>| {
-            CheckpointError::ShapeMismatch {
-                path: self.path.clone(),
-                network: name.to_owned(),
-                tensor: tensor.to_owned(),
-                expected: super::shape_text(expected),
-                found: super::shape_text(found),
-            }
-        };
-        let layout = network.layout();
-        for (spec, _) in layout.iter() {
-            let found = saved
-                .tensors
-                .iter()
-                .find(|t| t.name == spec.name)
-                .map(|t| t.shape.as_slice());
-            if found != Some(spec.shape.as_slice()) {
-                return Err(mismatch(&spec.name, Some(&spec.shape), found));
-            }
-        }
-        match saved
-            .tensors
-            .iter()
-            .find(|t| layout.range(&t.name).is_none())
-        {
-            Some(extra) => Err(mismatch(&extra.name, None, Some(&extra.shape))),
-            None => Ok(()),
-        }
+        super::check_network(&self.path, &self.manifest, name, network).map(|_| ())
     }
 
     /// Checks the run's config hash against `expected`'s (the settings that shape the
