@@ -612,21 +612,15 @@ impl Learners for HmaacLearners {
                 a.pending_grad = a.held_key().map(|key| (key, g.to_vec()));
             }
         } else {
-            let chunk = self.agents.len().div_ceil(self.threads);
-            std::thread::scope(|s| {
-                for (agents, slots) in self
-                    .agents
-                    .chunks_mut(chunk)
-                    .zip(self.slots.chunks_mut(chunk))
-                {
-                    s.spawn(move || {
-                        for (a, slot) in agents.iter_mut().zip(slots) {
-                            slot.learn(ups);
-                            a.compute_gradient(&mut slot.learner);
-                        }
-                    });
-                }
-            });
+            super::pairwise_on_threads(
+                &mut self.agents,
+                &mut self.slots,
+                self.threads,
+                |a, slot| {
+                    slot.learn(ups);
+                    a.compute_gradient(&mut slot.learner);
+                },
+            );
         }
         self.t += 1;
     }

@@ -233,20 +233,14 @@ impl MaacLearners {
             return;
         }
         let ups = Some(self.updates_per_step);
-        let chunk = self.agents.len().div_ceil(self.threads);
-        std::thread::scope(|s| {
-            for (agents, slots) in self
-                .agents
-                .chunks_mut(chunk)
-                .zip(self.slots.chunks_mut(chunk))
-            {
-                s.spawn(move || {
-                    for (a, slot) in agents.iter_mut().zip(slots) {
-                        a.hand_over(slot, upto, ups);
-                    }
-                });
-            }
-        });
+        super::pairwise_on_threads(
+            &mut self.agents,
+            &mut self.slots,
+            self.threads,
+            |a, slot| {
+                a.hand_over(slot, upto, ups);
+            },
+        );
     }
 }
 

@@ -398,6 +398,28 @@ impl<L: Updates> Slot<L> {
     }
 }
 
+/// Runs `f` on every pair `(agents[i], slots[i])`, the pairs split in order over `threads`
+/// scoped threads (each pair has its own seeded state, so the result does not depend on the
+/// split).
+pub(crate) fn pairwise_on_threads<A: Send, S: Send>(
+    agents: &mut [A],
+    slots: &mut [S],
+    threads: usize,
+    f: impl Fn(&mut A, &mut S) + Sync,
+) {
+    let chunk = agents.len().div_ceil(threads.max(1)).max(1);
+    let f = &f;
+    std::thread::scope(|s| {
+        for (agents, slots) in agents.chunks_mut(chunk).zip(slots.chunks_mut(chunk)) {
+            s.spawn(move || {
+                for (a, slot) in agents.iter_mut().zip(slots) {
+                    f(a, slot);
+                }
+            });
+        }
+    });
+}
+
 /// Adds a step's `updates_per_step` to `credit` and takes out the whole updates now due.
 pub(crate) fn due_updates(credit: &mut f32, updates_per_step: f32) -> usize {
     *credit += updates_per_step;
