@@ -61,38 +61,11 @@
 //! `high_level.backward(tape_of_that_step, -g (per UAV rows), grads)`, then Adam. Both halves
 //! are checked against finite differences in the tests.
 //!
-//! # Matrix kernels (measured)
+//! # Matrix kernels
 //!
-//! Measured on the project machine (2-core Xeon VM with AVX-512, baseline x86-64 build,
-//! release, best of repeated runs; other work was running on the cores, so treat +-10% as
-//! noise). Workload: the default actor of observation layout 1, `159 -> 256 -> 256 -> 256 -> 3`, 172k
-//! weights (688 KB); layout 2 (today's default) adds 4 inputs, 1k weights.
-//! Rows marked *scratch* come from a throwaway benchmark binary written to pick the kernels
-//! (since deleted); the others from `cargo test --release -p policy -- --ignored --nocapture
-//! timings` ([`bench`](mod@bench)).
+//! The measurements behind this choice are in `docs/benchmarks.md` ("The matrix kernels").
 //!
-//! | batch-1 actor forward | time |
-//! |---|---|
-//! | naive scalar loop (*scratch*) | 61 us |
-//! | nalgebra `gemm_tr` (its small-size loops) (*scratch*) | 24-27 us |
-//! | 16-lane dot product, SSE2 (*scratch*) | 13.6 us |
-//! | [`Actor::forward`]: 4-row x 16-lane dot on `W [out x in]`, AVX2+FMA build | 10.0 us |
-//! | the same kernel, AVX-512 build | 11.0 us |
-//! | [`FrozenActor`]: axpy on `W^T`, outputs in registers, portable (SSE2) | 9.6 us |
-//! | [`FrozenActor`], AVX2+FMA build (64 outputs per block) | 7.4 us |
-//! | [`FrozenActor`], AVX-512 build (256 outputs per block) | **6.0 us** |
-//!
-//! | minibatch 128 (*scratch*) | hand-written loops | nalgebra -> matrixmultiply |
-//! |---|---|---|
-//! | actor forward | 1780 us | 281 us |
-//! | `dW += dy^T x` (256 x 256) | 890 us | 116 us |
-//! | `dx = dy W` (256 x 256) | 820 us | 91 us |
-//!
-//! One agent's DDPG-style update at minibatch 128 with the default sizes (target actor and
-//! critic forward, critic forward/backward and Adam, actor forward, `dQ/da`, actor backward and
-//! Adam, two soft updates): 2.27 ms, so 13.6 ms for 6 agents on one core.
-//!
-//! Choice: a product of more than 24 rows whose every dimension exceeds [`GEMM_THRESHOLD`] (5)
+//! A product of more than 24 rows whose every dimension exceeds [`GEMM_THRESHOLD`] (5)
 //! goes to nalgebra's `gemm`, which calls `matrixmultiply` (packed, register-blocked,
 //! AVX-512/AVX2 chosen at run time): 6-9x faster than loops at minibatch 128. Smaller products
 //! (batch 1-24, where packing the weights on every call costs more than it saves; the 3-wide
