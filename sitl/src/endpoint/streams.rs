@@ -69,7 +69,7 @@ const MIN_INTERVAL: Duration = Duration::from_millis(5);
 
 /// Messages per simulated second one link's streams may send together. PX4 scales its streams
 /// down to a link's data rate; here a request that would take the link past this budget gets
-/// what is left of it (at least [`MIN_RATE_HZ`]). The defaults use 252 (API) and 209 (GCS), so
+/// what is left of it (at least 1 Hz). The defaults use 252 (API) and 209 (GCS), so
 /// a client may roughly double them; a stranger setting every stream to 1 us gets 600 datagrams a
 /// second per link instead of 10 000.
 pub const LINK_BUDGET_HZ: f64 = 600.0;
