@@ -108,12 +108,24 @@ fn the_paper_preset_is_the_code_defaults_and_differs_from_lab_toml_in_the_learne
 fn check_config_refuses_what_the_start_would_naming_file_and_key() {
     let dir = std::env::temp_dir().join(format!("config-check-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let cases: [(&str, &str, &[&str], &str); 3] = [
+    let cases: [(&str, &str, &[&str], &str); 5] = [
         (
             "sitl",
             "[task.area]\nrows = 4\ncols = 4\n[world.layout]\nbuildings = 50\n",
             &[],
             "found no free spot",
+        ),
+        (
+            "sitl",
+            "[signing]\nkey_file = \"no-such-dir/lab.key\"\n",
+            &[],
+            "no-such-dir/lab.key",
+        ),
+        (
+            "sitl",
+            "[signing]\nkey_file = \"lab.key\"\nreplay_state_file = \"x\"\n",
+            &[],
+            "signing.replay_state_file",
         ),
         (
             "sitl",

@@ -51,6 +51,8 @@ pub struct RawConfig {
     pub world: RawWorldConfig,
     /// `[radio]`: the UAV <-> CP relay with the link model.
     pub radio: RawRadioConfig,
+    /// `[signing]`: MAVLink 2 signing of every vehicle's links (default: unsigned).
+    pub signing: msg::signing::RawSigningConfig,
     /// `[dynamics]`: the quadrotor (PX4 Iris numbers by default).
     pub dynamics: RawDynamicsParams,
     /// `[control]`: the PX4-style cascade, PX4 parameter names and defaults.
@@ -71,6 +73,7 @@ impl Default for RawConfig {
             world: RawWorldConfig::default(),
             home: RawHome::default(),
             radio: RawRadioConfig::default(),
+            signing: msg::signing::RawSigningConfig::default(),
             dynamics: RawDynamicsParams::default(),
             control: RawControlParams::default(),
         }
@@ -126,6 +129,8 @@ pub struct Config {
     pub home: Home,
     /// The radio.
     pub radio: RadioConfig,
+    /// Signing of the vehicles' links (`key_file` unset: unsigned).
+    pub signing: msg::signing::SigningConfig,
     /// The quadrotor.
     pub dynamics: DynamicsParams,
     /// The flight controller.
@@ -167,6 +172,16 @@ impl Validate for RawConfig {
                 alt_amsl_m: check_range("home.alt_amsl_m", self.home.alt_amsl_m, -500.0..=9000.0)?,
             },
             radio: self.radio.validate().map_err(|e| e.within("radio"))?,
+            signing: {
+                if !self.signing.replay_state_file.trim().is_empty() {
+                    return Err(InvalidValue::new(
+                        "signing.replay_state_file",
+                        &self.signing.replay_state_file,
+                        "empty: sitl keeps no replay state (every run is a fresh world)",
+                    ));
+                }
+                self.signing.validate().map_err(|e| e.within("signing"))?
+            },
             dynamics: self.dynamics.validate().map_err(|e| e.within("dynamics"))?,
             control: self.control.validate().map_err(|e| e.within("control"))?,
         };

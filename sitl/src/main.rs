@@ -96,6 +96,10 @@ fn run(cli: Cli) -> Result<()> {
             config.episode_seed,
         )
         .with_context(|| format!("{source}: building its world"))?;
+        config
+            .signing
+            .load_key()
+            .with_context(|| format!("{source}: [signing] key_file"))?;
         // a closed pipe (`| head`) is not an error
         let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
         return Ok(());

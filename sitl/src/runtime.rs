@@ -47,6 +47,9 @@ pub enum SitlError {
     /// Setting up sockets or the network thread failed.
     #[error("network setup: {0}")]
     Io(#[from] std::io::Error),
+    /// The links' signing key could not be loaded.
+    #[error(transparent)]
+    Signing(#[from] msg::signing::SigningError),
 }
 
 /// What a run did, for the log line at exit.
@@ -229,6 +232,13 @@ fn spawn_network(
 /// Runs the vehicles of `config` until `stop` is set.
 pub fn run(config: &Config, stop: Arc<AtomicBool>) -> Result<RunSummary, SitlError> {
     let mut sim = Sim::new(config)?;
+    if let Some(key) = config.signing.load_key()? {
+        sim.sign_links(&key, config.signing.link_id);
+        tracing::info!(
+            link_id = config.signing.link_id,
+            "every vehicle's links are signed"
+        );
+    }
     let sockets = bind_all(config, &sim)?;
     let (tx, rx) = sync_channel(INBOUND_CAPACITY);
     let dropped = Arc::new(AtomicU64::new(0));

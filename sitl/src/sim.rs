@@ -195,6 +195,14 @@ impl Sim {
         self.finished.take()
     }
 
+    /// Signs every vehicle's links with `key` ([`VehicleEndpoint::sign`]): a lab that sets
+    /// `[signing] key_file` requires its clients to sign, as PX4 does once signing is set up.
+    pub fn sign_links(&mut self, key: &msg::signing::SigningKey, link_id: u8) {
+        for e in &mut self.endpoints {
+            e.sign(key, link_id);
+        }
+    }
+
     /// Whether the world has begun stepping (see [`Config::wait_for_offboard`]).
     pub fn world_started(&self) -> bool {
         self.world_started

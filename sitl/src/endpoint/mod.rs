@@ -141,6 +141,34 @@ impl VehicleEndpoint {
         }
     }
 
+    /// Signs both links with `key`: every frame out carries a MAVLink 2 signature with
+    /// `link_id`, and every frame in must be signed with the key (unsigned, forged and replayed
+    /// ones are rejected and counted with the decoder's other rejections), as PX4 does once
+    /// signing is set up. Each link keeps its own replay state; none survives the process.
+    pub fn sign(&mut self, key: &msg::signing::SigningKey, link_id: u8) {
+        use msg::signing::{Signer, SystemSigningClock, Verifier};
+        for link in &mut self.links {
+            link.encoder = Encoder::signed(
+                self.system_id,
+                AUTOPILOT_COMPONENT,
+                Signer::new(key.clone(), link_id, Box::new(SystemSigningClock)),
+            );
+            link.decoder = Decoder::new()
+                .accept_mavlink1(true)
+                .with_verifier(Verifier::new(key.clone(), Box::new(SystemSigningClock)));
+        }
+    }
+
+    /// Frame-level counters of link `kind`'s decoder (rejections by reason, signing included).
+    pub fn rx_stats(&self, kind: LinkKind) -> msg::codec::RxStats {
+        *self.links[match kind {
+            LinkKind::Api => 0,
+            LinkKind::Gcs => 1,
+        }]
+        .decoder
+        .stats()
+    }
+
     /// What has been received so far.
     pub fn stats(&self) -> EndpointStats {
         self.stats

@@ -228,3 +228,73 @@ fn noise_does_not_make_its_sender_a_peer() {
             .all(|o| o.to == GCS)
     );
 }
+
+/// Issue 16, finding 2: a lab can require signing on sitl's links. Signed, the endpoint
+/// answers a signed command with a signed ACK, and drops (and counts) an unsigned one and one
+/// signed with another key.
+#[test]
+fn signed_links_answer_only_signed_frames_and_sign_their_own() {
+    use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
+    let (mut e, mut v, mut unsigned) = setup();
+    let key = SigningKey::from_passphrase("lab");
+    e.sign(&key, 3);
+    let arm = command_long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        1,
+    );
+    let mut out = Vec::new();
+    e.receive(
+        &mut v,
+        LinkKind::Api,
+        GCS,
+        &unsigned.encode(&arm),
+        Duration::from_millis(100),
+        &mut out,
+    );
+    let mut stranger = Encoder::signed(
+        245,
+        190,
+        Signer::new(
+            SigningKey::from_passphrase("not the lab's"),
+            0,
+            Box::new(SystemSigningClock),
+        ),
+    );
+    e.receive(
+        &mut v,
+        LinkKind::Api,
+        GCS,
+        &stranger.encode(&arm),
+        Duration::from_millis(110),
+        &mut out,
+    );
+    assert!(out.is_empty(), "no answer to an unsigned or forged frame");
+    let rx = e.rx_stats(LinkKind::Api);
+    assert_eq!((rx.unsigned, rx.forged), (1, 1), "{rx:?}");
+
+    let mut client = Encoder::signed(
+        245,
+        190,
+        Signer::new(key.clone(), 0, Box::new(SystemSigningClock)),
+    );
+    e.receive(
+        &mut v,
+        LinkKind::Api,
+        GCS,
+        &client.encode(&arm),
+        Duration::from_millis(120),
+        &mut out,
+    );
+    assert!(!out.is_empty(), "a signed command is answered");
+    // the answer verifies with the key
+    let mut verifying =
+        Decoder::new().with_verifier(Verifier::new(key, Box::new(SystemSigningClock)));
+    let acks: Vec<_> = out
+        .iter()
+        .flat_map(|o| verifying.decode(&o.bytes).collect::<Vec<_>>())
+        .filter_map(Result::ok)
+        .filter(|f| matches!(f.message, MavMessage::COMMAND_ACK(_)))
+        .collect();
+    assert_eq!(acks.len(), 1, "one signed ACK");
+}
