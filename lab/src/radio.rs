@@ -25,6 +25,31 @@ pub const CP_FRACTION: f64 = 0.4;
 /// Where in a decision period the UAVs read.
 pub const UAV_FRACTION: f64 = 0.8;
 
+/// HMAAC's messages over the radio, in training and in frozen flight alike.
+#[derive(Debug, Clone)]
+pub enum HmaacTraffic {
+    /// UAV -> CP at step `key`: the observation `o_t`, and in training the coordination
+    /// gradient `g_i` computed at an earlier step, keyed by that step.
+    Up {
+        /// `(episode, step)`.
+        key: policy::StepKey,
+        /// `o_t`.
+        obs: Vec<f32>,
+        /// `(key of the step it belongs to, g_i)`, training only.
+        grad: Option<(policy::StepKey, Vec<f32>)>,
+    },
+    /// CP -> UAV: `a_c` of step `key`, with the CP's team map (`share_team_map`), shared by the
+    /// copies to every UAV.
+    Down {
+        /// `(episode, step)`.
+        key: policy::StepKey,
+        /// `a_c,i`.
+        coord: Vec<f32>,
+        /// The team map's blocks.
+        map: Option<std::sync::Arc<Vec<msg::team_map::TeamMapBlock>>>,
+    },
+}
+
 /// Uplink counts of a [`Radio`] so far.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct UplinkCounts {

@@ -21,21 +21,7 @@ use task::action::ACTION_DIM;
 
 use crate::config::Config;
 use crate::eval::TeamPolicy;
-use crate::radio::{Radio, UplinkCounts};
-
-#[derive(Debug, Clone)]
-enum Packet {
-    Obs {
-        key: policy::StepKey,
-        obs: Vec<f32>,
-    },
-    Coord {
-        key: policy::StepKey,
-        coord: Vec<f32>,
-        /// The CP's team map (`share_team_map`).
-        map: Option<std::sync::Arc<Vec<msg::team_map::TeamMapBlock>>>,
-    },
-}
+use crate::radio::{HmaacTraffic, Radio, UplinkCounts};
 
 /// HMAAC flown frozen over the lossy link.
 #[derive(Debug)]
@@ -48,7 +34,7 @@ pub struct HmaacTeam {
     /// The UAVs' known maps (`share_team_map`).
     known: Option<crate::known::KnownMaps>,
     builder: ObservationBuilder,
-    radio: Radio<Packet>,
+    radio: Radio<HmaacTraffic>,
     obs: Vec<Vec<f32>>,
     /// The CP's latest observation of every UAV.
     cp_obs: ObservationTable<Vec<f32>>,
@@ -146,12 +132,20 @@ impl TeamPolicy for HmaacTeam {
         self.radio.update_shadow(world);
         for i in 0..n {
             let obs = self.obs[i].clone();
-            self.radio.send_up(step, i, Packet::Obs { key, obs });
+            self.radio.send_up(
+                step,
+                i,
+                HmaacTraffic::Up {
+                    key,
+                    obs,
+                    grad: None,
+                },
+            );
         }
         let obs_dim = self.obs[0].len();
         let (cp_obs, team) = (&mut self.cp_obs, &mut self.team);
         self.radio.cp_receive(step, |i, m| {
-            if let Packet::Obs { key, obs } = m
+            if let HmaacTraffic::Up { key, obs, .. } = m
                 && cp_obs.offer(i, key, obs).is_some_and(Offer::taken)
                 && let (Some(team), Some(o)) = (team.as_mut(), cp_obs.in_episode(i, episode))
             {
@@ -182,7 +176,7 @@ impl TeamPolicy for HmaacTeam {
             self.radio.send_down(
                 step,
                 i,
-                Packet::Coord {
+                HmaacTraffic::Down {
                     key,
                     coord,
                     map: map.clone(),
@@ -191,7 +185,7 @@ impl TeamPolicy for HmaacTeam {
         }
         let (held, known) = (&mut self.held, &mut self.known);
         self.radio.uav_receive(step, |i, m| {
-            if let Packet::Coord { key, coord, map } = m {
+            if let HmaacTraffic::Down { key, coord, map } = m {
                 if key.0 == episode
                     && let (Some(known), Some(map)) = (known.as_mut(), map)
                 {

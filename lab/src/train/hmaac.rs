@@ -53,22 +53,7 @@ use task::action::ACTION_DIM;
 
 use super::{LearnStats, Learners, RunSpec, due_updates, seeded};
 use crate::config::Config;
-use crate::radio::{Radio, UplinkCounts};
-
-#[derive(Debug, Clone)]
-enum Msg {
-    Up {
-        key: StepKey,
-        obs: Vec<f32>,
-        grad: Option<(StepKey, Vec<f32>)>,
-    },
-    Down {
-        key: StepKey,
-        coord: Vec<f32>,
-        /// The CP's team map (`share_team_map`), shared by the copies to every UAV.
-        map: Option<std::sync::Arc<Vec<msg::team_map::TeamMapBlock>>>,
-    },
-}
+use crate::radio::{HmaacTraffic, Radio, UplinkCounts};
 
 /// One UAV's side of the run (its learner is [`HmaacLearners::slots`]`[slot_of(i)]`).
 #[derive(Debug)]
@@ -293,7 +278,7 @@ pub struct HmaacLearners {
     team: Option<task::team_context::CpTeamMap>,
     /// The UAVs' known maps (`share_team_map`).
     known: Option<crate::known::KnownMaps>,
-    radio: Radio<Msg>,
+    radio: Radio<HmaacTraffic>,
     /// The CP's latest observation of every UAV ([`ObservationTable`]).
     cp_obs: ObservationTable<Vec<f32>>,
     /// The CP's row for a UAV not heard in this episode.
@@ -470,7 +455,7 @@ impl Learners for HmaacLearners {
         self.radio.update_shadow(world);
         // 1. Uplink.
         for (i, a) in self.agents.iter_mut().enumerate() {
-            let m = Msg::Up {
+            let m = HmaacTraffic::Up {
                 key,
                 obs: obs[i].clone(),
                 grad: a.pending_grad.take(),
@@ -480,7 +465,7 @@ impl Learners for HmaacLearners {
         // 2. CP.
         let (cp, cp_obs, team) = (&mut self.cp, &mut self.cp_obs, &mut self.team);
         self.radio.cp_receive(global_step, |i, m| {
-            if let Msg::Up { key, obs, grad } = m {
+            if let HmaacTraffic::Up { key, obs, grad } = m {
                 if let Some((key, g)) = grad {
                     cp.accumulate_gradient(key, i, &g);
                 }
@@ -510,11 +495,11 @@ impl Learners for HmaacLearners {
         for (i, coord) in coords.into_iter().enumerate() {
             let map = map.clone();
             self.radio
-                .send_down(global_step, i, Msg::Down { key, coord, map });
+                .send_down(global_step, i, HmaacTraffic::Down { key, coord, map });
         }
         let (agents, known) = (&mut self.agents, &mut self.known);
         self.radio.uav_receive(global_step, |i, m| {
-            if let Msg::Down { key, coord, map } = m {
+            if let HmaacTraffic::Down { key, coord, map } = m {
                 if key.0 == episode
                     && let (Some(known), Some(map)) = (known.as_mut(), map)
                 {
