@@ -5,7 +5,7 @@
 //! Timing: setpoints stream at [`SETPOINT_PERIOD`] (tokio's clock, so tests can pause it). A
 //! decision step begins when the simulator's HMAAC_STEP_RESULT for the previous step arrives;
 //! next to a real autopilot (no simulator: no step result ever arrived) every
-//! `decision_period` of autopilot time ([`decision_due`]). Once any simulator message (step
+//! `decision_period` of autopilot time (`decision_due`). Once any simulator message (step
 //! result or ego grid) has arrived, the timer paces no more decisions; with
 //! `wait_for_simulator` it never does, so an onboard in OFFBOARD before a held world starts
 //! takes no decision whose count-keyed upload would collide with the world's step 0.

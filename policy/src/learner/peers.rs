@@ -13,7 +13,9 @@
 //! ([`super::complete_joint`]), makes MAAC's learner almost never update at the paper's training
 //! loss p = 0.4 with N >= 3: a block is complete with probability about `0.6^N`.
 
-/// One UAV's memory of the team's most recent actions (see the [module docs](self)).
+/// One UAV's memory of the team's most recent actions: a teammate whose upload was lost stands
+/// at the most recent action received from it this episode, and a step without a block (or
+/// before every teammate was heard) is skipped.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PeerActions {
     own: usize,
