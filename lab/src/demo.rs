@@ -24,6 +24,7 @@ use anyhow::{Context, Result};
 use indicatif::MultiProgress;
 use serde_json::{Value, json};
 
+use crate::command::{self, HORIZON, PROBABILITY, SPEED, TEAM, TRAIN_EPISODES, in_range};
 use crate::config::Config;
 use crate::eval::{EvalReport, EvalSetup, evaluate};
 use crate::plot::{Chart, Series, line_chart};
@@ -45,31 +46,41 @@ pub const REINFORCE_EPISODES: u32 = HMAAC_EPISODES;
 /// Test episodes of each evaluation.
 pub const EVAL_EPISODES: u32 = 10;
 
-/// What `lab demo` runs.
-#[derive(Debug, Clone, PartialEq)]
+/// What `lab demo` runs (its flags).
+#[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct DemoRequest {
-    /// UAVs.
+    /// Number of UAVs, 1..=200.
+    #[arg(long, default_value_t = 6, value_parser = in_range(TEAM))]
     pub vehicles: usize,
-    /// Loss probability of both link directions (training, evaluation and the sitl radio).
+    /// Loss probability of both link directions (training, evaluation and the sitl radio),
+    /// 0..=1.
+    #[arg(long, default_value_t = 0.3, value_parser = in_range(PROBABILITY))]
     pub loss: f64,
-    /// Output directory.
+    /// Output directory (finished runs in it are reused).
+    #[arg(long, default_value = "demo")]
     pub out: PathBuf,
-    /// Retrain even when finished runs are found in `out`, and leave the shipped model out.
+    /// Retrain from scratch even when finished runs are in --out, and evaluate and fly the
+    /// freshly trained HMAAC instead of the shipped model (models/hmaac-n6).
+    #[arg(long)]
     pub fresh: bool,
     /// HMAAC's training episodes.
+    #[arg(long = "episodes", default_value_t = HMAAC_EPISODES, value_parser = in_range(TRAIN_EPISODES))]
     pub hmaac_episodes: u32,
     /// MAAC's training episodes.
+    #[arg(long, default_value_t = MAAC_EPISODES, value_parser = in_range(TRAIN_EPISODES))]
     pub maac_episodes: u32,
     /// REINFORCE's training episodes.
+    #[arg(long, default_value_t = REINFORCE_EPISODES, value_parser = in_range(TRAIN_EPISODES))]
     pub reinforce_episodes: u32,
     /// Test episodes of each evaluation.
+    #[arg(long, default_value_t = EVAL_EPISODES, value_parser = in_range(command::EVAL_EPISODES))]
     pub eval_episodes: u32,
     /// Decision steps per episode everywhere (default: the config's horizon).
+    #[arg(long, value_parser = in_range(HORIZON))]
     pub horizon: Option<u32>,
-    /// sitl's speed factor.
+    /// sitl's speed factor for the deployed flight.
+    #[arg(long, default_value_t = crate::swarm::DEFAULT_SPEED, value_parser = in_range(SPEED))]
     pub speed: f64,
-    /// Where `sitl`, `groundstation` and `onboard` are.
-    pub bin_dir: PathBuf,
 }
 
 /// One row of the comparison.
@@ -297,11 +308,12 @@ pub fn run(
     config: &Config,
     config_text: &str,
     request: &DemoRequest,
+    bin_dir: &Path,
     interrupted: &AtomicBool,
     progress: impl FnMut(&str) + Send,
 ) -> Result<DemoReport> {
     let started = std::time::Instant::now();
-    crate::swarm::binaries(&request.bin_dir)?;
+    crate::swarm::binaries(bin_dir)?;
     std::fs::create_dir_all(&request.out)
         .with_context(|| format!("creating {}", request.out.display()))?;
     let budgets = [
@@ -382,10 +394,16 @@ pub fn run(
         layouts: crate::eval::LayoutSet::Test,
         horizon: request.horizon,
         out: request.out.join("swarm"),
-        bin_dir: request.bin_dir.clone(),
     };
-    let flown = crate::swarm::run(config, config_text, &swarm, &checkpoint, interrupted)
-        .context("flying HMAAC in sitl")?;
+    let flown = crate::swarm::run(
+        config,
+        config_text,
+        &swarm,
+        bin_dir,
+        &checkpoint,
+        interrupted,
+    )
+    .context("flying HMAAC in sitl")?;
 
     let mut rows: Vec<Row> = reports.iter().map(Row::from_eval).collect();
     rows.push(Row::from_swarm(method, &flown));

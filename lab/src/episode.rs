@@ -1,23 +1,16 @@
 //! One episode of the kinematic world driven by a policy, recorded: every UAV's trajectory and
 //! the task's episode metrics. [`figure`] turns a recording into the [`EpisodeFigure`] that
-//! [`crate::render::draw`] paints; [`render_random_walk`] is `lab render`.
+//! [`crate::render::draw`] paints.
 //!
 //! A step is exactly the onboard's: the policy writes `a_i in [-1, 1]^3` for every UAV, each goes
 //! through [`ActionScaler::scale`] with the UAV's heading, and [`World::step`] flies the
 //! setpoints. No second scaling path.
 
-use std::fmt;
-use std::path::PathBuf;
-
-use anyhow::{Context, Result};
-use rand::Rng;
-use sitl::world::{EpisodeSeed, LayoutSeed, Scenario, World, WorldError};
+use sitl::world::{World, WorldError};
 use task::action::{ACTION_DIM, ActionCounters, VelocitySetpoint};
 use task::{ActionScaler, CellKind, EpisodeMetrics};
 
-use crate::baselines::{RandomWalk, random_walk};
-use crate::config::Config;
-use crate::render::{CellFill, EpisodeFigure, draw};
+use crate::render::{CellFill, EpisodeFigure};
 
 /// What one episode did.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,24 +67,6 @@ pub fn run(
         trajectories,
         metrics,
         actions: counters,
-    })
-}
-
-/// Runs `world` to the horizon with `walk`, drawing from `rng`; a UAV that collided in the last
-/// step is redirected (see [`crate::baselines::random_walk`]).
-pub fn run_random_walk(
-    world: &mut World,
-    scaler: &ActionScaler,
-    walk: &mut RandomWalk,
-    rng: &mut impl Rng,
-) -> Result<Recording, WorldError> {
-    run(world, scaler, |world, actions| {
-        for (i, u) in world.last_outcome().uavs.iter().enumerate() {
-            if u.collisions() > 0 {
-                walk.redirect(i);
-            }
-        }
-        walk.act(rng, actions);
     })
 }
 
@@ -156,127 +131,14 @@ fn without_repeats(trajectory: &[[f64; 2]]) -> Vec<[f64; 2]> {
     kept
 }
 
-/// What `lab render` runs.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RenderRequest {
-    /// Run seed: the detector noise and the random walk's stream.
-    pub seed: u64,
-    /// The layout.
-    pub layout: LayoutSeed,
-    /// Overrides `world.layout.scenario`.
-    pub scenario: Option<Scenario>,
-    /// UAVs, `1..=200`.
-    pub agents: usize,
-    /// Overrides `task.episode.horizon_steps`.
-    pub steps: Option<u32>,
-    /// The PNG to write.
-    pub out: PathBuf,
-}
-
-/// The one-line result of `lab render`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RenderSummary {
-    /// The request.
-    pub request: RenderRequest,
-    /// The scenario that ran.
-    pub scenario: Scenario,
-    /// Steps flown.
-    pub steps: u32,
-    /// Cells of the area.
-    pub area_cells: usize,
-    /// Team explored cells at the end.
-    pub cells_explored: u32,
-    /// Victims in the layout.
-    pub victims: usize,
-    /// Victims the team found.
-    pub victims_found: u32,
-    /// UAV-UAV collisions (pairs).
-    pub collisions_uav: u64,
-    /// UAV-obstacle collisions.
-    pub collisions_obstacle: u64,
-}
-
-fn scenario_name(s: Scenario) -> &'static str {
-    match s {
-        Scenario::Random => "random",
-        Scenario::ShadowZones => "shadow_zones",
-    }
-}
-
-impl fmt::Display for RenderSummary {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let r = &self.request;
-        write!(
-            f,
-            "{}: random walk, {} UAVs, {} steps, layout {} ({}), seed {}: explored {}/{} cells, \
-             victims found {}/{}, collisions {} ({} UAV-UAV, {} obstacle)",
-            r.out.display(),
-            r.agents,
-            self.steps,
-            r.layout,
-            scenario_name(self.scenario),
-            r.seed,
-            self.cells_explored,
-            self.area_cells,
-            self.victims_found,
-            self.victims,
-            self.collisions_uav + self.collisions_obstacle,
-            self.collisions_uav,
-            self.collisions_obstacle,
-        )
-    }
-}
-
-/// `lab render`: one episode of the kinematic world with the random walk (the only policy
-/// until the learners land), drawn to `request.out`.
-pub fn render_random_walk(config: &Config, request: &RenderRequest) -> Result<RenderSummary> {
-    let mut task = config.task;
-    if let Some(steps) = request.steps {
-        task.episode.horizon_steps = steps;
-    }
-    let mut world_config = config.world;
-    if let Some(s) = request.scenario {
-        world_config.layout.scenario = s;
-    }
-    let seed = EpisodeSeed::new(request.layout, request.seed);
-    let mut world = World::new(&world_config, &task, request.agents, seed)
-        .with_context(|| format!("building the world of layout {}", request.layout))?;
-    let scaler = ActionScaler::with_moves(&task, task::Moves::Velocity);
-    let mut walk = RandomWalk::new(request.agents);
-    let mut rng = random_walk::rng(request.seed);
-    let recording = run_random_walk(&mut world, &scaler, &mut walk, &mut rng)?;
-    let m = &recording.metrics;
-    let summary = RenderSummary {
-        request: request.clone(),
-        scenario: world_config.layout.scenario,
-        steps: m.steps,
-        area_cells: world.spec().cell_count(),
-        cells_explored: m.cells_explored,
-        victims: world.victims().len(),
-        victims_found: m.victims_found,
-        collisions_uav: m.collisions_uav,
-        collisions_obstacle: m.collisions_obstacle,
-    };
-    // Short enough for the figure's width; the counts are in the printed summary and the
-    // victims in the figure's legend.
-    let title = format!(
-        "Random walk, {} UAVs, {} steps, layout {} ({}), seed {}",
-        request.agents,
-        summary.steps,
-        request.layout,
-        scenario_name(summary.scenario),
-        request.seed,
-    );
-    draw(&request.out, &figure(&world, &recording, title))?;
-    Ok(summary)
-}
-
 #[cfg(test)]
 mod tests {
-    use sitl::world::WorldConfig;
+    use sitl::world::{EpisodeSeed, LayoutSeed, WorldConfig};
     use task::TaskConfig;
 
     use super::*;
+    use crate::baselines::RandomWalk;
+    use crate::baselines::random_walk::{self, run_random_walk};
 
     fn world(agents: usize, horizon: u32) -> World {
         let mut task = TaskConfig::default();

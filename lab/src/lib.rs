@@ -23,7 +23,9 @@
 //!   child processes flying one search episode, with its results table, JSON and figure.
 //! - [`demo`]: `lab demo`, the main job: train, evaluate, fly in sitl, compare.
 //! - [`episode`]: one episode of the kinematic world driven by a policy, recorded and turned
-//!   into a figure; [`render`] paints it (`lab render`).
+//!   into a figure; [`render`] paints it.
+//! - [`command`]: the command line, one file per subcommand (its flags and its `run`);
+//!   `src/main.rs` only sets up logging and calls [`command::run`].
 //! - [`link_check`]: `lab link`, the link model run alone, measured against its config.
 //! - [`bench`](mod@bench): `lab bench`, the hot paths next to their baselines (quad physics vs
 //!   NumPy, the world, the policy vs NumPy, the CP loop over loopback UDP).
@@ -32,6 +34,7 @@
 
 pub mod baselines;
 pub mod bench;
+pub mod command;
 pub mod config;
 pub mod demo;
 pub mod episode;

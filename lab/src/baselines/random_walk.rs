@@ -36,7 +36,11 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sitl::world::{World, WorldError};
+use task::ActionScaler;
 use task::action::ACTION_DIM;
+
+use crate::episode::{Recording, run};
 
 /// Default range of leg lengths, decision steps.
 pub const DEFAULT_LEG_STEPS: (u32, u32) = (3, 10);
@@ -145,6 +149,24 @@ impl RandomWalk {
             *out = leg.action;
         }
     }
+}
+
+/// Runs `world` to the horizon with `walk`, drawing from `rng`; a UAV that collided in the last
+/// step is redirected (see [`RandomWalk::redirect`]).
+pub fn run_random_walk(
+    world: &mut World,
+    scaler: &ActionScaler,
+    walk: &mut RandomWalk,
+    rng: &mut impl Rng,
+) -> Result<Recording, WorldError> {
+    run(world, scaler, |world, actions| {
+        for (i, u) in world.last_outcome().uavs.iter().enumerate() {
+            if u.collisions() > 0 {
+                walk.redirect(i);
+            }
+        }
+        walk.act(rng, actions);
+    })
 }
 
 /// A unit vector uniform on the circle, by rejection from the square (see the module docs).

@@ -59,28 +59,41 @@ impl Figure {
     }
 }
 
-/// One `lab experiment` invocation.
-#[derive(Debug, Clone, PartialEq)]
+/// One `lab experiment` invocation (its flags).
+#[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct ExperimentRequest {
     /// What to produce.
+    #[arg(value_enum)]
     pub figure: Figure,
-    /// The smoke-test sizes ([`Plan::quick`]).
+    /// Smoke-test sizes ([`Plan::quick`]): N in {2, 3}, 1 seed, 2 training episodes, 30-step
+    /// horizons.
+    #[arg(long)]
     pub quick: bool,
-    /// Seeds (default: 1 with `--quick`, [`protocol::FULL_SEEDS`] otherwise).
+    /// Seeds (default 1 with --quick, else 2).
+    #[arg(long)]
     pub seeds: Option<u32>,
-    /// Training episodes per run (overrides the plan's).
+    /// Training episodes per run, every learner (default 2 with --quick, else `lab train`'s
+    /// default, 2400).
+    #[arg(long)]
     pub episodes: Option<u32>,
-    /// Steps per episode (overrides the plan's).
+    /// Decision steps per episode, training and test (default 30 with --quick, else the config's).
+    #[arg(long)]
     pub horizon: Option<u32>,
-    /// Test episodes per evaluation (overrides the plan's).
+    /// Test episodes per evaluation (default 2 with --quick, else 10).
+    #[arg(long)]
     pub test_episodes: Option<u32>,
-    /// Team sizes of Figs. 4 and 6-8 (overrides the plan's).
+    /// Team sizes of Figs. 4 and 6-8, comma separated (default 2,3 with --quick, else 3,6,9).
+    #[arg(long, value_delimiter = ',')]
     pub agents: Option<Vec<usize>>,
-    /// Team sizes of the scaling study (overrides the plan's).
+    /// Team sizes of the scaling study (default 3,6 with --quick, else 6,12,25).
+    #[arg(long, value_delimiter = ',')]
     pub scaling_agents: Option<Vec<usize>>,
-    /// Train the scaling study's learners at each of its team sizes instead of once.
+    /// Train the scaling study's learners at each of its team sizes (the paper's protocol)
+    /// instead of once, at N = 6 (3 with --quick), flying that one shared actor at every N.
+    #[arg(long)]
     pub scaling_train_each: bool,
     /// Output directory.
+    #[arg(long)]
     pub out: PathBuf,
 }
 

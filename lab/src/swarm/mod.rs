@@ -37,6 +37,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use sitl::world::{EpisodeSeed, World};
 
+use crate::command::{HORIZON, PROBABILITY, SPEED, TEAM, in_range};
 use crate::config::Config;
 use plan::{Plan, SharedTables};
 use results::SwarmReport;
@@ -55,37 +56,52 @@ pub const GRACE: Duration = Duration::from_secs(10);
 /// How long a child may take to come up.
 pub const STARTUP: Duration = Duration::from_secs(60);
 
-/// What `lab swarm` runs.
-#[derive(Debug, Clone, PartialEq)]
+/// What `lab swarm` runs (its flags).
+#[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct SwarmRequest {
-    /// Vehicles, 1..=200.
+    /// Number of UAVs, 1..=200.
+    #[arg(long, default_value_t = 6, value_parser = in_range(TEAM))]
     pub vehicles: usize,
-    /// Loss probability of both directions, 0..=1.
+    /// Loss probability of both link directions, 0..=1.
+    #[arg(long, value_parser = in_range(PROBABILITY))]
     pub loss: f64,
-    /// Shadow zones.
+    /// Shadow zones: datagrams whose line of sight to the CP crosses a building are lost.
+    #[arg(long)]
     pub shadow: bool,
-    /// A run checkpoint, or `None` for the shipped model or the newest under `runs`.
+    /// A `lab train --algo hmaac` output directory (or `lab export`) for N UAVs (default: the
+    /// shipped model models/hmaac-n6 when it flies N UAVs with this config, else the newest
+    /// run under --runs, trained there first if there is none).
+    #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Without `checkpoint`: train a new one even when the shipped model or a run would do.
+    /// Without --checkpoint: train a new checkpoint under --runs even when the shipped
+    /// model or a run there would do.
+    #[arg(long, conflicts_with = "checkpoint")]
     pub fresh: bool,
-    /// No onboard fine-tuning and so no online `mu_h` updates: the checkpoint flies as loaded.
+    /// Fly the checkpoint frozen, as `lab eval` does: the onboards do not fine-tune their
+    /// critics, so no gradients go up and the CP's mu_h stays as loaded (default: the
+    /// onboard's and groundstation's online learning, as deployed).
+    #[arg(long)]
     pub frozen: bool,
-    /// Runs directory searched without `checkpoint`.
+    /// Where to look for (and train) a checkpoint without --checkpoint.
+    #[arg(long, default_value = DEFAULT_RUNS)]
     pub runs: PathBuf,
-    /// sitl's speed factor.
+    /// Simulated seconds per wall-clock second (sitl's speed factor), 0.1..=1000.
+    #[arg(long, default_value_t = DEFAULT_SPEED, value_parser = in_range(SPEED))]
     pub speed: f64,
-    /// Seed: the layout `S` of [`Self::layouts`], detector and radio seeds. `None`: layout 0,
-    /// the config's seed.
+    /// Seed: the layout S of --layouts (test:S) and the detector and radio seeds (default:
+    /// layout 0, the config's seed).
+    #[arg(long)]
     pub seed: Option<u64>,
-    /// The layout set the seed picks from (`test` for reported numbers; `train` or
-    /// `validation` to choose deployment settings on).
+    /// Which layout set --seed picks from: `test` (never trained on nor chosen on: the
+    /// reported numbers), `train` or `validation` (where deployment settings are chosen).
+    #[arg(long, value_enum, default_value_t = crate::eval::LayoutSet::Test)]
     pub layouts: crate::eval::LayoutSet,
-    /// Decision steps (default: the config's horizon).
+    /// Decision steps of the episode (default: the config's task.episode.horizon_steps).
+    #[arg(long, value_parser = in_range(HORIZON))]
     pub horizon: Option<u32>,
     /// Output directory.
+    #[arg(long, default_value = DEFAULT_OUT)]
     pub out: PathBuf,
-    /// Where `sitl`, `groundstation` and `onboard` are.
-    pub bin_dir: PathBuf,
 }
 
 /// The three sibling binaries.
@@ -244,10 +260,11 @@ pub fn run(
     config: &Config,
     config_text: &str,
     request: &SwarmRequest,
+    bin_dir: &Path,
     checkpoint: &Path,
     interrupted: &AtomicBool,
 ) -> Result<SwarmReport> {
-    let bins = binaries(&request.bin_dir)?;
+    let bins = binaries(bin_dir)?;
     let (manifest_file, m) = manifest(checkpoint)?;
     if m.algorithm != "hmaac" {
         bail!(

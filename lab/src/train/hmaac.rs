@@ -51,7 +51,13 @@ use sitl::world::World;
 use task::ObservationBuilder;
 use task::action::ACTION_DIM;
 
-use super::{LearnStats, Learners, RunSpec, due_updates, seeded};
+use super::streams::{BLOCK_A, BLOCK_B, Streams};
+use super::{LearnStats, Learners, RunSpec, due_updates};
+
+/// Each UAV's acting stream (its exploration noise): stream `AGENT_STREAMS + i`.
+const AGENT_STREAMS: u64 = BLOCK_A;
+/// Each learner's minibatch stream: stream `LEARNER_STREAMS + i`.
+const LEARNER_STREAMS: u64 = BLOCK_B;
 use crate::config::Config;
 use crate::radio::{HmaacTraffic, Radio, UplinkCounts};
 
@@ -304,8 +310,7 @@ impl HmaacLearners {
     pub fn new(spec: &RunSpec<'_>) -> Self {
         let net: &NetConfig = &spec.config.net;
         let n = spec.agents;
-        let (seed, first) = (spec.seed, u64::from(spec.first_episode));
-        let stream = seed ^ first.wrapping_mul(0x9e37_79b9);
+        let streams = Streams::new(spec.seed, spec.first_episode);
         let learners = if net.share_uav_networks { 1 } else { n };
         // n-step returns bootstrap with gamma^n
         let learner_net = NetConfig {
@@ -318,9 +323,9 @@ impl HmaacLearners {
                     &learner_net,
                     spec.obs_dim,
                     ACTION_DIM,
-                    &mut seeded(seed, 1000 + i as u64),
+                    &mut streams.learner_init(i),
                 );
-                Slot::new(learner, seeded(stream, 3000 + i as u64))
+                Slot::new(learner, streams.episodes(LEARNER_STREAMS, i))
             })
             .collect();
         let pipeline = (learners == 1 && n > 1).then(|| Pipeline {
@@ -332,7 +337,7 @@ impl HmaacLearners {
                 },
                 spec.obs_dim,
                 ACTION_DIM,
-                &mut seeded(seed, 1000),
+                &mut streams.learner_init(0),
             ),
             away: None,
             kept: Vec::new(),
@@ -342,7 +347,7 @@ impl HmaacLearners {
             .map(|i| {
                 Agent::new(
                     &slots[i.min(learners - 1)].learner,
-                    seeded(stream, 2000 + i as u64),
+                    streams.episodes(AGENT_STREAMS, i),
                     net,
                 )
             })
@@ -352,7 +357,7 @@ impl HmaacLearners {
             spec.obs_dim,
             n,
             DEFAULT_CACHE_WINDOW_STEPS,
-            &mut seeded(seed, 1),
+            &mut streams.cp_init(),
         );
         Self {
             agents,
@@ -363,7 +368,7 @@ impl HmaacLearners {
             known: net
                 .share_team_map
                 .then(|| crate::known::KnownMaps::new(&spec.config.task.area, n)),
-            radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
+            radio: Radio::new(&spec.link, streams.radio(), n, spec.period, spec.shadow),
             cp_obs: ObservationTable::new(n),
             cp_zeros: vec![0.0; spec.obs_dim],
             episode: 0,

@@ -21,7 +21,14 @@ use rand_chacha::ChaCha8Rng;
 use sitl::world::World;
 use task::action::ACTION_DIM;
 
-use super::{LearnStats, Learners, RunSpec, seeded};
+use super::streams::{BLOCK_A, BLOCK_B, Streams};
+use super::{LearnStats, Learners, RunSpec};
+
+/// Each learner's stream (its minibatches; per-UAV learners also act from it):
+/// stream `LEARNER_STREAMS + i`.
+const LEARNER_STREAMS: u64 = BLOCK_A;
+/// Each UAV's own acting stream when the UAVs share one learner: stream `AGENT_STREAMS + i`.
+const AGENT_STREAMS: u64 = BLOCK_B;
 use crate::radio::{Radio, UplinkCounts};
 
 #[derive(Debug, Clone)]
@@ -163,11 +170,10 @@ impl MaacLearners {
     pub fn new(spec: &RunSpec<'_>) -> Self {
         let n = spec.agents;
         let net = &spec.config.net;
-        let (seed, first) = (spec.seed, u64::from(spec.first_episode));
+        let streams = Streams::new(spec.seed, spec.first_episode);
         let head = net.actor_head;
         let width = head.output_dim(ACTION_DIM);
         let shared = net.share_uav_networks && n > 1;
-        let episode_stream = |stream: u64| seeded(seed ^ first.wrapping_mul(0x9e37_79b9), stream);
         let slots: Vec<Slot> = (0..if shared { 1 } else { n })
             .map(|i| {
                 let learner = MaacLearner::new(
@@ -176,9 +182,9 @@ impl MaacLearners {
                     ACTION_DIM,
                     n,
                     i,
-                    &mut seeded(seed, 1000 + i as u64),
+                    &mut streams.learner_init(i),
                 );
-                Slot::new(learner, episode_stream(2000 + i as u64))
+                Slot::new(learner, streams.episodes(LEARNER_STREAMS, i))
             })
             .collect();
         let agents = (0..n)
@@ -188,7 +194,7 @@ impl MaacLearners {
                 own: shared.then(|| {
                     (
                         slots[0].learner.new_noise(),
-                        episode_stream(3000 + i as u64),
+                        streams.episodes(AGENT_STREAMS, i),
                     )
                 }),
                 peers: PeerActions::new(n, width, i),
@@ -203,7 +209,7 @@ impl MaacLearners {
             slots,
             shared,
             updates_per_step: net.updates_per_step,
-            radio: Radio::new(&spec.link, seed ^ first, n, spec.period, spec.shadow),
+            radio: Radio::new(&spec.link, streams.radio(), n, spec.period, spec.shadow),
             relay: vec![0.0; n * width],
             relay_valid: vec![false; n],
             episode: 0,

@@ -436,6 +436,68 @@ pub(crate) fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(splitmix64(seed ^ splitmix64(stream)))
 }
 
+/// The random streams of a training run, named: every learner draws its initial weights, its
+/// minibatches and its exploration noise from one of these, so a run is reproduced by its seed
+/// and its first episode alone. The numbers are part of what a seed means (changing one changes
+/// every trained result), so they stay as the runs were first recorded with.
+pub(crate) mod streams {
+    use rand_chacha::ChaCha8Rng;
+
+    use super::seeded;
+
+    /// The CP learner's initial weights (HMAAC).
+    pub const CP_INIT: u64 = 1;
+    /// UAV learner `i`'s initial weights are stream `LEARNER_INIT + i` of the run's seed
+    /// (independent of the first episode, so a resumed run's fresh copy starts where the first
+    /// run's did).
+    pub const LEARNER_INIT: u64 = 1000;
+    /// The first block of per-UAV (or per-learner) streams of an episode range.
+    pub const BLOCK_A: u64 = 2000;
+    /// The second block of per-UAV (or per-learner) streams of an episode range.
+    pub const BLOCK_B: u64 = 3000;
+
+    /// The run's streams from its seed and the first episode it trains (a resumed run draws
+    /// new noise and minibatches, not the first run's again).
+    #[derive(Debug, Clone, Copy)]
+    pub struct Streams {
+        seed: u64,
+        first: u64,
+        episodes: u64,
+    }
+
+    impl Streams {
+        /// The streams of a run seeded `seed` whose first trained episode is `first_episode`.
+        pub fn new(seed: u64, first_episode: u32) -> Self {
+            let first = u64::from(first_episode);
+            Self {
+                seed,
+                first,
+                episodes: seed ^ first.wrapping_mul(0x9e37_79b9),
+            }
+        }
+
+        /// The seed of the simulated radio's losses over this episode range.
+        pub fn radio(&self) -> u64 {
+            self.seed ^ self.first
+        }
+
+        /// The initial weights of UAV learner `i`.
+        pub fn learner_init(&self, i: usize) -> ChaCha8Rng {
+            seeded(self.seed, LEARNER_INIT + i as u64)
+        }
+
+        /// The CP learner's initial weights.
+        pub fn cp_init(&self) -> ChaCha8Rng {
+            seeded(self.seed, CP_INIT)
+        }
+
+        /// Stream `block + i` of this episode range (`block` is [`BLOCK_A`] or [`BLOCK_B`]).
+        pub fn episodes(&self, block: u64, i: usize) -> ChaCha8Rng {
+            seeded(self.episodes, block + i as u64)
+        }
+    }
+}
+
 /// The checkpoint metadata of `algo` for `agents` UAVs with the config's networks.
 pub fn checkpoint_meta(algo: Algo, config: &Config, agents: usize) -> CheckpointMeta {
     let obs_dim = ObservationBuilder::new(&config.task).layout().len();

@@ -15,7 +15,11 @@ use rand_chacha::ChaCha8Rng;
 use sitl::world::World;
 use task::action::ACTION_DIM;
 
-use super::{LearnStats, Learners, RunSpec, seeded};
+use super::streams::{BLOCK_A, Streams};
+use super::{LearnStats, Learners, RunSpec};
+
+/// Each UAV's acting stream (its policy's samples): stream `AGENT_STREAMS + i`.
+const AGENT_STREAMS: u64 = BLOCK_A;
 
 #[derive(Debug)]
 struct Agent {
@@ -45,7 +49,7 @@ pub struct ReinforceLearners {
 impl ReinforceLearners {
     /// Fresh learners for `spec`.
     pub fn new(spec: &RunSpec<'_>) -> Self {
-        let first = u64::from(spec.first_episode);
+        let streams = Streams::new(spec.seed, spec.first_episode);
         let shared = spec.config.net.share_uav_networks && spec.agents > 1;
         let learners = (0..if shared { 1 } else { spec.agents })
             .map(|i| {
@@ -53,13 +57,13 @@ impl ReinforceLearners {
                     &spec.config.net,
                     spec.obs_dim,
                     ACTION_DIM,
-                    &mut seeded(spec.seed, 1000 + i as u64),
+                    &mut streams.learner_init(i),
                 )
             })
             .collect();
         let agents = (0..spec.agents)
             .map(|i| Agent {
-                rng: seeded(spec.seed ^ first.wrapping_mul(0x9e37_79b9), 2000 + i as u64),
+                rng: streams.episodes(AGENT_STREAMS, i),
                 obs: Vec::new(),
                 raw_action: Vec::new(),
                 steps: Vec::new(),
