@@ -21,9 +21,13 @@
 //!   past the last step, the team followed when most of it moved on, the key most vehicles
 //!   report; pure).
 //!
-//! `main.rs` is the binary: `--checkpoint DIR` starts `mu_h` from a run checkpoint, `[checkpoint]
-//! dir` is resumed from unless `--fresh`, `--stats-out FILE` exports the per-UAV statistics.
+//! - [`app`]: the process put together (learner, where `mu_h` starts, team map, checkpoint
+//!   writer, socket, runtime, stop reports). The binary (`main.rs`) parses the flags and calls
+//!   [`app::serve`] or [`app::check_config`]: `--checkpoint DIR` starts `mu_h` from a run
+//!   checkpoint, `[checkpoint] dir` is resumed from unless `--fresh`, `--stats-out FILE`
+//!   exports the per-UAV statistics.
 
+pub mod app;
 pub mod checkpoint;
 pub mod config;
 pub mod fleet;

@@ -284,9 +284,20 @@ impl Validate for RawConfig {
             },
             learning: self.learning.validate().map_err(|e| e.within("learning"))?,
             task: self.task.validate().map_err(|e| e.within("task"))?,
-            net: self.net.validate().map_err(|e| e.within("net"))?,
+            net: coordination_fits_the_link(self.net.validate().map_err(|e| e.within("net"))?)?,
         })
     }
+}
+
+/// The CP link carries at most [`msg::onboard_to_ground::MAX_COORDINATION_DIM`] coordination
+/// values, so a larger `[net] coord_dim` could never fly.
+fn coordination_fits_the_link(net: policy::NetConfig) -> Result<policy::NetConfig, InvalidValue> {
+    check_range(
+        "net.coord_dim",
+        net.coord_dim,
+        1..=msg::onboard_to_ground::MAX_COORDINATION_DIM,
+    )?;
+    Ok(net)
 }
 
 impl Config {
@@ -399,6 +410,8 @@ mod tests {
                 "learning.actor_sync_updates",
             ),
             ("[net]\nactor_hidden = []", "net.actor_hidden"),
+            // valid for the networks, more than the CP link carries
+            ("[net]\ncoord_dim = 17", "net.coord_dim"),
             ("[task.area]\nrows = 0", "task.area.rows"),
         ] {
             let err = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap_err();

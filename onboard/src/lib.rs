@@ -28,9 +28,12 @@
 //! - [`vehicle_view`]: the autopilot's state as its MAVLink stream shows it (pure).
 //! - [`startup`]: heartbeat, position, setpoint stream, arm, take-off, OFFBOARD (pure state machine).
 //!
-//! The binary (`main.rs`): `--pilot actor --checkpoint DIR` flies vehicle I's actor
-//! `agents.{I}.actor` and learns online; `--pilot hold` is the bring-up flight.
+//! - [`app`]: the process put together (pilot, learner thread, links, runtime, stop reports);
+//!   the binary (`main.rs`) parses the flags and calls [`app::fly`] or [`app::check_config`]:
+//!   `--pilot actor --checkpoint DIR` flies vehicle I's actor `agents.{I}.actor` and learns
+//!   online; `--pilot hold` is the bring-up flight.
 
+pub mod app;
 pub mod autopilot_link;
 pub mod autopilot_url;
 pub mod checkpoint;
