@@ -4,9 +4,6 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-
 use anyhow::{Context, Result};
 use clap::Parser;
 
@@ -104,9 +101,8 @@ fn run(cli: Cli) -> Result<()> {
         let _ = writeln!(std::io::stdout().lock(), "{config:#?}");
         return Ok(());
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    watch_signals(stop.clone()).context("installing the Ctrl-C/SIGTERM handler")?;
-    let summary = sitl::runtime::run(&config, stop).context("running the simulation")?;
+    let summary =
+        sitl::runtime::run(&config, shutdown_signal()).context("running the simulation")?;
     tracing::info!(
         simulated_s = summary.simulated.as_secs_f64(),
         received = summary.received,
@@ -120,31 +116,21 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
-/// Sets `stop` on Ctrl-C or SIGTERM (a small thread with its own signal-only runtime).
-fn watch_signals(stop: Arc<AtomicBool>) -> Result<()> {
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_io()
-        .build()?;
-    std::thread::Builder::new()
-        .name("sitl-signals".into())
-        .spawn(move || {
-            runtime.block_on(async {
-                let mut term =
-                    match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-                    {
-                        Ok(term) => term,
-                        Err(err) => {
-                            tracing::error!(%err, "no SIGTERM handler");
-                            return;
-                        }
-                    };
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-                tracing::info!("stopping");
-                stop.store(true, Ordering::Relaxed);
-            });
-        })?;
-    Ok(())
+/// Completes on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(err) => {
+                tracing::error!(%err, "no SIGTERM handler");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        () = term => {}
+    }
 }

@@ -8,6 +8,7 @@
 //! [`CHUNK_TICKS`] physics ticks between looks at the network, then sleeps until the wall clock
 //! catches up with simulated time divided by the speed factor.
 
+use std::future::Future;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -178,11 +179,14 @@ fn bind_all(config: &Config, sim: &Sim) -> Result<Sockets, SitlError> {
     Ok(Sockets { send, recv })
 }
 
+/// The network thread: one receive task per socket feeding `tx`, until `stop` is set; when
+/// `shutdown` completes first, it sets `stop`.
 fn spawn_network(
     recv: Vec<(usize, Source, UdpSocket)>,
     tx: SyncSender<Inbound>,
     stop: Arc<AtomicBool>,
     dropped: Arc<AtomicU64>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<std::thread::JoinHandle<()>, SitlError> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_io()
@@ -221,16 +225,30 @@ fn spawn_network(
                         }
                     });
                 }
-                while !stop.load(Ordering::Relaxed) {
-                    tokio::time::sleep(Duration::from_millis(20)).await;
+                let stopped = async {
+                    while !stop.load(Ordering::Relaxed) {
+                        tokio::time::sleep(Duration::from_millis(20)).await;
+                    }
+                };
+                tokio::select! {
+                    () = shutdown => {
+                        tracing::info!("stopping");
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                    () = stopped => {}
                 }
             });
         })?;
     Ok(handle)
 }
 
-/// Runs the vehicles of `config` until `stop` is set.
-pub fn run(config: &Config, stop: Arc<AtomicBool>) -> Result<RunSummary, SitlError> {
+/// Runs the vehicles of `config` until `shutdown` completes (it is polled on the network
+/// thread's async runtime, so a signal future such as `tokio::signal::ctrl_c()` works).
+pub fn run(
+    config: &Config,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<RunSummary, SitlError> {
+    let stop = Arc::new(AtomicBool::new(false));
     let mut sim = Sim::new(config)?;
     if let Some(key) = config.signing.load_key()? {
         sim.sign_links(&key, config.signing.link_id);
@@ -242,7 +260,7 @@ pub fn run(config: &Config, stop: Arc<AtomicBool>) -> Result<RunSummary, SitlErr
     let sockets = bind_all(config, &sim)?;
     let (tx, rx) = sync_channel(INBOUND_CAPACITY);
     let dropped = Arc::new(AtomicU64::new(0));
-    let net = spawn_network(sockets.recv, tx, stop.clone(), dropped.clone())?;
+    let net = spawn_network(sockets.recv, tx, stop.clone(), dropped.clone(), shutdown)?;
     tracing::info!(
         vehicles = config.vehicles,
         speed = config.speed_factor,
