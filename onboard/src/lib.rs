@@ -20,7 +20,8 @@
 //! - [`record`]: `--record-observations FILE`, every decision's inputs, command and
 //!   observation as JSON lines (the lab/sitl parity test reads them).
 //! - [`runtime`]: the event loop: start-up, a [`runtime::Pilot`] per decision step, safe
-//!   setpoints, failsafes, land on shutdown.
+//!   setpoints, failsafes, land on shutdown; one method per event over [`pacing`], the pure
+//!   clock rules (decisions due, heartbeats, link lost and back, pilot stalled).
 //! - [`safety`]: velocity and yaw-rate clamps and the geofence applied to every setpoint.
 //! - [`tracking`]: the reference trajectory (the lab world's motion from each velocity
 //!   request) sent as position, velocity and acceleration setpoints (pure).
@@ -40,6 +41,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod cp_link;
 pub mod learning;
+pub mod pacing;
 pub mod pilot;
 pub mod record;
 pub mod runtime;

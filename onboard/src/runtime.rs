@@ -2,13 +2,17 @@
 //! the shutdown signal (the mini-redis / dora shape), runs the start-up sequence, asks the
 //! [`Pilot`] for a velocity once per decision step, and streams safe setpoints.
 //!
+//! The loop's state is one struct (`Runtime`, private) with one method per event: the
+//! autopilot's messages, the CP's, a setpoint tick, shutdown. The clock rules it follows are the
+//! pure [`crate::pacing::Pacing`].
+//!
 //! Timing: setpoints stream at [`SETPOINT_PERIOD`] (tokio's clock, so tests can pause it). A
 //! decision step begins when the simulator's HMAAC_STEP_RESULT for the previous step arrives;
 //! next to a real autopilot (no simulator: no step result ever arrived) every
-//! `decision_period` of autopilot time (`decision_due`). Once any simulator message (step
-//! result or ego grid) has arrived, the timer paces no more decisions; with
-//! `wait_for_simulator` it never does, so an onboard in OFFBOARD before a held world starts
-//! takes no decision whose count-keyed upload would collide with the world's step 0.
+//! `decision_period` of autopilot time. Once any simulator message (step result or ego grid)
+//! has arrived, the timer paces no more decisions; with `wait_for_simulator` it never does, so
+//! an onboard in OFFBOARD before a held world starts takes no decision whose count-keyed upload
+//! would collide with the world's step 0.
 //!
 //! Failsafes: while the autopilot is silent for [`LINK_TIMEOUT`] no setpoint is sent, so PX4's
 //! own offboard-loss failsafe takes over; when it speaks again the start-up sequence resumes
@@ -31,6 +35,7 @@ use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::autopilot_link::{AutopilotLink, LinkError};
 use crate::cp_link::{CpLink, CpLinkError};
+use crate::pacing::Pacing;
 use crate::safety::{Command, SafetyLimits};
 use crate::startup::{Phase, Request, Startup, StartupParams};
 use crate::tracking::{Reference, TrajectoryParams, TrajectoryPoint};
@@ -38,10 +43,7 @@ use crate::vehicle_view::VehicleView;
 
 /// Setpoint stream period (20 Hz, ten times PX4's minimum).
 pub const SETPOINT_PERIOD: Duration = Duration::from_millis(50);
-/// The autopilot counts as lost after this long without a message.
-pub const LINK_TIMEOUT: Duration = Duration::from_secs(3);
-/// Heartbeats to the autopilot, as a companion computer sends them.
-const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
+pub use crate::pacing::LINK_TIMEOUT;
 
 /// What the pilot sees at a decision step.
 #[derive(Debug, Clone, PartialEq)]
@@ -336,29 +338,8 @@ fn setpoint_at(
 /// a step after the others (its startup finished a step later) would otherwise label every
 /// observation one step behind theirs, and the CP would pair its observation of step `t + 1`
 /// with theirs of step `t`.
-/// Whether a decision is due: a step result no decision has taken yet, or, while no simulator
-/// has shown itself (`simulator_seen`: a step result or an ego grid arrived) and the timer may
-/// pace (`!wait_for_simulator`), `decision_period` of autopilot time since the last decision.
-fn decision_due(
-    undecided_result: bool,
-    simulator_seen: bool,
-    wait_for_simulator: bool,
-    since_last_decision_ms: u32,
-    decision_period: Duration,
-) -> bool {
-    undecided_result
-        || (!simulator_seen
-            && !wait_for_simulator
-            && u128::from(since_last_decision_ms) >= decision_period.as_millis())
-}
-
 fn decision_step(last_result: Option<&StepResult>, decisions: u32) -> u32 {
     last_result.map_or(decisions, |r| r.step)
-}
-
-/// The pilot has not decided for three decision periods (the vehicle is then told to hold).
-fn pilot_stalled(last_decision: Option<Instant>, params: &RuntimeParams) -> bool {
-    last_decision.is_none_or(|t| Instant::now() - t > params.decision_period * 3)
 }
 
 /// What to stream between decisions: the last request within the safety limits at the latest
@@ -375,19 +356,6 @@ fn streamed_command(
     }
 }
 
-/// Sends a setpoint (none before the position is known) and counts it.
-async fn send_setpoint(
-    link: &mut AutopilotLink,
-    summary: &mut RunSummary,
-    setpoint: Option<MavMessage>,
-) -> Result<(), RuntimeError> {
-    if let Some(m) = setpoint {
-        link.send(&m).await?;
-        summary.setpoints += 1;
-    }
-    Ok(())
-}
-
 fn heartbeat() -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         custom_mode: 0,
@@ -402,237 +370,293 @@ fn heartbeat() -> MavMessage {
 /// Decisions between two info-level "flying" log lines (every decision is logged at debug).
 const LOG_EVERY_DECISIONS: u32 = 10;
 
-/// Sends what the pilot has ready for the CP (dropped without a CP link).
-async fn send_uploads(
-    pilot: &mut dyn Pilot,
-    cp: Option<&mut CpLink>,
-    buf: &mut Vec<HmaacMessage>,
-    summary: &mut RunSummary,
-) -> Result<(), RuntimeError> {
-    buf.clear();
-    pilot.poll_uploads(buf);
-    if let Some(cp) = cp {
-        for m in buf.drain(..) {
-            cp.send(&m).await?;
-            if matches!(m, HmaacMessage::CoordinationGradient(_)) {
-                summary.gradients_sent += 1;
-            }
+/// The event loop's state: the links, the pilot, what the autopilot's stream shows, the
+/// start-up sequence, the clock rules, and the last request.
+struct Runtime {
+    link: AutopilotLink,
+    cp: Option<CpLink>,
+    params: RuntimeParams,
+    pilot: Box<dyn Pilot>,
+    start: Instant,
+    view: VehicleView,
+    startup: Startup,
+    pacing: Pacing,
+    summary: RunSummary,
+    /// The last decision's velocity request; the safety limits are applied to it again at every
+    /// setpoint with the latest position, so the fence acts between decisions too.
+    current: Option<[f64; 3]>,
+    reference: Option<Reference>,
+    uploads: Vec<HmaacMessage>,
+}
+
+/// The CP link's next messages, or never without a CP.
+async fn recv_cp(cp: Option<&mut CpLink>) -> Result<Vec<HmaacMessage>, CpLinkError> {
+    match cp {
+        Some(cp) => cp.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
+impl Runtime {
+    fn new(
+        link: AutopilotLink,
+        cp: Option<CpLink>,
+        params: RuntimeParams,
+        pilot: Box<dyn Pilot>,
+    ) -> Self {
+        Self {
+            link,
+            cp,
+            params,
+            pilot,
+            start: Instant::now(),
+            view: VehicleView::new(),
+            startup: Startup::new(params.startup),
+            pacing: Pacing::new(params.decision_period, params.wait_for_simulator),
+            summary: RunSummary::default(),
+            current: None,
+            reference: params
+                .trajectory
+                .map(|t| Reference::new(t, params.safety.fence, params.safety.brake_accel_m_s2)),
+            uploads: Vec::new(),
         }
     }
-    Ok(())
+
+    fn vehicle(&self) -> usize {
+        self.params.vehicle.index()
+    }
+
+    /// Whether the pilot is flying: OFFBOARD reached and the pilot deciding.
+    fn flying(&self) -> bool {
+        self.startup.phase() == Phase::Ready && !self.pacing.stalled(Instant::now())
+    }
+
+    /// The CP link delivered (or failed to): the link keeps the newest coordination action
+    /// itself; other messages (MAAC peers) are not used here.
+    fn on_cp(&self, received: Result<Vec<HmaacMessage>, CpLinkError>) {
+        if let Err(err) = received {
+            tracing::warn!(vehicle = self.vehicle(), %err, "CP link receive failed");
+        }
+    }
+
+    /// The autopilot's messages: the view, the link's liveness, trajectory points at the
+    /// autopilot's position rate, and a decision when one is due.
+    async fn on_autopilot(&mut self, messages: Vec<MavMessage>) -> Result<(), RuntimeError> {
+        if !messages.is_empty() && self.pacing.heard(Instant::now()) {
+            tracing::info!(vehicle = self.vehicle(), "autopilot link back");
+            if self.startup.phase() == Phase::Ready && !self.view.in_offboard() {
+                self.startup = Startup::new(self.params.startup);
+            }
+        }
+        let before = self.view.step_results.len();
+        let measured_before = self.view.position_ned_m.map(|(_, at)| at);
+        for m in &messages {
+            self.view.update(m);
+        }
+        let new_result = self.view.step_results.len() > before;
+        // A trajectory is streamed at the autopilot's position rate (its clock, not the
+        // setpoint timer's: with the simulator ahead of the wall clock the timer's 20 Hz
+        // would be a few points per simulated second).
+        let measured = self.view.position_ned_m.map(|(_, at)| at);
+        let flying = self.flying() && self.current.is_some();
+        if self.reference.is_some() && measured != measured_before && flying {
+            let cmd = streamed_command(&self.params, self.current, flying, &self.view);
+            self.send_setpoint(cmd).await?;
+        }
+        if new_result || self.view.ego_grid.is_some() {
+            self.pacing.simulator_seen();
+        }
+        // a result no decision has taken yet (they are cleared at each decision): the one just
+        // in, or one that came before this onboard was ready, such as sitl's step 0 at the
+        // world's start
+        let due = self
+            .pacing
+            .decision_due(!self.view.step_results.is_empty(), self.view.time_boot_ms);
+        if self.startup.phase() == Phase::Ready && due {
+            self.decide().await?;
+        }
+        Ok(())
+    }
+
+    /// One decision step: the pilot's request, made safe and sent at once, the observation and
+    /// whatever else the pilot has for the CP uploaded. Nothing before the position and heading
+    /// are known.
+    async fn decide(&mut self) -> Result<(), RuntimeError> {
+        let Some(((p, _), yaw)) = self.view.position_ned_m.zip(self.view.yaw_rad) else {
+            return Ok(());
+        };
+        let vehicle = self.vehicle();
+        let coordination = self.cp.as_ref().and_then(|c| c.coordination());
+        let input = DecisionInput {
+            step: decision_step(self.view.step_results.last(), self.summary.decisions),
+            position_ned_m: p,
+            velocity_ned_m_s: self.view.velocity_ned_m_s,
+            yaw_rad: yaw,
+            ego_grid: self.view.ego_grid.as_ref(),
+            last_result: self.view.step_results.last(),
+            coordination: coordination.map(|a| a.action.as_slice()),
+            coordination_key: coordination.map(|a| (a.episode, a.step)),
+            team_map: self.cp.as_ref().and_then(|c| c.team_map()),
+        };
+        let decision = {
+            let _step = tracing::debug_span!("step", vehicle, step = input.step).entered();
+            let decision = self.pilot.decide(&input);
+            tracing::debug!(
+                step = input.step,
+                cp_step = ?input.coordination_key,
+                reward = input.last_result.map(|r| r.reward),
+                "decision"
+            );
+            if (input.step + 1).is_multiple_of(LOG_EVERY_DECISIONS) {
+                tracing::info!(
+                    vehicle,
+                    step = input.step,
+                    cp_step = ?input.coordination_key,
+                    coordination_received = self.cp.as_ref().map_or(0, |c| c.stats().coordination_received),
+                    gradients_sent = self.summary.gradients_sent,
+                    "flying"
+                );
+            }
+            decision
+        };
+        let (cmd, why) = self.params.safety.apply([p[0], p[1]], decision.request);
+        if why != Default::default() {
+            self.summary.interventions += 1;
+        }
+        // The new velocity goes out at once, not at the next setpoint tick: with the simulator
+        // ahead of the wall clock (its speed factor) a tick's wait would be an actuation delay
+        // of up to SETPOINT_PERIOD x speed of simulated time.
+        self.send_setpoint(cmd).await?;
+        self.current = Some(decision.request);
+        self.summary.decisions += 1;
+        self.pacing.decided(Instant::now(), self.view.time_boot_ms);
+        self.view.step_results.clear();
+        if let (Some(cp), Some(obs)) = (self.cp.as_mut(), decision.upload) {
+            cp.send(&HmaacMessage::Observation(obs)).await?;
+        }
+        self.send_uploads().await
+    }
+
+    /// A setpoint tick: uploads, the heartbeat, the link's failsafe, the start-up sequence and
+    /// the streamed setpoint.
+    async fn on_tick(&mut self) -> Result<(), RuntimeError> {
+        self.send_uploads().await?;
+        let now = Instant::now();
+        let tick = self.pacing.tick(now);
+        if tick.heartbeat {
+            self.link.send(&heartbeat()).await?;
+        }
+        if tick.lost_now {
+            self.summary.link_losses += 1;
+            tracing::warn!(
+                vehicle = self.vehicle(),
+                "autopilot link lost: setpoints stop, PX4's failsafe takes over"
+            );
+        }
+        if tick.silent {
+            return Ok(());
+        }
+        if let Some(request) = self.startup.step(now - self.start, &self.view) {
+            self.link
+                .send(&request_message(self.params.vehicle, request))
+                .await?;
+        }
+        if let Phase::Failed(why) = self.startup.phase() {
+            return Err(RuntimeError::Startup(why));
+        }
+        self.summary.reached_offboard |= self.startup.phase() == Phase::Ready;
+        let cmd = streamed_command(&self.params, self.current, self.flying(), &self.view);
+        self.send_setpoint(cmd).await
+    }
+
+    /// Sends the setpoint of `cmd` (none before the position is known) and counts it.
+    async fn send_setpoint(&mut self, cmd: Command) -> Result<(), RuntimeError> {
+        if let Some(m) = setpoint_at(&self.params, self.reference.as_mut(), cmd, &self.view) {
+            self.link.send(&m).await?;
+            self.summary.setpoints += 1;
+        }
+        Ok(())
+    }
+
+    /// Sends what the pilot has ready for the CP (dropped without a CP link).
+    async fn send_uploads(&mut self) -> Result<(), RuntimeError> {
+        self.uploads.clear();
+        self.pilot.poll_uploads(&mut self.uploads);
+        if let Some(cp) = self.cp.as_mut() {
+            for m in self.uploads.drain(..) {
+                cp.send(&m).await?;
+                if matches!(m, HmaacMessage::CoordinationGradient(_)) {
+                    self.summary.gradients_sent += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Commands the shutdown action, closes the links and returns what the run did.
+    async fn shut_down(mut self) -> Result<RunSummary, RuntimeError> {
+        let vehicle = self.params.vehicle;
+        let last = match self.params.on_shutdown {
+            OnShutdown::Land => command(
+                vehicle,
+                MavCmd::MAV_CMD_NAV_LAND,
+                [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
+            ),
+            OnShutdown::Hold => command(
+                vehicle,
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+            ),
+        };
+        // commands are not acknowledged reliably over UDP: send it a few times
+        for _ in 0..3 {
+            self.link.send(&last).await?;
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        self.link.flush()?;
+        let mut summary = self.summary;
+        summary.autopilot_rx = self.link.rx_stats();
+        if let Some(cp) = self.cp.as_mut() {
+            cp.close().await;
+            summary.coordination_received = cp.stats().coordination_received;
+            summary.team_map_blocks = cp.stats().team_map_blocks;
+            summary.observations_sent = cp.stats().sent;
+            summary.cp_rx = *cp.rx_stats();
+        }
+        Ok(summary)
+    }
 }
 
 /// Runs until `shutdown` completes (or the start-up fails).
 pub async fn run(
-    mut link: AutopilotLink,
-    mut cp: Option<CpLink>,
+    link: AutopilotLink,
+    cp: Option<CpLink>,
     params: RuntimeParams,
-    mut pilot: Box<dyn Pilot>,
+    pilot: Box<dyn Pilot>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<RunSummary, RuntimeError> {
-    let vehicle = params.vehicle;
-    let start = Instant::now();
-    let mut view = VehicleView::new();
-    let mut startup = Startup::new(params.startup);
-    let mut summary = RunSummary::default();
+    let mut rt = Runtime::new(link, cp, params, pilot);
     let mut ticker = tokio::time::interval(SETPOINT_PERIOD);
     ticker.set_missed_tick_behavior(MissedTickBehavior::Delay);
-    let mut last_heard = None::<Instant>;
-    let mut lost = false;
-    let mut last_heartbeat_sent = None::<Instant>;
-    // The last decision's velocity request; the safety limits are applied to it again at every
-    // setpoint with the latest position, so the fence acts between decisions too.
-    let mut current: Option<[f64; 3]> = None;
-    let mut last_decision = None::<Instant>;
-    let mut last_decision_boot_ms = 0u32;
-    let mut uploads = Vec::new();
-    let mut sim_paced = false;
-    let mut reference = params
-        .trajectory
-        .map(|t| Reference::new(t, params.safety.fence, params.safety.brake_accel_m_s2));
     tokio::pin!(shutdown);
-    tracing::info!(vehicle = vehicle.index(), cp = cp.is_some(), "runtime up");
-
+    tracing::info!(vehicle = rt.vehicle(), cp = rt.cp.is_some(), "runtime up");
     // Speak first: PX4 latches the first sender on a link.
-    link.send(&heartbeat()).await?;
+    rt.link.send(&heartbeat()).await?;
     loop {
         tokio::select! {
             () = &mut shutdown => break,
-            from_cp = async { match cp.as_mut() { Some(cp) => cp.recv().await, None => std::future::pending().await } } => {
-                // keeps the newest coordination action; other messages (MAAC peers) are not used here
-                if let Err(err) = from_cp {
-                    tracing::warn!(vehicle = vehicle.index(), %err, "CP link receive failed");
-                }
-            }
-            received = link.recv() => {
-                let messages = received?;
-                if !messages.is_empty() {
-                    last_heard = Some(Instant::now());
-                    if lost {
-                        lost = false;
-                        tracing::info!(vehicle = vehicle.index(), "autopilot link back");
-                        if startup.phase() == Phase::Ready && !view.in_offboard() {
-                            startup = Startup::new(params.startup);
-                        }
-                    }
-                }
-                let before = view.step_results.len();
-                let measured_before = view.position_ned_m.map(|(_, at)| at);
-                for m in &messages {
-                    view.update(m);
-                }
-                let new_result = view.step_results.len() > before;
-                // A trajectory is streamed at the autopilot's position rate (its clock, not the
-                // setpoint timer's: with the simulator ahead of the wall clock the timer's 20 Hz
-                // would be a few points per simulated second).
-                let measured = view.position_ned_m.map(|(_, at)| at);
-                let flying = startup.phase() == Phase::Ready && current.is_some() && !pilot_stalled(last_decision, &params);
-                if reference.is_some() && measured != measured_before && flying {
-                    let cmd = streamed_command(&params, current, flying, &view);
-                    send_setpoint(&mut link, &mut summary, setpoint_at(&params, reference.as_mut(), cmd, &view)).await?;
-                }
-                // once a simulator shows itself, its step results alone pace the decisions (a
-                // timer-paced decision racing the step result would split one world step in two)
-                sim_paced |= new_result || view.ego_grid.is_some();
-                // a result no decision has taken yet (they are cleared at each decision): the
-                // one just in, or one that came before this onboard was ready, such as sitl's
-                // step 0 at the world's start
-                let due = decision_due(
-                    !view.step_results.is_empty(),
-                    sim_paced,
-                    params.wait_for_simulator,
-                    view.time_boot_ms.saturating_sub(last_decision_boot_ms),
-                    params.decision_period,
-                );
-                if startup.phase() == Phase::Ready && due {
-                    let Some(((p, _), yaw)) = view.position_ned_m.zip(view.yaw_rad) else { continue };
-                    let input = DecisionInput {
-                        step: decision_step(view.step_results.last(), summary.decisions),
-                        position_ned_m: p,
-                        velocity_ned_m_s: view.velocity_ned_m_s,
-                        yaw_rad: yaw,
-                        ego_grid: view.ego_grid.as_ref(),
-                        last_result: view.step_results.last(),
-                        coordination: cp.as_ref().and_then(|c| c.coordination()).map(|a| a.action.as_slice()),
-                        coordination_key: cp.as_ref().and_then(|c| c.coordination()).map(|a| (a.episode, a.step)),
-                        team_map: cp.as_ref().and_then(|c| c.team_map()),
-                    };
-                    let _step = tracing::debug_span!("step", vehicle = vehicle.index(), step = input.step).entered();
-                    let decision = pilot.decide(&input);
-                    tracing::debug!(
-                        step = input.step,
-                        cp_step = ?input.coordination_key,
-                        reward = input.last_result.map(|r| r.reward),
-                        "decision"
-                    );
-                    if (input.step + 1).is_multiple_of(LOG_EVERY_DECISIONS) {
-                        tracing::info!(
-                            vehicle = vehicle.index(),
-                            step = input.step,
-                            cp_step = ?input.coordination_key,
-                            coordination_received = cp.as_ref().map_or(0, |c| c.stats().coordination_received),
-                            gradients_sent = summary.gradients_sent,
-                            "flying"
-                        );
-                    }
-                    drop(_step);
-                    let (cmd, why) = params.safety.apply([p[0], p[1]], decision.request);
-                    if why != Default::default() {
-                        summary.interventions += 1;
-                    }
-                    // The new velocity goes out at once, not at the next setpoint tick: with the
-                    // simulator ahead of the wall clock (its speed factor) a tick's wait would be
-                    // an actuation delay of up to SETPOINT_PERIOD x speed of simulated time.
-                    send_setpoint(&mut link, &mut summary, setpoint_at(&params, reference.as_mut(), cmd, &view)).await?;
-                    current = Some(decision.request);
-                    summary.decisions += 1;
-                    last_decision = Some(Instant::now());
-                    last_decision_boot_ms = view.time_boot_ms;
-                    view.step_results.clear();
-                    if let (Some(cp), Some(obs)) = (cp.as_mut(), decision.upload) {
-                        cp.send(&HmaacMessage::Observation(obs)).await?;
-                    }
-                    send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
-                }
-            }
-            _ = ticker.tick() => {
-                send_uploads(pilot.as_mut(), cp.as_mut(), &mut uploads, &mut summary).await?;
-                let now = Instant::now();
-                if last_heartbeat_sent.is_none_or(|t| now - t >= HEARTBEAT_PERIOD) {
-                    link.send(&heartbeat()).await?;
-                    last_heartbeat_sent = Some(now);
-                }
-                let silent = last_heard.is_none_or(|t| now - t > LINK_TIMEOUT);
-                if silent {
-                    if !lost && last_heard.is_some() {
-                        lost = true;
-                        summary.link_losses += 1;
-                        tracing::warn!(vehicle = vehicle.index(), "autopilot link lost: setpoints stop, PX4's failsafe takes over");
-                    }
-                    continue;
-                }
-                if let Some(request) = startup.step(now - start, &view) {
-                    link.send(&request_message(vehicle, request)).await?;
-                }
-                if let Phase::Failed(why) = startup.phase() {
-                    return Err(RuntimeError::Startup(why));
-                }
-                summary.reached_offboard |= startup.phase() == Phase::Ready;
-                let flying = startup.phase() == Phase::Ready && !pilot_stalled(last_decision, &params);
-                let cmd = streamed_command(&params, current, flying, &view);
-                send_setpoint(&mut link, &mut summary, setpoint_at(&params, reference.as_mut(), cmd, &view)).await?;
-            }
+            received = recv_cp(rt.cp.as_mut()) => rt.on_cp(received),
+            received = rt.link.recv() => rt.on_autopilot(received?).await?,
+            _ = ticker.tick() => rt.on_tick().await?,
         }
     }
-    let last = match params.on_shutdown {
-        OnShutdown::Land => command(
-            vehicle,
-            MavCmd::MAV_CMD_NAV_LAND,
-            [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN],
-        ),
-        OnShutdown::Hold => command(
-            vehicle,
-            MavCmd::MAV_CMD_DO_SET_MODE,
-            [1.0, 4.0, 3.0, 0.0, 0.0, 0.0, 0.0],
-        ),
-    };
-    // commands are not acknowledged reliably over UDP: send it a few times
-    for _ in 0..3 {
-        link.send(&last).await?;
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    link.flush()?;
-    summary.autopilot_rx = link.rx_stats();
-    if let Some(cp) = cp.as_mut() {
-        cp.close().await;
-    }
-    if let Some(cp) = &cp {
-        summary.coordination_received = cp.stats().coordination_received;
-        summary.team_map_blocks = cp.stats().team_map_blocks;
-        summary.observations_sent = cp.stats().sent;
-        summary.cp_rx = *cp.rx_stats();
-    }
-    Ok(summary)
+    rt.shut_down().await
 }
 
 #[cfg(test)]
 mod tests {
-    use super::{decision_due, decision_step};
-    use std::time::Duration;
+    use super::decision_step;
 
-    #[test]
-    fn the_timer_paces_decisions_only_until_a_simulator_shows_itself_and_never_when_told_to_wait() {
-        let period = Duration::from_secs(1);
-        // next to a real autopilot: every period of autopilot time
-        assert!(!decision_due(false, false, false, 999, period));
-        assert!(decision_due(false, false, false, 1000, period));
-        // an ego grid or step result arrived: the timer is done, results alone decide
-        assert!(!decision_due(false, true, false, 5000, period));
-        assert!(decision_due(true, true, false, 0, period));
-        // waiting for a held world: nothing before its first step result, then its results
-        assert!(!decision_due(false, false, true, 60_000, period));
-        assert!(decision_due(true, false, true, 0, period));
-    }
     use crate::pilot::tests::result;
 
     #[test]
