@@ -20,6 +20,11 @@
 //! Signing: with a key every frame out is signed and every frame in must be (unsigned, forged
 //! and replayed frames are dropped and counted).
 //!
+//! The loop's state is two structs (private): `Cp`, the socket and its codec, with one method
+//! per event (a datagram, the step deadline) and the decision step; and `Team`, what the CP
+//! knows between datagrams (the fleet, the step gate, the pending step, the coordinator, the
+//! counters), with one method per message kind.
+//!
 //! Step timing: every decision step leaves a [`StepTiming`] in [`CpSummary::step_timings`] (the
 //! most recent [`STEP_TIMING_HISTORY`]): from its trigger (the datagram that completed the step
 //! read off the socket, or the deadline firing) to the policy's output and to the last `a_c`
@@ -307,157 +312,358 @@ fn team_key(fleet: &Fleet, gate: &StepGate) -> Option<Key> {
     )
 }
 
+/// The codec of the CP's socket: signed both ways with a key (the verifier's replay state
+/// restored from `params.replay_state_file` when one was saved), else plain.
+fn codec(
+    params: &CpParams,
+    key: Option<SigningKey>,
+    link_id: u8,
+) -> Result<(Encoder, Decoder), CpError> {
+    let Some(key) = key else {
+        return Ok((
+            Encoder::new(params.system_id, CP_COMPONENT_ID),
+            Decoder::new(),
+        ));
+    };
+    let mut verifier = Verifier::new(key.clone(), Box::new(SystemSigningClock));
+    if let Some(path) = &params.replay_state_file
+        && let Some(state) = msg::signing::ReplayState::load(path)?
+    {
+        tracing::info!(path = %path.display(), streams = state.len(), "signing replay state restored");
+        verifier.restore(&state);
+    }
+    Ok((
+        Encoder::signed(
+            params.system_id,
+            CP_COMPONENT_ID,
+            Signer::new(key, link_id, Box::new(SystemSigningClock)),
+        ),
+        Decoder::new().with_verifier(verifier),
+    ))
+}
+
+/// What the CP knows of the team between datagrams: the fleet table, the step gate, the step
+/// waiting for its observations, the coordinator, the counters.
+struct Team {
+    params: CpParams,
+    start: Instant,
+    fleet: Fleet,
+    gate: StepGate,
+    pending: Option<Pending>,
+    coordinator: Box<dyn Coordinator>,
+    summary: CpSummary,
+    /// Some UAV uploads its own action (MAAC): the team's actions are relayed every step.
+    relay_actions: bool,
+}
+
+impl Team {
+    /// One decoded message from `from`, read at `now` (since the CP started).
+    fn on_message(&mut self, message: HmaacMessage, from: SocketAddr, now: Duration) {
+        match message {
+            HmaacMessage::Observation(obs) => self.on_observation(obs, from, now),
+            HmaacMessage::CoordinationGradient(g) => {
+                if !self.fleet.is_latched(g.vehicle, from) {
+                    self.summary.foreign += 1;
+                    return;
+                }
+                // recorded only; applied in the next decision step (see the module doc)
+                let accepted =
+                    self.coordinator
+                        .accumulate_gradient(g.vehicle, g.episode, g.step, &g.gradient);
+                if let Some(entry) = self.fleet.get_mut(g.vehicle) {
+                    if accepted {
+                        entry.gradients += 1;
+                    } else {
+                        entry.gradients_late += 1;
+                    }
+                    entry.record_gradient((g.episode, g.step), now);
+                }
+                if accepted {
+                    self.summary.gradients.0 += 1;
+                } else {
+                    self.summary.gradients.1 += 1;
+                }
+            }
+            HmaacMessage::PeerActions(p) => {
+                // a UAV's own action: one entry, its own index
+                if !self.fleet.is_latched(p.first_vehicle, from) {
+                    self.summary.foreign += 1;
+                    return;
+                }
+                if let (1, Some(Some(action))) = (p.actions.len(), p.actions.first())
+                    && let Some(entry) = self.fleet.get_mut(p.first_vehicle)
+                {
+                    entry.record_action((p.episode, p.step), action.clone());
+                    self.relay_actions = true;
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// An observation: latched to its vehicle's address, checked against the step gate, kept
+    /// by the fleet; a fresh one opens the pending step (its deadline starts) if none is open.
+    fn on_observation(&mut self, obs: Observation, from: SocketAddr, now: Duration) {
+        let key = (obs.episode, obs.step);
+        let vehicle = obs.vehicle;
+        let fleet = &mut self.fleet;
+        if !fleet.accepts_from(vehicle, from, now) {
+            self.summary.foreign += 1;
+            return;
+        }
+        let known = fleet.known().count() + usize::from(fleet.get(vehicle).is_none());
+        let gate = &mut self.gate;
+        if gate.peek(key) == Window::TooFar
+            && gate.offer(vehicle.index(), key, known) == Window::TooFar
+        {
+            self.summary.too_far_ahead += 1;
+            return;
+        }
+        let expected: Vec<VehicleId> = fleet
+            .known()
+            .map(|(v, _)| v)
+            .filter(|v| *v != vehicle)
+            .collect();
+        if !fleet.observe(from, obs, now)
+            || gate.offer(vehicle.index(), key, known) != Window::Fresh
+        {
+            return;
+        }
+        let deadline = self.params.step_deadline;
+        let pending = self.pending.get_or_insert_with(|| {
+            let at = Instant::now();
+            Pending {
+                started: at,
+                deadline: at + deadline,
+                expected,
+            }
+        });
+        if let Some(entry) = fleet.get_mut(vehicle) {
+            entry
+                .observation_lag_ms
+                .record(Instant::now() - pending.started);
+        }
+    }
+
+    /// The key of the pending step when every UAV heard so far has reported it (no need to
+    /// wait for the deadline); the pending step is then closed.
+    fn complete_step(&mut self) -> Option<Key> {
+        let p = self.pending.as_ref()?;
+        let complete = !p.expected.is_empty()
+            && p.expected.iter().all(|v| {
+                self.fleet
+                    .last_step(*v)
+                    .is_some_and(|k| window(self.gate.done(), k) == Window::Fresh)
+            });
+        if !complete {
+            return None;
+        }
+        let key = team_key(&self.fleet, &self.gate)?;
+        self.pending = None;
+        Some(key)
+    }
+
+    /// The deadline of the pending step passed: its key, if the team has one (the pending step
+    /// is closed either way).
+    fn deadline_step(&mut self) -> Option<Key> {
+        self.pending.take()?;
+        let key = team_key(&self.fleet, &self.gate)?;
+        self.summary.deadline_steps += 1;
+        Some(key)
+    }
+}
+
+/// The CP's event loop state: the socket and its codec, and the team.
+struct Cp {
+    socket: UdpSocket,
+    encoder: Encoder,
+    decoder: Decoder,
+    replay: ReplaySaver,
+    team: Team,
+}
+
+impl Cp {
+    /// A datagram from `from`, read at `arrived`: every message in it, then the pending step
+    /// if it is now complete.
+    async fn on_datagram(
+        &mut self,
+        datagram: &[u8],
+        from: SocketAddr,
+        arrived: Instant,
+    ) -> Result<(), CpError> {
+        let now = arrived - self.team.start;
+        self.replay.save(&self.decoder, false).await;
+        for item in self.decoder.decode_hmaac(datagram) {
+            match item {
+                Ok((_, message)) => self.team.on_message(message, from, now),
+                Err(DecodeError::Frame(_)) => {}
+                Err(DecodeError::Content(err)) => {
+                    tracing::debug!(%err, %from, "invalid HMAAC message");
+                }
+            }
+        }
+        match self.team.complete_step() {
+            Some(key) => self.run_step(key, (arrived, false)).await,
+            None => Ok(()),
+        }
+    }
+
+    /// The pending step's deadline passed: run it with what the team has.
+    async fn on_deadline(&mut self) -> Result<(), CpError> {
+        match self.team.deadline_step() {
+            Some(key) => self.run_step(key, (Instant::now(), true)).await,
+            None => Ok(()),
+        }
+    }
+
+    /// One decision step keyed `(episode, step)`: the coordinator's `a_c` to every UAV at its
+    /// latched address, the team's actions of the previous step (MAAC), the team-map blocks,
+    /// the step's timing; `trigger` is when and why it began (`true`: the deadline).
+    async fn run_step(
+        &mut self,
+        (episode, step): Key,
+        (trigger, at_deadline): (Instant, bool),
+    ) -> Result<(), CpError> {
+        let team = &mut self.team;
+        let fleet = &mut team.fleet;
+        let summary = &mut team.summary;
+        let now = Instant::now() - team.start;
+        tracing::debug!(episode, step, uavs = fleet.known().count(), "decision step");
+        // the policy reads the fleet's observations in place (no copies); the borrow ends before
+        // the per-UAV counters are updated below
+        let views: Vec<(VehicleId, &Observation)> = fleet.observations().collect();
+        let actions = team.coordinator.coordinate(episode, step, &views);
+        drop(views);
+        let known: Vec<(VehicleId, SocketAddr)> =
+            fleet.known().map(|(v, e)| (v, e.address)).collect();
+        let coordinated = trigger.elapsed();
+        summary.steps += 1;
+        if team.relay_actions && step > 0 {
+            for block in &peer_blocks(fleet, (episode, step - 1)) {
+                match self.encoder.encode_hmaac(block) {
+                    Ok(bytes) => {
+                        for (_, address) in &known {
+                            self.socket.send_to(&bytes, address).await?;
+                        }
+                        summary.peer_blocks_sent += known.len() as u64;
+                    }
+                    Err(err) => tracing::error!(%err, "peer action block invalid"),
+                }
+            }
+        }
+        for ((vehicle, address), action) in known.iter().zip(actions) {
+            let message = HmaacMessage::Coordination(CoordinationAction {
+                target: Target::onboard(*vehicle),
+                step,
+                episode,
+                action,
+            });
+            match self.encoder.encode_hmaac(&message) {
+                Ok(bytes) => {
+                    self.socket.send_to(&bytes, address).await?;
+                    summary.actions_sent += 1;
+                    if let Some(entry) = fleet.get_mut(*vehicle) {
+                        entry.actions_sent += 1;
+                        entry.record_sent((episode, step), now);
+                    }
+                }
+                Err(err) => {
+                    tracing::error!(vehicle = vehicle.index(), %err, "coordinator produced an invalid action");
+                }
+            }
+        }
+        for block in team.coordinator.team_map_blocks(episode, step) {
+            match self.encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
+                Ok(bytes) => {
+                    for (_, address) in &known {
+                        self.socket.send_to(&bytes, address).await?;
+                    }
+                    summary.team_map_blocks_sent += known.len() as u64;
+                }
+                Err(err) => tracing::error!(%err, "team map block invalid"),
+            }
+        }
+        if summary.step_timings.len() == STEP_TIMING_HISTORY {
+            summary.step_timings.pop_front();
+        }
+        summary.step_timings.push_back(StepTiming {
+            key: (episode, step),
+            vehicles: known.len(),
+            at_deadline,
+            coordinated,
+            sent: trigger.elapsed(),
+        });
+        team.gate.ran((episode, step));
+        log_stats(fleet, &team.params, summary);
+        Ok(())
+    }
+
+    /// Saves the replay state a last time and returns what the CP did, per UAV too.
+    async fn finish(mut self) -> CpSummary {
+        self.replay.save(&self.decoder, true).await;
+        self.replay.finish().await;
+        let Team {
+            fleet,
+            gate,
+            mut summary,
+            ..
+        } = self.team;
+        summary.rx = *self.decoder.stats();
+        summary.team_restarts = gate.resets();
+        summary.uavs = fleet
+            .known()
+            .map(|(v, e)| (v, e.observations, e.delivery_ratio()))
+            .collect();
+        summary.stats = fleet.known().map(|(v, e)| UavStats::of(v, e)).collect();
+        for s in &summary.stats {
+            s.log();
+        }
+        summary
+    }
+}
+
 /// Runs the CP on `socket` until `shutdown` completes.
 pub async fn run(
     socket: UdpSocket,
     params: CpParams,
     key: Option<SigningKey>,
     link_id: u8,
-    mut coordinator: Box<dyn Coordinator>,
+    coordinator: Box<dyn Coordinator>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<CpSummary, CpError> {
-    let (mut encoder, mut decoder) = match key {
-        Some(key) => {
-            let mut verifier = Verifier::new(key.clone(), Box::new(SystemSigningClock));
-            if let Some(path) = &params.replay_state_file
-                && let Some(state) = msg::signing::ReplayState::load(path)?
-            {
-                tracing::info!(path = %path.display(), streams = state.len(), "signing replay state restored");
-                verifier.restore(&state);
-            }
-            (
-                Encoder::signed(
-                    params.system_id,
-                    CP_COMPONENT_ID,
-                    Signer::new(key, link_id, Box::new(SystemSigningClock)),
-                ),
-                Decoder::new().with_verifier(verifier),
-            )
-        }
-        None => (
-            Encoder::new(params.system_id, CP_COMPONENT_ID),
-            Decoder::new(),
-        ),
+    let (encoder, decoder) = codec(&params, key, link_id)?;
+    let mut cp = Cp {
+        socket,
+        encoder,
+        decoder,
+        replay: ReplaySaver::new(params.replay_state_file.clone()),
+        team: Team {
+            start: Instant::now(),
+            fleet: Fleet::new(params.max_vehicles),
+            gate: StepGate::new(params.max_vehicles),
+            pending: None,
+            coordinator,
+            summary: CpSummary::default(),
+            relay_actions: false,
+            params,
+        },
     };
-    let start = Instant::now();
-    let mut fleet = Fleet::new(params.max_vehicles);
-    let mut pending: Option<Pending> = None;
-    let mut gate = StepGate::new(params.max_vehicles);
-    let mut summary = CpSummary::default();
-    let mut relay_actions = false;
     let mut buf = vec![0u8; 4096];
-    let mut replay = ReplaySaver::new(params.replay_state_file.clone());
     tokio::pin!(shutdown);
     loop {
-        let deadline = pending.as_ref().map(|p| p.deadline);
+        let deadline = cp.team.pending.as_ref().map(|p| p.deadline);
         tokio::select! {
             () = &mut shutdown => break,
             () = async { if let Some(d) = deadline { tokio::time::sleep_until(d).await } else { std::future::pending().await } } => {
-                if pending.take().is_some()
-                    && let Some(key) = team_key(&fleet, &gate)
-                {
-                    summary.deadline_steps += 1;
-                    let trigger = (Instant::now(), true);
-                    run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, Instant::now() - start, trigger, &mut summary).await?;
-                    gate.ran(key);
-                    log_stats(&fleet, &params, &summary);
-                }
+                cp.on_deadline().await?;
             }
-            received = socket.recv_from(&mut buf) => {
+            received = cp.socket.recv_from(&mut buf) => {
                 let (n, from) = received?;
-                let arrived = Instant::now();
-                let now = arrived - start;
-                replay.save(&decoder, false).await;
-                for item in decoder.decode_hmaac(&buf[..n]) {
-                    match item {
-                        Ok((_, HmaacMessage::Observation(obs))) => {
-                            let key = (obs.episode, obs.step);
-                            let vehicle = obs.vehicle;
-                            if !fleet.accepts_from(vehicle, from, now) {
-                                summary.foreign += 1;
-                                continue;
-                            }
-                            let known = fleet.known().count() + usize::from(fleet.get(vehicle).is_none());
-                            if gate.peek(key) == Window::TooFar
-                                && gate.offer(vehicle.index(), key, known) == Window::TooFar
-                            {
-                                summary.too_far_ahead += 1;
-                                continue;
-                            }
-                            let expected: Vec<VehicleId> =
-                                fleet.known().map(|(v, _)| v).filter(|v| *v != vehicle).collect();
-                            if !fleet.observe(from, obs, now)
-                                || gate.offer(vehicle.index(), key, known) != Window::Fresh
-                            {
-                                continue;
-                            }
-                            let pending = pending.get_or_insert_with(|| {
-                                let at = Instant::now();
-                                Pending { started: at, deadline: at + params.step_deadline, expected }
-                            });
-                            if let Some(entry) = fleet.get_mut(vehicle) {
-                                entry.observation_lag_ms.record(Instant::now() - pending.started);
-                            }
-                        }
-                        Ok((_, HmaacMessage::CoordinationGradient(g))) => {
-                            if !fleet.is_latched(g.vehicle, from) {
-                                summary.foreign += 1;
-                                continue;
-                            }
-                            // recorded only; applied in the next decision step (see the module doc)
-                            let accepted = coordinator.accumulate_gradient(g.vehicle, g.episode, g.step, &g.gradient);
-                            if let Some(entry) = fleet.get_mut(g.vehicle) {
-                                if accepted { entry.gradients += 1 } else { entry.gradients_late += 1 }
-                                entry.record_gradient((g.episode, g.step), now);
-                            }
-                            if accepted { summary.gradients.0 += 1 } else { summary.gradients.1 += 1 }
-                        }
-                        Ok((_, HmaacMessage::PeerActions(p))) => {
-                            // a UAV's own action: one entry, its own index
-                            if !fleet.is_latched(p.first_vehicle, from) {
-                                summary.foreign += 1;
-                                continue;
-                            }
-                            if let (1, Some(Some(action))) = (p.actions.len(), p.actions.first())
-                                && let Some(entry) = fleet.get_mut(p.first_vehicle)
-                            {
-                                entry.record_action((p.episode, p.step), action.clone());
-                                relay_actions = true;
-                            }
-                        }
-                        Ok(_) | Err(DecodeError::Frame(_)) => {}
-                        Err(DecodeError::Content(err)) => tracing::debug!(%err, %from, "invalid HMAAC message"),
-                    }
-                }
-                // every UAV heard so far has reported the pending step: no need to wait
-                if let Some(p) = &pending {
-                    let complete = !p.expected.is_empty()
-                        && p.expected.iter().all(|v| {
-                            fleet.last_step(*v).is_some_and(|k| window(gate.done(), k) == Window::Fresh)
-                        });
-                    if complete && let Some(key) = team_key(&fleet, &gate) {
-                        pending = None;
-                        run_step(&socket, &mut encoder, &mut fleet, coordinator.as_mut(), key, relay_actions, Instant::now() - start, (arrived, false), &mut summary).await?;
-                        gate.ran(key);
-                        log_stats(&fleet, &params, &summary);
-                    }
-                }
+                cp.on_datagram(&buf[..n], from, Instant::now()).await?;
             }
         }
     }
-    replay.save(&decoder, true).await;
-    replay.finish().await;
-    summary.rx = *decoder.stats();
-    summary.team_restarts = gate.resets();
-    summary.uavs = fleet
-        .known()
-        .map(|(v, e)| (v, e.observations, e.delivery_ratio()))
-        .collect();
-    summary.stats = fleet.known().map(|(v, e)| UavStats::of(v, e)).collect();
-    for s in &summary.stats {
-        s.log();
-    }
-    Ok(summary)
+    Ok(cp.finish().await)
 }
 
 /// Every `stats_log_interval_steps` steps: the per-UAV statistics.
@@ -507,86 +713,6 @@ fn peer_blocks(fleet: &Fleet, prev: (u32, u32)) -> Vec<HmaacMessage> {
         }
     }
     blocks
-}
-
-#[allow(clippy::too_many_arguments)]
-async fn run_step(
-    socket: &UdpSocket,
-    encoder: &mut Encoder,
-    fleet: &mut Fleet,
-    coordinator: &mut dyn Coordinator,
-    (episode, step): (u32, u32),
-    relay_actions: bool,
-    now: Duration,
-    (trigger, at_deadline): (Instant, bool),
-    summary: &mut CpSummary,
-) -> Result<(), CpError> {
-    tracing::debug!(episode, step, uavs = fleet.known().count(), "decision step");
-    // the policy reads the fleet's observations in place (no copies); the borrow ends before
-    // the per-UAV counters are updated below
-    let views: Vec<(VehicleId, &Observation)> = fleet.observations().collect();
-    let actions = coordinator.coordinate(episode, step, &views);
-    drop(views);
-    let known: Vec<(VehicleId, SocketAddr)> = fleet.known().map(|(v, e)| (v, e.address)).collect();
-    let coordinated = trigger.elapsed();
-    summary.steps += 1;
-    if relay_actions && step > 0 {
-        let blocks = peer_blocks(fleet, (episode, step - 1));
-        for block in &blocks {
-            match encoder.encode_hmaac(block) {
-                Ok(bytes) => {
-                    for (_, address) in &known {
-                        socket.send_to(&bytes, address).await?;
-                    }
-                    summary.peer_blocks_sent += known.len() as u64;
-                }
-                Err(err) => tracing::error!(%err, "peer action block invalid"),
-            }
-        }
-    }
-    for ((vehicle, address), action) in known.iter().zip(actions) {
-        let message = HmaacMessage::Coordination(CoordinationAction {
-            target: Target::onboard(*vehicle),
-            step,
-            episode,
-            action,
-        });
-        match encoder.encode_hmaac(&message) {
-            Ok(bytes) => {
-                socket.send_to(&bytes, address).await?;
-                summary.actions_sent += 1;
-                if let Some(entry) = fleet.get_mut(*vehicle) {
-                    entry.actions_sent += 1;
-                    entry.record_sent((episode, step), now);
-                }
-            }
-            Err(err) => {
-                tracing::error!(vehicle = vehicle.index(), %err, "coordinator produced an invalid action")
-            }
-        }
-    }
-    for block in coordinator.team_map_blocks(episode, step) {
-        match encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
-            Ok(bytes) => {
-                for (_, address) in &known {
-                    socket.send_to(&bytes, address).await?;
-                }
-                summary.team_map_blocks_sent += known.len() as u64;
-            }
-            Err(err) => tracing::error!(%err, "team map block invalid"),
-        }
-    }
-    if summary.step_timings.len() == STEP_TIMING_HISTORY {
-        summary.step_timings.pop_front();
-    }
-    summary.step_timings.push_back(StepTiming {
-        key: (episode, step),
-        vehicles: known.len(),
-        at_deadline,
-        coordinated,
-        sent: trigger.elapsed(),
-    });
-    Ok(())
 }
 
 #[cfg(test)]
