@@ -12,7 +12,7 @@
 //!
 //! # What is compared
 //!
-//! The episode is replayed in-process on a `sitl::world::World` built from the same config
+//! The episode is replayed in-process on a `world::World` built from the same config
 //! (same layout, seeds, vehicle count): after each step `k` every vehicle gets the pose sitl
 //! recorded (`trajectories` + `motion`, through `World::set_vehicle_pose`), then
 //! `World::evaluate_step` (the external-motion path), and `task::ObservationBuilder` builds
@@ -78,9 +78,9 @@ use std::time::{Duration, Instant};
 use msg::onboard_to_ground::Observation;
 use onboard::record::Record;
 use sitl::results::EpisodeResults;
-use sitl::world::{VehicleState, World};
 use task::observation::{SCALAR_CELL_NORTH, SCALARS};
 use task::{ObservationBuilder, VelocitySetpoint};
+use world::{VehicleState, World};
 
 /// Decision steps of the episode.
 const HORIZON: u32 = 16;
@@ -315,7 +315,7 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
                 "vehicle {i} step {k}: estimate {dp:.3e} m from the truth at {speed:.2} m/s"
             );
             max(&mut scalar_pos_m, dp);
-            let dpsi = sitl::world::motion::wrap_pi(record.yaw_rad - motion.heading_rad).abs();
+            let dpsi = world::motion::wrap_pi(record.yaw_rad - motion.heading_rad).abs();
             assert!(
                 dpsi <= HEADING_TOL_RAD,
                 "vehicle {i} step {k}: heading estimate {dpsi:.3e} rad off"

@@ -6,7 +6,7 @@
 //! - `[task]`: the search task ([`task::RawTaskConfig`]): area, observation, camera, action
 //!   scaling, reward, horizon and decision period. The same keys as in `sitl.toml` and
 //!   `onboard.toml`.
-//! - `[world]`: the simulated world ([`sitl::world::RawWorldConfig`]): collision radius,
+//! - `[world]`: the simulated world ([`world::RawWorldConfig`]): collision radius,
 //!   layout generator, CP position, detector noise, kinematic limits.
 //! - `[link]`: the UAV <-> CP link model ([`msg::link::RawLinkConfig`]).
 //! - `[net]`: the learners' network and optimisation settings ([`policy::RawNetConfig`]), the
@@ -20,8 +20,8 @@ use std::path::Path;
 use msg::config::{ConfigError, InvalidValue, Validate};
 use msg::link::{LinkConfig, RawLinkConfig};
 use serde::Deserialize;
-use sitl::world::{RawWorldConfig, WorldConfig};
 use task::{RawTaskConfig, TaskConfig};
+use world::{RawWorldConfig, WorldConfig};
 
 /// The default config, embedded so the binary runs with no file.
 pub const EMBEDDED: &str = include_str!("../../config/lab.toml");

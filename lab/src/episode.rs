@@ -6,9 +6,9 @@
 //! through [`ActionScaler::scale`] with the UAV's heading, and [`World::step`] flies the
 //! setpoints. No second scaling path.
 
-use sitl::world::{World, WorldError};
 use task::action::{ACTION_DIM, ActionCounters, VelocitySetpoint};
 use task::{ActionScaler, CellKind, EpisodeMetrics};
+use world::{World, WorldError};
 
 use crate::render::{CellFill, EpisodeFigure};
 
@@ -133,8 +133,8 @@ fn without_repeats(trajectory: &[[f64; 2]]) -> Vec<[f64; 2]> {
 
 #[cfg(test)]
 mod tests {
-    use sitl::world::{EpisodeSeed, LayoutSeed, WorldConfig};
     use task::TaskConfig;
+    use world::{EpisodeSeed, LayoutSeed, WorldConfig};
 
     use super::*;
     use crate::baselines::RandomWalk;

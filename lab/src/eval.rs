@@ -18,9 +18,9 @@
 use anyhow::{Context, Result};
 use msg::link::splitmix64;
 use serde_json::json;
-use sitl::world::{EpisodeSeed, LayoutSeed, Scenario, World};
 use task::action::ACTION_DIM;
 use task::{ActionScaler, EpisodeMetrics};
+use world::{EpisodeSeed, LayoutSeed, Scenario, World};
 
 use crate::config::Config;
 use crate::radio::UplinkCounts;

@@ -4,9 +4,9 @@
 //! ([`crate::trained`]) keep them alike.
 
 use msg::team_map::TeamMapBlock;
-use sitl::world::World;
 use task::observation::ObservationInput;
 use task::{ExploredMap, ObservationBuilder};
+use world::World;
 
 /// One known map per UAV.
 #[derive(Debug, Clone)]
@@ -64,9 +64,9 @@ impl KnownMaps {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sitl::world::{EpisodeSeed, LayoutSeed, WorldConfig};
     use task::observation::CHANNEL_EXPLORED;
     use task::{Cell, TaskConfig};
+    use world::{EpisodeSeed, LayoutSeed, WorldConfig};
 
     #[test]
     fn the_explored_channel_shows_the_team_maps_received() {

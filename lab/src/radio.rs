@@ -18,7 +18,7 @@
 use std::time::Duration;
 
 use msg::link::{Link, LinkConfig, Occlusion};
-use sitl::world::World;
+use world::World;
 
 /// Where in a decision period the CP reads and answers.
 pub const CP_FRACTION: f64 = 0.4;

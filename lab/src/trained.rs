@@ -15,9 +15,9 @@ use anyhow::{Context, Result, bail};
 use msg::link::LinkConfig;
 use policy::step_protocol::{Newest, ObservationTable, Offer};
 use policy::{FrozenActor, HighLevelPolicy, HighLevelTape};
-use sitl::world::World;
 use task::ObservationBuilder;
 use task::action::ACTION_DIM;
+use world::World;
 
 use crate::config::Config;
 use crate::eval::TeamPolicy;

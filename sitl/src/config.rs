@@ -9,8 +9,8 @@ use crate::autopilot::geo::Home;
 use crate::control::params::{ControlParams, RawControlParams};
 use crate::dynamics::{DynamicsParams, RawDynamicsParams};
 use crate::radio::{RadioConfig, RawRadioConfig};
-use crate::world::{EpisodeSeed, LayoutSeed, RawWorldConfig, WorldConfig};
 use task::{RawTaskConfig, TaskConfig};
+use world::{EpisodeSeed, LayoutSeed, RawWorldConfig, WorldConfig};
 
 /// The default config, embedded so `sitl` runs with no file.
 pub const EMBEDDED: &str = include_str!("../../config/sitl.toml");
@@ -34,7 +34,7 @@ pub struct RawConfig {
     /// IP address every vehicle link and the radio bind (default `127.0.0.1`: this machine only;
     /// `0.0.0.0` for other hosts, as PX4 SITL binds).
     pub bind_address: String,
-    /// The map searched: `test:K` or `train:K` (disjoint seed sets, see `sitl::world::seeds`).
+    /// The map searched: `test:K` or `train:K` (disjoint seed sets, see `world::seeds`).
     /// Default `test:0`.
     pub layout_seed: String,
     /// Seed of the detector's misses and false alarms (default 1).

@@ -21,8 +21,8 @@
 //!   and the local frame's geodesy around the controller.
 //! - [`vehicle`]: one vehicle (true state, controller, commander, parameters, battery) advanced
 //!   one physics tick at a time.
-//! - [`world`]: the search world (layouts, victims and the detector, the kinematic model,
-//!   explored maps, collisions, rewards, shadow zones), the one `lab` and `sitl` both run.
+//! - the search world (layouts, victims and the detector, the kinematic model, explored maps,
+//!   collisions, rewards, shadow zones) is the `world` crate, the one `lab` and `sitl` both run.
 //! - [`radio`]: the UAV <-> CP relay through `msg::link`'s seeded link model, shadow zones from
 //!   the true positions.
 //! - [`endpoint`]: a vehicle's MAVLink face (its API and GCS links, peers, telemetry streams,
@@ -53,4 +53,3 @@ pub mod results;
 pub mod runtime;
 pub mod sim;
 pub mod vehicle;
-pub mod world;

@@ -86,7 +86,7 @@ fn run(cli: Cli) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("{source} with the command line's overrides: {e}"))?;
     if cli.check_config {
         // what the start builds from the config alone: the world of its layout
-        sitl::world::World::new(
+        world::World::new(
             &config.world,
             &config.task,
             config.vehicles,

@@ -3,7 +3,7 @@
 //! (reported, never avoided), the radio, and every decision period the world's verdict on the
 //! true poses, sent to each vehicle's API link as HMAAC_EGO_GRID (the depth-sensing stand-in)
 //! and HMAAC_STEP_RESULT (detector, collisions, reward terms). The world is the same
-//! `sitl::world::World` the lab runs, driven here by [`World::set_vehicle_pose`] and
+//! `world::World` the lab runs, driven here by [`World::set_vehicle_pose`] and
 //! [`World::evaluate_step`] instead of its kinematic model. A world that waits for OFFBOARD
 //! (`wait_for_offboard`) also sends, when it starts, each vehicle's reading of its start and a
 //! step result of step 0 (nothing scored yet), so the first decision is taken on the world's
@@ -28,8 +28,8 @@ use crate::results::{
     EpisodeInfo, EpisodeRecorder, EpisodeResults, LinkCount, Motion, VictimResult,
 };
 use crate::vehicle::Vehicle;
-use crate::world::{EpisodeSeed, World, WorldError};
 use msg::link::Direction;
+use world::{EpisodeSeed, World, WorldError};
 
 /// Centres closer than this are a contact, m (two Iris frames of about 0.5 m span).
 pub const CONTACT_DISTANCE_M: f64 = 0.5;
@@ -378,7 +378,7 @@ impl Sim {
     /// Tells every vehicle the world's state after `outcome`'s step: its ego grid (first: the
     /// onboard decides as soon as the step result arrives, one datagram each, and that decision
     /// must see this step's reading, as the lab's observation does), then its step result.
-    fn send_step(&mut self, outcome: &crate::world::StepOutcome, out: &mut Vec<Emit>) {
+    fn send_step(&mut self, outcome: &world::StepOutcome, out: &mut Vec<Emit>) {
         let time_boot_ms = (self.now.as_millis() % (u128::from(u32::MAX) + 1)) as u32;
         for (i, uav) in outcome.uavs.iter().enumerate() {
             let Some(id) = VehicleId::new(i) else { break };
@@ -428,7 +428,7 @@ impl Sim {
     }
 
     /// Adds a scored step to the recording; at the horizon, the recording becomes the results.
-    fn record_step(&mut self, outcome: &crate::world::StepOutcome) {
+    fn record_step(&mut self, outcome: &world::StepOutcome) {
         let Some(recorder) = &mut self.recorder else {
             return;
         };

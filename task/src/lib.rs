@@ -1,6 +1,6 @@
 //! The search task every process shares: the area grid and explored maps, the observation
 //! layout and its builder, action scaling, reward terms and metrics. Pure: no I/O, no clocks,
-//! no randomness (the simulator that needs dice is `sitl::world`, above this crate).
+//! no randomness (the simulator that needs dice is the `world` crate, above this one).
 //!
 //! # Layout
 //!

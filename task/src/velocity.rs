@@ -1,6 +1,6 @@
 //! The horizontal velocity law every vehicle model here shares: how a velocity follows a
 //! velocity setpoint under an acceleration bound, integrated exactly over a time step. The
-//! lab's kinematic world (`sitl::world::motion`) moves its vehicles with it, and the onboard's
+//! lab's kinematic world (`world::motion`) moves its vehicles with it, and the onboard's
 //! reference trajectory (`onboard::tracking`) is the same motion, so a deployed vehicle is asked
 //! to fly the path the policy was trained on. Pure maths, no state.
 //!

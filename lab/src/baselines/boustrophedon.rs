@@ -23,9 +23,9 @@
 //! teammate, a detour that keeps failing) is skipped. Beyond that the plan is static. After the last cell of its
 //! strip the UAV hovers.
 
-use sitl::world::World;
 use task::Cell;
 use task::action::ACTION_DIM;
+use world::World;
 
 use super::nav::{KnownObstacles, bfs, path_to, steer};
 
@@ -181,8 +181,8 @@ impl crate::eval::TeamPolicy for BoustrophedonTeam {
 
 #[cfg(test)]
 mod tests {
-    use sitl::world::{EpisodeSeed, LayoutSeed, RawWorldConfig};
     use task::{ActionScaler, RawTaskConfig};
+    use world::{EpisodeSeed, LayoutSeed, RawWorldConfig};
 
     use super::*;
     use crate::eval::TeamPolicy;

@@ -20,9 +20,9 @@
 //! reachable unexplored cell it hovers. The search's neighbour order is rotated by the UAV's
 //! index, so UAVs in the same spot break ties differently.
 
-use sitl::world::World;
 use task::Cell;
 use task::action::ACTION_DIM;
+use world::World;
 
 use super::nav::{KnownObstacles, bfs, path_to, steer};
 use crate::radio::{Radio, UplinkCounts};

@@ -23,10 +23,10 @@
 
 use std::collections::VecDeque;
 
-use sitl::world::World;
 use task::action::ACTION_DIM;
 use task::config::Frame;
 use task::{Cell, GridSpec};
+use world::World;
 
 /// Speed above which a UAV stops over its cell before turning, m/s.
 const TURN_SPEED_M_S: f64 = 1.0;

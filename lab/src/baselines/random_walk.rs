@@ -31,14 +31,14 @@
 //! Pure: every draw comes from the generator passed to [`RandomWalk::act`], for each new leg its
 //! direction (two uniforms per try, `4 / pi` tries on average) then its length, in UAV index
 //! order, and nothing else. The draws are built from `next_u64` (53-bit uniforms, exact
-//! rejection for the length), as `sitl::world::seeds` does, so a `rand` upgrade cannot change a
+//! rejection for the length), as `world::seeds` does, so a `rand` upgrade cannot change a
 //! recorded walk. [`rng`] gives the lab's stream for a run seed.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sitl::world::{World, WorldError};
 use task::ActionScaler;
 use task::action::ACTION_DIM;
+use world::{World, WorldError};
 
 use crate::episode::{Recording, run};
 
@@ -355,12 +355,12 @@ impl crate::eval::TeamPolicy for RandomWalkTeam {
         self.walk.agents()
     }
 
-    fn begin_episode(&mut self, episode: u64, _world: &sitl::world::World) {
+    fn begin_episode(&mut self, episode: u64, _world: &world::World) {
         self.walk.reset();
         self.rng = rng(msg::link::splitmix64(self.seed ^ episode));
     }
 
-    fn act(&mut self, world: &sitl::world::World, actions: &mut [[f32; ACTION_DIM]]) {
+    fn act(&mut self, world: &world::World, actions: &mut [[f32; ACTION_DIM]]) {
         if world.steps() > 0 {
             for (i, u) in world.last_outcome().uavs.iter().enumerate() {
                 if u.collisions() > 0 {

@@ -65,8 +65,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use serde_json::{Map, Value};
-use sitl::world::WorldConfig;
 use task::TaskConfig;
+use ::world::WorldConfig;
 
 /// The benches `--only` can pick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

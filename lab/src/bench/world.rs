@@ -31,9 +31,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use rand_chacha::ChaCha8Rng;
-use sitl::world::{EpisodeSeed, LayoutSeed, World, WorldConfig};
 use task::action::{ACTION_DIM, VelocitySetpoint};
 use task::{ActionScaler, ObservationBuilder, TaskConfig};
+use world::{EpisodeSeed, LayoutSeed, World, WorldConfig};
 
 use crate::baselines::{RandomWalk, random_walk};
 

@@ -171,11 +171,11 @@ pub enum ScenarioArg {
     ShadowZones,
 }
 
-impl From<ScenarioArg> for sitl::world::Scenario {
+impl From<ScenarioArg> for world::Scenario {
     fn from(s: ScenarioArg) -> Self {
         match s {
-            ScenarioArg::Random => sitl::world::Scenario::Random,
-            ScenarioArg::ShadowZones => sitl::world::Scenario::ShadowZones,
+            ScenarioArg::Random => world::Scenario::Random,
+            ScenarioArg::ShadowZones => world::Scenario::ShadowZones,
         }
     }
 }

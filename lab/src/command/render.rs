@@ -4,8 +4,8 @@ use std::fmt;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use sitl::world::{EpisodeSeed, LayoutSeed, Scenario, World};
 use task::ActionScaler;
+use world::{EpisodeSeed, LayoutSeed, Scenario, World};
 
 use super::{HORIZON, Loaded, ScenarioArg, TEAM, in_range, print_stdout};
 use crate::baselines::RandomWalk;

@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
 use policy::high_level::HighLevelVariant;
-use sitl::world::Scenario;
+use world::Scenario;
 
 use crate::baselines::Baseline;
 use crate::config::Config;

@@ -29,10 +29,10 @@ use msg::ground_to_onboard::CoordinationAction;
 use msg::ids::{CP_COMPONENT_ID, DEFAULT_CP_SYSTEM_ID, ONBOARD_COMPONENT_ID, Target, VehicleId};
 use msg::onboard_to_ground::CoordinationGradient;
 use msg::peer_actions::PeerActions;
-use sitl::world::World;
 use task::action::ACTION_DIM;
 use task::observation::ObservationHeader;
 use task::{ActionScaler, ObservationBuilder};
+use world::World;
 
 use super::figures::{over, series, write};
 use super::panels::{self, Panel};

@@ -35,7 +35,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use sitl::world::{EpisodeSeed, World};
+use world::{EpisodeSeed, World};
 
 use crate::command::{HORIZON, PROBABILITY, SPEED, TEAM, in_range};
 use crate::config::Config;

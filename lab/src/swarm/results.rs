@@ -9,7 +9,7 @@
 
 use serde_json::{Value, json};
 use sitl::results::EpisodeResults;
-use sitl::world::World;
+use world::World;
 
 use super::supervisor::ChildExit;
 use crate::episode::Recording;

@@ -47,9 +47,9 @@ use policy::step_protocol::{Acted, Newest, ObservationTable, Offer, PendingTrans
 use policy::{NetConfig, Network, OuNoise};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sitl::world::World;
 use task::ObservationBuilder;
 use task::action::ACTION_DIM;
+use world::World;
 
 use super::streams::{BLOCK_A, BLOCK_B, Streams};
 use super::{LearnStats, Learners, RunSpec, due_updates};

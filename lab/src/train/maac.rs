@@ -18,8 +18,8 @@ use policy::OuNoise;
 use policy::checkpoint::CheckpointMeta;
 use policy::learner::{MaacLearner, MaacTransition, PeerActions, own_block_first};
 use rand_chacha::ChaCha8Rng;
-use sitl::world::World;
 use task::action::ACTION_DIM;
+use world::World;
 
 use super::streams::{BLOCK_A, BLOCK_B, Streams};
 use super::{LearnStats, Learners, RunSpec};

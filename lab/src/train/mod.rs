@@ -51,9 +51,9 @@ use policy::checkpoint::{CheckpointMeta, LoadEntry, SaveEntry};
 use policy::config::ShapingMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sitl::world::{EpisodeSeed, LayoutSeed, World};
 use task::action::{ACTION_DIM, VelocitySetpoint};
 use task::{ActionScaler, EpisodeMetrics, ObservationBuilder};
+use world::{EpisodeSeed, LayoutSeed, World};
 
 use crate::config::Config;
 use crate::plot::{Chart, Series, line_chart};
@@ -939,8 +939,8 @@ pub(crate) mod tests {
 
     #[test]
     fn the_team_shaping_map_pulls_only_toward_cells_nobody_explored() {
-        use sitl::world::RawWorldConfig;
         use task::grid::Cell;
+        use world::RawWorldConfig;
         let mut raw = RawWorldConfig::default();
         raw.layout.obstacle_density = 0.0;
         raw.layout.buildings = 0;

@@ -12,8 +12,8 @@ use anyhow::Result;
 use policy::checkpoint::CheckpointMeta;
 use policy::learner::ReinforceLearner;
 use rand_chacha::ChaCha8Rng;
-use sitl::world::World;
 use task::action::ACTION_DIM;
+use world::World;
 
 use super::streams::{BLOCK_A, Streams};
 use super::{LearnStats, Learners, RunSpec};

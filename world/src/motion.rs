@@ -237,7 +237,7 @@ mod tests {
             velocity_gain_per_s: 0.0,
             actuation_delay_s: 0.0,
             substeps: 10,
-            collision_response: crate::world::CollisionResponse::Stop,
+            collision_response: crate::CollisionResponse::Stop,
         }
     }
 

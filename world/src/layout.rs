@@ -272,7 +272,7 @@ fn pick(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::config::{LayoutConfig, WorldConfig};
+    use crate::config::{LayoutConfig, WorldConfig};
 
     fn config(scenario: Scenario) -> WorldConfig {
         let mut c = WorldConfig::default();

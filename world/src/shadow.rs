@@ -61,9 +61,9 @@ impl Occlusion for BuildingOcclusion {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::config::{Scenario, WorldConfig};
-    use crate::world::layout::generate;
-    use crate::world::seeds::LayoutSeed;
+    use crate::config::{Scenario, WorldConfig};
+    use crate::layout::generate;
+    use crate::seeds::LayoutSeed;
 
     /// One 10 m x 10 m building at north 40..50, east 40..50; the CP due east at (45, 110).
     fn one_building() -> (BuildingOcclusion, [f64; 2]) {

@@ -26,7 +26,7 @@
 //! `builder.write(&world.observation_input(i)?, &mut obs_i)`. Nothing in a step allocates.
 //!
 //! ```
-//! use sitl::world::{EpisodeSeed, LayoutSeed, World, WorldConfig};
+//! use world::{EpisodeSeed, LayoutSeed, World, WorldConfig};
 //! use task::{ActionScaler, ObservationBuilder, TaskConfig};
 //!
 //! let task = TaskConfig::default();

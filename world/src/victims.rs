@@ -128,7 +128,7 @@ impl Detector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::seeds::{EpisodeSeed, LayoutSeed};
+    use crate::seeds::{EpisodeSeed, LayoutSeed};
 
     #[test]
     fn victims_are_indexed_by_cell_and_found_once() {
