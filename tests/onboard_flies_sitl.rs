@@ -103,7 +103,7 @@ fn onboard_flies_its_requests_as_trajectories_at_the_commanded_speed() {
     let seen = Arc::new(Mutex::new(Vec::new()));
     let params = onboard::runtime::RuntimeParams {
         trajectory: Some(
-            msg::config::Validate::validate(onboard::tracking::RawTrajectoryConfig::default())
+            settings::Validate::validate(onboard::tracking::RawTrajectoryConfig::default())
                 .unwrap(),
         ),
         ..common::params()

@@ -8,7 +8,6 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use groundstation::runtime::{Coordinator, CpParams};
-use msg::config::Validate;
 use msg::ids::VehicleId;
 use msg::onboard_to_ground::Observation;
 use onboard::autopilot_link::AutopilotLink;
@@ -19,6 +18,7 @@ use onboard::runtime::{OnShutdown, RuntimeParams};
 use onboard::safety::RawSafetyConfig;
 use onboard::startup::StartupParams;
 use rand::SeedableRng;
+use settings::Validate;
 
 struct Guard(Child);
 

@@ -307,8 +307,8 @@ fn write_loop(shared: &Shared, path: &Path, meta: &CheckpointMeta) -> (u64, u64)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msg::config::Validate;
     use rand::SeedableRng;
+    use settings::Validate;
 
     fn net(variant: &str) -> NetConfig {
         let raw: policy::RawNetConfig = toml::from_str(&format!(

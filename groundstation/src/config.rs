@@ -3,9 +3,9 @@
 use std::net::SocketAddr;
 use std::path::Path;
 
-use msg::config::{ConfigError, InvalidValue, Validate, check_range};
 use msg::signing::{RawSigningConfig, SigningConfig};
 use serde::Deserialize;
+use settings::{ConfigError, InvalidValue, Validate, check_range};
 
 /// The default config, embedded so the binary runs with no file.
 pub const EMBEDDED: &str = include_str!("../../config/groundstation.toml");
@@ -174,7 +174,7 @@ impl Validate for RawConfig {
                 self.step_deadline_ms,
                 1..=10_000,
             )?),
-            bind: msg::config::socket_addr("network.bind", &self.network.bind)?,
+            bind: settings::socket_addr("network.bind", &self.network.bind)?,
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
             task: self.task.validate().map_err(|e| e.within("task"))?,
             net: self.net.validate().map_err(|e| e.within("net"))?,
@@ -222,7 +222,7 @@ impl Config {
 
     /// A config file, or the embedded default when `path` is `None`.
     pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
-        msg::config::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
+        settings::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
     }
 }
 
@@ -260,7 +260,7 @@ mod tests {
     #[test]
     fn checkpoint_and_stats_keys_are_read() {
         let text = "[checkpoint]\ndir = \"cp-ckpt\"\ninterval_steps = 5\n[stats]\nlog_interval_steps = 0\n";
-        let c = msg::config::load_str::<RawConfig>(text, "gs.toml").unwrap();
+        let c = settings::load_str::<RawConfig>(text, "gs.toml").unwrap();
         assert_eq!(c.checkpoint_dir.as_deref(), Some(Path::new("cp-ckpt")));
         assert_eq!(
             (c.checkpoint_interval_steps, c.stats_log_interval_steps),
@@ -286,7 +286,7 @@ mod tests {
                 "stats.log_interval_steps",
             ),
         ] {
-            let err = msg::config::load_str::<RawConfig>(text, "gs.toml").unwrap_err();
+            let err = settings::load_str::<RawConfig>(text, "gs.toml").unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");
             assert!(err.to_string().contains("gs.toml"), "{text}: {err}");
         }

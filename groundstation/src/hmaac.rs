@@ -236,10 +236,10 @@ impl Coordinator for HmaacCoordinator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msg::config::Validate;
     use msg::grid::PackedGrid;
     use msg::ids::Target;
     use rand::SeedableRng;
+    use settings::Validate;
 
     fn obs(vehicle: usize, step: u32) -> Observation {
         let mut grid = PackedGrid::new(7, 3).unwrap();

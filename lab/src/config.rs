@@ -17,9 +17,9 @@
 
 use std::path::Path;
 
-use msg::config::{ConfigError, InvalidValue, Validate};
 use msg::link::{LinkConfig, RawLinkConfig};
 use serde::Deserialize;
+use settings::{ConfigError, InvalidValue, Validate};
 use task::{RawTaskConfig, TaskConfig};
 use world::{RawWorldConfig, WorldConfig};
 
@@ -131,7 +131,7 @@ impl Config {
 
     /// A config file, or the embedded default when `path` is `None`.
     pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
-        msg::config::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
+        settings::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
     }
 }
 
@@ -139,7 +139,7 @@ impl Config {
 mod tests {
     use std::time::Duration;
 
-    use msg::config::load_str;
+    use settings::load_str;
 
     use super::*;
 

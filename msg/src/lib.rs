@@ -1,5 +1,5 @@
 //! The HMAAC wire layer: the MAVLink dialect, typed messages, the frame codec, signing, the link
-//! model, and config loading. No sockets, no async, no clocks of its own: every process links it
+//! model. No sockets, no async, no clocks of its own: every process links it
 //! and owns its I/O.
 //!
 //! # Layout
@@ -17,8 +17,8 @@
 //!   packed ego-grid bits and [`ids`] for who is who.
 //! - [`link`]: the pure, seeded link model (Bernoulli and Gilbert-Elliott loss, latency, jitter,
 //!   duplication, reordering, shadow zones) that both the sitl radio and the in-process lab use.
-//! - [`config`]: TOML loading with `deny_unknown_fields`, defaults for missing keys only, and
-//!   errors that name the file, key and allowed range.
+//! - TOML loading (`deny_unknown_fields`, defaults for missing keys only, errors that name the
+//!   file, key and allowed range) is the `settings` crate below this one.
 //!
 //! Data flows bytes -> [`codec::Decoder`] -> `MavMessage` -> [`HmaacMessage`] on receive, and
 //! the reverse through [`HmaacMessage::to_mav`] and [`codec::Encoder`] on send.
@@ -28,7 +28,6 @@
 //! The dialect owns ids 61000-61099; see `dialect/hmaac.xml` and [`message::HMAAC_MESSAGES`].
 
 pub mod codec;
-pub mod config;
 pub mod dialect;
 pub mod grid;
 pub mod ground_to_onboard;

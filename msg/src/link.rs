@@ -59,7 +59,7 @@
 //! # The pieces
 //!
 //! - [`RawLinkConfig`] / [`RawChannelConfig`] / [`RawBurstConfig`]: the TOML tables (see
-//!   [`crate::config`]), validated into [`LinkConfig`] / [`ChannelConfig`] / [`BurstConfig`].
+//!   the `settings` crate), validated into [`LinkConfig`] / [`ChannelConfig`] / [`BurstConfig`].
 //! - [`Channel`]: one direction, owning its generator; [`SendFate`] says what happened to a message
 //!   and [`ChannelStats`] counts it all.
 //! - [`Link`]: the uplink and downlink channels of one vehicle, each seeded by [`channel_seed`]
@@ -98,7 +98,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{InvalidValue, Validate, check_range};
+use settings::{InvalidValue, Validate, check_range};
 
 /// Largest accepted `latency_ms`, `jitter_ms` and `reorder_delay_ms`: one minute.
 pub const MAX_DELAY_MS: f64 = 60_000.0;
@@ -975,7 +975,7 @@ impl<T> Link<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{ConfigError, load_str};
+    use settings::{ConfigError, load_str};
 
     const MS: Duration = Duration::from_millis(1);
 

@@ -60,10 +60,10 @@ pub struct SigningConfig {
     pub replay_state_file: Option<PathBuf>,
 }
 
-impl crate::config::Validate for RawSigningConfig {
+impl settings::Validate for RawSigningConfig {
     type Valid = SigningConfig;
 
-    fn validate(self) -> Result<SigningConfig, crate::config::InvalidValue> {
+    fn validate(self) -> Result<SigningConfig, settings::InvalidValue> {
         let key_file = match self.key_file.trim() {
             "" => None,
             path => Some(PathBuf::from(path)),
@@ -510,7 +510,7 @@ mod tests {
 
     #[test]
     fn processes_sharing_a_key_keep_their_own_replay_state_unless_one_is_configured() {
-        use crate::config::Validate;
+        use settings::Validate;
         let raw = |state: &str| RawSigningConfig {
             key_file: "keys/team.key".into(),
             link_id: 0,

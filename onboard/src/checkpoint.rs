@@ -147,8 +147,8 @@ pub fn load<R: Rng + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msg::config::Validate;
     use rand::SeedableRng;
+    use settings::Validate;
 
     fn small_net() -> NetConfig {
         let raw: policy::RawNetConfig = toml::from_str(

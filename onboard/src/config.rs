@@ -3,9 +3,9 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-use msg::config::{ConfigError, InvalidValue, Validate, check_range};
 use msg::signing::{RawSigningConfig, SigningConfig};
 use serde::Deserialize;
+use settings::{ConfigError, InvalidValue, Validate, check_range};
 
 use crate::autopilot_url::AutopilotUrl;
 use crate::safety::{RawSafetyConfig, SafetyLimits};
@@ -273,7 +273,7 @@ impl Validate for RawConfig {
         };
         Ok(Config {
             autopilot,
-            cp_address: msg::config::socket_addr("cp.address", &self.cp.address)?,
+            cp_address: settings::socket_addr("cp.address", &self.cp.address)?,
             cp_system_id: check_range("cp.system_id", self.cp.system_id, 201..=254)?,
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
             safety: self.safety.validate().map_err(|e| e.within("safety"))?,
@@ -308,7 +308,7 @@ impl Config {
 
     /// A config file, or the embedded default when `path` is `None`.
     pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
-        msg::config::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
+        settings::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
     }
 
     /// The autopilot of vehicle `vehicle`: the configured URL, or PX4 SITL's API port for it.
@@ -368,7 +368,7 @@ mod tests {
     fn policy_and_learning_keys_are_read() {
         let text = "[policy]\ncheckpoint = \"runs/hmaac6\"\n[learning]\ncritic = false\nactor = true\n\
                     queue_steps = 4\nactor_sync_updates = 3\nseed = 9\n[net]\nactor_hidden = [32, 32]\n";
-        let config = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap();
+        let config = settings::load_str::<RawConfig>(text, "onboard.toml").unwrap();
         assert_eq!(config.checkpoint.as_deref(), Some(Path::new("runs/hmaac6")));
         assert_eq!(
             config.learning,
@@ -381,7 +381,7 @@ mod tests {
             }
         );
         assert_eq!(config.net.actor_hidden, vec![32, 32]);
-        let err = msg::config::load_str::<RawConfig>("[policy]\nweights = \"x\"", "onboard.toml")
+        let err = settings::load_str::<RawConfig>("[policy]\nweights = \"x\"", "onboard.toml")
             .unwrap_err();
         assert!(err.to_string().contains("weights"), "{err}");
     }
@@ -414,7 +414,7 @@ mod tests {
             ("[net]\ncoord_dim = 17", "net.coord_dim"),
             ("[task.area]\nrows = 0", "task.area.rows"),
         ] {
-            let err = msg::config::load_str::<RawConfig>(text, "onboard.toml").unwrap_err();
+            let err = settings::load_str::<RawConfig>(text, "onboard.toml").unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");
         }
     }

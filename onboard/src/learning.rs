@@ -300,7 +300,7 @@ fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msg::config::Validate;
+    use settings::Validate;
 
     fn learner() -> UavLearner {
         let raw: policy::RawNetConfig = toml::from_str(

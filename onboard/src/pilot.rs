@@ -366,9 +366,9 @@ impl Pilot for ActorPilot {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use msg::config::Validate;
     use msg::sitl_to_onboard::StepResult;
     use rand::SeedableRng;
+    use settings::Validate;
 
     fn task() -> TaskConfig {
         task::RawTaskConfig::default().validate().unwrap()

@@ -13,7 +13,7 @@
 
 use serde::Deserialize;
 
-use msg::config::{InvalidValue, Validate, check_range};
+use settings::{InvalidValue, Validate, check_range};
 
 /// How far inside the fence a vehicle that crossed it holds, m.
 pub const HOLD_INSET_M: f64 = 1.0;

@@ -26,8 +26,8 @@
 
 use std::time::Duration;
 
-use msg::config::{InvalidValue, Validate, check_range};
 use serde::Deserialize;
+use settings::{InvalidValue, Validate, check_range};
 use task::velocity;
 
 /// A gap in the autopilot's clock longer than this restarts the reference from the measurement.

@@ -4,11 +4,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use msg::config::Validate;
 use policy::checkpoint;
 use policy::checkpoint::run;
 use policy::learner::UavLearner;
 use rand::SeedableRng;
+use settings::Validate;
 
 const NET: &str = "[net]\nactor_hidden = [16]\ncritic_state_hidden = [8]\ncritic_action_hidden = [8]\n\
 critic_hidden = [16]\nhigh_level_hidden = [16]\nbatch_size = 4\nreplay_capacity = 64\n";

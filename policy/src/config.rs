@@ -100,9 +100,9 @@
 //! `critic_state_hidden` followed by `critic_hidden` (and `critic_final_init`) for its value
 //! baseline `V(o)`; the keys `reinforce_*` are its own.
 
-use msg::config::{InvalidValue, Validate, check_range};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use settings::{InvalidValue, Validate, check_range};
 
 use crate::activation::Activation;
 use crate::actor::{Actor, ActorDims};
@@ -882,7 +882,7 @@ impl Validate for RawNetConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msg::config::{ConfigError, load_str};
+    use settings::{ConfigError, load_str};
 
     fn load(text: &str) -> Result<NetConfig, ConfigError> {
         load_str::<RawNetConfig>(text, "policy.toml")

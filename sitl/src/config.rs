@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use msg::config::{ConfigError, InvalidValue, Validate, check_range};
 use serde::Deserialize;
+use settings::{ConfigError, InvalidValue, Validate, check_range};
 
 use crate::autopilot::geo::Home;
 use crate::control::params::{ControlParams, RawControlParams};
@@ -219,7 +219,7 @@ impl Config {
 
     /// A config file, or the embedded default when `path` is `None`.
     pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
-        msg::config::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
+        settings::load_or_embedded::<RawConfig>(path, EMBEDDED, EMBEDDED_NAME)
     }
 }
 
@@ -257,12 +257,12 @@ mod tests {
     #[test]
     fn relay_ports_past_65535_are_an_error_naming_the_key() {
         let text = "port_offset = 5600\n[radio]\nenabled = true\nrelay_port = 60000";
-        let err = msg::config::load_str::<RawConfig>(text, "sitl.toml").unwrap_err();
+        let err = settings::load_str::<RawConfig>(text, "sitl.toml").unwrap_err();
         assert!(err.to_string().contains("radio.relay_port"), "{err}");
         assert!(err.to_string().contains("65600"), "{err}");
         // the same ports with the radio off bind nothing past 65535
         let off = "port_offset = 5600\n[radio]\nrelay_port = 60000";
-        let mut config = msg::config::load_str::<RawConfig>(off, "sitl.toml").unwrap();
+        let mut config = settings::load_str::<RawConfig>(off, "sitl.toml").unwrap();
         config.radio.enabled = true;
         config.port_offset = 0;
         config.vehicles = 200;
@@ -288,7 +288,7 @@ mod tests {
             ("[dynamics]\nmass_kg = -1.0", "dynamics.mass_kg"),
             ("[control]\nMPC_XY_P = -1.0", "control.MPC_XY_P"),
         ] {
-            let err = msg::config::load_str::<RawConfig>(text, "sitl.toml").unwrap_err();
+            let err = settings::load_str::<RawConfig>(text, "sitl.toml").unwrap_err();
             assert!(err.to_string().contains(key), "{text}: {err}");
         }
     }

@@ -59,16 +59,16 @@ fn run(cli: Cli) -> Result<()> {
     let mut config =
         sitl::config::Config::load(cli.config.as_deref()).context("loading the sitl config")?;
     if let Some(n) = cli.vehicles {
-        config.vehicles = msg::config::check_range("--vehicles", n, 1..=msg::ids::MAX_VEHICLES)
+        config.vehicles = settings::check_range("--vehicles", n, 1..=msg::ids::MAX_VEHICLES)
             .map_err(anyhow::Error::msg)?;
     }
     if let Some(f) = cli.speed {
         config.speed_factor =
-            msg::config::check_range("--speed", f, 0.1..=1000.0).map_err(anyhow::Error::msg)?;
+            settings::check_range("--speed", f, 0.1..=1000.0).map_err(anyhow::Error::msg)?;
     }
     if let Some(k) = cli.port_offset {
         config.port_offset =
-            msg::config::check_range("--port-offset", k, 0..=sitl::config::MAX_PORT_OFFSET)
+            settings::check_range("--port-offset", k, 0..=sitl::config::MAX_PORT_OFFSET)
                 .map_err(anyhow::Error::msg)?;
     }
     if cli.results.is_some() {

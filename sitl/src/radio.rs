@@ -9,13 +9,13 @@
 
 use std::time::Duration;
 
-use msg::config::{InvalidValue, Validate, check_range};
 use msg::dialect::hmaac::HMAAC_LINK_STATS_DATA;
 use msg::ids::VehicleId;
 use msg::link::{ChannelStats, Direction, Link, LinkConfig, Occlusion, RawLinkConfig};
 use msg::link_stats::{DirectionCounters, LinkStatistics};
 use msg::{MavMessage, MsgError};
 use serde::Deserialize;
+use settings::{InvalidValue, Validate, check_range};
 
 /// `[radio]` of `config/sitl.toml`.
 #[derive(Debug, Clone, Deserialize)]
@@ -77,7 +77,7 @@ impl Validate for RawRadioConfig {
         Ok(RadioConfig {
             enabled: self.enabled,
             relay_port: check_range("relay_port", self.relay_port, 1024..=60_000)?,
-            cp_address: msg::config::socket_addr("cp_address", &self.cp_address)?,
+            cp_address: settings::socket_addr("cp_address", &self.cp_address)?,
             seed: self.seed,
             shadow_zones: self.shadow_zones,
             stats_period: Duration::from_secs_f64(check_range(

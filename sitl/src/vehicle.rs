@@ -126,7 +126,7 @@ impl Vehicle {
         let rebuilt = toml::Value::Table(table)
             .try_into::<RawControlParams>()
             .ok()
-            .and_then(|raw| msg::config::Validate::validate(raw).ok())
+            .and_then(|raw| settings::Validate::validate(raw).ok())
             .and_then(|control| {
                 Controller::new(&control, &self.dynamics)
                     .ok()

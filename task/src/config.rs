@@ -34,9 +34,9 @@
 
 use std::time::Duration;
 
-use msg::config::{InvalidValue, Validate, check_range};
 use msg::grid::{MAX_GRID_SIDE, PackedGrid};
 use serde::{Deserialize, Serialize};
+use settings::{InvalidValue, Validate, check_range};
 
 use crate::grid::{GridSpec, MAX_CELLS_PER_SIDE};
 use crate::reward::RewardWeights;
@@ -492,7 +492,7 @@ impl TaskConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msg::config::{ConfigError, load_str};
+    use settings::{ConfigError, load_str};
 
     #[test]
     fn empty_table_is_the_default_and_the_paper() {
@@ -529,7 +529,7 @@ mod tests {
 
     #[test]
     fn a_small_grid_takes_the_vehicle_range_it_can_sense() {
-        let load = |text: &str| msg::config::load_str::<RawTaskConfig>(text, "task.toml");
+        let load = |text: &str| settings::load_str::<RawTaskConfig>(text, "task.toml");
         let small = load("[observation]\ngrid_side = 5").expect("the default range fits");
         assert_eq!(small.observation.vehicle_range_cells, 2);
         assert_eq!(load("").unwrap().observation.vehicle_range_cells, 3);

@@ -365,7 +365,7 @@ mod tests {
     use crate::config::RawTaskConfig;
     use crate::observation::{ObservationBuilder, ObservationInput};
     use crate::sensor::EgoReading;
-    use msg::config::load_str;
+    use settings::load_str;
 
     fn task(extra: &str) -> TaskConfig {
         load_str::<RawTaskConfig>(extra, "task.toml").unwrap()

@@ -59,7 +59,7 @@ impl Pilot for East {
 pub fn params() -> RuntimeParams {
     RuntimeParams {
         vehicle: VehicleId::new(0).unwrap(),
-        safety: msg::config::Validate::validate(RawSafetyConfig::default()).unwrap(),
+        safety: settings::Validate::validate(RawSafetyConfig::default()).unwrap(),
         startup: StartupParams {
             takeoff_alt_m: 5.0,
             ..StartupParams::default()
@@ -253,10 +253,10 @@ pub fn binary(name: &str) -> std::path::PathBuf {
 /// A run checkpoint of `agents` fresh HMAAC UAVs and a `mu_h` (seed 7) in `dir`, with the
 /// networks of `net_toml` (a `[net]` table) and the names and metadata `lab train` writes.
 pub fn write_checkpoint(dir: &std::path::Path, agents: usize, net_toml: &str) {
-    use msg::config::Validate as _;
     use policy::checkpoint::run;
     use policy::learner::{CpLearner, UavLearner};
     use rand::SeedableRng as _;
+    use settings::Validate as _;
     let raw: policy::RawNetConfig = toml::from_str(net_toml.trim_start_matches("[net]\n")).unwrap();
     let net = raw.validate().unwrap();
     let obs_dim = task::ObservationBuilder::new(&task::TaskConfig::default())

@@ -36,8 +36,8 @@
 //!                                 # "fly_on": it flies on, as sitl's quadrotor does
 //! ```
 
-use msg::config::{InvalidValue, Validate, check_range};
 use serde::{Deserialize, Serialize};
+use settings::{InvalidValue, Validate, check_range};
 
 /// Largest `layout.buildings` and building side.
 pub const MAX_BUILDINGS: u32 = 50;
@@ -372,7 +372,7 @@ impl Validate for RawWorldConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use msg::config::{ConfigError, load_str};
+    use settings::{ConfigError, load_str};
 
     #[test]
     fn empty_table_gives_the_defaults() {

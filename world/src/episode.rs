@@ -38,8 +38,8 @@
 //! `set_vehicle_pose` and the accessors do not: every per-step buffer lives in the world and is
 //! overwritten.
 
-use msg::config::InvalidValue;
 use msg::link::Occlusion;
+use settings::InvalidValue;
 use task::action::VelocitySetpoint;
 use task::config::TaskConfig;
 use task::explored::ExploredMap;

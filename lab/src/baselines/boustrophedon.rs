@@ -218,14 +218,14 @@ mod tests {
         task.area.rows = rows;
         task.area.cols = cols;
         task.episode.horizon_steps = horizon;
-        let task = msg::config::Validate::validate(task).unwrap();
+        let task = settings::Validate::validate(task).unwrap();
         let mut world = RawWorldConfig::default();
         world.layout.obstacle_density = 0.0;
         world.layout.buildings = 0;
         world.layout.victims = 0;
         world.cp.north_m = 0.0;
         world.cp.east_m = f64::from(cols) * 5.0 + 10.0;
-        let world = msg::config::Validate::validate(world).unwrap();
+        let world = settings::Validate::validate(world).unwrap();
         World::new(&world, &task, n, EpisodeSeed::new(LayoutSeed::Test(0), 1)).unwrap()
     }
 

@@ -63,10 +63,10 @@ pub mod world;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use ::world::WorldConfig;
 use anyhow::Result;
 use serde_json::{Map, Value};
 use task::TaskConfig;
-use ::world::WorldConfig;
 
 /// The benches `--only` can pick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

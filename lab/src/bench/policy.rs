@@ -382,7 +382,7 @@ mod tests {
             batch_size: 4,
             ..Default::default()
         };
-        let net = msg::config::Validate::validate(raw).unwrap();
+        let net = settings::Validate::validate(raw).unwrap();
         let (case, result) = parity_case(&net, 5, 3);
         assert_eq!(case["batch"]["obs"].as_array().map(Vec::len), Some(20));
         assert_eq!(result.actor_b1.len(), ACTION_DIM);

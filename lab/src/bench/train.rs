@@ -72,7 +72,7 @@ pub struct Measurement {
 
 /// The paper's preset as a lab config.
 pub fn paper_config() -> Result<Config> {
-    msg::config::load_str::<crate::config::RawConfig>(PAPER_CONFIG, "config/paper.toml")
+    settings::load_str::<crate::config::RawConfig>(PAPER_CONFIG, "config/paper.toml")
         .context("loading config/paper.toml")
 }
 

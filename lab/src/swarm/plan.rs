@@ -264,11 +264,9 @@ mod tests {
     fn generated_configs_load_in_their_processes() {
         let p = plan();
         let s = shared();
-        let sitl = msg::config::load_str::<sitl::config::RawConfig>(
-            &p.sitl_config(&s).unwrap(),
-            "sitl.toml",
-        )
-        .unwrap();
+        let sitl =
+            settings::load_str::<sitl::config::RawConfig>(&p.sitl_config(&s).unwrap(), "sitl.toml")
+                .unwrap();
         assert_eq!(sitl.task.episode.horizon_steps, 7);
         assert!(sitl.radio.enabled && sitl.radio.shadow_zones);
         assert_eq!(sitl.radio.cp_address.port(), 40_001);

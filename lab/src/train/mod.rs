@@ -944,7 +944,7 @@ pub(crate) mod tests {
         let mut raw = RawWorldConfig::default();
         raw.layout.obstacle_density = 0.0;
         raw.layout.buildings = 0;
-        let config = msg::config::Validate::validate(raw).unwrap();
+        let config = settings::Validate::validate(raw).unwrap();
         let task = task::TaskConfig::default();
         let seed = EpisodeSeed::new(LayoutSeed::Test(0), 1);
         let mut world = World::new(&config, &task, 2, seed).unwrap();

@@ -12,8 +12,8 @@
 //! The typed form converts deg to rad once (fields with `_rad`/`_rad_s`), so the hot loop does no
 //! unit conversion; [`RawControlParams::from`] converts back for a PX4-style parameter view.
 
-use msg::config::{InvalidValue, Validate, check_range};
 use serde::{Deserialize, Serialize};
+use settings::{InvalidValue, Validate, check_range};
 
 /// Gains, limits and loop rates of the cascade (typed, SI units apart from the gains, which are
 /// PX4's own normalised units: thrust and torque are normalised `0 ..= 1` / `-1 ..= 1`).

@@ -1,8 +1,8 @@
 //! Closed-loop tests: the full cascade flying the Iris dynamics at 1 kHz, PX4 default gains.
 //! Each test prints the margin it measured (`cargo test -p sitl -- --nocapture`).
 
-use msg::config::{ConfigError, Validate, load_str};
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use settings::{ConfigError, Validate, load_str};
 
 use super::*;
 use crate::dynamics::{Quadrotor, StepReport};

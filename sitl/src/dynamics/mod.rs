@@ -1,7 +1,7 @@
 //! Pure, deterministic 6-DoF dynamics of an X-configuration quadrotor (PX4 Iris by default).
 //!
 //! - [`params`]: [`DynamicsParams`] (every constant with unit and default) and its TOML form
-//!   [`RawDynamicsParams`], checked by `msg::config::Validate`.
+//!   [`RawDynamicsParams`], checked by `settings::Validate`.
 //! - [`state`]: [`State`] (NED position and velocity, FRD -> NED attitude quaternion, FRD body
 //!   rates, rotor speeds, `landed`) and the input [`MotorCommands`] (thrust-linear, `0 ..= 1`).
 //! - [`quadrotor`]: [`Quadrotor`], the model; [`Quadrotor::step`] integrates one RK4 step with

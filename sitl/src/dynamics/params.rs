@@ -25,9 +25,9 @@
 
 use std::fmt;
 
-use msg::config::{InvalidValue, Validate, check_range};
 use nalgebra::{Matrix4, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
+use settings::{InvalidValue, Validate, check_range};
 
 /// Which way a rotor turns, seen from above (looking down body +z).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

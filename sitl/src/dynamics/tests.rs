@@ -1,8 +1,8 @@
 //! Unit tests of the quadrotor model: equilibria, analytic solutions, ground contact,
 //! determinism and the config round trip.
 
-use msg::config::{ConfigError, load_str};
 use nalgebra::Vector3;
+use settings::{ConfigError, load_str};
 
 use super::*;
 
@@ -247,7 +247,7 @@ fn the_quaternion_stays_normalised_while_tumbling() {
 
 #[test]
 fn default_raw_config_validates_to_the_default_params() {
-    use msg::config::Validate;
+    use settings::Validate;
     let params = RawDynamicsParams::default()
         .validate()
         .expect("defaults are valid");

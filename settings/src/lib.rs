@@ -1,4 +1,5 @@
-//! Loading TOML configuration: the one path every process uses.
+//! Loading TOML configuration: the one path every process uses (and `policy`, which links no
+//! MAVLink). Every crate's `config` module builds on it.
 //!
 //! Config is read in two stages (the ripgrep "low args / high args" shape):
 //! 1. a `Raw*` struct is deserialized with serde, `deny_unknown_fields` on every struct, and
