@@ -34,9 +34,8 @@ use crate::train::{Algo, CHECKPOINT_FILE, TrainRequest};
 
 /// HMAAC's training budget in the demo (episodes): a short run that shows the learner at work
 /// inside the demo's 10 minutes (`lab train`'s default budget,
-/// [`crate::train::DEFAULT_EPISODES`], is longer). 800: the 10 000 updates the demo's
-/// 200 episodes had at the previous default's one update every fourth step; at one every 16th
-/// an episode costs about 0.15 s here, its validations about as much again.
+/// [`crate::train::DEFAULT_EPISODES`], is longer): 10 000 updates of the shared learner at one
+/// update every 16th team step. Its measured time is in docs/learning.md.
 pub const HMAAC_EPISODES: u32 = 800;
 /// MAAC's training budget in the demo (episodes): HMAAC's (the same shared learner and
 /// update-to-data ratio), on the second thread beside it.

@@ -17,6 +17,10 @@
 //!   packed ego-grid bits and [`ids`] for who is who.
 //! - [`link`]: the pure, seeded link model (Bernoulli and Gilbert-Elliott loss, latency, jitter,
 //!   duplication, reordering, shadow zones) that both the sitl radio and the in-process lab use.
+//! - `checks` (private): the field checks every typed message shares; `error` (private):
+//!   [`MsgError`], what goes wrong turning a well-formed MAVLink message into a typed one.
+//! - `strategies` (tests and the `strategies` feature): proptest strategies for every typed
+//!   message (the property tests and the interop tool).
 //! - TOML loading (`deny_unknown_fields`, defaults for missing keys only, errors that name the
 //!   file, key and allowed range) is the `settings` crate below this one.
 //!

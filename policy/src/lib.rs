@@ -38,6 +38,8 @@
 //!   learner's `checkpoint_entries` / `checkpoint_load_entries` use.
 //! - [`bench`](mod@bench): [`ActorForwardBench`], the workload `lab bench --only actor` times.
 //! - `kernel` and [`simd`]: the matrix products, routed by size (below).
+//! - `gradcheck` (tests only): central finite differences and the closeness check every
+//!   gradient test uses.
 //!
 //! Data flows one way: a learner builds networks from [`NetConfig`], runs `forward` with a tape,
 //! computes `dL/d(output)` itself (TD error, `-dQ/da`, uploaded `dQ/da_c`, `-A_t dlog pi/dmu`), runs `backward` into

@@ -188,9 +188,9 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// The full-size protocol: what docs/results.md shows, about 3 hours on a
-    /// 2-core machine (every learner at `lab train`'s default budget; the scaling study's
-    /// learners trained at N = 6 and flown at 6, 12 and 25). Larger protocols (N = 12, three
+    /// The full-size protocol: what docs/results.md shows, with its measured time (every
+    /// learner at `lab train`'s default budget; the scaling study's learners trained at N = 6
+    /// and flown at 6, 12 and 25). Larger protocols (N = 12, three
     /// seeds, a learner trained at each N of the scaling study) are the flags away.
     pub fn full(config: &Config, seeds: u32) -> Self {
         Self {

@@ -62,8 +62,8 @@ pub use hmaac::{load_policies, load_policies_for};
 
 /// Default episode budget of `lab train`, the same for every learner (480 000 team steps at
 /// the default horizon; HMAAC's and MAAC's shared learner takes 30 000 updates at
-/// `updates_per_step = 0.0625`, REINFORCE's one policy step per episode): within the 15 minutes
-/// the learner issue allows for 6 UAVs on a 2-core machine (docs/learning.md).
+/// `updates_per_step = 0.0625`, REINFORCE's one policy step per episode). Its measured time
+/// is in docs/learning.md.
 pub const DEFAULT_EPISODES: u32 = 2400;
 
 impl Algo {
