@@ -11,6 +11,11 @@
 //!   instant ([`Radio::send_down`]);
 //! - the UAVs read what arrived by `t + 0.8 period` ([`Radio::uav_receive`]) and act.
 //!
+//! What crosses it is one of the traffic enums below, one per protocol (a team flies one):
+//! [`HmaacTraffic`] (observations and gradients up, `a_c` and team maps down), [`MaacTraffic`]
+//! (each UAV's action up, the team's actions down) and [`FrontierTraffic`] (the frontier
+//! baseline's explored maps and cells).
+//!
 //! A message late for its step (latency, reordering) is read at a later step, as on a real
 //! radio. With shadow zones on, a message whose line of sight between the UAV and the CP
 //! crosses a building is lost ([`Radio::update_shadow`]).
@@ -47,6 +52,54 @@ pub enum HmaacTraffic {
         coord: Vec<f32>,
         /// The team map's blocks.
         map: Option<std::sync::Arc<Vec<msg::team_map::TeamMapBlock>>>,
+    },
+}
+
+/// MAAC's messages over the radio (training; a frozen MAAC actor flies alone).
+#[derive(Debug, Clone)]
+pub enum MaacTraffic {
+    /// UAV -> CP: the sender's action of `step`.
+    Action {
+        /// Episode.
+        episode: u64,
+        /// Step.
+        step: u32,
+        /// The action `a_i`.
+        action: Vec<f32>,
+    },
+    /// CP -> UAV: the team's actions of `step` (`[N x A]`) and which arrived.
+    Peers {
+        /// Episode.
+        episode: u64,
+        /// Step.
+        step: u32,
+        /// Every UAV's action, row-major.
+        actions: Vec<f32>,
+        /// Whose action reached the CP.
+        valid: Vec<bool>,
+    },
+}
+
+/// The frontier baseline's messages over the radio: explored maps as bit rows.
+#[derive(Debug, Clone)]
+pub enum FrontierTraffic {
+    /// UAV -> CP: its explored map and its cell.
+    Up {
+        /// Episode.
+        episode: u64,
+        /// The UAV's explored map (one bit per cell, row-major).
+        map: Vec<u64>,
+        /// Where the UAV is.
+        cell: task::Cell,
+    },
+    /// CP -> UAV: the union of the maps and every UAV's last reported cell.
+    Down {
+        /// Episode.
+        episode: u64,
+        /// The team's explored map.
+        map: Vec<u64>,
+        /// Each UAV's last reported cell.
+        cells: Vec<Option<task::Cell>>,
     },
 }
 

@@ -25,7 +25,7 @@ use task::action::ACTION_DIM;
 use world::World;
 
 use super::nav::{KnownObstacles, bfs, path_to, steer};
-use crate::radio::{Radio, UplinkCounts};
+use crate::radio::{FrontierTraffic, Radio, UplinkCounts};
 
 /// A map as row-major bits.
 type Bits = Vec<u64>;
@@ -46,20 +46,6 @@ fn merge(into: &mut [u64], from: &[u64]) {
     }
 }
 
-#[derive(Debug, Clone)]
-enum Packet {
-    Up {
-        episode: u64,
-        map: Bits,
-        cell: Cell,
-    },
-    Down {
-        episode: u64,
-        map: Bits,
-        cells: Vec<Option<Cell>>,
-    },
-}
-
 /// One UAV's knowledge.
 #[derive(Debug, Clone)]
 struct Explorer {
@@ -72,7 +58,7 @@ struct Explorer {
 #[derive(Debug)]
 pub struct FrontierTeam {
     uavs: Vec<Explorer>,
-    radio: Radio<Packet>,
+    radio: Radio<FrontierTraffic>,
     cp_map: Bits,
     cp_cells: Vec<Option<Cell>>,
     episode: u64,
@@ -132,11 +118,11 @@ impl FrontierTeam {
             merge(&mut u.known, &map);
             let cell = spec.cell_unbounded(v.position_ne_m);
             self.radio
-                .send_up(step, i, Packet::Up { episode, map, cell });
+                .send_up(step, i, FrontierTraffic::Up { episode, map, cell });
         }
         let (cp_map, cp_cells) = (&mut self.cp_map, &mut self.cp_cells);
         self.radio.cp_receive(step, |i, m| {
-            if let Packet::Up {
+            if let FrontierTraffic::Up {
                 episode: e,
                 map,
                 cell,
@@ -150,7 +136,7 @@ impl FrontierTeam {
             }
         });
         for i in 0..self.uavs.len() {
-            let down = Packet::Down {
+            let down = FrontierTraffic::Down {
                 episode,
                 map: self.cp_map.clone(),
                 cells: self.cp_cells.clone(),
@@ -159,7 +145,7 @@ impl FrontierTeam {
         }
         let uavs = &mut self.uavs;
         self.radio.uav_receive(step, |i, m| {
-            if let Packet::Down {
+            if let FrontierTraffic::Down {
                 episode: e,
                 map,
                 cells,

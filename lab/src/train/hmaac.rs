@@ -54,12 +54,13 @@ use world::World;
 use super::streams::{BLOCK_A, BLOCK_B, Streams};
 use super::{LearnStats, Learners, RunSpec, due_updates};
 
+use crate::config::Config;
+use crate::radio::{HmaacTraffic, Radio, UplinkCounts};
+
 /// Each UAV's acting stream (its exploration noise): stream `AGENT_STREAMS + i`.
 const AGENT_STREAMS: u64 = BLOCK_A;
 /// Each learner's minibatch stream: stream `LEARNER_STREAMS + i`.
 const LEARNER_STREAMS: u64 = BLOCK_B;
-use crate::config::Config;
-use crate::radio::{HmaacTraffic, Radio, UplinkCounts};
 
 /// One UAV's side of the run (its learner is [`HmaacLearners::slots`]`[slot_of(i)]`).
 #[derive(Debug)]

@@ -23,30 +23,13 @@ use world::World;
 
 use super::streams::{BLOCK_A, BLOCK_B, Streams};
 use super::{LearnStats, Learners, RunSpec};
+use crate::radio::{MaacTraffic, Radio, UplinkCounts};
 
 /// Each learner's stream (its minibatches; per-UAV learners also act from it):
 /// stream `LEARNER_STREAMS + i`.
 const LEARNER_STREAMS: u64 = BLOCK_A;
 /// Each UAV's own acting stream when the UAVs share one learner: stream `AGENT_STREAMS + i`.
 const AGENT_STREAMS: u64 = BLOCK_B;
-use crate::radio::{Radio, UplinkCounts};
-
-#[derive(Debug, Clone)]
-enum Msg {
-    /// UAV -> CP: the sender's action of `step`.
-    Action {
-        episode: u64,
-        step: u32,
-        action: Vec<f32>,
-    },
-    /// CP -> UAV: the team's actions of `step` (`[N x A]`) and which arrived.
-    Peers {
-        episode: u64,
-        step: u32,
-        actions: Vec<f32>,
-        valid: Vec<bool>,
-    },
-}
 
 /// A step waiting for the team's actions.
 #[derive(Debug)]
@@ -149,7 +132,7 @@ pub struct MaacLearners {
     slots: Vec<Slot>,
     shared: bool,
     updates_per_step: f32,
-    radio: Radio<Msg>,
+    radio: Radio<MaacTraffic>,
     /// The CP's block of the team's actions for the step being relayed.
     relay: Vec<f32>,
     relay_valid: Vec<bool>,
@@ -285,7 +268,7 @@ impl Learners for MaacLearners {
             // Up: each UAV's action of t - 1.
             for (i, a) in self.agents.iter().enumerate() {
                 if let Some(action) = &a.last_action {
-                    let m = Msg::Action {
+                    let m = MaacTraffic::Action {
                         episode,
                         step: t - 1,
                         action: action.clone(),
@@ -298,7 +281,7 @@ impl Learners for MaacLearners {
             self.relay_valid.fill(false);
             let (relay, valid, w) = (&mut self.relay, &mut self.relay_valid, self.width);
             self.radio.cp_receive(global_step, |i, m| {
-                if let Msg::Action {
+                if let MaacTraffic::Action {
                     episode: e,
                     step,
                     action,
@@ -312,7 +295,7 @@ impl Learners for MaacLearners {
                 }
             });
             for i in 0..self.agents.len() {
-                let m = Msg::Peers {
+                let m = MaacTraffic::Peers {
                     episode,
                     step: t - 1,
                     actions: self.relay.clone(),
@@ -322,7 +305,7 @@ impl Learners for MaacLearners {
             }
             let agents = &mut self.agents;
             self.radio.uav_receive(global_step, |i, m| {
-                if let Msg::Peers {
+                if let MaacTraffic::Peers {
                     episode: e,
                     step,
                     actions,
