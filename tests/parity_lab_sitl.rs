@@ -225,6 +225,17 @@ fn onboard_observations_through_sitl_match_the_lab_world() {
     let results: EpisodeResults =
         serde_json::from_str(&std::fs::read_to_string(&results_path).unwrap()).unwrap();
     assert_eq!((results.steps, results.vehicles), (HORIZON, VEHICLES));
+    // the real-time runtime reports how it kept up (figures vary with the machine's load)
+    let pacing = results.pacing.expect("sitl's results carry its pacing");
+    assert!(
+        pacing.realtime_factor > 0.0 && pacing.realtime_factor.is_finite(),
+        "{pacing:?}"
+    );
+    assert!(pacing.load > 0.0 && pacing.load <= 1.0, "{pacing:?}");
+    assert!(
+        pacing.behind_s >= 0.0 && pacing.max_behind_s >= 0.0,
+        "{pacing:?}"
+    );
     let config = sitl::config::Config::load(Some(&sitl_config)).unwrap();
     let task = config.task;
     let builder = ObservationBuilder::new(&task);

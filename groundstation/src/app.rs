@@ -224,6 +224,7 @@ fn log_summary(summary: &CpSummary) {
         foreign = summary.foreign,
         too_far_ahead = summary.too_far_ahead,
         team_restarts = summary.team_restarts,
+        send_failures = summary.send_failures,
         "Coordination Point stopped"
     );
 }

@@ -205,6 +205,9 @@ pub struct CpSummary {
     pub too_far_ahead: u64,
     /// Times the CP followed the team to new step keys (restarted counters, a long silence).
     pub team_restarts: u64,
+    /// Datagrams the socket refused to send (a firewall's EPERM, ENOBUFS, an unreachable
+    /// network): counted as lost on the radio, never the end of the CP.
+    pub send_failures: u64,
     /// Frame-level counters of the socket.
     pub rx: RxStats,
     /// Per UAV: (vehicle, observations, delivery ratio).
@@ -543,9 +546,10 @@ impl Cp {
                 match self.encoder.encode_hmaac(block) {
                     Ok(bytes) => {
                         for (_, address) in &known {
-                            self.socket.send_to(&bytes, address).await?;
+                            if send_lossy(&self.socket, &bytes, *address, summary).await {
+                                summary.peer_blocks_sent += 1;
+                            }
                         }
-                        summary.peer_blocks_sent += known.len() as u64;
                     }
                     Err(err) => tracing::error!(%err, "peer action block invalid"),
                 }
@@ -560,7 +564,9 @@ impl Cp {
             });
             match self.encoder.encode_hmaac(&message) {
                 Ok(bytes) => {
-                    self.socket.send_to(&bytes, address).await?;
+                    if !send_lossy(&self.socket, &bytes, *address, summary).await {
+                        continue;
+                    }
                     summary.actions_sent += 1;
                     if let Some(entry) = fleet.get_mut(*vehicle) {
                         entry.actions_sent += 1;
@@ -576,9 +582,10 @@ impl Cp {
             match self.encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
                 Ok(bytes) => {
                     for (_, address) in &known {
-                        self.socket.send_to(&bytes, address).await?;
+                        if send_lossy(&self.socket, &bytes, *address, summary).await {
+                            summary.team_map_blocks_sent += 1;
+                        }
                     }
-                    summary.team_map_blocks_sent += known.len() as u64;
                 }
                 Err(err) => tracing::error!(%err, "team map block invalid"),
             }
@@ -715,11 +722,53 @@ fn peer_blocks(fleet: &Fleet, prev: (u32, u32)) -> Vec<HmaacMessage> {
     blocks
 }
 
+/// Sends one datagram; `false` when the socket refused it. Over a radio a refused send is one
+/// more lost datagram: it is counted in `summary`, logged the first time and then at every
+/// power of two, and the CP goes on serving the others.
+async fn send_lossy(
+    socket: &UdpSocket,
+    bytes: &[u8],
+    to: SocketAddr,
+    summary: &mut CpSummary,
+) -> bool {
+    match socket.send_to(bytes, to).await {
+        Ok(_) => true,
+        Err(error) => {
+            summary.send_failures += 1;
+            if summary.send_failures.is_power_of_two() {
+                tracing::warn!(%to, %error, failures = summary.send_failures, "datagram not sent (counted as lost)");
+            }
+            false
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use msg::grid::PackedGrid;
     use msg::peer_actions::PeerActions;
+
+    /// Issue 16, the netem hosts: a datagram the socket refuses (there a firewall's EPERM;
+    /// here a broadcast address without SO_BROADCAST, EACCES) is counted as lost, and the
+    /// next one to a reachable vehicle still goes.
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_refused_send_is_counted_as_lost_and_the_cp_goes_on() {
+        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let uav = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let mut summary = CpSummary::default();
+        let refused = ([255, 255, 255, 255], 9).into();
+        assert!(!send_lossy(&socket, b"x", refused, &mut summary).await);
+        assert!(!send_lossy(&socket, b"x", refused, &mut summary).await);
+        assert!(send_lossy(&socket, b"ok", uav.local_addr().unwrap(), &mut summary).await);
+        assert_eq!(summary.send_failures, 2);
+        let mut buf = [0u8; 8];
+        let n = tokio::time::timeout(Duration::from_secs(2), uav.recv(&mut buf))
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(&buf[..n], b"ok");
+    }
 
     /// a_c = [step / 100; k], and accepts gradients for the last two steps.
     struct Scripted {

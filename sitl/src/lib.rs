@@ -33,7 +33,8 @@
 //!   datagrams out).
 //!
 //! The I/O adapter: [`runtime`] binds the sockets, paces [`sim::Sim`] against the wall clock at
-//! the speed factor and moves datagrams.
+//! the speed factor (how far it runs behind is followed by the pure [`pacing::LagMonitor`]) and
+//! moves datagrams.
 //!
 //! The two meet at [`dynamics::State`] (what the controller reads; the sim uses the true state,
 //! there is no estimator) and [`dynamics::MotorCommands`] (what the controller writes, four
@@ -48,6 +49,7 @@ pub mod config;
 pub mod control;
 pub mod dynamics;
 pub mod endpoint;
+pub mod pacing;
 pub mod radio;
 pub mod results;
 pub mod runtime;

@@ -108,9 +108,15 @@ fn run(cli: Cli) -> Result<()> {
         received = summary.received,
         inbound_dropped = summary.inbound_dropped,
         send_failures = summary.send_failures,
+        outbound_dropped = summary.outbound_dropped,
         contacts = summary.contacts,
         frames = summary.frames,
         rejected = summary.rejected,
+        realtime_factor = summary.pacing.realtime_factor,
+        load = summary.pacing.load,
+        behind_events = summary.pacing.behind_events,
+        behind_s = summary.pacing.behind_s,
+        max_behind_s = summary.pacing.max_behind_s,
         "sitl stopped"
     );
     Ok(())

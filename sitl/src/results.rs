@@ -187,6 +187,11 @@ pub struct EpisodeResults {
     /// (empty when read from a file written before this field).
     #[serde(default)]
     pub motion: Vec<Vec<Motion>>,
+    /// How sitl kept up with the wall clock from its start to this episode's end (`None`
+    /// from a simulation run without the real-time runtime, or a file written before this
+    /// field).
+    #[serde(default)]
+    pub pacing: Option<crate::pacing::PacingResults>,
 }
 
 /// Where an episode's results come from, fixed when it starts.
@@ -315,6 +320,7 @@ impl EpisodeRecorder {
             victims,
             trajectories: self.trajectories,
             motion: self.motion,
+            pacing: None,
         }
     }
 }

@@ -2,11 +2,15 @@
 //! at the speed factor, and moves datagrams between the sockets and the [`Sim`].
 //!
 //! Threads: a network thread runs a single-threaded tokio runtime with one receive task per
-//! socket; each datagram goes through a bounded channel (full: dropped and counted) to the
-//! simulation thread, which owns the [`Sim`] and sends with non-blocking clones of the same
-//! sockets, so it never waits on the network. The simulation advances in chunks of
-//! [`CHUNK_TICKS`] physics ticks between looks at the network, then sleeps until the wall clock
-//! catches up with simulated time divided by the speed factor.
+//! socket (registered for read readiness only); each datagram goes through a bounded channel
+//! (full: dropped and counted) to the simulation thread, which owns the [`Sim`]. The simulation
+//! advances in chunks of [`CHUNK_TICKS`] physics ticks between looks at the network, routes what
+//! the chunk emitted to its socket and destination and hands the batch to a sender thread
+//! (bounded; full: dropped and counted), which sends with non-blocking clones of the same
+//! sockets, so the simulation never waits on the network. Then it sleeps until the wall clock
+//! catches up with simulated time divided by the speed factor; a [`LagMonitor`] follows how far
+//! it runs behind, warns when it falls behind and every few seconds while it stays behind, and
+//! its counters go into the exit summary and every episode's results.
 
 use std::future::Future;
 use std::net::{SocketAddr, UdpSocket};
@@ -15,8 +19,12 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
+use tokio::io::Interest;
+use tokio::io::unix::AsyncFd;
+
 use crate::config::Config;
 use crate::endpoint::links::LinkKind;
+use crate::pacing::{LagMonitor, LagReport, PacingResults};
 use crate::sim::{Emit, Sim};
 use msg::link::Direction;
 
@@ -54,7 +62,7 @@ pub enum SitlError {
 }
 
 /// What a run did, for the log line at exit.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunSummary {
     /// Simulated time reached.
     pub simulated: Duration,
@@ -62,14 +70,19 @@ pub struct RunSummary {
     pub received: u64,
     /// Datagrams dropped because the simulation fell behind.
     pub inbound_dropped: u64,
-    /// Datagrams that could not be sent (socket buffer full, unreachable).
+    /// Datagrams that could not be sent (socket buffer full, unreachable, a downlink to an
+    /// onboard not heard from yet).
     pub send_failures: u64,
+    /// Datagrams dropped because the sender thread fell behind the simulation.
+    pub outbound_dropped: u64,
     /// Vehicle-vehicle contacts.
     pub contacts: u64,
     /// MAVLink frames accepted on the vehicles' links (every vehicle, both links).
     pub frames: u64,
     /// Frames the vehicles' links rejected (bad CRC, truncated, unknown id, too long, ...).
     pub rejected: u64,
+    /// How the simulation kept up with the wall clock.
+    pub pacing: PacingResults,
 }
 
 /// Which socket a datagram came in on.
@@ -179,6 +192,18 @@ fn bind_all(config: &Config, sim: &Sim) -> Result<Sockets, SitlError> {
     Ok(Sockets { send, recv })
 }
 
+/// Registers `socket` with the current tokio reactor for read readiness only.
+///
+/// The simulation thread sends on clones of the receive sockets; with write interest as well
+/// (as `tokio::net::UdpSocket` registers), every datagram sent, once its buffer is freed, wakes
+/// this thread's epoll (at 200 vehicles about a third of a core spent waking for nothing).
+#[allow(unsafe_code)]
+fn read_only(socket: UdpSocket) -> std::io::Result<AsyncFd<UdpSocket>> {
+    // SAFETY: `UdpSocket` owns its file descriptor: it stays open and the same for as long as
+    // the `AsyncFd` owns the socket, and `as_raw_fd` always returns it.
+    unsafe { AsyncFd::register_with_interest(socket, Interest::READABLE) }.map_err(Into::into)
+}
+
 /// The network thread: one receive task per socket feeding `tx`, until `stop` is set; when
 /// `shutdown` completes first, it sets `stop`.
 fn spawn_network(
@@ -197,17 +222,29 @@ fn spawn_network(
         .spawn(move || {
             runtime.block_on(async move {
                 for (vehicle, source, socket) in recv {
-                    let Ok(socket) = tokio::net::UdpSocket::from_std(socket) else {
-                        tracing::error!(vehicle, ?source, "socket cannot join the runtime");
-                        continue;
+                    // Read interest only: the simulation thread sends on clones of these
+                    // sockets, and a socket registered for write readiness (as
+                    // `tokio::net::UdpSocket` is) wakes this thread on every datagram sent.
+                    let socket = match read_only(socket) {
+                        Ok(socket) => socket,
+                        Err(error) => {
+                            tracing::error!(vehicle, ?source, %error, "socket cannot join the runtime");
+                            continue;
+                        }
                     };
                     let (tx, dropped) = (tx.clone(), dropped.clone());
                     tokio::spawn(async move {
                         let mut buf = vec![0u8; MAX_DATAGRAM];
                         loop {
-                            let Ok((n, from)) = socket.recv_from(&mut buf).await else {
+                            let Ok(mut ready) = socket.readable().await else {
+                                return;
+                            };
+                            let (n, from) = match ready.try_io(|s| s.get_ref().recv_from(&mut buf)) {
+                                Ok(Ok(got)) => got,
                                 // ICMP errors surface here on some systems; the socket stays usable
-                                continue;
+                                Ok(Err(_)) => continue,
+                                // not readable after all: readiness cleared, wait again
+                                Err(_would_block) => continue,
                             };
                             let packet = Inbound {
                                 vehicle,
@@ -270,7 +307,7 @@ pub fn run(
         &mut sim,
         config.speed_factor,
         config.results.as_deref(),
-        &sockets.send,
+        sockets.send,
         &rx,
         &stop,
         &dropped,
@@ -279,25 +316,125 @@ pub fn run(
     if net.join().is_err() {
         tracing::error!("network thread panicked");
     }
-    Ok(summary)
+    summary
 }
 
+/// Batches of datagrams waiting for the sender thread (one batch per chunk: 64 chunks are
+/// 128 ms of simulated time) before a batch is dropped and counted.
+const OUTBOUND_BATCHES: usize = 64;
+
+/// Which socket a datagram leaves from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum From {
+    /// A vehicle's link (`[api, gcs]` index).
+    Link(usize, usize),
+    /// The radio's UAV side of a vehicle (down to its onboard).
+    RadioUav(usize),
+    /// The radio's CP side of a vehicle (up to the CP).
+    RadioCp(usize),
+}
+
+/// One datagram routed to its socket and destination.
+struct Outbound {
+    from: From,
+    to: SocketAddr,
+    bytes: Vec<u8>,
+}
+
+/// Where `emit` goes; `None` for a downlink to an onboard not heard from yet.
+fn route(emit: Emit, onboard_addr: &[Option<SocketAddr>], cp: SocketAddr) -> Option<Outbound> {
+    match emit {
+        Emit::Link { vehicle, datagram } => {
+            let index = match datagram.link {
+                LinkKind::Api => 0,
+                LinkKind::Gcs => 1,
+            };
+            Some(Outbound {
+                from: From::Link(vehicle, index),
+                to: datagram.to,
+                bytes: datagram.bytes,
+            })
+        }
+        Emit::Radio(r) => match r.direction {
+            Direction::Up => Some(Outbound {
+                from: From::RadioCp(r.vehicle),
+                to: cp,
+                bytes: r.bytes,
+            }),
+            Direction::Down => onboard_addr
+                .get(r.vehicle)
+                .copied()
+                .flatten()
+                .map(|to| Outbound {
+                    from: From::RadioUav(r.vehicle),
+                    to,
+                    bytes: r.bytes,
+                }),
+        },
+    }
+}
+
+/// The sender thread: sends every batch from `rx` in order, counting the datagrams that could
+/// not go, and hands the emptied batches back through `recycle`; ends when the simulation
+/// drops its end of `rx`. At 200 vehicles the sends (about 90 000 datagrams a second) are most
+/// of sitl's work, so they get their own core.
+fn spawn_sender(
+    send: Senders,
+    rx: Receiver<Vec<Outbound>>,
+    recycle: SyncSender<Vec<Outbound>>,
+    failures: Arc<AtomicU64>,
+) -> Result<std::thread::JoinHandle<()>, SitlError> {
+    let handle = std::thread::Builder::new()
+        .name("sitl-send".into())
+        .spawn(move || {
+            while let Ok(mut batch) = rx.recv() {
+                let mut failed = 0;
+                for out in batch.drain(..) {
+                    let socket = match out.from {
+                        From::Link(vehicle, index) => &send.links[vehicle][index],
+                        From::RadioUav(vehicle) => &send.radio[vehicle][0],
+                        From::RadioCp(vehicle) => &send.radio[vehicle][1],
+                    };
+                    if socket.send_to(&out.bytes, out.to).is_err() {
+                        failed += 1;
+                    }
+                }
+                if failed > 0 {
+                    failures.fetch_add(failed, Ordering::Relaxed);
+                }
+                // the simulation may have stopped taking them back: then the batch just goes
+                let _ = recycle.try_send(batch);
+            }
+        })?;
+    Ok(handle)
+}
+
+#[allow(clippy::too_many_arguments)]
 fn simulate(
     sim: &mut Sim,
     speed: f64,
     results: Option<&std::path::Path>,
-    send: &Senders,
+    send: Senders,
     rx: &Receiver<Inbound>,
     stop: &AtomicBool,
     dropped: &AtomicU64,
-) -> RunSummary {
+) -> Result<RunSummary, SitlError> {
     let start = Instant::now();
+    let cp_address = send.cp_address;
+    let n_radio = send.radio.len();
+    let failures = Arc::new(AtomicU64::new(0));
+    let (batch_tx, batch_rx) = sync_channel::<Vec<Outbound>>(OUTBOUND_BATCHES);
+    let (recycle_tx, recycle_rx) = sync_channel::<Vec<Outbound>>(OUTBOUND_BATCHES + 1);
+    let sender = spawn_sender(send, batch_rx, recycle_tx, failures.clone())?;
     let mut out: Vec<Emit> = Vec::new();
-    let (mut received, mut send_failures) = (0u64, 0u64);
-    let mut behind_warned = false;
+    let mut received = 0u64;
+    let mut unrouted = 0u64;
+    let mut outbound_dropped = 0u64;
+    let mut lag = LagMonitor::new();
     // where each vehicle's onboard talks to the radio from: its downlink goes back there
-    let mut onboard_addr: Vec<Option<SocketAddr>> = vec![None; send.radio.len()];
+    let mut onboard_addr: Vec<Option<SocketAddr>> = vec![None; n_radio];
     while !stop.load(Ordering::Relaxed) {
+        let work = Instant::now();
         while let Ok(packet) = rx.try_recv() {
             received += 1;
             match packet.source {
@@ -320,12 +457,26 @@ fn simulate(
         for _ in 0..CHUNK_TICKS {
             sim.step(&mut out);
         }
-        for emit in out.drain(..) {
-            if !deliver(send, &onboard_addr, &emit) {
-                send_failures += 1;
+        if !out.is_empty() {
+            let mut batch = recycle_rx.try_recv().unwrap_or_default();
+            for emit in out.drain(..) {
+                match route(emit, &onboard_addr, cp_address) {
+                    Some(o) => batch.push(o),
+                    None => unrouted += 1,
+                }
+            }
+            let size = batch.len() as u64;
+            match batch_tx.try_send(batch) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) => outbound_dropped += size,
+                Err(TrySendError::Disconnected(_)) => {
+                    tracing::error!("the sender thread ended");
+                    break;
+                }
             }
         }
-        if let (Some(path), Some(episode)) = (results, sim.take_results()) {
+        if let (Some(path), Some(mut episode)) = (results, sim.take_results()) {
+            episode.pacing = Some(lag.results(sim.now(), speed));
             match crate::results::write_atomic(path, &episode) {
                 Ok(()) => tracing::info!(
                     file = %path.display(),
@@ -343,21 +494,63 @@ fn simulate(
         }
         let due = start + sim.now().div_f64(speed);
         let wall = Instant::now();
+        let report = lag.observe(
+            wall - start,
+            wall.saturating_duration_since(due),
+            wall - work,
+        );
+        log_lag(report, sim.now());
         if due > wall {
             std::thread::sleep(due - wall);
-        } else if wall - due > Duration::from_secs(1) && !behind_warned {
-            behind_warned = true;
-            tracing::warn!(behind = ?(wall - due), "simulation cannot keep up with the speed factor");
         }
     }
-    RunSummary {
+    drop(batch_tx);
+    if sender.join().is_err() {
+        tracing::error!("sender thread panicked");
+    }
+    let pacing = lag.results(sim.now(), speed);
+    Ok(RunSummary {
         simulated: sim.now(),
         received,
         inbound_dropped: dropped.load(Ordering::Relaxed),
-        send_failures,
+        send_failures: failures.load(Ordering::Relaxed) + unrouted,
+        outbound_dropped,
         contacts: sim.contacts(),
         frames: sim.endpoints().iter().map(|e| e.stats().frames).sum(),
         rejected: sim.endpoints().iter().map(|e| e.stats().rejected).sum(),
+        pacing,
+    })
+}
+
+/// Logs what the lag monitor reported, with the simulated time.
+fn log_lag(report: Option<LagReport>, simulated: Duration) {
+    let sim_s = simulated.as_secs_f64();
+    match report {
+        None => {}
+        Some(LagReport::FellBehind { lag, events }) => tracing::warn!(
+            sim_s,
+            behind_ms = lag.as_millis() as u64,
+            events,
+            "simulation behind the wall clock (speed factor too high for this machine, or it is loaded)"
+        ),
+        Some(LagReport::StillBehind {
+            lag,
+            for_,
+            events,
+            total,
+        }) => tracing::warn!(
+            sim_s,
+            behind_ms = lag.as_millis() as u64,
+            for_s = for_.as_secs_f64(),
+            events,
+            total_behind_s = total.as_secs_f64(),
+            "simulation still behind the wall clock"
+        ),
+        Some(LagReport::CaughtUp { after }) => tracing::info!(
+            sim_s,
+            after_s = after.as_secs_f64(),
+            "simulation caught up with the wall clock"
+        ),
     }
 }
 
@@ -367,28 +560,4 @@ fn carries_a_frame(bytes: &[u8]) -> bool {
     msg::codec::Decoder::new()
         .decode(bytes)
         .any(|f| matches!(f, Ok(_) | Err(msg::codec::FrameError::Parse { .. })))
-}
-
-/// Sends one datagram from the right socket; `false` if it could not go (unknown onboard, full buffer).
-fn deliver(send: &Senders, onboard_addr: &[Option<SocketAddr>], emit: &Emit) -> bool {
-    match emit {
-        Emit::Link { vehicle, datagram } => {
-            let index = match datagram.link {
-                LinkKind::Api => 0,
-                LinkKind::Gcs => 1,
-            };
-            send.links[*vehicle][index]
-                .send_to(&datagram.bytes, datagram.to)
-                .is_ok()
-        }
-        Emit::Radio(r) => match r.direction {
-            Direction::Up => send.radio[r.vehicle][1]
-                .send_to(&r.bytes, send.cp_address)
-                .is_ok(),
-            Direction::Down => match onboard_addr.get(r.vehicle).copied().flatten() {
-                Some(to) => send.radio[r.vehicle][0].send_to(&r.bytes, to).is_ok(),
-                None => false,
-            },
-        },
-    }
 }

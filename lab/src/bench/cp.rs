@@ -41,6 +41,8 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+
+use super::threads::{current_tid, thread_cpu};
 use groundstation::config::Config;
 use groundstation::hmaac::HmaacCoordinator;
 use groundstation::runtime::{CpParams, CpSummary};
@@ -125,28 +127,6 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn sorted(mut v: Vec<f64>) -> Vec<f64> {
     v.sort_by(f64::total_cmp);
     v
-}
-
-/// This thread's id, from `/proc/thread-self` (`<pid>/task/<tid>`).
-fn current_tid() -> Option<u32> {
-    let link = std::fs::read_link("/proc/thread-self").ok()?;
-    link.file_name()?.to_str()?.parse().ok()
-}
-
-/// CPU time of thread `tid` of this process so far.
-fn thread_cpu(tid: u32) -> Option<Duration> {
-    let task = format!("/proc/self/task/{tid}");
-    if let Ok(text) = std::fs::read_to_string(format!("{task}/schedstat"))
-        && let Some(ns) = text.split_whitespace().next().and_then(|f| f.parse().ok())
-    {
-        return Some(Duration::from_nanos(ns));
-    }
-    // utime and stime, fields 14 and 15, in clock ticks (USER_HZ, 100 on Linux)
-    let text = std::fs::read_to_string(format!("{task}/stat")).ok()?;
-    let after = text.rsplit_once(')')?.1;
-    let fields: Vec<&str> = after.split_whitespace().collect();
-    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
-    Some(Duration::from_millis(ticks * 10))
 }
 
 /// The CP thread: its address, its thread id, and how to stop it.
@@ -491,19 +471,5 @@ mod tests {
         assert_eq!(percentile(&v, 1.0), 100.0);
         assert_eq!(percentile(&[7.0], 0.99), 7.0);
         assert_eq!(percentile(&[], 0.5), 0.0);
-    }
-
-    #[test]
-    fn this_threads_cpu_time_is_readable_and_grows() {
-        let Some(tid) = current_tid() else {
-            return; // no /proc
-        };
-        let a = thread_cpu(tid).expect("cpu time");
-        let mut x = 0u64;
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_millis(30) {
-            x = std::hint::black_box(x.wrapping_add(1));
-        }
-        assert!(thread_cpu(tid).expect("cpu time") > a);
     }
 }

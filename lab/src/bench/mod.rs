@@ -42,6 +42,12 @@
 //!   `train_agent_steps_per_s` (median of 3 timed episodes after a first untimed one) with
 //!   `_min` / `_max`, `paper_train_agent_steps_per_s` likewise, and `train_speedup_vs_paper`.
 //!
+//! - [`Bench::Sitl`] ([`sitl`]): the sitl runtime in-process with 200 vehicles at speed 1 on
+//!   127.0.0.1, nobody connected; keys `sitl_realtime_factor`, `sitl_load` (the simulation
+//!   thread's working share), `sitl_behind_events`, `sitl_cpu_percent` with `_min` / `_max`
+//!   over three windows and per thread (`sitl_{sim,send,net}_cpu_percent`). Target: real time
+//!   with margin.
+//!
 //! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
 //! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
 //! time of each timed part (a warm-up of a quarter of it comes first).
@@ -57,6 +63,8 @@ pub mod cp;
 pub mod policy;
 pub mod python;
 pub mod quad;
+pub mod sitl;
+mod threads;
 pub mod train;
 pub mod world;
 
@@ -81,16 +89,19 @@ pub enum Bench {
     Cp,
     /// HMAAC training throughput with the config's learner beside the paper's preset.
     Train,
+    /// The sitl runtime with 200 vehicles at speed 1: real-time factor and CPU per thread.
+    Sitl,
 }
 
 impl Bench {
     /// Every bench, in the order a plain `lab bench` runs them.
-    pub const ALL: [Bench; 5] = [
+    pub const ALL: [Bench; 6] = [
         Bench::Quad,
         Bench::World,
         Bench::Policy,
         Bench::Cp,
         Bench::Train,
+        Bench::Sitl,
     ];
 
     /// The name used in tables.
@@ -101,6 +112,7 @@ impl Bench {
             Bench::Policy => "policy",
             Bench::Cp => "cp",
             Bench::Train => "train",
+            Bench::Sitl => "sitl",
         }
     }
 }
@@ -223,9 +235,84 @@ pub fn run(only: Option<Bench>, options: &Options) -> Result<Report> {
             Bench::Policy => run_policy(&mut report, options)?,
             Bench::Cp => run_cp(&mut report, options)?,
             Bench::Train => run_train(&mut report, options)?,
+            Bench::Sitl => run_sitl(&mut report, options)?,
         }
     }
     Ok(report)
+}
+
+fn run_sitl(report: &mut Report, options: &Options) -> Result<()> {
+    let b = Bench::Sitl;
+    let m = sitl::measure(options.seconds)?;
+    sitl::check_threads(&m)?;
+    let p = m.summary.pacing;
+    let f = &mut report.figures;
+    f.insert("sitl_vehicles".into(), m.vehicles.into());
+    f.insert("sitl_realtime_factor".into(), p.realtime_factor.into());
+    f.insert("sitl_load".into(), p.load.into());
+    f.insert("sitl_behind_events".into(), p.behind_events.into());
+    f.insert("sitl_behind_s".into(), p.behind_s.into());
+    f.insert("sitl_max_behind_ms".into(), (p.max_behind_s * 1e3).into());
+    f.insert(
+        "sitl_outbound_dropped".into(),
+        m.summary.outbound_dropped.into(),
+    );
+    f.insert("sitl_send_failures".into(), m.summary.send_failures.into());
+    let (med, lo, hi) = sitl::spread(&m.cpu);
+    f.insert("sitl_cpu_percent".into(), med.into());
+    f.insert("sitl_cpu_percent_min".into(), lo.into());
+    f.insert("sitl_cpu_percent_max".into(), hi.into());
+    report.row(
+        b,
+        "sitl_realtime_factor",
+        format!("{:.4}", p.realtime_factor),
+        format!(
+            "{} vehicles, speed 1, simulated / wall time; behind {} times ({:.2} s, max {:.1} ms)",
+            m.vehicles,
+            p.behind_events,
+            p.behind_s,
+            p.max_behind_s * 1e3
+        ),
+    );
+    report.row(
+        b,
+        "sitl_load",
+        format!("{:.3}", p.load),
+        "the simulation thread's working share of the wall time (margin 1 - load)".into(),
+    );
+    report.row(
+        b,
+        "sitl_cpu_percent",
+        format!("{med:.1}"),
+        format!(
+            "every sitl thread, % of one core, median of {} windows (min {lo:.1}, max {hi:.1})",
+            m.cpu.len()
+        ),
+    );
+    for (name, per) in &m.per_thread {
+        let key = format!(
+            "sitl_{}_cpu_percent",
+            name.trim_start_matches("sitl-").replace('-', "_")
+        );
+        let (med, lo, hi) = sitl::spread(per);
+        report.figures.insert(key.clone(), med.into());
+        report.row(
+            b,
+            &key,
+            format!("{med:.1}"),
+            format!("thread {name}, min {lo:.1}, max {hi:.1}"),
+        );
+    }
+    report.row(
+        b,
+        "sitl_outbound_dropped",
+        m.summary.outbound_dropped.to_string(),
+        format!(
+            "datagrams the sender thread could not keep up with; {} sends failed",
+            m.summary.send_failures
+        ),
+    );
+    Ok(())
 }
 
 fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
