@@ -571,6 +571,11 @@ impl StreamDecoder {
         self.decoder.stats()
     }
 
+    /// The signature verifier, if frames must be signed.
+    pub fn verifier(&self) -> Option<&Verifier> {
+        self.decoder.verifier()
+    }
+
     /// Appends `bytes` and returns every frame (or rejection) that is complete now.
     pub fn push(&mut self, bytes: &[u8]) -> Vec<Result<Frame, FrameError>> {
         let mut out = Vec::new();

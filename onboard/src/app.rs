@@ -67,6 +67,9 @@ pub enum AppError {
     /// The signing key file.
     #[error("loading the CP-link signing key")]
     SigningKey(#[source] msg::signing::SigningError),
+    /// The autopilot link's signing key file.
+    #[error("loading the autopilot-link signing key ([autopilot.signing] key_file)")]
+    AutopilotSigningKey(#[source] msg::signing::SigningError),
     /// This vehicle's networks did not load.
     #[error("loading vehicle {vehicle}'s networks from the checkpoint {}", dir.display())]
     Checkpoint {
@@ -129,17 +132,20 @@ impl Pilot for HoldPilot {
 }
 
 /// `--check-config`: the vehicle, its autopilot, the config, and (with a checkpoint) whether
-/// this vehicle's actor loads. The signing key is loaded too, so a bad key file is refused.
+/// this vehicle's actor loads. The signing keys are loaded too, so a bad key file is refused.
 pub fn check_config(config: &Config, launch: &Launch) -> Result<String, AppError> {
     let vehicle = launch.vehicle;
-    let key = config.signing.load_key().map_err(AppError::SigningKey)?;
+    let keys = Keys::load(config)?;
     let mut text = format!(
         "vehicle {vehicle} (system id {}), autopilot {}\n{config:#?}\n",
         vehicle.system_id(),
         config.autopilot_for(vehicle)
     );
-    if key.is_some() {
+    if keys.cp.is_some() {
         text.push_str("CP link signed\n");
+    }
+    if keys.autopilot.is_some() {
+        text.push_str("autopilot link signed\n");
     }
     if let Some(dir) = &launch.checkpoint {
         let loaded = load_policy(dir, vehicle, config)?;
@@ -163,9 +169,12 @@ pub fn fly(
 ) -> Result<(), AppError> {
     let vehicle = launch.vehicle;
     let kind = launch.pilot.ok_or(AppError::NoPilot)?;
-    let key = config.signing.load_key().map_err(AppError::SigningKey)?;
-    if key.is_some() {
+    let keys = Keys::load(config)?;
+    if keys.cp.is_some() {
         tracing::info!(vehicle = vehicle.index(), "CP link is signed");
+    }
+    if keys.autopilot.is_some() {
+        tracing::info!(vehicle = vehicle.index(), "autopilot link is signed");
     }
     let (pilot, learner): (Box<dyn Pilot>, _) = match kind {
         PilotKind::Hold => (Box::new(HoldPilot), None),
@@ -208,7 +217,7 @@ pub fn fly(
         .build()
         .map_err(AppError::AsyncRuntime)?
         .block_on(connect_and_run(
-            config, vehicle, with_cp, key, tlog, params, pilot, shutdown,
+            config, vehicle, with_cp, keys, tlog, params, pilot, shutdown,
         ));
     // the learner is joined even when the runtime failed, so its report is not lost
     let report = learner.map(LearnerThread::join);
@@ -220,20 +229,47 @@ pub fn fly(
     Ok(())
 }
 
+/// The links' signing keys, loaded once from the config.
+#[derive(Debug, Default)]
+struct Keys {
+    /// `[signing]`: the CP link.
+    cp: Option<SigningKey>,
+    /// `[autopilot.signing]`: the autopilot link.
+    autopilot: Option<SigningKey>,
+}
+
+impl Keys {
+    fn load(config: &Config) -> Result<Self, AppError> {
+        Ok(Self {
+            cp: config.signing.load_key().map_err(AppError::SigningKey)?,
+            autopilot: config
+                .autopilot_signing
+                .load_key()
+                .map_err(AppError::AutopilotSigningKey)?,
+        })
+    }
+}
+
 /// Opens the links and runs the runtime.
 #[allow(clippy::too_many_arguments)] // one call site, the pieces `fly` built
 async fn connect_and_run(
     config: &Config,
     vehicle: VehicleId,
     with_cp: bool,
-    key: Option<SigningKey>,
+    keys: Keys,
     tlog: Option<TlogWriter>,
     params: runtime::RuntimeParams,
     pilot: Box<dyn Pilot>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<RunSummary, AppError> {
     let url = config.autopilot_for(vehicle);
-    let link = AutopilotLink::connect(&url, vehicle.system_id(), tlog).await?;
+    let mut link = AutopilotLink::connect(&url, vehicle.system_id(), tlog).await?;
+    if let Some(key) = keys.autopilot {
+        let replay = config
+            .autopilot_signing
+            .replay_state_file_of(&format!("vehicle{}.autopilot", vehicle.index()));
+        link.sign(key, config.autopilot_signing.link_id, replay)?;
+    }
     let local = link.local_addr().map(|a| a.port());
     tracing::info!(vehicle = vehicle.index(), autopilot = %url, local_port = ?local, "connected");
     let cp = if with_cp {
@@ -241,7 +277,7 @@ async fn connect_and_run(
         let replay = config
             .signing
             .replay_state_file_of(&format!("vehicle{}", vehicle.index()));
-        let cp = CpLink::connect(address, vehicle, key, config.signing.link_id, replay)
+        let cp = CpLink::connect(address, vehicle, keys.cp, config.signing.link_id, replay)
             .await
             .map_err(|source| AppError::CpLink { address, source })?;
         let local = cp.local_addr().map(|a| a.port());
@@ -264,6 +300,7 @@ fn log_summary(vehicle: VehicleId, summary: &RunSummary) {
         coordination_received = summary.coordination_received,
         team_map_blocks = summary.team_map_blocks,
         gradients_sent = summary.gradients_sent,
+        cp_send_failures = summary.cp_send_failures,
         autopilot_frames = summary.autopilot_rx.frames,
         autopilot_rejected = summary.autopilot_rx.rejected(),
         autopilot_foreign = summary.autopilot_rx.foreign_sender,

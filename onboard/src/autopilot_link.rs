@@ -14,19 +14,28 @@
 //! `foreign_sender`: another process on the host or the network cannot feed the vehicle view a
 //! position, a mode or a step result. Until a `udpin` link has latched, well-formed frames other
 //! than the latching heartbeat's datagram are dropped and counted as `before_peer`.
+//!
+//! Signed ([`AutopilotLink::sign`], `[autopilot.signing] key_file`; a PX4 or a sitl with signing
+//! set up requires it): every frame out is signed with the key, and every frame in must be
+//! signed with it (unsigned, forged and replayed frames are dropped and counted by the
+//! decoder, MAVLink 1 frames among the unsigned); the verifier's replay state is kept on disk
+//! ([`crate::replay_file`]) so frames captured before a restart stay replays after it.
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use msg::MavMessage;
 use msg::codec::{Decoder, Encoder, Frame, RxStats, StreamDecoder};
 use msg::dialect::hmaac::MavAutopilot;
 use msg::ids::{AUTOPILOT_COMPONENT_ID, ONBOARD_COMPONENT_ID};
+use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::UdpSocket;
 use tokio_serial::SerialPortBuilderExt;
 
 use crate::autopilot_url::AutopilotUrl;
+use crate::replay_file::ReplayFile;
 use crate::tlog::{TlogError, TlogWriter};
 
 /// Why the autopilot link failed.
@@ -51,6 +60,14 @@ pub enum LinkError {
     /// The recording failed.
     #[error(transparent)]
     Tlog(#[from] TlogError),
+    /// The signing replay state could not be read.
+    #[error("autopilot link {url}: {error}")]
+    ReplayState {
+        /// The URL.
+        url: String,
+        /// What went wrong with the file.
+        error: msg::signing::SigningError,
+    },
 }
 
 /// Who a UDP link talks to.
@@ -95,14 +112,25 @@ enum Transport {
     },
 }
 
+impl Transport {
+    fn verifier(&self) -> Option<&Verifier> {
+        match self {
+            Transport::Udp { decoder, .. } => decoder.verifier(),
+            Transport::Serial { decoder, .. } => decoder.verifier(),
+        }
+    }
+}
+
 /// An open autopilot link.
 #[derive(Debug)]
 pub struct AutopilotLink {
     url: String,
     transport: Transport,
     encoder: Encoder,
+    system_id: u8,
     tlog: Option<TlogWriter>,
     buf: Vec<u8>,
+    replay: Option<ReplayFile>,
 }
 
 fn unix_us() -> u64 {
@@ -182,8 +210,62 @@ impl AutopilotLink {
             url,
             transport,
             encoder: Encoder::new(system_id, ONBOARD_COMPONENT_ID),
+            system_id,
             tlog,
             buf: vec![0; 4096],
+            replay: None,
+        }
+    }
+
+    /// Signs the link with `key` (see the module doc): frames out carry signatures with link
+    /// id `link_id`, frames in must be signed; the replay state is restored from and saved to
+    /// `replay_state_file` when given (a missing file is a fresh start, an unreadable one an
+    /// error naming it). Call before the first send.
+    pub fn sign(
+        &mut self,
+        key: SigningKey,
+        link_id: u8,
+        replay_state_file: Option<PathBuf>,
+    ) -> Result<(), LinkError> {
+        let mut verifier = Verifier::new(key.clone(), Box::new(SystemSigningClock));
+        if let Some(path) = replay_state_file {
+            self.replay = Some(ReplayFile::open(path, &mut verifier, "autopilot").map_err(
+                |error| LinkError::ReplayState {
+                    url: self.url.clone(),
+                    error,
+                },
+            )?);
+        }
+        self.encoder = Encoder::signed(
+            self.system_id,
+            ONBOARD_COMPONENT_ID,
+            Signer::new(key, link_id, Box::new(SystemSigningClock)),
+        );
+        let decoder = Decoder::new().accept_mavlink1(true).with_verifier(verifier);
+        match &mut self.transport {
+            Transport::Udp { decoder: d, .. } => *d = decoder,
+            Transport::Serial { decoder: d, .. } => *d = StreamDecoder::new(decoder),
+        }
+        Ok(())
+    }
+
+    /// Whether the link is signed.
+    pub fn is_signed(&self) -> bool {
+        self.encoder.is_signing()
+    }
+
+    /// Saves the replay state when due (never waiting, see [`ReplayFile::save`]).
+    async fn save_replay(&mut self, force: bool) {
+        if let (Some(file), Some(verifier)) = (self.replay.as_mut(), self.transport.verifier()) {
+            file.save(verifier, force).await;
+        }
+    }
+
+    /// Saves the replay state of a signed link and waits for it: call before the process
+    /// exits.
+    pub async fn close(&mut self) {
+        if let (Some(file), Some(verifier)) = (self.replay.as_mut(), self.transport.verifier()) {
+            file.close(verifier).await;
         }
     }
 
@@ -285,6 +367,7 @@ impl AutopilotLink {
                 log.record(now, frame)?;
             }
         }
+        self.save_replay(false).await;
         Ok(out)
     }
 
@@ -400,6 +483,83 @@ mod tests {
             .await
             .expect("a datagram")
             .expect("no I/O error")
+    }
+
+    /// Issue 16: signing on the autopilot link. Frames out are signed with the key; unsigned
+    /// and forged frames in are dropped and counted; a frame captured before a restart is a
+    /// replay after it, because the replay state was saved at close and restored at sign.
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_signed_link_signs_refuses_unsigned_and_keeps_its_replay_state_across_restarts() {
+        let dir = std::env::temp_dir().join(format!("onboard-ap-replay-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let state = dir.join("ap.replay");
+        let key = SigningKey::from_passphrase("autopilot");
+        let autopilot = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let url = AutopilotUrl::UdpOut(autopilot.local_addr().unwrap());
+        let mut px4 = Encoder::signed(
+            1,
+            1,
+            Signer::new(key.clone(), 0, Box::new(SystemSigningClock)),
+        );
+        let captured = px4.encode(&position(2.0));
+        let open = || async {
+            let mut link = AutopilotLink::connect(&url, 1, None).await.unwrap();
+            link.sign(key.clone(), 3, Some(state.clone())).unwrap();
+            let port = link.local_addr().unwrap().port();
+            (link, SocketAddr::from(([127, 0, 0, 1], port)))
+        };
+        let (mut first, ours) = open().await;
+        assert!(first.is_signed());
+        first.send(&autopilot_heartbeat()).await.unwrap();
+        let mut buf = [0u8; 512];
+        let (n, _) = autopilot.recv_from(&mut buf).await.unwrap();
+        let mut checked =
+            Decoder::new().with_verifier(Verifier::new(key.clone(), Box::new(SystemSigningClock)));
+        assert_eq!(
+            checked.decode(&buf[..n]).flatten().count(),
+            1,
+            "signed with the key"
+        );
+        assert_eq!(checked.stats().signing_rejected(), 0);
+
+        let mut plain = Encoder::new(1, 1);
+        autopilot
+            .send_to(&plain.encode(&position(9.0)), ours)
+            .await
+            .unwrap();
+        assert!(next(&mut first).await.is_empty());
+        let other = SigningKey::from_passphrase("not the key");
+        let mut forger = Encoder::signed(1, 1, Signer::new(other, 0, Box::new(SystemSigningClock)));
+        autopilot
+            .send_to(&forger.encode(&position(8.0)), ours)
+            .await
+            .unwrap();
+        assert!(next(&mut first).await.is_empty());
+        autopilot.send_to(&captured, ours).await.unwrap();
+        assert_eq!(next(&mut first).await, vec![position(2.0)]);
+        let stats = first.rx_stats();
+        assert_eq!(
+            (stats.frames, stats.unsigned, stats.forged),
+            (1, 1, 1),
+            "{stats:?}"
+        );
+        first.close().await;
+        drop(first);
+
+        let (mut second, ours) = open().await;
+        autopilot.send_to(&captured, ours).await.unwrap();
+        assert!(
+            next(&mut second).await.is_empty(),
+            "the captured frame is a replay"
+        );
+        assert_eq!(second.rx_stats().replayed, 1);
+        autopilot
+            .send_to(&px4.encode(&position(3.0)), ours)
+            .await
+            .unwrap();
+        assert_eq!(next(&mut second).await, vec![position(3.0)]);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[tokio::test(flavor = "current_thread")]

@@ -211,6 +211,9 @@ impl Validate for RawFlight {
 pub struct RawAutopilot {
     /// MAVLink URL; empty = PX4 SITL convention for this vehicle (default empty).
     pub url: String,
+    /// `[autopilot.signing]`: MAVLink 2 signing of the autopilot link (a PX4 or a sitl with
+    /// `[signing] key_file` requires it); no key (the default): unsigned.
+    pub signing: RawSigningConfig,
 }
 
 /// `[cp]`.
@@ -243,6 +246,8 @@ pub struct Config {
     pub cp_system_id: u8,
     /// Signing of the CP link.
     pub signing: SigningConfig,
+    /// Signing of the autopilot link.
+    pub autopilot_signing: SigningConfig,
     /// Setpoint limits and geofence.
     pub safety: SafetyLimits,
     /// Flight settings.
@@ -276,6 +281,11 @@ impl Validate for RawConfig {
             cp_address: settings::socket_addr("cp.address", &self.cp.address)?,
             cp_system_id: check_range("cp.system_id", self.cp.system_id, 201..=254)?,
             signing: self.signing.validate().map_err(|e| e.within("signing"))?,
+            autopilot_signing: self
+                .autopilot
+                .signing
+                .validate()
+                .map_err(|e| e.within("autopilot.signing"))?,
             safety: self.safety.validate().map_err(|e| e.within("safety"))?,
             flight: self.flight.validate().map_err(|e| e.within("flight"))?,
             checkpoint: match self.policy.checkpoint.trim() {

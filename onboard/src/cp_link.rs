@@ -14,6 +14,7 @@
 
 use std::net::SocketAddr;
 
+use crate::replay_file::ReplayFile;
 use msg::HmaacMessage;
 use msg::codec::{DecodeError, Decoder, Encoder, RxStats};
 use msg::ground_to_onboard::CoordinationAction;
@@ -43,17 +44,6 @@ pub enum CpLinkError {
     ReplayState(#[from] msg::signing::SigningError),
 }
 
-/// Wall time between two saves of the replay state while signed frames arrive.
-pub const REPLAY_STATE_SAVE_INTERVAL: std::time::Duration = std::time::Duration::from_secs(1);
-
-/// The verifier's replay state on disk and the save in flight.
-#[derive(Debug)]
-struct ReplayFile {
-    path: std::path::PathBuf,
-    schedule: msg::signing::ReplaySaveSchedule,
-    in_flight: Option<tokio::task::JoinHandle<()>>,
-}
-
 /// Counters of the CP link.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CpLinkStats {
@@ -61,6 +51,8 @@ pub struct CpLinkStats {
     pub sent: u64,
     /// Bytes sent.
     pub bytes_sent: u64,
+    /// Datagrams the socket refused to send (counted as lost; see [`CpLink::send`]).
+    pub send_failures: u64,
     /// Coordination actions accepted.
     pub coordination_received: u64,
     /// Coordination actions for another vehicle, older than the one held or a copy of it.
@@ -114,18 +106,7 @@ impl CpLink {
             Some(key) => {
                 let mut verifier = Verifier::new(key.clone(), Box::new(SystemSigningClock));
                 if let Some(path) = replay_state_file {
-                    if let Some(state) = msg::signing::ReplayState::load(&path)? {
-                        tracing::info!(vehicle = vehicle.index(), path = %path.display(), streams = state.len(), "signing replay state restored");
-                        verifier.restore(&state);
-                    }
-                    replay = Some(ReplayFile {
-                        path,
-                        schedule: msg::signing::ReplaySaveSchedule::new(
-                            REPLAY_STATE_SAVE_INTERVAL,
-                            std::time::Instant::now(),
-                        ),
-                        in_flight: None,
-                    });
+                    replay = Some(ReplayFile::open(path, &mut verifier, "cp")?);
                 }
                 (
                     Encoder::signed(
@@ -152,47 +133,34 @@ impl CpLink {
         })
     }
 
-    /// Hands the replay state to a blocking-pool save when one is due; `force` (at close) waits
-    /// for the save in flight first. Without `force` it never waits, so [`Self::recv`] stays
-    /// cancel-safe.
+    /// Hands the replay state to a save when one is due ([`ReplayFile::save`]).
     async fn save_replay(&mut self, force: bool) {
-        let (Some(file), Some(verifier)) = (self.replay.as_mut(), self.decoder.verifier()) else {
-            return;
-        };
-        let busy = file.in_flight.as_ref().is_some_and(|h| !h.is_finished());
-        if !file
-            .schedule
-            .due(verifier.accepted(), std::time::Instant::now(), busy, force)
-        {
-            return;
+        if let (Some(file), Some(verifier)) = (self.replay.as_mut(), self.decoder.verifier()) {
+            file.save(verifier, force).await;
         }
-        if let Some(previous) = file.in_flight.take() {
-            let _ = previous.await;
-        }
-        let (state, path) = (verifier.replay_state(), file.path.clone());
-        file.in_flight = Some(tokio::task::spawn_blocking(move || {
-            if let Err(err) = state.save(&path) {
-                tracing::warn!(%err, "replay state not saved");
-            }
-        }));
     }
 
     /// Saves the replay state (if any frames were accepted since the last save) and waits for
     /// it: call before the process exits.
     pub async fn close(&mut self) {
-        self.save_replay(true).await;
-        if let Some(last) = self.replay.as_mut().and_then(|f| f.in_flight.take()) {
-            let _ = last.await;
+        if let (Some(file), Some(verifier)) = (self.replay.as_mut(), self.decoder.verifier()) {
+            file.close(verifier).await;
         }
     }
 
     /// Sends one HMAAC message to the CP.
     pub async fn send(&mut self, message: &HmaacMessage) -> Result<(), CpLinkError> {
         let bytes = self.encoder.encode_hmaac(message)?;
-        self.socket
-            .send_to(&bytes, self.cp)
-            .await
-            .map_err(|error| CpLinkError::Io { cp: self.cp, error })?;
+        // Over a radio a datagram the socket refuses (a firewall's EPERM, ENOBUFS, the network
+        // unreachable while the link is down) is one more lost datagram: counted, logged the
+        // first time and at every power of two, never the end of the onboard.
+        if let Err(error) = self.socket.send_to(&bytes, self.cp).await {
+            self.stats.send_failures += 1;
+            if self.stats.send_failures.is_power_of_two() {
+                tracing::warn!(cp = %self.cp, %error, failures = self.stats.send_failures, "datagram to the CP not sent (counted as lost)");
+            }
+            return Ok(());
+        }
         self.stats.sent += 1;
         self.stats.bytes_sent += bytes.len() as u64;
         Ok(())
@@ -302,6 +270,21 @@ mod tests {
             episode: 0,
             action: vec![0.5; 8],
         })
+    }
+
+    /// Issue 16, the netem hosts: a datagram the socket refuses (there a firewall's EPERM;
+    /// here a broadcast address without SO_BROADCAST, EACCES) is lost, not the end of the link.
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_refused_send_is_a_lost_datagram_not_an_error() {
+        let me = VehicleId::new(0).unwrap();
+        let mut link = CpLink::connect(([255, 255, 255, 255], 9).into(), me, None, 1, None)
+            .await
+            .unwrap();
+        for step in 0..3 {
+            link.send(&action(me, step)).await.unwrap();
+        }
+        assert_eq!(link.stats().send_failures, 3);
+        assert_eq!(link.stats().sent, 0);
     }
 
     #[tokio::test(flavor = "current_thread")]

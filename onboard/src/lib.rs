@@ -8,7 +8,10 @@
 //!   newest coordination action held by the step protocol's rule, `policy::step_protocol`;
 //!   signed when a key is configured).
 //! - [`config`]: `config/onboard.toml`, validated once into [`config::Config`].
-//! - [`autopilot_link`]: the MAVLink UDP link to the autopilot (codec, `.tlog` recording).
+//! - [`autopilot_link`]: the MAVLink link to the autopilot over UDP or serial (codec, `.tlog`
+//!   recording; signed when `[autopilot.signing]` has a key).
+//! - [`replay_file`]: a signed link's replay state on disk (the CP link's and the autopilot
+//!   link's), restored at connect and saved off the event loop.
 //! - [`autopilot_url`]: the autopilot connection URL (`udpout:`, `udpin:`, `serial:`).
 //! - [`checkpoint`]: this vehicle's actor (and critic, targets, Adam) from a `lab train` run
 //!   checkpoint, every mismatch a clear error before any weights are read.
@@ -44,6 +47,7 @@ pub mod learning;
 pub mod pacing;
 pub mod pilot;
 pub mod record;
+pub mod replay_file;
 pub mod runtime;
 pub mod safety;
 pub mod startup;

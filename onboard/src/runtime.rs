@@ -141,6 +141,8 @@ pub struct RunSummary {
     pub team_map_blocks: u64,
     /// Coordination gradients uploaded to the CP.
     pub gradients_sent: u64,
+    /// Datagrams to the CP the socket refused (counted as lost, see `CpLink::send`).
+    pub cp_send_failures: u64,
     /// Frame-level counters of the autopilot link (rejected frames by reason).
     pub autopilot_rx: msg::codec::RxStats,
     /// Frame-level counters of the CP link (zero without one).
@@ -614,6 +616,7 @@ impl Runtime {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
         self.link.flush()?;
+        self.link.close().await;
         let mut summary = self.summary;
         summary.autopilot_rx = self.link.rx_stats();
         if let Some(cp) = self.cp.as_mut() {
@@ -621,6 +624,7 @@ impl Runtime {
             summary.coordination_received = cp.stats().coordination_received;
             summary.team_map_blocks = cp.stats().team_map_blocks;
             summary.observations_sent = cp.stats().sent;
+            summary.cp_send_failures = cp.stats().send_failures;
             summary.cp_rx = *cp.rx_stats();
         }
         Ok(summary)
