@@ -31,7 +31,8 @@
 //! The manifest and the weights must be regular files (a FIFO or `/dev/zero` is refused before
 //! anything is read), the manifest at most [`MAX_MANIFEST_BYTES`]. Only when everything checks out are
 //! the networks and optimisers overwritten, so a failed load changes nothing. Every failure is a
-//! [`CheckpointError`]; nothing here panics on file contents.
+//! [`CheckpointError`]; nothing here panics on file contents. [`parse_manifest`] and
+//! [`load_bytes`] make the same checks on bytes already in memory (what the fuzz targets drive).
 //!
 //! From PyTorch: `safetensors.torch.load_file(weights)` gives the tensors; strip the
 //! `{network}.` prefix and `load_state_dict` into the module written in each network's docs.
@@ -498,8 +499,14 @@ fn sweep(dir: &Path, stem: &str, keep: &str) {
 /// for finding out what a checkpoint holds before building the networks to load it into.
 pub fn read_manifest(path: &Path) -> Result<Manifest, CheckpointError> {
     let bytes = read_regular(path, MAX_MANIFEST_BYTES)?;
+    parse_manifest(path, &bytes)
+}
+
+/// Parses and checks a manifest held in memory, as [`read_manifest`] does after reading the
+/// file; `path` only names it in errors.
+pub fn parse_manifest(path: &Path, bytes: &[u8]) -> Result<Manifest, CheckpointError> {
     let manifest: Manifest =
-        serde_json::from_slice(&bytes).map_err(|e| corrupt(path, format!("manifest: {e}")))?;
+        serde_json::from_slice(bytes).map_err(|e| corrupt(path, format!("manifest: {e}")))?;
     if manifest.format != FORMAT {
         return Err(corrupt(
             path,
@@ -635,6 +642,30 @@ pub fn load(
     check_unique(entries.iter().map(|e| e.name))?;
     let manifest = read_manifest(path)?;
     check_meta(path, &manifest, expected)?;
+    let weights_path = weights_path_of(path, &manifest)?;
+    let bytes = read_regular(&weights_path, manifest.weights_bytes)?;
+    load_weights(path, &manifest, &weights_path, &bytes, entries)
+}
+
+/// [`load`] from the bytes of the manifest and of the weights file it names, already in memory:
+/// the same checks in the same order, the same errors (`path`, the manifest's path, only names
+/// the files in them), and nothing modified on error.
+pub fn load_bytes(
+    path: &Path,
+    manifest: &[u8],
+    weights: &[u8],
+    expected: &CheckpointMeta,
+    entries: &mut [LoadEntry<'_>],
+) -> Result<(), CheckpointError> {
+    check_unique(entries.iter().map(|e| e.name))?;
+    let manifest = parse_manifest(path, manifest)?;
+    check_meta(path, &manifest, expected)?;
+    let weights_path = weights_path_of(path, &manifest)?;
+    load_weights(path, &manifest, &weights_path, weights, entries)
+}
+
+/// The weights file `manifest` (read from `path`) names, which must be a plain file name.
+fn weights_path_of(path: &Path, manifest: &Manifest) -> Result<PathBuf, CheckpointError> {
     let wf = &manifest.weights_file;
     if wf.is_empty() || wf.starts_with('.') || wf.contains(['/', '\\']) {
         return Err(corrupt(
@@ -642,11 +673,20 @@ pub fn load(
             format!("weights_file {wf:?} is not a plain file name"),
         ));
     }
-    let weights_path = parent_dir(path).join(wf);
-    let bytes = read_regular(&weights_path, manifest.weights_bytes)?;
+    Ok(parent_dir(path).join(wf))
+}
+
+/// The part of [`load`] after the files are read: size, checksum, tensors, then the copy.
+fn load_weights(
+    path: &Path,
+    manifest: &Manifest,
+    weights_path: &Path,
+    bytes: &[u8],
+    entries: &mut [LoadEntry<'_>],
+) -> Result<(), CheckpointError> {
     if bytes.len() as u64 != manifest.weights_bytes {
         return Err(corrupt(
-            &weights_path,
+            weights_path,
             format!(
                 "{} bytes, the manifest says {}",
                 bytes.len(),
@@ -654,30 +694,30 @@ pub fn load(
             ),
         ));
     }
-    let checksum = format!("{:016x}", fnv1a64(&bytes));
+    let checksum = format!("{:016x}", fnv1a64(bytes));
     if checksum != manifest.weights_fnv1a64 {
         return Err(corrupt(
-            &weights_path,
+            weights_path,
             format!(
                 "checksum {checksum}, the manifest says {}",
                 manifest.weights_fnv1a64
             ),
         ));
     }
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| corrupt(&weights_path, e.to_string()))?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| corrupt(weights_path, e.to_string()))?;
     let (_, header) =
-        SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(&weights_path, e.to_string()))?;
+        SafeTensors::read_metadata(bytes).map_err(|e| corrupt(weights_path, e.to_string()))?;
     let header: BTreeMap<String, String> = header
         .metadata()
         .as_ref()
         .and_then(|m| m.get(METADATA_KEY))
         .and_then(|s| serde_json::from_str(s).ok())
-        .ok_or_else(|| corrupt(&weights_path, format!("no `{METADATA_KEY}` metadata")))?;
-    let tensor = |name: &str, shape: &[usize]| tensor_data(&st, &weights_path, name, shape);
+        .ok_or_else(|| corrupt(weights_path, format!("no `{METADATA_KEY}` metadata")))?;
+    let tensor = |name: &str, shape: &[usize]| tensor_data(&st, weights_path, name, shape);
 
     let mut plans = Vec::with_capacity(entries.len());
     for e in entries.iter() {
-        let saved = check_network(path, &manifest, e.name, e.network)?;
+        let saved = check_network(path, manifest, e.name, e.network)?;
         let layout = e.network.layout();
         let mut params = Vec::new();
         for (spec, range) in layout.iter() {

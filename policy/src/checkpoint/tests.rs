@@ -236,6 +236,47 @@ fn round_trip_is_bit_exact_and_names_are_pytorch_style() {
 }
 
 #[test]
+fn load_bytes_reads_what_load_reads_and_checks_the_same() {
+    let dir = TestDir::new("bytes");
+    let saved = nets(1, 8);
+    save_nets(&dir.manifest(), &saved).unwrap();
+    let manifest = fs::read(dir.manifest()).unwrap();
+    let mut weights = fs::read(weights_path(&dir)).unwrap();
+    let load = |n: &mut Nets, weights: &[u8]| {
+        load_bytes(
+            &dir.manifest(),
+            &manifest,
+            weights,
+            &meta(),
+            &mut [
+                LoadEntry {
+                    name: "agents.0.actor",
+                    network: &mut n.actor,
+                    optimizer: Some(&mut n.actor_adam),
+                },
+                LoadEntry {
+                    name: "agents.0.critic",
+                    network: &mut n.critic,
+                    optimizer: Some(&mut n.critic_adam),
+                },
+            ],
+        )
+    };
+    let mut loaded = nets(2, 8);
+    load(&mut loaded, &weights).unwrap();
+    assert_eq!(bits(saved.actor.params()), bits(loaded.actor.params()));
+    assert_eq!(
+        bits(saved.critic_adam.exp_avg()),
+        bits(loaded.critic_adam.exp_avg())
+    );
+    let last = weights.len() - 1;
+    weights[last] ^= 1;
+    let err = load(&mut nets(2, 8), &weights).unwrap_err();
+    assert!(matches!(err, CheckpointError::Corrupt { .. }), "{err}");
+    assert!(parse_manifest(&dir.manifest(), b"{").is_err());
+}
+
+#[test]
 fn missing_files_are_missing_errors() {
     let dir = TestDir::new("missing");
     let mut n = nets(2, 8);
