@@ -319,9 +319,11 @@ pub fn run(
     summary
 }
 
-/// Batches of datagrams waiting for the sender thread (one batch per chunk: 64 chunks are
-/// 128 ms of simulated time) before a batch is dropped and counted.
-const OUTBOUND_BATCHES: usize = 64;
+/// Batches of datagrams waiting for the sender thread (one batch per chunk: 500 chunks are one
+/// simulated second) before a batch is dropped and counted. Deep enough that the sender being
+/// descheduled for a while on a loaded machine loses nothing; only a sender slower than the
+/// simulation for a whole second drops.
+const OUTBOUND_BATCHES: usize = 500;
 
 /// Which socket a datagram leaves from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
