@@ -171,3 +171,97 @@ fn experiment_all_quick_writes_every_figure_csv_and_summary() {
     assert!(again.contains(" 0 trainings run"), "{again}");
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// `lab experiment ARGS` in `dir`, its stdout.
+fn lab(args: &[&str], out: &Path) -> String {
+    let run = Command::new(env!("CARGO_BIN_EXE_lab"))
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("run lab");
+    assert!(
+        run.status.success(),
+        "lab {args:?} failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    String::from_utf8_lossy(&run.stdout).into_owned()
+}
+
+/// Issue 15, item 4: the plan's trainings as one command a line (`--emit-jobs`), run by GNU
+/// parallel two at a time into a shared cache, then the same invocation without the flag
+/// trains nothing and draws figures byte-identical to a serial run's.
+#[test]
+fn jobs_run_by_gnu_parallel_give_the_serial_runs_figures() {
+    let serial = temp_dir("serial");
+    let cluster = temp_dir("cluster");
+    lab(&["experiment", "all", "--quick"], &serial);
+    std::fs::create_dir_all(&cluster).unwrap();
+    let jobs = cluster.join("jobs.txt");
+    let said = lab(
+        &[
+            "experiment",
+            "all",
+            "--quick",
+            "--emit-jobs",
+            jobs.to_str().unwrap(),
+        ],
+        &cluster,
+    );
+    let lines: Vec<String> = std::fs::read_to_string(&jobs)
+        .unwrap()
+        .lines()
+        .map(str::to_owned)
+        .collect();
+    assert!(
+        said.contains(&format!("{} trainings written", lines.len())),
+        "{said}"
+    );
+    assert!(!cluster.join("runs").exists(), "--emit-jobs trains nothing");
+    for (k, line) in lines.iter().enumerate() {
+        assert!(line.ends_with(&format!(" --job {k}")), "{line}");
+        assert!(
+            line.contains(&format!(" --out {}", cluster.display())),
+            "{line}"
+        );
+    }
+    let parallel = Command::new("parallel").arg("--version").output();
+    let ran = if parallel.is_ok_and(|o| o.status.success()) {
+        Command::new("parallel")
+            .args(["-j", "2", "--halt", "now,fail=1", "--arg-file"])
+            .arg(&jobs)
+            .output()
+            .expect("run parallel")
+    } else {
+        eprintln!("GNU parallel is not installed: the jobs run one after another with sh");
+        Command::new("sh").arg(&jobs).output().expect("run sh")
+    };
+    assert!(
+        ran.status.success(),
+        "the jobs failed: {}",
+        String::from_utf8_lossy(&ran.stderr)
+    );
+    let trained = String::from_utf8_lossy(&ran.stdout);
+    assert_eq!(
+        trained.matches("experiment job ").count(),
+        lines.len(),
+        "{trained}"
+    );
+    let last = lab(&["experiment", "all", "--quick"], &cluster);
+    assert!(
+        last.contains(&format!("0 trainings run, {} reused", lines.len())),
+        "{last}"
+    );
+    for f in ["fig4", "fig5", "fig6", "fig7", "fig8", "scaling"] {
+        for ext in ["csv", "png"] {
+            let name = format!("{f}.{ext}");
+            assert!(
+                std::fs::read(serial.join(&name)).unwrap()
+                    == std::fs::read(cluster.join(&name)).unwrap(),
+                "{name} differs between the serial and the parallel run"
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&serial);
+    let _ = std::fs::remove_dir_all(&cluster);
+}

@@ -95,6 +95,17 @@ pub struct ExperimentRequest {
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
+    /// Write every training the plan needs to FILE, one self-contained command a line (this
+    /// binary, the same flags, `--out` made absolute, `--job K`), and train nothing: run the
+    /// lines with GNU parallel, a Slurm job array or any batch scheduler on machines that share
+    /// `--out`; a later invocation with the same flags finds every run in the cache and only
+    /// evaluates and draws.
+    #[arg(long, value_name = "FILE", conflicts_with = "job")]
+    pub emit_jobs: Option<PathBuf>,
+    /// Train only job K (0-based, in `--emit-jobs` order) of the plan into `--out`'s cache, and
+    /// nothing else.
+    #[arg(long, value_name = "K")]
+    pub job: Option<usize>,
 }
 
 /// What an invocation did.
@@ -253,6 +264,97 @@ pub fn jobs(plan: &Plan, figures: &[Figure]) -> (BTreeSet<TrainKey>, BTreeSet<Ev
     (trains, evals)
 }
 
+/// The `--emit-jobs` lines of `request`: one `lab experiment` command per training of its plan,
+/// each with the same flags (and `--config config_path` when given), the absolute output
+/// directory and `--job K`. `lab` is the program path written.
+pub fn job_lines(
+    config: &Config,
+    request: &ExperimentRequest,
+    lab: &std::path::Path,
+    config_path: Option<&std::path::Path>,
+) -> Result<Vec<String>> {
+    let plan = plan(config, request)?;
+    let (trains, _) = jobs(&plan, &request.figure.expand());
+    let absolute = |p: &std::path::Path| -> Result<PathBuf> {
+        std::path::absolute(p).with_context(|| format!("making {} absolute", p.display()))
+    };
+    let mut common = vec![quote(&absolute(lab)?.display().to_string())];
+    if let Some(path) = config_path {
+        common.push("--config".into());
+        common.push(quote(&absolute(path)?.display().to_string()));
+    }
+    common.push("experiment".into());
+    let figure = clap::ValueEnum::to_possible_value(&request.figure)
+        .map(|v| v.get_name().to_owned())
+        .context("the figure's name")?;
+    common.push(figure);
+    if request.quick {
+        common.push("--quick".into());
+    }
+    let list = |v: &[usize]| v.iter().map(usize::to_string).collect::<Vec<_>>().join(",");
+    let mut flag = |name: &str, value: Option<String>| {
+        if let Some(v) = value {
+            common.push(name.into());
+            common.push(v);
+        }
+    };
+    flag("--seeds", request.seeds.map(|v| v.to_string()));
+    flag("--episodes", request.episodes.map(|v| v.to_string()));
+    flag("--horizon", request.horizon.map(|v| v.to_string()));
+    flag(
+        "--test-episodes",
+        request.test_episodes.map(|v| v.to_string()),
+    );
+    flag("--agents", request.agents.as_deref().map(list));
+    flag(
+        "--scaling-agents",
+        request.scaling_agents.as_deref().map(list),
+    );
+    if request.scaling_train_each {
+        common.push("--scaling-train-each".into());
+    }
+    common.push("--out".into());
+    common.push(quote(&absolute(&request.out)?.display().to_string()));
+    let common = common.join(" ");
+    Ok((0..trains.len())
+        .map(|k| format!("{common} --job {k}"))
+        .collect())
+}
+
+/// `s` as one POSIX shell word.
+fn quote(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "/._-,=+:@".contains(c))
+    {
+        s.to_owned()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// `--job K`: trains job `k` of the plan into the cache (or finds it there); returns its run
+/// directory, and whether it was trained now (`false`: cached).
+pub fn run_job(config: &Config, request: &ExperimentRequest, k: usize) -> Result<(PathBuf, bool)> {
+    let plan = plan(config, request)?;
+    let (trains, _) = jobs(&plan, &request.figure.expand());
+    let Some(&(method, agents, shadow, seed)) = trains.iter().nth(k) else {
+        bail!(
+            "--job {k}: the plan of `experiment {:?}` with these flags has {} trainings (jobs 0..={})",
+            request.figure,
+            trains.len(),
+            trains.len().saturating_sub(1)
+        );
+    };
+    let out = &request.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let bar = crate::progress::bar(1, "job");
+    let mut lab = Lab::new(config, &plan, out, bar.clone());
+    let dir = lab.ensure_trained(method, agents, shadow, seed)?;
+    bar.finish_and_clear();
+    Ok((dir, lab.trainings_run == 1))
+}
+
 /// Runs `request` (see the [module docs](self)).
 pub fn run(config: &Config, request: &ExperimentRequest) -> Result<ExperimentSummary> {
     let started = Instant::now();
@@ -339,6 +441,7 @@ pub fn run(config: &Config, request: &ExperimentRequest) -> Result<ExperimentSum
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     fn request(quick: bool) -> ExperimentRequest {
         ExperimentRequest {
@@ -352,7 +455,46 @@ mod tests {
             scaling_agents: None,
             scaling_train_each: false,
             out: PathBuf::from("unused"),
+            emit_jobs: None,
+            job: None,
         }
+    }
+
+    #[test]
+    fn emitted_jobs_repeat_the_flags_and_number_every_training() {
+        let config = Config::embedded().unwrap();
+        let mut r = request(true);
+        r.figure = Figure::Fig6;
+        r.seeds = Some(2);
+        r.agents = Some(vec![3, 2]);
+        r.out = PathBuf::from("/tmp/x y");
+        let lines = job_lines(
+            &config,
+            &r,
+            Path::new("/opt/lab"),
+            Some(Path::new("/etc/lab.toml")),
+        )
+        .unwrap();
+        let plan = plan(&config, &r).unwrap();
+        assert_eq!(lines.len(), jobs(&plan, &[Figure::Fig6]).0.len());
+        assert_eq!(
+            lines[0],
+            "/opt/lab --config /etc/lab.toml experiment fig6 --quick --seeds 2 --agents 3,2 \
+             --out '/tmp/x y' --job 0"
+        );
+        assert!(
+            lines
+                .last()
+                .unwrap()
+                .ends_with(&format!("--job {}", lines.len() - 1))
+        );
+        assert_eq!(quote("it's"), "'it'\\''s'");
+        r.job = Some(lines.len());
+        let err = run_job(&config, &r, lines.len()).unwrap_err().to_string();
+        assert!(
+            err.contains(&format!("has {} trainings", lines.len())),
+            "{err}"
+        );
     }
 
     #[test]
