@@ -10,8 +10,12 @@
 //!   obstacle's corner between two free cells; grazing an edge or corner does not count. At
 //!   most one obstacle collision per vehicle per step, however many cells the segment crosses.
 //! - **UAV-UAV:** two vehicles whose horizontal distance now is at most the collision radius
-//!   ([`for_each_contact`]). Each such pair is one inter-agent collision; each of the two
-//!   vehicles is charged one collision for it. O(N^2), fine for N <= 200.
+//!   ([`ContactGrid::for_each_contact`]). Each such pair is one inter-agent collision; each of
+//!   the two vehicles is charged one collision for it. The pairs are found through a spatial
+//!   hash on cells at least the collision radius wide (only the 3 x 3 neighbouring cells are
+//!   compared), so the cost grows with N, not N^2, at any density the area allows; small teams take the
+//!   all-pairs loop ([`for_each_contact`]), which is faster below [`GRID_FROM`] vehicles and
+//!   finds the same pairs.
 //!
 //! What happens to a vehicle that collided is the motion model's business (see
 //! `World::step`); these functions only decide.
@@ -93,8 +97,133 @@ pub fn enters_blocked_between(
     false
 }
 
-/// Calls `contact(i, j)` (with `i < j`) for every pair within `radius_m` of each other;
-/// returns the number of pairs.
+/// Teams from this size find their contacts through the spatial hash (below it the all-pairs
+/// loop is faster: `lab bench --scaling` measured the two crossing between 64 and 128).
+pub const GRID_FROM: usize = 96;
+
+/// The spatial hash of [`ContactGrid::for_each_contact`], with its buffers kept between calls
+/// (no allocation per step once they have grown to the team).
+#[derive(Debug, Clone, Default)]
+pub struct ContactGrid {
+    /// Per cell, where its vehicles start in `members` (one more entry than cells).
+    starts: Vec<u32>,
+    /// Vehicle indices, grouped by cell.
+    members: Vec<u32>,
+    /// Each vehicle's cell (`u32::MAX`: a non-finite position, in no cell).
+    cell_of: Vec<u32>,
+}
+
+impl ContactGrid {
+    /// An empty grid.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Calls `contact(i, j)` (with `i < j`) for every pair of `vehicles` within `radius_m` of
+    /// each other, in no particular order; returns the number of pairs. Vehicles with a
+    /// non-finite position touch nobody (as in [`for_each_contact`]); a non-positive or
+    /// non-finite radius falls back to the all-pairs loop.
+    ///
+    /// The vehicles' bounding box is cut into square cells at least `radius_m` wide (wider when
+    /// that would make more than about four cells per vehicle), the vehicles are counting-sorted
+    /// into them, and each is compared with the vehicles of its 3 x 3 neighbouring cells: O(N)
+    /// per call at the densities an area allows.
+    pub fn for_each_contact(
+        &mut self,
+        vehicles: &[VehicleState],
+        radius_m: f64,
+        mut contact: impl FnMut(usize, usize),
+    ) -> u32 {
+        if vehicles.len() < GRID_FROM || !(radius_m > 0.0 && radius_m.is_finite()) {
+            return for_each_contact(vehicles, radius_m, contact);
+        }
+        let finite = |v: &VehicleState| v.position_ne_m.iter().all(|x| x.is_finite());
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for v in vehicles.iter().filter(|v| finite(v)) {
+            for k in 0..2 {
+                lo[k] = lo[k].min(v.position_ne_m[k]);
+                hi[k] = hi[k].max(v.position_ne_m[k]);
+            }
+        }
+        if lo[0] > hi[0] {
+            return 0; // no finite position
+        }
+        let (h, w) = (hi[0] - lo[0], hi[1] - lo[1]);
+        let cells_max = 4.0 * vehicles.len() as f64 + 16.0;
+        let side = radius_m.max((h * w / cells_max).sqrt());
+        let dim = |extent: f64| ((extent / side).floor() as usize + 1).min(1 << 15);
+        let (rows, cols) = (dim(h), dim(w));
+        let cell = |p: [f64; 2]| {
+            let r = (((p[0] - lo[0]) / side) as usize).min(rows - 1);
+            let c = (((p[1] - lo[1]) / side) as usize).min(cols - 1);
+            (r, c)
+        };
+        self.starts.clear();
+        self.starts.resize(rows * cols + 1, 0);
+        self.cell_of.clear();
+        for v in vehicles {
+            let k = if finite(v) {
+                let (r, c) = cell(v.position_ne_m);
+                let k = r * cols + c;
+                self.starts[k + 1] += 1;
+                k as u32
+            } else {
+                u32::MAX
+            };
+            self.cell_of.push(k);
+        }
+        for k in 1..self.starts.len() {
+            self.starts[k] += self.starts[k - 1];
+        }
+        self.members.clear();
+        self.members.resize(self.starts[rows * cols] as usize, 0);
+        {
+            // fill each cell from its start, then restore the starts
+            let next = &mut self.starts;
+            for (i, &k) in self.cell_of.iter().enumerate() {
+                if k != u32::MAX {
+                    let at = &mut next[k as usize];
+                    self.members[*at as usize] = i as u32;
+                    *at += 1;
+                }
+            }
+            for k in (1..next.len()).rev() {
+                next[k] = next[k - 1];
+            }
+            next[0] = 0;
+        }
+        let r2 = radius_m * radius_m;
+        let mut pairs = 0;
+        for (i, &k) in self.cell_of.iter().enumerate() {
+            if k == u32::MAX {
+                continue;
+            }
+            let (r, c) = (k as usize / cols, k as usize % cols);
+            let a = vehicles[i].position_ne_m;
+            for rr in r.saturating_sub(1)..=(r + 1).min(rows - 1) {
+                let row = rr * cols;
+                let (c0, c1) = (c.saturating_sub(1), (c + 1).min(cols - 1));
+                let span = self.starts[row + c0] as usize..self.starts[row + c1 + 1] as usize;
+                for &j in &self.members[span] {
+                    if j as usize <= i {
+                        continue;
+                    }
+                    let b = vehicles[j as usize].position_ne_m;
+                    let (d_n, d_e) = (a[0] - b[0], a[1] - b[1]);
+                    if d_n * d_n + d_e * d_e <= r2 {
+                        contact(i, j as usize);
+                        pairs += 1;
+                    }
+                }
+            }
+        }
+        pairs
+    }
+}
+
+/// Calls `contact(i, j)` (with `i < j`) for every pair within `radius_m` of each other, over
+/// all pairs (O(N^2): the small-team path of [`ContactGrid`], and the reference it is tested
+/// against); returns the number of pairs.
 pub fn for_each_contact(
     vehicles: &[VehicleState],
     radius_m: f64,
@@ -118,6 +247,47 @@ pub fn for_each_contact(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The spatial hash finds exactly the all-pairs loop's pairs: sparse and crowded teams,
+    /// vehicles on cell borders, negative coordinates, non-finite positions.
+    #[test]
+    fn the_grid_finds_the_same_pairs_as_all_pairs() {
+        let at = |n: f64, e: f64| VehicleState::at_rest([n, e], 0.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // uniform in [0, 1) from the top 53 bits
+        let mut unit = move || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let mut grid = ContactGrid::new();
+        for (n, side) in [
+            (96, 12.0),
+            (120, 20.0),
+            (200, 100.0),
+            (200, 15.0),
+            (500, 60.0),
+        ] {
+            for _ in 0..20 {
+                let mut vehicles: Vec<VehicleState> = (0..n)
+                    .map(|_| {
+                        let (n, e, s) = (unit() * side - side / 2.0, unit() * side, unit());
+                        // a tenth on the 2 m cell borders
+                        let snap = |x: f64| if s < 0.1 { (x / 2.0).round() * 2.0 } else { x };
+                        at(snap(n), snap(e))
+                    })
+                    .collect();
+                vehicles[3].position_ne_m[0] = f64::NAN;
+                vehicles[5].position_ne_m[1] = f64::INFINITY;
+                let mut want = Vec::new();
+                let count = for_each_contact(&vehicles, 2.0, |i, j| want.push((i, j)));
+                let mut got = Vec::new();
+                assert_eq!(
+                    grid.for_each_contact(&vehicles, 2.0, |i, j| got.push((i, j))),
+                    count
+                );
+                got.sort_unstable();
+                assert_eq!(got, want, "n = {n}, side = {side}");
+            }
+        }
+    }
     use task::grid::{CellKind, GridSpec};
 
     fn map_with_obstacle() -> GridMap {

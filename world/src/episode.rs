@@ -49,7 +49,7 @@ use task::observation::ObservationInput;
 use task::reward::reward;
 use task::sensor::EgoReading;
 
-use super::collisions::{enters_blocked_between, for_each_contact};
+use super::collisions::{ContactGrid, enters_blocked_between};
 use super::config::{CollisionResponse, WorldConfig};
 use super::layout::{Layout, LayoutError, generate};
 use super::motion::{KinematicModel, VehicleState, wrap_pi};
@@ -106,6 +106,10 @@ pub struct StepOutcome {
     pub team: StepMetrics,
 }
 
+/// Teams from this size find the vehicles each sensor reaches through a count of vehicles per
+/// cell (`World::sense`) instead of over all pairs.
+const SENSE_GRID_FROM: usize = 48;
+
 /// A search episode: layout, victims, vehicles, explored maps, sensor readings.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -127,6 +131,12 @@ pub struct World {
     /// The cell of each `evaluated_ne_m` (refreshed by `sense`, which runs whenever those
     /// change): where this step's obstacle segments start.
     cells: Vec<Cell>,
+    /// The UAV-UAV contact finder's buffer.
+    contacts: ContactGrid,
+    /// Vehicles per cell of the area (all zero between steps), for `sense` in large teams.
+    occupancy: Vec<u32>,
+    /// Vehicles outside the area `(cell, vehicle)`, for `sense` in large teams.
+    outside: Vec<(Cell, usize)>,
     outcome: StepOutcome,
     steps: u32,
 }
@@ -211,6 +221,9 @@ impl World {
             team_map: ExploredMap::new(&spec),
             readings: vec![empty_reading; vehicles],
             cells: vec![Cell::default(); vehicles],
+            contacts: ContactGrid::new(),
+            occupancy: Vec::new(),
+            outside: Vec::new(),
             outcome: StepOutcome {
                 uavs: vec![UavStep::default(); vehicles],
                 ..StepOutcome::default()
@@ -377,11 +390,14 @@ impl World {
             self.outcome.uavs[i] = u;
         }
         let uavs = &mut self.outcome.uavs;
-        team.collisions_uav =
-            for_each_contact(&self.vehicles, self.config.collision_radius_m, |i, j| {
+        team.collisions_uav = self.contacts.for_each_contact(
+            &self.vehicles,
+            self.config.collision_radius_m,
+            |i, j| {
                 uavs[i].collisions_uav += 1;
                 uavs[j].collisions_uav += 1;
-            });
+            },
+        );
         let weights = self.task.reward;
         for u in uavs.iter_mut() {
             u.terms = reward(&weights, &u.reward_counts());
@@ -413,13 +429,56 @@ impl World {
         for (cell, v) in self.cells.iter_mut().zip(&self.vehicles) {
             *cell = spec.cell_unbounded(v.position_ne_m);
         }
+        if self.cells.len() < SENSE_GRID_FROM {
+            for (i, reading) in self.readings.iter_mut().enumerate() {
+                let center = self.cells[i];
+                reading.resense(map, center);
+                for (j, &cell) in self.cells.iter().enumerate() {
+                    if j != i && cell.chebyshev(center) <= range {
+                        reading.mark_vehicle(cell);
+                    }
+                }
+            }
+            return;
+        }
+        // Larger teams: a count of vehicles per cell of the area, so each reading looks at the
+        // cells its sensor covers (N x (2 range + 1)^2 lookups, whatever the density), not at
+        // every other vehicle. The few vehicles outside the area are compared one by one.
+        let occupancy = &mut self.occupancy;
+        occupancy.resize(spec.cell_count(), 0);
+        self.outside.clear();
+        for (j, &c) in self.cells.iter().enumerate() {
+            match spec.index(c) {
+                Some(k) => occupancy[k] += 1,
+                None => self.outside.push((c, j)),
+            }
+        }
+        let reach = i32::try_from(range).unwrap_or(i32::MAX);
         for (i, reading) in self.readings.iter_mut().enumerate() {
             let center = self.cells[i];
             reading.resense(map, center);
-            for (j, &cell) in self.cells.iter().enumerate() {
+            let own = spec.index(center);
+            for dn in -reach..=reach {
+                for de in -reach..=reach {
+                    let cell = center.offset(dn, de);
+                    if let Some(k) = spec.index(cell) {
+                        let others = occupancy[k] - u32::from(own == Some(k));
+                        if others > 0 {
+                            reading.mark_vehicle(cell);
+                        }
+                    }
+                }
+            }
+            for &(cell, j) in &self.outside {
                 if j != i && cell.chebyshev(center) <= range {
                     reading.mark_vehicle(cell);
                 }
+            }
+        }
+        // back to all zeros for the next step, touching only the cells counted
+        for &c in &self.cells {
+            if let Some(k) = spec.index(c) {
+                occupancy[k] = 0;
             }
         }
     }

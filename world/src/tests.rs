@@ -583,3 +583,55 @@ fn stepping_does_not_grow_buffers() {
     assert_eq!(w.last_outcome().uavs.capacity(), before);
     assert_eq!(w.last_outcome().uavs.len(), 6);
 }
+
+/// Large teams find the vehicles each sensor reaches through cells sorted by position: every
+/// reading's vehicle channel is what all pairs say, step after step, in a crowd that collides
+/// (the contacts' spatial hash is checked against all pairs in `collisions`).
+#[test]
+fn a_large_team_senses_what_all_pairs_say() {
+    let task = TaskConfig::default();
+    let n = 80;
+    let seed = EpisodeSeed::new(LayoutSeed::Train(4), 2);
+    let mut w = World::new(&WorldConfig::default(), &task, n, seed).unwrap();
+    let scaler = ActionScaler::new(&task);
+    let range = i32::from(task.observation.vehicle_range_cells);
+    let mut contacts_seen = 0;
+    for t in 0..40 {
+        let setpoints: Vec<VelocitySetpoint> = (0..n)
+            .map(|i| {
+                let x = (t as f32 * 0.37 + i as f32 * 1.3).sin();
+                let y = (t as f32 * 0.23 + i as f32 * 0.7).cos();
+                scaler
+                    .scale(
+                        [x, y, 0.5 * x * y],
+                        w.vehicles()[i].heading_rad,
+                        w.vehicles()[i].position_ne_m,
+                    )
+                    .setpoint
+            })
+            .collect();
+        let collisions = w.step(&setpoints).unwrap().team.collisions_uav;
+        let spec = *w.spec();
+        let cells: Vec<Cell> = w
+            .vehicles()
+            .iter()
+            .map(|v| spec.cell_unbounded(v.position_ne_m))
+            .collect();
+        for (i, &center) in cells.iter().enumerate() {
+            let reading = w.reading(i).unwrap();
+            for dn in -range..=range {
+                for de in -range..=range {
+                    let here = Cell::new(center.row + dn, center.col + de);
+                    let other = cells.iter().enumerate().any(|(j, &c)| j != i && c == here);
+                    assert_eq!(
+                        reading.vehicle_at(dn, de),
+                        Some(other),
+                        "step {t}, vehicle {i}, offset ({dn}, {de})"
+                    );
+                }
+            }
+        }
+        contacts_seen += collisions;
+    }
+    assert!(contacts_seen > 0, "the crowd collides");
+}

@@ -227,36 +227,44 @@ struct Uav {
     gradient: CoordinationGradient,
 }
 
+/// UAV `i`'s simulated observation (4 scalars and a 7x7x3 grid drawn from `rng`), checked
+/// against the CP's layout of `obs_dim` values.
+pub fn observation(rng: &mut ChaCha8Rng, i: usize, obs_dim: usize) -> Result<Observation> {
+    let vehicle = VehicleId::new(i).context("vehicle index beyond the id range")?;
+    let mut grid = PackedGrid::new(7, 3).context("7x7x3 grid")?;
+    for c in 0..3 {
+        for r in 0..7 {
+            for col in 0..7 {
+                grid.set(c, r, col, policy::random::uniform(rng, 0.0, 1.0) < 0.3);
+            }
+        }
+    }
+    let observation = Observation {
+        target: Target::cp(msg::ids::DEFAULT_CP_SYSTEM_ID),
+        step: 0,
+        episode: 0,
+        vehicle,
+        layout: task::observation::LAYOUT_VERSION,
+        scalars: (0..task::observation::SCALARS)
+            .map(|_| policy::random::uniform(rng, -1.0, 1.0))
+            .collect(),
+        grid,
+    };
+    if observation.vector_len() != obs_dim {
+        bail!(
+            "cp bench: the simulated observation has {} values, the CP's layout {obs_dim}",
+            observation.vector_len()
+        );
+    }
+    Ok(observation)
+}
+
 fn uavs(n: usize, obs_dim: usize, coord_dim: usize) -> Result<Vec<Uav>> {
     let mut rng = ChaCha8Rng::seed_from_u64(BENCH_SEED);
     (0..n)
         .map(|i| {
-            let vehicle = VehicleId::new(i).context("vehicle index beyond the id range")?;
-            let mut grid = PackedGrid::new(7, 3).context("7x7x3 grid")?;
-            for c in 0..3 {
-                for r in 0..7 {
-                    for col in 0..7 {
-                        grid.set(c, r, col, policy::random::uniform(&mut rng, 0.0, 1.0) < 0.3);
-                    }
-                }
-            }
-            let observation = Observation {
-                target: Target::cp(msg::ids::DEFAULT_CP_SYSTEM_ID),
-                step: 0,
-                episode: 0,
-                vehicle,
-                layout: task::observation::LAYOUT_VERSION,
-                scalars: (0..task::observation::SCALARS)
-                    .map(|_| policy::random::uniform(&mut rng, -1.0, 1.0))
-                    .collect(),
-                grid,
-            };
-            if observation.vector_len() != obs_dim {
-                bail!(
-                    "cp bench: the simulated observation has {} values, the CP's layout {obs_dim}",
-                    observation.vector_len()
-                );
-            }
+            let observation = observation(&mut rng, i, obs_dim)?;
+            let vehicle = observation.vehicle;
             let gradient = CoordinationGradient {
                 target: Target::cp(msg::ids::DEFAULT_CP_SYSTEM_ID),
                 step: 0,

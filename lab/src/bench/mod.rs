@@ -48,6 +48,10 @@
 //!   over three windows and per thread (`sitl_{sim,send,net}_cpu_percent`). Target: real time
 //!   with margin.
 //!
+//! `lab bench --scaling --out DIR` measures how each cost grows with the work instead
+//! ([`scaling`]): world step, UAV-UAV contacts (all pairs and the spatial hash), CP decision,
+//! sitl physics and training vs N, as `DIR/scaling.csv` and log-log PNGs with fitted exponents.
+//!
 //! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
 //! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
 //! time of each timed part (a warm-up of a quarter of it comes first).
@@ -63,6 +67,7 @@ pub mod cp;
 pub mod policy;
 pub mod python;
 pub mod quad;
+pub mod scaling;
 pub mod sitl;
 mod threads;
 pub mod train;

@@ -116,6 +116,11 @@ fn measure_one(config: &Config, agents: usize, horizon: u32, reps: u32) -> Resul
     })
 }
 
+/// Measures `config` alone, `reps` episodes of its horizon after a first untimed one.
+pub fn measure_default(config: &Config, agents: usize, reps: u32) -> Result<Throughput> {
+    measure_one(config, agents, config.task.episode.horizon_steps, reps)
+}
+
 /// Measures the default config and the paper's preset, `reps` episodes each, one after the
 /// other in this process.
 pub fn measure(default: &Config, agents: usize, reps: u32) -> Result<Measurement> {

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 
 use super::{Loaded, TEAM, in_range, print_stdout};
 use crate::bench::Bench;
@@ -29,6 +29,13 @@ pub struct BenchArgs {
     /// when it exists, else python3).
     #[arg(long)]
     python: Option<PathBuf>,
+    /// Measure how each cost grows with the work (world step, contacts, CP decision, sitl
+    /// physics, training vs N) instead, into `--out DIR` (scaling.csv and log-log PNGs).
+    #[arg(long, requires = "out", conflicts_with_all = ["only", "trace_json"])]
+    scaling: bool,
+    /// Output directory of `--scaling`.
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Developer option (see `lab::bench`): print the quad mission's trajectory for STEPS
     /// physics steps as JSON instead of timing anything.
     #[arg(long, value_name = "STEPS", hide = true, value_parser = in_range(1..=100_000u64))]
@@ -57,6 +64,37 @@ impl BenchArgs {
             config: config.clone(),
             python: self.python.unwrap_or_else(crate::bench::default_python),
         };
+        if self.scaling {
+            let out = self
+                .out
+                .as_deref()
+                .context("--scaling writes into --out DIR")?;
+            let bar = crate::progress::bar(0, "curves");
+            let curves =
+                crate::bench::scaling::measure(&options, |what| bar.set_message(what.to_owned()))?;
+            bar.finish_and_clear();
+            let files = crate::bench::scaling::write(out, &curves)?;
+            let mut text = String::new();
+            for c in &curves {
+                text.push_str(&format!(
+                    "{:<20} exponent {:>5}  ({})\n",
+                    c.name,
+                    c.exponent()
+                        .map_or_else(|| "n/a".into(), |b| format!("{b:.2}")),
+                    c.points
+                        .iter()
+                        .map(|(n, v)| format!("{n}: {v:.2} {}", c.unit))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+            text.push_str(&format!(
+                "wrote {} in {}\n",
+                files.join(", "),
+                out.display()
+            ));
+            return print_stdout(&text);
+        }
         let report = crate::bench::run(self.only, &options)?;
         if self.json {
             print_stdout(&format!("{}\n", report.json()))
