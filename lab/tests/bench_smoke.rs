@@ -16,6 +16,11 @@ fn bench_json(which: &[&str], extra: &[&str]) -> Value {
         .arg("bench")
         .args(which)
         .args(["--json", "--seconds", "0.05"])
+        .args(if extra.contains(&"--reps") {
+            &[][..]
+        } else {
+            &["--reps", "1"][..]
+        })
         .args(extra)
         .output()
         .expect("run lab");
@@ -54,6 +59,17 @@ fn quad_bench_prints_a_positive_finite_figure() {
         positive(&value, "numpy_quad_vehicle_steps_per_s");
         positive(&value, "speedup_vs_numpy");
     }
+}
+
+#[test]
+fn repetitions_report_the_median_and_its_spread() {
+    let value = bench(&["--reps", "3"]);
+    assert_eq!(value["reps"], 3, "{value}");
+    let median = positive(&value, "quad_vehicle_steps_per_s");
+    // three wall-clock timings differ: the spread is reported around the median
+    let lo = positive(&value, "quad_vehicle_steps_per_s_min");
+    let hi = positive(&value, "quad_vehicle_steps_per_s_max");
+    assert!(lo <= median && median <= hi && lo < hi, "{value}");
 }
 
 #[test]

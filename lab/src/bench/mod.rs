@@ -52,6 +52,9 @@
 //! ([`scaling`]): world step, UAV-UAV contacts (all pairs and the spatial hash), CP decision,
 //! sitl physics and training vs N, as `DIR/scaling.csv` and log-log PNGs with fitted exponents.
 //!
+//! `--reps K` (default 3) repeats everything K times and reports the median of each figure with
+//! `KEY_min` / `KEY_max` ([`run_repeated`]); the table shows `median [min .. max]`.
+//!
 //! Without `--only` every bench runs. `--json` prints exactly one JSON object on stdout with
 //! the figures of every bench that ran; without it, a table. `--seconds` is the measured wall
 //! time of each timed part (a warm-up of a quarter of it comes first).
@@ -229,7 +232,90 @@ impl Report {
     }
 }
 
-/// Runs `only` (or every bench) with `options`.
+/// Runs `only` (or every bench) `reps` times and reports each number as the median over the
+/// repetitions, with `KEY_min` / `KEY_max` where they differ (the spread), and `reps`. Every
+/// repetition runs each bench's Rust side and its baseline one after the other, so a ratio
+/// (`speedup_vs_numpy`, ...) is the median of ratios measured side by side, not a ratio of two
+/// lucky runs.
+pub fn run_repeated(only: Option<Bench>, options: &Options, reps: usize) -> Result<Report> {
+    let runs = (0..reps.max(1))
+        .map(|_| run(only, options))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(aggregate(&runs))
+}
+
+/// The median and spread of every number of `runs` (see [`run_repeated`]); text and other
+/// values come from the first run.
+pub fn aggregate(runs: &[Report]) -> Report {
+    let Some(first) = runs.first() else {
+        return Report::default();
+    };
+    let mut out = Report {
+        figures: Map::new(),
+        rows: Vec::with_capacity(first.rows.len()),
+    };
+    // (median, min, max) of the keys whose values are numbers in every run
+    let mut spreads: std::collections::BTreeMap<&str, (f64, f64, f64)> = Default::default();
+    for (key, value) in &first.figures {
+        let values: Option<Vec<f64>> = runs
+            .iter()
+            .map(|r| r.figures.get(key).and_then(Value::as_f64))
+            .collect();
+        match values {
+            Some(mut v) if value.is_number() => {
+                v.sort_by(f64::total_cmp);
+                let (lo, hi) = (v[0], v[v.len() - 1]);
+                // the lower median for an even count: a value that was measured
+                let median = v[(v.len() - 1) / 2];
+                let integral = runs
+                    .iter()
+                    .all(|r| r.figures.get(key).is_some_and(|x| x.is_u64() || x.is_i64()));
+                let number = |x: f64| -> Value {
+                    if integral {
+                        Value::from(x as i64)
+                    } else {
+                        Value::from(x)
+                    }
+                };
+                out.figures.insert(key.clone(), number(median));
+                if lo != hi && !key.ends_with("_min") && !key.ends_with("_max") {
+                    out.figures.insert(format!("{key}_min"), number(lo));
+                    out.figures.insert(format!("{key}_max"), number(hi));
+                    spreads.insert(key, (median, lo, hi));
+                }
+            }
+            _ => {
+                out.figures.insert(key.clone(), value.clone());
+            }
+        }
+    }
+    out.figures.insert("reps".into(), runs.len().into());
+    for row in &first.rows {
+        let mut row = row.clone();
+        if let Some(&(median, lo, hi)) = spreads.get(row.key.as_str()) {
+            row.value = format!("{} [{} .. {}]", short(median), short(lo), short(hi));
+        }
+        out.rows.push(row);
+    }
+    out
+}
+
+/// Four significant digits, without exponent for everyday magnitudes.
+fn short(x: f64) -> String {
+    let a = x.abs();
+    if a != 0.0 && !(1e-3..1e6).contains(&a) {
+        format!("{x:.3e}")
+    } else if a >= 100.0 {
+        format!("{x:.0}")
+    } else {
+        format!("{x:.4}")
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_owned()
+    }
+}
+
+/// Runs `only` (or every bench) with `options`, once.
 pub fn run(only: Option<Bench>, options: &Options) -> Result<Report> {
     let mut report = Report::default();
     let benches: Vec<Bench> = only.map_or_else(|| Bench::ALL.to_vec(), |b| vec![b]);
@@ -736,4 +822,48 @@ fn run_quad(report: &mut Report, options: &Options) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(rate: f64, ratio: f64, count: u64) -> Report {
+        let mut r = Report::default();
+        r.figures.insert("rate".into(), rate.into());
+        r.figures.insert("speedup".into(), ratio.into());
+        r.figures.insert("vehicles".into(), count.into());
+        r.figures.insert("python".into(), "p".into());
+        r.row(Bench::Quad, "rate", format!("{rate}"), "note".into());
+        r
+    }
+
+    #[test]
+    fn repetitions_report_the_median_and_the_spread_of_each_number() {
+        let a = aggregate(&[
+            report(3.0, 9.0, 100),
+            report(1.0, 7.0, 100),
+            report(2.0, 8.0, 100),
+        ]);
+        assert_eq!(a.figures["rate"], 2.0);
+        assert_eq!(
+            (a.figures["rate_min"].clone(), a.figures["rate_max"].clone()),
+            (1.0.into(), 3.0.into())
+        );
+        assert_eq!(a.figures["speedup"], 8.0);
+        assert_eq!(
+            a.figures["vehicles"], 100,
+            "an unchanged count stays an integer, no spread"
+        );
+        assert!(!a.figures.contains_key("vehicles_min"));
+        assert_eq!(a.figures["python"], "p");
+        assert_eq!(a.figures["reps"], 3);
+        assert_eq!(a.rows[0].value, "2 [1 .. 3]");
+        // an even count takes the lower median (a measured value)
+        let b = aggregate(&[report(1.0, 1.0, 1), report(5.0, 1.0, 1)]);
+        assert_eq!(b.figures["rate"], 1.0);
+        assert_eq!(short(12345.678), "12346");
+        assert_eq!(short(2.06e6), "2.060e6");
+        assert_eq!(short(4.57), "4.57");
+    }
 }

@@ -19,6 +19,10 @@ pub struct BenchArgs {
     /// Measured wall time of each timed part, s (a warm-up of a quarter of it comes first).
     #[arg(long, default_value_t = 1.0, value_parser = in_range(0.001..=3600.0))]
     seconds: f64,
+    /// Repetitions: each figure is reported as the median over them, with its spread
+    /// (`KEY_min`, `KEY_max`); ratios to a baseline are medians of ratios measured side by side.
+    #[arg(long, default_value_t = 3, value_parser = in_range(1..=100usize))]
+    reps: usize,
     /// Vehicles of the quadrotor bench.
     #[arg(long, default_value_t = 100, value_parser = in_range(1..=100_000usize))]
     vehicles: usize,
@@ -95,7 +99,7 @@ impl BenchArgs {
             ));
             return print_stdout(&text);
         }
-        let report = crate::bench::run(self.only, &options)?;
+        let report = crate::bench::run_repeated(self.only, &options, self.reps)?;
         if self.json {
             print_stdout(&format!("{}\n", report.json()))
         } else {
