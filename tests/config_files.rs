@@ -103,12 +103,15 @@ fn the_paper_preset_is_the_code_defaults_and_differs_from_lab_toml_in_the_learne
 /// `--check-config` refuses what the start would (the hostile-probe issue's finding 8), once,
 /// naming the file and the key: sitl's world that its buildings do not fit, a relay port past
 /// 65535 from the command line's offset, the groundstation's `coordination_dim` against its
-/// `[net] coord_dim`.
+/// `[net] coord_dim` and a `[checkpoint] dir` that cannot be made (under a file).
 #[test]
 fn check_config_refuses_what_the_start_would_naming_file_and_key() {
     let dir = std::env::temp_dir().join(format!("config-check-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
-    let cases: [(&str, &str, &[&str], &str); 5] = [
+    let blocker = dir.join("a-file");
+    std::fs::write(&blocker, "not a directory").expect("write a file");
+    let under_a_file = format!("[checkpoint]\ndir = \"{}/cp\"\n", blocker.display());
+    let cases: [(&str, &str, &[&str], &str); 6] = [
         (
             "sitl",
             "[task.area]\nrows = 4\ncols = 4\n[world.layout]\nbuildings = 50\n",
@@ -139,6 +142,7 @@ fn check_config_refuses_what_the_start_would_naming_file_and_key() {
             &[],
             "coordination_dim",
         ),
+        ("groundstation", &under_a_file, &[], "Not a directory"),
     ];
     for (k, (binary, text, args, needle)) in cases.into_iter().enumerate() {
         let file = dir.join(format!("case{k}.toml"));

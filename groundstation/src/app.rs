@@ -106,7 +106,54 @@ pub fn check_config(config: &Config) -> Result<String, AppError> {
     } else {
         ""
     };
-    Ok(format!("{config:#?}\n{signed}"))
+    let mut resumes = String::new();
+    if let Some(dir) = &config.checkpoint_dir {
+        // what the start does with the directory: create it, and resume from what it holds
+        dir_can_be_made(dir).map_err(|source| AppError::CheckpointWriter {
+            dir: dir.clone(),
+            source,
+        })?;
+        let own = manifest_path(dir);
+        if own.exists() {
+            let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
+            let mut learner = CpLearner::new(
+                &config.net,
+                obs_dim,
+                config.max_vehicles,
+                config.cache_window_steps,
+                &mut rng,
+            );
+            load_high_level(dir, &mut learner, &config.net, obs_dim, config.max_vehicles).map_err(
+                |source| AppError::Resume {
+                    path: own.clone(),
+                    source: Box::new(source),
+                },
+            )?;
+            resumes = format!("resumes from {} unless --fresh\n", own.display());
+        }
+    }
+    Ok(format!("{config:#?}\n{signed}{resumes}"))
+}
+
+/// Whether `create_dir_all(dir)` can succeed: `dir` is a directory, or its nearest existing
+/// ancestor is (permissions are the start's to find).
+fn dir_can_be_made(dir: &Path) -> std::io::Result<()> {
+    let not_a_dir = |p: &Path| {
+        std::io::Error::new(
+            std::io::ErrorKind::NotADirectory,
+            format!("{} exists and is not a directory", p.display()),
+        )
+    };
+    for p in dir.ancestors().filter(|p| !p.as_os_str().is_empty()) {
+        match std::fs::metadata(p) {
+            Ok(m) if m.is_dir() => return Ok(()),
+            Ok(_) => return Err(not_a_dir(p)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(()) // a relative path under the working directory
 }
 
 /// Serves as the CP until `shutdown` completes, on a current-thread async runtime.
@@ -302,6 +349,33 @@ fn write_stats(path: &Path, stats: &[UavStats]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 16, finding 8: `--check-config` finds what the start would in `[checkpoint] dir`:
+    /// a directory that cannot be made, and a checkpoint there the start would fail to resume.
+    #[test]
+    fn check_config_refuses_a_checkpoint_dir_the_start_could_not_use() {
+        let dir = std::env::temp_dir().join(format!("gs-check-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut config = Config::embedded().unwrap();
+        let file = dir.join("a-file");
+        std::fs::write(&file, "x").unwrap();
+        config.checkpoint_dir = Some(file.clone());
+        let err = check_config(&config).unwrap_err();
+        assert!(matches!(err, AppError::CheckpointWriter { .. }), "{err}");
+        let resumed = dir.join("cp");
+        std::fs::create_dir_all(&resumed).unwrap();
+        std::fs::write(manifest_path(&resumed), "{ not a manifest").unwrap();
+        config.checkpoint_dir = Some(resumed.clone());
+        let err = check_config(&config).unwrap_err();
+        assert!(matches!(err, AppError::Resume { .. }), "{err}");
+        config.checkpoint_dir = Some(dir.join("new").join("cp"));
+        assert!(
+            check_config(&config).is_ok(),
+            "a directory the start will make"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn a_missing_start_checkpoint_is_refused_naming_it_before_the_socket_binds() {

@@ -54,7 +54,12 @@ fn run(cli: Cli) -> Result<()> {
     let config = groundstation::config::Config::load(cli.config.as_deref())
         .context("loading the groundstation config")?;
     if cli.check_config {
-        let text = groundstation::app::check_config(&config)?;
+        let source = cli.config.as_deref().map_or_else(
+            || "the embedded groundstation config".to_owned(),
+            |p| p.display().to_string(),
+        );
+        let text = groundstation::app::check_config(&config)
+            .with_context(|| format!("{source} ([checkpoint] dir, [signing] key_file)"))?;
         // a closed pipe (`| head`) is not an error
         let _ = std::io::stdout().lock().write_all(text.as_bytes());
         return Ok(());
