@@ -147,8 +147,13 @@ fn cp_bench_prints_its_keys() {
         }
         let p50 = positive(&value, &format!("{prefix}_step_p50_us"));
         let p99 = positive(&value, &format!("{prefix}_step_p99_us"));
+        let p999 = positive(&value, &format!("{prefix}_step_p999_us"));
         let max = positive(&value, &format!("{prefix}_step_max_us"));
-        assert!(p50 <= p99 && p99 <= max, "{value}");
+        assert!(p50 <= p99 && p99 <= p999 && p999 <= max, "{value}");
+        // page faults per step are counted where /proc exists
+        if let Some(minor) = value[format!("{prefix}_minor_faults_per_step")].as_f64() {
+            assert!(minor >= 0.0 && minor.is_finite(), "{value}");
+        }
         assert_eq!(value[format!("{prefix}_unanswered_steps")], 0, "{value}");
         assert_eq!(value[format!("{prefix}_high_level")], "set", "{value}");
         // CPU use is a percentage of one core where /proc exists

@@ -42,7 +42,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
-use super::threads::{current_tid, thread_cpu};
+use super::threads::{current_tid, thread_cpu, thread_faults};
 use groundstation::config::Config;
 use groundstation::hmaac::HmaacCoordinator;
 use groundstation::runtime::{CpParams, CpSummary};
@@ -86,6 +86,9 @@ pub struct Measurement {
     pub step_p50_us: f64,
     /// See [`Self::step_p50_us`].
     pub step_p99_us: f64,
+    /// See [`Self::step_p50_us`] (the 99.9th percentile: with fewer than 1000 steps, the
+    /// largest but one or the largest).
+    pub step_p999_us: f64,
     /// See [`Self::step_p50_us`].
     pub step_max_us: f64,
     /// See [`Self::step_p50_us`].
@@ -105,6 +108,9 @@ pub struct Measurement {
     pub unanswered_steps: u64,
     /// CP thread CPU time over the window, % of one core (`None` without `/proc`).
     pub cpu_percent: Option<f64>,
+    /// The CP thread's minor and major page faults per measured step (`None` without
+    /// `/proc`): the steady state should need none.
+    pub faults_per_step: Option<(f64, f64)>,
     /// Wall time of the measured window, s.
     pub measured_s: f64,
     /// Gradients the UAVs uploaded over the whole run (warm-up included; 0 without gradients).
@@ -332,6 +338,7 @@ pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Resu
         deadline_steps: timed.iter().filter(|t| t.at_deadline).count(),
         step_p50_us: percentile(&sent, 0.5),
         step_p99_us: percentile(&sent, 0.99),
+        step_p999_us: percentile(&sent, 0.999),
         step_max_us: sent.last().copied().unwrap_or(0.0),
         step_mean_us: sent.iter().sum::<f64>() / sent.len() as f64,
         coordinate_p50_us: percentile(&coordinated, 0.5),
@@ -341,6 +348,12 @@ pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Resu
         roundtrip_p99_us: percentile(&roundtrip, 0.99),
         unanswered_steps: run.unanswered,
         cpu_percent: run.cpu_percent,
+        faults_per_step: run.faults.map(|(minor, major)| {
+            (
+                minor as f64 / timed.len() as f64,
+                major as f64 / timed.len() as f64,
+            )
+        }),
         measured_s: run.measured_s,
         gradients_sent: run.gradients_sent,
         gradients_applied: summary.gradients.0,
@@ -354,6 +367,8 @@ struct Run {
     roundtrip_us: Vec<f64>,
     unanswered: u64,
     cpu_percent: Option<f64>,
+    /// The CP thread's (minor, major) page faults over the window.
+    faults: Option<(u64, u64)>,
     measured_s: f64,
     gradients_sent: u64,
 }
@@ -388,7 +403,11 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
     let mut tick = Instant::now();
     for step in 0..total {
         if step == warmup {
-            window_start = Some((Instant::now(), cp.tid.and_then(thread_cpu)));
+            window_start = Some((
+                Instant::now(),
+                cp.tid.and_then(thread_cpu),
+                cp.tid.and_then(thread_faults),
+            ));
         }
         frames.clear();
         for u in others.iter_mut().chain(std::iter::once(&mut *probe)) {
@@ -450,7 +469,11 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
         tick = (tick + period).max(Instant::now());
     }
     let end = Instant::now();
-    let (start, cpu0) = window_start.context("no measured step")?;
+    let (start, cpu0, faults0) = window_start.context("no measured step")?;
+    let faults = match (faults0, cp.tid.and_then(thread_faults)) {
+        (Some(a), Some(b)) => Some((b.0.saturating_sub(a.0), b.1.saturating_sub(a.1))),
+        _ => None,
+    };
     let wall = end - start;
     let cpu1 = cp.tid.and_then(thread_cpu);
     let cpu_percent = match (cpu0, cpu1) {
@@ -462,6 +485,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
         roundtrip_us,
         unanswered,
         cpu_percent,
+        faults,
         measured_s: wall.as_secs_f64(),
         gradients_sent,
     })

@@ -563,8 +563,13 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         f.insert(key("deadline_steps"), m.deadline_steps.into());
         f.insert(key("step_p50_us"), m.step_p50_us.into());
         f.insert(key("step_p99_us"), m.step_p99_us.into());
+        f.insert(key("step_p999_us"), m.step_p999_us.into());
         f.insert(key("step_max_us"), m.step_max_us.into());
         f.insert(key("step_mean_us"), m.step_mean_us.into());
+        if let Some((minor, major)) = m.faults_per_step {
+            f.insert(key("minor_faults_per_step"), minor.into());
+            f.insert(key("major_faults_per_step"), major.into());
+        }
         f.insert(key("coordinate_p50_us"), m.coordinate_p50_us.into());
         f.insert(key("coordinate_p99_us"), m.coordinate_p99_us.into());
         f.insert(key("send_p50_us"), m.send_p50_us.into());
@@ -624,6 +629,15 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         );
         report.row(
             b,
+            &key("step_p999_us"),
+            format!("{:.0}", m.step_p999_us),
+            format!(
+                "p99.9 of the same {} steps (with fewer than 1000 steps, one of the largest)",
+                m.steps
+            ),
+        );
+        report.row(
+            b,
             &key("cpu_percent"),
             m.cpu_percent
                 .map_or_else(|| "n/a".into(), |c| format!("{c:.1}")),
@@ -632,6 +646,14 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
                 m.measured_s
             ),
         );
+        if let Some((minor, major)) = m.faults_per_step {
+            report.row(
+                b,
+                &key("minor_faults_per_step"),
+                format!("{minor:.2}"),
+                format!("the CP thread's page faults per measured step (major {major:.2})"),
+            );
+        }
     }
     Ok(())
 }

@@ -25,6 +25,15 @@ pub fn thread_cpu(tid: u32) -> Option<Duration> {
     Some(Duration::from_millis(ticks * 10))
 }
 
+/// Page faults of thread `tid` of this process so far, `(minor, major)` (fields 10 and 12 of
+/// `/proc/self/task/<tid>/stat`).
+pub fn thread_faults(tid: u32) -> Option<(u64, u64)> {
+    let text = std::fs::read_to_string(format!("/proc/self/task/{tid}/stat")).ok()?;
+    let after = text.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    Some((fields.get(7)?.parse().ok()?, fields.get(9)?.parse().ok()?))
+}
+
 /// The threads of this process whose name starts with `prefix`, as `(tid, name)`.
 pub fn named(prefix: &str) -> Vec<(u32, String)> {
     let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
@@ -60,6 +69,22 @@ mod tests {
             x = std::hint::black_box(x.wrapping_add(1));
         }
         assert!(thread_cpu(tid).expect("cpu time") > a);
+    }
+
+    #[test]
+    fn touching_fresh_pages_counts_minor_faults() {
+        let Some(tid) = current_tid() else {
+            return; // no /proc
+        };
+        let (minor0, _) = thread_faults(tid).expect("faults");
+        // 64 MiB of fresh pages, each touched once
+        let mut v = vec![0u8; 64 << 20];
+        for i in (0..v.len()).step_by(4096) {
+            v[i] = 1;
+        }
+        std::hint::black_box(&v);
+        let (minor1, _) = thread_faults(tid).expect("faults");
+        assert!(minor1 > minor0, "{minor0} -> {minor1}");
     }
 
     #[test]
