@@ -1,8 +1,9 @@
 //! The Coordination Point (CP): collects observations from every UAV over one lossy UDP socket,
 //! runs the high-level policy, sends each UAV its coordination action and applies the gradients
-//! the UAVs upload: accumulated as they arrive, then one backward pass per step and one Adam step
-//! at the start of each decision step, before its coordination actions (the rule `lab train`
-//! uses; see [`hmaac`]).
+//! the UAVs upload: accumulated as they arrive, one backward pass per step (run as the step's
+//! last gradient arrives, in the idle time between decision steps, else at the next one) and one
+//! Adam step at the start of each decision step, before its coordination actions (the rule `lab
+//! train` uses, up to floating-point order; see [`hmaac`]).
 //!
 //! # Layout
 //!

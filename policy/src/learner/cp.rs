@@ -279,6 +279,22 @@ impl CpLearner {
         true
     }
 
+    /// The backward pass of step `key` now, if every UAV of that step has a gradient pending
+    /// (the deployed CP calls it as gradients arrive, so the pass runs in the idle time between
+    /// decision steps instead of inside the next one); the Adam step stays with [`Self::step`].
+    /// The sum that Adam step sees is the same up to floating-point order (backward is linear in
+    /// the rows it is given). `false` when the step is not cached or not complete.
+    pub fn flush_if_complete(&mut self, key: StepKey) -> bool {
+        let Some(entry) = self.cache.iter_mut().find(|c| c.key == key) else {
+            return false;
+        };
+        if entry.pending < entry.agents as u64 || entry.pending == 0 {
+            return false;
+        }
+        flush(&self.policy, &mut self.grads, &mut self.grads_live, entry);
+        true
+    }
+
     /// One backward pass per cached step with pending gradients (all its UAVs' rows at once),
     /// then one Adam step on the sum; `false` (no step) when nothing was accepted since the last
     /// step.

@@ -313,6 +313,36 @@ fn the_team_map_tail_of_a_c_gets_no_gradient() {
     assert_ne!(cp.policy().params(), &before[..]);
 }
 
+/// The deployed CP back-propagates a step as soon as every UAV's gradient is in: the Adam step
+/// that follows moves `mu_h` as the decision step's own backward would (up to float order).
+#[test]
+fn a_complete_step_flushed_early_takes_the_same_adam_step() {
+    let (mut early, obs) = cp(HighLevelVariant::Flat, 3, 8);
+    let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+    let mut late = early.clone();
+    for c in [&mut early, &mut late] {
+        c.coordinate((0, 0), &refs);
+        c.coordinate((0, 1), &refs);
+    }
+    let grads = [[1.0, 0.5], [0.0, -1.0], [0.25, 0.25]];
+    for (uav, g) in grads.iter().enumerate() {
+        assert!(early.accumulate_gradient((0, 0), uav, g));
+        assert!(late.accumulate_gradient((0, 0), uav, g));
+        // complete only with the third
+        assert_eq!(early.flush_if_complete((0, 0)), uav == 2, "uav {uav}");
+    }
+    assert!(!early.flush_if_complete((0, 1)), "nothing pending there");
+    assert!(!early.flush_if_complete((9, 9)), "not cached");
+    // a late one for step 1 still enters the same Adam step
+    assert!(early.accumulate_gradient((0, 1), 1, &[0.5, 0.5]));
+    assert!(late.accumulate_gradient((0, 1), 1, &[0.5, 0.5]));
+    assert!(early.step() && late.step());
+    for (x, y) in early.policy().params().iter().zip(late.policy().params()) {
+        assert!((x - y).abs() <= 1e-6 * (1.0 + y.abs()), "{x} vs {y}");
+    }
+    assert_eq!(early.adam().step_count(), late.adam().step_count());
+}
+
 #[test]
 fn accumulated_gradients_take_one_step_on_their_sum() {
     let (mut a, obs) = cp(HighLevelVariant::Flat, 3, 8);
