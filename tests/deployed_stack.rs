@@ -13,7 +13,7 @@
 
 mod common;
 
-use common::{Proc, binary};
+use common::{Proc, binary, field};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -74,12 +74,6 @@ fn free_udp_port() -> u16 {
         .local_addr()
         .unwrap()
         .port()
-}
-
-/// `value` of ` key=value` in a log line (up to the next space).
-fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
-    let at = line.find(&format!(" {key}="))? + key.len() + 2;
-    line[at..].split(' ').next()
 }
 
 /// `(decision step, held CP step)` of a debug "decision" line of the onboard runtime.

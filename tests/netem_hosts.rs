@@ -20,7 +20,7 @@
 
 mod common;
 
-use common::{Proc, binary};
+use common::{Proc, binary, field};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -175,12 +175,6 @@ fn temp() -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-/// `value` of ` key=value` in a log line (up to the next space).
-fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
-    let at = line.find(&format!(" {key}="))? + key.len() + 2;
-    line[at..].split(' ').next()
 }
 
 #[test]

@@ -8,22 +8,10 @@
 
 mod common;
 
-use common::{Proc, binary};
+use common::{Proc, binary, field, num};
 use msg::signing::SigningKey;
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-/// `value` of ` key=value` in a log line (up to the next space).
-fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
-    let at = line.find(&format!(" {key}="))? + key.len() + 2;
-    line[at..].split(' ').next()
-}
-
-fn num(line: &str, key: &str) -> u64 {
-    field(line, key)
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| panic!("{key} in {line}"))
-}
 
 #[test]
 fn a_signed_onboard_flies_a_signed_sitl_and_an_unsigned_one_is_refused() {

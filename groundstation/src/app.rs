@@ -115,15 +115,7 @@ pub fn check_config(config: &Config) -> Result<String, AppError> {
         })?;
         let own = manifest_path(dir);
         if own.exists() {
-            let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
-            let mut learner = CpLearner::new(
-                &config.net,
-                obs_dim,
-                config.max_vehicles,
-                config.cache_window_steps,
-                &mut rng,
-            );
+            let (mut learner, obs_dim) = fresh_learner(config);
             load_high_level(dir, &mut learner, &config.net, obs_dim, config.max_vehicles).map_err(
                 |source| AppError::Resume {
                     path: own.clone(),
@@ -134,6 +126,21 @@ pub fn check_config(config: &Config) -> Result<String, AppError> {
         }
     }
     Ok(format!("{config:#?}\n{signed}{resumes}"))
+}
+
+/// The CP learner of `config` before any checkpoint, seeded by `config.seed`, and the
+/// observation width it takes.
+fn fresh_learner(config: &Config) -> (CpLearner, usize) {
+    let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
+    let learner = CpLearner::new(
+        &config.net,
+        obs_dim,
+        config.max_vehicles,
+        config.cache_window_steps,
+        &mut rng,
+    );
+    (learner, obs_dim)
 }
 
 /// Whether `create_dir_all(dir)` can succeed: `dir` is a directory, or its nearest existing
@@ -166,15 +173,7 @@ pub fn serve(
     if key.is_some() {
         tracing::info!("CP link is signed");
     }
-    let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
-    let mut learner = CpLearner::new(
-        &config.net,
-        obs_dim,
-        config.max_vehicles,
-        config.cache_window_steps,
-        &mut rng,
-    );
+    let (mut learner, obs_dim) = fresh_learner(config);
     let origin = start_policy(start, config, &mut learner, obs_dim)?;
     let mut coordinator = HmaacCoordinator::new(learner, obs_dim, config.max_vehicles);
     let team = CpTeamMap::new(

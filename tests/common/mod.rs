@@ -279,3 +279,16 @@ pub fn write_checkpoint(dir: &std::path::Path, agents: usize, net_toml: &str) {
     let uavs: Vec<&UavLearner> = learners.iter().collect();
     run::save_hmaac(&dir.join(run::RUN_MANIFEST), &meta, &uavs, &high).unwrap();
 }
+
+/// `value` of ` key=value` in a log line (up to the next space).
+pub fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    let at = line.find(&format!(" {key}="))? + key.len() + 2;
+    line[at..].split(' ').next()
+}
+
+/// The number `key=N` of a log line; panics naming the key and the line without one.
+pub fn num(line: &str, key: &str) -> u64 {
+    field(line, key)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no {key} in {line}"))
+}

@@ -336,6 +336,21 @@ fn default_episode_is_200_steps() {
     assert_eq!(steps + 1, 200);
 }
 
+/// Step `t`'s setpoints of a deterministic wandering policy for every vehicle of `w`.
+fn wander(w: &World, scaler: &ActionScaler, t: u32) -> Vec<VelocitySetpoint> {
+    w.vehicles()
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let x = (t as f32 * 0.37 + i as f32 * 1.3).sin();
+            let y = (t as f32 * 0.23 + i as f32 * 0.7).cos();
+            scaler
+                .scale([x, y, 0.5 * x * y], v.heading_rad, v.position_ne_m)
+                .setpoint
+        })
+        .collect()
+}
+
 /// Runs `steps` steps of a seeded random-ish policy and returns every outcome and final state.
 fn run(seed: EpisodeSeed, steps: u32) -> (Vec<StepOutcome>, Vec<super::motion::VehicleState>) {
     let task = TaskConfig::default();
@@ -343,19 +358,7 @@ fn run(seed: EpisodeSeed, steps: u32) -> (Vec<StepOutcome>, Vec<super::motion::V
     let scaler = ActionScaler::new(&task);
     let mut outcomes = Vec::new();
     for t in 0..steps {
-        let setpoints: Vec<VelocitySetpoint> = (0..6)
-            .map(|i| {
-                let x = (t as f32 * 0.37 + i as f32 * 1.3).sin();
-                let y = (t as f32 * 0.23 + i as f32 * 0.7).cos();
-                scaler
-                    .scale(
-                        [x, y, 0.5 * x * y],
-                        w.vehicles()[i].heading_rad,
-                        w.vehicles()[i].position_ne_m,
-                    )
-                    .setpoint
-            })
-            .collect();
+        let setpoints = wander(&w, &scaler, t);
         outcomes.push(w.step(&setpoints).unwrap().clone());
     }
     (outcomes, w.vehicles().to_vec())
@@ -597,19 +600,7 @@ fn a_large_team_senses_what_all_pairs_say() {
     let range = i32::from(task.observation.vehicle_range_cells);
     let mut contacts_seen = 0;
     for t in 0..40 {
-        let setpoints: Vec<VelocitySetpoint> = (0..n)
-            .map(|i| {
-                let x = (t as f32 * 0.37 + i as f32 * 1.3).sin();
-                let y = (t as f32 * 0.23 + i as f32 * 0.7).cos();
-                scaler
-                    .scale(
-                        [x, y, 0.5 * x * y],
-                        w.vehicles()[i].heading_rad,
-                        w.vehicles()[i].position_ne_m,
-                    )
-                    .setpoint
-            })
-            .collect();
+        let setpoints = wander(&w, &scaler, t);
         let collisions = w.step(&setpoints).unwrap().team.collisions_uav;
         let spec = *w.spec();
         let cells: Vec<Cell> = w
