@@ -4,7 +4,13 @@ use std::process::ExitCode;
 
 use clap::Parser as _;
 
+/// The system allocator, counting the allocations of the threads a bench tracks (the `cp`
+/// bench's allocations per step; see `lab::bench::alloc_count`).
+#[global_allocator]
+static ALLOCATOR: lab::bench::alloc_count::Counting = lab::bench::alloc_count::Counting;
+
 fn main() -> ExitCode {
+    lab::bench::alloc_count::mark_installed();
     tracing_subscriber::fmt()
         .with_env_filter(
             // warnings show unless RUST_LOG says otherwise

@@ -150,6 +150,8 @@ fn cp_bench_prints_its_keys() {
         let p999 = positive(&value, &format!("{prefix}_step_p999_us"));
         let max = positive(&value, &format!("{prefix}_step_max_us"));
         assert!(p50 <= p99 && p99 <= p999 && p999 <= max, "{value}");
+        // the lab binary counts the CP thread's heap allocations per step
+        positive(&value, &format!("{prefix}_allocs_per_step"));
         // page faults per step are counted where /proc exists
         if let Some(minor) = value[format!("{prefix}_minor_faults_per_step")].as_f64() {
             assert!(minor >= 0.0 && minor.is_finite(), "{value}");

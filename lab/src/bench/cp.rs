@@ -111,6 +111,9 @@ pub struct Measurement {
     /// The CP thread's minor and major page faults per measured step (`None` without
     /// `/proc`): the steady state should need none.
     pub faults_per_step: Option<(f64, f64)>,
+    /// The CP thread's heap allocations per measured step (`None` where the counting
+    /// allocator is not installed, [`super::alloc_count`]).
+    pub allocs_per_step: Option<f64>,
     /// Wall time of the measured window, s.
     pub measured_s: f64,
     /// Gradients the UAVs uploaded over the whole run (warm-up included; 0 without gradients).
@@ -175,6 +178,7 @@ impl Cp {
         let thread = std::thread::Builder::new()
             .name("cp".into())
             .spawn(move || -> Result<CpSummary> {
+                super::alloc_count::track_this_thread();
                 let runtime = tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()
@@ -348,6 +352,7 @@ pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Resu
         roundtrip_p99_us: percentile(&roundtrip, 0.99),
         unanswered_steps: run.unanswered,
         cpu_percent: run.cpu_percent,
+        allocs_per_step: run.allocs.map(|a| a as f64 / timed.len() as f64),
         faults_per_step: run.faults.map(|(minor, major)| {
             (
                 minor as f64 / timed.len() as f64,
@@ -369,6 +374,8 @@ struct Run {
     cpu_percent: Option<f64>,
     /// The CP thread's (minor, major) page faults over the window.
     faults: Option<(u64, u64)>,
+    /// The CP thread's allocations over the window.
+    allocs: Option<u64>,
     measured_s: f64,
     gradients_sent: u64,
 }
@@ -407,6 +414,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
                 Instant::now(),
                 cp.tid.and_then(thread_cpu),
                 cp.tid.and_then(thread_faults),
+                super::alloc_count::tracked(),
             ));
         }
         frames.clear();
@@ -469,7 +477,9 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
         tick = (tick + period).max(Instant::now());
     }
     let end = Instant::now();
-    let (start, cpu0, faults0) = window_start.context("no measured step")?;
+    let (start, cpu0, faults0, allocs0) = window_start.context("no measured step")?;
+    let allocs = super::alloc_count::installed()
+        .then(|| super::alloc_count::tracked().saturating_sub(allocs0));
     let faults = match (faults0, cp.tid.and_then(thread_faults)) {
         (Some(a), Some(b)) => Some((b.0.saturating_sub(a.0), b.1.saturating_sub(a.1))),
         _ => None,
@@ -486,6 +496,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
         unanswered,
         cpu_percent,
         faults,
+        allocs,
         measured_s: wall.as_secs_f64(),
         gradients_sent,
     })

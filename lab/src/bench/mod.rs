@@ -66,6 +66,7 @@
 //! A new bench adds a [`Bench`] variant, a module, and an arm in [`run`] that adds its figures
 //! to the [`Report`].
 
+pub mod alloc_count;
 pub mod cp;
 pub mod policy;
 pub mod python;
@@ -566,6 +567,9 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         f.insert(key("step_p999_us"), m.step_p999_us.into());
         f.insert(key("step_max_us"), m.step_max_us.into());
         f.insert(key("step_mean_us"), m.step_mean_us.into());
+        if let Some(allocs) = m.allocs_per_step {
+            f.insert(key("allocs_per_step"), allocs.into());
+        }
         if let Some((minor, major)) = m.faults_per_step {
             f.insert(key("minor_faults_per_step"), minor.into());
             f.insert(key("major_faults_per_step"), major.into());
@@ -652,6 +656,16 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
                 &key("minor_faults_per_step"),
                 format!("{minor:.2}"),
                 format!("the CP thread's page faults per measured step (major {major:.2})"),
+            );
+        }
+        if let Some(allocs) = m.allocs_per_step {
+            report.row(
+                b,
+                &key("allocs_per_step"),
+                format!("{allocs:.1}"),
+                "the CP thread's heap allocations per measured step (decoding, the step, the \
+                 sends, the gradients)"
+                    .into(),
             );
         }
     }
