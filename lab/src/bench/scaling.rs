@@ -58,6 +58,18 @@ pub struct Curve {
 }
 
 impl Curve {
+    /// An empty curve of costs in us.
+    fn new(name: &'static str, title: &'static str, n_label: &'static str, fit_from: f64) -> Self {
+        Self {
+            name,
+            title,
+            n_label,
+            unit: "us",
+            points: Vec::new(),
+            fit_from,
+        }
+    }
+
     /// The log-log least-squares slope over the points with `n >= fit_from` (`None` with fewer
     /// than two such points).
     pub fn exponent(&self) -> Option<f64> {
@@ -111,19 +123,30 @@ fn time_per_call(window: Duration, mut f: impl FnMut()) -> f64 {
     start.elapsed().as_secs_f64() * 1e6 / calls as f64
 }
 
+/// The median over [`REPS`] of `find`'s mean time per call on `vehicles`, us.
+fn time_finder(
+    window: Duration,
+    vehicles: &[VehicleState],
+    mut find: impl FnMut(&[VehicleState]) -> u32,
+) -> Result<f64> {
+    point(|| {
+        Ok(time_per_call(window, || {
+            std::hint::black_box(find(std::hint::black_box(vehicles)));
+        }))
+    })
+}
+
 /// Measures every curve; `seconds` is each repetition's window for the fast curves.
 pub fn measure(options: &Options, mut progress: impl FnMut(&str)) -> Result<Vec<Curve>> {
     let window = options.seconds.max(0.05);
     let mut curves = Vec::new();
 
-    let mut world = Curve {
-        name: "world_env_step",
-        title: "Kinematic world env-step (step + every observation)",
-        n_label: "UAVs",
-        unit: "us",
-        points: Vec::new(),
-        fit_from: 32.0,
-    };
+    let mut world = Curve::new(
+        "world_env_step",
+        "Kinematic world env-step (step + every observation)",
+        "UAVs",
+        32.0,
+    );
     for n in [1usize, 2, 4, 8, 16, 32, 64, 128, 200] {
         progress(&format!("world env-step, N = {n}"));
         let cost = point(|| {
@@ -137,19 +160,18 @@ pub fn measure(options: &Options, mut progress: impl FnMut(&str)) -> Result<Vec<
     let spec = options.task.area;
     let radius = options.world.collision_radius_m;
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut all_pairs = Curve {
-        name: "contacts_all_pairs",
-        title: "UAV-UAV contacts, all pairs (before)",
-        n_label: "UAVs",
-        unit: "us",
-        points: Vec::new(),
-        fit_from: 128.0,
-    };
-    let mut grid_curve = Curve {
-        name: "contacts_grid",
-        title: "UAV-UAV contacts, spatial hash (after)",
-        ..all_pairs.clone()
-    };
+    let mut all_pairs = Curve::new(
+        "contacts_all_pairs",
+        "UAV-UAV contacts, all pairs (before)",
+        "UAVs",
+        128.0,
+    );
+    let mut grid_curve = Curve::new(
+        "contacts_grid",
+        "UAV-UAV contacts, spatial hash (after)",
+        "UAVs",
+        128.0,
+    );
     let mut grid = ContactGrid::new();
     for n in [8usize, 16, 32, 64, 128, 256, 512, 1000] {
         progress(&format!("contacts, N = {n}"));
@@ -166,23 +188,9 @@ pub fn measure(options: &Options, mut progress: impl FnMut(&str)) -> Result<Vec<
             })
             .collect();
         let w = Duration::from_secs_f64(window / 4.0);
-        let a = point(|| {
-            Ok(time_per_call(w, || {
-                std::hint::black_box(for_each_contact(
-                    std::hint::black_box(&vehicles),
-                    radius,
-                    |_, _| {},
-                ));
-            }))
-        })?;
-        let g = point(|| {
-            Ok(time_per_call(w, || {
-                std::hint::black_box(grid.for_each_contact(
-                    std::hint::black_box(&vehicles),
-                    radius,
-                    |_, _| {},
-                ));
-            }))
+        let a = time_finder(w, &vehicles, |v| for_each_contact(v, radius, |_, _| {}))?;
+        let g = time_finder(w, &vehicles, |v| {
+            grid.for_each_contact(v, radius, |_, _| {})
         })?;
         all_pairs.points.push((n as f64, a));
         grid_curve.points.push((n as f64, g));
@@ -190,14 +198,12 @@ pub fn measure(options: &Options, mut progress: impl FnMut(&str)) -> Result<Vec<
     curves.push(all_pairs);
     curves.push(grid_curve);
 
-    let mut cp = Curve {
-        name: "cp_decision",
-        title: "CP decision step (HmaacCoordinator::coordinate, set mu_h)",
-        n_label: "UAVs",
-        unit: "us",
-        points: Vec::new(),
-        fit_from: 32.0,
-    };
+    let mut cp = Curve::new(
+        "cp_decision",
+        "CP decision step (HmaacCoordinator::coordinate, set mu_h)",
+        "UAVs",
+        32.0,
+    );
     let gs = groundstation::config::Config::embedded().context("the groundstation config")?;
     let obs_dim = task::ObservationBuilder::new(&gs.task).layout().len();
     for n in [1usize, 2, 4, 8, 16, 32, 64, 128, 200] {
@@ -223,14 +229,12 @@ pub fn measure(options: &Options, mut progress: impl FnMut(&str)) -> Result<Vec<
     }
     curves.push(cp);
 
-    let mut physics = Curve {
-        name: "sitl_physics",
-        title: "sitl physics + PX4 cascade, one 1 kHz tick of the fleet",
-        n_label: "vehicles",
-        unit: "us",
-        points: Vec::new(),
-        fit_from: 10.0,
-    };
+    let mut physics = Curve::new(
+        "sitl_physics",
+        "sitl physics + PX4 cascade, one 1 kHz tick of the fleet",
+        "vehicles",
+        10.0,
+    );
     for n in [1usize, 3, 10, 30, 100, 300, 1000] {
         progress(&format!("sitl physics, {n} vehicles"));
         let cost = point(|| {
@@ -241,14 +245,12 @@ pub fn measure(options: &Options, mut progress: impl FnMut(&str)) -> Result<Vec<
     }
     curves.push(physics);
 
-    let mut train = Curve {
-        name: "train_step",
-        title: "HMAAC training, one team step (the config's learner)",
-        n_label: "UAVs",
-        unit: "us",
-        points: Vec::new(),
-        fit_from: 4.0,
-    };
+    let mut train = Curve::new(
+        "train_step",
+        "HMAAC training, one team step (the config's learner)",
+        "UAVs",
+        4.0,
+    );
     for n in [1usize, 2, 4, 8, 16] {
         progress(&format!("training, N = {n}"));
         let t = super::train::measure_default(&options.config, n, REPS as u32)?;
