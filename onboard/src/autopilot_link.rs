@@ -88,6 +88,12 @@ impl Peer {
     }
 }
 
+/// The decoder of frames from the autopilot: MAVLink 1 accepted (PX4 may send it before it
+/// hears MAVLink 2).
+fn inbound_decoder() -> Decoder {
+    Decoder::new().accept_mavlink1(true)
+}
+
 /// A HEARTBEAT of an autopilot (component 1, not `MAV_AUTOPILOT_INVALID`, which ground
 /// stations and companion computers send): what a `udpin` link latches onto.
 fn is_autopilot_heartbeat(frame: &Frame) -> bool {
@@ -151,7 +157,7 @@ impl AutopilotLink {
             url: shown.clone(),
             error,
         };
-        let decoder = || Decoder::new().accept_mavlink1(true);
+        let decoder = inbound_decoder;
         let transport = match url {
             AutopilotUrl::UdpOut(addr) => {
                 let local: SocketAddr = if addr.is_ipv4() {
@@ -195,7 +201,7 @@ impl AutopilotLink {
     ) -> Self {
         let transport = Transport::Serial {
             port,
-            decoder: StreamDecoder::new(Decoder::new().accept_mavlink1(true)),
+            decoder: StreamDecoder::new(inbound_decoder()),
         };
         Self::with_transport("serial".to_owned(), transport, system_id, tlog)
     }
@@ -241,7 +247,7 @@ impl AutopilotLink {
             ONBOARD_COMPONENT_ID,
             Signer::new(key, link_id, Box::new(SystemSigningClock)),
         );
-        let decoder = Decoder::new().accept_mavlink1(true).with_verifier(verifier);
+        let decoder = inbound_decoder().with_verifier(verifier);
         match &mut self.transport {
             Transport::Udp { decoder: d, .. } => *d = decoder,
             Transport::Serial { decoder: d, .. } => *d = StreamDecoder::new(decoder),

@@ -327,7 +327,7 @@ const OUTBOUND_BATCHES: usize = 500;
 
 /// Which socket a datagram leaves from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum From {
+enum Outlet {
     /// A vehicle's link (`[api, gcs]` index).
     Link(usize, usize),
     /// The radio's UAV side of a vehicle (down to its onboard).
@@ -338,7 +338,7 @@ enum From {
 
 /// One datagram routed to its socket and destination.
 struct Outbound {
-    from: From,
+    from: Outlet,
     to: SocketAddr,
     bytes: Vec<u8>,
 }
@@ -352,14 +352,14 @@ fn route(emit: Emit, onboard_addr: &[Option<SocketAddr>], cp: SocketAddr) -> Opt
                 LinkKind::Gcs => 1,
             };
             Some(Outbound {
-                from: From::Link(vehicle, index),
+                from: Outlet::Link(vehicle, index),
                 to: datagram.to,
                 bytes: datagram.bytes,
             })
         }
         Emit::Radio(r) => match r.direction {
             Direction::Up => Some(Outbound {
-                from: From::RadioCp(r.vehicle),
+                from: Outlet::RadioCp(r.vehicle),
                 to: cp,
                 bytes: r.bytes,
             }),
@@ -368,7 +368,7 @@ fn route(emit: Emit, onboard_addr: &[Option<SocketAddr>], cp: SocketAddr) -> Opt
                 .copied()
                 .flatten()
                 .map(|to| Outbound {
-                    from: From::RadioUav(r.vehicle),
+                    from: Outlet::RadioUav(r.vehicle),
                     to,
                     bytes: r.bytes,
                 }),
@@ -393,9 +393,9 @@ fn spawn_sender(
                 let mut failed = 0;
                 for out in batch.drain(..) {
                     let socket = match out.from {
-                        From::Link(vehicle, index) => &send.links[vehicle][index],
-                        From::RadioUav(vehicle) => &send.radio[vehicle][0],
-                        From::RadioCp(vehicle) => &send.radio[vehicle][1],
+                        Outlet::Link(vehicle, index) => &send.links[vehicle][index],
+                        Outlet::RadioUav(vehicle) => &send.radio[vehicle][0],
+                        Outlet::RadioCp(vehicle) => &send.radio[vehicle][1],
                     };
                     if socket.send_to(&out.bytes, out.to).is_err() {
                         failed += 1;
