@@ -14,6 +14,8 @@
 //!   `policy::step_protocol`, and its age, counters; pure).
 //! - [`hmaac`]: the HMAAC high-level policy (`policy::learner::CpLearner`) as the runtime's
 //!   coordinator, with every network input checked first.
+//! - [`outbox`]: a decision step's datagrams handed to the kernel in batches (`sendmmsg` on
+//!   Linux), each with its own destination and result.
 //! - [`runtime`]: the event loop on one UDP socket: observations in (each vehicle's only from its
 //!   latched address, [`fleet::Fleet::accepts_from`]), a decision step when all UAVs reported or
 //!   the deadline passed, coordination actions out, gradients recorded by the
@@ -33,5 +35,6 @@ pub mod checkpoint;
 pub mod config;
 pub mod fleet;
 pub mod hmaac;
+pub mod outbox;
 pub mod runtime;
 pub mod step_gate;

@@ -46,6 +46,7 @@ use tokio::net::UdpSocket;
 use tokio::time::Instant;
 
 use crate::fleet::Fleet;
+use crate::outbox::Outbox;
 use crate::step_gate::{Key, StepGate, Window, window};
 
 /// The high-level policy behind the CP.
@@ -479,6 +480,9 @@ impl Team {
 /// The CP's event loop state: the socket and its codec, and the team.
 struct Cp {
     socket: UdpSocket,
+    /// The datagrams of a decision step, sent in batches, and what each carries.
+    outbox: Outbox,
+    outgoing: Vec<Outgoing>,
     encoder: Encoder,
     decoder: Decoder,
     replay: ReplaySaver,
@@ -541,14 +545,16 @@ impl Cp {
             fleet.known().map(|(v, e)| (v, e.address)).collect();
         let coordinated = trigger.elapsed();
         summary.steps += 1;
+        // every datagram of the step into the outbox, then one batch to the kernel
+        let (outbox, kinds) = (&mut self.outbox, &mut self.outgoing);
+        kinds.clear();
         if team.relay_actions && step > 0 {
             for block in &peer_blocks(fleet, (episode, step - 1)) {
                 match self.encoder.encode_hmaac(block) {
                     Ok(bytes) => {
                         for (_, address) in &known {
-                            if send_lossy(&self.socket, &bytes, *address, summary).await {
-                                summary.peer_blocks_sent += 1;
-                            }
+                            outbox.push(&bytes, *address);
+                            kinds.push(Outgoing::PeerBlock);
                         }
                     }
                     Err(err) => tracing::error!(%err, "peer action block invalid"),
@@ -564,14 +570,8 @@ impl Cp {
             });
             match self.encoder.encode_hmaac(&message) {
                 Ok(bytes) => {
-                    if !send_lossy(&self.socket, &bytes, *address, summary).await {
-                        continue;
-                    }
-                    summary.actions_sent += 1;
-                    if let Some(entry) = fleet.get_mut(*vehicle) {
-                        entry.actions_sent += 1;
-                        entry.record_sent((episode, step), now);
-                    }
+                    outbox.push(&bytes, *address);
+                    kinds.push(Outgoing::Action(*vehicle));
                 }
                 Err(err) => {
                     tracing::error!(vehicle = vehicle.index(), %err, "coordinator produced an invalid action");
@@ -582,14 +582,33 @@ impl Cp {
             match self.encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
                 Ok(bytes) => {
                     for (_, address) in &known {
-                        if send_lossy(&self.socket, &bytes, *address, summary).await {
-                            summary.team_map_blocks_sent += 1;
-                        }
+                        outbox.push(&bytes, *address);
+                        kinds.push(Outgoing::TeamMap);
                     }
                 }
                 Err(err) => tracing::error!(%err, "team map block invalid"),
             }
         }
+        outbox
+            .flush(&self.socket, |i, to, sent| {
+                let Some(kind) = kinds.get(i) else { return };
+                if let Err(error) = sent {
+                    count_refused(summary, to, &error);
+                    return;
+                }
+                match kind {
+                    Outgoing::PeerBlock => summary.peer_blocks_sent += 1,
+                    Outgoing::TeamMap => summary.team_map_blocks_sent += 1,
+                    Outgoing::Action(vehicle) => {
+                        summary.actions_sent += 1;
+                        if let Some(entry) = fleet.get_mut(*vehicle) {
+                            entry.actions_sent += 1;
+                            entry.record_sent((episode, step), now);
+                        }
+                    }
+                }
+            })
+            .await;
         if summary.step_timings.len() == STEP_TIMING_HISTORY {
             summary.step_timings.pop_front();
         }
@@ -641,6 +660,8 @@ pub async fn run(
     let (encoder, decoder) = codec(&params, key, link_id)?;
     let mut cp = Cp {
         socket,
+        outbox: Outbox::new(),
+        outgoing: Vec::new(),
         encoder,
         decoder,
         replay: ReplaySaver::new(params.replay_state_file.clone()),
@@ -722,24 +743,21 @@ fn peer_blocks(fleet: &Fleet, prev: (u32, u32)) -> Vec<HmaacMessage> {
     blocks
 }
 
-/// Sends one datagram; `false` when the socket refused it. Over a radio a refused send is one
-/// more lost datagram: it is counted in `summary`, logged the first time and then at every
-/// power of two, and the CP goes on serving the others.
-async fn send_lossy(
-    socket: &UdpSocket,
-    bytes: &[u8],
-    to: SocketAddr,
-    summary: &mut CpSummary,
-) -> bool {
-    match socket.send_to(bytes, to).await {
-        Ok(_) => true,
-        Err(error) => {
-            summary.send_failures += 1;
-            if summary.send_failures.is_power_of_two() {
-                tracing::warn!(%to, %error, failures = summary.send_failures, "datagram not sent (counted as lost)");
-            }
-            false
-        }
+/// What each datagram of a decision step's [`Outbox`] carries (for its counters once sent).
+#[derive(Debug, Clone, Copy)]
+enum Outgoing {
+    PeerBlock,
+    Action(VehicleId),
+    TeamMap,
+}
+
+/// A datagram the socket refused to `to`. Over a radio a refused send is one more lost
+/// datagram: it is counted in `summary`, logged the first time and then at every power of two,
+/// and the CP goes on serving the others.
+fn count_refused(summary: &mut CpSummary, to: SocketAddr, error: &std::io::Error) {
+    summary.send_failures += 1;
+    if summary.send_failures.is_power_of_two() {
+        tracing::warn!(%to, %error, failures = summary.send_failures, "datagram not sent (counted as lost)");
     }
 }
 
@@ -757,11 +775,20 @@ mod tests {
         let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
         let uav = UdpSocket::bind("127.0.0.1:0").await.unwrap();
         let mut summary = CpSummary::default();
-        let refused = ([255, 255, 255, 255], 9).into();
-        assert!(!send_lossy(&socket, b"x", refused, &mut summary).await);
-        assert!(!send_lossy(&socket, b"x", refused, &mut summary).await);
-        assert!(send_lossy(&socket, b"ok", uav.local_addr().unwrap(), &mut summary).await);
+        let refused: SocketAddr = ([255, 255, 255, 255], 9).into();
+        let mut outbox = Outbox::new();
+        outbox.push(b"x", refused);
+        outbox.push(b"x", refused);
+        outbox.push(b"ok", uav.local_addr().unwrap());
+        let mut sent = Vec::new();
+        outbox
+            .flush(&socket, |_, to, result| match result {
+                Ok(()) => sent.push(to),
+                Err(error) => count_refused(&mut summary, to, &error),
+            })
+            .await;
         assert_eq!(summary.send_failures, 2);
+        assert_eq!(sent, vec![uav.local_addr().unwrap()]);
         let mut buf = [0u8; 8];
         let n = tokio::time::timeout(Duration::from_secs(2), uav.recv(&mut buf))
             .await

@@ -1,10 +1,16 @@
 //! [`FrozenActor`]: an inference-only snapshot of an [`Actor`] for batch-1 decisions onboard.
 //!
-//! Same maths as [`Actor::forward`] at batch 1 (`a = mu(o, a_c)`), but every weight is stored
-//! transposed, `W^T [in x out]`, so each layer is an axpy over input rows with all outputs in
-//! registers (see [`crate::simd`]); that is the fastest layout measured for one row. A snapshot
-//! does not follow later training updates: take a new one with [`Actor::freeze`] (onboard swaps
-//! snapshots after fine-tuning).
+//! Same maths as [`Actor::forward`] at batch 1 (`a = mu(o, a_c)`), but every layer's weights are
+//! stored in panels of 64 outputs, each panel `[n_in x 64]` contiguous ([`simd::pack_panels`]):
+//! each layer is an axpy over input rows with a panel's outputs in registers (see
+//! [`crate::simd`]), reading its weights as one forward stream. At the default sizes the
+//! weights (692 KB) do not fit in a 512 KiB L2, so a call streams them from L3; packed panels
+//! took the batch-1 forward from about 15.8 to 11 us here against the plain transposed layout
+//! (`lab bench --only policy`). Successive calls visit each layer's panels in alternating
+//! order (which changes no output bit: each output sums its inputs in the same order), so part
+//! of what the last call read is still in L2 when the next begins. A snapshot does not follow
+//! later training updates: take a new one with [`Actor::freeze`] (onboard swaps snapshots
+//! after fine-tuning).
 
 use crate::activation::Activation;
 use crate::actor::{Actor, ActorDims};
@@ -15,12 +21,12 @@ use crate::simd::{self, SimdLevel};
 struct FrozenLayer {
     n_in: usize,
     n_out: usize,
-    /// `W^T`, `[n_in x n_out]` row-major.
-    wt: Vec<f32>,
+    /// `W` in panels of outputs ([`simd::pack_panels`]).
+    packed: Vec<f32>,
     bias: Vec<f32>,
 }
 
-/// An actor for batch-1 inference (transposed weights, own scratch buffers).
+/// An actor for batch-1 inference (weights in panels, own scratch buffers).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrozenActor {
     dims: ActorDims,
@@ -29,6 +35,8 @@ pub struct FrozenActor {
     level: SimdLevel,
     buf_a: Vec<f32>,
     buf_b: Vec<f32>,
+    /// The panel order of the next call (alternates).
+    backward: bool,
 }
 
 impl FrozenActor {
@@ -38,20 +46,11 @@ impl FrozenActor {
         let layers: Vec<FrozenLayer> = stack
             .layers()
             .iter()
-            .map(|d| {
-                let w = d.weight(params);
-                let mut wt = vec![0.0; d.n_in * d.n_out];
-                for o in 0..d.n_out {
-                    for i in 0..d.n_in {
-                        wt[i * d.n_out + o] = w[o * d.n_in + i];
-                    }
-                }
-                FrozenLayer {
-                    n_in: d.n_in,
-                    n_out: d.n_out,
-                    wt,
-                    bias: d.bias(params).to_vec(),
-                }
+            .map(|d| FrozenLayer {
+                n_in: d.n_in,
+                n_out: d.n_out,
+                packed: simd::pack_panels(d.weight(params), d.n_in, d.n_out),
+                bias: d.bias(params).to_vec(),
             })
             .collect();
         let widest = layers
@@ -66,6 +65,7 @@ impl FrozenActor {
             level: SimdLevel::detect(),
             buf_a: vec![0.0; widest],
             buf_b: vec![0.0; widest],
+            backward: false,
         }
     }
 
@@ -104,20 +104,23 @@ impl FrozenActor {
             level,
             buf_a,
             buf_b,
+            backward,
             ..
         } = self;
+        *backward = !*backward;
         buf_a[..no].copy_from_slice(obs);
         buf_a[no..no + nc].copy_from_slice(coord);
         let last = layers.len() - 1;
         for (l, layer) in layers.iter().enumerate() {
             let y = &mut buf_b[..layer.n_out];
-            simd::forward_transposed(
+            simd::forward_panels(
                 *level,
                 &buf_a[..layer.n_in],
-                &layer.wt,
+                &layer.packed,
                 &layer.bias,
                 layer.n_in,
                 layer.n_out,
+                *backward,
                 y,
             );
             if l == last { *output } else { Activation::Relu }.apply(y);

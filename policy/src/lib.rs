@@ -74,7 +74,7 @@
 //! action layer, the scalar value layer) use hand-written loops ([`simd`]), compiled for
 //! AVX2+FMA and AVX-512 as well as the baseline and chosen at run time; the only `unsafe` in the
 //! crate is that dispatch (calling a `#[target_feature]` function after `is_x86_feature_detected!`).
-//! [`FrozenActor`] (transposed weights) is the onboard inference path; [`Actor::forward`] at
+//! [`FrozenActor`] (weights packed in panels of outputs) is the onboard inference path; [`Actor::forward`] at
 //! batch 1 serves training. No other BLAS or C dependency.
 
 pub mod activation;

@@ -86,39 +86,6 @@ pub(crate) fn forward_rows(
     }
 }
 
-/// `y[n_out] = x[n_in] W^T + b` for one row, with `W^T` stored `[n_in x n_out]` row-major
-/// (the layout of [`crate::FrozenActor`]).
-pub(crate) fn forward_transposed(
-    level: SimdLevel,
-    x: &[f32],
-    wt: &[f32],
-    b: &[f32],
-    n_in: usize,
-    n_out: usize,
-    y: &mut [f32],
-) {
-    check_lengths(x, wt, b, 1, n_in, n_out, y);
-    match level.supported() {
-        #[cfg(target_arch = "x86_64")]
-        SimdLevel::Avx512 => {
-            #[allow(unsafe_code)]
-            // SAFETY: `supported()` returned Avx512 only if avx512f, avx2 and fma were detected.
-            unsafe {
-                x86::transposed_avx512(x, wt, b, n_in, n_out, y)
-            }
-        }
-        #[cfg(target_arch = "x86_64")]
-        SimdLevel::Avx2Fma => {
-            #[allow(unsafe_code)]
-            // SAFETY: `supported()` returned Avx2Fma only if avx2 and fma were detected.
-            unsafe {
-                x86::transposed_avx2(x, wt, b, n_in, n_out, y)
-            }
-        }
-        _ => transposed::<32, false>(x, wt, b, n_in, n_out, y),
-    }
-}
-
 fn check_lengths(
     x: &[f32],
     w: &[f32],
@@ -257,27 +224,27 @@ mod x86 {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn transposed_avx2(
+    pub(super) fn panels_avx2(
         x: &[f32],
-        wt: &[f32],
+        packed: &[f32],
         b: &[f32],
-        n_in: usize,
         n_out: usize,
+        backward: bool,
         y: &mut [f32],
     ) {
-        super::transposed::<64, true>(x, wt, b, n_in, n_out, y)
+        super::panels::<true>(x, packed, b, n_out, backward, y)
     }
 
     #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn transposed_avx512(
+    pub(super) fn panels_avx512(
         x: &[f32],
-        wt: &[f32],
+        packed: &[f32],
         b: &[f32],
-        n_in: usize,
         n_out: usize,
+        backward: bool,
         y: &mut [f32],
     ) {
-        super::transposed::<256, true>(x, wt, b, n_in, n_out, y)
+        super::panels::<true>(x, packed, b, n_out, backward, y)
     }
 }
 
@@ -378,6 +345,99 @@ fn rows_blocked<const FMA: bool>(
     }
 }
 
+/// Outputs per panel of the batch-1 layout ([`pack_panels`]): 8 AVX2 registers of accumulators.
+pub(crate) const PANEL: usize = 64;
+
+/// `W [n_out x n_in]` (row-major) in the batch-1 layout: panels of [`PANEL`] outputs (the last
+/// one narrower when `n_out` is not a multiple), each panel `[n_in x width]` row-major and
+/// contiguous, so one output block reads its weights as a single forward stream (what the
+/// hardware prefetcher follows best when the weights do not fit in L2).
+pub(crate) fn pack_panels(w: &[f32], n_in: usize, n_out: usize) -> Vec<f32> {
+    assert_eq!(w.len(), n_in * n_out, "pack_panels: weight length");
+    let mut packed = Vec::with_capacity(w.len());
+    for start in (0..n_out).step_by(PANEL) {
+        let width = PANEL.min(n_out - start);
+        for i in 0..n_in {
+            packed.extend((start..start + width).map(|o| w[o * n_in + i]));
+        }
+    }
+    packed
+}
+
+/// `y[n_out] = x[n_in] W^T + b` for one row, `W` packed by [`pack_panels`] (the layout of
+/// [`crate::FrozenActor`]).
+#[allow(clippy::too_many_arguments)] // BLAS-style: the level, three operands, two sizes, order, output.
+pub(crate) fn forward_panels(
+    level: SimdLevel,
+    x: &[f32],
+    packed: &[f32],
+    b: &[f32],
+    n_in: usize,
+    n_out: usize,
+    backward: bool,
+    y: &mut [f32],
+) {
+    check_lengths(x, packed, b, 1, n_in, n_out, y);
+    match level.supported() {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx512 => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned Avx512 only if avx512f, avx2 and fma were detected.
+            unsafe {
+                x86::panels_avx512(x, packed, b, n_out, backward, y)
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2Fma => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned Avx2Fma only if avx2 and fma were detected.
+            unsafe {
+                x86::panels_avx2(x, packed, b, n_out, backward, y)
+            }
+        }
+        _ => panels::<false>(x, packed, b, n_out, backward, y),
+    }
+}
+
+/// Every panel of [`pack_panels`], last to first when `backward`: full ones as one block of
+/// [`PANEL`] accumulators, the narrower last one in blocks of 16, 4 and 1 columns. The order
+/// of the panels does not change any output's bits (each sums its inputs in the same order).
+#[inline(always)]
+fn panels<const FMA: bool>(
+    x: &[f32],
+    packed: &[f32],
+    b: &[f32],
+    n_out: usize,
+    backward: bool,
+    y: &mut [f32],
+) {
+    let n_in = x.len();
+    let count = n_out.div_ceil(PANEL);
+    for k in 0..count {
+        let start = PANEL * if backward { count - 1 - k } else { k };
+        let width = PANEL.min(n_out - start);
+        let panel = &packed[start * n_in..(start + width) * n_in];
+        let (bp, yp) = (&b[start..start + width], &mut y[start..start + width]);
+        if width == PANEL {
+            transposed_block::<PANEL, FMA>(x, panel, bp, PANEL, 0, yp);
+        } else {
+            let mut o = 0;
+            while o + 16 <= width {
+                transposed_block::<16, FMA>(x, panel, bp, width, o, yp);
+                o += 16;
+            }
+            while o + 4 <= width {
+                transposed_block::<4, FMA>(x, panel, bp, width, o, yp);
+                o += 4;
+            }
+            while o < width {
+                transposed_block::<1, FMA>(x, panel, bp, width, o, yp);
+                o += 1;
+            }
+        }
+    }
+}
+
 /// `B` outputs kept in registers while every input row of `W^T` is added in (axpy form).
 #[inline(always)]
 fn transposed_block<const B: usize, const FMA: bool>(
@@ -397,35 +457,6 @@ fn transposed_block<const B: usize, const FMA: bool>(
         }
     }
     y[o..o + B].copy_from_slice(&acc);
-}
-
-/// Blocks of `B` outputs, then 16, 4 and 1 for the remainder.
-#[inline(always)]
-fn transposed<const B: usize, const FMA: bool>(
-    x: &[f32],
-    wt: &[f32],
-    b: &[f32],
-    _n_in: usize,
-    n_out: usize,
-    y: &mut [f32],
-) {
-    let mut o = 0;
-    while o + B <= n_out {
-        transposed_block::<B, FMA>(x, wt, b, n_out, o, y);
-        o += B;
-    }
-    while o + 16 <= n_out {
-        transposed_block::<16, FMA>(x, wt, b, n_out, o, y);
-        o += 16;
-    }
-    while o + 4 <= n_out {
-        transposed_block::<4, FMA>(x, wt, b, n_out, o, y);
-        o += 4;
-    }
-    while o < n_out {
-        transposed_block::<1, FMA>(x, wt, b, n_out, o, y);
-        o += 1;
-    }
 }
 
 #[cfg(test)]
@@ -519,12 +550,7 @@ mod tests {
             let w = random_vec(&mut rng, n_in * n_out, 0.2);
             let b = random_vec(&mut rng, n_out, 0.2);
             let want = reference(&x, &w, &b, batch, n_in, n_out);
-            let mut wt = vec![0.0; n_in * n_out];
-            for o in 0..n_out {
-                for i in 0..n_in {
-                    wt[i * n_out + o] = w[o * n_in + i];
-                }
-            }
+            let packed = pack_panels(&w, n_in, n_out);
             for level in [SimdLevel::Portable, SimdLevel::Avx2Fma, SimdLevel::Avx512] {
                 let mut y = vec![0.0; batch * n_out];
                 forward_rows(level, &x, &w, &b, batch, n_in, n_out, &mut y);
@@ -535,14 +561,17 @@ mod tests {
                     );
                 }
                 if batch == 1 {
-                    let mut y = vec![0.0; n_out];
-                    forward_transposed(level, &x, &wt, &b, n_in, n_out, &mut y);
-                    for (a, e) in y.iter().zip(&want) {
+                    let mut forward = vec![0.0; n_out];
+                    forward_panels(level, &x, &packed, &b, n_in, n_out, false, &mut forward);
+                    for (a, e) in forward.iter().zip(&want) {
                         assert!(
                             (f64::from(*a) - e).abs() < 1e-4,
-                            "transposed {level:?} {a} vs {e}"
+                            "panels {level:?} {a} vs {e}"
                         );
                     }
+                    let mut backward = vec![0.0; n_out];
+                    forward_panels(level, &x, &packed, &b, n_in, n_out, true, &mut backward);
+                    assert_eq!(forward, backward, "panel order changes no bits");
                 }
             }
         }

@@ -1,0 +1,198 @@
+//! [`Outbox`]: the datagrams of one decision step, handed to the kernel together.
+//!
+//! A decision step at 200 UAVs sends 200 coordination actions (and, with MAAC or a shared team
+//! map, blocks to every UAV). One `send_to` each costs a system call each; on Linux the outbox
+//! gives the kernel up to [`BATCH`] datagrams per `sendmmsg(2)` call instead. Each datagram keeps
+//! its own destination and its own result: a datagram the kernel refuses (a firewall's `EPERM`,
+//! an unreachable address) is reported for that datagram alone and the rest still go, the way
+//! one `send_to` per datagram behaves. When the socket's buffer is full the outbox waits for it
+//! to drain (through tokio's readiness, never blocking the thread) and goes on.
+//!
+//! Elsewhere than Linux the same interface sends one datagram at a time.
+
+use std::io;
+use std::net::SocketAddr;
+use std::ops::Range;
+
+use tokio::net::UdpSocket;
+
+/// Most datagrams per system call (the kernel's own limit, `UIO_MAXIOV`, is 1024).
+pub const BATCH: usize = 256;
+
+/// Datagrams waiting to be sent, in order, in one reused byte buffer.
+#[derive(Debug, Default)]
+pub struct Outbox {
+    bytes: Vec<u8>,
+    items: Vec<(Range<usize>, SocketAddr)>,
+}
+
+impl Outbox {
+    /// An empty outbox.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Queues `datagram` for `to`; returns its index in this batch (the order of
+    /// [`Self::flush`]'s results).
+    pub fn push(&mut self, datagram: &[u8], to: SocketAddr) -> usize {
+        let start = self.bytes.len();
+        self.bytes.extend_from_slice(datagram);
+        self.items.push((start..self.bytes.len(), to));
+        self.items.len() - 1
+    }
+
+    /// Datagrams queued.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether nothing is queued.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// Sends every queued datagram in order and empties the outbox (keeping its buffers);
+    /// `result(index, destination, outcome)` is called once per datagram, in order.
+    pub async fn flush(
+        &mut self,
+        socket: &UdpSocket,
+        mut result: impl FnMut(usize, SocketAddr, io::Result<()>),
+    ) {
+        let mut result = |i: usize, outcome| result(i, self.items[i].1, outcome);
+        let mut next = 0;
+        while next < self.items.len() {
+            let end = (next + BATCH).min(self.items.len());
+            match self.send_some(socket, next..end) {
+                Ok(sent) if sent > 0 => {
+                    (next..next + sent).for_each(|i| result(i, Ok(())));
+                    next += sent;
+                }
+                Ok(_) => {}
+                Err(error) if error.kind() == io::ErrorKind::WouldBlock => {
+                    if let Err(error) = socket.writable().await {
+                        // the socket itself is gone: every datagram left fails with it
+                        let kind = error.kind();
+                        (next..self.items.len()).for_each(|i| result(i, Err(kind.into())));
+                        break;
+                    }
+                }
+                Err(error) => {
+                    // the first datagram of the batch was refused: it alone fails
+                    result(next, Err(error));
+                    next += 1;
+                }
+            }
+        }
+        self.bytes.clear();
+        self.items.clear();
+    }
+
+    /// One system call for the datagrams `range` (at least one): how many went, or the error
+    /// of the first.
+    #[cfg(target_os = "linux")]
+    fn send_some(&self, socket: &UdpSocket, range: Range<usize>) -> io::Result<usize> {
+        use nix::sys::socket::{MsgFlags, MultiHeaders, SockaddrStorage, sendmmsg};
+        use std::io::IoSlice;
+        use std::os::fd::AsRawFd;
+
+        let items = &self.items[range];
+        let slices: Vec<[IoSlice<'_>; 1]> = items
+            .iter()
+            .map(|(bytes, _)| [IoSlice::new(&self.bytes[bytes.clone()])])
+            .collect();
+        let addresses: Vec<Option<SockaddrStorage>> = items
+            .iter()
+            .map(|(_, to)| Some(SockaddrStorage::from(*to)))
+            .collect();
+        let mut headers = MultiHeaders::<SockaddrStorage>::preallocate(items.len(), None);
+        socket.try_io(tokio::io::Interest::WRITABLE, || {
+            sendmmsg(
+                socket.as_raw_fd(),
+                &mut headers,
+                &slices,
+                &addresses,
+                [],
+                MsgFlags::empty(),
+            )
+            .map(Iterator::count)
+            .map_err(io::Error::from)
+        })
+    }
+
+    /// One datagram (the first of `range`).
+    #[cfg(not(target_os = "linux"))]
+    fn send_some(&self, socket: &UdpSocket, range: Range<usize>) -> io::Result<usize> {
+        let (bytes, to) = &self.items[range.start];
+        socket
+            .try_send_to(&self.bytes[bytes.clone()], *to)
+            .map(|_| 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    async fn bound() -> UdpSocket {
+        UdpSocket::bind("127.0.0.1:0").await.unwrap()
+    }
+
+    #[tokio::test]
+    async fn every_datagram_reaches_its_own_destination_in_order_and_whole() {
+        let sender = bound().await;
+        let receivers = [bound().await, bound().await, bound().await];
+        let mut outbox = Outbox::new();
+        // more than one batch, spread over three destinations
+        let n = BATCH + 44;
+        for i in 0..n {
+            let to = receivers[i % 3].local_addr().unwrap();
+            let datagram = vec![(i % 251) as u8; 1 + i % 97];
+            assert_eq!(outbox.push(&datagram, to), i);
+        }
+        assert_eq!(outbox.len(), n);
+        let mut results = Vec::new();
+        outbox
+            .flush(&sender, |i, _, r| results.push((i, r.is_ok())))
+            .await;
+        assert!(outbox.is_empty());
+        assert_eq!(results, (0..n).map(|i| (i, true)).collect::<Vec<_>>());
+        let mut buf = [0u8; 256];
+        for i in 0..n {
+            let (len, from) = receivers[i % 3].recv_from(&mut buf).await.unwrap();
+            assert_eq!(from, sender.local_addr().unwrap());
+            assert_eq!(
+                &buf[..len],
+                &vec![(i % 251) as u8; 1 + i % 97][..],
+                "datagram {i}"
+            );
+        }
+    }
+
+    #[tokio::test]
+    async fn a_refused_datagram_fails_alone_and_the_rest_still_go() {
+        let sender = bound().await;
+        let receiver = bound().await;
+        let good = receiver.local_addr().unwrap();
+        // an IPv6 destination on an IPv4 socket: refused by the kernel for that datagram only
+        let bad: SocketAddr = "[::1]:9".parse().unwrap();
+        let mut outbox = Outbox::new();
+        outbox.push(b"one", good);
+        outbox.push(b"refused", bad);
+        outbox.push(b"three", good);
+        let mut results = Vec::new();
+        outbox
+            .flush(&sender, |i, _, r| results.push((i, r.is_ok())))
+            .await;
+        assert_eq!(results, vec![(0, true), (1, false), (2, true)]);
+        let mut buf = [0u8; 16];
+        for want in [&b"one"[..], b"three"] {
+            let (len, _) = receiver.recv_from(&mut buf).await.unwrap();
+            assert_eq!(&buf[..len], want);
+        }
+        // the outbox is reusable after a failure
+        outbox.push(b"again", good);
+        outbox.flush(&sender, |_, _, r| assert!(r.is_ok())).await;
+        let (len, _) = receiver.recv_from(&mut buf).await.unwrap();
+        assert_eq!(&buf[..len], b"again");
+    }
+}
