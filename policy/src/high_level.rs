@@ -118,9 +118,9 @@ impl Network for FlatPolicy {
 /// Forward record of a [`SetPolicy`].
 #[derive(Debug, Clone, Default)]
 pub struct SetTape {
-    agents: usize,
-    phi: MlpTape,
-    rho: MlpTape,
+    pub(crate) agents: usize,
+    pub(crate) phi: MlpTape,
+    pub(crate) rho: MlpTape,
     d_embed: Vec<f32>,
     d_pool: Vec<f32>,
 }
@@ -172,6 +172,16 @@ impl SetPolicy {
 
     fn embed(&self) -> usize {
         self.phi.n_out()
+    }
+
+    /// The encoder `phi` and the head `rho` (for [`crate::set_rows`]).
+    pub(crate) fn stacks(&self) -> (&Stack, &Stack) {
+        (&self.phi, &self.rho)
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        self.phi.n_in()
     }
 
     /// `a_c [batch x n x k]` for `obs [batch x n x obs]`, any `n >= 1`: pass the rows of the UAVs
@@ -291,7 +301,7 @@ impl Network for SetPolicy {
 #[derive(Debug, Clone, Default)]
 pub struct HighLevelTape {
     flat: MlpTape,
-    set: SetTape,
+    pub(crate) set: SetTape,
 }
 
 /// The CP's coordination policy, flat or set.

@@ -16,6 +16,8 @@
 //! - [`critic`]: [`Critic`] `Q_i(o_i, a)` (own action, or all UAVs' for MAAC);
 //!   [`coordination`]: [`coord_gradient`], the `dQ_i/da_c` a UAV uploads (eq. 5).
 //! - [`high_level`]: [`HighLevelPolicy`] `mu_h(o_1..o_N)`, [`FlatPolicy`] and [`SetPolicy`].
+//! - [`set_rows`]: [`SetRows`], the set policy's per-UAV half kept per slot, so the CP encodes
+//!   each observation as it arrives and the decision step only pools and runs the head.
 //! - [`gumbel`]: [`GumbelSoftmax`] for the discrete-action variant; [`discrete`]: what its
 //!   moves mean as continuous actions ([`discrete::move_action`], [`ActorHead::to_action`]).
 //! - [`gaussian`]: [`LogStd`] (learned log standard deviations, a one-tensor network) and the
@@ -98,6 +100,7 @@ pub mod network;
 pub mod noise;
 pub mod random;
 pub mod replay;
+pub mod set_rows;
 pub mod simd;
 pub mod step_protocol;
 pub mod target;
@@ -129,5 +132,6 @@ pub use mlp::{Mlp, MlpTape};
 pub use network::{Gradients, Network, ParamLayout, TensorSpec};
 pub use noise::{OuConfig, OuNoise};
 pub use replay::{Batch, ReplayBuffer, Transition, TransitionDims};
+pub use set_rows::SetRows;
 pub use simd::SimdLevel;
 pub use target::{hard_update, soft_update};

@@ -43,6 +43,11 @@ impl MlpTape {
         self.batch
     }
 
+    /// Activation `l` of the last forward pass (`0` the input, `l + 1` layer `l`'s output).
+    pub(crate) fn act(&self, l: usize) -> &[f32] {
+        &self.acts[l]
+    }
+
     /// The input gradient of the last backward pass (empty if none was asked for).
     pub(crate) fn input_grad(&self) -> &[f32] {
         &self.input_grad
@@ -131,6 +136,27 @@ impl Stack {
         tape.acts.resize_with(self.layers.len() + 1, Vec::new);
         tape.acts[0].resize(batch * self.n_in(), 0.0);
         &mut tape.acts[0]
+    }
+
+    /// Sizes every activation of the tape for `batch` rows and returns them all (`[0]` the input,
+    /// `[l + 1]` layer `l`'s output), for an owner that fills them itself.
+    pub(crate) fn acts_mut<'t>(&self, tape: &'t mut MlpTape, batch: usize) -> &'t mut [Vec<f32>] {
+        tape.batch = batch;
+        tape.acts.resize_with(self.layers.len() + 1, Vec::new);
+        for (l, act) in tape.acts.iter_mut().enumerate() {
+            let width = if l == 0 {
+                self.n_in()
+            } else {
+                self.layers[l - 1].n_out
+            };
+            act.resize(batch * width, 0.0);
+        }
+        &mut tape.acts
+    }
+
+    /// The output activation of layer `l`.
+    pub(crate) fn activation_of(&self, l: usize) -> Activation {
+        self.activation(l)
     }
 
     /// Runs the layers on the tape's input; returns the output `[batch x n_out]`.

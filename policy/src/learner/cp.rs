@@ -9,6 +9,7 @@ use crate::checkpoint::LoadEntry;
 use crate::config::NetConfig;
 use crate::high_level::{HighLevelPolicy, HighLevelTape};
 use crate::network::{Gradients, Network};
+use crate::set_rows::SetRows;
 use crate::step_protocol::StepKey;
 
 /// Steps whose forward tapes the CP keeps by default (`cache_window_steps`).
@@ -67,6 +68,10 @@ pub struct CpLearner {
     applied: u64,
     dropped: u64,
     pending: u64,
+    /// Changes whenever `mu_h`'s parameters may have ([`Self::version`]).
+    version: u64,
+    /// The next decision step's Adam step was taken early ([`Self::step_ahead`]).
+    stepped_ahead: bool,
 }
 
 /// Back-propagates `entry`'s pending `dL/da_c` into `grads` (zeroing `grads` first when it holds
@@ -112,7 +117,16 @@ impl CpLearner {
             applied: 0,
             dropped: 0,
             pending: 0,
+            version: 0,
+            stepped_ahead: false,
         }
+    }
+
+    /// A number that changes whenever `mu_h`'s parameters may have changed (an Adam step, a
+    /// mutable borrow of the policy, a checkpoint entry): encodings made under another version
+    /// are stale.
+    pub fn version(&self) -> u64 {
+        self.version
     }
 
     /// `mu_h`.
@@ -121,6 +135,7 @@ impl CpLearner {
     }
     /// `mu_h`, mutable (checkpoint loading).
     pub fn policy_mut(&mut self) -> &mut HighLevelPolicy {
+        self.version += 1;
         &mut self.policy
     }
     /// Its optimiser.
@@ -130,6 +145,7 @@ impl CpLearner {
     /// A checkpoint entry that loads `mu_h` (and, with `optimizer`, its Adam state) from the
     /// network called `name`.
     pub fn load_entry<'a>(&'a mut self, name: &'a str, optimizer: bool) -> LoadEntry<'a> {
+        self.version += 1;
         LoadEntry {
             name,
             network: &mut self.policy,
@@ -164,11 +180,113 @@ impl CpLearner {
     /// # Panics
     /// As [`Self::coordinate`].
     pub fn decision_step(&mut self, key: StepKey, observations: &[&[f32]]) -> Vec<Vec<f32>> {
+        self.begin_decision();
+        self.coordinate(key, observations)
+    }
+
+    /// The first half of [`Self::decision_step`]: its Adam step (at every
+    /// `high_level_update_every`-th decision step), unless [`Self::step_ahead`] already took it.
+    /// An owner that encodes observations ahead ([`Self::coordinate_slots`]) calls this, then
+    /// re-encodes what the step made stale, then coordinates.
+    pub fn begin_decision(&mut self) {
         self.decisions += 1;
-        if self.decisions.is_multiple_of(self.update_every) {
+        if self.decisions.is_multiple_of(self.update_every)
+            && !std::mem::take(&mut self.stepped_ahead)
+        {
             self.step();
         }
-        self.coordinate(key, observations)
+    }
+
+    /// Takes the next decision step's Adam step now, on the gradients accepted so far, when
+    /// that decision step would take one and it was not taken already; `true` if a step was
+    /// taken (the parameters changed). The deployed CP calls it when a step's last gradient
+    /// is in ([`Self::flush_if_complete`]), so the parameters are final before the next
+    /// step's observations arrive and can be encoded as they come. Still one Adam step per
+    /// decision step: the next [`Self::begin_decision`] skips its own; gradients accepted in
+    /// between wait for the following one (as any that arrive after a decision step do).
+    pub fn step_ahead(&mut self) -> bool {
+        if self.stepped_ahead || !(self.decisions + 1).is_multiple_of(self.update_every) {
+            return false;
+        }
+        self.stepped_ahead = self.step();
+        self.stepped_ahead
+    }
+
+    /// Empty per-UAV encodings for `slots` UAVs, for [`Self::coordinate_slots`]; `None` for the
+    /// flat policy (which has no per-UAV half).
+    pub fn set_rows(&self, slots: usize) -> Option<SetRows> {
+        match &self.policy {
+            HighLevelPolicy::Set(p) => Some(SetRows::new(p, slots)),
+            HighLevelPolicy::Flat(_) => None,
+        }
+    }
+
+    /// Encodes `slots` of `rows` with the current parameters ([`SetPolicy::encode_slots`]).
+    ///
+    /// # Panics
+    /// For the flat policy, or as [`SetPolicy::encode_slots`].
+    ///
+    /// [`SetPolicy::encode_slots`]: crate::SetPolicy::encode_slots
+    pub fn encode_slots(&self, rows: &mut SetRows, slots: &[usize]) {
+        match &self.policy {
+            HighLevelPolicy::Set(p) => p.encode_slots(rows, slots),
+            HighLevelPolicy::Flat(_) => panic!("the flat high-level policy has no per-UAV slots"),
+        }
+    }
+
+    /// [`Self::coordinate`] for the set policy from encoded slots: UAV `i` is slot `order[i]`
+    /// of `rows`, every one encoded with the current parameters (after [`Self::begin_decision`]);
+    /// the same actions and cached tape as [`Self::coordinate`] on those observations.
+    ///
+    /// # Panics
+    /// For the flat policy, if `order` is empty, or as [`SetPolicy::forward_slots`].
+    ///
+    /// [`SetPolicy::forward_slots`]: crate::SetPolicy::forward_slots
+    pub fn coordinate_slots(
+        &mut self,
+        key: StepKey,
+        rows: &SetRows,
+        order: &[usize],
+    ) -> Vec<Vec<f32>> {
+        assert!(
+            matches!(self.policy, HighLevelPolicy::Set(_)),
+            "the flat high-level policy has no per-UAV slots"
+        );
+        let mut entry = self.fresh_entry(key);
+        let HighLevelPolicy::Set(policy) = &self.policy else {
+            unreachable!("checked above");
+        };
+        let out = policy.forward_slots(rows, order, &mut entry.tape.set);
+        let result = out
+            .chunks_exact(self.coord_dim)
+            .map(<[f32]>::to_vec)
+            .collect();
+        self.cache_entry(entry, key, order.len());
+        result
+    }
+
+    /// A cleared entry for step `key`: an earlier entry of the same key and those beyond the
+    /// window are retired first.
+    fn fresh_entry(&mut self, key: StepKey) -> Cached {
+        if let Some(at) = self.cache.iter().position(|c| c.key == key) {
+            let old = self.cache.remove(at).expect("position is in range");
+            self.retire(old);
+        }
+        while self.cache.len() >= self.window {
+            let old = self.cache.pop_front().expect("window is at least 1");
+            self.retire(old);
+        }
+        self.spare.pop().unwrap_or_default()
+    }
+
+    /// Caches `entry` (its tape just recorded) as step `key` of `agents` UAVs.
+    fn cache_entry(&mut self, mut entry: Cached, key: StepKey, agents: usize) {
+        entry.key = key;
+        entry.agents = agents;
+        entry.d_coord.clear();
+        entry.d_coord.resize(agents * self.coord_dim, 0.0);
+        entry.pending = 0;
+        self.cache.push_back(entry);
     }
 
     /// `a_c,i` for every UAV from `observations` (one per UAV, the CP's latest, stale for
@@ -190,26 +308,13 @@ impl CpLearner {
             );
             self.input.extend_from_slice(o);
         }
-        if let Some(at) = self.cache.iter().position(|c| c.key == key) {
-            let old = self.cache.remove(at).expect("position is in range");
-            self.retire(old);
-        }
-        while self.cache.len() >= self.window {
-            let old = self.cache.pop_front().expect("window is at least 1");
-            self.retire(old);
-        }
-        let mut entry = self.spare.pop().unwrap_or_default();
+        let mut entry = self.fresh_entry(key);
         let out = self.policy.forward(&self.input, 1, agents, &mut entry.tape);
         let result = out
             .chunks_exact(self.coord_dim)
             .map(<[f32]>::to_vec)
             .collect();
-        entry.key = key;
-        entry.agents = agents;
-        entry.d_coord.clear();
-        entry.d_coord.resize(agents * self.coord_dim, 0.0);
-        entry.pending = 0;
-        self.cache.push_back(entry);
+        self.cache_entry(entry, key, agents);
         result
     }
 
@@ -307,6 +412,7 @@ impl CpLearner {
         }
         if self.grads_live {
             self.adam.step_network(&mut self.policy, &self.grads);
+            self.version += 1;
         }
         self.grads_live = false;
         self.pending = 0;

@@ -808,3 +808,86 @@ fn a_cp_that_updates_every_third_step_sums_the_gradients_of_the_three() {
     );
     assert_eq!(spaced.dropped(), 0);
 }
+
+/// The deployed CP's path: observations encoded into slots as they arrive, the next decision
+/// step's Adam step taken as soon as a step's gradients are all in. Over several steps it
+/// gives the lab's `decision_step` its actions and parameters to the bit (small teams take the
+/// same kernels), with one Adam step per decision step, and stale slots are detected by the
+/// version.
+#[test]
+fn encoding_ahead_and_stepping_ahead_follow_decision_step_to_the_bit() {
+    let (mut lab, obs) = cp(HighLevelVariant::Set, 4, 8);
+    let mut deployed = lab.clone();
+    let mut rows = deployed.set_rows(10).expect("set policy");
+    assert!(cp(HighLevelVariant::Flat, 4, 8).0.set_rows(10).is_none());
+    // UAV i in slot 9 - 2 i
+    let order: Vec<usize> = (0..4).map(|i| 9 - 2 * i).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let mut obs = obs;
+    for t in 0..5u32 {
+        let key = (0, t);
+        let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+        let want = lab.decision_step(key, &refs);
+        // deployed: the observations arrive (encoded with the current parameters), then
+        // the decision step
+        for (i, &s) in order.iter().enumerate() {
+            rows.observation_mut(s).copy_from_slice(&obs[i]);
+        }
+        deployed.encode_slots(&mut rows, &order[..2]);
+        let version = deployed.version();
+        deployed.encode_slots(&mut rows, &order[2..]);
+        deployed.begin_decision();
+        assert_eq!(
+            deployed.version(),
+            version,
+            "the step was taken ahead: nothing stale"
+        );
+        let got = deployed.coordinate_slots(key, &rows, &order);
+        assert_eq!(got, want, "step {t}");
+        // every UAV's gradient for this step: the deployed CP steps ahead on the last one
+        for uav in 0..4 {
+            let g = rand_vec(&mut rng, K);
+            assert!(lab.accumulate_gradient(key, uav, &g));
+            assert!(deployed.accumulate_gradient(key, uav, &g));
+        }
+        assert!(deployed.flush_if_complete(key));
+        let before = deployed.version();
+        assert!(
+            deployed.step_ahead(),
+            "step {t}: the next decision's step, taken now"
+        );
+        assert_ne!(deployed.version(), before, "the parameters changed");
+        assert!(
+            !deployed.step_ahead(),
+            "only one step ahead per decision step"
+        );
+        obs = (0..4).map(|_| rand_vec(&mut rng, OBS)).collect();
+    }
+    lab.step();
+    deployed.step();
+    assert_eq!(lab.policy().params(), deployed.policy().params());
+    assert_eq!(lab.adam().step_count(), deployed.adam().step_count());
+}
+
+/// A step taken ahead makes every earlier encoding stale; a decision step without a step
+/// ahead takes its own Adam step (gradients still wait for it) and changes the version too.
+#[test]
+fn the_version_tells_stale_encodings_and_a_missed_step_ahead_is_taken_at_the_decision() {
+    let (mut cp, obs) = cp(HighLevelVariant::Set, 2, 8);
+    let refs: Vec<&[f32]> = obs.iter().map(Vec::as_slice).collect();
+    cp.decision_step((0, 0), &refs);
+    assert!(cp.accumulate_gradient((0, 0), 0, &[1.0, -1.0]));
+    // only one of two UAVs: not complete, nothing ahead
+    assert!(!cp.flush_if_complete((0, 0)));
+    let v = cp.version();
+    cp.begin_decision();
+    assert_ne!(cp.version(), v, "the decision step took the Adam step");
+    assert_eq!(cp.adam().step_count(), 1);
+    assert!(!cp.step_ahead(), "nothing pending");
+    let _ = cp.policy_mut();
+    assert_ne!(
+        cp.version(),
+        v + 1,
+        "a mutable borrow may change the parameters"
+    );
+}
