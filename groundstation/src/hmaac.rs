@@ -10,22 +10,35 @@
 //! Gradients: accumulate, then one step per decision step, the lab's rule. An uploaded
 //! `dQ/da_c` that passes the checks (its step's row order still remembered, `k` wide, finite) is
 //! only recorded in its UAV's row of its step ([`CpLearner::accumulate_gradient`], no backward
-//! pass); each [`Coordinator::coordinate`] first applies everything accepted since the last
-//! one, one backward pass per step with arrivals and one Adam step on the sum, then computes the
-//! new `a_c` ([`CpLearner::decision_step`], what `lab train` calls each step). The step is
-//! therefore never run per gradient: 200 UAVs cost one backward pass per decision step, not
-//! 200. That backward pass runs as soon as every UAV of the step has uploaded its gradient
-//! ([`CpLearner::flush_if_complete`]), in the idle time before the next step's observations,
-//! so the decision step keeps only the Adam step (at 200 UAVs with gradients the step's median
-//! fell from 6.4 to 3.3 ms, `lab bench --only cp`); a step still missing gradients is
-//! back-propagated by the decision step as before. Gradients still pending when the coordinator is dropped get a last Adam step before
-//! the final checkpoint, so every accepted gradient is applied.
+//! pass); each decision step applies everything accepted since the last one, one backward pass
+//! per step with arrivals and one Adam step on the sum, then computes the new `a_c`
+//! ([`CpLearner::decision_step`], what `lab train` calls each step). The step is therefore
+//! never run per gradient: 200 UAVs cost one backward pass per decision step, not 200. When
+//! every UAV of a step has uploaded its gradient, that step's backward pass and the next
+//! decision step's Adam step run at once ([`CpLearner::flush_if_complete`],
+//! [`CpLearner::step_ahead`]), in the idle time before the next step's observations; the next
+//! decision step then takes no Adam step of its own (still one per decision step; gradients
+//! accepted in between wait for the following one). A step still missing gradients is
+//! back-propagated and stepped by the decision step as before. Gradients still pending when
+//! the coordinator is dropped get a last Adam step before the final checkpoint, so every
+//! accepted gradient is applied.
+//!
+//! Encoding ahead (the set policy): each observation the fleet takes as a UAV's latest is
+//! written into that vehicle's slot of a [`SetRows`] ([`Coordinator::observed`]), and the slots
+//! written since are encoded together whenever the socket has nothing more queued
+//! ([`Coordinator::prepare`]): the shared encoder and the embedding half of the head's first
+//! layer, most of the policy's work, run as observations arrive. The decision step encodes only
+//! what is still pending (or stale: a slot is valid for the learner's parameter version it was
+//! encoded under), pools, and runs the rest of the head ([`CpLearner::coordinate_slots`]):
+//! the same actions as [`CpLearner::decision_step`] on the same observations (to the bit for
+//! teams of up to 24; larger batches round in another order). Silent UAVs keep their slot, so
+//! their stale observation is not encoded again until the parameters change.
 
 use std::collections::VecDeque;
 
 use msg::ids::VehicleId;
 use msg::onboard_to_ground::Observation;
-use policy::HighLevelVariant;
+use policy::SetRows;
 use policy::learner::CpLearner;
 use task::team_context::CpTeamMap;
 
@@ -53,12 +66,101 @@ pub struct HmaacCoordinator {
     /// The team map (`coord_context = "team_map"`: the tail of every `a_c`; `share_team_map`:
     /// broadcast after every decision step).
     team: Option<CpTeamMap>,
+    /// The set policy's per-UAV encodings, slot = vehicle index (`None` for the flat policy).
+    encoded: Option<Encoded>,
+}
+
+/// What sits in each slot of the set policy's [`SetRows`] (slot = vehicle index).
+#[derive(Debug)]
+struct Encoded {
+    rows: SetRows,
+    /// The observation written in each slot (compared whole, so a slot is rewritten exactly
+    /// when its vehicle's observation changed), or `Zeros` for one of another width.
+    written: Vec<Slot>,
+    /// The learner's version each slot was encoded under.
+    version: Vec<Option<u64>>,
+    /// Slots written and not yet encoded under the current version.
+    pending: Vec<usize>,
+}
+
+/// The content of one slot.
+#[derive(Debug, Clone, PartialEq)]
+enum Slot {
+    Empty,
+    Zeros,
+    Observed(Observation),
+}
+
+impl Encoded {
+    fn new(rows: SetRows) -> Self {
+        let slots = rows.slots();
+        Self {
+            rows,
+            written: vec![Slot::Empty; slots],
+            version: vec![None; slots],
+            pending: Vec::new(),
+        }
+    }
+
+    /// Writes `observation` into `slot` unless that same observation is there; `false`
+    /// (nothing written) when it is not `obs_dim` wide.
+    fn write(&mut self, slot: usize, observation: &Observation, obs_dim: usize) -> bool {
+        if observation.vector_len() != obs_dim {
+            return false;
+        }
+        match &mut self.written[slot] {
+            Slot::Observed(there) if there == observation => return true,
+            // the buffers of the one there are reused
+            Slot::Observed(there) => there.clone_from(observation),
+            other => *other = Slot::Observed(observation.clone()),
+        }
+        observation.write_vector(self.rows.observation_mut(slot));
+        self.version[slot] = None;
+        self.pending.push(slot);
+        true
+    }
+
+    /// `slot` coordinates as zeros (an observation of another width).
+    fn write_zeros(&mut self, slot: usize) {
+        if self.written[slot] != Slot::Zeros {
+            self.rows.observation_mut(slot).fill(0.0);
+            self.written[slot] = Slot::Zeros;
+            self.version[slot] = None;
+            self.pending.push(slot);
+        }
+    }
+
+    /// The slots written since the last call, encoded now with the current parameters (one
+    /// batch). Slots made stale by a parameter change are not redone here: most are about to
+    /// get a new observation; the decision step redoes the rest ([`Self::ready`]).
+    fn refresh(&mut self, learner: &CpLearner) {
+        let version = learner.version();
+        self.pending.sort_unstable();
+        self.pending.dedup();
+        self.pending.retain(|&s| self.version[s] != Some(version));
+        learner.encode_slots(&mut self.rows, &self.pending);
+        for &s in &self.pending {
+            self.version[s] = Some(version);
+        }
+        self.pending.clear();
+    }
+
+    /// Every slot of `order` encoded with the current parameters (those written since the
+    /// last [`Self::refresh`] or encoded under an older version, in one batch).
+    fn ready(&mut self, learner: &CpLearner, order: &[usize]) {
+        let version = learner.version();
+        self.pending
+            .extend(order.iter().filter(|&&s| self.version[s] != Some(version)));
+        self.refresh(learner);
+    }
 }
 
 impl HmaacCoordinator {
     /// Wraps `learner`, built for observations of `obs_dim` values and (flat) `agents` UAVs.
     pub fn new(learner: CpLearner, obs_dim: usize, agents: usize) -> Self {
+        let encoded = learner.set_rows(msg::ids::MAX_VEHICLES).map(Encoded::new);
         Self {
+            encoded,
             learner,
             obs_dim,
             agents,
@@ -108,7 +210,85 @@ impl HmaacCoordinator {
         observation.write_vector(out);
         true
     }
+    /// The set policy's decision step: rows are the observations in order, each in its
+    /// vehicle's slot, encoded as it arrived ([`Coordinator::observed`]); this step's Adam step
+    /// (unless taken ahead), whatever it made stale re-encoded, then pool and head.
+    fn coordinate_set(
+        &mut self,
+        key: (u64, u32),
+        observations: &[(VehicleId, &Observation)],
+        team: &mut Option<CpTeamMap>,
+    ) -> StepRows {
+        let Self {
+            learner,
+            encoded,
+            obs_dim,
+            rejected_observations,
+            ..
+        } = self;
+        let encoded = encoded.as_mut().expect("the set policy has slots");
+        let order: Vec<usize> = observations.iter().map(|(v, _)| v.index()).collect();
+        for (&slot, (_, observation)) in order.iter().zip(observations) {
+            if !encoded.write(slot, observation, *obs_dim) {
+                // another layout: coordinates as zeros, as the flat policy's rows do
+                *rejected_observations += 1;
+                encoded.write_zeros(slot);
+            } else if let Some(team) = team.as_mut() {
+                team.context_mut()
+                    .observe(slot, encoded.rows.observation(slot));
+            }
+        }
+        learner.begin_decision();
+        encoded.ready(learner, &order);
+        let actions = learner.coordinate_slots(key, &encoded.rows, &order);
+        let slots = observations.iter().map(|(v, _)| Some(*v)).collect();
+        let source = (0..observations.len()).map(Some).collect();
+        (slots, source, actions)
+    }
+
+    /// The flat policy's decision step: row `i` is vehicle `i` (zeros for one not heard); the
+    /// gradients accepted since the last decision step, one Adam step, then `a_c`.
+    fn coordinate_flat(
+        &mut self,
+        key: (u64, u32),
+        observations: &[(VehicleId, &Observation)],
+        team: &mut Option<CpTeamMap>,
+    ) -> StepRows {
+        let slots: Vec<Option<VehicleId>> = (0..self.agents).map(VehicleId::new).collect();
+        // which observation fills each row (found through the vehicle's index, no search)
+        let mut source: Vec<Option<usize>> = vec![None; slots.len()];
+        for (at, (v, _)) in observations.iter().enumerate() {
+            if let Some(row) = source.get_mut(v.index()) {
+                row.get_or_insert(at);
+            }
+        }
+        let mut rows = std::mem::take(&mut self.rows);
+        rows.resize_with(slots.len(), Vec::new);
+        for (row, at) in rows.iter_mut().zip(&source) {
+            match at {
+                Some(at) => {
+                    let (vehicle, observation) = observations[*at];
+                    if self.vector(observation, row)
+                        && let Some(team) = team.as_mut()
+                    {
+                        team.context_mut().observe(vehicle.index(), row);
+                    }
+                }
+                None => {
+                    row.clear();
+                    row.resize(self.obs_dim, 0.0);
+                }
+            }
+        }
+        let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
+        let actions = self.learner.decision_step(key, &refs);
+        self.rows = rows;
+        (slots, source, actions)
+    }
 }
+
+/// A decision step's rows: the vehicle in each, the observation that filled each, the actions.
+type StepRows = (Vec<Option<VehicleId>>, Vec<Option<usize>>, Vec<Vec<f32>>);
 
 impl Drop for HmaacCoordinator {
     fn drop(&mut self) {
@@ -121,6 +301,19 @@ impl Drop for HmaacCoordinator {
 }
 
 impl Coordinator for HmaacCoordinator {
+    fn observed(&mut self, vehicle: VehicleId, observation: &Observation) {
+        if let Some(encoded) = &mut self.encoded {
+            // written now, encoded with the others that arrived with it (`prepare`)
+            encoded.write(vehicle.index(), observation, self.obs_dim);
+        }
+    }
+
+    fn prepare(&mut self) {
+        if let Some(encoded) = &mut self.encoded {
+            encoded.refresh(&self.learner);
+        }
+    }
+
     fn coordinate(
         &mut self,
         episode: u32,
@@ -128,53 +321,15 @@ impl Coordinator for HmaacCoordinator {
         observations: &[(VehicleId, &Observation)],
     ) -> Vec<Vec<f32>> {
         let key = (u64::from(episode), step);
-        let flat = matches!(self.learner.policy().variant(), HighLevelVariant::Flat);
-        let slots: Vec<Option<VehicleId>> = if flat {
-            (0..self.agents).map(VehicleId::new).collect()
-        } else {
-            observations.iter().map(|(v, _)| Some(*v)).collect()
-        };
-        // which observation fills each row: the set policy's rows are the observations in
-        // order; the flat policy's row `i` is vehicle `i` (found through its index, no search)
-        let mut source: Vec<Option<usize>> = vec![None; slots.len()];
-        if flat {
-            for (at, (v, _)) in observations.iter().enumerate() {
-                if let Some(row) = source.get_mut(v.index()) {
-                    row.get_or_insert(at);
-                }
-            }
-        } else {
-            source
-                .iter_mut()
-                .enumerate()
-                .for_each(|(at, s)| *s = Some(at));
-        }
-        let mut rows = std::mem::take(&mut self.rows);
-        rows.resize_with(slots.len(), Vec::new);
         let mut team = self.team.take();
         if let Some(team) = &mut team {
             team.context_mut().begin_episode(key.0);
         }
-        for (row, at) in rows.iter_mut().zip(&source) {
-            match at {
-                Some(at) => {
-                    let (vehicle, observation) = observations[*at];
-                    if self.vector(observation, row)
-                        && let Some(team) = &mut team
-                    {
-                        team.context_mut().observe(vehicle.index(), row);
-                    }
-                }
-                None => {
-                    row.clear();
-                    row.resize(self.obs_dim, 0.0);
-                }
-            }
-        }
-        let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
-        // the gradients accepted since the last decision step, one Adam step, then a_c
-        let actions = self.learner.decision_step(key, &refs);
-        self.rows = rows;
+        let (slots, source, actions) = if self.encoded.is_some() {
+            self.coordinate_set(key, observations, &mut team)
+        } else {
+            self.coordinate_flat(key, observations, &mut team)
+        };
         self.steps += 1;
         if let Some((sink, every)) = &self.checkpoints
             && self.steps.is_multiple_of(*every)
@@ -234,10 +389,10 @@ impl Coordinator for HmaacCoordinator {
             return false;
         };
         let accepted = self.learner.accumulate_gradient(key, row, gradient);
-        // the step's last gradient in: its backward now, between decision steps, not inside
-        // the next one (which keeps only the Adam step)
-        if accepted {
-            self.learner.flush_if_complete(key);
+        // the step's last gradient in: its backward and the next decision step's Adam step
+        // now, between decision steps; the encodings made stale are redone by `prepare`
+        if accepted && self.learner.flush_if_complete(key) {
+            self.learner.step_ahead();
         }
         accepted
     }
@@ -371,32 +526,97 @@ mod tests {
             let views = [(a.vehicle, &a), (b.vehicle, &b)];
             c.coordinate(0, 0, &views);
             let before = c.learner().policy().clone();
-            for (vehicle, g) in [(0, 0.5), (2, -0.25), (2, 0.1)] {
+            // vehicle 2 twice, vehicle 0 not yet: the step is not complete
+            for (vehicle, g) in [(2, -0.25), (2, 0.1)] {
                 assert!(
                     c.accumulate_gradient(VehicleId::new(vehicle).unwrap(), 0, 0, &[g; 8]),
                     "{variant}"
                 );
             }
             assert!(!c.accumulate_gradient(VehicleId::new(0).unwrap(), 0, 5, &[0.5; 8]));
-            assert_eq!(c.learner().pending(), 3, "{variant}");
+            assert_eq!(c.learner().pending(), 2, "{variant}");
             assert_eq!(
                 c.learner().policy(),
                 &before,
                 "{variant}: nothing applied between decision steps"
             );
             assert_eq!(c.learner().adam().step_count(), 0);
-            assert_eq!((c.learner().applied(), c.learner().dropped()), (3, 0));
             c.coordinate(0, 1, &views);
             assert_eq!(
                 c.learner().adam().step_count(),
                 1,
-                "{variant}: one Adam step for the three"
+                "{variant}: one Adam step for the two"
             );
             assert_eq!(c.learner().pending(), 0);
             assert_ne!(c.learner().policy(), &before);
             c.coordinate(0, 2, &views);
             assert_eq!(c.learner().adam().step_count(), 1, "no arrivals, no step");
+            // every UAV of step 2 in (the set policy's two rows; the flat one's row 1 is never
+            // heard from): the set CP takes the next decision step's Adam step at once, and
+            // that decision step takes none of its own
+            for vehicle in [0, 2] {
+                assert!(c.accumulate_gradient(VehicleId::new(vehicle).unwrap(), 0, 2, &[0.5; 8]));
+            }
+            let ahead = variant == "set";
+            assert_eq!(
+                c.learner().adam().step_count(),
+                1 + u64::from(ahead),
+                "{variant}"
+            );
+            c.coordinate(0, 3, &views);
+            assert_eq!(
+                c.learner().adam().step_count(),
+                2,
+                "{variant}: one per decision step"
+            );
+            assert_eq!((c.learner().applied(), c.learner().dropped()), (4, 0));
         }
+    }
+
+    /// Observations encoded as they arrive give the actions of encoding them all in the
+    /// decision step, and a silent UAV's stale one is reused, then re-encoded after an
+    /// Adam step.
+    #[test]
+    fn observations_encoded_on_arrival_give_the_decision_steps_actions() {
+        let mut ahead = coordinator("set", 3);
+        let mut plain = coordinator("set", 3);
+        let team = [obs(0, 0), obs(1, 0), obs(2, 0)];
+        let views: Vec<(VehicleId, &Observation)> = team.iter().map(|o| (o.vehicle, o)).collect();
+        for o in &team[..2] {
+            ahead.observed(o.vehicle, o);
+        }
+        ahead.prepare();
+        ahead.observed(team[2].vehicle, &team[2]);
+        assert_eq!(
+            ahead.coordinate(0, 0, &views),
+            plain.coordinate(0, 0, &views)
+        );
+        // step 1: vehicle 1 silent (its step-0 observation stands); gradients for step 0
+        // complete, so the parameters move before the new observations arrive
+        let step1 = [obs(0, 1), obs(2, 1)];
+        for c in [&mut ahead, &mut plain] {
+            for v in 0..3 {
+                assert!(c.accumulate_gradient(VehicleId::new(v).unwrap(), 0, 0, &[0.3; 8]));
+            }
+        }
+        for o in &step1 {
+            ahead.observed(o.vehicle, o);
+        }
+        ahead.prepare();
+        let views = [
+            (step1[0].vehicle, &step1[0]),
+            (team[1].vehicle, &team[1]),
+            (step1[1].vehicle, &step1[1]),
+        ];
+        assert_eq!(
+            ahead.coordinate(0, 1, &views),
+            plain.coordinate(0, 1, &views)
+        );
+        assert_eq!(
+            ahead.learner().policy(),
+            plain.learner().policy(),
+            "the same Adam step"
+        );
     }
 
     #[test]

@@ -72,6 +72,14 @@ pub trait Coordinator: Send {
         gradient: &[f32],
     ) -> bool;
 
+    /// `vehicle`'s observation just became the fleet's latest for it: a coordinator may start
+    /// on it before the decision step (the set policy's encoder); nothing by default.
+    fn observed(&mut self, _vehicle: VehicleId, _observation: &Observation) {}
+
+    /// The socket has nothing more queued: the moment for work [`Self::observed`] deferred
+    /// (so observations that arrive together are processed together); nothing by default.
+    fn prepare(&mut self) {}
+
     /// The team's explored map as `HMAAC_TEAM_MAP` blocks to broadcast after the coordination
     /// actions of step (`episode`, `step`) (`[net] share_team_map`); none by default.
     fn team_map_blocks(&self, _episode: u32, _step: u32) -> Vec<msg::team_map::TeamMapBlock> {
@@ -428,9 +436,13 @@ impl Team {
             .map(|(v, _)| v)
             .filter(|v| *v != vehicle)
             .collect();
-        if !fleet.observe(from, obs, now)
-            || gate.offer(vehicle.index(), key, known) != Window::Fresh
-        {
+        if !fleet.observe(from, obs, now) {
+            return;
+        }
+        if let Some(latest) = fleet.observation(vehicle) {
+            self.coordinator.observed(vehicle, latest);
+        }
+        if gate.offer(vehicle.index(), key, known) != Window::Fresh {
             return;
         }
         let deadline = self.params.step_deadline;
@@ -648,6 +660,9 @@ impl Cp {
     }
 }
 
+/// Datagrams read back to back before the coordinator's deferred work runs anyway.
+const DRAIN_DATAGRAMS: usize = 64;
+
 /// Runs the CP on `socket` until `shutdown` completes.
 pub async fn run(
     socket: UdpSocket,
@@ -688,6 +703,16 @@ pub async fn run(
             received = cp.socket.recv_from(&mut buf) => {
                 let (n, from) = received?;
                 cp.on_datagram(&buf[..n], from, Instant::now()).await?;
+                // what is queued already, then the coordinator's deferred work (bounded, so a
+                // flood cannot hold off the deadline or the shutdown)
+                for _ in 0..DRAIN_DATAGRAMS {
+                    match cp.socket.try_recv_from(&mut buf) {
+                        Ok((n, from)) => cp.on_datagram(&buf[..n], from, Instant::now()).await?,
+                        Err(error) if error.kind() == std::io::ErrorKind::WouldBlock => break,
+                        Err(error) => return Err(error.into()),
+                    }
+                }
+                cp.team.coordinator.prepare();
             }
         }
     }

@@ -25,6 +25,9 @@ struct Cached {
     d_coord: Vec<f32>,
     /// Gradients summed into `d_coord` since its last backward pass.
     pending: u64,
+    /// Which rows got one of them, and how many did.
+    row_in: Vec<bool>,
+    rows_in: usize,
 }
 
 /// The CP learner: `mu_h` (flat or set, from [`NetConfig::high_level`]), its Adam, and the
@@ -87,6 +90,8 @@ fn flush(policy: &HighLevelPolicy, grads: &mut Gradients, live: &mut bool, entry
     policy.backward(&mut entry.tape, &entry.d_coord, grads);
     entry.d_coord.fill(0.0);
     entry.pending = 0;
+    entry.row_in.fill(false);
+    entry.rows_in = 0;
 }
 
 impl CpLearner {
@@ -286,6 +291,9 @@ impl CpLearner {
         entry.d_coord.clear();
         entry.d_coord.resize(agents * self.coord_dim, 0.0);
         entry.pending = 0;
+        entry.row_in.clear();
+        entry.row_in.resize(agents, false);
+        entry.rows_in = 0;
         self.cache.push_back(entry);
     }
 
@@ -379,12 +387,15 @@ impl CpLearner {
             *d -= g;
         }
         entry.pending += 1;
+        if !std::mem::replace(&mut entry.row_in[uav], true) {
+            entry.rows_in += 1;
+        }
         self.pending += 1;
         self.applied += 1;
         true
     }
 
-    /// The backward pass of step `key` now, if every UAV of that step has a gradient pending
+    /// The backward pass of step `key` now, if every UAV (row) of that step has a gradient pending
     /// (the deployed CP calls it as gradients arrive, so the pass runs in the idle time between
     /// decision steps instead of inside the next one); the Adam step stays with [`Self::step`].
     /// The sum that Adam step sees is the same up to floating-point order (backward is linear in
@@ -393,7 +404,7 @@ impl CpLearner {
         let Some(entry) = self.cache.iter_mut().find(|c| c.key == key) else {
             return false;
         };
-        if entry.pending < entry.agents as u64 || entry.pending == 0 {
+        if entry.pending == 0 || entry.rows_in < entry.agents {
             return false;
         }
         flush(&self.policy, &mut self.grads, &mut self.grads_live, entry);
