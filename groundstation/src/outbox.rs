@@ -41,6 +41,22 @@ impl Outbox {
         self.items.len() - 1
     }
 
+    /// Queues the datagram `encode` appends to the outbox's buffer (no buffer of its own), for
+    /// `to`; its index, or `encode`'s error (then nothing is queued).
+    pub fn push_with<E>(
+        &mut self,
+        to: SocketAddr,
+        encode: impl FnOnce(&mut Vec<u8>) -> Result<usize, E>,
+    ) -> Result<usize, E> {
+        let start = self.bytes.len();
+        if let Err(error) = encode(&mut self.bytes) {
+            self.bytes.truncate(start);
+            return Err(error);
+        }
+        self.items.push((start..self.bytes.len(), to));
+        Ok(self.items.len() - 1)
+    }
+
     /// Datagrams queued.
     pub fn len(&self) -> usize {
         self.items.len()
@@ -142,13 +158,32 @@ mod tests {
         let sender = bound().await;
         let receivers = [bound().await, bound().await, bound().await];
         let mut outbox = Outbox::new();
-        // more than one batch, spread over three destinations
+        // more than one batch, spread over three destinations; every other one written in place
         let n = BATCH + 44;
         for i in 0..n {
             let to = receivers[i % 3].local_addr().unwrap();
             let datagram = vec![(i % 251) as u8; 1 + i % 97];
-            assert_eq!(outbox.push(&datagram, to), i);
+            let at = if i % 2 == 0 {
+                outbox.push(&datagram, to)
+            } else {
+                outbox
+                    .push_with(to, |buf| {
+                        buf.extend_from_slice(&datagram);
+                        Ok::<_, ()>(datagram.len())
+                    })
+                    .unwrap()
+            };
+            assert_eq!(at, i);
         }
+        // a failed encoding queues nothing
+        assert!(
+            outbox
+                .push_with(receivers[0].local_addr().unwrap(), |buf| {
+                    buf.extend_from_slice(b"half");
+                    Err(())
+                })
+                .is_err()
+        );
         assert_eq!(outbox.len(), n);
         let mut results = Vec::new();
         outbox

@@ -580,11 +580,10 @@ impl Cp {
                 episode,
                 action,
             });
-            match self.encoder.encode_hmaac(&message) {
-                Ok(bytes) => {
-                    outbox.push(&bytes, *address);
-                    kinds.push(Outgoing::Action(*vehicle));
-                }
+            match outbox.push_with(*address, |buf| {
+                self.encoder.encode_hmaac_into(&message, buf)
+            }) {
+                Ok(_) => kinds.push(Outgoing::Action(*vehicle)),
                 Err(err) => {
                     tracing::error!(vehicle = vehicle.index(), %err, "coordinator produced an invalid action");
                 }

@@ -292,6 +292,16 @@ impl Encoder {
     pub fn encode_hmaac(&mut self, message: &HmaacMessage) -> Result<Vec<u8>, MsgError> {
         Ok(self.encode(&message.to_mav()?))
     }
+
+    /// [`Self::encode_hmaac`] appended to `out` (no buffer of its own); the frame's length.
+    /// Nothing is appended (and no sequence number used) when the message fails the checks.
+    pub fn encode_hmaac_into(
+        &mut self,
+        message: &HmaacMessage,
+        out: &mut Vec<u8>,
+    ) -> Result<usize, MsgError> {
+        Ok(self.encode_into(&message.to_mav()?, out))
+    }
 }
 
 /// Splits byte buffers into judged frames; see the module doc.
