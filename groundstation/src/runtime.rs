@@ -36,7 +36,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use msg::HmaacMessage;
-use msg::codec::{DecodeError, Decoder, Encoder, RxStats};
+use msg::codec::{Decoder, Encoder, RxStats};
 use msg::ground_to_onboard::CoordinationAction;
 use msg::ids::{CP_COMPONENT_ID, Target, VehicleId};
 use msg::onboard_to_ground::Observation;
@@ -512,13 +512,12 @@ impl Cp {
     ) -> Result<(), CpError> {
         let now = arrived - self.team.start;
         self.replay.save(&self.decoder, false).await;
-        for item in self.decoder.decode_hmaac(datagram) {
-            match item {
-                Ok((_, message)) => self.team.on_message(message, from, now),
-                Err(DecodeError::Frame(_)) => {}
-                Err(DecodeError::Content(err)) => {
-                    tracing::debug!(%err, %from, "invalid HMAAC message");
-                }
+        // frame by frame off the datagram (no list of them): the frame errors are counted by
+        // the decoder, content errors logged
+        for frame in self.decoder.decode(datagram).flatten() {
+            match HmaacMessage::try_from(&frame.message) {
+                Ok(message) => self.team.on_message(message, from, now),
+                Err(err) => tracing::debug!(%err, %from, "invalid HMAAC message"),
             }
         }
         match self.team.complete_step() {
