@@ -22,6 +22,9 @@ fn bench_json(which: &[&str], extra: &[&str]) -> Value {
             &["--reps", "1"][..]
         })
         .args(extra)
+        // the PyTorch and VMAS baselines take seconds to start (importing torch); they have
+        // their own test, lab/tests/bench_torch.rs
+        .args(["--torch-python", "/nonexistent/torch-python"])
         .output()
         .expect("run lab");
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! lab bench [--only quad|world|policy|cp] [--json] [--seconds S] [--vehicles N] [--agents N]
-//!           [--python PATH]
+//!           [--python PATH] [--torch-python PATH] [--reps K]
 //! ```
 //!
 //! - [`Bench::Quad`] ([`quad`]): quadrotor physics (RK4, 1 kHz) with the full PX4 cascade every
@@ -17,17 +17,27 @@
 //!   observation built each step, episode resets at the horizon, one thread; keys
 //!   `world_env_steps_per_s` (world steps) and `world_agent_steps_per_s` (`agents` x that), and
 //!   a per-phase breakdown `world_{policy,step,reset,observe}_ns_per_env_step`. The world and task
-//!   are the config's `[world]` and `[task]`. The issue's target is 1e6 env-steps/s; its
-//!   comparison is VMAS on this CPU (1024 vectorised envs of a simpler 6-agent scenario), about
-//!   0.11e6 env-steps/s, quoted, not run here.
+//!   are the config's `[world]` and `[task]`. The issue's target is 1e6 env-steps/s. Then its
+//!   comparison in the same invocation: VMAS's `simple_spread` with as many agents, 1024
+//!   vectorised envs on one torch thread (`lab/bench/vmas_world.py`, run with `--torch-python`),
+//!   keys `vmas_env_steps_per_s` (envs x vectorised steps per second), `world_speedup_vs_vmas`
+//!   (target 10x), `vmas_version`, `vmas_torch_version`.
 //! - [`Bench::Policy`] ([`policy`]): the UAV actor's batch-1 forward (`FrozenActor`, the onboard
 //!   path; key `actor_forward_b1_us`) and one round of DDPG updates of 6 `UavLearner`s at
 //!   minibatch 128 with the default `NetConfig`, on one thread (`ddpg_update_round_ms`) and on
 //!   two as `lab train` runs them (`ddpg_update_round_2threads_ms`), medians; then the same
 //!   networks and update in NumPy (`lab/bench/ddpg_numpy.py`, found and run like the quad
 //!   baseline, one BLAS thread), keys `numpy_actor_forward_b1_us`, `numpy_ddpg_update_round_ms`
-//!   and the ratios `actor_speedup_vs_numpy`, `ddpg_speedup_vs_numpy`. The issue's PyTorch
-//!   figures (about 50 us and 30 ms) are quoted in the table, not measured.
+//!   and the ratios `actor_speedup_vs_numpy`, `ddpg_speedup_vs_numpy`; and in PyTorch 2 on the
+//!   CPU, one thread, the forward in `torch.inference_mode()` (`lab/bench/torch_policy.py`),
+//!   keys `torch_actor_forward_b1_us`, `torch_ddpg_update_round_ms`, the ratios
+//!   `actor_speedup_vs_torch` (target 8x) and `ddpg_speedup_vs_torch`, `torch_version`.
+//!
+//! The PyTorch and VMAS baselines run with `--torch-python PATH`, default the workspace's
+//! `.venv-bench/bin/python` (`scripts/bench-venv` makes it: pinned torch, vmas and numpy from
+//! `lab/bench/requirements-bench.txt`; too large for `scripts/test`). Without it, or without
+//! torch or vmas in it, their figures are `null` with a `"torch_error"` / `"vmas_error"` string,
+//! not a failure.
 //! - [`Bench::Cp`] ([`cp`]): the groundstation's CP event loop (embedded default config, `set`
 //!   high-level policy) in-process on its own thread, 200 simulated UAVs over loopback UDP at
 //!   10 Hz; keys `cp_step_{p50,p99,max}_us` (last observation read to last `a_c` sent, timed by
@@ -143,6 +153,10 @@ pub struct Options {
     pub config: crate::config::Config,
     /// Interpreter for the Python baselines.
     pub python: PathBuf,
+    /// Interpreter with PyTorch and VMAS for the PyTorch and VMAS baselines (`--torch-python`,
+    /// default [`default_torch_python`]); `None`: those baselines are skipped, with
+    /// [`missing_torch_python`] as the reason.
+    pub torch_python: Option<PathBuf>,
 }
 
 /// The workspace root (where `Cargo.lock` and `.venv` live), from this crate's manifest dir.
@@ -159,6 +173,65 @@ pub fn default_python() -> PathBuf {
     } else {
         PathBuf::from("python3")
     }
+}
+
+/// `<workspace>/.venv-bench/bin/python` (made by `scripts/bench-venv`) when it exists.
+pub fn default_torch_python() -> Option<PathBuf> {
+    let venv = workspace_root()
+        .join(".venv-bench")
+        .join("bin")
+        .join("python");
+    venv.exists().then_some(venv)
+}
+
+/// Why the PyTorch and VMAS baselines did not run when no interpreter was found.
+pub fn missing_torch_python() -> String {
+    format!(
+        "no interpreter with torch and vmas: {} does not exist (scripts/bench-venv makes it) and \
+         no --torch-python PATH was given",
+        workspace_root()
+            .join(".venv-bench")
+            .join("bin")
+            .join("python")
+            .display()
+    )
+}
+
+/// Runs `run` with the PyTorch interpreter, or says why there is none.
+fn with_torch_python(
+    options: &Options,
+    run: impl FnOnce(&Path) -> python::PythonOutcome,
+) -> python::PythonOutcome {
+    match &options.torch_python {
+        Some(python) => run(python),
+        None => python::PythonOutcome {
+            python: String::new(),
+            result: Err(missing_torch_python()),
+        },
+    }
+}
+
+/// The interpreter of a baseline's outcome as JSON: `null` when there was none.
+fn python_value(outcome: &python::PythonOutcome) -> Value {
+    if outcome.python.is_empty() {
+        Value::Null
+    } else {
+        outcome.python.clone().into()
+    }
+}
+
+/// `lab/bench/torch_policy.py`.
+pub fn torch_policy_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench")
+        .join("torch_policy.py")
+}
+
+/// `lab/bench/vmas_world.py`.
+pub fn vmas_world_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench")
+        .join("vmas_world.py")
 }
 
 /// `lab/bench/quad_numpy.py`.
@@ -437,14 +510,13 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
         format!("{:.2}", m.actor_forward_b1_us),
         format!(
             "Rust FrozenActor::act, {} -> {:?} -> {}, batch 1, {} kernels, median of {} samples \
-             of {} calls; the issue's PyTorch figure: about {:.0} us (quoted, not measured here)",
+             of {} calls",
             m.actor_input_dim,
             net.actor_hidden,
             m.action_dim,
             m.simd_level,
             m.actor_forward_samples,
             policy::FORWARD_CALLS_PER_SAMPLE,
-            policy::PYTORCH_REFERENCE_ACTOR_US,
         ),
     );
     report.row(
@@ -453,11 +525,8 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
         format!("{:.2}", m.ddpg_update_round_ms),
         format!(
             "{} UavLearner::update at minibatch {} one after the other, 1 thread, median of {} \
-             rounds; the issue's PyTorch figure: about {:.0} ms (quoted, not measured here)",
-            m.agents,
-            m.batch_size,
-            m.ddpg_rounds,
-            policy::PYTORCH_REFERENCE_ROUND_MS,
+             rounds",
+            m.agents, m.batch_size, m.ddpg_rounds,
         ),
     );
     report.row(
@@ -542,7 +611,184 @@ fn run_policy(report: &mut Report, options: &Options) -> Result<()> {
             );
         }
     }
+
+    let outcome = with_torch_python(options, |python| {
+        policy::torch(
+            python,
+            &torch_policy_script(),
+            &net,
+            obs_dim,
+            options.seconds,
+            false,
+        )
+    });
+    add_torch_policy(report, &m, &outcome);
     Ok(())
+}
+
+/// The PyTorch figures of the policy bench and their ratios to `m`, or `null`s and
+/// `torch_error`.
+fn add_torch_policy(report: &mut Report, m: &policy::Measurement, outcome: &python::PythonOutcome) {
+    let b = Bench::Policy;
+    let f = &mut report.figures;
+    f.insert("torch_python".into(), python_value(outcome));
+    f.insert(
+        "actor_target_speedup_vs_torch".into(),
+        policy::TARGET_ACTOR_SPEEDUP_VS_TORCH.into(),
+    );
+    match (
+        outcome.figure("torch_actor_forward_b1_us"),
+        outcome.figure("torch_ddpg_update_round_ms"),
+        &outcome.result,
+    ) {
+        (Some(actor_us), Some(round_ms), Ok(details)) => {
+            let actor_ratio = actor_us / m.actor_forward_b1_us;
+            let round_ratio = round_ms / m.ddpg_update_round_ms;
+            f.insert("torch_actor_forward_b1_us".into(), actor_us.into());
+            f.insert("torch_ddpg_update_round_ms".into(), round_ms.into());
+            f.insert("actor_speedup_vs_torch".into(), actor_ratio.into());
+            f.insert("ddpg_speedup_vs_torch".into(), round_ratio.into());
+            for key in policy::TORCH_DETAIL_KEYS {
+                if let Some(v) = details.get(key) {
+                    f.insert(key.into(), v.clone());
+                }
+            }
+            let version = details
+                .get("torch_version")
+                .and_then(Value::as_str)
+                .unwrap_or("?")
+                .to_owned();
+            report.row(
+                b,
+                "torch_actor_forward_b1_us",
+                format!("{actor_us:.2}"),
+                format!(
+                    "PyTorch {version} ({}), same actor, float32, CPU, 1 thread, \
+                     torch.inference_mode()",
+                    outcome.python,
+                ),
+            );
+            report.row(
+                b,
+                "actor_speedup_vs_torch",
+                format!("{actor_ratio:.2}"),
+                format!(
+                    "PyTorch / Rust batch-1 actor forward, one after the other; target >= {:.0}",
+                    policy::TARGET_ACTOR_SPEEDUP_VS_TORCH
+                ),
+            );
+            report.row(
+                b,
+                "torch_ddpg_update_round_ms",
+                format!("{round_ms:.2}"),
+                "PyTorch, same networks, minibatch draw, torch.optim.Adam and soft updates, 1 \
+                 thread"
+                    .into(),
+            );
+            report.row(
+                b,
+                "ddpg_speedup_vs_torch",
+                format!("{round_ratio:.2}"),
+                "PyTorch / Rust (1 thread) update round, one after the other".into(),
+            );
+        }
+        (_, _, result) => {
+            let reason = match result {
+                Err(reason) => reason.clone(),
+                Ok(_) => "the script printed no figures".to_owned(),
+            };
+            for key in [
+                "torch_actor_forward_b1_us",
+                "torch_ddpg_update_round_ms",
+                "actor_speedup_vs_torch",
+                "ddpg_speedup_vs_torch",
+            ] {
+                f.insert(key.into(), Value::Null);
+            }
+            f.insert("torch_error".into(), reason.clone().into());
+            report.row(
+                b,
+                "torch_actor_forward_b1_us",
+                "n/a".into(),
+                format!("PyTorch baseline not run: {reason}"),
+            );
+        }
+    }
+}
+
+/// The VMAS figures of the world bench and their ratio to `m`, or `null`s and `vmas_error`.
+fn add_vmas_world(report: &mut Report, m: &world::Measurement, outcome: &python::PythonOutcome) {
+    let b = Bench::World;
+    let f = &mut report.figures;
+    f.insert("vmas_python".into(), python_value(outcome));
+    f.insert(
+        "world_target_speedup_vs_vmas".into(),
+        world::TARGET_SPEEDUP_VS_VMAS.into(),
+    );
+    match (outcome.figure("vmas_env_steps_per_s"), &outcome.result) {
+        (Some(rate), Ok(details)) => {
+            let ratio = m.env_steps_per_s / rate;
+            f.insert("vmas_env_steps_per_s".into(), rate.into());
+            f.insert("world_speedup_vs_vmas".into(), ratio.into());
+            for key in world::VMAS_DETAIL_KEYS {
+                if let Some(v) = details.get(key) {
+                    f.insert(key.into(), v.clone());
+                }
+            }
+            if let Some(v) = details.get("torch_version") {
+                f.insert("vmas_torch_version".into(), v.clone());
+            }
+            let text = |k: &str| {
+                details.get(k).map_or_else(
+                    || "?".to_owned(),
+                    |v| v.as_str().map_or(v.to_string(), str::to_owned),
+                )
+            };
+            report.row(
+                b,
+                "vmas_env_steps_per_s",
+                format!("{rate:.3e}"),
+                format!(
+                    "VMAS {} (torch {}, {}), {} with {} agents, {} vectorised envs, CPU, 1 thread, \
+                     random continuous actions, vectorised step {} ms",
+                    text("vmas_version"),
+                    text("torch_version"),
+                    outcome.python,
+                    text("vmas_scenario"),
+                    text("vmas_agents"),
+                    text("vmas_envs"),
+                    details
+                        .get("vmas_step_ms")
+                        .and_then(Value::as_f64)
+                        .map_or_else(|| "?".to_owned(), |ms| format!("{ms:.1}")),
+                ),
+            );
+            report.row(
+                b,
+                "world_speedup_vs_vmas",
+                format!("{ratio:.2}"),
+                format!(
+                    "Rust / VMAS env-steps/s, same machine, one after the other; target >= {:.0}x",
+                    world::TARGET_SPEEDUP_VS_VMAS
+                ),
+            );
+        }
+        (_, result) => {
+            let reason = match result {
+                Err(reason) => reason.clone(),
+                Ok(_) => "the script printed no figures".to_owned(),
+            };
+            f.insert("vmas_env_steps_per_s".into(), Value::Null);
+            f.insert("world_speedup_vs_vmas".into(), Value::Null);
+            f.insert("vmas_error".into(), reason.clone().into());
+            report.row(
+                b,
+                "vmas_env_steps_per_s",
+                "n/a".into(),
+                format!("VMAS baseline not run: {reason}"),
+            );
+        }
+    }
 }
 
 fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
@@ -745,15 +991,13 @@ fn run_world(report: &mut Report, options: &Options) -> Result<()> {
         format!("{:.3e}", m.env_steps_per_s),
         format!(
             "Rust, {} UAVs, kinematic world step + {} observations of {} floats per step, random \
-             walk, reset every {} steps, 1 thread, {:.2} s measured; target {:.1e} (VMAS on this \
-             CPU, 1024 vectorised envs of a simpler 6-agent scenario: about {:.2e}, quoted)",
+             walk, reset every {} steps, 1 thread, {:.2} s measured; target {:.1e}",
             m.agents,
             m.agents,
             m.observation_len,
             m.horizon_steps,
             m.measured_s,
             world::TARGET_ENV_STEPS_PER_S,
-            world::VMAS_REFERENCE_ENV_STEPS_PER_S,
         ),
     );
     report.row(
@@ -772,6 +1016,16 @@ fn run_world(report: &mut Report, options: &Options) -> Result<()> {
             s.policy_ns, s.step_ns, s.reset_ns, s.observe_ns
         ),
     );
+    let outcome = with_torch_python(options, |python| {
+        world::vmas(
+            python,
+            &vmas_world_script(),
+            m.agents,
+            m.horizon_steps,
+            options.seconds,
+        )
+    });
+    add_vmas_world(report, &m, &outcome);
     Ok(())
 }
 

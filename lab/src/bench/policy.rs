@@ -1,11 +1,11 @@
 //! The `policy` bench: the UAV actor's onboard forward pass and one round of the learners' DDPG
-//! updates, as `lab train` runs them; and the same two in NumPy (`lab/bench/ddpg_numpy.py`, run
-//! as a child process) for comparison.
+//! updates, as `lab train` runs them; and the same two in NumPy (`lab/bench/ddpg_numpy.py`) and
+//! in PyTorch (`lab/bench/torch_policy.py`), each run as a child process, for comparison.
 //!
 //! # What is timed
 //!
 //! - `actor_forward_b1_us`: [`policy::FrozenActor::act`] at batch 1 (the onboard path) on the
-//!   default actor (`obs + k = 151 + 8 -> 256 -> 256 -> 256 -> 3`), through
+//!   default actor (`obs + k = 155 + 8 -> 256 -> 256 -> 256 -> 3` with the default task), through
 //!   [`policy::ActorForwardBench`]; the median over samples of [`FORWARD_CALLS_PER_SAMPLE`] calls
 //!   each, per call.
 //! - `ddpg_update_round_ms`: [`DEFAULT_AGENTS`] (6) [`UavLearner`]s with the default
@@ -16,8 +16,21 @@
 //!   learners split into two halves, one `std::thread::scope` per round, thread start included).
 //!
 //! Each part: a warm-up of a quarter of `--seconds` (at least one sample), then samples until
-//! `--seconds` has passed and at least [`MIN_SAMPLES`] were taken. The NumPy script times
-//! itself the same way, on one BLAS thread.
+//! `--seconds` has passed and at least [`MIN_SAMPLES`] were taken. The NumPy and PyTorch
+//! scripts time themselves the same way, on one thread (NumPy: one BLAS thread; PyTorch 2 on the
+//! CPU: `torch.set_num_threads(1)`, the forward in `torch.inference_mode()`, the update with
+//! `torch.optim.Adam`, see the script's docstring).
+//!
+//! # Baselines
+//!
+//! With the same sizes (the real `actor_input_dim` of the config's observation, the default
+//! `NetConfig`'s widths, 6 learners, minibatch 128):
+//!
+//! - [`numpy`]: `numpy_actor_forward_b1_us`, `numpy_ddpg_update_round_ms`;
+//! - [`torch`]: `torch_actor_forward_b1_us`, `torch_ddpg_update_round_ms`, with the interpreter
+//!   of `--torch-python` (default the workspace's `.venv-bench/bin/python`, made by
+//!   `scripts/bench-venv`; without it the figures are `null` and `torch_error` says why). The
+//!   issue's target is `actor_speedup_vs_torch` >= [`TARGET_ACTOR_SPEEDUP_VS_TORCH`].
 //!
 //! # Parity
 //!
@@ -51,10 +64,8 @@ pub const FORWARD_CALLS_PER_SAMPLE: usize = 64;
 pub const MIN_SAMPLES: usize = 3;
 /// Seed of the bench's weights and data.
 pub const BENCH_SEED: u64 = 1;
-/// The PyTorch figure for the batch-1 actor forward, us (quoted, not measured here).
-pub const PYTORCH_REFERENCE_ACTOR_US: f64 = 50.0;
-/// The PyTorch figure for one update round of 6 agents, ms (quoted, not measured here).
-pub const PYTORCH_REFERENCE_ROUND_MS: f64 = 30.0;
+/// The target for the batch-1 actor forward: PyTorch's time / Rust's at least this.
+pub const TARGET_ACTOR_SPEEDUP_VS_TORCH: f64 = 8.0;
 
 /// What the Rust side measured.
 #[derive(Debug, Clone, PartialEq)]
@@ -217,15 +228,8 @@ fn widths(sizes: &[usize]) -> String {
         .join(",")
 }
 
-/// Runs `ddpg_numpy.py` with `python` for the same sizes and window. Never fails: a missing
-/// interpreter or numpy becomes an `Err` reason in the outcome.
-pub fn numpy(
-    python: &Path,
-    script: &Path,
-    net: &NetConfig,
-    obs_dim: usize,
-    seconds: f64,
-) -> PythonOutcome {
+/// The sizes and window as `ddpg_numpy.py` and `torch_policy.py` take them.
+fn baseline_args(net: &NetConfig, obs_dim: usize, seconds: f64) -> Vec<String> {
     let args = [
         ("--seconds", seconds.to_string()),
         ("--agents", DEFAULT_AGENTS.to_string()),
@@ -239,18 +243,59 @@ pub fn numpy(
         ("--critic-hidden", widths(&net.critic_hidden)),
         ("--replay-rows", REPLAY_ROWS.to_string()),
     ];
-    let args: Vec<String> = args
-        .into_iter()
+    args.into_iter()
         .flat_map(|(k, v)| [k.to_owned(), v])
-        .collect();
+        .collect()
+}
+
+/// Runs `ddpg_numpy.py` with `python` for the same sizes and window. Never fails: a missing
+/// interpreter or numpy becomes an `Err` reason in the outcome.
+pub fn numpy(
+    python: &Path,
+    script: &Path,
+    net: &NetConfig,
+    obs_dim: usize,
+    seconds: f64,
+) -> PythonOutcome {
     python::run_json(
         python,
         script,
-        &args,
+        &baseline_args(net, obs_dim, seconds),
         None,
         &["numpy_actor_forward_b1_us", "numpy_ddpg_update_round_ms"],
     )
 }
+
+/// Runs `torch_policy.py` with `python` (an interpreter with torch) for the same sizes and
+/// window: the batch-1 actor forward in `torch.inference_mode()` and, unless `actor_only`, the
+/// update round, one thread. Never fails: a missing interpreter or torch becomes an `Err`
+/// reason in the outcome.
+pub fn torch(
+    python: &Path,
+    script: &Path,
+    net: &NetConfig,
+    obs_dim: usize,
+    seconds: f64,
+    actor_only: bool,
+) -> PythonOutcome {
+    let mut args = baseline_args(net, obs_dim, seconds);
+    let mut required = vec!["torch_actor_forward_b1_us"];
+    if actor_only {
+        args.push("--actor-only".into());
+    } else {
+        required.push("torch_ddpg_update_round_ms");
+    }
+    python::run_json(python, script, &args, None, &required)
+}
+
+/// The figures of a PyTorch outcome worth copying into the report besides the timings.
+pub const TORCH_DETAIL_KEYS: [&str; 5] = [
+    "torch_version",
+    "torch_threads",
+    "torch_actor_forward_samples",
+    "torch_ddpg_update_rounds",
+    "torch_actor_input_dim",
+];
 
 /// The Rust side of a parity case (see [`parity_case`]).
 #[derive(Debug, Clone, PartialEq)]

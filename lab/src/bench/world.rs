@@ -25,8 +25,21 @@
 //! A second, shorter pass ([`Split`]) reads the clock around each phase of every step, to say
 //! where the time goes; its per-phase figures (`world_*_ns_per_env_step`) include the clock
 //! reads (some tens of ns each) and are for the breakdown only, not for the headline figure.
+//!
+//! # The VMAS baseline
+//!
+//! [`vmas`] runs `lab/bench/vmas_world.py` in the same invocation: VMAS's `simple_spread` (the
+//! MPE cooperative navigation scenario; `agents` agents, as many landmarks, agent-agent
+//! collisions, continuous actions, random actions) with [`VMAS_ENVS`] vectorised environments
+//! on the CPU, one torch thread, episodes of the same horizon (one vectorised reset inside the
+//! window). `vmas_env_steps_per_s` counts environments x vectorised steps per second, the unit
+//! of `world_env_steps_per_s`; `world_speedup_vs_vmas` is Rust / VMAS (target
+//! [`TARGET_SPEEDUP_VS_VMAS`]). The scenario is simpler than this world (no grid, no
+//! exploration or detection, 26-float observations); it is the issue's comparison, not the same
+//! computation.
 
 use std::hint::black_box;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -35,6 +48,7 @@ use task::action::{ACTION_DIM, VelocitySetpoint};
 use task::{ActionScaler, ObservationBuilder, TaskConfig};
 use world::{EpisodeSeed, LayoutSeed, World, WorldConfig};
 
+use super::python::{self, PythonOutcome};
 use crate::baselines::{RandomWalk, random_walk};
 
 /// The team size of the issue's figure.
@@ -45,9 +59,10 @@ pub const CHUNK_STEPS: u64 = 1_000;
 pub const BENCH_SEED: u64 = 1;
 /// The issue's target, env-steps per second.
 pub const TARGET_ENV_STEPS_PER_S: f64 = 1e6;
-/// The issue's comparison: VMAS on this CPU, 1024 vectorised envs of a simpler 6-agent
-/// scenario, env-steps per second (quoted from the issue, not measured here).
-pub const VMAS_REFERENCE_ENV_STEPS_PER_S: f64 = 0.11e6;
+/// Vectorised environments of the VMAS baseline (the issue's comparison).
+pub const VMAS_ENVS: usize = 1024;
+/// The issue's target against VMAS: Rust's env-steps/s / VMAS's at least this.
+pub const TARGET_SPEEDUP_VS_VMAS: f64 = 10.0;
 
 /// The bench's environment loop.
 #[derive(Debug)]
@@ -227,6 +242,42 @@ pub fn measure(
         split,
     })
 }
+
+/// Runs `vmas_world.py` with `python` (an interpreter with torch and vmas): VMAS's
+/// `simple_spread` with `agents` agents, [`VMAS_ENVS`] environments on one thread, episodes of
+/// `horizon` steps, for the same window. Never fails: a missing interpreter, torch or vmas
+/// becomes an `Err` reason in the outcome.
+pub fn vmas(
+    python: &Path,
+    script: &Path,
+    agents: usize,
+    horizon: u32,
+    seconds: f64,
+) -> PythonOutcome {
+    let args = [
+        ("--seconds", seconds.to_string()),
+        ("--envs", VMAS_ENVS.to_string()),
+        ("--agents", agents.to_string()),
+        ("--horizon", horizon.to_string()),
+    ];
+    let args: Vec<String> = args
+        .into_iter()
+        .flat_map(|(k, v)| [k.to_owned(), v])
+        .collect();
+    python::run_json(python, script, &args, None, &["vmas_env_steps_per_s"])
+}
+
+/// The figures of a VMAS outcome worth copying into the report besides the rate (the script's
+/// `torch_version` is copied as `vmas_torch_version`).
+pub const VMAS_DETAIL_KEYS: [&str; 7] = [
+    "vmas_version",
+    "vmas_scenario",
+    "vmas_envs",
+    "vmas_agents",
+    "vmas_step_ms",
+    "vmas_measured_steps",
+    "vmas_measured_resets",
+];
 
 /// The same loop for about `seconds`, timing each phase of every step.
 fn split(env: &mut Env, seconds: f64) -> Result<Split> {

@@ -33,6 +33,11 @@ pub struct BenchArgs {
     /// when it exists, else python3).
     #[arg(long)]
     python: Option<PathBuf>,
+    /// Python interpreter with torch and vmas for the PyTorch and VMAS baselines (default: the
+    /// workspace's .venv-bench/bin/python, made by scripts/bench-venv, when it exists; else
+    /// those baselines are skipped with a reason).
+    #[arg(long)]
+    torch_python: Option<PathBuf>,
     /// Measure how each cost grows with the work (world step, contacts, CP decision, sitl
     /// physics, training vs N) instead, into `--out DIR` (scaling.csv and log-log PNGs).
     #[arg(long, requires = "out", conflicts_with_all = ["only", "trace_json"])]
@@ -67,6 +72,9 @@ impl BenchArgs {
             world: config.world,
             config: config.clone(),
             python: self.python.unwrap_or_else(crate::bench::default_python),
+            torch_python: self
+                .torch_python
+                .or_else(crate::bench::default_torch_python),
         };
         if self.scaling {
             let out = self
