@@ -210,6 +210,15 @@ impl HmaacCoordinator {
         observation.write_vector(out);
         true
     }
+    /// The last decision step's tape completed from the slots (the set policy's
+    /// [`CpLearner::record_slots`]): done after its actions are sent ([`Coordinator::after_step`])
+    /// and, should the runtime not say so, before anything else touches the slots or the tapes.
+    fn settle(&mut self) {
+        if let Some(encoded) = &self.encoded {
+            self.learner.record_slots(&encoded.rows);
+        }
+    }
+
     /// The set policy's decision step: rows are the observations in order, each in its
     /// vehicle's slot, encoded as it arrived ([`Coordinator::observed`]); this step's Adam step
     /// (unless taken ahead), whatever it made stale re-encoded, then pool and head.
@@ -293,6 +302,7 @@ type StepRows = (Vec<Option<VehicleId>>, Vec<Option<usize>>, Vec<Vec<f32>>);
 impl Drop for HmaacCoordinator {
     fn drop(&mut self) {
         // gradients that arrived after the last decision step: applied, not lost
+        self.settle();
         self.learner.step();
         if let Some((sink, _)) = &self.checkpoints {
             sink.offer(Snapshot::of(&self.learner, self.steps));
@@ -302,6 +312,7 @@ impl Drop for HmaacCoordinator {
 
 impl Coordinator for HmaacCoordinator {
     fn observed(&mut self, vehicle: VehicleId, observation: &Observation) {
+        self.settle();
         if let Some(encoded) = &mut self.encoded {
             // written now, encoded with the others that arrived with it (`prepare`)
             encoded.write(vehicle.index(), observation, self.obs_dim);
@@ -309,9 +320,14 @@ impl Coordinator for HmaacCoordinator {
     }
 
     fn prepare(&mut self) {
+        self.settle();
         if let Some(encoded) = &mut self.encoded {
             encoded.refresh(&self.learner);
         }
+    }
+
+    fn after_step(&mut self) {
+        self.settle();
     }
 
     fn coordinate(
@@ -320,6 +336,7 @@ impl Coordinator for HmaacCoordinator {
         step: u32,
         observations: &[(VehicleId, &Observation)],
     ) -> Vec<Vec<f32>> {
+        self.settle();
         let key = (u64::from(episode), step);
         let mut team = self.team.take();
         if let Some(team) = &mut team {
@@ -375,6 +392,7 @@ impl Coordinator for HmaacCoordinator {
         step: u32,
         gradient: &[f32],
     ) -> bool {
+        self.settle();
         let key = (u64::from(episode), step);
         if gradient.len() != self.learner.coord_dim() || gradient.iter().any(|g| !g.is_finite()) {
             self.rejected_gradients += 1;

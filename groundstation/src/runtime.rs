@@ -80,6 +80,10 @@ pub trait Coordinator: Send {
     /// (so observations that arrive together are processed together); nothing by default.
     fn prepare(&mut self) {}
 
+    /// The decision step's datagrams are sent: the moment for its bookkeeping that the actions
+    /// did not wait for (the set policy's tape); nothing by default.
+    fn after_step(&mut self) {}
+
     /// The team's explored map as `HMAAC_TEAM_MAP` blocks to broadcast after the coordination
     /// actions of step (`episode`, `step`) (`[net] share_team_map`); none by default.
     fn team_map_blocks(&self, _episode: u32, _step: u32) -> Vec<msg::team_map::TeamMapBlock> {
@@ -619,6 +623,8 @@ impl Cp {
                 }
             })
             .await;
+        let sent = trigger.elapsed();
+        team.coordinator.after_step();
         if summary.step_timings.len() == STEP_TIMING_HISTORY {
             summary.step_timings.pop_front();
         }
@@ -627,7 +633,7 @@ impl Cp {
             vehicles: known.len(),
             at_deadline,
             coordinated,
-            sent: trigger.elapsed(),
+            sent,
         });
         team.gate.ran((episode, step));
         log_stats(fleet, &team.params, summary);

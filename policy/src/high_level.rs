@@ -123,6 +123,11 @@ pub struct SetTape {
     pub(crate) rho: MlpTape,
     d_embed: Vec<f32>,
     d_pool: Vec<f32>,
+    /// The pool of the last [`SetPolicy::forward_slots`].
+    pub(crate) pool: Vec<f32>,
+    /// A [`SetPolicy::forward_slots`] whose encoder rows are not yet recorded
+    /// ([`SetPolicy::record_slots`]): not ready for backward.
+    pub(crate) unrecorded: bool,
 }
 
 /// The permutation-equivariant high-level policy for any number of UAVs.
@@ -197,6 +202,7 @@ impl SetPolicy {
         let rows = batch * agents;
         let e_dim = self.embed();
         tape.agents = agents;
+        tape.unrecorded = false;
         let e = self.phi.forward(&self.params, obs, rows, &mut tape.phi);
         let input = self.rho.input(&mut tape.rho, rows);
         let inv = 1.0 / agents as f32;
@@ -245,12 +251,17 @@ impl SetPolicy {
     /// Adds `dL/dtheta_h` for `d_coord [batch x n x k]` into `grads`.
     pub fn backward(&self, tape: &mut SetTape, d_coord: &[f32], grads: &mut Gradients) {
         check_grads(&self.layout, grads);
+        assert!(
+            !tape.unrecorded,
+            "set tape from forward_slots used before record_slots"
+        );
         let SetTape {
             agents,
             phi,
             rho,
             d_embed,
             d_pool,
+            ..
         } = tape;
         let agents = *agents;
         let rows = rho.batch();

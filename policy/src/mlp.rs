@@ -43,11 +43,6 @@ impl MlpTape {
         self.batch
     }
 
-    /// Activation `l` of the last forward pass (`0` the input, `l + 1` layer `l`'s output).
-    pub(crate) fn act(&self, l: usize) -> &[f32] {
-        &self.acts[l]
-    }
-
     /// The input gradient of the last backward pass (empty if none was asked for).
     pub(crate) fn input_grad(&self) -> &[f32] {
         &self.input_grad

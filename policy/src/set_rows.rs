@@ -6,9 +6,11 @@
 //! embedding half of rho's first layer, `e_i W_e^T`. A slot holds both for one UAV, with the
 //! encoder's activations (which backward reads). [`SetPolicy::encode_slots`] fills slots,
 //! several at a time when several observations are waiting (one batched product); the decision
-//! step then only gathers the UAVs' slots into the step's tape, pools, adds the pooled half
-//! `p W_p^T + b` once, and runs the rest of the head ([`SetPolicy::forward_slots`]): at 200 UAVs
-//! and the default sizes about 2 % of the multiply-adds of [`SetPolicy::forward`].
+//! step then reads the slots in place, pools, adds the pooled half `p W_p^T + b` once, and runs
+//! the rest of the head ([`SetPolicy::forward_slots`]): at 200 UAVs and the default sizes about
+//! 2 % of the multiply-adds of [`SetPolicy::forward`]. Copying the slots' rows into the step's
+//! tape, which only backward needs, is left to [`SetPolicy::record_slots`], once the actions
+//! are out.
 //!
 //! The result is [`SetPolicy::forward`]'s: the same products, summed in the same order, so the
 //! same bits whenever both take the row kernels (batches of up to
@@ -131,9 +133,11 @@ impl SetPolicy {
     }
 
     /// `a_c [n x k]` for the UAVs whose encoded slots are `order` (row `i` is slot
-    /// `order[i]`, `n = order.len() >= 1`), recording the tape [`Self::forward`] would (so
-    /// [`Self::backward`] applies to it unchanged). Every slot must be encoded with the current
-    /// parameters.
+    /// `order[i]`, `n = order.len() >= 1`), every slot encoded with the current parameters.
+    /// Reads the slots in place: the pool of their embeddings, the pooled half of rho's first
+    /// layer once, each slot's own half added, the rest of the head. The tape records the head
+    /// only; [`Self::record_slots`] (after the actions are sent, before the slots change) copies
+    /// the slots' rows in, and only then may [`Self::backward`] use it (it panics before).
     ///
     /// # Panics
     /// If `order` is empty, a slot is out of range, or `rows` was built for other sizes.
@@ -149,37 +153,27 @@ impl SetPolicy {
         let (phi, rho) = self.stacks();
         let params = self.params();
         let e_dim = phi.n_out();
+        let embedding = &rows.acts[rows.widths.len() - 1];
         tape.agents = agents;
-        // the encoder's tape: the slots' rows gathered in the step's order
-        let acts = phi.acts_mut(&mut tape.phi, agents);
-        for ((act, src), &w) in acts.iter_mut().zip(&rows.acts).zip(&rows.widths) {
-            for (row, &s) in act.chunks_exact_mut(w).zip(order) {
-                row.copy_from_slice(&src[s * w..(s + 1) * w]);
-            }
-        }
-        let e = tape.phi.act(phi.layers().len());
-        // rho's input [e_i | p], as forward records it
-        let input = rho.input(&mut tape.rho, agents);
-        let (first, rest) = input.split_at_mut(2 * e_dim);
-        let pool = &mut first[e_dim..];
-        pool.fill(0.0);
-        for ej in e.chunks_exact(e_dim) {
+        tape.unrecorded = true;
+        // the pool, summed in the order forward sums it
+        let pool = &mut tape.pool;
+        pool.clear();
+        pool.resize(e_dim, 0.0);
+        for &s in order {
+            let ej = &embedding[s * e_dim..(s + 1) * e_dim];
             pool.iter_mut().zip(ej).for_each(|(p, v)| *p += v);
         }
         let inv = 1.0 / agents as f32;
         pool.iter_mut().for_each(|p| *p *= inv);
-        first[..e_dim].copy_from_slice(&e[..e_dim]);
-        for (i, row) in rest.chunks_exact_mut(2 * e_dim).enumerate() {
-            row[..e_dim].copy_from_slice(&e[(i + 1) * e_dim..(i + 2) * e_dim]);
-            row[e_dim..].copy_from_slice(&first[e_dim..]);
-        }
-        // rho's first layer: the pooled half once, then each slot's e_i W_e^T added
-        let partial = &rows.partial;
-        rho.run_with_first(params, &mut tape.rho, |layer, z, _rows, y| {
+        // rho's input is sized here and written by `record_slots`
+        rho.input(&mut tape.rho, agents);
+        let (pool, partial) = (&tape.pool, &rows.partial);
+        rho.run_with_first(params, &mut tape.rho, |layer, _z, _rows, y| {
             let n_out = layer.n_out;
             let (pooled, rest) = y.split_at_mut(n_out);
             pooled.copy_from_slice(layer.bias(params));
-            layer.forward_cols(params, &z[e_dim..2 * e_dim], 1, e_dim..2 * e_dim, pooled);
+            layer.forward_cols(params, pool, 1, e_dim..2 * e_dim, pooled);
             for row in rest.chunks_exact_mut(n_out) {
                 row.copy_from_slice(pooled);
             }
@@ -188,6 +182,33 @@ impl SetPolicy {
                 row.iter_mut().zip(own).for_each(|(v, p)| *v += p);
             }
         })
+    }
+
+    /// Completes a tape of [`Self::forward_slots`] on the same `rows` and `order` (unchanged
+    /// since): the encoder's activations of each slot and rho's input `[e_i | p]`, as
+    /// [`Self::forward`] records them; the tape is then ready for [`Self::backward`].
+    ///
+    /// # Panics
+    /// If `order` does not match the tape's UAV count, or as [`Self::forward_slots`].
+    pub fn record_slots(&self, rows: &SetRows, order: &[usize], tape: &mut SetTape) {
+        rows.check(self);
+        let agents = order.len();
+        assert_eq!(agents, tape.agents, "record_slots: another step's order");
+        let (phi, rho) = self.stacks();
+        let e_dim = phi.n_out();
+        let acts = phi.acts_mut(&mut tape.phi, agents);
+        for ((act, src), &w) in acts.iter_mut().zip(&rows.acts).zip(&rows.widths) {
+            for (row, &s) in act.chunks_exact_mut(w).zip(order) {
+                row.copy_from_slice(&src[s * w..(s + 1) * w]);
+            }
+        }
+        let embedding = &rows.acts[rows.widths.len() - 1];
+        let input = rho.input(&mut tape.rho, agents);
+        for (row, &s) in input.chunks_exact_mut(2 * e_dim).zip(order) {
+            row[..e_dim].copy_from_slice(&embedding[s * e_dim..(s + 1) * e_dim]);
+            row[e_dim..].copy_from_slice(&tape.pool);
+        }
+        tape.unrecorded = false;
     }
 }
 
@@ -230,6 +251,7 @@ mod tests {
         p.encode_slots(&mut rows, &order[a..b]);
         let mut ours_tape = SetTape::default();
         let got = p.forward_slots(&rows, &order, &mut ours_tape).to_vec();
+        p.record_slots(&rows, &order, &mut ours_tape);
         let mut got_g = p.zero_gradients();
         p.backward(&mut ours_tape, &d, &mut got_g);
         if exact {
@@ -255,6 +277,19 @@ mod tests {
     #[test]
     fn encoded_slots_agree_with_the_gemm_forward_of_large_teams() {
         agrees_with_forward(200, false);
+    }
+
+    #[test]
+    #[should_panic(expected = "before record_slots")]
+    fn a_tape_not_yet_recorded_is_refused_by_backward() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let p = policy(&mut rng);
+        let mut rows = SetRows::new(&p, 3);
+        p.encode_slots(&mut rows, &[0, 2]);
+        let mut tape = SetTape::default();
+        p.forward_slots(&rows, &[2, 0], &mut tape);
+        let mut g = p.zero_gradients();
+        p.backward(&mut tape, &[0.0; 6], &mut g);
     }
 
     #[test]

@@ -82,7 +82,7 @@ pub(crate) fn forward_rows(
                 x86::rows_avx2(x, w, b, batch, n_in, n_out, y)
             }
         }
-        _ => rows_blocked::<false>(x, w, b, batch, n_in, n_out, y),
+        _ => rows_shared::<false>(x, w, b, batch, n_in, n_out, y),
     }
 }
 
@@ -220,7 +220,7 @@ mod x86 {
         n_out: usize,
         y: &mut [f32],
     ) {
-        super::rows_blocked::<true>(x, w, b, batch, n_in, n_out, y)
+        super::rows_shared::<true>(x, w, b, batch, n_in, n_out, y)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -342,6 +342,72 @@ fn rows_blocked<const FMA: bool>(
             *yv = b[o] + reduce(acc) + tail;
             o += 1;
         }
+    }
+}
+
+/// Four input rows at a time share each load of `W`: one output of four rows per pass over its
+/// weights, so a batch of `n` rows reads `W` about `n / 4` times instead of `n` (what bounds a
+/// small batch when `W` is not in L2). Every `(row, output)` is summed exactly as
+/// [`rows_blocked`] sums it (same lanes, same order, same tail), so the two agree to the bit;
+/// the rows past a multiple of four go through [`rows_blocked`].
+#[inline(always)]
+fn rows_shared<const FMA: bool>(
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    batch: usize,
+    n_in: usize,
+    n_out: usize,
+    y: &mut [f32],
+) {
+    const L: usize = 16;
+    const R: usize = 4;
+    let full = n_in / L * L;
+    let groups = batch / R;
+    for (xs, ys) in x
+        .chunks_exact(R * n_in)
+        .zip(y.chunks_exact_mut(R * n_out))
+        .take(groups)
+    {
+        let (x0, rest) = xs.split_at(n_in);
+        let (x1, rest) = rest.split_at(n_in);
+        let (x2, x3) = rest.split_at(n_in);
+        for (o, wr) in w.chunks_exact(n_in).enumerate() {
+            let (mut a0, mut a1, mut a2, mut a3) = ([0f32; L], [0f32; L], [0f32; L], [0f32; L]);
+            for ((((wc, c0), c1), c2), c3) in wr[..full]
+                .chunks_exact(L)
+                .zip(x0[..full].chunks_exact(L))
+                .zip(x1[..full].chunks_exact(L))
+                .zip(x2[..full].chunks_exact(L))
+                .zip(x3[..full].chunks_exact(L))
+            {
+                for l in 0..L {
+                    a0[l] = madd::<FMA>(wc[l], c0[l], a0[l]);
+                    a1[l] = madd::<FMA>(wc[l], c1[l], a1[l]);
+                    a2[l] = madd::<FMA>(wc[l], c2[l], a2[l]);
+                    a3[l] = madd::<FMA>(wc[l], c3[l], a3[l]);
+                }
+            }
+            for (r, (acc, xr)) in [(a0, x0), (a1, x1), (a2, x2), (a3, x3)]
+                .into_iter()
+                .enumerate()
+            {
+                let tail: f32 = wr[full..].iter().zip(&xr[full..]).map(|(a, b)| a * b).sum();
+                ys[r * n_out + o] = b[o] + reduce(acc) + tail;
+            }
+        }
+    }
+    let done = groups * R;
+    if done < batch {
+        rows_blocked::<FMA>(
+            &x[done * n_in..],
+            w,
+            b,
+            batch - done,
+            n_in,
+            n_out,
+            &mut y[done * n_out..],
+        );
     }
 }
 
@@ -573,6 +639,39 @@ mod tests {
                     forward_panels(level, &x, &packed, &b, n_in, n_out, true, &mut backward);
                     assert_eq!(forward, backward, "panel order changes no bits");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn rows_sharing_weight_loads_give_the_per_row_kernels_bits() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for &(batch, n_in, n_out) in &[(9, 155, 256), (4, 33, 7), (6, 16, 5), (13, 7, 3)] {
+            let x = random_vec(&mut rng, batch * n_in, 1.0);
+            let w = random_vec(&mut rng, n_in * n_out, 0.2);
+            let b = random_vec(&mut rng, n_out, 0.2);
+            let mut shared = vec![0.0; batch * n_out];
+            let mut blocked = vec![0.0; batch * n_out];
+            rows_shared::<false>(&x, &w, &b, batch, n_in, n_out, &mut shared);
+            rows_blocked::<false>(&x, &w, &b, batch, n_in, n_out, &mut blocked);
+            assert_eq!(shared, blocked, "batch {batch}, {n_in} -> {n_out}");
+            // and at the detected level, each row of the batch as a batch of one
+            let mut all = vec![0.0; batch * n_out];
+            forward_rows(
+                SimdLevel::detect(),
+                &x,
+                &w,
+                &b,
+                batch,
+                n_in,
+                n_out,
+                &mut all,
+            );
+            for (r, got) in all.chunks_exact(n_out).enumerate() {
+                let mut one = vec![0.0; n_out];
+                let xr = &x[r * n_in..(r + 1) * n_in];
+                forward_rows(SimdLevel::detect(), xr, &w, &b, 1, n_in, n_out, &mut one);
+                assert_eq!(got, &one[..], "row {r}");
             }
         }
     }

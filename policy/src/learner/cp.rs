@@ -28,6 +28,8 @@ struct Cached {
     /// Which rows got one of them, and how many did.
     row_in: Vec<bool>,
     rows_in: usize,
+    /// The slots of a [`CpLearner::coordinate_slots`] step (for its `record_slots`).
+    order: Vec<usize>,
 }
 
 /// The CP learner: `mu_h` (flat or set, from [`NetConfig::high_level`]), its Adam, and the
@@ -241,7 +243,9 @@ impl CpLearner {
 
     /// [`Self::coordinate`] for the set policy from encoded slots: UAV `i` is slot `order[i]`
     /// of `rows`, every one encoded with the current parameters (after [`Self::begin_decision`]);
-    /// the same actions and cached tape as [`Self::coordinate`] on those observations.
+    /// the same actions as [`Self::coordinate`] on those observations. The step's tape is
+    /// complete, and its gradients can be applied, once [`Self::record_slots`] has run (on the
+    /// same `rows`, before they change): the owner calls it after sending the actions.
     ///
     /// # Panics
     /// For the flat policy, if `order` is empty, or as [`SetPolicy::forward_slots`].
@@ -266,8 +270,25 @@ impl CpLearner {
             .chunks_exact(self.coord_dim)
             .map(<[f32]>::to_vec)
             .collect();
+        entry.order.clear();
+        entry.order.extend_from_slice(order);
         self.cache_entry(entry, key, order.len());
         result
+    }
+
+    /// Completes the tape of the last [`Self::coordinate_slots`] from `rows` (unchanged since):
+    /// the slots' encoder rows copied in ([`SetPolicy::record_slots`]); nothing when that tape
+    /// is complete already.
+    ///
+    /// [`SetPolicy::record_slots`]: crate::SetPolicy::record_slots
+    pub fn record_slots(&mut self, rows: &SetRows) {
+        let (HighLevelPolicy::Set(policy), Some(entry)) = (&self.policy, self.cache.back_mut())
+        else {
+            return;
+        };
+        if entry.tape.set.unrecorded {
+            policy.record_slots(rows, &entry.order, &mut entry.tape.set);
+        }
     }
 
     /// A cleared entry for step `key`: an earlier entry of the same key and those beyond the

@@ -844,6 +844,7 @@ fn encoding_ahead_and_stepping_ahead_follow_decision_step_to_the_bit() {
         );
         let got = deployed.coordinate_slots(key, &rows, &order);
         assert_eq!(got, want, "step {t}");
+        deployed.record_slots(&rows);
         // every UAV's gradient for this step: the deployed CP steps ahead on the last one
         for uav in 0..4 {
             let g = rand_vec(&mut rng, K);
