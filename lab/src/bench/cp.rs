@@ -42,7 +42,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 
-use super::threads::{current_tid, thread_cpu, thread_faults};
+use super::threads::{current_tid, thread_cpu, thread_faults, thread_switches};
 use groundstation::config::Config;
 use groundstation::hmaac::HmaacCoordinator;
 use groundstation::runtime::{CpParams, CpSummary};
@@ -111,6 +111,12 @@ pub struct Measurement {
     /// The CP thread's minor and major page faults per measured step (`None` without
     /// `/proc`): the steady state should need none.
     pub faults_per_step: Option<(f64, f64)>,
+    /// The CP thread's involuntary context switches per measured step (`None` without
+    /// `/proc`): how often it was preempted while it could run (the machine's share of the
+    /// tail, not the code's).
+    pub preemptions_per_step: Option<f64>,
+    /// The policy's output to the last `a_c` sent, us, 99th percentile (the kernel's sends).
+    pub send_p99_us: f64,
     /// The CP thread's heap allocations per measured step (`None` where the counting
     /// allocator is not installed, [`super::alloc_count`]).
     pub allocs_per_step: Option<f64>,
@@ -348,6 +354,10 @@ pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Resu
         coordinate_p50_us: percentile(&coordinated, 0.5),
         coordinate_p99_us: percentile(&coordinated, 0.99),
         send_p50_us: percentile(&sending, 0.5),
+        send_p99_us: percentile(&sending, 0.99),
+        preemptions_per_step: run
+            .switches
+            .map(|(_, involuntary)| involuntary as f64 / timed.len() as f64),
         roundtrip_p50_us: percentile(&roundtrip, 0.5),
         roundtrip_p99_us: percentile(&roundtrip, 0.99),
         unanswered_steps: run.unanswered,
@@ -374,6 +384,8 @@ struct Run {
     cpu_percent: Option<f64>,
     /// The CP thread's (minor, major) page faults over the window.
     faults: Option<(u64, u64)>,
+    /// Its (voluntary, involuntary) context switches over the window.
+    switches: Option<(u64, u64)>,
     /// The CP thread's allocations over the window.
     allocs: Option<u64>,
     measured_s: f64,
@@ -415,6 +427,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
                 cp.tid.and_then(thread_cpu),
                 cp.tid.and_then(thread_faults),
                 super::alloc_count::tracked(),
+                cp.tid.and_then(thread_switches),
             ));
         }
         frames.clear();
@@ -477,7 +490,11 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
         tick = (tick + period).max(Instant::now());
     }
     let end = Instant::now();
-    let (start, cpu0, faults0, allocs0) = window_start.context("no measured step")?;
+    let (start, cpu0, faults0, allocs0, switches0) = window_start.context("no measured step")?;
+    let switches = match (switches0, cp.tid.and_then(thread_switches)) {
+        (Some(a), Some(b)) => Some((b.0.saturating_sub(a.0), b.1.saturating_sub(a.1))),
+        _ => None,
+    };
     let allocs = super::alloc_count::installed()
         .then(|| super::alloc_count::tracked().saturating_sub(allocs0));
     let faults = match (faults0, cp.tid.and_then(thread_faults)) {
@@ -496,6 +513,7 @@ fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Ru
         unanswered,
         cpu_percent,
         faults,
+        switches,
         allocs,
         measured_s: wall.as_secs_f64(),
         gradients_sent,

@@ -823,6 +823,10 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         f.insert(key("coordinate_p50_us"), m.coordinate_p50_us.into());
         f.insert(key("coordinate_p99_us"), m.coordinate_p99_us.into());
         f.insert(key("send_p50_us"), m.send_p50_us.into());
+        f.insert(key("send_p99_us"), m.send_p99_us.into());
+        if let Some(p) = m.preemptions_per_step {
+            f.insert(key("preemptions_per_step"), p.into());
+        }
         f.insert(key("roundtrip_p50_us"), m.roundtrip_p50_us.into());
         f.insert(key("roundtrip_p99_us"), m.roundtrip_p99_us.into());
         f.insert(key("unanswered_steps"), m.unanswered_steps.into());
@@ -896,6 +900,19 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
                 m.measured_s
             ),
         );
+        if let Some(p) = m.preemptions_per_step {
+            report.row(
+                b,
+                &key("preemptions_per_step"),
+                format!("{p:.2}"),
+                format!(
+                    "the CP thread's involuntary context switches per measured step (preempted \
+                     while it could run: the machine's share of the tail); of the step, the \
+                     sends' p50 {:.0} us, p99 {:.0} us",
+                    m.send_p50_us, m.send_p99_us
+                ),
+            );
+        }
         if let Some((minor, major)) = m.faults_per_step {
             report.row(
                 b,

@@ -34,6 +34,22 @@ pub fn thread_faults(tid: u32) -> Option<(u64, u64)> {
     Some((fields.get(7)?.parse().ok()?, fields.get(9)?.parse().ok()?))
 }
 
+/// Context switches of thread `tid` of this process so far, `(voluntary, involuntary)` (from
+/// `/proc/self/task/<tid>/status`): an involuntary one is the thread preempted while it could
+/// run, by another thread or, on a VM, by the host.
+pub fn thread_switches(tid: u32) -> Option<(u64, u64)> {
+    let text = std::fs::read_to_string(format!("/proc/self/task/{tid}/status")).ok()?;
+    let field = |name: &str| -> Option<u64> {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().parse().ok())
+    };
+    Some((
+        field("voluntary_ctxt_switches:")?,
+        field("nonvoluntary_ctxt_switches:")?,
+    ))
+}
+
 /// The threads of this process whose name starts with `prefix`, as `(tid, name)`.
 pub fn named(prefix: &str) -> Vec<(u32, String)> {
     let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
@@ -85,6 +101,18 @@ mod tests {
         std::hint::black_box(&v);
         let (minor1, _) = thread_faults(tid).expect("faults");
         assert!(minor1 > minor0, "{minor0} -> {minor1}");
+    }
+
+    #[test]
+    fn this_threads_context_switches_are_readable_and_sleeping_adds_a_voluntary_one() {
+        let Some(tid) = current_tid() else {
+            return; // no /proc
+        };
+        let (v0, i0) = thread_switches(tid).expect("readable");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+        let (v1, i1) = thread_switches(tid).expect("readable");
+        assert!(v1 > v0, "a sleep is a voluntary switch");
+        assert!(i1 >= i0);
     }
 
     #[test]
