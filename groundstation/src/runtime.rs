@@ -435,11 +435,6 @@ impl Team {
             self.summary.too_far_ahead += 1;
             return;
         }
-        let expected: Vec<VehicleId> = fleet
-            .known()
-            .map(|(v, _)| v)
-            .filter(|v| *v != vehicle)
-            .collect();
         if !fleet.observe(from, obs, now) {
             return;
         }
@@ -450,12 +445,18 @@ impl Team {
             return;
         }
         let deadline = self.params.step_deadline;
+        // the step opens: every UAV known besides this one is expected (listed once a step,
+        // not per observation)
         let pending = self.pending.get_or_insert_with(|| {
             let at = Instant::now();
             Pending {
                 started: at,
                 deadline: at + deadline,
-                expected,
+                expected: fleet
+                    .known()
+                    .map(|(v, _)| v)
+                    .filter(|v| *v != vehicle)
+                    .collect(),
             }
         });
         if let Some(entry) = fleet.get_mut(vehicle) {

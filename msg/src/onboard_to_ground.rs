@@ -20,7 +20,7 @@ const GRAD: &str = "HMAAC_COORDINATION_GRADIENT";
 ///
 /// The observation vector is `scalars` followed by the grid cells as 0/1 in bit order
 /// ([`PackedGrid`]); layout version 2 is documented in `dialect/hmaac.xml`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Observation {
     /// The Coordination Point.
     pub target: Target,
@@ -36,6 +36,26 @@ pub struct Observation {
     pub scalars: Vec<f32>,
     /// Categorical ego grid.
     pub grid: PackedGrid,
+}
+
+impl Clone for Observation {
+    fn clone(&self) -> Self {
+        Self {
+            scalars: self.scalars.clone(),
+            ..*self
+        }
+    }
+
+    /// Field by field, keeping `self`'s scalar buffer (no allocation once it is large enough).
+    fn clone_from(&mut self, source: &Self) {
+        self.target = source.target;
+        self.step = source.step;
+        self.episode = source.episode;
+        self.vehicle = source.vehicle;
+        self.layout = source.layout;
+        self.scalars.clone_from(&source.scalars);
+        self.grid = source.grid;
+    }
 }
 
 impl Observation {
