@@ -60,6 +60,8 @@ pub mod shadow;
 pub mod victims;
 
 #[cfg(test)]
+mod golden;
+#[cfg(test)]
 mod tests;
 
 pub use config::{CollisionResponse, RawWorldConfig, Scenario, WorldConfig};
