@@ -79,6 +79,38 @@ impl BitGrid {
         self.words.fill(0);
     }
 
+    /// `out[i] = self.window(top - i, col0, width, outside)` for every `i` of `out`: a stack of
+    /// windows going south (down the rows) from row `top`, as ego grids are read.
+    ///
+    /// When every row of the stack lies in the plane and every window in one word (always, for
+    /// an ego window of a [`PaddedBits`] centred on an area cell), the word index and the shift
+    /// are the same for each row, so each window is one strided read and a shift; otherwise
+    /// each row goes through [`Self::window`].
+    #[inline]
+    pub fn windows_down(&self, top: i32, col0: i32, width: u32, outside: bool, out: &mut [u32]) {
+        let width = width.min(MAX_WINDOW);
+        let rows = out.len() as i64;
+        let bottom = i64::from(top) - rows + 1;
+        let fits = rows > 0
+            && bottom >= 0
+            && i64::from(top) < i64::from(self.rows)
+            && col0 >= 0
+            && col0 as u32 + width <= self.cols
+            && col0 as u32 % 64 + width <= 64;
+        if !fits {
+            for (i, w) in out.iter_mut().enumerate() {
+                *w = self.window(top - i as i32, col0, width, outside);
+            }
+            return;
+        }
+        let (word, shift) = ((col0 as u32 / 64) as usize, col0 as u32 % 64);
+        let full = low_mask(width);
+        let top_word = top as usize * self.words_per_row + word;
+        for (i, w) in out.iter_mut().enumerate() {
+            *w = (self.words[top_word - i * self.words_per_row] >> shift) as u32 & full;
+        }
+    }
+
     /// Sets every bit set in `other`; `false` (nothing changes) when the shapes differ.
     pub fn or_assign(&mut self, other: &BitGrid) -> bool {
         if (self.rows, self.cols) != (other.rows, other.cols) {
@@ -256,6 +288,20 @@ impl PaddedBits {
         )
     }
 
+    /// `out[i] = self.window(top - i, col0, width)` for every `i` of `out` (rows going south
+    /// from `top`, as an ego grid is read), through [`BitGrid::windows_down`].
+    #[inline]
+    pub fn windows_down(&self, top: i32, col0: i32, width: u32, out: &mut [u32]) {
+        let m = MARGIN as i32;
+        self.plane.windows_down(
+            top.saturating_add(m),
+            col0.saturating_add(m),
+            width,
+            self.outside,
+            out,
+        );
+    }
+
     /// Sets every area cell set in `other`; `false` (nothing changes) when the areas or the
     /// outside values differ.
     pub fn or_assign(&mut self, other: &PaddedBits) -> bool {
@@ -321,6 +367,17 @@ mod tests {
                 }
             }
         }
+        g.set(1, 70, true);
+        g.set(3, 5, true);
+        for top in -2..6 {
+            for col0 in -40..110 {
+                let mut stack = [0u32; 3];
+                g.windows_down(top, col0, 9, true, &mut stack);
+                for (i, &w) in stack.iter().enumerate() {
+                    assert_eq!(w, g.window(top - i as i32, col0, 9, true), "{top} {col0}");
+                }
+            }
+        }
         assert_eq!(g.window(-1, 0, 7, true), 0x7f);
         assert_eq!(g.window(4, 0, 7, false), 0);
     }
@@ -355,6 +412,20 @@ mod tests {
                     let w = p.window(row, col0, 7);
                     for k in 0..7i32 {
                         assert_eq!(w >> k & 1 == 1, p.get(row, col0 + k), "{row} {col0} {k}");
+                    }
+                }
+            }
+            for (r, c) in [(1, 2), (3, 0), (4, 5)] {
+                p.set(r, c, true);
+            }
+            for top in -15..30 {
+                for col0 in -40..20 {
+                    for (width, rows) in [(7, 7), (9, 9), (21, 3)] {
+                        let mut stack = [0u32; 9];
+                        p.windows_down(top, col0, width, &mut stack[..rows]);
+                        for (i, &w) in stack[..rows].iter().enumerate() {
+                            assert_eq!(w, p.window(top - i as i32, col0, width), "{top} {col0}");
+                        }
                     }
                 }
             }

@@ -215,9 +215,11 @@ impl GridSpec {
         Cell::new((index / cols) as i32, (index % cols) as i32)
     }
 
-    /// Every cell of the area, row-major.
+    /// Every cell of the area, row-major (row by row: no division per cell, as
+    /// [`Self::cell_of_index`] would need).
     pub fn cells(&self) -> impl Iterator<Item = Cell> + '_ {
-        (0..self.cell_count()).map(|i| self.cell_of_index(i))
+        let cols = i32::from(self.cols);
+        (0..i32::from(self.rows)).flat_map(move |row| (0..cols).map(move |col| Cell::new(row, col)))
     }
 
     /// The position in the observation's normalised form: `2 * x / extent - 1` per axis, so the

@@ -290,8 +290,7 @@ impl ObservationBuilder {
     /// The eight continuous terms.
     pub fn scalars(&self, input: &ObservationInput<'_>) -> [f32; SCALARS] {
         let [north, east] = self.spec.normalized(input.position_ne_m);
-        let heading = finite_or_zero(input.heading_rad);
-        let (sin, cos) = heading.sin_cos();
+        let (sin, cos) = sin_cos(finite_or_zero(input.heading_rad));
         let [vn, ve] = input.velocity_ne_m_s.map(finite_or_zero);
         let (v0, v1) = match self.layout.frame {
             Frame::World => (vn, ve),
@@ -359,7 +358,7 @@ impl ObservationBuilder {
         let h = (side / 2) as i32;
         let center = input.reading.center();
         let explored = input.own_map.bits();
-        let (sin, cos) = finite_or_zero(input.heading_rad).sin_cos();
+        let (sin, cos) = sin_cos(finite_or_zero(input.heading_rad));
         let b = COARSE_BLOCK_CELLS;
         let half = b / 2;
         let need = (b * b) / 2 + 1;
@@ -393,9 +392,31 @@ impl ObservationBuilder {
         let side = u32::from(self.layout.side);
         let h = (side / 2) as i32;
         let reading = input.reading;
+        let center = reading.center();
+        if full {
+            // Grid row r is `h - r` rows north of the centre, as the explored map is read.
+            let rows = &mut grid.rows[CHANNEL_EXPLORED][..side as usize];
+            input
+                .own_map
+                .bits()
+                .windows_down(center.row + h, center.col - h, side, rows);
+        }
+        if reading.side() == self.layout.side {
+            // The reading is the grid (the world frame's default): its rows as they are.
+            let mask = low_mask(side);
+            let copy = |to: &mut [u32], from: &[u32]| {
+                for (t, &f) in to.iter_mut().zip(from) {
+                    *t = f & mask;
+                }
+            };
+            copy(&mut grid.rows[CHANNEL_OBSTACLES], reading.obstacle_rows());
+            if full {
+                copy(&mut grid.rows[CHANNEL_VEHICLES], reading.vehicle_rows());
+            }
+            return;
+        }
         let hr = i32::from(reading.half());
         let reading_side = u32::from(reading.side());
-        let center = reading.center();
         for r in 0..side as usize {
             // Grid row r is `h - r` rows north of the centre: reading row `hr - (h - r)`.
             let rr = hr - h + r as i32;
@@ -407,11 +428,6 @@ impl ObservationBuilder {
                 let vehicles = in_reading.then(|| reading.vehicle_row(rr as usize));
                 grid.rows[CHANNEL_VEHICLES][r] =
                     window32(vehicles, reading_side, col0, side, false);
-                grid.rows[CHANNEL_EXPLORED][r] =
-                    input
-                        .own_map
-                        .bits()
-                        .window(center.row + h - r as i32, center.col - h, side);
             }
         }
     }
@@ -419,7 +435,7 @@ impl ObservationBuilder {
     fn body_grid(&self, input: &ObservationInput<'_>, full: bool, grid: &mut ObservationGrid) {
         let side = usize::from(self.layout.side);
         let h = (side / 2) as i32;
-        let (sin, cos) = finite_or_zero(input.heading_rad).sin_cos();
+        let (sin, cos) = sin_cos(finite_or_zero(input.heading_rad));
         let reading = input.reading;
         let center = reading.center();
         let explored = input.own_map.bits();
@@ -465,27 +481,7 @@ impl ObservationBuilder {
             rows: [[0; MAX_SIDE]; MAX_CHANNELS],
         };
         self.fill_grid(input, &mut grid);
-        // The grid cells are consecutive rows in bit order. Each row goes out as 8-float table
-        // entries; an entry may spill past its row into the next one, which the next write
-        // then overwrites (rows go out in increasing order), so only the very end needs a
-        // short copy.
-        let side = usize::from(self.layout.side);
-        let cells = &mut out[SCALARS..need];
-        let len = cells.len();
-        let mut at = 0;
-        for c in 0..usize::from(grid.channels) {
-            for &row in &grid.rows[c][..side] {
-                for k in (0..side).step_by(8) {
-                    let values = &BYTE_VALUES[(row >> k & 0xff) as usize];
-                    let start = at + k;
-                    match cells.get_mut(start..start + 8) {
-                        Some(chunk) => chunk.copy_from_slice(values),
-                        None => cells[start..].copy_from_slice(&values[..len - start]),
-                    }
-                }
-                at += side;
-            }
-        }
+        write_cells(&grid, &mut out[SCALARS..need]);
         Ok(())
     }
 
@@ -501,6 +497,73 @@ impl ObservationBuilder {
             grid: self.grid(input).to_packed(),
         }
     }
+}
+
+/// Writes the grid's cells, in vector order, as 0.0 / 1.0 into `cells` (which holds exactly
+/// the layout's grid cells).
+///
+/// Grid rows of up to 8 cells (every default layout) go out as one 8-float [`BYTE_VALUES`]
+/// entry each: an entry spills past its row into the next one, which the next row's write then
+/// overwrites (rows go out in increasing order), so only the last row needs a short copy.
+/// Wider rows go through [`write_wide_cells`].
+fn write_cells(grid: &ObservationGrid, cells: &mut [f32]) {
+    let side = usize::from(grid.side);
+    if side > 8 {
+        write_wide_cells(grid, cells);
+        return;
+    }
+    let len = cells.len();
+    let mut at = 0;
+    for rows in &grid.rows[..usize::from(grid.channels)] {
+        for &row in &rows[..side] {
+            let values = &BYTE_VALUES[(row & 0xff) as usize];
+            match cells.get_mut(at..at + 8) {
+                Some(chunk) => chunk.copy_from_slice(values),
+                None => write_bits(row, &mut cells[at.min(len)..]),
+            }
+            at += side;
+        }
+    }
+}
+
+/// [`write_cells`] for rows wider than 8 cells: the rows are consecutive runs of `side` bits
+/// in vector order, so they are appended to one bit stream and every full byte of it goes out
+/// as one 8-float [`BYTE_VALUES`] entry; only the last, partial byte is written bit by bit.
+fn write_wide_cells(grid: &ObservationGrid, cells: &mut [f32]) {
+    let side = u32::from(grid.side);
+    let mut chunks = cells.chunks_exact_mut(8);
+    // Bits not yet written (fewer than 8 before a row is appended, so at most 28 after).
+    let (mut pending, mut bits) = (0u64, 0u32);
+    for rows in &grid.rows[..usize::from(grid.channels)] {
+        for &row in &rows[..usize::from(grid.side)] {
+            pending |= u64::from(row & low_mask(side)) << bits;
+            bits += side;
+            while bits >= 8 {
+                if let Some(chunk) = chunks.next() {
+                    chunk.copy_from_slice(&BYTE_VALUES[(pending & 0xff) as usize]);
+                }
+                pending >>= 8;
+                bits -= 8;
+            }
+        }
+    }
+    write_bits(pending as u32, chunks.into_remainder());
+}
+
+/// `out[k]` = bit `k` of `bits` as 0.0 / 1.0 (a short tail, element by element rather than a
+/// variable-length copy).
+#[inline]
+fn write_bits(bits: u32, out: &mut [f32]) {
+    for (k, x) in out.iter_mut().enumerate() {
+        *x = f32::from(u8::from(bits >> k & 1 == 1));
+    }
+}
+
+/// `x.sin_cos()`, without the libm call at a heading of exactly zero (a UAV that has not
+/// turned), where it is exactly `(x, 1.0)` (`sin(±0) = ±0`, `cos(0) = 1`).
+#[inline]
+fn sin_cos(x: f64) -> (f64, f64) {
+    if x == 0.0 { (x, 1.0) } else { x.sin_cos() }
 }
 
 /// `x.round() as i32` (half away from zero) without a libm call.

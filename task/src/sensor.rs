@@ -97,11 +97,14 @@ impl EgoReading {
         self.center = center;
         let side = usize::from(self.side);
         let h = i32::from(self.side / 2);
-        let blocked = map.blocked();
-        for (r, row) in self.obstacles[..side].iter_mut().enumerate() {
-            *row = blocked.window(center.row + h - r as i32, center.col - h, side as u32);
-        }
-        self.vehicles[..side].fill(0);
+        map.blocked().windows_down(
+            center.row + h,
+            center.col - h,
+            side as u32,
+            &mut self.obstacles[..side],
+        );
+        // the whole array (rows past the side are 0 anyway): a fixed-size store, no memset call
+        self.vehicles = [0; MAX_SIDE];
     }
 
     /// Side in cells.
@@ -178,6 +181,18 @@ impl EgoReading {
         } else {
             0
         }
+    }
+
+    /// The obstacle channel's rows (`side` of them), north to south.
+    #[inline]
+    pub fn obstacle_rows(&self) -> &[u32] {
+        &self.obstacles[..usize::from(self.side)]
+    }
+
+    /// The vehicle channel's rows (`side` of them), north to south.
+    #[inline]
+    pub fn vehicle_rows(&self) -> &[u32] {
+        &self.vehicles[..usize::from(self.side)]
     }
 
     /// Row `r` of the vehicle channel as a mask; 0 past the side.

@@ -430,12 +430,16 @@ impl World {
             *cell = spec.cell_unbounded(v.position_ne_m);
         }
         if self.cells.len() < SENSE_GRID_FROM {
-            for (i, reading) in self.readings.iter_mut().enumerate() {
-                let center = self.cells[i];
+            for (reading, &center) in self.readings.iter_mut().zip(&self.cells) {
                 reading.resense(map, center);
-                for (j, &cell) in self.cells.iter().enumerate() {
-                    if j != i && cell.chebyshev(center) <= range {
-                        reading.mark_vehicle(cell);
+            }
+            // The range is symmetric, so each pair is compared once and marked in both.
+            let cells = &self.cells;
+            for (i, &a) in cells.iter().enumerate() {
+                for (j, &b) in cells.iter().enumerate().skip(i + 1) {
+                    if a.chebyshev(b) <= range {
+                        self.readings[i].mark_vehicle(b);
+                        self.readings[j].mark_vehicle(a);
                     }
                 }
             }
