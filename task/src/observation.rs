@@ -288,6 +288,11 @@ impl ObservationBuilder {
     }
 
     /// The eight continuous terms.
+    ///
+    /// Inlined, so that [`Self::write`] stores them straight into the vector (returned through
+    /// memory, the eight 4-byte stores and the copy's 16-byte loads of them would stall on
+    /// store forwarding).
+    #[inline]
     pub fn scalars(&self, input: &ObservationInput<'_>) -> [f32; SCALARS] {
         let [north, east] = self.spec.normalized(input.position_ne_m);
         let (sin, cos) = sin_cos(finite_or_zero(input.heading_rad));

@@ -76,6 +76,9 @@ pub fn enters_blocked_between(
         return false;
     }
     let width = (c1 - c0 + 1) as u32;
+    if box_is_free(map, (r0, r1), c0, width) {
+        return false;
+    }
     for row in r0..=r1 {
         // Blocked cells of this row inside the box, a word at a time (the box is usually 1-2
         // cells wide, never near 32 for a decision step; wider boxes are read in 32-cell pieces).
@@ -96,6 +99,26 @@ pub fn enters_blocked_between(
     }
     false
 }
+
+/// Whether a segment's bounding box of a decision step (rows `r0..=r1`, `width` columns from
+/// `c0`, inside the area) is known to hold no blocked cell: for boxes of up to
+/// [`FREE_BOX_ROWS`] rows and 32 columns (every kinematic step) one stack of bit-plane
+/// windows says so, and most steps end there. `false` means "look cell by cell".
+fn box_is_free(map: &GridMap, (r0, r1): (i32, i32), c0: i32, width: u32) -> bool {
+    let height = (r1 - r0 + 1) as usize;
+    if height > FREE_BOX_ROWS || width > task::bits::MAX_WINDOW {
+        return false;
+    }
+    let mut rows = [0u32; FREE_BOX_ROWS];
+    map.blocked()
+        .windows_down(r1, c0, width, &mut rows[..height]);
+    // Row by row, not as one vector load of the rows just stored (which would stall on store
+    // forwarding).
+    rows[..height].iter().fold(0, |any, &w| any | w) == 0
+}
+
+/// Rows of the boxes [`box_is_free`] reads at once.
+const FREE_BOX_ROWS: usize = 4;
 
 /// Teams from this size find their contacts through the spatial hash (below it the all-pairs
 /// loop is faster: `lab bench --scaling` measured the two crossing between 64 and 128).

@@ -43,7 +43,7 @@ use settings::InvalidValue;
 use task::action::VelocitySetpoint;
 use task::config::TaskConfig;
 use task::explored::ExploredMap;
-use task::grid::{Cell, GridMap, GridSpec, footprint_cells};
+use task::grid::{Cell, GridMap, GridSpec};
 use task::metrics::{StepMetrics, UavStep};
 use task::observation::ObservationInput;
 use task::reward::reward;
@@ -264,7 +264,7 @@ impl World {
         self.outcome.team = StepMetrics::default();
         self.outcome.uavs.clear();
         self.outcome.uavs.resize(n, UavStep::default());
-        self.sense();
+        self.sense_from_poses();
     }
 
     /// Advances every vehicle one decision period with the kinematic model towards its
@@ -285,9 +285,13 @@ impl World {
         let stop = self.config.kinematics.collision_response == CollisionResponse::Stop;
         for (i, u) in self.outcome.uavs.iter().enumerate() {
             if stop && u.collisions() > 0 {
+                // Back where it started the step, in the cell `cells[i]` already holds.
                 let v = &mut self.vehicles[i];
                 v.position_ne_m = self.evaluated_ne_m[i];
                 v.velocity_ne_m_s = [0.0; 2];
+            } else {
+                // Where it was scored, in the cell it was scored in.
+                self.cells[i] = u.cell;
             }
         }
         self.finish();
@@ -339,6 +343,9 @@ impl World {
     pub fn evaluate_step(&mut self) -> Result<&StepOutcome, WorldError> {
         self.check_running()?;
         self.score();
+        for (cell, u) in self.cells.iter_mut().zip(&self.outcome.uavs) {
+            *cell = u.cell;
+        }
         self.finish();
         Ok(&self.outcome)
     }
@@ -365,16 +372,21 @@ impl World {
                 ..UavStep::default()
             };
             let own = &mut self.own_maps[i];
-            for c in footprint_cells(cell, radius) {
-                own.mark(c);
-                u.cells_new += u32::from(self.team_map.mark(c));
-                let victim = self.victims.at(c);
-                let looked_at = spec.contains_cell(c).then_some(victim.is_some());
-                if self.detector.looks(looked_at) {
-                    u.detections += 1;
-                    match victim {
-                        Some(k) => u.victims_new += u32::from(self.victims.mark_found(k)),
-                        None => u.false_alarms += 1,
+            // The footprint cells row-major, as `task::grid::footprint_cells` gives them.
+            let r = i32::from(radius);
+            for dn in -r..=r {
+                for de in -r..=r {
+                    let c = cell.offset(dn, de);
+                    own.mark(c);
+                    u.cells_new += u32::from(self.team_map.mark(c));
+                    let victim = self.victims.at(c);
+                    let looked_at = spec.contains_cell(c).then_some(victim.is_some());
+                    if self.detector.looks(looked_at) {
+                        u.detections += 1;
+                        match victim {
+                            Some(k) => u.victims_new += u32::from(self.victims.mark_found(k)),
+                            None => u.false_alarms += 1,
+                        }
                     }
                 }
             }
@@ -412,23 +424,38 @@ impl World {
         self.outcome.team = team;
     }
 
-    /// After the response: remember the poses and take the sensor readings there.
+    /// After the response: remember the poses and take the sensor readings there. The caller
+    /// has already set `cells` to the cells of the current poses (known from the scoring: each
+    /// is the cell it was scored in, or, put back, the cell it started the step in), which
+    /// saves a division per axis and vehicle.
     fn finish(&mut self) {
         for (e, v) in self.evaluated_ne_m.iter_mut().zip(&self.vehicles) {
             *e = v.position_ne_m;
         }
+        debug_assert!(
+            self.cells
+                .iter()
+                .zip(&self.vehicles)
+                .all(|(&c, v)| c == self.task.area.cell_unbounded(v.position_ne_m))
+        );
         self.sense();
     }
 
-    /// The readings at the current poses: obstacles from the map, other vehicles whose cell is
-    /// within the sensing range (Chebyshev, cells) of this one's.
+    /// The cells of the current poses into `cells`, then [`Self::sense`].
+    fn sense_from_poses(&mut self) {
+        let spec = self.task.area;
+        for (cell, v) in self.cells.iter_mut().zip(&self.vehicles) {
+            *cell = spec.cell_unbounded(v.position_ne_m);
+        }
+        self.sense();
+    }
+
+    /// The readings at the current poses (whose cells `cells` holds): obstacles from the map,
+    /// other vehicles whose cell is within the sensing range (Chebyshev, cells) of this one's.
     fn sense(&mut self) {
         let spec = self.task.area;
         let range = u32::from(self.task.observation.vehicle_range_cells);
         let map = &self.layout.map;
-        for (cell, v) in self.cells.iter_mut().zip(&self.vehicles) {
-            *cell = spec.cell_unbounded(v.position_ne_m);
-        }
         if self.cells.len() < SENSE_GRID_FROM {
             for (reading, &center) in self.readings.iter_mut().zip(&self.cells) {
                 reading.resense(map, center);

@@ -191,14 +191,13 @@ pub fn generate(
 
     // 2. Start cells: the free cells nearest the CP (ties by row, then column).
     let cp = config.cp_ne_m;
-    let mut free: Vec<(f64, Cell)> = spec
-        .cells()
-        .filter(|&c| !map.is_blocked(c))
-        .map(|c| {
+    let mut free: Vec<(f64, Cell)> = Vec::with_capacity(spec.cell_count());
+    for_each_cell(spec, |c, _| {
+        if !map.is_blocked(c) {
             let [n, e] = spec.cell_center(c);
-            ((n - cp[0]).powi(2) + (e - cp[1]).powi(2), c)
-        })
-        .collect();
+            free.push(((n - cp[0]).powi(2) + (e - cp[1]).powi(2), c));
+        }
+    });
     if free.len() < vehicles {
         return Err(LayoutError::NotEnoughFreeCells {
             what: "vehicles",
@@ -221,9 +220,13 @@ pub fn generate(
     }
     // Free cells that are not start cells, row-major.
     let open = |map: &GridMap| -> Vec<Cell> {
-        spec.cells()
-            .filter(|&c| !map.is_blocked(c) && spec.index(c).is_some_and(|i| !is_start[i]))
-            .collect()
+        let mut cells = Vec::with_capacity(spec.cell_count());
+        for_each_cell(spec, |c, i| {
+            if !map.is_blocked(c) && !is_start[i] {
+                cells.push(c);
+            }
+        });
+        cells
     };
 
     // 3. Obstacles.
@@ -243,6 +246,20 @@ pub fn generate(
         starts,
         cp_ne_m: cp,
     })
+}
+
+/// Calls `f(cell, index)` for every cell of the area in row-major order (`index` its
+/// [`GridSpec::index`]): the candidate lists are built with plain nested loops, which compile
+/// to a tight loop where a filtered iterator chain over the cells did not.
+fn for_each_cell(spec: &GridSpec, mut f: impl FnMut(Cell, usize)) {
+    let (rows, cols) = (i32::from(spec.rows()), i32::from(spec.cols()));
+    let mut index = 0;
+    for row in 0..rows {
+        for col in 0..cols {
+            f(Cell::new(row, col), index);
+            index += 1;
+        }
+    }
 }
 
 /// `count` cells drawn uniformly without replacement from `candidates` (a partial

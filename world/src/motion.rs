@@ -155,13 +155,15 @@ impl KinematicModel {
 
     /// `substeps` sub-steps tracking the horizontal velocity `target` (steps 2-4 of the module
     /// docs).
+    ///
+    /// The pose is tracked in locals and stored once at the end (per-axis stores read back as
+    /// a pair in the next sub-step would stall on store forwarding).
     fn track(&self, state: &mut VehicleState, target: [f64; 2], substeps: u32) {
         let accel = self.limits.max_accel_m_s2.max(0.0);
         let gain = self.limits.velocity_gain_per_s.max(0.0);
+        let (mut p, mut v) = (state.position_ne_m, state.velocity_ne_m_s);
         let mut left = substeps;
         while left > 0 {
-            let v = state.velocity_ne_m_s;
-            let p = state.position_ne_m;
             // At the edge the outward part of the setpoint is dropped (the vehicle slides along
             // the geofence instead of pressing into it).
             let mut goal = target;
@@ -190,15 +192,15 @@ impl KinematicModel {
             });
             if safe {
                 let (v_new, travel) = exact_step(v, goal, accel, gain, rest);
-                state.velocity_ne_m_s = v_new;
-                state.position_ne_m = self.clamp([p[0] + travel[0], p[1] + travel[1]]);
+                v = v_new;
+                p = self.clamp([p[0] + travel[0], p[1] + travel[1]]);
                 break;
             }
             let (mut v_new, travel) = exact_step(v, goal, accel, gain, self.dt_s);
             for axis in 0..2 {
                 let q = p[axis] + travel[axis];
                 let extent = self.extent_m[axis];
-                state.position_ne_m[axis] = if q < 0.0 {
+                p[axis] = if q < 0.0 {
                     v_new[axis] = v_new[axis].max(0.0);
                     0.0
                 } else if q > extent {
@@ -208,9 +210,11 @@ impl KinematicModel {
                     q
                 };
             }
-            state.velocity_ne_m_s = v_new;
+            v = v_new;
             left -= 1;
         }
+        state.position_ne_m = p;
+        state.velocity_ne_m_s = v;
     }
 }
 
