@@ -289,10 +289,10 @@ impl ObservationBuilder {
 
     /// The eight continuous terms.
     ///
-    /// Inlined, so that [`Self::write`] stores them straight into the vector (returned through
-    /// memory, the eight 4-byte stores and the copy's 16-byte loads of them would stall on
-    /// store forwarding).
-    #[inline]
+    /// Always inlined, so that [`Self::write`] stores them straight into the vector (returned
+    /// through memory, the eight 4-byte stores and the copy's 16-byte loads of them would stall
+    /// on store forwarding).
+    #[inline(always)]
     pub fn scalars(&self, input: &ObservationInput<'_>) -> [f32; SCALARS] {
         let [north, east] = self.spec.normalized(input.position_ne_m);
         let (sin, cos) = sin_cos(finite_or_zero(input.heading_rad));
@@ -407,16 +407,11 @@ impl ObservationBuilder {
                 .windows_down(center.row + h, center.col - h, side, rows);
         }
         if reading.side() == self.layout.side {
-            // The reading is the grid (the world frame's default): its rows as they are.
-            let mask = low_mask(side);
-            let copy = |to: &mut [u32], from: &[u32]| {
-                for (t, &f) in to.iter_mut().zip(from) {
-                    *t = f & mask;
-                }
-            };
-            copy(&mut grid.rows[CHANNEL_OBSTACLES], reading.obstacle_rows());
+            // The reading is the grid (the world frame's default): its rows as they are, whole
+            // arrays (everything past the side is 0 in both).
+            grid.rows[CHANNEL_OBSTACLES] = *reading.obstacle_array();
             if full {
-                copy(&mut grid.rows[CHANNEL_VEHICLES], reading.vehicle_rows());
+                grid.rows[CHANNEL_VEHICLES] = *reading.vehicle_array();
             }
             return;
         }
@@ -513,6 +508,10 @@ impl ObservationBuilder {
 /// Wider rows go through [`write_wide_cells`].
 fn write_cells(grid: &ObservationGrid, cells: &mut [f32]) {
     let side = usize::from(grid.side);
+    if side == 7 {
+        write_rows_of::<7>(grid, cells);
+        return;
+    }
     if side > 8 {
         write_wide_cells(grid, cells);
         return;
@@ -527,6 +526,18 @@ fn write_cells(grid: &ObservationGrid, cells: &mut [f32]) {
                 None => write_bits(row, &mut cells[at.min(len)..]),
             }
             at += side;
+        }
+    }
+}
+
+/// [`write_cells`] for a side known at compile time (the default 7): each grid row is a
+/// fixed-size copy of the first `SIDE` floats of its [`BYTE_VALUES`] entry to a fixed offset,
+/// so the loops unroll into plain loads and stores, with no spill and no tail.
+fn write_rows_of<const SIDE: usize>(grid: &ObservationGrid, cells: &mut [f32]) {
+    let channels = &grid.rows[..usize::from(grid.channels)];
+    for (block, rows) in cells.chunks_exact_mut(SIDE * SIDE).zip(channels) {
+        for (cell_row, &row) in block.chunks_exact_mut(SIDE).zip(&rows[..SIDE]) {
+            cell_row.copy_from_slice(&BYTE_VALUES[(row & 0xff) as usize][..SIDE]);
         }
     }
 }

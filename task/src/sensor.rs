@@ -61,7 +61,8 @@ pub struct EgoGridHeader {
 /// A world-aligned sensor reading of odd side up to 21 around a centre cell.
 ///
 /// Rows are stored as bit masks (bit `k` of row `r` is grid cell `(r, k)`), so cutting a grid
-/// out of it is a shift per row.
+/// out of it is a shift per row. Every bit outside the `side x side` square (columns `side..`,
+/// rows `side..`) is always 0, so the row arrays can be copied whole.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EgoReading {
     side: u8,
@@ -183,16 +184,16 @@ impl EgoReading {
         }
     }
 
-    /// The obstacle channel's rows (`side` of them), north to south.
+    /// The obstacle channel's rows as the whole array (rows and columns past the side are 0).
     #[inline]
-    pub fn obstacle_rows(&self) -> &[u32] {
-        &self.obstacles[..usize::from(self.side)]
+    pub(crate) fn obstacle_array(&self) -> &[u32; MAX_SIDE] {
+        &self.obstacles
     }
 
-    /// The vehicle channel's rows (`side` of them), north to south.
+    /// The vehicle channel's rows as the whole array (rows and columns past the side are 0).
     #[inline]
-    pub fn vehicle_rows(&self) -> &[u32] {
-        &self.vehicles[..usize::from(self.side)]
+    pub(crate) fn vehicle_array(&self) -> &[u32; MAX_SIDE] {
+        &self.vehicles
     }
 
     /// Row `r` of the vehicle channel as a mask; 0 past the side.

@@ -11,7 +11,10 @@
 /// Velocity and displacement after `dt` of tracking `target` from `v` at acceleration `accel`,
 /// exactly: with `gain == 0` full acceleration along `target - v` until it is reached, then
 /// cruise; with `gain > 0` the acceleration is `gain * (target - v)` capped at `accel`.
-#[inline]
+///
+/// Always inlined: it is the innermost call of every vehicle's step, and inlined its result
+/// stays in registers instead of going through memory.
+#[inline(always)]
 pub fn exact_step(
     v: [f64; 2],
     target: [f64; 2],
