@@ -108,6 +108,13 @@ impl EgoReading {
         self.vehicles = [0; MAX_SIDE];
     }
 
+    /// Clears the vehicle channel, keeping the obstacle channel and the centre: sensing again
+    /// at the same centre of the same map (the obstacle rows would come out the same).
+    #[inline]
+    pub fn clear_vehicles(&mut self) {
+        self.vehicles = [0; MAX_SIDE];
+    }
+
     /// Side in cells.
     #[inline]
     pub fn side(&self) -> u8 {

@@ -141,6 +141,26 @@ pub struct World {
     steps: u32,
 }
 
+/// Whether the map is the one the readings were last sensed on (`World::sense`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SameMap {
+    /// Same map: a reading at an unchanged centre keeps its obstacle rows.
+    Yes,
+    /// A new layout (or the first sensing): every reading is sensed afresh.
+    No,
+}
+
+/// `reading` sensed again at `center`; on the same map at the same centre only its vehicle
+/// channel is cleared (its obstacle rows would come out the same), which saves the map windows
+/// of every UAV that stayed in its cell.
+fn resense(reading: &mut EgoReading, map: &GridMap, center: Cell, same_map: SameMap) {
+    if same_map == SameMap::Yes && reading.center() == center {
+        reading.clear_vehicles();
+    } else {
+        reading.resense(map, center);
+    }
+}
+
 /// The start cells are a cell apart, so the collision radius must be below a cell.
 fn check_collision_radius(config: &WorldConfig, spec: &GridSpec) -> Result<(), WorldError> {
     if config.collision_radius_m < spec.cell_m() {
@@ -438,7 +458,7 @@ impl World {
                 .zip(&self.vehicles)
                 .all(|(&c, v)| c == self.task.area.cell_unbounded(v.position_ne_m))
         );
-        self.sense();
+        self.sense(SameMap::Yes);
     }
 
     /// The cells of the current poses into `cells`, then [`Self::sense`].
@@ -447,18 +467,20 @@ impl World {
         for (cell, v) in self.cells.iter_mut().zip(&self.vehicles) {
             *cell = spec.cell_unbounded(v.position_ne_m);
         }
-        self.sense();
+        self.sense(SameMap::No);
     }
 
     /// The readings at the current poses (whose cells `cells` holds): obstacles from the map,
     /// other vehicles whose cell is within the sensing range (Chebyshev, cells) of this one's.
-    fn sense(&mut self) {
+    /// With [`SameMap::Yes`] (the map is the one the readings were last sensed on) a reading
+    /// whose centre has not moved keeps its obstacle rows and only has its vehicles cleared.
+    fn sense(&mut self, same_map: SameMap) {
         let spec = self.task.area;
         let range = u32::from(self.task.observation.vehicle_range_cells);
         let map = &self.layout.map;
         if self.cells.len() < SENSE_GRID_FROM {
             for (reading, &center) in self.readings.iter_mut().zip(&self.cells) {
-                reading.resense(map, center);
+                resense(reading, map, center, same_map);
             }
             // The range is symmetric, so each pair is compared once and marked in both.
             let cells = &self.cells;
@@ -487,7 +509,7 @@ impl World {
         let reach = i32::try_from(range).unwrap_or(i32::MAX);
         for (i, reading) in self.readings.iter_mut().enumerate() {
             let center = self.cells[i];
-            reading.resense(map, center);
+            resense(reading, map, center, same_map);
             let own = spec.index(center);
             for dn in -reach..=reach {
                 for de in -reach..=reach {
