@@ -61,7 +61,8 @@ pub struct EgoGridHeader {
 /// A world-aligned sensor reading of odd side up to 21 around a centre cell.
 ///
 /// Rows are stored as bit masks (bit `k` of row `r` is grid cell `(r, k)`), so cutting a grid
-/// out of it is a shift per row.
+/// out of it is a shift per row. Every bit outside the `side x side` square (columns `side..`,
+/// rows `side..`) is always 0, so the row arrays can be copied whole.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EgoReading {
     side: u8,
@@ -97,11 +98,21 @@ impl EgoReading {
         self.center = center;
         let side = usize::from(self.side);
         let h = i32::from(self.side / 2);
-        let blocked = map.blocked();
-        for (r, row) in self.obstacles[..side].iter_mut().enumerate() {
-            *row = blocked.window(center.row + h - r as i32, center.col - h, side as u32);
-        }
-        self.vehicles[..side].fill(0);
+        map.blocked().windows_down(
+            center.row + h,
+            center.col - h,
+            side as u32,
+            &mut self.obstacles[..side],
+        );
+        // the whole array (rows past the side are 0 anyway): a fixed-size store, no memset call
+        self.vehicles = [0; MAX_SIDE];
+    }
+
+    /// Clears the vehicle channel, keeping the obstacle channel and the centre: sensing again
+    /// at the same centre of the same map (the obstacle rows would come out the same).
+    #[inline]
+    pub fn clear_vehicles(&mut self) {
+        self.vehicles = [0; MAX_SIDE];
     }
 
     /// Side in cells.
@@ -178,6 +189,18 @@ impl EgoReading {
         } else {
             0
         }
+    }
+
+    /// The obstacle channel's rows as the whole array (rows and columns past the side are 0).
+    #[inline]
+    pub(crate) fn obstacle_array(&self) -> &[u32; MAX_SIDE] {
+        &self.obstacles
+    }
+
+    /// The vehicle channel's rows as the whole array (rows and columns past the side are 0).
+    #[inline]
+    pub(crate) fn vehicle_array(&self) -> &[u32; MAX_SIDE] {
+        &self.vehicles
     }
 
     /// Row `r` of the vehicle channel as a mask; 0 past the side.
