@@ -43,6 +43,8 @@ import os
 import sys
 import time
 
+from bench_args import add_network_args, check_sizes
+
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
@@ -410,24 +412,13 @@ def parity(case):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=1.0, help="measured wall time, s")
-    ap.add_argument("--agents", type=int, default=6)
-    ap.add_argument("--batch", type=int, default=128)
-    ap.add_argument("--obs-dim", type=int, default=151)
-    ap.add_argument("--coord-dim", type=int, default=8)
-    ap.add_argument("--action-dim", type=int, default=3)
-    ap.add_argument("--actor-hidden", default="256,256,256")
-    ap.add_argument("--critic-state-hidden", default="64")
-    ap.add_argument("--critic-action-hidden", default="64")
-    ap.add_argument("--critic-hidden", default="256")
-    ap.add_argument("--replay-rows", type=int, default=4096)
+    add_network_args(ap, obs_dim=151)
     ap.add_argument("--parity", action="store_true", help="read a parity case on stdin")
     args = ap.parse_args()
     if args.parity:
         out = parity(json.load(sys.stdin))
     else:
-        if min(args.agents, args.batch, args.obs_dim, args.coord_dim, args.action_dim) < 1:
-            ap.error("sizes must be at least 1")
+        check_sizes(ap, args)
         out = bench(args)
     json.dump(out, sys.stdout)
     sys.stdout.write("\n")

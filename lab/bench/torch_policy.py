@@ -47,6 +47,8 @@ import statistics
 import sys
 import time
 
+from bench_args import add_network_args, check_sizes
+
 for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
@@ -206,23 +208,10 @@ def bench(args):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=1.0, help="measured wall time, s")
-    ap.add_argument("--agents", type=int, default=6)
-    ap.add_argument("--batch", type=int, default=128)
-    ap.add_argument("--obs-dim", type=int, default=155)
-    ap.add_argument("--coord-dim", type=int, default=8)
-    ap.add_argument("--action-dim", type=int, default=3)
-    ap.add_argument("--actor-hidden", default="256,256,256")
-    ap.add_argument("--critic-state-hidden", default="64")
-    ap.add_argument("--critic-action-hidden", default="64")
-    ap.add_argument("--critic-hidden", default="256")
-    ap.add_argument("--replay-rows", type=int, default=4096)
+    add_network_args(ap, obs_dim=155)
     ap.add_argument("--actor-only", action="store_true", help="skip the update round")
     args = ap.parse_args()
-    if min(args.agents, args.batch, args.obs_dim, args.coord_dim, args.action_dim) < 1:
-        ap.error("sizes must be at least 1")
-    if args.seconds <= 0:
-        ap.error("--seconds must be positive")
+    check_sizes(ap, args)
     json.dump(bench(args), sys.stdout)
     sys.stdout.write("\n")
 
