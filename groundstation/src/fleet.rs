@@ -169,7 +169,7 @@ impl Fleet {
     pub fn observe(
         &mut self,
         address: SocketAddr,
-        observation: Observation,
+        observation: &Observation,
         now: Duration,
     ) -> bool {
         let i = observation.vehicle.index();
@@ -178,9 +178,10 @@ impl Fleet {
         let Some(slot) = self.entries.get_mut(i) else {
             return false;
         };
+        // copied into the held observation's buffers when taken (no allocation per datagram)
         let offer = self
             .observations
-            .offer(i, (u64::from(episode), step), observation);
+            .offer_ref(i, (u64::from(episode), step), observation);
         if let Some(entry) = slot {
             entry.address = address;
             entry.heard_at = now;
@@ -279,14 +280,14 @@ mod tests {
         let a: SocketAddr = "127.0.0.1:5000".parse().unwrap();
         let b: SocketAddr = "127.0.0.1:5001".parse().unwrap();
         let mut fleet = Fleet::new(10);
-        assert!(fleet.observe(a, obs(3, 0), Duration::from_secs(1)));
-        assert!(fleet.observe(a, obs(3, 1), Duration::from_secs(2)));
+        assert!(fleet.observe(a, &obs(3, 0), Duration::from_secs(1)));
+        assert!(fleet.observe(a, &obs(3, 1), Duration::from_secs(2)));
         assert!(
-            !fleet.observe(a, obs(3, 1), Duration::from_secs(2)),
+            !fleet.observe(a, &obs(3, 1), Duration::from_secs(2)),
             "duplicate"
         );
         assert!(
-            fleet.observe(b, obs(3, 4), Duration::from_secs(5)),
+            fleet.observe(b, &obs(3, 4), Duration::from_secs(5)),
             "steps 2 and 3 lost"
         );
         let e = fleet.get(VehicleId::new(3).unwrap()).unwrap();
@@ -294,11 +295,11 @@ mod tests {
         assert_eq!((e.observations, e.missed_steps), (3, 2));
         assert!((e.delivery_ratio() - 0.6).abs() < 1e-12);
         assert!(
-            !fleet.observe(a, obs(2, 0), Duration::ZERO)
+            !fleet.observe(a, &obs(2, 0), Duration::ZERO)
                 || fleet.get(VehicleId::new(2).unwrap()).is_some()
         );
         assert!(
-            !Fleet::new(2).observe(a, obs(5, 0), Duration::ZERO),
+            !Fleet::new(2).observe(a, &obs(5, 0), Duration::ZERO),
             "beyond max_vehicles"
         );
         assert_eq!(fleet.known().count(), 2);
@@ -316,13 +317,13 @@ mod tests {
         let a: SocketAddr = "127.0.0.1:5000".parse().unwrap();
         let v = VehicleId::new(1).unwrap();
         let mut fleet = Fleet::new(4);
-        assert!(fleet.observe(a, obs(1, 500), Duration::ZERO));
+        assert!(fleet.observe(a, &obs(1, 500), Duration::ZERO));
         // its onboard started again: steps from 0 in the same episode
-        assert!(!fleet.observe(a, obs(1, 0), Duration::ZERO));
-        assert!(!fleet.observe(a, obs(1, 1), Duration::ZERO));
-        assert!(fleet.observe(a, obs(1, 2), Duration::ZERO), "restarted");
+        assert!(!fleet.observe(a, &obs(1, 0), Duration::ZERO));
+        assert!(!fleet.observe(a, &obs(1, 1), Duration::ZERO));
+        assert!(fleet.observe(a, &obs(1, 2), Duration::ZERO), "restarted");
         assert_eq!(fleet.last_step(v), Some((0, 2)));
-        assert!(fleet.observe(a, obs(1, 4), Duration::ZERO));
+        assert!(fleet.observe(a, &obs(1, 4), Duration::ZERO));
         let e = fleet.get(v).unwrap();
         assert_eq!((e.observations, e.missed_steps), (3, 1), "step 3 missed");
     }
@@ -331,7 +332,7 @@ mod tests {
     fn gradient_round_trips_are_measured_from_the_send_time() {
         let a: SocketAddr = "127.0.0.1:5000".parse().unwrap();
         let mut fleet = Fleet::new(4);
-        fleet.observe(a, obs(1, 0), Duration::ZERO);
+        fleet.observe(a, &obs(1, 0), Duration::ZERO);
         let e = fleet.get_mut(VehicleId::new(1).unwrap()).unwrap();
         for step in 0..20 {
             e.record_sent((0, step), Duration::from_millis(100 * u64::from(step)));

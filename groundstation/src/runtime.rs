@@ -37,9 +37,10 @@ use std::time::Duration;
 
 use msg::HmaacMessage;
 use msg::codec::{Decoder, Encoder, RxStats};
+use msg::dialect::hmaac::MavMessage;
 use msg::ground_to_onboard::CoordinationAction;
 use msg::ids::{CP_COMPONENT_ID, Target, VehicleId};
-use msg::onboard_to_ground::Observation;
+use msg::onboard_to_ground::{CoordinationGradient, Observation};
 use msg::peer_actions::PeerActions;
 use msg::signing::{Signer, SigningKey, SystemSigningClock, Verifier};
 use tokio::net::UdpSocket;
@@ -376,30 +377,8 @@ impl Team {
     /// One decoded message from `from`, read at `now` (since the CP started).
     fn on_message(&mut self, message: HmaacMessage, from: SocketAddr, now: Duration) {
         match message {
-            HmaacMessage::Observation(obs) => self.on_observation(obs, from, now),
-            HmaacMessage::CoordinationGradient(g) => {
-                if !self.fleet.is_latched(g.vehicle, from) {
-                    self.summary.foreign += 1;
-                    return;
-                }
-                // recorded only; applied in the next decision step (see the module doc)
-                let accepted =
-                    self.coordinator
-                        .accumulate_gradient(g.vehicle, g.episode, g.step, &g.gradient);
-                if let Some(entry) = self.fleet.get_mut(g.vehicle) {
-                    if accepted {
-                        entry.gradients += 1;
-                    } else {
-                        entry.gradients_late += 1;
-                    }
-                    entry.record_gradient((g.episode, g.step), now);
-                }
-                if accepted {
-                    self.summary.gradients.0 += 1;
-                } else {
-                    self.summary.gradients.1 += 1;
-                }
-            }
+            HmaacMessage::Observation(obs) => self.on_observation(&obs, from, now),
+            HmaacMessage::CoordinationGradient(g) => self.on_gradient(&g, from, now),
             HmaacMessage::PeerActions(p) => {
                 // a UAV's own action: one entry, its own index
                 if !self.fleet.is_latched(p.first_vehicle, from) {
@@ -417,9 +396,34 @@ impl Team {
         }
     }
 
+    /// A gradient: only from its vehicle's latched address; recorded by the coordinator for its
+    /// next decision step (see the module doc), counted per vehicle.
+    fn on_gradient(&mut self, g: &CoordinationGradient, from: SocketAddr, now: Duration) {
+        if !self.fleet.is_latched(g.vehicle, from) {
+            self.summary.foreign += 1;
+            return;
+        }
+        let accepted =
+            self.coordinator
+                .accumulate_gradient(g.vehicle, g.episode, g.step, &g.gradient);
+        if let Some(entry) = self.fleet.get_mut(g.vehicle) {
+            if accepted {
+                entry.gradients += 1;
+            } else {
+                entry.gradients_late += 1;
+            }
+            entry.record_gradient((g.episode, g.step), now);
+        }
+        if accepted {
+            self.summary.gradients.0 += 1;
+        } else {
+            self.summary.gradients.1 += 1;
+        }
+    }
+
     /// An observation: latched to its vehicle's address, checked against the step gate, kept
     /// by the fleet; a fresh one opens the pending step (its deadline starts) if none is open.
-    fn on_observation(&mut self, obs: Observation, from: SocketAddr, now: Duration) {
+    fn on_observation(&mut self, obs: &Observation, from: SocketAddr, now: Duration) {
         let key = (obs.episode, obs.step);
         let vehicle = obs.vehicle;
         let fleet = &mut self.fleet;
@@ -494,9 +498,35 @@ impl Team {
     }
 }
 
+/// Buffers for the messages of every step, reused from datagram to datagram.
+#[derive(Debug, Default)]
+struct Inbox {
+    observation: Option<Observation>,
+    gradient: Option<CoordinationGradient>,
+}
+
+/// Reads `wire` into `slot` (its buffers reused; decoded anew the first time), after the
+/// message's checks; the value read, or why it was refused (`slot` then unchanged).
+fn read_into<'a, W, T>(
+    slot: &'a mut Option<T>,
+    wire: &'a W,
+    read: impl FnOnce(&mut T, &W) -> Result<(), msg::MsgError>,
+) -> Result<&'a T, msg::MsgError>
+where
+    T: TryFrom<&'a W, Error = msg::MsgError>,
+{
+    match slot {
+        Some(held) => read(held, wire)?,
+        None => *slot = Some(T::try_from(wire)?),
+    }
+    Ok(slot.as_ref().expect("just filled"))
+}
+
 /// The CP's event loop state: the socket and its codec, and the team.
 struct Cp {
     socket: UdpSocket,
+    /// The last observation and gradient read, whose buffers the next ones reuse.
+    inbox: Inbox,
     /// The datagrams of a decision step, sent in batches, and what each carries.
     outbox: Outbox,
     outgoing: Vec<Outgoing>,
@@ -520,9 +550,23 @@ impl Cp {
         // frame by frame off the datagram (no list of them): the frame errors are counted by
         // the decoder, content errors logged
         for frame in self.decoder.decode(datagram).flatten() {
-            match HmaacMessage::try_from(&frame.message) {
-                Ok(message) => self.team.on_message(message, from, now),
-                Err(err) => tracing::debug!(%err, %from, "invalid HMAAC message"),
+            let team = &mut self.team;
+            // the two kinds that come every step are read into reused buffers
+            let read = match &frame.message {
+                MavMessage::HMAAC_OBSERVATION(wire) => {
+                    read_into(&mut self.inbox.observation, wire, Observation::read_wire)
+                        .map(|obs| team.on_observation(obs, from, now))
+                }
+                MavMessage::HMAAC_COORDINATION_GRADIENT(wire) => read_into(
+                    &mut self.inbox.gradient,
+                    wire,
+                    CoordinationGradient::read_wire,
+                )
+                .map(|g| team.on_gradient(g, from, now)),
+                other => HmaacMessage::try_from(other).map(|m| team.on_message(m, from, now)),
+            };
+            if let Err(err) = read {
+                tracing::debug!(%err, %from, "invalid HMAAC message");
             }
         }
         match self.team.complete_step() {
@@ -680,6 +724,7 @@ pub async fn run(
     let (encoder, decoder) = codec(&params, key, link_id)?;
     let mut cp = Cp {
         socket,
+        inbox: Inbox::default(),
         outbox: Outbox::new(),
         outgoing: Vec::new(),
         encoder,

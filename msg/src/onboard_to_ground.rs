@@ -81,26 +81,59 @@ fn check_layout(layout: u8) -> Result<u8, MsgError> {
     }
 }
 
+/// The checked parts of an `HMAAC_OBSERVATION`: scalars used, vehicle, layout, grid.
+fn check_observation(
+    w: &HMAAC_OBSERVATION_DATA,
+) -> Result<(usize, VehicleId, u8, PackedGrid), MsgError> {
+    let used = usize::from(checks::count(
+        OBS,
+        "scalar_count",
+        w.scalar_count.into(),
+        0,
+        MAX_OBSERVATION_SCALARS,
+        "0..=8",
+    )?);
+    checks::floats(
+        OBS,
+        "scalars",
+        &w.scalars,
+        used,
+        Some((-4.0, 4.0)),
+        "finite, -4..=4",
+    )?;
+    Ok((
+        used,
+        VehicleId::from_wire(OBS, "vehicle", w.vehicle)?,
+        check_layout(w.layout)?,
+        PackedGrid::from_wire(OBS, "grid_side", w.grid_side, w.grid_channels, w.grid)?,
+    ))
+}
+
+impl Observation {
+    /// Reads the wire message `w` into `self` after the same checks as `try_from`, reusing the
+    /// scalar buffer (no allocation once it is large enough); on error `self` is unchanged.
+    pub fn read_wire(&mut self, w: &HMAAC_OBSERVATION_DATA) -> Result<(), MsgError> {
+        let (used, vehicle, layout, grid) = check_observation(w)?;
+        self.target = Target {
+            system: w.target_system,
+            component: w.target_component,
+        };
+        self.step = w.step;
+        self.episode = w.episode;
+        self.vehicle = vehicle;
+        self.layout = layout;
+        self.scalars.clear();
+        self.scalars.extend_from_slice(&w.scalars[..used]);
+        self.grid = grid;
+        Ok(())
+    }
+}
+
 impl TryFrom<&HMAAC_OBSERVATION_DATA> for Observation {
     type Error = MsgError;
 
     fn try_from(w: &HMAAC_OBSERVATION_DATA) -> Result<Self, MsgError> {
-        let used = usize::from(checks::count(
-            OBS,
-            "scalar_count",
-            w.scalar_count.into(),
-            0,
-            MAX_OBSERVATION_SCALARS,
-            "0..=8",
-        )?);
-        checks::floats(
-            OBS,
-            "scalars",
-            &w.scalars,
-            used,
-            Some((-4.0, 4.0)),
-            "finite, -4..=4",
-        )?;
+        let (used, vehicle, layout, grid) = check_observation(w)?;
         Ok(Self {
             target: Target {
                 system: w.target_system,
@@ -108,10 +141,10 @@ impl TryFrom<&HMAAC_OBSERVATION_DATA> for Observation {
             },
             step: w.step,
             episode: w.episode,
-            vehicle: VehicleId::from_wire(OBS, "vehicle", w.vehicle)?,
-            layout: check_layout(w.layout)?,
+            vehicle,
+            layout,
             scalars: w.scalars[..used].to_vec(),
-            grid: PackedGrid::from_wire(OBS, "grid_side", w.grid_side, w.grid_channels, w.grid)?,
+            grid,
         })
     }
 }
@@ -167,26 +200,50 @@ pub struct CoordinationGradient {
     pub gradient: Vec<f32>,
 }
 
+/// The checked parts of an `HMAAC_COORDINATION_GRADIENT`: values used, vehicle.
+fn check_gradient(w: &HMAAC_COORDINATION_GRADIENT_DATA) -> Result<(usize, VehicleId), MsgError> {
+    let used = usize::from(checks::count(
+        GRAD,
+        "count",
+        w.count.into(),
+        1,
+        MAX_COORDINATION_DIM,
+        "1..=16",
+    )?);
+    checks::floats(
+        GRAD,
+        "gradient",
+        &w.gradient,
+        used,
+        None,
+        "any finite value",
+    )?;
+    Ok((used, VehicleId::from_wire(GRAD, "vehicle", w.vehicle)?))
+}
+
+impl CoordinationGradient {
+    /// Reads the wire message `w` into `self` after the same checks as `try_from`, reusing the
+    /// gradient buffer; on error `self` is unchanged.
+    pub fn read_wire(&mut self, w: &HMAAC_COORDINATION_GRADIENT_DATA) -> Result<(), MsgError> {
+        let (used, vehicle) = check_gradient(w)?;
+        self.target = Target {
+            system: w.target_system,
+            component: w.target_component,
+        };
+        self.step = w.step;
+        self.episode = w.episode;
+        self.vehicle = vehicle;
+        self.gradient.clear();
+        self.gradient.extend_from_slice(&w.gradient[..used]);
+        Ok(())
+    }
+}
+
 impl TryFrom<&HMAAC_COORDINATION_GRADIENT_DATA> for CoordinationGradient {
     type Error = MsgError;
 
     fn try_from(w: &HMAAC_COORDINATION_GRADIENT_DATA) -> Result<Self, MsgError> {
-        let used = usize::from(checks::count(
-            GRAD,
-            "count",
-            w.count.into(),
-            1,
-            MAX_COORDINATION_DIM,
-            "1..=16",
-        )?);
-        checks::floats(
-            GRAD,
-            "gradient",
-            &w.gradient,
-            used,
-            None,
-            "any finite value",
-        )?;
+        let (used, vehicle) = check_gradient(w)?;
         Ok(Self {
             target: Target {
                 system: w.target_system,
@@ -194,7 +251,7 @@ impl TryFrom<&HMAAC_COORDINATION_GRADIENT_DATA> for CoordinationGradient {
             },
             step: w.step,
             episode: w.episode,
-            vehicle: VehicleId::from_wire(GRAD, "vehicle", w.vehicle)?,
+            vehicle,
             gradient: w.gradient[..used].to_vec(),
         })
     }
@@ -229,5 +286,43 @@ impl TryFrom<&CoordinationGradient> for HMAAC_COORDINATION_GRADIENT_DATA {
             vehicle: g.vehicle.as_u8(),
             count,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::strategies;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Reading a wire message into an existing value gives what decoding it gives, and a
+        /// refused one leaves the value as it was.
+        #[test]
+        fn read_wire_is_try_from_in_place(
+            a in strategies::observation(),
+            b in strategies::observation(),
+            g in strategies::gradient(),
+            h in strategies::gradient(),
+        ) {
+            let mut held = a.clone();
+            let wire = HMAAC_OBSERVATION_DATA::try_from(&b).unwrap();
+            held.read_wire(&wire).unwrap();
+            prop_assert_eq!(&held, &Observation::try_from(&wire).unwrap());
+            prop_assert_eq!(&held, &b);
+            let mut bad = wire.clone();
+            bad.scalar_count = 9;
+            prop_assert!(held.read_wire(&bad).is_err());
+            prop_assert_eq!(&held, &b);
+
+            let mut held = g.clone();
+            let wire = HMAAC_COORDINATION_GRADIENT_DATA::try_from(&h).unwrap();
+            held.read_wire(&wire).unwrap();
+            prop_assert_eq!(&held, &h);
+            let mut bad = wire.clone();
+            bad.gradient[0] = f32::NAN;
+            prop_assert!(held.read_wire(&bad).is_err());
+            prop_assert_eq!(&held, &h);
+        }
     }
 }

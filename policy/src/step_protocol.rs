@@ -73,7 +73,37 @@ impl<T> Newest<T> {
 
     /// Offers `value` sent at `key`: held if it is newer, or the sender has restarted.
     pub fn offer(&mut self, key: StepKey, value: T) -> Offer {
-        let offer = match &self.held {
+        let offer = self.judge(key);
+        if offer.taken() {
+            self.held = Some((key, value));
+            self.older_in_a_row = 0;
+        }
+        offer
+    }
+
+    /// [`Self::offer`] of a borrowed `value`: when taken, the held value becomes a copy of it
+    /// through [`Clone::clone_from`] (so its buffers are reused).
+    pub fn offer_ref(&mut self, key: StepKey, value: &T) -> Offer
+    where
+        T: Clone,
+    {
+        let offer = self.judge(key);
+        if offer.taken() {
+            match &mut self.held {
+                Some((held_key, held)) => {
+                    *held_key = key;
+                    held.clone_from(value);
+                }
+                None => self.held = Some((key, value.clone())),
+            }
+            self.older_in_a_row = 0;
+        }
+        offer
+    }
+
+    /// What an offer at `key` is (counting an older one towards a restart).
+    fn judge(&mut self, key: StepKey) -> Offer {
+        match &self.held {
             Some((held, _)) if key == *held => Offer::Duplicate,
             Some((held, _)) if key < *held => {
                 self.older_in_a_row += 1;
@@ -84,12 +114,7 @@ impl<T> Newest<T> {
                 }
             }
             _ => Offer::Newer,
-        };
-        if offer.taken() {
-            self.held = Some((key, value));
-            self.older_in_a_row = 0;
         }
-        offer
     }
 
     /// The held value with its key.
@@ -230,6 +255,15 @@ impl<T> ObservationTable<T> {
         Some(self.rows.get_mut(uav)?.offer(key, observation))
     }
 
+    /// [`Self::offer`] of a borrowed observation, copied into the held one's buffers when taken
+    /// ([`Newest::offer_ref`]).
+    pub fn offer_ref(&mut self, uav: usize, key: StepKey, observation: &T) -> Option<Offer>
+    where
+        T: Clone,
+    {
+        Some(self.rows.get_mut(uav)?.offer_ref(key, observation))
+    }
+
     /// UAV `uav`'s latest observation with its key.
     pub fn get(&self, uav: usize) -> Option<(StepKey, &T)> {
         self.rows.get(uav)?.get()
@@ -279,6 +313,38 @@ mod tests {
         assert_eq!(n.offer((1, 0), 'e'), Offer::Newer);
         assert_eq!(n.offer((0, 90), 'f'), Offer::Older);
         assert_eq!(n.get(), Some(((1, 0), &'e')));
+    }
+
+    /// A borrowed offer is judged exactly as an owned one, and a taken one reuses the held
+    /// value's buffer.
+    #[test]
+    fn offers_by_reference_follow_the_same_rule_and_reuse_the_held_buffer() {
+        let keys = [
+            (0, 4),
+            (0, 4),
+            (0, 3),
+            (0, 5),
+            (0, 2),
+            (0, 1),
+            (0, 0),
+            (1, 0),
+        ];
+        let (mut owned, mut borrowed) = (Newest::new(), Newest::new());
+        for (i, key) in keys.into_iter().enumerate() {
+            let value = vec![i as f32; 8];
+            assert_eq!(
+                owned.offer(key, value.clone()),
+                borrowed.offer_ref(key, &value)
+            );
+            assert_eq!(owned.get(), borrowed.get());
+        }
+        let before = borrowed.get().unwrap().1.as_ptr();
+        assert!(borrowed.offer_ref((1, 1), &vec![9.0; 8]).taken());
+        assert_eq!(
+            borrowed.get().unwrap().1.as_ptr(),
+            before,
+            "the same buffer"
+        );
     }
 
     #[test]
