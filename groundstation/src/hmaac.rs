@@ -68,6 +68,8 @@ pub struct HmaacCoordinator {
     team: Option<CpTeamMap>,
     /// The set policy's per-UAV encodings, slot = vehicle index (`None` for the flat policy).
     encoded: Option<Encoded>,
+    /// A decision step's slots in row order (reused).
+    slot_order: Vec<usize>,
 }
 
 /// What sits in each slot of the set policy's [`SetRows`] (slot = vehicle index).
@@ -161,6 +163,7 @@ impl HmaacCoordinator {
         let encoded = learner.set_rows(msg::ids::MAX_VEHICLES).map(Encoded::new);
         Self {
             encoded,
+            slot_order: Vec::new(),
             learner,
             obs_dim,
             agents,
@@ -227,16 +230,20 @@ impl HmaacCoordinator {
         key: (u64, u32),
         observations: &[(VehicleId, &Observation)],
         team: &mut Option<CpTeamMap>,
-    ) -> StepRows {
+        slots: &mut Vec<Option<VehicleId>>,
+        out: &mut Vec<Vec<f32>>,
+    ) {
         let Self {
             learner,
             encoded,
             obs_dim,
             rejected_observations,
+            slot_order: order,
             ..
         } = self;
         let encoded = encoded.as_mut().expect("the set policy has slots");
-        let order: Vec<usize> = observations.iter().map(|(v, _)| v.index()).collect();
+        order.clear();
+        order.extend(observations.iter().map(|(v, _)| v.index()));
         for (&slot, (_, observation)) in order.iter().zip(observations) {
             if !encoded.write(slot, observation, *obs_dim) {
                 // another layout: coordinates as zeros, as the flat policy's rows do
@@ -248,11 +255,10 @@ impl HmaacCoordinator {
             }
         }
         learner.begin_decision();
-        encoded.ready(learner, &order);
-        let actions = learner.coordinate_slots(key, &encoded.rows, &order);
-        let slots = observations.iter().map(|(v, _)| Some(*v)).collect();
-        let source = (0..observations.len()).map(Some).collect();
-        (slots, source, actions)
+        encoded.ready(learner, order);
+        learner.coordinate_slots_into(key, &encoded.rows, order, out);
+        slots.clear();
+        slots.extend(observations.iter().map(|(v, _)| Some(*v)));
     }
 
     /// The flat policy's decision step: row `i` is vehicle `i` (zeros for one not heard); the
@@ -336,35 +342,53 @@ impl Coordinator for HmaacCoordinator {
         step: u32,
         observations: &[(VehicleId, &Observation)],
     ) -> Vec<Vec<f32>> {
+        let mut actions = Vec::new();
+        self.coordinate_into(episode, step, observations, &mut actions);
+        actions
+    }
+
+    fn coordinate_into(
+        &mut self,
+        episode: u32,
+        step: u32,
+        observations: &[(VehicleId, &Observation)],
+        out: &mut Vec<Vec<f32>>,
+    ) {
         self.settle();
         let key = (u64::from(episode), step);
         let mut team = self.team.take();
         if let Some(team) = &mut team {
             team.context_mut().begin_episode(key.0);
         }
-        let (slots, source, actions) = if self.encoded.is_some() {
-            self.coordinate_set(key, observations, &mut team)
+        // the window's oldest row order is recycled for this step's
+        let mut slots = if self.order.len() == ORDER_WINDOW {
+            self.order.pop_front().map(|(_, s)| s).unwrap_or_default()
         } else {
-            self.coordinate_flat(key, observations, &mut team)
+            Vec::new()
         };
+        if self.encoded.is_some() {
+            // the set policy: row i is observation i, written straight into `out`
+            self.coordinate_set(key, observations, &mut team, &mut slots, out);
+        } else {
+            let (flat_slots, source, actions) = self.coordinate_flat(key, observations, &mut team);
+            slots = flat_slots;
+            // one action per requested UAV, in the runtime's order (moved out of the rows)
+            let mut by_row: Vec<Option<Vec<f32>>> = actions.into_iter().map(Some).collect();
+            out.clear();
+            out.resize_with(observations.len(), Vec::new);
+            for (row, at) in source.iter().enumerate() {
+                if let (Some(at), Some(action)) = (at, by_row.get_mut(row).and_then(Option::take)) {
+                    out[*at] = action;
+                }
+            }
+        }
         self.steps += 1;
         if let Some((sink, every)) = &self.checkpoints
             && self.steps.is_multiple_of(*every)
         {
             sink.offer(Snapshot::of(&self.learner, self.steps));
         }
-        if self.order.len() == ORDER_WINDOW {
-            self.order.pop_front();
-        }
         self.order.push_back((key, slots));
-        // one action per requested UAV, in the runtime's order (moved out of the rows, not copied)
-        let mut by_row: Vec<Option<Vec<f32>>> = actions.into_iter().map(Some).collect();
-        let mut out = vec![Vec::new(); observations.len()];
-        for (row, at) in source.iter().enumerate() {
-            if let (Some(at), Some(action)) = (at, by_row.get_mut(row).and_then(Option::take)) {
-                out[*at] = action;
-            }
-        }
         let k = self.learner.coord_dim();
         for action in out.iter_mut().filter(|a| a.is_empty()) {
             action.resize(k, 0.0);
@@ -375,7 +399,6 @@ impl Coordinator for HmaacCoordinator {
             }
         }
         self.team = team;
-        out
     }
 
     fn team_map_blocks(&self, episode: u32, step: u32) -> Vec<msg::team_map::TeamMapBlock> {

@@ -61,6 +61,18 @@ pub trait Coordinator: Send {
         observations: &[(VehicleId, &Observation)],
     ) -> Vec<Vec<f32>>;
 
+    /// [`Self::coordinate`] into `actions` (one per UAV in `observations` order), which a
+    /// coordinator may fill reusing the vectors already there; by default it is replaced.
+    fn coordinate_into(
+        &mut self,
+        episode: u32,
+        step: u32,
+        observations: &[(VehicleId, &Observation)],
+        actions: &mut Vec<Vec<f32>>,
+    ) {
+        *actions = self.coordinate(episode, step, observations);
+    }
+
     /// Records a UAV's `dQ/da_c` for the action it got at (`episode`, `step`), to be applied
     /// with the others that arrive before the next decision step, in one optimiser step at the
     /// start of the next [`Self::coordinate`]; `false` when that step's forward pass is no
@@ -527,6 +539,9 @@ struct Cp {
     socket: UdpSocket,
     /// The last observation and gradient read, whose buffers the next ones reuse.
     inbox: Inbox,
+    /// A decision step's actions and the addresses they go to (reused from step to step).
+    actions: Vec<Vec<f32>>,
+    known: Vec<(VehicleId, SocketAddr)>,
     /// The datagrams of a decision step, sent in batches, and what each carries.
     outbox: Outbox,
     outgoing: Vec<Outgoing>,
@@ -599,10 +614,14 @@ impl Cp {
         // the policy reads the fleet's observations in place (no copies); the borrow ends before
         // the per-UAV counters are updated below
         let views: Vec<(VehicleId, &Observation)> = fleet.observations().collect();
-        let actions = team.coordinator.coordinate(episode, step, &views);
+        let actions = &mut self.actions;
+        team.coordinator
+            .coordinate_into(episode, step, &views, actions);
         drop(views);
-        let known: Vec<(VehicleId, SocketAddr)> =
-            fleet.known().map(|(v, e)| (v, e.address)).collect();
+        self.known.clear();
+        self.known
+            .extend(fleet.known().map(|(v, e)| (v, e.address)));
+        let known = &self.known;
         let coordinated = trigger.elapsed();
         summary.steps += 1;
         // every datagram of the step into the outbox, then one batch to the kernel
@@ -612,7 +631,7 @@ impl Cp {
             for block in &peer_blocks(fleet, (episode, step - 1)) {
                 match self.encoder.encode_hmaac(block) {
                     Ok(bytes) => {
-                        for (_, address) in &known {
+                        for (_, address) in known {
                             outbox.push(&bytes, *address);
                             kinds.push(Outgoing::PeerBlock);
                         }
@@ -621,12 +640,13 @@ impl Cp {
                 }
             }
         }
-        for ((vehicle, address), action) in known.iter().zip(actions) {
+        for ((vehicle, address), action) in known.iter().zip(actions.iter_mut()) {
+            // the action's vector goes into the message and back (no copy, no allocation)
             let message = HmaacMessage::Coordination(CoordinationAction {
                 target: Target::onboard(*vehicle),
                 step,
                 episode,
-                action,
+                action: std::mem::take(action),
             });
             match outbox.push_with(*address, |buf| {
                 self.encoder.encode_hmaac_into(&message, buf)
@@ -636,11 +656,14 @@ impl Cp {
                     tracing::error!(vehicle = vehicle.index(), %err, "coordinator produced an invalid action");
                 }
             }
+            if let HmaacMessage::Coordination(sent) = message {
+                *action = sent.action;
+            }
         }
         for block in team.coordinator.team_map_blocks(episode, step) {
             match self.encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
                 Ok(bytes) => {
-                    for (_, address) in &known {
+                    for (_, address) in known {
                         outbox.push(&bytes, *address);
                         kinds.push(Outgoing::TeamMap);
                     }
@@ -725,6 +748,8 @@ pub async fn run(
     let mut cp = Cp {
         socket,
         inbox: Inbox::default(),
+        actions: Vec::new(),
+        known: Vec::new(),
         outbox: Outbox::new(),
         outgoing: Vec::new(),
         encoder,

@@ -257,6 +257,23 @@ impl CpLearner {
         rows: &SetRows,
         order: &[usize],
     ) -> Vec<Vec<f32>> {
+        let mut out = Vec::new();
+        self.coordinate_slots_into(key, rows, order, &mut out);
+        out
+    }
+
+    /// [`Self::coordinate_slots`] into `out`, one row per UAV, reusing its vectors (no
+    /// allocation once they are there).
+    ///
+    /// # Panics
+    /// As [`Self::coordinate_slots`].
+    pub fn coordinate_slots_into(
+        &mut self,
+        key: StepKey,
+        rows: &SetRows,
+        order: &[usize],
+        out: &mut Vec<Vec<f32>>,
+    ) {
         assert!(
             matches!(self.policy, HighLevelPolicy::Set(_)),
             "the flat high-level policy has no per-UAV slots"
@@ -265,15 +282,15 @@ impl CpLearner {
         let HighLevelPolicy::Set(policy) = &self.policy else {
             unreachable!("checked above");
         };
-        let out = policy.forward_slots(rows, order, &mut entry.tape.set);
-        let result = out
-            .chunks_exact(self.coord_dim)
-            .map(<[f32]>::to_vec)
-            .collect();
+        let actions = policy.forward_slots(rows, order, &mut entry.tape.set);
+        out.resize_with(order.len(), Vec::new);
+        for (row, action) in out.iter_mut().zip(actions.chunks_exact(self.coord_dim)) {
+            row.clear();
+            row.extend_from_slice(action);
+        }
         entry.order.clear();
         entry.order.extend_from_slice(order);
         self.cache_entry(entry, key, order.len());
-        result
     }
 
     /// Completes the tape of the last [`Self::coordinate_slots`] from `rows` (unchanged since):
