@@ -262,14 +262,18 @@ impl HmaacCoordinator {
     }
 
     /// The flat policy's decision step: row `i` is vehicle `i` (zeros for one not heard); the
-    /// gradients accepted since the last decision step, one Adam step, then `a_c`.
+    /// gradients accepted since the last decision step, one Adam step, then `a_c`, each moved
+    /// into `out` at its observation's place.
     fn coordinate_flat(
         &mut self,
         key: (u64, u32),
         observations: &[(VehicleId, &Observation)],
         team: &mut Option<CpTeamMap>,
-    ) -> StepRows {
-        let slots: Vec<Option<VehicleId>> = (0..self.agents).map(VehicleId::new).collect();
+        slots: &mut Vec<Option<VehicleId>>,
+        out: &mut Vec<Vec<f32>>,
+    ) {
+        slots.clear();
+        slots.extend((0..self.agents).map(VehicleId::new));
         // which observation fills each row (found through the vehicle's index, no search)
         let mut source: Vec<Option<usize>> = vec![None; slots.len()];
         for (at, (v, _)) in observations.iter().enumerate() {
@@ -298,12 +302,15 @@ impl HmaacCoordinator {
         let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
         let actions = self.learner.decision_step(key, &refs);
         self.rows = rows;
-        (slots, source, actions)
+        out.clear();
+        out.resize_with(observations.len(), Vec::new);
+        for (at, action) in source.iter().zip(actions) {
+            if let Some(at) = at {
+                out[*at] = action;
+            }
+        }
     }
 }
-
-/// A decision step's rows: the vehicle in each, the observation that filled each, the actions.
-type StepRows = (Vec<Option<VehicleId>>, Vec<Option<usize>>, Vec<Vec<f32>>);
 
 impl Drop for HmaacCoordinator {
     fn drop(&mut self) {
@@ -367,20 +374,9 @@ impl Coordinator for HmaacCoordinator {
             Vec::new()
         };
         if self.encoded.is_some() {
-            // the set policy: row i is observation i, written straight into `out`
             self.coordinate_set(key, observations, &mut team, &mut slots, out);
         } else {
-            let (flat_slots, source, actions) = self.coordinate_flat(key, observations, &mut team);
-            slots = flat_slots;
-            // one action per requested UAV, in the runtime's order (moved out of the rows)
-            let mut by_row: Vec<Option<Vec<f32>>> = actions.into_iter().map(Some).collect();
-            out.clear();
-            out.resize_with(observations.len(), Vec::new);
-            for (row, at) in source.iter().enumerate() {
-                if let (Some(at), Some(action)) = (at, by_row.get_mut(row).and_then(Option::take)) {
-                    out[*at] = action;
-                }
-            }
+            self.coordinate_flat(key, observations, &mut team, &mut slots, out);
         }
         self.steps += 1;
         if let Some((sink, every)) = &self.checkpoints

@@ -386,25 +386,23 @@ struct Team {
 }
 
 impl Team {
-    /// One decoded message from `from`, read at `now` (since the CP started).
-    fn on_message(&mut self, message: HmaacMessage, from: SocketAddr, now: Duration) {
-        match message {
-            HmaacMessage::Observation(obs) => self.on_observation(&obs, from, now),
-            HmaacMessage::CoordinationGradient(g) => self.on_gradient(&g, from, now),
-            HmaacMessage::PeerActions(p) => {
-                // a UAV's own action: one entry, its own index
-                if !self.fleet.is_latched(p.first_vehicle, from) {
-                    self.summary.foreign += 1;
-                    return;
-                }
-                if let (1, Some(Some(action))) = (p.actions.len(), p.actions.first())
-                    && let Some(entry) = self.fleet.get_mut(p.first_vehicle)
-                {
-                    entry.record_action((p.episode, p.step), action.clone());
-                    self.relay_actions = true;
-                }
-            }
-            _ => {}
+    /// One decoded message from `from` other than the observations and gradients, which
+    /// [`Cp::on_datagram`] reads into reused buffers and hands to [`Self::on_observation`] and
+    /// [`Self::on_gradient`]: a UAV's own action (MAAC, one entry, its own index) is kept for
+    /// relaying; the rest is not for the CP.
+    fn on_message(&mut self, message: HmaacMessage, from: SocketAddr) {
+        let HmaacMessage::PeerActions(p) = message else {
+            return;
+        };
+        if !self.fleet.is_latched(p.first_vehicle, from) {
+            self.summary.foreign += 1;
+            return;
+        }
+        if let (1, Some(Some(action))) = (p.actions.len(), p.actions.first())
+            && let Some(entry) = self.fleet.get_mut(p.first_vehicle)
+        {
+            entry.record_action((p.episode, p.step), action.clone());
+            self.relay_actions = true;
         }
     }
 
@@ -578,7 +576,7 @@ impl Cp {
                     CoordinationGradient::read_wire,
                 )
                 .map(|g| team.on_gradient(g, from, now)),
-                other => HmaacMessage::try_from(other).map(|m| team.on_message(m, from, now)),
+                other => HmaacMessage::try_from(other).map(|m| team.on_message(m, from)),
             };
             if let Err(err) = read {
                 tracing::debug!(%err, %from, "invalid HMAAC message");
@@ -630,12 +628,7 @@ impl Cp {
         if team.relay_actions && step > 0 {
             for block in &peer_blocks(fleet, (episode, step - 1)) {
                 match self.encoder.encode_hmaac(block) {
-                    Ok(bytes) => {
-                        for (_, address) in known {
-                            outbox.push(&bytes, *address);
-                            kinds.push(Outgoing::PeerBlock);
-                        }
-                    }
+                    Ok(bytes) => to_everyone(outbox, kinds, &bytes, known, Outgoing::PeerBlock),
                     Err(err) => tracing::error!(%err, "peer action block invalid"),
                 }
             }
@@ -662,12 +655,7 @@ impl Cp {
         }
         for block in team.coordinator.team_map_blocks(episode, step) {
             match self.encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
-                Ok(bytes) => {
-                    for (_, address) in known {
-                        outbox.push(&bytes, *address);
-                        kinds.push(Outgoing::TeamMap);
-                    }
-                }
+                Ok(bytes) => to_everyone(outbox, kinds, &bytes, known, Outgoing::TeamMap),
                 Err(err) => tracing::error!(%err, "team map block invalid"),
             }
         }
@@ -849,6 +837,20 @@ enum Outgoing {
     PeerBlock,
     Action(VehicleId),
     TeamMap,
+}
+
+/// Queues `datagram` for every known UAV, each marked `kind`.
+fn to_everyone(
+    outbox: &mut Outbox,
+    kinds: &mut Vec<Outgoing>,
+    datagram: &[u8],
+    known: &[(VehicleId, SocketAddr)],
+    kind: Outgoing,
+) {
+    for (_, address) in known {
+        outbox.push(datagram, *address);
+        kinds.push(kind);
+    }
 }
 
 /// A datagram the socket refused to `to`. Over a radio a refused send is one more lost

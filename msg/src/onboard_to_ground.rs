@@ -113,28 +113,21 @@ impl Observation {
     /// Reads the wire message `w` into `self` after the same checks as `try_from`, reusing the
     /// scalar buffer (no allocation once it is large enough); on error `self` is unchanged.
     pub fn read_wire(&mut self, w: &HMAAC_OBSERVATION_DATA) -> Result<(), MsgError> {
-        let (used, vehicle, layout, grid) = check_observation(w)?;
-        self.target = Target {
-            system: w.target_system,
-            component: w.target_component,
-        };
-        self.step = w.step;
-        self.episode = w.episode;
-        self.vehicle = vehicle;
-        self.layout = layout;
-        self.scalars.clear();
-        self.scalars.extend_from_slice(&w.scalars[..used]);
-        self.grid = grid;
+        let checked = check_observation(w)?;
+        let mut scalars = std::mem::take(&mut self.scalars);
+        scalars.clear();
+        *self = Self::from_checked(w, checked, scalars);
         Ok(())
     }
-}
 
-impl TryFrom<&HMAAC_OBSERVATION_DATA> for Observation {
-    type Error = MsgError;
-
-    fn try_from(w: &HMAAC_OBSERVATION_DATA) -> Result<Self, MsgError> {
-        let (used, vehicle, layout, grid) = check_observation(w)?;
-        Ok(Self {
+    /// The observation of a checked `w`, its scalars appended to `scalars`.
+    fn from_checked(
+        w: &HMAAC_OBSERVATION_DATA,
+        (used, vehicle, layout, grid): (usize, VehicleId, u8, PackedGrid),
+        mut scalars: Vec<f32>,
+    ) -> Self {
+        scalars.extend_from_slice(&w.scalars[..used]);
+        Self {
             target: Target {
                 system: w.target_system,
                 component: w.target_component,
@@ -143,9 +136,22 @@ impl TryFrom<&HMAAC_OBSERVATION_DATA> for Observation {
             episode: w.episode,
             vehicle,
             layout,
-            scalars: w.scalars[..used].to_vec(),
+            scalars,
             grid,
-        })
+        }
+    }
+}
+
+impl TryFrom<&HMAAC_OBSERVATION_DATA> for Observation {
+    type Error = MsgError;
+
+    fn try_from(w: &HMAAC_OBSERVATION_DATA) -> Result<Self, MsgError> {
+        let checked = check_observation(w)?;
+        Ok(Self::from_checked(
+            w,
+            checked,
+            Vec::with_capacity(checked.0),
+        ))
     }
 }
 
@@ -225,26 +231,21 @@ impl CoordinationGradient {
     /// Reads the wire message `w` into `self` after the same checks as `try_from`, reusing the
     /// gradient buffer; on error `self` is unchanged.
     pub fn read_wire(&mut self, w: &HMAAC_COORDINATION_GRADIENT_DATA) -> Result<(), MsgError> {
-        let (used, vehicle) = check_gradient(w)?;
-        self.target = Target {
-            system: w.target_system,
-            component: w.target_component,
-        };
-        self.step = w.step;
-        self.episode = w.episode;
-        self.vehicle = vehicle;
-        self.gradient.clear();
-        self.gradient.extend_from_slice(&w.gradient[..used]);
+        let checked = check_gradient(w)?;
+        let mut gradient = std::mem::take(&mut self.gradient);
+        gradient.clear();
+        *self = Self::from_checked(w, checked, gradient);
         Ok(())
     }
-}
 
-impl TryFrom<&HMAAC_COORDINATION_GRADIENT_DATA> for CoordinationGradient {
-    type Error = MsgError;
-
-    fn try_from(w: &HMAAC_COORDINATION_GRADIENT_DATA) -> Result<Self, MsgError> {
-        let (used, vehicle) = check_gradient(w)?;
-        Ok(Self {
+    /// The gradient of a checked `w`, its values appended to `gradient`.
+    fn from_checked(
+        w: &HMAAC_COORDINATION_GRADIENT_DATA,
+        (used, vehicle): (usize, VehicleId),
+        mut gradient: Vec<f32>,
+    ) -> Self {
+        gradient.extend_from_slice(&w.gradient[..used]);
+        Self {
             target: Target {
                 system: w.target_system,
                 component: w.target_component,
@@ -252,8 +253,21 @@ impl TryFrom<&HMAAC_COORDINATION_GRADIENT_DATA> for CoordinationGradient {
             step: w.step,
             episode: w.episode,
             vehicle,
-            gradient: w.gradient[..used].to_vec(),
-        })
+            gradient,
+        }
+    }
+}
+
+impl TryFrom<&HMAAC_COORDINATION_GRADIENT_DATA> for CoordinationGradient {
+    type Error = MsgError;
+
+    fn try_from(w: &HMAAC_COORDINATION_GRADIENT_DATA) -> Result<Self, MsgError> {
+        let checked = check_gradient(w)?;
+        Ok(Self::from_checked(
+            w,
+            checked,
+            Vec::with_capacity(checked.0),
+        ))
     }
 }
 

@@ -184,11 +184,6 @@ impl SetPolicy {
         (&self.phi, &self.rho)
     }
 
-    /// Observation width.
-    pub fn obs_dim(&self) -> usize {
-        self.phi.n_in()
-    }
-
     /// `a_c [batch x n x k]` for `obs [batch x n x obs]`, any `n >= 1`: pass the rows of the UAVs
     /// present (the pool is their mean; the CP's stale observations of silent UAVs count).
     pub fn forward<'t>(

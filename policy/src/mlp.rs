@@ -117,7 +117,8 @@ impl Stack {
         &self.layers
     }
 
-    fn activation(&self, l: usize) -> Activation {
+    /// The output activation of layer `l`.
+    pub(crate) fn activation(&self, l: usize) -> Activation {
         if l + 1 == self.layers.len() {
             self.output
         } else {
@@ -147,11 +148,6 @@ impl Stack {
             act.resize(batch * width, 0.0);
         }
         &mut tape.acts
-    }
-
-    /// The output activation of layer `l`.
-    pub(crate) fn activation_of(&self, l: usize) -> Activation {
-        self.activation(l)
     }
 
     /// Runs the layers on the tape's input; returns the output `[batch x n_out]`.

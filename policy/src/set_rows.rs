@@ -116,7 +116,7 @@ impl SetPolicy {
         for (l, layer) in phi.layers().iter().enumerate() {
             let (before, after) = scratch.split_at_mut(l + 1);
             layer.forward(params, &before[l], n, &mut after[0]);
-            phi.activation_of(l).apply(&mut after[0]);
+            phi.activation(l).apply(&mut after[0]);
         }
         let first = &rho.layers()[0];
         let (h, e_dim) = (first.n_out, phi.n_out());
