@@ -130,7 +130,7 @@ pub fn check_config(config: &Config) -> Result<String, AppError> {
 
 /// The CP learner of `config` before any checkpoint, seeded by `config.seed`, and the
 /// observation width it takes.
-fn fresh_learner(config: &Config) -> (CpLearner, usize) {
+pub fn fresh_learner(config: &Config) -> (CpLearner, usize) {
     let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed);
     let learner = CpLearner::new(
@@ -141,6 +141,39 @@ fn fresh_learner(config: &Config) -> (CpLearner, usize) {
         &mut rng,
     );
     (learner, obs_dim)
+}
+
+/// The coordinator [`serve`] runs for `config` around `learner` (observations of `obs_dim`
+/// values): the HMAAC coordinator with the team map that `[net]` asks for; checkpoints are
+/// [`serve`]'s to add. The benches build their CP here too, so they measure what serves.
+pub fn coordinator(
+    config: &Config,
+    learner: CpLearner,
+    obs_dim: usize,
+) -> Result<HmaacCoordinator, AppError> {
+    let coordinator = HmaacCoordinator::new(learner, obs_dim, config.max_vehicles);
+    let team = CpTeamMap::new(
+        &config.task,
+        config.max_vehicles,
+        config.net.coord_context == CoordContext::TeamMap,
+        config.net.share_team_map,
+    )
+    .map_err(AppError::TeamMap)?;
+    Ok(match team {
+        Some(team) => coordinator.with_team_map(team),
+        None => coordinator,
+    })
+}
+
+/// The runtime's parameters from `config`.
+pub fn params(config: &Config) -> CpParams {
+    CpParams {
+        system_id: config.system_id,
+        max_vehicles: config.max_vehicles,
+        step_deadline: config.step_deadline,
+        stats_log_interval_steps: config.stats_log_interval_steps,
+        replay_state_file: config.signing.replay_state_file.clone(),
+    }
 }
 
 /// Whether `create_dir_all(dir)` can succeed: `dir` is a directory, or its nearest existing
@@ -175,17 +208,7 @@ pub fn serve(
     }
     let (mut learner, obs_dim) = fresh_learner(config);
     let origin = start_policy(start, config, &mut learner, obs_dim)?;
-    let mut coordinator = HmaacCoordinator::new(learner, obs_dim, config.max_vehicles);
-    let team = CpTeamMap::new(
-        &config.task,
-        config.max_vehicles,
-        config.net.coord_context == CoordContext::TeamMap,
-        config.net.share_team_map,
-    )
-    .map_err(AppError::TeamMap)?;
-    if let Some(team) = team {
-        coordinator = coordinator.with_team_map(team);
-    }
+    let mut coordinator = coordinator(config, learner, obs_dim)?;
     let writer = match &config.checkpoint_dir {
         Some(dir) => {
             let meta = crate::checkpoint::meta(&config.net, obs_dim, config.max_vehicles);
@@ -200,13 +223,7 @@ pub fn serve(
         }
         None => None,
     };
-    let params = CpParams {
-        system_id: config.system_id,
-        max_vehicles: config.max_vehicles,
-        step_deadline: config.step_deadline,
-        stats_log_interval_steps: config.stats_log_interval_steps,
-        replay_state_file: config.signing.replay_state_file.clone(),
-    };
+    let params = params(config);
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

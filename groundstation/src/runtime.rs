@@ -259,8 +259,13 @@ pub struct StepTiming {
     pub at_deadline: bool,
     /// Trigger to the coordinator's actions.
     pub coordinated: Duration,
-    /// Trigger to the last coordination action handed to the socket.
+    /// Trigger to the last coordination action handed to the socket (the actions go first,
+    /// in a batch of their own).
     pub sent: Duration,
+    /// Trigger to the step's last datagram handed to the socket: after the actions, the
+    /// broadcasts (the team's previous actions with MAAC, the team map with
+    /// `share_team_map`); equal to [`Self::sent`] when there are none.
+    pub broadcast: Duration,
 }
 
 /// Why the CP stopped with an error.
@@ -323,13 +328,13 @@ impl ReplaySaver {
     }
 }
 
+/// The step waiting for its observations. The UAVs it waits for are [`Team::expected`].
 struct Pending {
     started: Instant,
     deadline: Instant,
-    /// UAVs that had reported before this step began: the step runs early once all of them
-    /// reported it. The first step (nobody known yet) always waits for the deadline, since the CP
-    /// cannot know how many UAVs are out there.
-    expected: Vec<VehicleId>,
+    /// Fresh observations offered since it opened, the one that opened it included (a repeat
+    /// counts again): the hint of [`Team::one_short`].
+    offered: usize,
 }
 
 /// The key of the step to run now ([`crate::step_gate::team_key`] over every vehicle's latest
@@ -379,6 +384,11 @@ struct Team {
     fleet: Fleet,
     gate: StepGate,
     pending: Option<Pending>,
+    /// UAVs that had reported before the pending step began: the step runs early once all of
+    /// them reported it. The first step (nobody known yet) always waits for the deadline, since
+    /// the CP cannot know how many UAVs are out there. Listed once a step, into this reused
+    /// vector.
+    expected: Vec<VehicleId>,
     coordinator: Box<dyn Coordinator>,
     summary: CpSummary,
     /// Some UAV uploads its own action (MAAC): the team's actions are relayed every step.
@@ -459,20 +469,20 @@ impl Team {
             return;
         }
         let deadline = self.params.step_deadline;
+        let expected = &mut self.expected;
         // the step opens: every UAV known besides this one is expected (listed once a step,
         // not per observation)
         let pending = self.pending.get_or_insert_with(|| {
             let at = Instant::now();
+            expected.clear();
+            expected.extend(fleet.known().map(|(v, _)| v).filter(|v| *v != vehicle));
             Pending {
                 started: at,
                 deadline: at + deadline,
-                expected: fleet
-                    .known()
-                    .map(|(v, _)| v)
-                    .filter(|v| *v != vehicle)
-                    .collect(),
+                offered: 0,
             }
         });
+        pending.offered += 1;
         if let Some(entry) = fleet.get_mut(vehicle) {
             entry
                 .observation_lag_ms
@@ -483,9 +493,9 @@ impl Team {
     /// The key of the pending step when every UAV heard so far has reported it (no need to
     /// wait for the deadline); the pending step is then closed.
     fn complete_step(&mut self) -> Option<Key> {
-        let p = self.pending.as_ref()?;
-        let complete = !p.expected.is_empty()
-            && p.expected.iter().all(|v| {
+        self.pending.as_ref()?;
+        let complete = !self.expected.is_empty()
+            && self.expected.iter().all(|v| {
                 self.fleet
                     .last_step(*v)
                     .is_some_and(|k| window(self.gate.done(), k) == Window::Fresh)
@@ -496,6 +506,16 @@ impl Team {
         let key = team_key(&self.fleet, &self.gate)?;
         self.pending = None;
         Some(key)
+    }
+
+    /// Whether the pending step has been offered as many observations as it needs but one:
+    /// the next may well be the one that completes it, so the coordinator's deferred work
+    /// ([`Coordinator::prepare`]) is best done before reading it rather than inside the step.
+    /// A hint only (a repeated observation counts again): [`Self::complete_step`] decides.
+    fn one_short(&self) -> bool {
+        self.pending
+            .as_ref()
+            .is_some_and(|p| p.offered >= self.expected.len())
     }
 
     /// The deadline of the pending step passed: its key, if the team has one (the pending step
@@ -622,17 +642,10 @@ impl Cp {
         let known = &self.known;
         let coordinated = trigger.elapsed();
         summary.steps += 1;
-        // every datagram of the step into the outbox, then one batch to the kernel
+        // the actions first, in their own batch (what every UAV waits on), then what is
+        // broadcast to everyone: the team's previous actions (MAAC) and the team map
         let (outbox, kinds) = (&mut self.outbox, &mut self.outgoing);
         kinds.clear();
-        if team.relay_actions && step > 0 {
-            for block in &peer_blocks(fleet, (episode, step - 1)) {
-                match self.encoder.encode_hmaac(block) {
-                    Ok(bytes) => to_everyone(outbox, kinds, &bytes, known, Outgoing::PeerBlock),
-                    Err(err) => tracing::error!(%err, "peer action block invalid"),
-                }
-            }
-        }
         for ((vehicle, address), action) in known.iter().zip(actions.iter_mut()) {
             // the action's vector goes into the message and back (no copy, no allocation)
             let message = HmaacMessage::Coordination(CoordinationAction {
@@ -653,6 +666,21 @@ impl Cp {
                 *action = sent.action;
             }
         }
+        outbox
+            .flush(&self.socket, |i, to, outcome| {
+                count_sent(kinds.get(i), to, outcome, summary, fleet, ((episode, step), now));
+            })
+            .await;
+        let sent = trigger.elapsed();
+        kinds.clear();
+        if team.relay_actions && step > 0 {
+            for block in &peer_blocks(fleet, (episode, step - 1)) {
+                match self.encoder.encode_hmaac(block) {
+                    Ok(bytes) => to_everyone(outbox, kinds, &bytes, known, Outgoing::PeerBlock),
+                    Err(err) => tracing::error!(%err, "peer action block invalid"),
+                }
+            }
+        }
         for block in team.coordinator.team_map_blocks(episode, step) {
             match self.encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
                 Ok(bytes) => to_everyone(outbox, kinds, &bytes, known, Outgoing::TeamMap),
@@ -660,26 +688,11 @@ impl Cp {
             }
         }
         outbox
-            .flush(&self.socket, |i, to, sent| {
-                let Some(kind) = kinds.get(i) else { return };
-                if let Err(error) = sent {
-                    count_refused(summary, to, &error);
-                    return;
-                }
-                match kind {
-                    Outgoing::PeerBlock => summary.peer_blocks_sent += 1,
-                    Outgoing::TeamMap => summary.team_map_blocks_sent += 1,
-                    Outgoing::Action(vehicle) => {
-                        summary.actions_sent += 1;
-                        if let Some(entry) = fleet.get_mut(*vehicle) {
-                            entry.actions_sent += 1;
-                            entry.record_sent((episode, step), now);
-                        }
-                    }
-                }
+            .flush(&self.socket, |i, to, outcome| {
+                count_sent(kinds.get(i), to, outcome, summary, fleet, ((episode, step), now));
             })
             .await;
-        let sent = trigger.elapsed();
+        let broadcast = trigger.elapsed();
         team.coordinator.after_step();
         if summary.step_timings.len() == STEP_TIMING_HISTORY {
             summary.step_timings.pop_front();
@@ -690,6 +703,7 @@ impl Cp {
             at_deadline,
             coordinated,
             sent,
+            broadcast,
         });
         team.gate.ran((episode, step));
         log_stats(fleet, &team.params, summary);
@@ -748,6 +762,7 @@ pub async fn run(
             fleet: Fleet::new(params.max_vehicles),
             gate: StepGate::new(params.max_vehicles),
             pending: None,
+            expected: Vec::new(),
             coordinator,
             summary: CpSummary::default(),
             relay_actions: false,
@@ -767,8 +782,12 @@ pub async fn run(
                 let (n, from) = received?;
                 cp.on_datagram(&buf[..n], from, Instant::now()).await?;
                 // what is queued already, then the coordinator's deferred work (bounded, so a
-                // flood cannot hold off the deadline or the shutdown)
+                // flood cannot hold off the deadline or the shutdown; and before the datagram
+                // that may complete the step, so the step itself has the least left to do)
                 for _ in 0..DRAIN_DATAGRAMS {
+                    if cp.team.one_short() {
+                        break;
+                    }
                     match cp.socket.try_recv_from(&mut buf) {
                         Ok((n, from)) => cp.on_datagram(&buf[..n], from, Instant::now()).await?,
                         Err(error) if error.kind() == std::io::ErrorKind::WouldBlock => break,
@@ -837,6 +856,34 @@ enum Outgoing {
     PeerBlock,
     Action(VehicleId),
     TeamMap,
+}
+
+/// Counts one datagram of a decision step once the socket took it (or refused it): `kind` is
+/// what it carried, `at` the step and when it was sent.
+fn count_sent(
+    kind: Option<&Outgoing>,
+    to: SocketAddr,
+    outcome: std::io::Result<()>,
+    summary: &mut CpSummary,
+    fleet: &mut Fleet,
+    (key, now): (Key, Duration),
+) {
+    let Some(kind) = kind else { return };
+    if let Err(error) = outcome {
+        count_refused(summary, to, &error);
+        return;
+    }
+    match kind {
+        Outgoing::PeerBlock => summary.peer_blocks_sent += 1,
+        Outgoing::TeamMap => summary.team_map_blocks_sent += 1,
+        Outgoing::Action(vehicle) => {
+            summary.actions_sent += 1;
+            if let Some(entry) = fleet.get_mut(*vehicle) {
+                entry.actions_sent += 1;
+                entry.record_sent(key, now);
+            }
+        }
+    }
 }
 
 /// Queues `datagram` for every known UAV, each marked `kind`.

@@ -22,7 +22,13 @@
 //! - `cp_step_{p50,p99,max}_us`: per step, on the CP, from the step's trigger (the datagram that
 //!   completed the step read off the socket, decoding included; or the deadline firing) to the
 //!   last `a_c` handed to the socket: [`groundstation::runtime::StepTiming::sent`], read from the
-//!   CP's summary. `cp_coordinate_{p50,p99}_us` is the part up to the policy's output.
+//!   CP's summary. `cp_coordinate_{p50,p99}_us` is the part up to the policy's output. The CP
+//!   sends the actions first, in a batch of their own; the embedded config's team map
+//!   (`share_team_map`) follows as one block to every UAV, and
+//!   `cp_broadcast_{p50,p99}_us` times the step to that last datagram
+//!   ([`groundstation::runtime::StepTiming::broadcast`]); `cp_datagrams_per_step` counts
+//!   both kinds.
+//! - The CP is built by `groundstation::app::coordinator`, as the groundstation serves.
 //! - `cp_roundtrip_{p50,p99}_us`: seen from the UAVs, from the last observation's `send_to`
 //!   returning to UAV `N - 1` reading its `a_c` (includes the CP reading the queued burst).
 //! - `cp_cpu_percent`: the CP thread's CPU time over the measured window (from
@@ -33,6 +39,10 @@
 //!   them (applied and dropped as the CP's summary reports).
 //! - The same step with [`BASELINE_UAVS`] (6) UAVs, keys `cp_n6_*`, for context.
 //!
+//! Cores: the CP's thread and the simulated UAVs' thread each run alone on a core of their own
+//! ([`Cores`]; `--no-pin` leaves them to the scheduler), since the UAVs stand for other
+//! machines; `cp_cores` says which.
+//!
 //! Steps: the CP's first step always waits for its deadline (200 ms; it cannot know N yet), so
 //! a warm-up of `max(2, rate * seconds / 4)` steps comes first, then `max(`[`MIN_STEPS`]`, rate
 //! * seconds)` measured steps (so `--seconds 60` measures 600).
@@ -41,10 +51,11 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
+use nix::unistd::Pid;
 
 use super::threads::{current_tid, thread_cpu, thread_faults, thread_switches};
 use groundstation::config::Config;
-use groundstation::hmaac::HmaacCoordinator;
 use groundstation::runtime::{CpParams, CpSummary};
 use msg::HmaacMessage;
 use msg::codec::{Decoder, Encoder};
@@ -120,6 +131,16 @@ pub struct Measurement {
     /// The CP thread's heap allocations per measured step (`None` where the counting
     /// allocator is not installed, [`super::alloc_count`]).
     pub allocs_per_step: Option<f64>,
+    /// Trigger to the step's last datagram sent (the team-map blocks after the actions), us:
+    /// median and 99th percentile.
+    pub broadcast_p50_us: f64,
+    /// See [`Self::broadcast_p50_us`].
+    pub broadcast_p99_us: f64,
+    /// Datagrams the CP sent per step over the run: actions and team-map blocks (and the
+    /// team's actions with MAAC).
+    pub datagrams_per_step: f64,
+    /// The cores of the CP and of the simulated UAVs, when pinned ([`Cores`]).
+    pub cores: Option<Cores>,
     /// Wall time of the measured window, s.
     pub measured_s: f64,
     /// Gradients the UAVs uploaded over the whole run (warm-up included; 0 without gradients).
@@ -144,6 +165,61 @@ fn sorted(mut v: Vec<f64>) -> Vec<f64> {
     v
 }
 
+/// Where the bench runs its two sides: the CP's thread on one core, the simulated UAVs' on
+/// another. The UAVs stand for 200 other machines; left to the scheduler on a 2-core machine,
+/// the UAV thread, woken by the step's last reply, is often put on the CP's core and preempts
+/// it mid-step (about once a step, `cp_preemptions_per_step`), which charges the harness's
+/// work to the CP's step. `--no-pin` measures that.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Cores {
+    /// The CP's core.
+    pub cp: usize,
+    /// The simulated UAVs' core.
+    pub uavs: usize,
+}
+
+impl Cores {
+    /// The last two cores this thread may run on (the first one tends to take the machine's
+    /// interrupts), or `None` with fewer than two.
+    pub fn pick() -> Option<Self> {
+        let allowed = sched_getaffinity(Pid::from_raw(0)).ok()?;
+        let usable: Vec<usize> = (0..CpuSet::count())
+            .filter(|&c| allowed.is_set(c).unwrap_or(false))
+            .collect();
+        match usable[..] {
+            [.., uavs, cp] => Some(Self { cp, uavs }),
+            _ => None,
+        }
+    }
+}
+
+/// Keeps the calling thread on `core` until dropped, then gives it back the cores it had.
+struct Pinned {
+    before: CpuSet,
+}
+
+impl Pinned {
+    fn to(core: usize) -> Result<Self> {
+        let me = Pid::from_raw(0);
+        let before = sched_getaffinity(me).context("this thread's cores")?;
+        pin(core)?;
+        Ok(Self { before })
+    }
+}
+
+impl Drop for Pinned {
+    fn drop(&mut self) {
+        let _ = sched_setaffinity(Pid::from_raw(0), &self.before);
+    }
+}
+
+/// Puts the calling thread on `core` alone.
+fn pin(core: usize) -> Result<()> {
+    let mut set = CpuSet::new();
+    set.set(core).context("core index")?;
+    sched_setaffinity(Pid::from_raw(0), &set).with_context(|| format!("pinning to core {core}"))
+}
+
 /// The CP thread: its address, its thread id, and how to stop it.
 struct Cp {
     addr: SocketAddr,
@@ -153,8 +229,9 @@ struct Cp {
 }
 
 impl Cp {
-    /// Starts the CP of `config` (unsigned, on `127.0.0.1:0`) on its own thread.
-    fn start(config: &Config) -> Result<Self> {
+    /// Starts the CP of `config` (unsigned, on `127.0.0.1:0`) on its own thread (on `core`
+    /// alone when given).
+    fn start(config: &Config, core: Option<usize>) -> Result<Self> {
         if config.coordination_dim != config.net.coord_dim {
             bail!(
                 "groundstation config: coordination_dim = {} but [net] coord_dim = {}",
@@ -162,22 +239,13 @@ impl Cp {
                 config.net.coord_dim
             );
         }
-        let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
-        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let learner = policy::learner::CpLearner::new(
-            &config.net,
-            obs_dim,
-            config.max_vehicles,
-            config.cache_window_steps,
-            &mut rng,
-        );
-        let coordinator = HmaacCoordinator::new(learner, obs_dim, config.max_vehicles);
+        let (learner, obs_dim) = groundstation::app::fresh_learner(config);
+        let coordinator = groundstation::app::coordinator(config, learner, obs_dim)
+            .context("the CP's coordinator")?;
         let params = CpParams {
-            system_id: config.system_id,
-            max_vehicles: config.max_vehicles,
-            step_deadline: config.step_deadline,
-            stats_log_interval_steps: config.stats_log_interval_steps,
+            // unsigned, so no replay state to keep
             replay_state_file: None,
+            ..groundstation::app::params(config)
         };
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (stop, stop_rx) = tokio::sync::oneshot::channel::<()>();
@@ -185,6 +253,9 @@ impl Cp {
             .name("cp".into())
             .spawn(move || -> Result<CpSummary> {
                 super::alloc_count::track_this_thread();
+                if let Some(core) = core {
+                    pin(core)?;
+                }
                 let runtime = tokio::runtime::Builder::new_current_thread()
                     .enable_all()
                     .build()
@@ -303,8 +374,15 @@ fn uavs(n: usize, obs_dim: usize, coord_dim: usize) -> Result<Vec<Uav>> {
 }
 
 /// Runs `uavs` simulated UAVs against the CP of `config` for about `seconds` of measured steps;
-/// with `gradients`, each also uploads a coordination gradient every step.
-pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Result<Measurement> {
+/// with `gradients`, each also uploads a coordination gradient every step; with `pin`, the CP
+/// and the UAVs each on its own core ([`Cores`]) when the machine has two.
+pub fn measure(
+    config: &Config,
+    n: usize,
+    seconds: f64,
+    gradients: bool,
+    pin: bool,
+) -> Result<Measurement> {
     if n == 0 || n > config.max_vehicles {
         bail!(
             "cp bench: {n} UAVs, the CP serves 1..={}",
@@ -313,8 +391,12 @@ pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Resu
     }
     let obs_dim = task::ObservationBuilder::new(&config.task).layout().len();
     let mut fleet = uavs(n, obs_dim, config.coordination_dim)?;
-    let cp = Cp::start(config)?;
-    let outcome = drive(&cp, &mut fleet, seconds, gradients);
+    let cores = if pin { Cores::pick() } else { None };
+    let cp = Cp::start(config, cores.map(|c| c.cp))?;
+    let outcome = match cores.map(|c| Pinned::to(c.uavs)).transpose() {
+        Ok(_pinned) => drive(&cp, &mut fleet, seconds, gradients),
+        Err(e) => Err(e),
+    };
     let summary = cp.stop()?;
     let run = outcome?;
 
@@ -329,6 +411,8 @@ pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Resu
     let us = |d: Duration| d.as_secs_f64() * 1e6;
     let sent = sorted(timed.iter().map(|t| us(t.sent)).collect());
     let coordinated = sorted(timed.iter().map(|t| us(t.coordinated)).collect());
+    let broadcast = sorted(timed.iter().map(|t| us(t.broadcast)).collect());
+    let datagrams = summary.actions_sent + summary.team_map_blocks_sent + summary.peer_blocks_sent;
     let sending = sorted(
         timed
             .iter()
@@ -369,6 +453,10 @@ pub fn measure(config: &Config, n: usize, seconds: f64, gradients: bool) -> Resu
                 major as f64 / timed.len() as f64,
             )
         }),
+        broadcast_p50_us: percentile(&broadcast, 0.5),
+        broadcast_p99_us: percentile(&broadcast, 0.99),
+        datagrams_per_step: datagrams as f64 / summary.steps.max(1) as f64,
+        cores,
         measured_s: run.measured_s,
         gradients_sent: run.gradients_sent,
         gradients_applied: summary.gradients.0,

@@ -157,6 +157,9 @@ pub struct Options {
     /// default [`default_torch_python`]); `None`: those baselines are skipped, with
     /// [`missing_torch_python`] as the reason.
     pub torch_python: Option<PathBuf>,
+    /// The cp bench's CP and simulated UAVs each on its own core ([`cp::Cores`]); `false`
+    /// (`--no-pin`): wherever the scheduler puts them.
+    pub pin: bool,
 }
 
 /// The workspace root (where `Cargo.lock` and `.venv` live), from this crate's manifest dir.
@@ -800,7 +803,7 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         ("cp_grad", cp::UAVS, true),
         ("cp_n6", cp::BASELINE_UAVS, false),
     ] {
-        let m = cp::measure(&config, uavs, options.seconds, gradients)?;
+        let m = cp::measure(&config, uavs, options.seconds, gradients, options.pin)?;
         let f = &mut report.figures;
         let key = |k: &str| format!("{prefix}_{k}");
         f.insert(key("uavs"), m.uavs.into());
@@ -824,6 +827,15 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         f.insert(key("coordinate_p99_us"), m.coordinate_p99_us.into());
         f.insert(key("send_p50_us"), m.send_p50_us.into());
         f.insert(key("send_p99_us"), m.send_p99_us.into());
+        f.insert(key("broadcast_p50_us"), m.broadcast_p50_us.into());
+        f.insert(key("broadcast_p99_us"), m.broadcast_p99_us.into());
+        f.insert(key("datagrams_per_step"), m.datagrams_per_step.into());
+        f.insert(
+            key("cores"),
+            m.cores.map_or(Value::Null, |c| {
+                serde_json::json!({ "cp": c.cp, "uavs": c.uavs })
+            }),
+        );
         if let Some(p) = m.preemptions_per_step {
             f.insert(key("preemptions_per_step"), p.into());
         }
@@ -869,6 +881,21 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
                 m.coordinate_p50_us,
                 m.send_p50_us,
                 cp::TARGET_P99_US,
+            ),
+        );
+        report.row(
+            b,
+            &key("broadcast_p99_us"),
+            format!("{:.0}", m.broadcast_p99_us),
+            format!(
+                "trigger -> the step's last datagram sent (the team-map blocks after the \
+                 actions), p50 {:.0} us; {:.0} datagrams per step; {}",
+                m.broadcast_p50_us,
+                m.datagrams_per_step,
+                m.cores.map_or_else(
+                    || "CP and UAVs where the scheduler put them".to_owned(),
+                    |c| format!("CP on core {}, UAVs on core {}", c.cp, c.uavs)
+                ),
             ),
         );
         report.row(

@@ -38,6 +38,10 @@ pub struct BenchArgs {
     /// those baselines are skipped with a reason).
     #[arg(long)]
     torch_python: Option<PathBuf>,
+    /// Leave the cp bench's CP and simulated UAVs wherever the scheduler puts them (default:
+    /// each on its own core, as on separate machines, when there are two).
+    #[arg(long)]
+    no_pin: bool,
     /// Measure how each cost grows with the work (world step, contacts, CP decision, sitl
     /// physics, training vs N) instead, into `--out DIR` (scaling.csv and log-log PNGs).
     #[arg(long, requires = "out", conflicts_with_all = ["only", "trace_json"])]
@@ -75,6 +79,7 @@ impl BenchArgs {
             torch_python: self
                 .torch_python
                 .or_else(crate::bench::default_torch_python),
+            pin: !self.no_pin,
         };
         if self.scaling {
             let out = self
