@@ -212,7 +212,7 @@ impl Fleet {
                     actions: Vec::new(),
                     observation_lag_ms: Latency::default(),
                     gradient_rtt_ms: Latency::default(),
-                    sent_at: Vec::new(),
+                    sent_at: Vec::with_capacity(SENT_HISTORY),
                 });
             }
         }

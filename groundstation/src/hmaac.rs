@@ -59,6 +59,8 @@ pub struct HmaacCoordinator {
     agents: usize,
     rows: Vec<Vec<f32>>,
     order: VecDeque<RowOrder>,
+    /// Row orders not in the window yet (until it fills).
+    spare_orders: Vec<Vec<Option<VehicleId>>>,
     rejected_observations: u64,
     rejected_gradients: u64,
     steps: u64,
@@ -168,7 +170,11 @@ impl HmaacCoordinator {
             obs_dim,
             agents,
             rows: Vec::new(),
-            order: VecDeque::new(),
+            order: VecDeque::with_capacity(ORDER_WINDOW),
+            // every row order the window will hold, made now rather than in the first steps
+            spare_orders: (0..ORDER_WINDOW)
+                .map(|_| Vec::with_capacity(agents))
+                .collect(),
             rejected_observations: 0,
             rejected_gradients: 0,
             steps: 0,
@@ -371,7 +377,7 @@ impl Coordinator for HmaacCoordinator {
         let mut slots = if self.order.len() == ORDER_WINDOW {
             self.order.pop_front().map(|(_, s)| s).unwrap_or_default()
         } else {
-            Vec::new()
+            self.spare_orders.pop().unwrap_or_default()
         };
         if self.encoded.is_some() {
             self.coordinate_set(key, observations, &mut team, &mut slots, out);
@@ -397,11 +403,13 @@ impl Coordinator for HmaacCoordinator {
         self.team = team;
     }
 
-    fn team_map_blocks(&self, episode: u32, step: u32) -> Vec<msg::team_map::TeamMapBlock> {
-        self.team
-            .as_ref()
-            .and_then(|team| team.shared_blocks((step, episode)))
-            .unwrap_or_default()
+    fn team_map_blocks(&self, episode: u32, step: u32, out: &mut Vec<msg::team_map::TeamMapBlock>) {
+        match &self.team {
+            Some(team) => {
+                team.shared_blocks_into((step, episode), out);
+            }
+            None => out.clear(),
+        }
     }
 
     fn accumulate_gradient(
@@ -502,7 +510,10 @@ mod tests {
         });
         expected.write(1, &mut tail);
         assert_eq!(&actions[0][4..], &tail);
-        let blocks = c.team_map_blocks(4, 0);
+        // stale blocks in the buffer are replaced
+        let mut blocks =
+            vec![c.team.as_ref().unwrap().shared_blocks((9, 9)).unwrap()[0].clone(); 3];
+        c.team_map_blocks(4, 0, &mut blocks);
         assert_eq!(blocks.len(), 1, "20 x 20 cells fit one block");
         assert!(blocks[0].get(10, 10) && !blocks[0].get(10, 11));
         assert_eq!(
@@ -512,7 +523,8 @@ mod tests {
         // a new episode forgets the map
         let quiet = obs(1, 0);
         c.coordinate(5, 0, &[(quiet.vehicle, &quiet)]);
-        assert!(!c.team_map_blocks(5, 0)[0].get(10, 10));
+        c.team_map_blocks(5, 0, &mut blocks);
+        assert!(!blocks[0].get(10, 10));
     }
 
     #[test]

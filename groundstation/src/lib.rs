@@ -16,6 +16,7 @@
 //!   coordinator, with every network input checked first.
 //! - [`outbox`]: a decision step's datagrams handed to the kernel in batches (`sendmmsg` on
 //!   Linux), each with its own destination and result.
+//! - [`recycle`]: vectors of short-lived borrows that keep their allocation from use to use.
 //! - [`runtime`]: the event loop on one UDP socket: observations in (each vehicle's only from its
 //!   latched address, [`fleet::Fleet::accepts_from`]), a decision step when all UAVs reported or
 //!   the deadline passed, coordination actions out, gradients recorded by the
@@ -36,5 +37,6 @@ pub mod config;
 pub mod fleet;
 pub mod hmaac;
 pub mod outbox;
+pub mod recycle;
 pub mod runtime;
 pub mod step_gate;

@@ -19,11 +19,15 @@ use tokio::net::UdpSocket;
 /// Most datagrams per system call (the kernel's own limit, `UIO_MAXIOV`, is 1024).
 pub const BATCH: usize = 256;
 
-/// Datagrams waiting to be sent, in order, in one reused byte buffer.
+/// Datagrams waiting to be sent, in order, in one reused byte buffer. Nothing is allocated
+/// per send once the buffers have grown to a step's size: the system call's headers, slices
+/// and addresses are kept from batch to batch too.
 #[derive(Debug, Default)]
 pub struct Outbox {
     bytes: Vec<u8>,
     items: Vec<(Range<usize>, SocketAddr)>,
+    #[cfg(target_os = "linux")]
+    call: linux::Call,
 }
 
 impl Outbox {
@@ -74,11 +78,21 @@ impl Outbox {
         socket: &UdpSocket,
         mut result: impl FnMut(usize, SocketAddr, io::Result<()>),
     ) {
-        let mut result = |i: usize, outcome| result(i, self.items[i].1, outcome);
+        let Self {
+            bytes,
+            items,
+            #[cfg(target_os = "linux")]
+            call,
+        } = self;
+        let mut result = |i: usize, outcome| result(i, items[i].1, outcome);
         let mut next = 0;
-        while next < self.items.len() {
-            let end = (next + BATCH).min(self.items.len());
-            match self.send_some(socket, next..end) {
+        while next < items.len() {
+            let end = (next + BATCH).min(items.len());
+            #[cfg(target_os = "linux")]
+            let sent = call.send(socket, bytes, &items[next..end]);
+            #[cfg(not(target_os = "linux"))]
+            let sent = send_one(socket, bytes, &items[next]);
+            match sent {
                 Ok(sent) if sent > 0 => {
                     (next..next + sent).for_each(|i| result(i, Ok(())));
                     next += sent;
@@ -88,7 +102,7 @@ impl Outbox {
                     if let Err(error) = socket.writable().await {
                         // the socket itself is gone: every datagram left fails with it
                         let kind = error.kind();
-                        (next..self.items.len()).for_each(|i| result(i, Err(kind.into())));
+                        (next..items.len()).for_each(|i| result(i, Err(kind.into())));
                         break;
                     }
                 }
@@ -99,49 +113,103 @@ impl Outbox {
                 }
             }
         }
-        self.bytes.clear();
-        self.items.clear();
+        bytes.clear();
+        items.clear();
+    }
+}
+
+/// One datagram, `item` of `bytes` (where there is no `sendmmsg`): 1, or its error.
+#[cfg(not(target_os = "linux"))]
+fn send_one(
+    socket: &UdpSocket,
+    bytes: &[u8],
+    (range, to): &(Range<usize>, SocketAddr),
+) -> io::Result<usize> {
+    socket.try_send_to(&bytes[range.clone()], *to).map(|_| 1)
+}
+
+/// `sendmmsg(2)` through nix, with its buffers kept between calls.
+#[cfg(target_os = "linux")]
+mod linux {
+    use std::io::{self, IoSlice};
+    use std::net::SocketAddr;
+    use std::ops::Range;
+    use std::os::fd::AsRawFd;
+
+    use nix::sys::socket::{MsgFlags, MultiHeaders, SockaddrStorage, sendmmsg};
+    use tokio::net::UdpSocket;
+
+    use super::BATCH;
+
+    /// The buffers of one `sendmmsg` call, reused: the message headers (room for [`BATCH`]),
+    /// each datagram's slice and destination.
+    pub(super) struct Call {
+        headers: MultiHeaders<SockaddrStorage>,
+        /// Always empty between calls (it holds borrows of the outbox's bytes during one).
+        slices: Vec<[IoSlice<'static>; 1]>,
+        addresses: Vec<Option<SockaddrStorage>>,
     }
 
-    /// One system call for the datagrams `range` (at least one): how many went, or the error
-    /// of the first.
-    #[cfg(target_os = "linux")]
-    fn send_some(&self, socket: &UdpSocket, range: Range<usize>) -> io::Result<usize> {
-        use nix::sys::socket::{MsgFlags, MultiHeaders, SockaddrStorage, sendmmsg};
-        use std::io::IoSlice;
-        use std::os::fd::AsRawFd;
-
-        let items = &self.items[range];
-        let slices: Vec<[IoSlice<'_>; 1]> = items
-            .iter()
-            .map(|(bytes, _)| [IoSlice::new(&self.bytes[bytes.clone()])])
-            .collect();
-        let addresses: Vec<Option<SockaddrStorage>> = items
-            .iter()
-            .map(|(_, to)| Some(SockaddrStorage::from(*to)))
-            .collect();
-        let mut headers = MultiHeaders::<SockaddrStorage>::preallocate(items.len(), None);
-        socket.try_io(tokio::io::Interest::WRITABLE, || {
-            sendmmsg(
-                socket.as_raw_fd(),
-                &mut headers,
-                &slices,
-                &addresses,
-                [],
-                MsgFlags::empty(),
-            )
-            .map(Iterator::count)
-            .map_err(io::Error::from)
-        })
+    impl Default for Call {
+        fn default() -> Self {
+            Self {
+                headers: MultiHeaders::preallocate(BATCH, None),
+                slices: Vec::with_capacity(BATCH),
+                addresses: Vec::with_capacity(BATCH),
+            }
+        }
     }
 
-    /// One datagram (the first of `range`).
-    #[cfg(not(target_os = "linux"))]
-    fn send_some(&self, socket: &UdpSocket, range: Range<usize>) -> io::Result<usize> {
-        let (bytes, to) = &self.items[range.start];
-        socket
-            .try_send_to(&self.bytes[bytes.clone()], *to)
-            .map(|_| 1)
+    // SAFETY: `MultiHeaders` is not `Send` only because its message headers hold raw pointers.
+    // Those point at the slices and addresses of one `send` call: `send` writes them, the
+    // kernel reads them during that call, and `send` borrows everything they point at for
+    // its whole duration. Between calls nothing reads them, and nothing else holds them, so
+    // moving a `Call` to another thread (a runtime moving the CP's task) races with nothing.
+    #[allow(unsafe_code)]
+    unsafe impl Send for Call {}
+
+    impl std::fmt::Debug for Call {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.debug_struct("Call").finish_non_exhaustive()
+        }
+    }
+
+    impl Call {
+        /// Hands `items` (at most [`BATCH`], each a range of `bytes` and its destination) to
+        /// the kernel in one call: how many went, or the error of the first.
+        pub(super) fn send(
+            &mut self,
+            socket: &UdpSocket,
+            bytes: &[u8],
+            items: &[(Range<usize>, SocketAddr)],
+        ) -> io::Result<usize> {
+            // the kept vector, lent for this call's borrows of `bytes` and given back empty
+            let mut slices: Vec<[IoSlice<'_>; 1]> =
+                crate::recycle::emptied(std::mem::take(&mut self.slices));
+            slices.extend(
+                items
+                    .iter()
+                    .map(|(range, _)| [IoSlice::new(&bytes[range.clone()])]),
+            );
+            self.addresses.clear();
+            self.addresses
+                .extend(items.iter().map(|(_, to)| Some(SockaddrStorage::from(*to))));
+            let (headers, addresses) = (&mut self.headers, &self.addresses);
+            let sent = socket.try_io(tokio::io::Interest::WRITABLE, || {
+                sendmmsg(
+                    socket.as_raw_fd(),
+                    headers,
+                    &slices,
+                    addresses,
+                    [],
+                    MsgFlags::empty(),
+                )
+                .map(Iterator::count)
+                .map_err(io::Error::from)
+            });
+            self.slices = crate::recycle::emptied(slices);
+            sent
+        }
     }
 }
 

@@ -98,9 +98,15 @@ pub trait Coordinator: Send {
     fn after_step(&mut self) {}
 
     /// The team's explored map as `HMAAC_TEAM_MAP` blocks to broadcast after the coordination
-    /// actions of step (`episode`, `step`) (`[net] share_team_map`); none by default.
-    fn team_map_blocks(&self, _episode: u32, _step: u32) -> Vec<msg::team_map::TeamMapBlock> {
-        Vec::new()
+    /// actions of step (`episode`, `step`) (`[net] share_team_map`), into `out` (emptied
+    /// first; its allocation is the caller's to keep); none by default.
+    fn team_map_blocks(
+        &self,
+        _episode: u32,
+        _step: u32,
+        out: &mut Vec<msg::team_map::TeamMapBlock>,
+    ) {
+        out.clear();
     }
 }
 
@@ -339,10 +345,11 @@ struct Pending {
 
 /// The key of the step to run now ([`crate::step_gate::team_key`] over every vehicle's latest
 /// observation).
-fn team_key(fleet: &Fleet, gate: &StepGate) -> Option<Key> {
+fn team_key(fleet: &Fleet, gate: &StepGate, scratch: &mut Vec<Key>) -> Option<Key> {
     crate::step_gate::team_key(
         fleet.known().filter_map(|(v, _)| fleet.last_step(v)),
         gate.done(),
+        scratch,
     )
 }
 
@@ -389,6 +396,8 @@ struct Team {
     /// the CP cannot know how many UAVs are out there. Listed once a step, into this reused
     /// vector.
     expected: Vec<VehicleId>,
+    /// Scratch space of [`team_key`].
+    keys: Vec<Key>,
     coordinator: Box<dyn Coordinator>,
     summary: CpSummary,
     /// Some UAV uploads its own action (MAAC): the team's actions are relayed every step.
@@ -503,7 +512,7 @@ impl Team {
         if !complete {
             return None;
         }
-        let key = team_key(&self.fleet, &self.gate)?;
+        let key = team_key(&self.fleet, &self.gate, &mut self.keys)?;
         self.pending = None;
         Some(key)
     }
@@ -522,7 +531,7 @@ impl Team {
     /// is closed either way).
     fn deadline_step(&mut self) -> Option<Key> {
         self.pending.take()?;
-        let key = team_key(&self.fleet, &self.gate)?;
+        let key = team_key(&self.fleet, &self.gate, &mut self.keys)?;
         self.summary.deadline_steps += 1;
         Some(key)
     }
@@ -560,6 +569,13 @@ struct Cp {
     /// A decision step's actions and the addresses they go to (reused from step to step).
     actions: Vec<Vec<f32>>,
     known: Vec<(VehicleId, SocketAddr)>,
+    /// The step's views of the fleet's observations: always empty between steps, its
+    /// allocation kept ([`crate::recycle::emptied`]).
+    views: Vec<(VehicleId, &'static Observation)>,
+    /// The team-map blocks of a step, and each broadcast datagram, encoded once for every
+    /// UAV (both reused).
+    blocks: Vec<msg::team_map::TeamMapBlock>,
+    broadcast: Vec<u8>,
     /// The datagrams of a decision step, sent in batches, and what each carries.
     outbox: Outbox,
     outgoing: Vec<Outgoing>,
@@ -631,11 +647,13 @@ impl Cp {
         tracing::debug!(episode, step, uavs = fleet.known().count(), "decision step");
         // the policy reads the fleet's observations in place (no copies); the borrow ends before
         // the per-UAV counters are updated below
-        let views: Vec<(VehicleId, &Observation)> = fleet.observations().collect();
+        let mut views: Vec<(VehicleId, &Observation)> =
+            crate::recycle::emptied(std::mem::take(&mut self.views));
+        views.extend(fleet.observations());
         let actions = &mut self.actions;
         team.coordinator
             .coordinate_into(episode, step, &views, actions);
-        drop(views);
+        self.views = crate::recycle::emptied(views);
         self.known.clear();
         self.known
             .extend(fleet.known().map(|(v, e)| (v, e.address)));
@@ -668,7 +686,14 @@ impl Cp {
         }
         outbox
             .flush(&self.socket, |i, to, outcome| {
-                count_sent(kinds.get(i), to, outcome, summary, fleet, ((episode, step), now));
+                count_sent(
+                    kinds.get(i),
+                    to,
+                    outcome,
+                    summary,
+                    fleet,
+                    ((episode, step), now),
+                );
             })
             .await;
         let sent = trigger.elapsed();
@@ -681,15 +706,29 @@ impl Cp {
                 }
             }
         }
-        for block in team.coordinator.team_map_blocks(episode, step) {
-            match self.encoder.encode_hmaac(&HmaacMessage::TeamMap(block)) {
-                Ok(bytes) => to_everyone(outbox, kinds, &bytes, known, Outgoing::TeamMap),
+        let blocks = &mut self.blocks;
+        team.coordinator.team_map_blocks(episode, step, blocks);
+        for block in blocks.drain(..) {
+            let bytes = &mut self.broadcast;
+            bytes.clear();
+            match self
+                .encoder
+                .encode_hmaac_into(&HmaacMessage::TeamMap(block), bytes)
+            {
+                Ok(_) => to_everyone(outbox, kinds, bytes, known, Outgoing::TeamMap),
                 Err(err) => tracing::error!(%err, "team map block invalid"),
             }
         }
         outbox
             .flush(&self.socket, |i, to, outcome| {
-                count_sent(kinds.get(i), to, outcome, summary, fleet, ((episode, step), now));
+                count_sent(
+                    kinds.get(i),
+                    to,
+                    outcome,
+                    summary,
+                    fleet,
+                    ((episode, step), now),
+                );
             })
             .await;
         let broadcast = trigger.elapsed();
@@ -752,6 +791,9 @@ pub async fn run(
         inbox: Inbox::default(),
         actions: Vec::new(),
         known: Vec::new(),
+        views: Vec::new(),
+        blocks: Vec::new(),
+        broadcast: Vec::new(),
         outbox: Outbox::new(),
         outgoing: Vec::new(),
         encoder,
@@ -763,6 +805,7 @@ pub async fn run(
             gate: StepGate::new(params.max_vehicles),
             pending: None,
             expected: Vec::new(),
+            keys: Vec::new(),
             coordinator,
             summary: CpSummary::default(),
             relay_actions: false,

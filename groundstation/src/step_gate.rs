@@ -54,12 +54,18 @@ pub fn window(done: Option<Key>, key: Key) -> Window {
 }
 
 /// The key a decision step runs at: among the `keys` that are fresh relative to `done`, the
-/// most common, a tie going to the earliest. `None` when none is fresh.
-pub fn team_key(keys: impl IntoIterator<Item = Key>, done: Option<Key>) -> Option<Key> {
-    let mut fresh: Vec<Key> = keys
-        .into_iter()
-        .filter(|k| window(done, *k) == Window::Fresh)
-        .collect();
+/// most common, a tie going to the earliest. `None` when none is fresh. `fresh` is scratch
+/// space (its contents are replaced; reusing it saves the allocation).
+pub fn team_key(
+    keys: impl IntoIterator<Item = Key>,
+    done: Option<Key>,
+    fresh: &mut Vec<Key>,
+) -> Option<Key> {
+    fresh.clear();
+    fresh.extend(
+        keys.into_iter()
+            .filter(|k| window(done, *k) == Window::Fresh),
+    );
     fresh.sort_unstable();
     let mut best: Option<(usize, Key)> = None;
     for run in fresh.chunk_by(|a, b| a == b) {
@@ -166,18 +172,38 @@ mod tests {
     #[test]
     fn the_step_key_is_the_one_most_vehicles_report() {
         let done = Some((0, 9));
-        assert_eq!(team_key([(0, 10), (0, 10), (0, 11)], done), Some((0, 10)));
-        assert_eq!(team_key([(0, 11), (0, 10), (0, 11)], done), Some((0, 11)));
-        // a tie goes to the earlier key; old and too-far keys do not count
-        assert_eq!(team_key([(0, 12), (0, 10)], done), Some((0, 10)));
-        assert_eq!(team_key([(0, 9), (0, 3), (7, 7)], done), None);
         assert_eq!(
-            team_key([(0, 10), (u32::MAX, u32::MAX), (u32::MAX, u32::MAX)], done),
+            team_key([(0, 10), (0, 10), (0, 11)], done, &mut Vec::new()),
+            Some((0, 10))
+        );
+        assert_eq!(
+            team_key([(0, 11), (0, 10), (0, 11)], done, &mut Vec::new()),
+            Some((0, 11))
+        );
+        // a tie goes to the earlier key; old and too-far keys do not count
+        assert_eq!(
+            team_key([(0, 12), (0, 10)], done, &mut Vec::new()),
+            Some((0, 10))
+        );
+        assert_eq!(
+            team_key([(0, 9), (0, 3), (7, 7)], done, &mut Vec::new()),
+            None
+        );
+        assert_eq!(
+            team_key(
+                [(0, 10), (u32::MAX, u32::MAX), (u32::MAX, u32::MAX)],
+                done,
+                &mut Vec::new()
+            ),
             Some((0, 10))
         );
         // before the first step: one forged key against two real ones
         assert_eq!(
-            team_key([(u32::MAX, u32::MAX), (0, 1), (0, 1)], None),
+            team_key(
+                [(u32::MAX, u32::MAX), (0, 1), (0, 1)],
+                None,
+                &mut Vec::new()
+            ),
             Some((0, 1))
         );
     }

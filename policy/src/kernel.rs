@@ -95,7 +95,26 @@ pub(crate) fn linear_accumulate_cols(
         let mut yv = DMatrixViewMut::from_slice(y, n_out, batch);
         yv.gemm(1.0, &a, &xv, 1.0);
     } else {
-        for (xr, yr) in x.chunks_exact(nc).zip(y.chunks_exact_mut(n_out)) {
+        // four rows at a time share each weight row's loads, with the bits of one at a time
+        let level = SimdLevel::detect();
+        let mut xq = x.chunks_exact(4 * nc);
+        let mut yq = y.chunks_exact_mut(4 * n_out);
+        for (x4, y4) in (&mut xq).zip(&mut yq) {
+            let rows = [
+                &x4[..nc],
+                &x4[nc..2 * nc],
+                &x4[2 * nc..3 * nc],
+                &x4[3 * nc..],
+            ];
+            for (o, wr) in w.chunks_exact(n_in).enumerate() {
+                let d = simd::dot4(level, rows, &wr[cols.clone()]);
+                for (r, d) in d.into_iter().enumerate() {
+                    y4[r * n_out + o] += d;
+                }
+            }
+        }
+        let rest = xq.remainder().chunks_exact(nc);
+        for (xr, yr) in rest.zip(yq.into_remainder().chunks_exact_mut(n_out)) {
             for (yv, wr) in yr.iter_mut().zip(w.chunks_exact(n_in)) {
                 *yv += simd::dot(xr, &wr[cols.clone()]);
             }
@@ -184,6 +203,32 @@ mod tests {
     use crate::gradcheck::random_vec;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    /// The partial forward's loops (four rows at a time, then the rest) give each row's own
+    /// dot products, accumulated once, to the bit.
+    #[test]
+    fn partial_forward_loops_match_one_row_at_a_time_to_the_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (n_in, n_out, cols) = (40, 9, 7..37);
+        let w = random_vec(&mut rng, n_in * n_out, 1.0);
+        for batch in 1..=SMALL_BATCH_ROWS {
+            let x = random_vec(&mut rng, batch * cols.len(), 1.0);
+            let y0 = random_vec(&mut rng, batch * n_out, 1.0);
+            let mut got = y0.clone();
+            linear_accumulate_cols(&x, &w, batch, n_in, n_out, cols.clone(), &mut got);
+            for r in 0..batch {
+                for o in 0..n_out {
+                    let xr = &x[r * cols.len()..(r + 1) * cols.len()];
+                    let want = y0[r * n_out + o] + simd::dot(xr, &w[o * n_in..][cols.clone()]);
+                    assert_eq!(
+                        got[r * n_out + o].to_bits(),
+                        want.to_bits(),
+                        "batch {batch}"
+                    );
+                }
+            }
+        }
+    }
 
     /// Both routes (gemm and loops) agree with an f64 reference for all four products.
     #[test]

@@ -14,8 +14,10 @@
 //!
 //! The result is [`SetPolicy::forward`]'s: the same products, summed in the same order, so the
 //! same bits whenever both take the row kernels (batches of up to
-//! 24 (`SMALL_BATCH_ROWS` in the kernels) rows); a larger batch goes to the gemm in either, whose
-//! rounding can differ in the last bits (tests hold both). A slot is only valid for the
+//! 24 (`SMALL_BATCH_ROWS` in the kernels) rows). Slots are always encoded in batches that
+//! small (the gemm allocates its packing buffer on every call, and the CP's steady state
+//! allocates nothing); `forward` of more rows, and the head here over more rows, go to the
+//! gemm, whose rounding can differ in the last bits (tests hold both). A slot is only valid for the
 //! parameters it was encoded with: the owner re-encodes after every optimiser step.
 
 use crate::high_level::{SetPolicy, SetTape};
@@ -76,8 +78,10 @@ impl SetRows {
 
     fn check(&self, policy: &SetPolicy) {
         let (phi, rho) = policy.stacks();
+        let widths = std::iter::once(phi.n_in()).chain(phi.layers().iter().map(|l| l.n_out));
         assert!(
-            self.widths == phi.sizes() && self.partial.len() == self.slots * rho.layers()[0].n_out,
+            self.widths.iter().copied().eq(widths)
+                && self.partial.len() == self.slots * rho.layers()[0].n_out,
             "set rows were built for another policy's sizes"
         );
     }
@@ -91,6 +95,15 @@ impl SetPolicy {
     /// If `rows` was built for other sizes or a slot is out of range.
     pub fn encode_slots(&self, rows: &mut SetRows, slots: &[usize]) {
         rows.check(self);
+        // in batches the row kernels take (no gemm, whose packing buffer is allocated on every
+        // call): the same bits as `forward` of up to that many rows
+        for batch in slots.chunks(crate::kernel::SMALL_BATCH_ROWS) {
+            self.encode_batch(rows, batch);
+        }
+    }
+
+    /// [`Self::encode_slots`] of one batch.
+    fn encode_batch(&self, rows: &mut SetRows, slots: &[usize]) {
         let n = slots.len();
         if n == 0 {
             return;

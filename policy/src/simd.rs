@@ -210,6 +210,11 @@ mod x86 {
         super::adam_portable(params, grads, m, v, k)
     }
 
+    #[target_feature(enable = "avx2")]
+    pub(super) fn dot4_avx2(x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
+        super::dot4_portable(x, w)
+    }
+
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn rows_avx2(
         x: &[f32],
@@ -282,6 +287,52 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     }
     let tail: f32 = a[full..n].iter().zip(&b[full..n]).map(|(x, y)| x * y).sum();
     reduce(acc) + tail
+}
+
+/// [`dot`] of each of the four rows `x` (each as long as `w`) with `w`, every chunk of `w`
+/// loaded once for the four: the same operations per row in the same order as [`dot`], so
+/// `[dot(x[0], w), .., dot(x[3], w)]` to the bit.
+pub(crate) fn dot4(level: SimdLevel, x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
+    assert!(
+        x.iter().all(|r| r.len() == w.len()),
+        "dot4: every row as long as w"
+    );
+    match level.supported() {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2Fma | SimdLevel::Avx512 => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned a level the running CPU has (avx2 checked by
+            // `is_x86_feature_detected!`), which is the only precondition of the call.
+            unsafe {
+                x86::dot4_avx2(x, w)
+            }
+        }
+        _ => dot4_portable(x, w),
+    }
+}
+
+/// See [`dot4`]. (No fused multiply-add even where the CPU has one: [`dot`] has none.)
+#[inline(always)]
+fn dot4_portable(x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
+    const L: usize = 16;
+    let n = w.len();
+    let full = n / L * L;
+    let mut acc = [[0f32; L]; 4];
+    let [r0, r1, r2, r3] = x.map(|r| r[..full].chunks_exact(L));
+    for ((((wc, c0), c1), c2), c3) in w[..full].chunks_exact(L).zip(r0).zip(r1).zip(r2).zip(r3) {
+        for l in 0..L {
+            acc[0][l] += c0[l] * wc[l];
+            acc[1][l] += c1[l] * wc[l];
+            acc[2][l] += c2[l] * wc[l];
+            acc[3][l] += c3[l] * wc[l];
+        }
+    }
+    let mut out = [0f32; 4];
+    for ((o, a), r) in out.iter_mut().zip(acc).zip(x) {
+        let tail: f32 = r[full..n].iter().zip(&w[full..n]).map(|(x, y)| x * y).sum();
+        *o = reduce(a) + tail;
+    }
+    out
 }
 
 /// Four output rows at a time share each load of `x`; 16 lanes per row (fused multiply-add
@@ -531,6 +582,26 @@ mod tests {
     use crate::gradcheck::random_vec;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn four_rows_at_once_give_each_rows_dot_to_the_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(41);
+        for n in [0, 1, 15, 16, 17, 33, 151, 256] {
+            let w = random_vec(&mut rng, n, 1.0);
+            let rows: Vec<Vec<f32>> = (0..4).map(|_| random_vec(&mut rng, n, 1.0)).collect();
+            let x = [&rows[0][..], &rows[1][..], &rows[2][..], &rows[3][..]];
+            for level in [SimdLevel::Portable, SimdLevel::detect()] {
+                let got = dot4(level, x, &w);
+                for (r, g) in got.iter().enumerate() {
+                    assert_eq!(
+                        g.to_bits(),
+                        dot(x[r], &w).to_bits(),
+                        "n {n} row {r} {level:?}"
+                    );
+                }
+            }
+        }
+    }
 
     fn reference(
         x: &[f32],

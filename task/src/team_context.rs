@@ -230,7 +230,20 @@ impl TeamContext {
 
     /// The map as the `HMAAC_TEAM_MAP` blocks the CP broadcasts at `(step, episode)`.
     pub fn blocks(&self, key: (u32, u32)) -> Vec<TeamMapBlock> {
-        map_blocks(&self.explored, &self.spec, msg::ids::Target::BROADCAST, key)
+        let mut blocks = Vec::new();
+        self.blocks_into(key, &mut blocks);
+        blocks
+    }
+
+    /// [`Self::blocks`] into `out` (replacing what it held, its allocation kept).
+    pub fn blocks_into(&self, key: (u32, u32), out: &mut Vec<TeamMapBlock>) {
+        map_blocks_into(
+            &self.explored,
+            &self.spec,
+            msg::ids::Target::BROADCAST,
+            key,
+            out,
+        );
     }
 
     /// [`Self::write`] into the last [`CONTEXT_DIMS`] values of `a_c` (nothing when shorter).
@@ -288,7 +301,17 @@ impl CpTeamMap {
 
     /// The blocks to broadcast after step `(step, episode)` when `share` (else `None`).
     pub fn shared_blocks(&self, key: (u32, u32)) -> Option<Vec<TeamMapBlock>> {
-        self.share.then(|| self.context.blocks(key))
+        let mut blocks = Vec::new();
+        self.shared_blocks_into(key, &mut blocks).then_some(blocks)
+    }
+
+    /// [`Self::shared_blocks`] into `out` (emptied when not `share`); whether `share`.
+    pub fn shared_blocks_into(&self, key: (u32, u32), out: &mut Vec<TeamMapBlock>) -> bool {
+        out.clear();
+        if self.share {
+            self.context.blocks_into(key, out);
+        }
+        self.share
     }
 }
 
@@ -314,23 +337,34 @@ pub fn map_blocks(
     target: msg::ids::Target,
     key: (u32, u32),
 ) -> Vec<TeamMapBlock> {
+    let mut blocks = Vec::new();
+    map_blocks_into(map, spec, target, key, &mut blocks);
+    blocks
+}
+
+/// [`map_blocks`] into `out` (replacing what it held, its allocation kept).
+pub fn map_blocks_into(
+    map: &ExploredMap,
+    spec: &GridSpec,
+    target: msg::ids::Target,
+    key: (u32, u32),
+    out: &mut Vec<TeamMapBlock>,
+) {
     let (rows, cols) = (spec.rows(), spec.cols());
     let per = u16::from(TeamMapBlock::rows_per_block(cols));
-    (0..rows)
-        .step_by(usize::from(per))
-        .filter_map(|start| {
-            let n = u8::try_from(per.min(rows - start)).ok()?;
-            let mut block = TeamMapBlock::new(target, key, (rows, cols), start, n).ok()?;
-            for r in start..start + u16::from(n) {
-                for c in 0..cols {
-                    if map.is_explored(Cell::new(i32::from(r), i32::from(c))) {
-                        block.set(r, c);
-                    }
+    out.clear();
+    out.extend((0..rows).step_by(usize::from(per)).filter_map(|start| {
+        let n = u8::try_from(per.min(rows - start)).ok()?;
+        let mut block = TeamMapBlock::new(target, key, (rows, cols), start, n).ok()?;
+        for r in start..start + u16::from(n) {
+            for c in 0..cols {
+                if map.is_explored(Cell::new(i32::from(r), i32::from(c))) {
+                    block.set(r, c);
                 }
             }
-            Some(block)
-        })
-        .collect()
+        }
+        Some(block)
+    }));
 }
 
 /// Marks the cells `block` shows explored in `map` (of area `spec`); returns how many were new.

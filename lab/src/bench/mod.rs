@@ -832,9 +832,10 @@ fn run_cp(report: &mut Report, options: &Options) -> Result<()> {
         f.insert(key("datagrams_per_step"), m.datagrams_per_step.into());
         f.insert(
             key("cores"),
-            m.cores.map_or(Value::Null, |c| {
-                serde_json::json!({ "cp": c.cp, "uavs": c.uavs })
-            }),
+            m.cores.map_or(
+                Value::Null,
+                |c| serde_json::json!({ "cp": c.cp, "uavs": c.uavs }),
+            ),
         );
         if let Some(p) = m.preemptions_per_step {
             f.insert(key("preemptions_per_step"), p.into());
