@@ -1026,6 +1026,117 @@ mod tests {
         })
     }
 
+    /// Records, at each decision step, how many observations `observed` had given it since the
+    /// last `prepare`; shares one team-map block per step.
+    struct Watching {
+        unprepared: usize,
+        at_steps: std::sync::Arc<std::sync::Mutex<Vec<(u32, usize)>>>,
+    }
+
+    impl Coordinator for Watching {
+        fn coordinate(
+            &mut self,
+            _e: u32,
+            step: u32,
+            observations: &[(VehicleId, &Observation)],
+        ) -> Vec<Vec<f32>> {
+            self.at_steps.lock().unwrap().push((step, self.unprepared));
+            self.unprepared = 0;
+            observations.iter().map(|_| vec![0.5; 4]).collect()
+        }
+
+        fn accumulate_gradient(&mut self, _v: VehicleId, _e: u32, _s: u32, _g: &[f32]) -> bool {
+            false
+        }
+
+        fn observed(&mut self, _vehicle: VehicleId, _observation: &Observation) {
+            self.unprepared += 1;
+        }
+
+        fn prepare(&mut self) {
+            self.unprepared = 0;
+        }
+
+        fn team_map_blocks(
+            &self,
+            episode: u32,
+            step: u32,
+            out: &mut Vec<msg::team_map::TeamMapBlock>,
+        ) {
+            out.clear();
+            out.extend(
+                msg::team_map::TeamMapBlock::new(Target::BROADCAST, (step, episode), (4, 4), 0, 4)
+                    .ok(),
+            );
+        }
+    }
+
+    /// A step's observations queued together: the deferred work runs before the one that
+    /// completes the step (so the step itself has only that one left), and every UAV gets its
+    /// action before the team map.
+    #[tokio::test(flavor = "current_thread")]
+    async fn the_work_before_the_last_observation_and_the_actions_before_the_broadcasts() {
+        let socket = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let cp = socket.local_addr().unwrap();
+        let params = CpParams {
+            system_id: 240,
+            max_vehicles: 200,
+            step_deadline: Duration::from_millis(100),
+            stats_log_interval_steps: 0,
+            replay_state_file: None,
+        };
+        let at_steps = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let coordinator = Watching {
+            unprepared: 0,
+            at_steps: at_steps.clone(),
+        };
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(run(socket, params, None, 0, Box::new(coordinator), async {
+            let _ = stop_rx.await;
+        }));
+        let n = 5;
+        let (uavs, mut enc) = team(n).await;
+        let mut dec = Decoder::new();
+        let mut buf = [0u8; 512];
+        for step in 0..3 {
+            // all queued before the CP's task runs again (one thread)
+            for (i, s) in uavs.iter().enumerate() {
+                s.send_to(&enc[i].encode_hmaac(&observation(i, step)).unwrap(), cp)
+                    .await
+                    .unwrap();
+            }
+            for s in &uavs {
+                let mut kinds = Vec::new();
+                for _ in 0..2 {
+                    let got = tokio::time::timeout(Duration::from_secs(2), s.recv(&mut buf))
+                        .await
+                        .unwrap()
+                        .unwrap();
+                    kinds.push(match dec.decode_hmaac(&buf[..got]).remove(0).unwrap().1 {
+                        HmaacMessage::Coordination(a) => ("action", a.step),
+                        HmaacMessage::TeamMap(b) => ("map", b.step),
+                        _ => ("other", 0),
+                    });
+                }
+                assert_eq!(kinds, [("action", step), ("map", step)], "step {step}");
+            }
+        }
+        stop_tx.send(()).unwrap();
+        let summary = server.await.unwrap().unwrap();
+        assert_eq!(summary.team_map_blocks_sent, 3 * n as u64);
+        // the first step waits for its deadline (the team is not known yet); after it, the
+        // step-completing observation is the only one the step finds unprepared
+        let at_steps = at_steps.lock().unwrap().clone();
+        assert_eq!(at_steps.len(), 3);
+        assert_eq!(&at_steps[1..], [(1, 1), (2, 1)]);
+        assert!(
+            summary
+                .step_timings
+                .iter()
+                .all(|t| t.coordinated <= t.sent && t.sent <= t.broadcast)
+        );
+    }
+
     #[tokio::test(flavor = "current_thread")]
     async fn serves_several_uavs_on_one_socket_and_waits_at_most_the_deadline() {
         let (cp, stop_tx, server) = start_cp(150, None, 8).await;

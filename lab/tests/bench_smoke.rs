@@ -153,8 +153,17 @@ fn cp_bench_prints_its_keys() {
         let p999 = positive(&value, &format!("{prefix}_step_p999_us"));
         let max = positive(&value, &format!("{prefix}_step_max_us"));
         assert!(p50 <= p99 && p99 <= p999 && p999 <= max, "{value}");
-        // the lab binary counts the CP thread's heap allocations per step
-        positive(&value, &format!("{prefix}_allocs_per_step"));
+        // the lab binary counts the CP thread's heap allocations per step (the steady state
+        // may need none, so a number, not necessarily positive)
+        let allocs = value[format!("{prefix}_allocs_per_step")]
+            .as_f64()
+            .expect("allocations counted");
+        assert!(allocs >= 0.0 && allocs.is_finite(), "{value}");
+        // the actions go out first; the team map (the embedded config shares it) after them
+        let broadcast = positive(&value, &format!("{prefix}_broadcast_p50_us"));
+        assert!(broadcast >= p50, "{value}");
+        let cores = &value[format!("{prefix}_cores")];
+        assert!(cores.is_null() || cores["cp"] != cores["uavs"], "{value}");
         // page faults per step are counted where /proc exists
         if let Some(minor) = value[format!("{prefix}_minor_faults_per_step")].as_f64() {
             assert!(minor >= 0.0 && minor.is_finite(), "{value}");
@@ -169,6 +178,9 @@ fn cp_bench_prints_its_keys() {
     assert_eq!(value["cp_uavs"], 200);
     assert_eq!(value["cp_grad_uavs"], 200);
     assert_eq!(value["cp_n6_uavs"], 6);
+    // an action and a team-map block per UAV per step
+    assert_eq!(value["cp_datagrams_per_step"], 400.0, "{value}");
+    assert_eq!(value["cp_n6_datagrams_per_step"], 12.0, "{value}");
     // the gradient run uploads one per UAV per step, and the CP takes them
     let sent = positive(&value, "cp_grad_gradients_sent");
     let applied = positive(&value, "cp_grad_gradients_applied");
