@@ -13,7 +13,7 @@ use std::ops::Range;
 
 use rand::Rng;
 
-use crate::kernel;
+use crate::kernel::{self, Route};
 use crate::network::ParamLayout;
 use crate::random;
 
@@ -87,9 +87,10 @@ impl Dense {
         }
     }
 
-    /// `y = x W^T + b` for `batch` rows.
-    pub fn forward(&self, params: &[f32], x: &[f32], batch: usize, y: &mut [f32]) {
+    /// `y = x W^T + b` for `batch` rows, the products routed by `route`.
+    pub fn forward(&self, route: Route, params: &[f32], x: &[f32], batch: usize, y: &mut [f32]) {
         kernel::linear_forward(
+            route,
             x,
             self.weight(params),
             self.bias(params),
@@ -104,6 +105,7 @@ impl Dense {
     /// with some of its inputs (no bias).
     pub fn forward_cols(
         &self,
+        route: Route,
         params: &[f32],
         x: &[f32],
         batch: usize,
@@ -111,6 +113,7 @@ impl Dense {
         y: &mut [f32],
     ) {
         kernel::linear_accumulate_cols(
+            route,
             x,
             self.weight(params),
             batch,
@@ -122,15 +125,23 @@ impl Dense {
     }
 
     /// Adds `dL/dW` and `dL/db` for this layer into `grads` (a whole-network gradient buffer).
-    pub fn backward_params(&self, x: &[f32], dy: &[f32], batch: usize, grads: &mut [f32]) {
+    pub fn backward_params(
+        &self,
+        route: Route,
+        x: &[f32],
+        dy: &[f32],
+        batch: usize,
+        grads: &mut [f32],
+    ) {
         let (w, b) =
             grads[self.offset..self.offset + self.param_len()].split_at_mut(self.n_out * self.n_in);
-        kernel::linear_backward_params(x, dy, batch, self.n_in, self.n_out, w, b);
+        kernel::linear_backward_params(route, x, dy, batch, self.n_in, self.n_out, w, b);
     }
 
     /// Writes `dL/dx[:, cols] = dL/dy W[:, cols]` into `dx` `[batch x cols.len()]`.
     pub fn backward_input(
         &self,
+        route: Route,
         params: &[f32],
         dy: &[f32],
         batch: usize,
@@ -138,6 +149,7 @@ impl Dense {
         dx: &mut [f32],
     ) {
         kernel::linear_backward_input(
+            route,
             dy,
             self.weight(params),
             batch,
@@ -189,14 +201,14 @@ mod tests {
             let c = random_vec(&mut rng, batch * n_out, 1.0);
             let loss = |p: &[f32], x: &[f32]| {
                 let mut y = vec![0.0; batch * n_out];
-                d.forward(p, x, batch, &mut y);
+                d.forward(Route::Auto, p, x, batch, &mut y);
                 dot(&c, &y)
             };
             let mut g = vec![0.0; layout.len()];
-            d.backward_params(&x, &c, batch, &mut g);
+            d.backward_params(Route::Auto, &x, &c, batch, &mut g);
             check_input_grad(&g, &p, |p| loss(p, &x), "dense params");
             let mut dx = vec![0.0; batch * n_in];
-            d.backward_input(&p, &c, batch, 0..n_in, &mut dx);
+            d.backward_input(Route::Auto, &p, &c, batch, 0..n_in, &mut dx);
             check_input_grad(&dx, &x, |x| loss(&p, x), "dense input");
         }
     }

@@ -184,6 +184,13 @@ impl SetPolicy {
         (&self.phi, &self.rho)
     }
 
+    /// Routes every product of the encoder and the head through `route` (see [`crate::Route`];
+    /// [`crate::Route::Auto`] when built).
+    pub fn set_route(&mut self, route: crate::Route) {
+        self.phi.set_route(route);
+        self.rho.set_route(route);
+    }
+
     /// `a_c [batch x n x k]` for `obs [batch x n x obs]`, any `n >= 1`: pass the rows of the UAVs
     /// present (the pool is their mean; the CP's stale observations of silent UAVs count).
     pub fn forward<'t>(
@@ -224,6 +231,7 @@ impl SetPolicy {
         // records [e_i | p], which backward reads.
         let params = &self.params;
         let per_batch = agents * e_dim;
+        let route = self.rho.route();
         self.rho
             .run_with_first(params, &mut tape.rho, |layer, z, _rows, y| {
                 let n_out = layer.n_out;
@@ -234,11 +242,11 @@ impl SetPolicy {
                 {
                     let (first, rest) = yb.split_at_mut(n_out);
                     first.copy_from_slice(layer.bias(params));
-                    layer.forward_cols(params, &zb[e_dim..2 * e_dim], 1, e_dim..2 * e_dim, first);
+                    layer.forward_cols(route, params, &zb[e_dim..2 * e_dim], 1, e_dim..2 * e_dim, first);
                     for row in rest.chunks_exact_mut(n_out) {
                         row.copy_from_slice(first);
                     }
-                    layer.forward_cols(params, eb, agents, 0..e_dim, yb);
+                    layer.forward_cols(route, params, eb, agents, 0..e_dim, yb);
                 }
             })
     }

@@ -33,13 +33,29 @@ pub const GEMM_THRESHOLD: usize = 5;
 /// kernels; minibatches of 32 and more stay on the gemm).
 pub const SMALL_BATCH_ROWS: usize = 24;
 
+/// Which kernels a network's products may take.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum Route {
+    /// By size: large batches to the gemm, the rest to the row kernels (the default).
+    #[default]
+    Auto,
+    /// The row kernels at every batch size: no gemm, so no allocation per product
+    /// (`matrixmultiply` allocates its packing buffer on every call). For an owner whose steady
+    /// state must not allocate (the groundstation's CP); the row kernels treat rows one after
+    /// another, so the bits equal [`Route::Auto`]'s up to [`SMALL_BATCH_ROWS`] rows and differ
+    /// from the gemm's in rounding beyond.
+    Rows,
+}
+
 /// `dims` = `[batch, inner, outer]`.
-fn use_gemm(dims: [usize; 3]) -> bool {
-    dims[0] > SMALL_BATCH_ROWS && dims.iter().all(|&d| d > GEMM_THRESHOLD)
+fn use_gemm(route: Route, dims: [usize; 3]) -> bool {
+    route == Route::Auto && dims[0] > SMALL_BATCH_ROWS && dims.iter().all(|&d| d > GEMM_THRESHOLD)
 }
 
 /// `y = x W^T + b`; `x [batch x n_in]`, `w [n_out x n_in]`, `b [n_out]`, `y [batch x n_out]`.
+#[allow(clippy::too_many_arguments)] // BLAS-style: operands, sizes, route, output.
 pub(crate) fn linear_forward(
+    route: Route,
     x: &[f32],
     w: &[f32],
     b: &[f32],
@@ -48,7 +64,7 @@ pub(crate) fn linear_forward(
     n_out: usize,
     y: &mut [f32],
 ) {
-    if use_gemm([batch, n_in, n_out]) {
+    if use_gemm(route, [batch, n_in, n_out]) {
         assert_eq!(b.len(), n_out);
         for row in y.chunks_exact_mut(n_out) {
             row.copy_from_slice(b);
@@ -67,6 +83,7 @@ pub(crate) fn linear_forward(
 /// `w [n_out x n_in]`.
 #[allow(clippy::too_many_arguments)] // BLAS-style: three operands, three sizes, a range, output.
 pub(crate) fn linear_accumulate_cols(
+    route: Route,
     x: &[f32],
     w: &[f32],
     batch: usize,
@@ -87,7 +104,7 @@ pub(crate) fn linear_accumulate_cols(
     if nc == 0 {
         return;
     }
-    if use_gemm([batch, nc, n_out]) {
+    if use_gemm(route, [batch, nc, n_out]) {
         // Y^T [out x batch] += A [out x nc] * X^T [nc x batch], A(o, i) = W[o, cols.start + i];
         // the view ends at the last used weight, so it never reads past `w`.
         let a = DMatrixView::from_slice_with_strides(&w[cols.start..], n_out, nc, n_in, 1);
@@ -123,7 +140,9 @@ pub(crate) fn linear_accumulate_cols(
 }
 
 /// `dx = dy W[:, cols]`, overwriting `dx [batch x cols.len()]`; `dy [batch x n_out]`.
+#[allow(clippy::too_many_arguments)] // BLAS-style: operands, sizes, range, route, output.
 pub(crate) fn linear_backward_input(
+    route: Route,
     dy: &[f32],
     w: &[f32],
     batch: usize,
@@ -144,7 +163,7 @@ pub(crate) fn linear_backward_input(
     if nc == 0 {
         return;
     }
-    if use_gemm([batch, nc, n_out]) {
+    if use_gemm(route, [batch, nc, n_out]) {
         // DX^T [nc x batch] = A [nc x out] * DY^T [out x batch], A(i, o) = W[o, cols.start + i].
         let a = DMatrixView::from_slice_with_strides(&w[cols.start..], nc, n_out, 1, n_in);
         let dyv = DMatrixView::from_slice(dy, n_out, batch);
@@ -163,7 +182,9 @@ pub(crate) fn linear_backward_input(
 }
 
 /// `dw += dy^T x`, `db += sum_rows dy`; `dw [n_out x n_in]`, `db [n_out]`.
+#[allow(clippy::too_many_arguments)] // BLAS-style: operands, sizes, route, outputs.
 pub(crate) fn linear_backward_params(
+    route: Route,
     x: &[f32],
     dy: &[f32],
     batch: usize,
@@ -182,7 +203,7 @@ pub(crate) fn linear_backward_params(
     for gr in dy.chunks_exact(n_out) {
         db.iter_mut().zip(gr).for_each(|(d, g)| *d += g);
     }
-    if use_gemm([batch, n_in, n_out]) {
+    if use_gemm(route, [batch, n_in, n_out]) {
         // dW^T [in x out] (= dw read column-major) += X^T [in x batch] * DY [batch x out].
         let xv = DMatrixView::from_slice(x, n_in, batch);
         let dyv = DMatrixView::from_slice_with_strides(dy, batch, n_out, n_out, 1);
@@ -215,7 +236,16 @@ mod tests {
             let x = random_vec(&mut rng, batch * cols.len(), 1.0);
             let y0 = random_vec(&mut rng, batch * n_out, 1.0);
             let mut got = y0.clone();
-            linear_accumulate_cols(&x, &w, batch, n_in, n_out, cols.clone(), &mut got);
+            linear_accumulate_cols(
+                Route::Auto,
+                &x,
+                &w,
+                batch,
+                n_in,
+                n_out,
+                cols.clone(),
+                &mut got,
+            );
             for r in 0..batch {
                 for o in 0..n_out {
                     let xr = &x[r * cols.len()..(r + 1) * cols.len()];
@@ -230,9 +260,51 @@ mod tests {
         }
     }
 
-    /// Both routes (gemm and loops) agree with an f64 reference for all four products.
+    /// The row kernels treat rows one after another: over many rows, [`Route::Rows`] gives
+    /// the bits of the same rows in batches the default route sends to the loops.
+    #[test]
+    fn rows_route_equals_small_batches_to_the_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let (batch, n_in, n_out) = (3 * SMALL_BATCH_ROWS + 5, 40, 30);
+        let x = random_vec(&mut rng, batch * n_in, 1.0);
+        let w = random_vec(&mut rng, n_in * n_out, 0.5);
+        let b = random_vec(&mut rng, n_out, 0.5);
+        let dy = random_vec(&mut rng, batch * n_out, 1.0);
+        let mut whole = vec![0.0; batch * n_out];
+        linear_forward(Route::Rows, &x, &w, &b, batch, n_in, n_out, &mut whole);
+        let (mut dw, mut db) = (vec![0.0; n_in * n_out], vec![0.0; n_out]);
+        linear_backward_params(Route::Rows, &x, &dy, batch, n_in, n_out, &mut dw, &mut db);
+        let mut dx = vec![0.0; batch * n_in];
+        linear_backward_input(Route::Rows, &dy, &w, batch, n_in, n_out, 0..n_in, &mut dx);
+        let (mut dw2, mut db2) = (vec![0.0; n_in * n_out], vec![0.0; n_out]);
+        let step = SMALL_BATCH_ROWS;
+        for start in (0..batch).step_by(step) {
+            let rows = step.min(batch - start);
+            let (xs, dys) = (
+                &x[start * n_in..(start + rows) * n_in],
+                &dy[start * n_out..(start + rows) * n_out],
+            );
+            let mut y = vec![0.0; rows * n_out];
+            linear_forward(Route::Auto, xs, &w, &b, rows, n_in, n_out, &mut y);
+            assert_eq!(y, whole[start * n_out..(start + rows) * n_out]);
+            linear_backward_params(Route::Auto, xs, dys, rows, n_in, n_out, &mut dw2, &mut db2);
+            let mut d = vec![0.0; rows * n_in];
+            linear_backward_input(Route::Auto, dys, &w, rows, n_in, n_out, 0..n_in, &mut d);
+            assert_eq!(d, dx[start * n_in..(start + rows) * n_in]);
+        }
+        assert_eq!((dw, db), (dw2, db2));
+    }
+
+    /// Both paths (gemm and loops, by size or with [`Route::Rows`]) agree with an f64 reference
+    /// for all four products.
     #[test]
     fn products_match_reference_on_both_routes() {
+        for route in [Route::Auto, Route::Rows] {
+            products_match_reference(route);
+        }
+    }
+
+    fn products_match_reference(route: Route) {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for &(batch, n_in, n_out) in &[
             (1, 9, 7),
@@ -248,7 +320,7 @@ mod tests {
             let b = random_vec(&mut rng, n_out, 0.5);
             let dy = random_vec(&mut rng, batch * n_out, 1.0);
             let mut y = vec![0.0; batch * n_out];
-            linear_forward(&x, &w, &b, batch, n_in, n_out, &mut y);
+            linear_forward(route, &x, &w, &b, batch, n_in, n_out, &mut y);
             for r in 0..batch {
                 for o in 0..n_out {
                     let e: f64 = f64::from(b[o])
@@ -260,7 +332,7 @@ mod tests {
             }
             let cols = 1..n_in - 1;
             let mut dx = vec![0.0; batch * cols.len()];
-            linear_backward_input(&dy, &w, batch, n_in, n_out, cols.clone(), &mut dx);
+            linear_backward_input(route, &dy, &w, batch, n_in, n_out, cols.clone(), &mut dx);
             for r in 0..batch {
                 for (j, i) in cols.clone().enumerate() {
                     let e: f64 = (0..n_out)
@@ -271,7 +343,7 @@ mod tests {
             }
             let xc = random_vec(&mut rng, batch * cols.len(), 1.0);
             let mut acc = y.clone();
-            linear_accumulate_cols(&xc, &w, batch, n_in, n_out, cols.clone(), &mut acc);
+            linear_accumulate_cols(route, &xc, &w, batch, n_in, n_out, cols.clone(), &mut acc);
             for r in 0..batch {
                 for o in 0..n_out {
                     let e: f64 = f64::from(y[r * n_out + o])
@@ -285,7 +357,7 @@ mod tests {
             }
             let mut dw = vec![1.0; n_in * n_out];
             let mut db = vec![1.0; n_out];
-            linear_backward_params(&x, &dy, batch, n_in, n_out, &mut dw, &mut db);
+            linear_backward_params(route, &x, &dy, batch, n_in, n_out, &mut dw, &mut db);
             for o in 0..n_out {
                 let e: f64 = 1.0
                     + (0..batch)

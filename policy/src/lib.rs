@@ -117,6 +117,7 @@ pub use config::{ActorHead, ActorHeadKind, NetConfig, RawNetConfig};
 pub use coordination::coord_gradient;
 pub use critic::{Critic, CriticInputGrads, CriticSizes, CriticTape, CriticWrt};
 pub use dense::{Dense, Init};
+pub use kernel::Route;
 pub use frozen::FrozenActor;
 pub use gaussian::LogStd;
 pub use gumbel::{GumbelSoftmax, GumbelTape};

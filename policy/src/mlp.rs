@@ -24,6 +24,7 @@ use rand::Rng;
 
 use crate::activation::Activation;
 use crate::dense::{Dense, Init};
+use crate::kernel::Route;
 use crate::network::{Gradients, Network, ParamLayout, check_grads};
 
 /// Activations of one forward pass plus backward scratch; reuse it across calls.
@@ -64,6 +65,8 @@ impl MlpTape {
 pub(crate) struct Stack {
     layers: Vec<Dense>,
     output: Activation,
+    /// Which kernels its products take ([`Route::Auto`] unless the owner says otherwise).
+    route: Route,
 }
 
 impl Stack {
@@ -83,7 +86,21 @@ impl Stack {
             .enumerate()
             .map(|(l, w)| Dense::register(layout, &format!("{prefix}{}.", 2 * l), w[0], w[1]))
             .collect();
-        Self { layers, output }
+        Self {
+            layers,
+            output,
+            route: Route::Auto,
+        }
+    }
+
+    /// Which kernels the products take.
+    pub(crate) fn route(&self) -> Route {
+        self.route
+    }
+
+    /// Routes the products through `route` from now on.
+    pub(crate) fn set_route(&mut self, route: Route) {
+        self.route = route;
     }
 
     /// Hidden layers get [`Init::Torch`], the last layer `final_init`; layer by layer, `W` then `b`.
@@ -153,7 +170,7 @@ impl Stack {
     /// Runs the layers on the tape's input; returns the output `[batch x n_out]`.
     pub(crate) fn run<'t>(&self, params: &[f32], tape: &'t mut MlpTape) -> &'t [f32] {
         self.run_with_first(params, tape, |layer, x, batch, y| {
-            layer.forward(params, x, batch, y);
+            layer.forward(self.route, params, x, batch, y);
         })
     }
 
@@ -174,7 +191,7 @@ impl Stack {
             y.resize(batch * layer.n_out, 0.0);
             match first.take() {
                 Some(f) => f(layer, &before[l], batch, y),
-                None => layer.forward(params, &before[l], batch, y),
+                None => layer.forward(self.route, params, &before[l], batch, y),
             }
             self.activation(l).apply(y);
         }
@@ -256,15 +273,15 @@ impl Stack {
                 }
             }
             if let Some(g) = grads.as_deref_mut() {
-                layer.backward_params(&acts[l], grad_a, batch, g);
+                layer.backward_params(self.route, &acts[l], grad_a, batch, g);
             }
             if l > 0 {
                 grad_b.resize(batch * layer.n_in, 0.0);
-                layer.backward_input(params, grad_a, batch, 0..layer.n_in, grad_b);
+                layer.backward_input(self.route, params, grad_a, batch, 0..layer.n_in, grad_b);
                 std::mem::swap(grad_a, grad_b);
             } else if let Some(cols) = input_cols.clone() {
                 input_grad.resize(batch * cols.len(), 0.0);
-                layer.backward_input(params, grad_a, batch, cols, input_grad);
+                layer.backward_input(self.route, params, grad_a, batch, cols, input_grad);
             }
         }
         input_grad

@@ -14,10 +14,10 @@
 //!
 //! The result is [`SetPolicy::forward`]'s: the same products, summed in the same order, so the
 //! same bits whenever both take the row kernels (batches of up to
-//! 24 (`SMALL_BATCH_ROWS` in the kernels) rows). Slots are always encoded in batches that
-//! small (the gemm allocates its packing buffer on every call, and the CP's steady state
-//! allocates nothing); `forward` of more rows, and the head here over more rows, go to the
-//! gemm, whose rounding can differ in the last bits (tests hold both). A slot is only valid for the
+//! 24 (`SMALL_BATCH_ROWS` in the kernels) rows), and at any size when the policy's products
+//! are routed through the row kernels ([`crate::Route::Rows`], as the groundstation's CP does);
+//! by default a larger batch goes to the gemm in either, whose rounding can differ in the last
+//! bits (tests hold both). A slot is only valid for the
 //! parameters it was encoded with: the owner re-encodes after every optimiser step.
 
 use crate::high_level::{SetPolicy, SetTape};
@@ -95,15 +95,6 @@ impl SetPolicy {
     /// If `rows` was built for other sizes or a slot is out of range.
     pub fn encode_slots(&self, rows: &mut SetRows, slots: &[usize]) {
         rows.check(self);
-        // in batches the row kernels take (no gemm, whose packing buffer is allocated on every
-        // call): the same bits as `forward` of up to that many rows
-        for batch in slots.chunks(crate::kernel::SMALL_BATCH_ROWS) {
-            self.encode_batch(rows, batch);
-        }
-    }
-
-    /// [`Self::encode_slots`] of one batch.
-    fn encode_batch(&self, rows: &mut SetRows, slots: &[usize]) {
         let n = slots.len();
         if n == 0 {
             return;
@@ -128,7 +119,7 @@ impl SetPolicy {
         }
         for (l, layer) in phi.layers().iter().enumerate() {
             let (before, after) = scratch.split_at_mut(l + 1);
-            layer.forward(params, &before[l], n, &mut after[0]);
+            layer.forward(phi.route(), params, &before[l], n, &mut after[0]);
             phi.activation(l).apply(&mut after[0]);
         }
         let first = &rho.layers()[0];
@@ -136,7 +127,7 @@ impl SetPolicy {
         scratch_partial.clear();
         scratch_partial.resize(n * h, 0.0);
         let embedding = &scratch[widths.len() - 1];
-        first.forward_cols(params, embedding, n, 0..e_dim, scratch_partial);
+        first.forward_cols(rho.route(), params, embedding, n, 0..e_dim, scratch_partial);
         for (j, &s) in slots.iter().enumerate() {
             for (l, &w) in widths.iter().enumerate().skip(1) {
                 acts[l][s * w..(s + 1) * w].copy_from_slice(&scratch[l][j * w..(j + 1) * w]);
@@ -186,7 +177,7 @@ impl SetPolicy {
             let n_out = layer.n_out;
             let (pooled, rest) = y.split_at_mut(n_out);
             pooled.copy_from_slice(layer.bias(params));
-            layer.forward_cols(params, pool, 1, e_dim..2 * e_dim, pooled);
+            layer.forward_cols(rho.route(), params, pool, 1, e_dim..2 * e_dim, pooled);
             for row in rest.chunks_exact_mut(n_out) {
                 row.copy_from_slice(pooled);
             }
@@ -240,9 +231,10 @@ mod tests {
 
     /// Slots encoded in several batches, in any order, give `forward`'s actions and a tape
     /// whose backward gives `forward`'s gradients.
-    fn agrees_with_forward(agents: usize, exact: bool) {
+    fn agrees_with_forward(agents: usize, exact: bool, route: crate::Route) {
         let mut rng = ChaCha8Rng::seed_from_u64(31);
-        let p = policy(&mut rng);
+        let mut p = policy(&mut rng);
+        p.set_route(route);
         let obs = random_vec(&mut rng, agents * 9, 1.0);
         let mut tape = SetTape::default();
         let want = p.forward(&obs, 1, agents, &mut tape).to_vec();
@@ -283,13 +275,19 @@ mod tests {
     #[test]
     fn encoded_slots_give_forwards_actions_and_gradients_to_the_bit_for_small_teams() {
         for agents in [1, 2, 6, 24] {
-            agrees_with_forward(agents, true);
+            agrees_with_forward(agents, true, crate::Route::Auto);
         }
     }
 
     #[test]
     fn encoded_slots_agree_with_the_gemm_forward_of_large_teams() {
-        agrees_with_forward(200, false);
+        agrees_with_forward(200, false, crate::Route::Auto);
+    }
+
+    /// The groundstation's route: the row kernels at any size, so the same bits at 200 too.
+    #[test]
+    fn on_the_row_route_large_teams_match_to_the_bit() {
+        agrees_with_forward(200, true, crate::Route::Rows);
     }
 
     #[test]

@@ -44,7 +44,7 @@
 //! machines; `cp_cores` says which.
 //!
 //! Steps: the CP's first step always waits for its deadline (200 ms; it cannot know N yet), so
-//! a warm-up of `max(2, rate * seconds / 4)` steps comes first, then `max(`[`MIN_STEPS`]`, rate
+//! a warm-up of `max(`[`MIN_WARMUP_STEPS`]`, rate * seconds / 4)` steps comes first, then `max(`[`MIN_STEPS`]`, rate
 //! * seconds)` measured steps (so `--seconds 60` measures 600).
 
 use std::net::{SocketAddr, UdpSocket};
@@ -73,6 +73,9 @@ pub const BASELINE_UAVS: usize = 6;
 pub const RATE_HZ: f64 = 10.0;
 /// Fewest measured steps.
 pub const MIN_STEPS: u64 = 5;
+/// Fewest warm-up steps: the CP's caches (the gradient window's tapes, the row orders) are
+/// filled and touched by then, so the window sees the steady state.
+pub const MIN_WARMUP_STEPS: u64 = 30;
 /// The target for `cp_step_p99_us`.
 pub const TARGET_P99_US: f64 = 2000.0;
 /// How long UAV `N - 1` waits for its action before the step counts as unanswered.
@@ -483,7 +486,7 @@ struct Run {
 /// The UAVs' side: warm-up steps, then the measured steps, at [`RATE_HZ`] (with `gradients`,
 /// every UAV's gradient for the step after the step's replies).
 fn drive(cp: &Cp, fleet: &mut [Uav], seconds: f64, gradients: bool) -> Result<Run> {
-    let warmup = ((RATE_HZ * seconds / 4.0).ceil() as u64).max(2);
+    let warmup = ((RATE_HZ * seconds / 4.0).ceil() as u64).max(MIN_WARMUP_STEPS);
     let steps = ((RATE_HZ * seconds).ceil() as u64).max(MIN_STEPS);
     let (warmup, total) = (
         u32::try_from(warmup).context("too many steps")?,

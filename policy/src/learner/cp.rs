@@ -129,6 +129,15 @@ impl CpLearner {
         }
     }
 
+    /// Routes the set policy's products through `route` ([`crate::Route::Rows`]: no gemm, so
+    /// a decision step, its backward and the slots' encoding allocate nothing); the flat policy
+    /// keeps its route. Changes no parameter.
+    pub fn set_route(&mut self, route: crate::Route) {
+        if let HighLevelPolicy::Set(p) = &mut self.policy {
+            p.set_route(route);
+        }
+    }
+
     /// A number that changes whenever `mu_h`'s parameters may have changed (an Adam step, a
     /// mutable borrow of the policy, a checkpoint entry): encodings made under another version
     /// are stale.
