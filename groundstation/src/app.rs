@@ -144,13 +144,18 @@ pub fn fresh_learner(config: &Config) -> (CpLearner, usize) {
 }
 
 /// The coordinator [`serve`] runs for `config` around `learner` (observations of `obs_dim`
-/// values): the HMAAC coordinator with the team map that `[net]` asks for; checkpoints are
+/// values): the HMAAC coordinator with the team map that `[net]` asks for and the kernels of
+/// `kernels`; checkpoints are
 /// [`serve`]'s to add. The benches build their CP here too, so they measure what serves.
 pub fn coordinator(
     config: &Config,
-    learner: CpLearner,
+    mut learner: CpLearner,
     obs_dim: usize,
 ) -> Result<HmaacCoordinator, AppError> {
+    // `kernels`: by default the row kernels at every team size, so the steady state allocates
+    // nothing (the lab's learner keeps the default route, so the rounding differs from it
+    // beyond 24 UAVs)
+    learner.set_route(config.kernels.route());
     let coordinator = HmaacCoordinator::new(learner, obs_dim, config.max_vehicles);
     let team = CpTeamMap::new(
         &config.task,

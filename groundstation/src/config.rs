@@ -37,10 +37,37 @@ pub struct RawConfig {
     pub cache_window_steps: usize,
     /// Seed of the policy's initial weights (default 1).
     pub seed: u64,
+    /// Which kernels the set policy's products take: `"rows"` (default) or `"auto"`; see
+    /// [`Kernels`].
+    pub kernels: Kernels,
     /// `[checkpoint]`: periodic checkpoints of the CP learner, resumed from at start.
     pub checkpoint: RawCheckpoint,
     /// `[stats]`: per-UAV statistics.
     pub stats: RawStats,
+}
+
+/// `kernels`: how the CP's set policy computes its products.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kernels {
+    /// The row kernels at every team size: nothing allocated per product, so none in the CP's
+    /// steady state (the default).
+    #[default]
+    Rows,
+    /// The gemm for batches beyond 24 rows, as `lab train` computes: faster on a burst of many
+    /// observations (the bench's 200 at once take about a millisecond less to encode), but the
+    /// gemm allocates its packing buffer on every product.
+    Auto,
+}
+
+impl Kernels {
+    /// The policy crate's route.
+    pub fn route(self) -> policy::Route {
+        match self {
+            Kernels::Rows => policy::Route::Rows,
+            Kernels::Auto => policy::Route::Auto,
+        }
+    }
 }
 
 /// `[checkpoint]`.
@@ -100,6 +127,7 @@ impl Default for RawConfig {
             net: policy::RawNetConfig::default(),
             cache_window_steps: 8,
             seed: 1,
+            kernels: Kernels::default(),
             checkpoint: RawCheckpoint::default(),
             stats: RawStats::default(),
         }
@@ -137,6 +165,8 @@ pub struct Config {
     pub cache_window_steps: usize,
     /// Seed of the initial weights.
     pub seed: u64,
+    /// How the set policy computes its products.
+    pub kernels: Kernels,
     /// Directory of the periodic checkpoints, if any.
     pub checkpoint_dir: Option<std::path::PathBuf>,
     /// Decision steps between checkpoints.
@@ -184,6 +214,7 @@ impl Validate for RawConfig {
                 1..=1000,
             )?,
             seed: self.seed,
+            kernels: self.kernels,
             checkpoint_dir: match self.checkpoint.dir.trim() {
                 "" => None,
                 dir => Some(dir.into()),
@@ -266,6 +297,16 @@ mod tests {
             (c.checkpoint_interval_steps, c.stats_log_interval_steps),
             (5, 0)
         );
+    }
+
+    #[test]
+    fn the_kernels_are_chosen_by_name() {
+        let rows = settings::load_str::<RawConfig>("", "gs.toml").unwrap();
+        assert_eq!(rows.kernels.route(), policy::Route::Rows);
+        let auto = settings::load_str::<RawConfig>("kernels = \"auto\"", "gs.toml").unwrap();
+        assert_eq!(auto.kernels.route(), policy::Route::Auto);
+        let err = settings::load_str::<RawConfig>("kernels = \"gemm\"", "gs.toml").unwrap_err();
+        assert!(err.to_string().contains("gemm"), "{err}");
     }
 
     #[test]

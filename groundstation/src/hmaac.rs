@@ -161,11 +161,7 @@ impl Encoded {
 
 impl HmaacCoordinator {
     /// Wraps `learner`, built for observations of `obs_dim` values and (flat) `agents` UAVs.
-    pub fn new(mut learner: CpLearner, obs_dim: usize, agents: usize) -> Self {
-        // the row kernels at every team size: the gemm allocates on every call, and a CP's
-        // steady state allocates nothing (the lab's learner keeps the default route, so the
-        // rounding differs from it beyond 24 UAVs)
-        learner.set_route(policy::Route::Rows);
+    pub fn new(learner: CpLearner, obs_dim: usize, agents: usize) -> Self {
         let encoded = learner.set_rows(msg::ids::MAX_VEHICLES).map(Encoded::new);
         Self {
             encoded,

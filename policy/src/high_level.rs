@@ -242,7 +242,14 @@ impl SetPolicy {
                 {
                     let (first, rest) = yb.split_at_mut(n_out);
                     first.copy_from_slice(layer.bias(params));
-                    layer.forward_cols(route, params, &zb[e_dim..2 * e_dim], 1, e_dim..2 * e_dim, first);
+                    layer.forward_cols(
+                        route,
+                        params,
+                        &zb[e_dim..2 * e_dim],
+                        1,
+                        e_dim..2 * e_dim,
+                        first,
+                    );
                     for row in rest.chunks_exact_mut(n_out) {
                         row.copy_from_slice(first);
                     }

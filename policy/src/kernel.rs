@@ -170,14 +170,7 @@ pub(crate) fn linear_backward_input(
         let mut dxv = DMatrixViewMut::from_slice(dx, nc, batch);
         dxv.gemm(1.0, &a, &dyv, 0.0);
     } else {
-        for (gr, dr) in dy.chunks_exact(n_out).zip(dx.chunks_exact_mut(nc)) {
-            dr.fill(0.0);
-            for (&g, wr) in gr.iter().zip(w.chunks_exact(n_in)) {
-                for (d, &wv) in dr.iter_mut().zip(&wr[cols.clone()]) {
-                    *d += g * wv;
-                }
-            }
-        }
+        simd::input_grad_rows(SimdLevel::detect(), dy, w, (n_in, n_out), cols, dx);
     }
 }
 
@@ -210,11 +203,7 @@ pub(crate) fn linear_backward_params(
         let mut dwv = DMatrixViewMut::from_slice(dw, n_in, n_out);
         dwv.gemm(1.0, &xv, &dyv, 1.0);
     } else {
-        for (xr, gr) in x.chunks_exact(n_in).zip(dy.chunks_exact(n_out)) {
-            for (&g, dr) in gr.iter().zip(dw.chunks_exact_mut(n_in)) {
-                dr.iter_mut().zip(xr).for_each(|(d, &xv)| *d += g * xv);
-            }
-        }
+        simd::outer_rows(SimdLevel::detect(), x, dy, (n_in, n_out), dw);
     }
 }
 

@@ -117,7 +117,6 @@ pub use config::{ActorHead, ActorHeadKind, NetConfig, RawNetConfig};
 pub use coordination::coord_gradient;
 pub use critic::{Critic, CriticInputGrads, CriticSizes, CriticTape, CriticWrt};
 pub use dense::{Dense, Init};
-pub use kernel::Route;
 pub use frozen::FrozenActor;
 pub use gaussian::LogStd;
 pub use gumbel::{GumbelSoftmax, GumbelTape};
@@ -125,6 +124,7 @@ pub use high_level::{
     FlatPolicy, HighLevelPolicy, HighLevelTape, HighLevelVariant, SetPolicy, SetTape,
 };
 pub use kernel::GEMM_THRESHOLD;
+pub use kernel::Route;
 pub use learner::{
     CpLearner, MaacLearner, MaacStep, MaacTransition, PeerActions, ReinforceLearner,
     ReinforceStats, StepKey, UavLearner, UpdateStats, complete_joint,

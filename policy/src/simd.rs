@@ -211,6 +211,29 @@ mod x86 {
     }
 
     #[target_feature(enable = "avx2")]
+    pub(super) fn outer_rows_avx2(
+        x: &[f32],
+        dy: &[f32],
+        n_in: usize,
+        n_out: usize,
+        dw: &mut [f32],
+    ) {
+        super::outer_rows_portable(x, dy, n_in, n_out, dw)
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(super) fn input_grad_rows_avx2(
+        dy: &[f32],
+        w: &[f32],
+        n_in: usize,
+        n_out: usize,
+        cols: std::ops::Range<usize>,
+        dx: &mut [f32],
+    ) {
+        super::input_grad_rows_portable(dy, w, n_in, n_out, cols, dx)
+    }
+
+    #[target_feature(enable = "avx2")]
     pub(super) fn dot4_avx2(x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
         super::dot4_portable(x, w)
     }
@@ -333,6 +356,145 @@ fn dot4_portable(x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
         *o = reduce(a) + tail;
     }
     out
+}
+
+/// `dw += dy^T x` over `batch` rows (`x [batch x n_in]`, `dy [batch x n_out]`, `dw [n_out x
+/// n_in]`): each element adds its rows' products in row order, one multiply and one add each,
+/// as one row at a time does (so the same bits), while each row of `x` is loaded once for four
+/// rows of `dw`, which stay in L1 over the whole batch.
+pub(crate) fn outer_rows(
+    level: SimdLevel,
+    x: &[f32],
+    dy: &[f32],
+    (n_in, n_out): (usize, usize),
+    dw: &mut [f32],
+) {
+    assert!(
+        x.len() / n_in.max(1) == dy.len() / n_out.max(1) && dw.len() == n_in * n_out,
+        "outer_rows: buffer lengths"
+    );
+    match level.supported() {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2Fma | SimdLevel::Avx512 => {
+            #[allow(unsafe_code)]
+            // SAFETY: `supported()` returned a level the running CPU has (avx2 checked by
+            // `is_x86_feature_detected!`), which is the only precondition of the call.
+            unsafe {
+                x86::outer_rows_avx2(x, dy, n_in, n_out, dw)
+            }
+        }
+        _ => outer_rows_portable(x, dy, n_in, n_out, dw),
+    }
+}
+
+/// See [`outer_rows`].
+#[inline(always)]
+fn outer_rows_portable(x: &[f32], dy: &[f32], n_in: usize, n_out: usize, dw: &mut [f32]) {
+    let mut quads = dw.chunks_exact_mut(4 * n_in);
+    let mut o = 0;
+    for quad in &mut quads {
+        let (d0, rest) = quad.split_at_mut(n_in);
+        let (d1, rest) = rest.split_at_mut(n_in);
+        let (d2, d3) = rest.split_at_mut(n_in);
+        for (xr, gr) in x.chunks_exact(n_in).zip(dy.chunks_exact(n_out)) {
+            let (g0, g1, g2, g3) = (gr[o], gr[o + 1], gr[o + 2], gr[o + 3]);
+            for ((((a, b), c), d), &xv) in d0
+                .iter_mut()
+                .zip(d1.iter_mut())
+                .zip(d2.iter_mut())
+                .zip(d3.iter_mut())
+                .zip(xr)
+            {
+                *a += g0 * xv;
+                *b += g1 * xv;
+                *c += g2 * xv;
+                *d += g3 * xv;
+            }
+        }
+        o += 4;
+    }
+    for dr in quads.into_remainder().chunks_exact_mut(n_in) {
+        for (xr, gr) in x.chunks_exact(n_in).zip(dy.chunks_exact(n_out)) {
+            let g = gr[o];
+            dr.iter_mut().zip(xr).for_each(|(d, &xv)| *d += g * xv);
+        }
+        o += 1;
+    }
+}
+
+/// `dx[r] = sum_o dy[r][o] w[o][cols]` over the rows of `dy [batch x n_out]` (`w [n_out x
+/// n_in]`, `dx [batch x cols.len()]`, overwritten): each element adds its products in output
+/// order from zero, as one row at a time does (so the same bits), while each weight row is
+/// loaded once for four rows.
+pub(crate) fn input_grad_rows(
+    level: SimdLevel,
+    dy: &[f32],
+    w: &[f32],
+    (n_in, n_out): (usize, usize),
+    cols: std::ops::Range<usize>,
+    dx: &mut [f32],
+) {
+    assert!(
+        cols.end <= n_in && w.len() == n_in * n_out,
+        "input_grad_rows: weight columns"
+    );
+    match level.supported() {
+        #[cfg(target_arch = "x86_64")]
+        SimdLevel::Avx2Fma | SimdLevel::Avx512 => {
+            #[allow(unsafe_code)]
+            // SAFETY: as in `outer_rows`.
+            unsafe {
+                x86::input_grad_rows_avx2(dy, w, n_in, n_out, cols, dx)
+            }
+        }
+        _ => input_grad_rows_portable(dy, w, n_in, n_out, cols, dx),
+    }
+}
+
+/// See [`input_grad_rows`].
+#[inline(always)]
+fn input_grad_rows_portable(
+    dy: &[f32],
+    w: &[f32],
+    n_in: usize,
+    n_out: usize,
+    cols: std::ops::Range<usize>,
+    dx: &mut [f32],
+) {
+    let nc = cols.len();
+    let mut gq = dy.chunks_exact(4 * n_out);
+    let mut dq = dx.chunks_exact_mut(4 * nc);
+    for (g4, d4) in (&mut gq).zip(&mut dq) {
+        d4.fill(0.0);
+        let (d0, rest) = d4.split_at_mut(nc);
+        let (d1, rest) = rest.split_at_mut(nc);
+        let (d2, d3) = rest.split_at_mut(nc);
+        for (o, wr) in w.chunks_exact(n_in).enumerate() {
+            let wc = &wr[cols.clone()];
+            let g = [g4[o], g4[n_out + o], g4[2 * n_out + o], g4[3 * n_out + o]];
+            for ((((a, b), c), d), &wv) in d0
+                .iter_mut()
+                .zip(d1.iter_mut())
+                .zip(d2.iter_mut())
+                .zip(d3.iter_mut())
+                .zip(wc)
+            {
+                *a += g[0] * wv;
+                *b += g[1] * wv;
+                *c += g[2] * wv;
+                *d += g[3] * wv;
+            }
+        }
+    }
+    let rest = gq.remainder().chunks_exact(n_out);
+    for (gr, dr) in rest.zip(dq.into_remainder().chunks_exact_mut(nc)) {
+        dr.fill(0.0);
+        for (&g, wr) in gr.iter().zip(w.chunks_exact(n_in)) {
+            for (d, &wv) in dr.iter_mut().zip(&wr[cols.clone()]) {
+                *d += g * wv;
+            }
+        }
+    }
 }
 
 /// Four output rows at a time share each load of `x`; 16 lanes per row (fused multiply-add
@@ -582,6 +744,43 @@ mod tests {
     use crate::gradcheck::random_vec;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    /// The blocked backward loops against the plain ones (one row at a time, the loops the
+    /// kernels had): the same bits, at every remainder of four.
+    #[test]
+    fn blocked_backward_loops_give_one_row_at_a_times_bits() {
+        let mut rng = ChaCha8Rng::seed_from_u64(43);
+        for (batch, n_in, n_out) in [(1, 5, 3), (4, 16, 4), (7, 33, 9), (26, 40, 11), (9, 3, 6)] {
+            let x = random_vec(&mut rng, batch * n_in, 1.0);
+            let dy = random_vec(&mut rng, batch * n_out, 1.0);
+            let w = random_vec(&mut rng, n_in * n_out, 1.0);
+            let dw0 = random_vec(&mut rng, n_in * n_out, 1.0);
+            let mut want = dw0.clone();
+            for (xr, gr) in x.chunks_exact(n_in).zip(dy.chunks_exact(n_out)) {
+                for (&g, dr) in gr.iter().zip(want.chunks_exact_mut(n_in)) {
+                    dr.iter_mut().zip(xr).for_each(|(d, &xv)| *d += g * xv);
+                }
+            }
+            let cols = 1..n_in;
+            let nc = cols.len();
+            let mut want_dx = vec![0.0; batch * nc];
+            for (gr, dr) in dy.chunks_exact(n_out).zip(want_dx.chunks_exact_mut(nc)) {
+                for (&g, wr) in gr.iter().zip(w.chunks_exact(n_in)) {
+                    for (d, &wv) in dr.iter_mut().zip(&wr[cols.clone()]) {
+                        *d += g * wv;
+                    }
+                }
+            }
+            for level in [SimdLevel::Portable, SimdLevel::detect()] {
+                let mut got = dw0.clone();
+                outer_rows(level, &x, &dy, (n_in, n_out), &mut got);
+                assert_eq!(got, want, "dw, {batch} x {n_in} x {n_out} {level:?}");
+                let mut dx = vec![7.0; batch * nc];
+                input_grad_rows(level, &dy, &w, (n_in, n_out), cols.clone(), &mut dx);
+                assert_eq!(dx, want_dx, "dx, {batch} x {n_in} x {n_out} {level:?}");
+            }
+        }
+    }
 
     #[test]
     fn four_rows_at_once_give_each_rows_dot_to_the_bit() {
