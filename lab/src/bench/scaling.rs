@@ -24,7 +24,6 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use groundstation::hmaac::HmaacCoordinator;
 use groundstation::runtime::Coordinator;
 use msg::ids::VehicleId;
 use msg::onboard_to_ground::Observation;
@@ -204,14 +203,18 @@ pub fn measure(options: &Options, mut progress: impl FnMut(&str)) -> Result<Vec<
         "UAVs",
         32.0,
     );
-    let gs = groundstation::config::Config::embedded().context("the groundstation config")?;
-    let obs_dim = task::ObservationBuilder::new(&gs.task).layout().len();
+    let embedded = groundstation::config::Config::embedded().context("the groundstation config")?;
     for n in [1usize, 2, 4, 8, 16, 32, 64, 128, 200] {
         progress(&format!("CP decision, N = {n}"));
+        // the groundstation's own coordinator (its kernels and team map) for a fleet of n
+        let gs = groundstation::config::Config {
+            max_vehicles: n,
+            ..embedded.clone()
+        };
+        let (learner, obs_dim) = groundstation::app::fresh_learner(&gs);
         let mut rng = ChaCha8Rng::seed_from_u64(gs.seed);
-        let learner =
-            policy::learner::CpLearner::new(&gs.net, obs_dim, n, gs.cache_window_steps, &mut rng);
-        let mut coordinator = HmaacCoordinator::new(learner, obs_dim, n);
+        let mut coordinator = groundstation::app::coordinator(&gs, learner, obs_dim)
+            .context("the CP's coordinator")?;
         let observations: Vec<Observation> = (0..n)
             .map(|i| super::cp::observation(&mut rng, i, obs_dim))
             .collect::<Result<_>>()?;
