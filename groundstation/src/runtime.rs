@@ -684,24 +684,23 @@ impl Cp {
                 *action = sent.action;
             }
         }
-        outbox
-            .flush(&self.socket, |i, to, outcome| {
-                count_sent(
-                    kinds.get(i),
-                    to,
-                    outcome,
-                    summary,
-                    fleet,
-                    ((episode, step), now),
-                );
-            })
-            .await;
+        flush_counted(
+            outbox,
+            &self.socket,
+            kinds,
+            summary,
+            fleet,
+            ((episode, step), now),
+        )
+        .await;
         let sent = trigger.elapsed();
         kinds.clear();
         if team.relay_actions && step > 0 {
             for block in &peer_blocks(fleet, (episode, step - 1)) {
-                match self.encoder.encode_hmaac(block) {
-                    Ok(bytes) => to_everyone(outbox, kinds, &bytes, known, Outgoing::PeerBlock),
+                let bytes = &mut self.broadcast;
+                bytes.clear();
+                match self.encoder.encode_hmaac_into(block, bytes) {
+                    Ok(_) => to_everyone(outbox, kinds, bytes, known, Outgoing::PeerBlock),
                     Err(err) => tracing::error!(%err, "peer action block invalid"),
                 }
             }
@@ -719,18 +718,15 @@ impl Cp {
                 Err(err) => tracing::error!(%err, "team map block invalid"),
             }
         }
-        outbox
-            .flush(&self.socket, |i, to, outcome| {
-                count_sent(
-                    kinds.get(i),
-                    to,
-                    outcome,
-                    summary,
-                    fleet,
-                    ((episode, step), now),
-                );
-            })
-            .await;
+        flush_counted(
+            outbox,
+            &self.socket,
+            kinds,
+            summary,
+            fleet,
+            ((episode, step), now),
+        )
+        .await;
         let broadcast = trigger.elapsed();
         team.coordinator.after_step();
         if summary.step_timings.len() == STEP_TIMING_HISTORY {
@@ -899,6 +895,23 @@ enum Outgoing {
     PeerBlock,
     Action(VehicleId),
     TeamMap,
+}
+
+/// Sends what `outbox` holds, each datagram counted by what `kinds` says it carries
+/// ([`count_sent`]; `at`: the step and when it was sent).
+async fn flush_counted(
+    outbox: &mut Outbox,
+    socket: &UdpSocket,
+    kinds: &[Outgoing],
+    summary: &mut CpSummary,
+    fleet: &mut Fleet,
+    at: (Key, Duration),
+) {
+    outbox
+        .flush(socket, |i, to, outcome| {
+            count_sent(kinds.get(i), to, outcome, summary, fleet, at);
+        })
+        .await;
 }
 
 /// Counts one datagram of a decision step once the socket took it (or refused it): `kind` is
