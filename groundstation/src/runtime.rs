@@ -695,27 +695,25 @@ impl Cp {
         .await;
         let sent = trigger.elapsed();
         kinds.clear();
+        let mut everyone = Broadcast {
+            encoder: &mut self.encoder,
+            bytes: &mut self.broadcast,
+            outbox,
+            kinds,
+            known,
+        };
         if team.relay_actions && step > 0 {
             for block in &peer_blocks(fleet, (episode, step - 1)) {
-                let bytes = &mut self.broadcast;
-                bytes.clear();
-                match self.encoder.encode_hmaac_into(block, bytes) {
-                    Ok(_) => to_everyone(outbox, kinds, bytes, known, Outgoing::PeerBlock),
-                    Err(err) => tracing::error!(%err, "peer action block invalid"),
+                if let Err(err) = everyone.queue(block, Outgoing::PeerBlock) {
+                    tracing::error!(%err, "peer action block invalid");
                 }
             }
         }
         let blocks = &mut self.blocks;
         team.coordinator.team_map_blocks(episode, step, blocks);
         for block in blocks.drain(..) {
-            let bytes = &mut self.broadcast;
-            bytes.clear();
-            match self
-                .encoder
-                .encode_hmaac_into(&HmaacMessage::TeamMap(block), bytes)
-            {
-                Ok(_) => to_everyone(outbox, kinds, bytes, known, Outgoing::TeamMap),
-                Err(err) => tracing::error!(%err, "team map block invalid"),
+            if let Err(err) = everyone.queue(&HmaacMessage::TeamMap(block), Outgoing::TeamMap) {
+                tracing::error!(%err, "team map block invalid");
             }
         }
         flush_counted(
@@ -942,17 +940,27 @@ fn count_sent(
     }
 }
 
-/// Queues `datagram` for every known UAV, each marked `kind`.
-fn to_everyone(
-    outbox: &mut Outbox,
-    kinds: &mut Vec<Outgoing>,
-    datagram: &[u8],
-    known: &[(VehicleId, SocketAddr)],
-    kind: Outgoing,
-) {
-    for (_, address) in known {
-        outbox.push(datagram, *address);
-        kinds.push(kind);
+/// What a decision step broadcasts goes through here: each message encoded once (into a
+/// reused buffer) and queued for every known UAV.
+struct Broadcast<'a> {
+    encoder: &'a mut Encoder,
+    bytes: &'a mut Vec<u8>,
+    outbox: &'a mut Outbox,
+    kinds: &'a mut Vec<Outgoing>,
+    known: &'a [(VehicleId, SocketAddr)],
+}
+
+impl Broadcast<'_> {
+    /// Queues `message` for every known UAV, each datagram marked `kind`; an invalid message
+    /// queues nothing.
+    fn queue(&mut self, message: &HmaacMessage, kind: Outgoing) -> Result<(), msg::MsgError> {
+        self.bytes.clear();
+        self.encoder.encode_hmaac_into(message, self.bytes)?;
+        for (_, address) in self.known {
+            self.outbox.push(self.bytes, *address);
+            self.kinds.push(kind);
+        }
+        Ok(())
     }
 }
 

@@ -337,6 +337,16 @@ pub(crate) fn dot4(level: SimdLevel, x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
 /// See [`dot4`]. (No fused multiply-add even where the CPU has one: [`dot`] has none.)
 #[inline(always)]
 fn dot4_portable(x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
+    let (lanes, tails) = dot4_parts::<false>(x, w);
+    std::array::from_fn(|r| lanes[r] + tails[r])
+}
+
+/// The four-row core of [`dot4`] and [`rows_shared`]: for each row `x[r]` (as long as `w`),
+/// its 16-lane products with `w` summed lane-wise and the lanes reduced pairwise, and the
+/// products past the last full 16 summed in order, as `(lanes, tails)`; each caller adds them
+/// up in its own order.
+#[inline(always)]
+fn dot4_parts<const FMA: bool>(x: [&[f32]; 4], w: &[f32]) -> ([f32; 4], [f32; 4]) {
     const L: usize = 16;
     let n = w.len();
     let full = n / L * L;
@@ -344,18 +354,14 @@ fn dot4_portable(x: [&[f32]; 4], w: &[f32]) -> [f32; 4] {
     let [r0, r1, r2, r3] = x.map(|r| r[..full].chunks_exact(L));
     for ((((wc, c0), c1), c2), c3) in w[..full].chunks_exact(L).zip(r0).zip(r1).zip(r2).zip(r3) {
         for l in 0..L {
-            acc[0][l] += c0[l] * wc[l];
-            acc[1][l] += c1[l] * wc[l];
-            acc[2][l] += c2[l] * wc[l];
-            acc[3][l] += c3[l] * wc[l];
+            acc[0][l] = madd::<FMA>(wc[l], c0[l], acc[0][l]);
+            acc[1][l] = madd::<FMA>(wc[l], c1[l], acc[1][l]);
+            acc[2][l] = madd::<FMA>(wc[l], c2[l], acc[2][l]);
+            acc[3][l] = madd::<FMA>(wc[l], c3[l], acc[3][l]);
         }
     }
-    let mut out = [0f32; 4];
-    for ((o, a), r) in out.iter_mut().zip(acc).zip(x) {
-        let tail: f32 = r[full..n].iter().zip(&w[full..n]).map(|(x, y)| x * y).sum();
-        *o = reduce(a) + tail;
-    }
-    out
+    let tails = x.map(|r| w[full..n].iter().zip(&r[full..n]).map(|(a, b)| a * b).sum());
+    (acc.map(reduce), tails)
 }
 
 /// `dw += dy^T x` over `batch` rows (`x [batch x n_in]`, `dy [batch x n_out]`, `dw [n_out x
@@ -573,9 +579,7 @@ fn rows_shared<const FMA: bool>(
     n_out: usize,
     y: &mut [f32],
 ) {
-    const L: usize = 16;
     const R: usize = 4;
-    let full = n_in / L * L;
     let groups = batch / R;
     for (xs, ys) in x
         .chunks_exact(R * n_in)
@@ -586,27 +590,9 @@ fn rows_shared<const FMA: bool>(
         let (x1, rest) = rest.split_at(n_in);
         let (x2, x3) = rest.split_at(n_in);
         for (o, wr) in w.chunks_exact(n_in).enumerate() {
-            let (mut a0, mut a1, mut a2, mut a3) = ([0f32; L], [0f32; L], [0f32; L], [0f32; L]);
-            for ((((wc, c0), c1), c2), c3) in wr[..full]
-                .chunks_exact(L)
-                .zip(x0[..full].chunks_exact(L))
-                .zip(x1[..full].chunks_exact(L))
-                .zip(x2[..full].chunks_exact(L))
-                .zip(x3[..full].chunks_exact(L))
-            {
-                for l in 0..L {
-                    a0[l] = madd::<FMA>(wc[l], c0[l], a0[l]);
-                    a1[l] = madd::<FMA>(wc[l], c1[l], a1[l]);
-                    a2[l] = madd::<FMA>(wc[l], c2[l], a2[l]);
-                    a3[l] = madd::<FMA>(wc[l], c3[l], a3[l]);
-                }
-            }
-            for (r, (acc, xr)) in [(a0, x0), (a1, x1), (a2, x2), (a3, x3)]
-                .into_iter()
-                .enumerate()
-            {
-                let tail: f32 = wr[full..].iter().zip(&xr[full..]).map(|(a, b)| a * b).sum();
-                ys[r * n_out + o] = b[o] + reduce(acc) + tail;
+            let (lanes, tails) = dot4_parts::<FMA>([x0, x1, x2, x3], wr);
+            for r in 0..R {
+                ys[r * n_out + o] = b[o] + lanes[r] + tails[r];
             }
         }
     }
