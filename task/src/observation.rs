@@ -475,14 +475,65 @@ impl ObservationBuilder {
             });
         }
         out[..SCALARS].copy_from_slice(&self.scalars(input));
+        let cells = &mut out[SCALARS..need];
+        if !self.write_world_rows::<7>(input, cells) {
+            self.write_through_grid(input, cells);
+        }
+        Ok(())
+    }
+
+    /// The grid cells through an [`ObservationGrid`]: the general path of [`Self::write`].
+    fn write_through_grid(&self, input: &ObservationInput<'_>, cells: &mut [f32]) {
         let mut grid = ObservationGrid {
             side: 0,
             channels: 0,
             rows: [[0; MAX_SIDE]; MAX_CHANNELS],
         };
         self.fill_grid(input, &mut grid);
-        write_cells(&grid, &mut out[SCALARS..need]);
-        Ok(())
+        write_cells(&grid, cells);
+    }
+
+    /// The grid cells of a world-frame layout of side `SIDE` without the coarse channel, whose
+    /// reading has the grid's side (the defaults), straight from the reading's rows and the
+    /// explored map's window: the same values as [`Self::write_through_grid`], without filling
+    /// (and first zeroing) a whole [`ObservationGrid`]. `false`, having written nothing, for
+    /// any other layout.
+    #[inline(always)]
+    fn write_world_rows<const SIDE: usize>(
+        &self,
+        input: &ObservationInput<'_>,
+        cells: &mut [f32],
+    ) -> bool {
+        let reading = input.reading;
+        let channels = usize::from(self.layout.channels.count());
+        if self.layout.frame != Frame::World
+            || usize::from(self.layout.side) != SIDE
+            || usize::from(reading.side()) != SIDE
+            || channels > CHANNEL_COARSE
+        {
+            return false;
+        }
+        let mut blocks = cells.chunks_exact_mut(SIDE * SIDE);
+        let mut emit = |rows: &[u32]| {
+            if let Some(block) = blocks.next() {
+                write_block::<SIDE>(rows, block);
+            }
+        };
+        emit(&reading.obstacle_array()[..SIDE]);
+        if channels > CHANNEL_EXPLORED {
+            emit(&reading.vehicle_array()[..SIDE]);
+            // Grid row r is `h - r` rows north of the centre, as in `world_grid`.
+            let (h, center) = ((SIDE / 2) as i32, reading.center());
+            let mut explored = [0u32; SIDE];
+            input.own_map.bits().windows_down(
+                center.row + h,
+                center.col - h,
+                SIDE as u32,
+                &mut explored,
+            );
+            emit(&explored);
+        }
+        true
     }
 
     /// The wire form, `HMAAC_OBSERVATION` layout 2 (allocates the scalar vector).
@@ -536,9 +587,15 @@ fn write_cells(grid: &ObservationGrid, cells: &mut [f32]) {
 fn write_rows_of<const SIDE: usize>(grid: &ObservationGrid, cells: &mut [f32]) {
     let channels = &grid.rows[..usize::from(grid.channels)];
     for (block, rows) in cells.chunks_exact_mut(SIDE * SIDE).zip(channels) {
-        for (cell_row, &row) in block.chunks_exact_mut(SIDE).zip(&rows[..SIDE]) {
-            cell_row.copy_from_slice(&BYTE_VALUES[(row & 0xff) as usize][..SIDE]);
-        }
+        write_block::<SIDE>(&rows[..SIDE], block);
+    }
+}
+
+/// One channel's `SIDE` rows (`SIDE <= 8`) into its `SIDE x SIDE` block of cells.
+#[inline(always)]
+fn write_block<const SIDE: usize>(rows: &[u32], block: &mut [f32]) {
+    for (cell_row, &row) in block.chunks_exact_mut(SIDE).zip(rows) {
+        cell_row.copy_from_slice(&BYTE_VALUES[(row & 0xff) as usize][..SIDE]);
     }
 }
 
@@ -866,6 +923,79 @@ mod tests {
         let wire = builder.wire(&s.input(0.0), header());
         assert_eq!(wire.grid.channels(), 1);
         assert_eq!(wire.grid.cell_count(), 49);
+    }
+
+    /// The direct path of the default layouts gives the general path's values, over seeded
+    /// random maps, own maps and other vehicles, at centres inside, on and off the area's edge.
+    #[test]
+    fn world_rows_equal_the_grid_path() {
+        let spec = GridSpec::DEFAULT;
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = |n: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state % n
+        };
+        let (rows, cols) = (i32::from(spec.rows()), i32::from(spec.cols()));
+        let mut direct_paths = 0;
+        for channels in [GridChannels::Full, GridChannels::ObstaclesOnly] {
+            let builder = ObservationBuilder::new(&config(channels, Frame::World));
+            let need = builder.layout().len();
+            for _ in 0..200 {
+                let mut map = GridMap::new(spec);
+                let mut own = ExploredMap::new(&spec);
+                for _ in 0..next(120) {
+                    let c = Cell::new(next(rows as u64) as i32, next(cols as u64) as i32);
+                    map.set(c, CellKind::Obstacle);
+                    own.mark(Cell::new(
+                        next(rows as u64) as i32,
+                        next(cols as u64) as i32,
+                    ));
+                }
+                let center = Cell::new(
+                    next(rows as u64 + 6) as i32 - 3,
+                    next(cols as u64 + 6) as i32 - 3,
+                );
+                let mut reading = EgoReading::sense(&map, center, 7).unwrap();
+                for _ in 0..next(6) {
+                    reading.mark_vehicle(center.offset(next(7) as i32 - 3, next(7) as i32 - 3));
+                }
+                let input = ObservationInput {
+                    position_ne_m: spec.cell_center(center),
+                    velocity_ne_m_s: [1.0, -2.0],
+                    heading_rad: 0.5,
+                    reading: &reading,
+                    own_map: &own,
+                };
+                let mut direct = vec![f32::NAN; need - SCALARS];
+                assert!(builder.write_world_rows::<7>(&input, &mut direct));
+                direct_paths += 1;
+                let mut general = vec![f32::NAN; need - SCALARS];
+                builder.write_through_grid(&input, &mut general);
+                assert_eq!(
+                    direct.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    general.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    "{channels:?} at {center:?}"
+                );
+                assert_eq!(vector(&builder, &input)[SCALARS..], direct[..]);
+            }
+        }
+        assert_eq!(direct_paths, 400);
+        // Every other layout takes the general path and is left untouched here.
+        for (channels, frame, side) in [
+            (GridChannels::Full, Frame::Body, 7),
+            (GridChannels::FullCoarse, Frame::World, 7),
+            (GridChannels::Full, Frame::World, 5),
+        ] {
+            let mut config = config(channels, frame);
+            config.observation.grid_side = side;
+            let builder = ObservationBuilder::new(&config);
+            let scene = scene(config.observation.reading_side());
+            let mut cells = vec![f32::NAN; builder.layout().len() - SCALARS];
+            assert!(!builder.write_world_rows::<7>(&scene.input(0.0), &mut cells));
+            assert!(cells.iter().all(|x| x.is_nan()));
+        }
     }
 
     #[test]
