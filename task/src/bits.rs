@@ -124,6 +124,18 @@ impl BitGrid {
 
     /// Sets columns `c0..c1` of `row` (clipped to the plane), a word at a time.
     pub fn fill_range(&mut self, row: u32, c0: u32, c1: u32) {
+        self.update_range(row, c0, c1, |word, mask| *word |= mask);
+    }
+
+    /// Clears columns `c0..c1` of `row` (clipped to the plane), a word at a time.
+    pub fn clear_range(&mut self, row: u32, c0: u32, c1: u32) {
+        self.update_range(row, c0, c1, |word, mask| *word &= !mask);
+    }
+
+    /// `update(word, mask)` for each word of `row` holding columns of `c0..c1` (clipped to
+    /// the plane), `mask` the bits of those columns in it.
+    #[inline]
+    fn update_range(&mut self, row: u32, c0: u32, c1: u32, update: impl Fn(&mut u64, u64)) {
         let c1 = c1.min(self.cols);
         if row >= self.rows || c0 >= c1 {
             return;
@@ -138,7 +150,7 @@ impl BitGrid {
             } else {
                 ((1u64 << n) - 1) << b
             };
-            self.words[base + w] |= mask;
+            update(&mut self.words[base + w], mask);
             c += n;
         }
     }
@@ -205,29 +217,33 @@ pub struct PaddedBits {
 impl PaddedBits {
     /// All area cells 0, everything outside `outside`.
     pub fn new(rows: u32, cols: u32, outside: bool) -> Self {
-        let mut bits = Self {
+        let mut plane = BitGrid::new(rows + 2 * MARGIN, cols + 2 * MARGIN);
+        if outside {
+            let (m, r, c) = (MARGIN, rows, cols);
+            for row in 0..r + 2 * m {
+                if row < m || row >= r + m {
+                    plane.fill_range(row, 0, c + 2 * m);
+                } else {
+                    plane.fill_range(row, 0, m);
+                    plane.fill_range(row, c + m, c + 2 * m);
+                }
+            }
+        }
+        Self {
             rows,
             cols,
             outside,
-            plane: BitGrid::new(rows + 2 * MARGIN, cols + 2 * MARGIN),
-        };
-        bits.clear();
-        bits
+            plane,
+        }
     }
 
-    /// Area cells back to 0 (the margin keeps `outside`).
+    /// Area cells back to 0. Only the area's bits are cleared: the margin holds `outside`
+    /// from [`Self::new`] on, since nothing writes there ([`Self::set`] skips cells off the
+    /// area, [`Self::or_assign`] only takes a plane of the same `outside`).
     pub fn clear(&mut self) {
-        self.plane.clear();
-        if self.outside {
-            let (m, r, c) = (MARGIN, self.rows, self.cols);
-            for row in 0..r + 2 * m {
-                if row < m || row >= r + m {
-                    self.plane.fill_range(row, 0, c + 2 * m);
-                } else {
-                    self.plane.fill_range(row, 0, m);
-                    self.plane.fill_range(row, c + m, c + 2 * m);
-                }
-            }
+        let (m, c) = (MARGIN, self.cols);
+        for row in m..m + self.rows {
+            self.plane.clear_range(row, m, m + c);
         }
     }
 
@@ -393,6 +409,44 @@ mod tests {
             assert_eq!(g.get(0, col), Some(col >= 140), "{col}");
         }
         assert_eq!(g.count_ones(), 70 + 10);
+    }
+
+    #[test]
+    fn a_cleared_plane_equals_a_new_one() {
+        for outside in [false, true] {
+            for (rows, cols) in [(5, 6), (20, 20), (3, 130)] {
+                let mut p = PaddedBits::new(rows, cols, outside);
+                for k in 0..rows as i32 * cols as i32 {
+                    if k % 3 != 1 {
+                        p.set(k / cols as i32, k % cols as i32, true);
+                    }
+                }
+                let mut other = PaddedBits::new(rows, cols, outside);
+                other.set(0, 0, true);
+                assert!(p.or_assign(&other));
+                assert!(p.count_inside() > 0);
+                p.clear();
+                assert_eq!(
+                    p,
+                    PaddedBits::new(rows, cols, outside),
+                    "{rows}x{cols} {outside}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn clear_range_clears_exactly_the_range() {
+        let mut g = BitGrid::new(2, 150);
+        g.fill_range(0, 0, 150);
+        g.fill_range(1, 0, 150);
+        g.clear_range(1, 60, 130);
+        g.clear_range(0, 140, 999);
+        g.clear_range(5, 0, 10);
+        for col in 0..150 {
+            assert_eq!(g.get(1, col), Some(!(60..130).contains(&col)), "{col}");
+            assert_eq!(g.get(0, col), Some(col < 140), "{col}");
+        }
     }
 
     #[test]

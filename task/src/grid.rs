@@ -296,6 +296,12 @@ impl GridMap {
         true
     }
 
+    /// Every cell's kind, row-major ([`GridSpec::index`] order).
+    #[inline]
+    pub fn kinds(&self) -> &[CellKind] {
+        &self.kinds
+    }
+
     /// Whether `cell` holds an obstacle or a building (`false` outside the area).
     #[inline]
     pub fn is_blocked(&self, cell: Cell) -> bool {

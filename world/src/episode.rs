@@ -51,7 +51,7 @@ use task::sensor::EgoReading;
 
 use super::collisions::{ContactGrid, enters_blocked_between};
 use super::config::{CollisionResponse, WorldConfig};
-use super::layout::{Layout, LayoutError, generate};
+use super::layout::{Layout, LayoutError, StartOrder, generate_in_order};
 use super::motion::{KinematicModel, VehicleState, wrap_pi};
 use super::seeds::EpisodeSeed;
 use super::shadow::BuildingOcclusion;
@@ -118,6 +118,8 @@ pub struct World {
     model: KinematicModel,
     seed: EpisodeSeed,
     layout: Layout,
+    /// Where each layout's start cells are taken from (made once for the area and the CP).
+    start_order: StartOrder,
     occlusion: BuildingOcclusion,
     victims: Victims,
     detector: Detector,
@@ -191,8 +193,9 @@ impl World {
         }
         let spec = task.area;
         check_collision_radius(config, &spec)?;
-        let layout = generate(config, &spec, vehicles, seed.layout)?;
-        Self::with_layout(config, task, layout, seed.noise)
+        let start_order = StartOrder::new(&spec, config.cp_ne_m);
+        let layout = generate_in_order(&start_order, config, &spec, vehicles, seed.layout)?;
+        Self::with_layout_in_order(config, task, layout, seed.noise, start_order)
     }
 
     /// A world on a given layout (a hand-built scenario, or one generated elsewhere), one
@@ -203,6 +206,17 @@ impl World {
         task: &TaskConfig,
         layout: Layout,
         noise: u64,
+    ) -> Result<Self, WorldError> {
+        let start_order = StartOrder::new(&task.area, config.cp_ne_m);
+        Self::with_layout_in_order(config, task, layout, noise, start_order)
+    }
+
+    fn with_layout_in_order(
+        config: &WorldConfig,
+        task: &TaskConfig,
+        layout: Layout,
+        noise: u64,
+        start_order: StartOrder,
     ) -> Result<Self, WorldError> {
         let vehicles = layout.starts.len();
         if !(1..=msg::ids::MAX_VEHICLES).contains(&vehicles) {
@@ -235,6 +249,7 @@ impl World {
             victims: Victims::new(&spec, &layout.victims),
             detector: Detector::new(config.detector, seed.detector_rng()),
             layout,
+            start_order,
             vehicles: vec![VehicleState::default(); vehicles],
             evaluated_ne_m: vec![[0.0; 2]; vehicles],
             own_maps: vec![ExploredMap::new(&spec); vehicles],
@@ -257,7 +272,13 @@ impl World {
     /// A new episode on the layout of `seed` (same vehicle count and configs).
     pub fn reset(&mut self, seed: EpisodeSeed) -> Result<(), WorldError> {
         let spec = self.task.area;
-        let layout = generate(&self.config, &spec, self.vehicles.len(), seed.layout)?;
+        let layout = generate_in_order(
+            &self.start_order,
+            &self.config,
+            &spec,
+            self.vehicles.len(),
+            seed.layout,
+        )?;
         self.seed = seed;
         self.occlusion = BuildingOcclusion::from_layout(&layout);
         self.victims = Victims::new(&spec, &layout.victims);

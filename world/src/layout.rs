@@ -139,6 +139,40 @@ pub fn shadow_zone_buildings(spec: &GridSpec) -> Vec<Building> {
     buildings
 }
 
+/// The area's cells in the order step 2 of the module docs takes the start cells from: centre
+/// nearest the CP first, ties by row, then column. It depends only on the area and the CP, so
+/// a world that draws many layouts (one per episode) sorts the cells once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StartOrder {
+    spec: GridSpec,
+    cp_ne_m: [f64; 2],
+    cells: Vec<Cell>,
+}
+
+impl StartOrder {
+    /// The order of `spec`'s cells for a CP at `cp_ne_m`.
+    pub fn new(spec: &GridSpec, cp_ne_m: [f64; 2]) -> Self {
+        let mut keyed: Vec<(f64, Cell)> = Vec::with_capacity(spec.cell_count());
+        for_each_cell(spec, |c, _| {
+            let [n, e] = spec.cell_center(c);
+            keyed.push(((n - cp_ne_m[0]).powi(2) + (e - cp_ne_m[1]).powi(2), c));
+        });
+        // A strict total order (cells are distinct), so the free cells taken in this order are
+        // exactly the nearest ones, whatever subset of the area is free.
+        keyed.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        Self {
+            spec: *spec,
+            cp_ne_m,
+            cells: keyed.into_iter().map(|(_, c)| c).collect(),
+        }
+    }
+
+    /// Whether it is the order for this area and CP (bit for bit).
+    fn is_for(&self, spec: &GridSpec, cp_ne_m: [f64; 2]) -> bool {
+        self.spec == *spec && self.cp_ne_m.map(f64::to_bits) == cp_ne_m.map(f64::to_bits)
+    }
+}
+
 /// Draws the layout of `seed` for `vehicles` UAVs.
 pub fn generate(
     config: &WorldConfig,
@@ -146,6 +180,27 @@ pub fn generate(
     vehicles: usize,
     seed: LayoutSeed,
 ) -> Result<Layout, LayoutError> {
+    generate_in_order(
+        &StartOrder::new(spec, config.cp_ne_m),
+        config,
+        spec,
+        vehicles,
+        seed,
+    )
+}
+
+/// [`generate`] with the start order made beforehand (it is made again here if it is not the
+/// one of `spec` and `config.cp_ne_m`).
+pub fn generate_in_order(
+    order: &StartOrder,
+    config: &WorldConfig,
+    spec: &GridSpec,
+    vehicles: usize,
+    seed: LayoutSeed,
+) -> Result<Layout, LayoutError> {
+    if !order.is_for(spec, config.cp_ne_m) {
+        return generate(config, spec, vehicles, seed);
+    }
     let mut rng = seed.layout_rng();
     let mut map = GridMap::new(*spec);
     let layout = &config.layout;
@@ -190,28 +245,20 @@ pub fn generate(
     }
 
     // 2. Start cells: the free cells nearest the CP (ties by row, then column).
-    let cp = config.cp_ne_m;
-    let mut free: Vec<(f64, Cell)> = Vec::with_capacity(spec.cell_count());
-    for_each_cell(spec, |c, _| {
-        if !map.is_blocked(c) {
-            let [n, e] = spec.cell_center(c);
-            free.push(((n - cp[0]).powi(2) + (e - cp[1]).powi(2), c));
-        }
-    });
-    if free.len() < vehicles {
+    let starts: Vec<Cell> = order
+        .cells
+        .iter()
+        .copied()
+        .filter(|&c| !map.is_blocked(c))
+        .take(vehicles)
+        .collect();
+    if starts.len() < vehicles {
         return Err(LayoutError::NotEnoughFreeCells {
             what: "vehicles",
             needed: vehicles,
-            free: free.len(),
+            free: starts.len(),
         });
     }
-    let nearer = |a: &(f64, Cell), b: &(f64, Cell)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-    if vehicles > 0 && vehicles < free.len() {
-        free.select_nth_unstable_by(vehicles - 1, nearer);
-    }
-    let nearest = &mut free[..vehicles];
-    nearest.sort_unstable_by(nearer);
-    let starts: Vec<Cell> = nearest.iter().map(|&(_, c)| c).collect();
     let mut is_start = vec![false; spec.cell_count()];
     for c in &starts {
         if let Some(i) = spec.index(*c) {
@@ -220,9 +267,10 @@ pub fn generate(
     }
     // Free cells that are not start cells, row-major.
     let open = |map: &GridMap| -> Vec<Cell> {
+        let kinds = map.kinds();
         let mut cells = Vec::with_capacity(spec.cell_count());
         for_each_cell(spec, |c, i| {
-            if !map.is_blocked(c) && !is_start[i] {
+            if !kinds[i].is_blocked() && !is_start[i] {
                 cells.push(c);
             }
         });
@@ -244,7 +292,7 @@ pub fn generate(
         buildings,
         victims,
         starts,
-        cp_ne_m: cp,
+        cp_ne_m: config.cp_ne_m,
     })
 }
 
@@ -413,6 +461,44 @@ mod tests {
         for (i, x) in a.buildings.iter().enumerate() {
             for y in &a.buildings[i + 1..] {
                 assert!(!x.overlaps(y));
+            }
+        }
+    }
+
+    /// The start cells taken in the precomputed order are the nearest free cells, sorted, as a
+    /// sort of the free cells alone gives them: for CPs inside, beside and far from the area,
+    /// on both scenarios, with a world-cached order and a fresh one.
+    #[test]
+    fn starts_are_the_nearest_free_cells() {
+        let spec = GridSpec::DEFAULT;
+        for scenario in [Scenario::Random, Scenario::ShadowZones] {
+            for cp in [[50.0, 110.0], [50.0, 50.0], [-300.0, 12.5], [0.0, 0.0]] {
+                let mut c = config(scenario);
+                c.cp_ne_m = cp;
+                let order = StartOrder::new(&spec, cp);
+                for k in 0..30 {
+                    let seed = LayoutSeed::Train(k);
+                    let l = generate_in_order(&order, &c, &spec, 9, seed).unwrap();
+                    assert_eq!(l, generate(&c, &spec, 9, seed).unwrap());
+                    let mut free: Vec<(f64, Cell)> = spec
+                        .cells()
+                        .filter(|&cell| !l.buildings.iter().any(|b| b.contains(cell)))
+                        .map(|cell| {
+                            let [n, e] = spec.cell_center(cell);
+                            ((n - cp[0]).powi(2) + (e - cp[1]).powi(2), cell)
+                        })
+                        .collect();
+                    free.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    let nearest: Vec<Cell> = free.iter().take(9).map(|&(_, c)| c).collect();
+                    assert_eq!(l.starts, nearest, "{scenario:?} cp {cp:?} seed {k}");
+                }
+                // An order made for another CP is not used.
+                let other = StartOrder::new(&spec, [cp[0] + 1.0, cp[1]]);
+                let seed = LayoutSeed::Test(3);
+                assert_eq!(
+                    generate_in_order(&other, &c, &spec, 9, seed).unwrap(),
+                    generate(&c, &spec, 9, seed).unwrap()
+                );
             }
         }
     }

@@ -66,7 +66,9 @@ mod tests;
 
 pub use config::{CollisionResponse, RawWorldConfig, Scenario, WorldConfig};
 pub use episode::{StepOutcome, World, WorldError};
-pub use layout::{Building, Layout, LayoutError, generate, shadow_zone_buildings};
+pub use layout::{
+    Building, Layout, LayoutError, StartOrder, generate, generate_in_order, shadow_zone_buildings,
+};
 pub use motion::{KinematicModel, VehicleState};
 pub use seeds::{EpisodeSeed, LayoutSeed};
 pub use shadow::BuildingOcclusion;
