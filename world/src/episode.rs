@@ -143,6 +143,34 @@ pub struct World {
     steps: u32,
 }
 
+/// What one UAV's camera updates while [`World::score`] looks at its footprint.
+struct Footprint<'a> {
+    spec: &'a GridSpec,
+    own: &'a mut ExploredMap,
+    team: &'a mut ExploredMap,
+    victims: &'a mut Victims,
+    detector: &'a mut Detector,
+}
+
+impl Footprint<'_> {
+    /// Rules 1-2 for one footprint cell `c`: explored in the own and the team map, one
+    /// detector draw, a first report of a victim found.
+    #[inline(always)]
+    fn look(&mut self, c: Cell, u: &mut UavStep) {
+        self.own.mark(c);
+        u.cells_new += u32::from(self.team.mark(c));
+        let victim = self.victims.at(c);
+        let looked_at = self.spec.contains_cell(c).then_some(victim.is_some());
+        if self.detector.looks(looked_at) {
+            u.detections += 1;
+            match victim {
+                Some(k) => u.victims_new += u32::from(self.victims.mark_found(k)),
+                None => u.false_alarms += 1,
+            }
+        }
+    }
+}
+
 /// Whether the map is the one the readings were last sensed on (`World::sense`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum SameMap {
@@ -412,22 +440,22 @@ impl World {
                 cell,
                 ..UavStep::default()
             };
-            let own = &mut self.own_maps[i];
-            // The footprint cells row-major, as `task::grid::footprint_cells` gives them.
-            let r = i32::from(radius);
-            for dn in -r..=r {
-                for de in -r..=r {
-                    let c = cell.offset(dn, de);
-                    own.mark(c);
-                    u.cells_new += u32::from(self.team_map.mark(c));
-                    let victim = self.victims.at(c);
-                    let looked_at = spec.contains_cell(c).then_some(victim.is_some());
-                    if self.detector.looks(looked_at) {
-                        u.detections += 1;
-                        match victim {
-                            Some(k) => u.victims_new += u32::from(self.victims.mark_found(k)),
-                            None => u.false_alarms += 1,
-                        }
+            let mut eye = Footprint {
+                spec: &spec,
+                own: &mut self.own_maps[i],
+                team: &mut self.team_map,
+                victims: &mut self.victims,
+                detector: &mut self.detector,
+            };
+            if radius == 0 {
+                // The default footprint, the cell below, without the loops' bookkeeping.
+                eye.look(cell, &mut u);
+            } else {
+                // The footprint cells row-major, as `task::grid::footprint_cells` gives them.
+                let r = i32::from(radius);
+                for dn in -r..r + 1 {
+                    for de in -r..r + 1 {
+                        eye.look(cell.offset(dn, de), &mut u);
                     }
                 }
             }
