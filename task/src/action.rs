@@ -118,6 +118,11 @@ impl ActionScaler {
     /// Scales `action` for a vehicle at `position_ne_m` heading `heading_rad` (the heading is
     /// used only in the body frame, the position only with [`Moves::Cells`]; a non-finite
     /// heading counts as 0, a non-finite position holds).
+    ///
+    /// Inlined where it is called: a team's actions are scaled in a loop every step, and
+    /// inlined (the config's frame and moves known there) the world bench's scaling takes
+    /// about half the instructions it took out of line.
+    #[inline]
     pub fn scale(
         &self,
         action: [f32; ACTION_DIM],
