@@ -433,9 +433,15 @@ impl World {
         let spec = self.task.area;
         let radius = self.task.footprint_radius_cells;
         let mut team = StepMetrics::default();
+        // The cells of the new poses first, in a loop of their own: each is a division and a
+        // floor, and everything a UAV's scoring does depends on its cell. Side by side the
+        // divisions overlap; inside the scoring loop each waited for the vehicle before.
+        for (u, v) in self.outcome.uavs.iter_mut().zip(&self.vehicles) {
+            u.cell = spec.cell_unbounded(v.position_ne_m);
+        }
         for (i, v) in self.vehicles.iter().enumerate() {
             let position = v.position_ne_m;
-            let cell = spec.cell_unbounded(position);
+            let cell = self.outcome.uavs[i].cell;
             let mut u = UavStep {
                 cell,
                 ..UavStep::default()
