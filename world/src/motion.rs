@@ -139,6 +139,11 @@ impl KinematicModel {
 
     /// Advances `state` by one decision period following `setpoint` (after the actuation
     /// delay, which still tracks the previous one).
+    ///
+    /// Inlined, with the common case of [`Self::track`] (no edge within reach), so that a
+    /// team's loop over its vehicles is short enough for one vehicle's square root and
+    /// division to overlap the next one's.
+    #[inline]
     pub fn advance(&self, state: &mut VehicleState, setpoint: &VelocitySetpoint) {
         let sp = self.sanitize(setpoint);
         let target = [sp.v_north_m_s, sp.v_east_m_s];
@@ -158,39 +163,70 @@ impl KinematicModel {
     ///
     /// The pose is tracked in locals and stored once at the end (per-axis stores read back as
     /// a pair in the next sub-step would stall on store forwarding).
+    #[inline]
     fn track(&self, state: &mut VehicleState, target: [f64; 2], substeps: u32) {
+        // The first pass of `track_near_edges`' loop, inline: most periods end there.
+        if substeps > 0 {
+            let (p, v) = (state.position_ne_m, state.velocity_ne_m_s);
+            let goal = self.edge_goal(p, target);
+            let rest = self.dt_s * f64::from(substeps);
+            if self.no_edge_within_reach(p, v, goal, rest) {
+                let accel = self.limits.max_accel_m_s2.max(0.0);
+                let gain = self.limits.velocity_gain_per_s.max(0.0);
+                let (v_new, travel) = exact_step(v, goal, accel, gain, rest);
+                state.position_ne_m = self.clamp([p[0] + travel[0], p[1] + travel[1]]);
+                state.velocity_ne_m_s = v_new;
+                return;
+            }
+        }
+        self.track_near_edges(state, target, substeps);
+    }
+
+    /// The setpoint with its outward part dropped at an edge (the vehicle slides along the
+    /// geofence instead of pressing into it).
+    #[inline(always)]
+    fn edge_goal(&self, p: [f64; 2], target: [f64; 2]) -> [f64; 2] {
+        let mut goal = target;
+        for axis in 0..2 {
+            if p[axis] <= 0.0 {
+                goal[axis] = goal[axis].max(0.0);
+            } else if p[axis] >= self.extent_m[axis] {
+                goal[axis] = goal[axis].min(0.0);
+            }
+        }
+        goal
+    }
+
+    /// Each velocity component moves monotonically from v to the goal, and the speed stays
+    /// below max(|v|, |goal|). So an axis cannot meet an edge in the time left when it is
+    /// further from it than speed * time, or when neither v nor the goal points at it. If no
+    /// edge can be met, the rest of the period is one exact step (the same motion as the
+    /// sub-steps it replaces).
+    #[inline(always)]
+    fn no_edge_within_reach(&self, p: [f64; 2], v: [f64; 2], goal: [f64; 2], rest: f64) -> bool {
+        let speed2 = (v[0] * v[0] + v[1] * v[1]).max(goal[0] * goal[0] + goal[1] * goal[1]);
+        let reach2 = speed2 * rest * rest;
+        (0..2).all(|axis| {
+            let (low, high) = (p[axis], self.extent_m[axis] - p[axis]);
+            let low_ok = (low > 0.0 && low * low > reach2) || (v[axis] >= 0.0 && goal[axis] >= 0.0);
+            let high_ok =
+                (high > 0.0 && high * high > reach2) || (v[axis] <= 0.0 && goal[axis] <= 0.0);
+            low_ok && high_ok
+        })
+    }
+
+    /// [`Self::track`] of a vehicle an edge may stop: sub-step by sub-step until no edge is
+    /// within reach, then one exact step for the rest.
+    #[inline(never)]
+    fn track_near_edges(&self, state: &mut VehicleState, target: [f64; 2], substeps: u32) {
         let accel = self.limits.max_accel_m_s2.max(0.0);
         let gain = self.limits.velocity_gain_per_s.max(0.0);
         let (mut p, mut v) = (state.position_ne_m, state.velocity_ne_m_s);
         let mut left = substeps;
         while left > 0 {
-            // At the edge the outward part of the setpoint is dropped (the vehicle slides along
-            // the geofence instead of pressing into it).
-            let mut goal = target;
-            for axis in 0..2 {
-                if p[axis] <= 0.0 {
-                    goal[axis] = goal[axis].max(0.0);
-                } else if p[axis] >= self.extent_m[axis] {
-                    goal[axis] = goal[axis].min(0.0);
-                }
-            }
-            // Each velocity component moves monotonically from v to the goal, and the speed
-            // stays below max(|v|, |goal|). So an axis cannot meet an edge in the time left when
-            // it is further from it than speed * time, or when neither v nor the goal points at
-            // it. If no edge can be met, the rest of the period is one exact step (the same
-            // motion as the sub-steps it replaces).
+            let goal = self.edge_goal(p, target);
             let rest = self.dt_s * f64::from(left);
-            let speed2 = (v[0] * v[0] + v[1] * v[1]).max(goal[0] * goal[0] + goal[1] * goal[1]);
-            let reach2 = speed2 * rest * rest;
-            let safe = (0..2).all(|axis| {
-                let (low, high) = (p[axis], self.extent_m[axis] - p[axis]);
-                let low_ok =
-                    (low > 0.0 && low * low > reach2) || (v[axis] >= 0.0 && goal[axis] >= 0.0);
-                let high_ok =
-                    (high > 0.0 && high * high > reach2) || (v[axis] <= 0.0 && goal[axis] <= 0.0);
-                low_ok && high_ok
-            });
-            if safe {
+            if self.no_edge_within_reach(p, v, goal, rest) {
                 let (v_new, travel) = exact_step(v, goal, accel, gain, rest);
                 v = v_new;
                 p = self.clamp([p[0] + travel[0], p[1] + travel[1]]);
