@@ -10,7 +10,8 @@
 //! - [`config`]: the `[world]` table, [`RawWorldConfig`] -> [`WorldConfig`].
 //! - [`seeds`]: [`LayoutSeed`] (`Train(k)` / `Test(k)`, disjoint streams) and [`EpisodeSeed`].
 //! - [`layout`]: [`generate`] a [`Layout`] (buildings, start cells near the CP, obstacles,
-//!   victims) from a seed; [`shadow_zone_buildings`] for the paper's Fig. 8a scenario.
+//!   victims) from a seed ([`generate_in_order`] with the [`StartOrder`] a world keeps);
+//!   [`shadow_zone_buildings`] for the paper's Fig. 8a scenario.
 //! - [`geometry`]: exact segment / rectangle-interior test.
 //! - [`shadow`]: [`BuildingOcclusion`], `msg::link::Occlusion` from the building footprints.
 //! - [`victims`]: [`Victims`] and the seeded [`Detector`] (misses, false alarms).
