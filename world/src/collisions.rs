@@ -100,6 +100,110 @@ pub fn enters_blocked_between(
     false
 }
 
+/// Per area cell, which cells of its 3 x 3 neighbourhood are blocked (off the area counts as
+/// blocked, a wall), made once per map. A segment between two cells at most one row and one
+/// column apart stays in their bounding box, so when none of the box's cells is blocked it meets
+/// no blocked interior and no edge: [`Self::enters_blocked_between`]'s fast path, which decides
+/// most kinematic steps with one lookup. The buffer is kept between maps (no allocation per
+/// layout).
+#[derive(Debug, Clone, Default)]
+pub struct Neighbourhoods {
+    /// Per area cell, row-major: bit `3 (dn + 1) + (de + 1)` is cell `(row + dn, col + de)`
+    /// blocked.
+    blocked: Vec<u16>,
+}
+
+/// Columns of the area whose masks one 32-bit window per neighbour row gives.
+const MASK_CHUNK: i32 = 30;
+
+/// For a step of `(dn, de)` rows and columns (each in `-1..=1`), at index `3 (dn + 1) + (de + 1)`:
+/// the bits of [`Neighbourhoods`]' masks that its bounding box covers.
+const BOX_BITS: [u16; 9] = box_bits();
+
+const fn box_bits() -> [u16; 9] {
+    let mut out = [0u16; 9];
+    let mut k = 0;
+    while k < 9 {
+        let (dn, de) = (k as i32 / 3 - 1, k as i32 % 3 - 1);
+        let mut bits = 0u16;
+        let mut n = 0;
+        while n < 3 {
+            let mut e = 0;
+            while e < 3 {
+                let (rn, re) = (n - 1, e - 1);
+                // The box's rows are 0 and dn (dn is -1, 0 or 1), its columns 0 and de.
+                if (rn == 0 || rn == dn) && (re == 0 || re == de) {
+                    bits |= 1 << (n * 3 + e);
+                }
+                e += 1;
+            }
+            n += 1;
+        }
+        out[k] = bits;
+        k += 1;
+    }
+    out
+}
+
+impl Neighbourhoods {
+    /// The neighbourhoods of `map`'s cells.
+    pub fn new(map: &GridMap) -> Self {
+        let mut n = Self::default();
+        n.rebuild(map);
+        n
+    }
+
+    /// Recomputes the masks for `map` (a new layout): per row and piece of [`MASK_CHUNK`]
+    /// columns, three 32-cell windows of the blocked plane (which reads blocked off the area).
+    pub fn rebuild(&mut self, map: &GridMap) {
+        let spec = map.spec();
+        let (rows, cols) = (i32::from(spec.rows()), i32::from(spec.cols()));
+        let plane = map.blocked();
+        self.blocked.clear();
+        self.blocked.resize(spec.cell_count(), 0);
+        for (row, masks) in (0..rows).zip(self.blocked.chunks_exact_mut(cols as usize)) {
+            for (c0, piece) in (0..cols)
+                .step_by(MASK_CHUNK as usize)
+                .zip(masks.chunks_mut(MASK_CHUNK as usize))
+            {
+                // Window bit k is column c0 - 1 + k; cell c0 + j's neighbours are bits j..j + 3.
+                let [south, here, north] =
+                    [row - 1, row, row + 1].map(|r| plane.window(r, c0 - 1, MASK_CHUNK as u32 + 2));
+                for (j, mask) in piece.iter_mut().enumerate() {
+                    let three = |w: u32| ((w >> j) & 0b111) as u16;
+                    *mask = three(south) | three(here) << 3 | three(north) << 6;
+                }
+            }
+        }
+    }
+
+    /// [`enters_blocked_between`] on `map`, the map these masks were made for: a step to a
+    /// neighbouring cell (or within one) whose bounding box holds no blocked cell is decided
+    /// without looking at the map.
+    #[inline]
+    pub fn enters_blocked_between(
+        &self,
+        map: &GridMap,
+        from: [f64; 2],
+        to: [f64; 2],
+        from_cell: Cell,
+        to_cell: Cell,
+    ) -> bool {
+        let (dn, de) = (to_cell.row - from_cell.row, to_cell.col - from_cell.col);
+        if (-1..=1).contains(&dn)
+            && (-1..=1).contains(&de)
+            && let Some(&mask) = map
+                .spec()
+                .index(from_cell)
+                .and_then(|k| self.blocked.get(k))
+            && mask & BOX_BITS[(3 * (dn + 1) + de + 1) as usize] == 0
+        {
+            return false;
+        }
+        enters_blocked_between(map, from, to, from_cell, to_cell)
+    }
+}
+
 /// Whether a segment's bounding box of a decision step (rows `r0..=r1`, `width` columns from
 /// `c0`, inside the area) is known to hold no blocked cell: for boxes of up to
 /// [`FREE_BOX_ROWS`] rows and 32 columns (every kinematic step) one stack of bit-plane
@@ -270,7 +374,7 @@ pub fn for_each_contact(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
+    use rand::{Rng, RngExt, SeedableRng};
 
     /// The spatial hash finds exactly the all-pairs loop's pairs: sparse and crowded teams,
     /// vehicles on cell borders, negative coordinates, non-finite positions.
@@ -370,6 +474,62 @@ mod tests {
             "inside, along the south edge"
         );
         assert!(!enters_blocked(&map, [f64::NAN, 12.5], [12.5, 12.5]));
+    }
+
+    /// The masks against the map cell by cell, and the fast path against the full rule on
+    /// random maps (one and several mask pieces wide, tiny areas) and random steps of up to
+    /// 1.6 cells, some on cell borders, some starting or ending off the area.
+    #[test]
+    fn the_neighbourhood_fast_path_decides_as_the_full_rule() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut hoods = Neighbourhoods::default();
+        for (rows, cols, density) in [
+            (20, 20, 0.15),
+            (20, 20, 0.4),
+            (7, 70, 0.1),
+            (1, 1, 0.0),
+            (2, 3, 0.3),
+        ] {
+            let spec = GridSpec::new(rows, cols, 5.0).unwrap();
+            for _ in 0..10 {
+                let mut map = GridMap::new(spec);
+                for cell in spec.cells() {
+                    if rng.random::<f64>() < density {
+                        map.set(cell, CellKind::Obstacle);
+                    }
+                }
+                hoods.rebuild(&map);
+                for cell in spec.cells() {
+                    let mask = hoods.blocked[spec.index(cell).unwrap()];
+                    for dn in -1..=1 {
+                        for de in -1..=1 {
+                            let n = cell.offset(dn, de);
+                            let blocked = !spec.contains_cell(n) || map.is_blocked(n);
+                            let bit = mask >> (3 * (dn + 1) + de + 1) & 1 == 1;
+                            assert_eq!(bit, blocked, "{cell:?} + ({dn}, {de})");
+                        }
+                    }
+                }
+                let (h, w) = (spec.north_extent_m(), spec.east_extent_m());
+                for _ in 0..2000 {
+                    let mut from = [
+                        rng.random_range(-5.0..h + 5.0),
+                        rng.random_range(-5.0..w + 5.0),
+                    ];
+                    let mut to = [0, 1].map(|k| from[k] + rng.random_range(-8.0..8.0));
+                    if rng.random::<f64>() < 0.2 {
+                        from = from.map(|x: f64| (x / 5.0).round() * 5.0);
+                        to = to.map(|x: f64| (x / 5.0).round() * 5.0);
+                    }
+                    let (a, b) = (spec.cell_unbounded(from), spec.cell_unbounded(to));
+                    assert_eq!(
+                        hoods.enters_blocked_between(&map, from, to, a, b),
+                        enters_blocked_between(&map, from, to, a, b),
+                        "{from:?} -> {to:?}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

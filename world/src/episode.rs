@@ -49,7 +49,7 @@ use task::observation::ObservationInput;
 use task::reward::reward;
 use task::sensor::EgoReading;
 
-use super::collisions::{ContactGrid, enters_blocked_between};
+use super::collisions::{ContactGrid, Neighbourhoods};
 use super::config::{CollisionResponse, WorldConfig};
 use super::layout::{Layout, LayoutError, StartOrder, generate_in_order};
 use super::motion::{KinematicModel, VehicleState, wrap_pi};
@@ -133,6 +133,8 @@ pub struct World {
     /// The cell of each `evaluated_ne_m` (refreshed by `sense`, which runs whenever those
     /// change): where this step's obstacle segments start.
     cells: Vec<Cell>,
+    /// The layout's blocked neighbours of each cell (the obstacle rule's fast path).
+    neighbourhoods: Neighbourhoods,
     /// The UAV-UAV contact finder's buffer.
     contacts: ContactGrid,
     /// Vehicles per cell of the area (all zero between steps), for `sense` in large teams.
@@ -268,6 +270,7 @@ impl World {
                 "odd, 1 ..= 21",
             ))
         })?;
+        let neighbourhoods = Neighbourhoods::new(&layout.map);
         let mut world = Self {
             config: *config,
             task: *task,
@@ -284,6 +287,7 @@ impl World {
             team_map: ExploredMap::new(&spec),
             readings: vec![empty_reading; vehicles],
             cells: vec![Cell::default(); vehicles],
+            neighbourhoods,
             contacts: ContactGrid::new(),
             occupancy: Vec::new(),
             outside: Vec::new(),
@@ -311,6 +315,7 @@ impl World {
         self.occlusion = BuildingOcclusion::from_layout(&layout);
         self.victims = Victims::new(&spec, &layout.victims);
         self.detector = Detector::new(self.config.detector, seed.detector_rng());
+        self.neighbourhoods.rebuild(&layout.map);
         self.layout = layout;
         for map in &mut self.own_maps {
             map.clear();
@@ -466,7 +471,13 @@ impl World {
                 }
             }
             let from = self.evaluated_ne_m[i];
-            if enters_blocked_between(&self.layout.map, from, position, self.cells[i], cell) {
+            if self.neighbourhoods.enters_blocked_between(
+                &self.layout.map,
+                from,
+                position,
+                self.cells[i],
+                cell,
+            ) {
                 u.collisions_obstacle = 1;
             }
             team.cells_new += u.cells_new;
