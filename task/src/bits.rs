@@ -284,6 +284,41 @@ impl PaddedBits {
         self.inside(row, col) && self.get(row, col)
     }
 
+    /// Where area cell `(row, col)` is stored, `None` off the area: found once, it serves
+    /// [`Self::set_slot`] on this plane and on every plane of the same shape.
+    #[inline]
+    pub fn slot(&self, row: i32, col: i32) -> Option<BitSlot> {
+        let m = MARGIN as i32;
+        if !self.inside(row, col) {
+            return None;
+        }
+        // Inside the area, so inside the plane (the margin is around it).
+        let (r, c) = ((row + m) as usize, (col + m) as usize);
+        Some(BitSlot {
+            word: r * self.plane.words_per_row + c / 64,
+            bit: (c % 64) as u32,
+        })
+    }
+
+    /// Sets the cell at `slot` (from [`Self::slot`] on a plane of this shape); returns whether
+    /// it changed. A slot from another shape sets whatever bit it names there, or nothing.
+    #[inline]
+    pub fn set_slot(&mut self, slot: BitSlot) -> bool {
+        let Some(word) = self.plane.words.get_mut(slot.word) else {
+            return false;
+        };
+        let before = *word;
+        *word |= 1 << slot.bit;
+        *word != before
+    }
+
+    /// Whether `other` has this plane's shape (so a [`BitSlot`] of one names the same cell in
+    /// the other).
+    #[inline]
+    pub fn same_shape(&self, other: &PaddedBits) -> bool {
+        (self.rows, self.cols) == (other.rows, other.cols)
+    }
+
     /// Sets area cell `(row, col)`; returns whether it changed (`false` off the area).
     #[inline]
     pub fn set(&mut self, row: i32, col: i32, value: bool) -> bool {
@@ -336,6 +371,14 @@ impl PaddedBits {
             })
             .sum()
     }
+}
+
+/// Where one area cell of a [`PaddedBits`] is stored (its word and bit), as
+/// [`PaddedBits::slot`] finds it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BitSlot {
+    word: usize,
+    bit: u32,
 }
 
 /// The lowest `n` bits set (`n` up to 32).
@@ -409,6 +452,35 @@ mod tests {
             assert_eq!(g.get(0, col), Some(col >= 140), "{col}");
         }
         assert_eq!(g.count_ones(), 70 + 10);
+    }
+
+    /// A slot sets the same cell as `set`, in its own plane and in another of the same shape;
+    /// cells off the area have none.
+    #[test]
+    fn a_slot_sets_the_cell_set_would() {
+        for (rows, cols) in [(5, 6), (20, 20), (3, 130)] {
+            let (r, c) = (rows as i32, cols as i32);
+            let (mut by_slot, mut other, mut by_set) = (
+                PaddedBits::new(rows, cols, true),
+                PaddedBits::new(rows, cols, true),
+                PaddedBits::new(rows, cols, true),
+            );
+            assert!(by_slot.same_shape(&other));
+            assert!(!by_slot.same_shape(&PaddedBits::new(rows + 1, cols, true)));
+            for (row, col) in [(-1, 0), (0, -1), (r, 0), (0, c), (-5, c + 5)] {
+                assert_eq!(by_slot.slot(row, col), None, "({row}, {col})");
+            }
+            for k in (0..r * c).step_by(7) {
+                let (row, col) = (k / c, k % c);
+                let slot = by_slot.slot(row, col).unwrap();
+                assert!(by_slot.set_slot(slot));
+                assert!(!by_slot.set_slot(slot), "already set");
+                assert!(other.set_slot(slot));
+                assert!(by_set.set(row, col, true));
+            }
+            assert_eq!(by_slot, by_set, "{rows}x{cols}");
+            assert_eq!(other, by_set);
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! can then keep its own map from the footprint centre alone ([`ExploredMap::mark_footprint`]),
 //! without knowing the map.
 
-use crate::bits::PaddedBits;
+use crate::bits::{BitSlot, PaddedBits};
 use crate::grid::{Cell, GridSpec, footprint_cells};
 
 /// A bit per area cell, set once the cell has been explored, with a running count.
@@ -37,6 +37,28 @@ impl ExploredMap {
         let new = self.bits.set(cell.row, cell.col, true);
         self.count += u32::from(new);
         new
+    }
+
+    /// Where `cell` is stored, `None` outside the area: found once for a cell marked in
+    /// several maps of the same area ([`Self::mark_slot`]).
+    #[inline]
+    pub fn slot(&self, cell: Cell) -> Option<BitSlot> {
+        self.bits.slot(cell.row, cell.col)
+    }
+
+    /// [`Self::mark`] of the cell at `slot`, from [`Self::slot`] on a map of the same area
+    /// ([`Self::same_area`]).
+    #[inline]
+    pub fn mark_slot(&mut self, slot: BitSlot) -> bool {
+        let new = self.bits.set_slot(slot);
+        self.count += u32::from(new);
+        new
+    }
+
+    /// Whether `other` covers the same area (its slots name the same cells).
+    #[inline]
+    pub fn same_area(&self, other: &ExploredMap) -> bool {
+        self.bits.same_shape(&other.bits)
     }
 
     /// Marks the square footprint of `radius` cells around `center` (cells outside the area are
@@ -81,6 +103,33 @@ impl ExploredMap {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_slot_marks_and_counts_as_mark_in_every_map_of_the_area() {
+        let spec = GridSpec::DEFAULT;
+        let (mut own, mut team, mut plain) = (
+            ExploredMap::new(&spec),
+            ExploredMap::new(&spec),
+            ExploredMap::new(&spec),
+        );
+        assert!(own.same_area(&team));
+        assert!(!own.same_area(&ExploredMap::new(&GridSpec::new(20, 21, 5.0).unwrap())));
+        assert_eq!(own.slot(Cell::new(20, 0)), None, "outside the area");
+        for cell in [
+            Cell::new(0, 0),
+            Cell::new(3, 19),
+            Cell::new(0, 0),
+            Cell::new(19, 19),
+        ] {
+            let slot = own.slot(cell).unwrap();
+            let new = plain.mark(cell);
+            assert_eq!(own.mark_slot(slot), new);
+            assert_eq!(team.mark_slot(slot), new);
+        }
+        assert_eq!((own.count(), team.count()), (3, 3));
+        assert_eq!(own, plain);
+        assert_eq!(team, plain);
+    }
 
     #[test]
     fn marking_counts_each_cell_once() {

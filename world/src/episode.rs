@@ -147,7 +147,6 @@ pub struct World {
 
 /// What one UAV's camera updates while [`World::score`] looks at its footprint.
 struct Footprint<'a> {
-    spec: &'a GridSpec,
     own: &'a mut ExploredMap,
     team: &'a mut ExploredMap,
     victims: &'a mut Victims,
@@ -159,11 +158,17 @@ impl Footprint<'_> {
     /// detector draw, a first report of a victim found.
     #[inline(always)]
     fn look(&mut self, c: Cell, u: &mut UavStep) {
-        self.own.mark(c);
-        u.cells_new += u32::from(self.team.mark(c));
+        // Off the area: nothing to mark and no victim, but still the one draw.
+        let Some(slot) = self.own.slot(c) else {
+            self.detector.looks(None);
+            return;
+        };
+        // Both maps cover the world's area, so the cell's slot is the same in each.
+        debug_assert!(self.own.same_area(self.team));
+        self.own.mark_slot(slot);
+        u.cells_new += u32::from(self.team.mark_slot(slot));
         let victim = self.victims.at(c);
-        let looked_at = self.spec.contains_cell(c).then_some(victim.is_some());
-        if self.detector.looks(looked_at) {
+        if self.detector.looks(Some(victim.is_some())) {
             u.detections += 1;
             match victim {
                 Some(k) => u.victims_new += u32::from(self.victims.mark_found(k)),
@@ -452,7 +457,6 @@ impl World {
                 ..UavStep::default()
             };
             let mut eye = Footprint {
-                spec: &spec,
                 own: &mut self.own_maps[i],
                 team: &mut self.team_map,
                 victims: &mut self.victims,
