@@ -449,15 +449,22 @@ impl World {
         for (u, v) in self.outcome.uavs.iter_mut().zip(&self.vehicles) {
             u.cell = spec.cell_unbounded(v.position_ne_m);
         }
-        for (i, v) in self.vehicles.iter().enumerate() {
+        // Zipped rather than indexed: no bounds check per vehicle and field.
+        let per_vehicle = self
+            .vehicles
+            .iter()
+            .zip(self.outcome.uavs.iter_mut())
+            .zip(self.own_maps.iter_mut())
+            .zip(self.evaluated_ne_m.iter().zip(&self.cells));
+        for (((v, out), own), (&from, &from_cell)) in per_vehicle {
             let position = v.position_ne_m;
-            let cell = self.outcome.uavs[i].cell;
+            let cell = out.cell;
             let mut u = UavStep {
                 cell,
                 ..UavStep::default()
             };
             let mut eye = Footprint {
-                own: &mut self.own_maps[i],
+                own,
                 team: &mut self.team_map,
                 victims: &mut self.victims,
                 detector: &mut self.detector,
@@ -474,12 +481,11 @@ impl World {
                     }
                 }
             }
-            let from = self.evaluated_ne_m[i];
             if self.neighbourhoods.enters_blocked_between(
                 &self.layout.map,
                 from,
                 position,
-                self.cells[i],
+                from_cell,
                 cell,
             ) {
                 u.collisions_obstacle = 1;
@@ -489,7 +495,7 @@ impl World {
             team.detections += u.detections;
             team.false_alarms += u.false_alarms;
             team.collisions_obstacle += u.collisions_obstacle;
-            self.outcome.uavs[i] = u;
+            *out = u;
         }
         let uavs = &mut self.outcome.uavs;
         team.collisions_uav = self.contacts.for_each_contact(
