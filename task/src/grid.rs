@@ -246,7 +246,12 @@ impl GridSpec {
 #[inline]
 pub fn floor_to_i32(x: f64) -> i32 {
     let t = x as i32; // truncates toward zero, saturates, NaN -> 0
-    if f64::from(t) > x { t - 1 } else { t }
+    // saturating: below i32::MIN the truncation is already i32::MIN, and one less would wrap
+    if f64::from(t) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// Cells of a square camera footprint of `radius` cells around `center` (radius 0: the cell
@@ -329,6 +334,29 @@ impl GridMap {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_saturates_at_both_ends_and_maps_nan_to_zero() {
+        for (x, want) in [
+            (2.5, 2),
+            (-2.5, -3),
+            (-3.0, -3),
+            (-0.0, 0),
+            (1e300, i32::MAX),
+            (-1e300, i32::MIN),
+            (-2147483648.5, i32::MIN),
+            (f64::INFINITY, i32::MAX),
+            (f64::NEG_INFINITY, i32::MIN),
+            (f64::NAN, 0),
+        ] {
+            assert_eq!(floor_to_i32(x), want, "{x}");
+        }
+        let spec = GridSpec::DEFAULT;
+        assert_eq!(
+            spec.cell_unbounded([-1e12, 1e12]),
+            Cell::new(i32::MIN, i32::MAX)
+        );
+    }
 
     #[test]
     fn metres_to_cells_and_back() {

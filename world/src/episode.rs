@@ -559,10 +559,15 @@ impl World {
                 resense(reading, map, center, same_map);
             }
             // The range is symmetric, so each pair is compared once and marked in both.
+            // Within range on an axis: the difference shifted by the range is at most twice
+            // the range, unsigned (in i64, so no cell's difference can wrap).
+            let within = |a: i32, b: i32| {
+                (i64::from(a) - i64::from(b) + i64::from(range)) as u64 <= 2 * u64::from(range)
+            };
             let cells = &self.cells;
             for (i, &a) in cells.iter().enumerate() {
                 for (j, &b) in cells.iter().enumerate().skip(i + 1) {
-                    if a.chebyshev(b) <= range {
+                    if within(a.row, b.row) & within(a.col, b.col) {
                         self.readings[i].mark_vehicle(b);
                         self.readings[j].mark_vehicle(a);
                     }

@@ -587,42 +587,71 @@ fn stepping_does_not_grow_buffers() {
     assert_eq!(w.last_outcome().uavs.len(), 6);
 }
 
-/// Large teams find the vehicles each sensor reaches through cells sorted by position: every
+/// Every reading's vehicle channel is what all pairs of cells say.
+fn assert_readings_match_all_pairs(w: &World, range: i32, context: &str) {
+    let spec = *w.spec();
+    let cells: Vec<Cell> = w
+        .vehicles()
+        .iter()
+        .map(|v| spec.cell_unbounded(v.position_ne_m))
+        .collect();
+    for (i, &center) in cells.iter().enumerate() {
+        let reading = w.reading(i).unwrap();
+        for dn in -range..=range {
+            for de in -range..=range {
+                let here = Cell::new(center.row.saturating_add(dn), center.col.saturating_add(de));
+                let other = cells.iter().enumerate().any(|(j, &c)| j != i && c == here);
+                assert_eq!(
+                    reading.vehicle_at(dn, de),
+                    Some(other),
+                    "{context}, vehicle {i}, offset ({dn}, {de})"
+                );
+            }
+        }
+    }
+}
+
+/// Small teams compare every pair, large teams count vehicles per cell: either way every
 /// reading's vehicle channel is what all pairs say, step after step, in a crowd that collides
 /// (the contacts' spatial hash is checked against all pairs in `collisions`).
 #[test]
-fn a_large_team_senses_what_all_pairs_say() {
+fn every_team_senses_what_all_pairs_say() {
     let task = TaskConfig::default();
-    let n = 80;
-    let seed = EpisodeSeed::new(LayoutSeed::Train(4), 2);
-    let mut w = World::new(&WorldConfig::default(), &task, n, seed).unwrap();
-    let scaler = ActionScaler::new(&task);
     let range = i32::from(task.observation.vehicle_range_cells);
-    let mut contacts_seen = 0;
-    for t in 0..40 {
-        let setpoints = wander(&w, &scaler, t);
-        let collisions = w.step(&setpoints).unwrap().team.collisions_uav;
-        let spec = *w.spec();
-        let cells: Vec<Cell> = w
-            .vehicles()
-            .iter()
-            .map(|v| spec.cell_unbounded(v.position_ne_m))
-            .collect();
-        for (i, &center) in cells.iter().enumerate() {
-            let reading = w.reading(i).unwrap();
-            for dn in -range..=range {
-                for de in -range..=range {
-                    let here = Cell::new(center.row + dn, center.col + de);
-                    let other = cells.iter().enumerate().any(|(j, &c)| j != i && c == here);
-                    assert_eq!(
-                        reading.vehicle_at(dn, de),
-                        Some(other),
-                        "step {t}, vehicle {i}, offset ({dn}, {de})"
-                    );
-                }
-            }
+    let scaler = ActionScaler::new(&task);
+    for n in [6, 40, 80] {
+        let seed = EpisodeSeed::new(LayoutSeed::Train(4), 2);
+        let mut w = World::new(&WorldConfig::default(), &task, n, seed).unwrap();
+        let mut contacts_seen = 0;
+        for t in 0..40 {
+            let setpoints = wander(&w, &scaler, t);
+            contacts_seen += w.step(&setpoints).unwrap().team.collisions_uav;
+            assert_readings_match_all_pairs(&w, range, &format!("{n} UAVs, step {t}"));
         }
-        contacts_seen += collisions;
+        assert!(contacts_seen > 0, "{n} UAVs: the crowd collides");
     }
-    assert!(contacts_seen > 0, "the crowd collides");
+}
+
+/// Poses set from outside may lie far off the area, where cells saturate: the sensing pairs
+/// still see exactly the vehicles within range (no difference of cells wraps).
+#[test]
+fn far_off_poses_sense_what_all_pairs_say() {
+    let task = TaskConfig::default();
+    let range = i32::from(task.observation.vehicle_range_cells);
+    let seed = EpisodeSeed::new(LayoutSeed::Train(1), 3);
+    let mut w = World::new(&WorldConfig::default(), &task, 6, seed).unwrap();
+    let poses = [
+        [1e12, 1e12],
+        [-1e12, -1e12],
+        [1e12, -1e12],
+        [50.0, 50.0],
+        [52.0, 61.0], // two cells east of the one before
+        [-1e12, 1e12],
+    ];
+    for (i, p) in poses.into_iter().enumerate() {
+        w.set_vehicle_pose(i, p, 0.0).unwrap();
+    }
+    w.evaluate_step().unwrap();
+    assert_readings_match_all_pairs(&w, range, "far off");
+    assert_eq!(w.reading(3).unwrap().vehicle_at(0, 2), Some(true));
 }
