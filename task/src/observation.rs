@@ -384,7 +384,11 @@ impl ObservationBuilder {
                 let c = center.offset(dn * b, de * b);
                 let mut seen = 0;
                 for i in -half..=half {
-                    let bits = explored.window(c.row + i, c.col - half, b as u32);
+                    let bits = explored.window(
+                        c.row.saturating_add(i),
+                        c.col.saturating_sub(half),
+                        b as u32,
+                    );
                     seen += bits.count_ones() as i32;
                 }
                 row |= u32::from(seen >= need) << k;
@@ -401,10 +405,12 @@ impl ObservationBuilder {
         if full {
             // Grid row r is `h - r` rows north of the centre, as the explored map is read.
             let rows = &mut grid.rows[CHANNEL_EXPLORED][..side as usize];
-            input
-                .own_map
-                .bits()
-                .windows_down(center.row + h, center.col - h, side, rows);
+            input.own_map.bits().windows_down(
+                center.row.saturating_add(h),
+                center.col.saturating_sub(h),
+                side,
+                rows,
+            );
         }
         if reading.side() == self.layout.side {
             // The reading is the grid (the world frame's default): its rows as they are, whole
@@ -526,8 +532,8 @@ impl ObservationBuilder {
             let (h, center) = ((SIDE / 2) as i32, reading.center());
             let mut explored = [0u32; SIDE];
             input.own_map.bits().windows_down(
-                center.row + h,
-                center.col - h,
+                center.row.saturating_add(h),
+                center.col.saturating_sub(h),
                 SIDE as u32,
                 &mut explored,
             );

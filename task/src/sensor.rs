@@ -99,8 +99,8 @@ impl EgoReading {
         let side = usize::from(self.side);
         let h = i32::from(self.side / 2);
         map.blocked().windows_down(
-            center.row + h,
-            center.col - h,
+            center.row.saturating_add(h),
+            center.col.saturating_sub(h),
             side as u32,
             &mut self.obstacles[..side],
         );

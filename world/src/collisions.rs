@@ -189,7 +189,11 @@ impl Neighbourhoods {
         from_cell: Cell,
         to_cell: Cell,
     ) -> bool {
-        let (dn, de) = (to_cell.row - from_cell.row, to_cell.col - from_cell.col);
+        // in i64: cells of poses far off the area saturate, and their differences would wrap
+        let (dn, de) = (
+            i64::from(to_cell.row) - i64::from(from_cell.row),
+            i64::from(to_cell.col) - i64::from(from_cell.col),
+        );
         if (-1..=1).contains(&dn)
             && (-1..=1).contains(&de)
             && let Some(&mask) = map

@@ -654,4 +654,12 @@ fn far_off_poses_sense_what_all_pairs_say() {
     w.evaluate_step().unwrap();
     assert_readings_match_all_pairs(&w, range, "far off");
     assert_eq!(w.reading(3).unwrap().vehicle_at(0, 2), Some(true));
+    // Their observations build too: off the area every obstacle cell is set.
+    let builder = ObservationBuilder::new(&task);
+    let mut out = vec![f32::NAN; builder.layout().len()];
+    for i in 0..6 {
+        builder.write(&w.observation_input(i).unwrap(), &mut out).unwrap();
+        assert!(out.iter().all(|x| x.is_finite()), "vehicle {i}");
+    }
+    assert_eq!(w.reading(0).unwrap().obstacle_row(0).count_ones(), 7);
 }
