@@ -701,6 +701,21 @@ impl World {
         self.readings.get(index)
     }
 
+    /// [`Self::observation_input`] of every vehicle, by index (one pass, no lookup per vehicle).
+    pub fn observation_inputs(&self) -> impl ExactSizeIterator<Item = ObservationInput<'_>> + '_ {
+        self.vehicles
+            .iter()
+            .zip(&self.readings)
+            .zip(&self.own_maps)
+            .map(|((v, reading), own_map)| ObservationInput {
+                position_ne_m: v.position_ne_m,
+                velocity_ne_m_s: v.velocity_ne_m_s,
+                heading_rad: v.heading_rad,
+                reading,
+                own_map,
+            })
+    }
+
     /// Everything vehicle `index`'s observation is built from (true pose and velocity, reading,
     /// own map).
     pub fn observation_input(&self, index: usize) -> Option<ObservationInput<'_>> {

@@ -432,6 +432,17 @@ fn readings_show_obstacles_and_vehicles_in_range() {
     assert_eq!(w.reading(0).unwrap().vehicle_at(0, 2), Some(false));
     assert_eq!(w.reading(2).unwrap().vehicle_at(0, -3), Some(true));
     assert!(w.observation_input(3).is_none());
+    // All of them at once are the same inputs, in vehicle order.
+    let all: Vec<_> = w.observation_inputs().collect();
+    assert_eq!(all.len(), 3);
+    for (i, input) in all.iter().enumerate() {
+        let one = w.observation_input(i).unwrap();
+        assert_eq!(input.position_ne_m, one.position_ne_m);
+        assert_eq!(input.velocity_ne_m_s, one.velocity_ne_m_s);
+        assert_eq!(input.heading_rad, one.heading_rad);
+        assert!(std::ptr::eq(input.reading, one.reading));
+        assert!(std::ptr::eq(input.own_map, one.own_map));
+    }
 }
 
 #[test]
@@ -658,7 +669,9 @@ fn far_off_poses_sense_what_all_pairs_say() {
     let builder = ObservationBuilder::new(&task);
     let mut out = vec![f32::NAN; builder.layout().len()];
     for i in 0..6 {
-        builder.write(&w.observation_input(i).unwrap(), &mut out).unwrap();
+        builder
+            .write(&w.observation_input(i).unwrap(), &mut out)
+            .unwrap();
         assert!(out.iter().all(|x| x.is_finite()), "vehicle {i}");
     }
     assert_eq!(w.reading(0).unwrap().obstacle_row(0).count_ones(), 7);

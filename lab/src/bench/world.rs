@@ -139,11 +139,8 @@ impl Env {
 
     fn observe(&mut self) -> Result<()> {
         let len = self.builder.layout().len();
-        for (i, out) in self.observations.chunks_exact_mut(len).enumerate() {
-            let input = self
-                .world
-                .observation_input(i)
-                .context("observation of a vehicle the world does not have")?;
+        let outs = self.observations.chunks_exact_mut(len);
+        for (input, out) in self.world.observation_inputs().zip(outs) {
             self.builder.write(&input, out)?;
         }
         black_box(&mut self.observations);

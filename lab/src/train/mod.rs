@@ -842,8 +842,7 @@ pub(crate) fn write_observations(
     builder: &ObservationBuilder,
     out: &mut [Vec<f32>],
 ) {
-    for (i, o) in out.iter_mut().enumerate() {
-        let input = world.observation_input(i).expect("vehicle index in range");
+    for (input, o) in world.observation_inputs().zip(out.iter_mut()) {
         builder
             .write(&input, o)
             .expect("buffer sized to the layout");
