@@ -178,6 +178,22 @@ impl Footprint<'_> {
     }
 }
 
+/// What a vehicle's observation is built from: its true pose and velocity, its reading, its
+/// own map.
+fn observation_input<'a>(
+    v: &VehicleState,
+    reading: &'a EgoReading,
+    own_map: &'a ExploredMap,
+) -> ObservationInput<'a> {
+    ObservationInput {
+        position_ne_m: v.position_ne_m,
+        velocity_ne_m_s: v.velocity_ne_m_s,
+        heading_rad: v.heading_rad,
+        reading,
+        own_map,
+    }
+}
+
 /// Whether the map is the one the readings were last sensed on (`World::sense`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum SameMap {
@@ -707,26 +723,18 @@ impl World {
             .iter()
             .zip(&self.readings)
             .zip(&self.own_maps)
-            .map(|((v, reading), own_map)| ObservationInput {
-                position_ne_m: v.position_ne_m,
-                velocity_ne_m_s: v.velocity_ne_m_s,
-                heading_rad: v.heading_rad,
-                reading,
-                own_map,
-            })
+            .map(|((v, reading), own_map)| observation_input(v, reading, own_map))
     }
 
     /// Everything vehicle `index`'s observation is built from (true pose and velocity, reading,
     /// own map).
     pub fn observation_input(&self, index: usize) -> Option<ObservationInput<'_>> {
         let v = self.vehicles.get(index)?;
-        Some(ObservationInput {
-            position_ne_m: v.position_ne_m,
-            velocity_ne_m_s: v.velocity_ne_m_s,
-            heading_rad: v.heading_rad,
-            reading: &self.readings[index],
-            own_map: &self.own_maps[index],
-        })
+        Some(observation_input(
+            v,
+            &self.readings[index],
+            &self.own_maps[index],
+        ))
     }
 
     /// Steps done in this episode.
