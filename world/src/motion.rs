@@ -150,7 +150,7 @@ impl KinematicModel {
         let period = self.dt_s * f64::from(self.limits.substeps);
         let delayed = self.delay_substeps;
         if delayed > 0 {
-            self.track(state, state.commanded_ne_m_s, delayed);
+            self.track_previous(state, delayed);
         }
         self.track(state, target, self.limits.substeps - delayed);
         state.commanded_ne_m_s = target;
@@ -163,7 +163,7 @@ impl KinematicModel {
     ///
     /// The pose is tracked in locals and stored once at the end (per-axis stores read back as
     /// a pair in the next sub-step would stall on store forwarding).
-    #[inline]
+    #[inline(always)]
     fn track(&self, state: &mut VehicleState, target: [f64; 2], substeps: u32) {
         // The first pass of `track_near_edges`' loop, inline: most periods end there.
         if substeps > 0 {
@@ -180,6 +180,13 @@ impl KinematicModel {
             }
         }
         self.track_near_edges(state, target, substeps);
+    }
+
+    /// The delay's sub-steps, still tracking the previous setpoint: out of line, so that
+    /// [`Self::advance`] inlines [`Self::track`] once, for the new setpoint.
+    #[inline(never)]
+    fn track_previous(&self, state: &mut VehicleState, substeps: u32) {
+        self.track(state, state.commanded_ne_m_s, substeps);
     }
 
     /// The setpoint with its outward part dropped at an edge (the vehicle slides along the
